@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from safecast.nn.decoder import N_LON, mode_log_probs, select_mode
+from safecast.nn.decoder import lon_labels_for, mode_log_probs, select_mode
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -53,21 +53,24 @@ def masked_nll(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
 
 def ground_truth_mode(out: dict[str, Tensor], lat: Tensor, lon: Tensor) -> Tensor:
     """The decoded mode of the ground-truth maneuvers, ``[B, T_f, 5]`` (the only mode under
-    ablation D)."""
+    ablation D): ``m = lat * n_lon + lon_labels_for(lon, n_lon)``, ``n_lon`` from
+    ``out["lon_logits"]``."""
     if "lat_logits" not in out:
         return out["traj"][:, 0]
-    return select_mode(out, lat.long() * N_LON + lon.long())
+    n_lon = out["lon_logits"].shape[-1]
+    return select_mode(out, lat.long() * n_lon + lon_labels_for(lon, n_lon))
 
 
 def maneuver_ce(
     out: dict[str, Tensor], lat: Tensor, lon: Tensor, mask: Tensor | None = None
 ) -> Tensor:
     """Lateral + longitudinal cross-entropy, averaged over the samples in ``mask [B]`` (all by
-    default); 0 under ablation D."""
+    default); 0 under ablation D. Longitudinal labels go through ``lon_labels_for``."""
     if "lat_logits" not in out:
         return out["traj"].new_zeros(())
+    lon = lon_labels_for(lon, out["lon_logits"].shape[-1])
     ce = F.cross_entropy(out["lat_logits"], lat.long(), reduction="none") + F.cross_entropy(
-        out["lon_logits"], lon.long(), reduction="none"
+        out["lon_logits"], lon, reduction="none"
     )
     return masked_mean(ce, torch.ones_like(ce, dtype=torch.bool) if mask is None else mask)
 
@@ -75,8 +78,8 @@ def maneuver_ce(
 def mixture_nll(out: dict[str, Tensor], target: Tensor) -> Tensor:
     """Per-sample, per-step NLL of the full mixture, ``[B, T_f]``:
 
-    ``−log Σ_m P(lat_m) P(lon_m) N(y_t; μ_mt, Σ_mt)`` (log-sum-exp over the 9 modes; one
-    Gaussian under ablation D). Mask the result with ``fut_mask`` for the NLL metric.
+    ``−log Σ_m P(lat_m) P(lon_m) N(y_t; μ_mt, Σ_mt)`` (log-sum-exp over the 9 modes, 6 for
+    CS-LSTM; one Gaussian under ablation D). Mask the result with ``fut_mask`` for the NLL metric.
     """
     log_w = mode_log_probs(out)[:, :, None]
     log_p = -bivariate_nll(out["traj"], target[:, None])

@@ -27,6 +27,7 @@ from torchmetrics.classification import MulticlassAccuracy
 from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
+from safecast.nn.decoder import lon_labels_for
 
 APOLLO_TYPE_GROUPS: dict[str, tuple[int, ...]] = {
     "vehicle": (AgentType.SMALL_VEHICLE, AgentType.BIG_VEHICLE),
@@ -292,25 +293,37 @@ class ManeuverAccuracy(MultitaskWrapper):
     """Lateral and longitudinal maneuver accuracy (fraction correct, micro average).
 
     Wraps two ``MulticlassAccuracy(num_classes=3, average="micro")``. Predictions are scores
-    ``[B, 3]`` (logits or probabilities; argmax is taken) or labels ``[B]``; targets are ``[B]``.
-    ``compute()`` returns ``{"lat_acc", "lon_acc"}``; ``kwargs`` go to both accuracies.
+    ``[B, n]`` (logits or probabilities; argmax is taken) or labels ``[B]``; targets are ``[B]``
+    in the framework's classes. ``compute()`` returns ``{"lat_acc", "lon_acc"}``; ``kwargs`` go
+    to both accuracies.
+
+    The longitudinal head may have 3 classes (SafeCast) or 2 (CS-LSTM: normal, braking). Its
+    class count is read from the scores' last axis, or is ``n_lon`` for label predictions;
+    the 3-class targets are mapped onto it by ``lon_labels_for`` (2 classes: DECELERATE is
+    braking, the rest normal), and 2-class scores are reduced to their argmax (micro accuracy
+    is the fraction correct, whatever ``num_classes``).
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, n_lon: int = len(LonManeuver), **kwargs: Any) -> None:
+        if n_lon not in (2, len(LonManeuver)):
+            raise ValueError(f"n_lon must be 2 or {len(LonManeuver)}, got {n_lon}")
         super().__init__(
             {
                 "lat_acc": MulticlassAccuracy(len(LatManeuver), average="micro", **kwargs),
                 "lon_acc": MulticlassAccuracy(len(LonManeuver), average="micro", **kwargs),
             }
         )
+        self.n_lon = n_lon
 
-    @staticmethod
     def _inputs(
-        lat_pred: Tensor, lat_target: Tensor, lon_pred: Tensor, lon_target: Tensor
+        self, lat_pred: Tensor, lat_target: Tensor, lon_pred: Tensor, lon_target: Tensor
     ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+        n_lon = lon_pred.shape[-1] if lon_pred.ndim == 2 else self.n_lon
+        if n_lon not in (2, len(LonManeuver)):
+            raise ValueError(f"lon_pred must have 2 or 3 classes, got {tuple(lon_pred.shape)}")
         for name, pred, target, n in (
             ("lat", lat_pred, lat_target, len(LatManeuver)),
-            ("lon", lon_pred, lon_target, len(LonManeuver)),
+            ("lon", lon_pred, lon_target, n_lon),
         ):
             if target.ndim != 1:
                 raise ValueError(f"{name}_target must be [B], got {tuple(target.shape)}")
@@ -319,6 +332,10 @@ class ManeuverAccuracy(MultitaskWrapper):
                     f"{name}_pred must be [B] or [B, {n}] with B = {target.shape[0]}, "
                     f"got {tuple(pred.shape)}"
                 )
+        if n_lon != len(LonManeuver):
+            lon_target = lon_labels_for(lon_target, n_lon)
+            if lon_pred.ndim == 2:
+                lon_pred = lon_pred.argmax(-1)
         return {"lat_acc": lat_pred, "lon_acc": lon_pred}, {
             "lat_acc": lat_target,
             "lon_acc": lon_target,

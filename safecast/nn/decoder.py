@@ -3,6 +3,11 @@
 Output layout (``SafeCast.forward``): ``traj [B, M, T_f, 5]`` = ``(μx, μy, σx, σy, ρ)`` in metres,
 target frame; mode ``m = lat * 3 + lon`` (``LatManeuver``/``LonManeuver`` order), ``M = 9``, or
 ``M = 1`` without the maneuver heads (ablation D, then ``lat_logits``/``lon_logits`` are absent).
+
+The mode helpers below read the number of longitudinal classes ``n_lon`` from
+``out["lon_logits"].shape[-1]``: 3 for SafeCast, 2 for CS-LSTM (``safecast.nn.cslstm``, normal /
+braking, ``M = 6``, ``m = lat * 2 + lon``). ``lon_labels_for`` maps the framework's 3-class
+labels onto such a head wherever labels meet logits.
 """
 
 from __future__ import annotations
@@ -110,8 +115,22 @@ class ManeuverDecoder(nn.Module):
         return out
 
 
+def lon_labels_for(lon: Tensor, n_lon: int) -> Tensor:
+    """The framework's ``LonManeuver`` labels as labels of an ``n_lon``-class longitudinal head.
+
+    ``n_lon = 3``: unchanged. ``n_lon = 2`` (CS-LSTM, "Maneuver classes": normal driving,
+    braking): ``DECELERATE`` → 1 (braking), ``CONSTANT`` and ``ACCELERATE`` → 0 (normal).
+    """
+    if n_lon == N_LON:
+        return lon.long()
+    if n_lon == 2:
+        return (lon.long() == LonManeuver.DECELERATE).long()
+    raise ValueError(f"no longitudinal label map for {n_lon} classes (only 2 or {N_LON})")
+
+
 def mode_log_probs(out: dict[str, Tensor]) -> Tensor:
-    """``log P(lat) + log P(lon)`` per mode, ``[B, M]`` (zeros ``[B, 1]`` for one mode)."""
+    """``log P(lat) + log P(lon)`` per mode, ``[B, M]``, ``m = lat * n_lon + lon`` (zeros
+    ``[B, 1]`` for one mode)."""
     if "lat_logits" not in out:
         return out["traj"].new_zeros(out["traj"].shape[0], 1)
     lat = F.log_softmax(out["lat_logits"], -1)
@@ -131,5 +150,6 @@ def most_probable_mode(out: dict[str, Tensor]) -> Tensor:
     ``[B, T_f, 5]`` — the DESIGN.md evaluation mode for RMSE/ADE/FDE."""
     if "lat_logits" not in out:
         return out["traj"][:, 0]
-    mode = out["lat_logits"].argmax(-1) * N_LON + out["lon_logits"].argmax(-1)
+    n_lon = out["lon_logits"].shape[-1]
+    mode = out["lat_logits"].argmax(-1) * n_lon + out["lon_logits"].argmax(-1)
     return select_mode(out, mode)
