@@ -18,8 +18,15 @@ trainer:
         dirpath: outputs/ngsim/checkpoints
         monitor: val/rmse_avg
         mode: min
-        save_last: true
         filename: "best-{epoch:02d}"
+    # last.ckpt = the state after the latest finished epoch, written every epoch (the resume
+    # point of --ckpt_path last); the checkpoint above keeps the best epoch only.
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: outputs/ngsim/checkpoints
+        filename: last
+        save_top_k: 1
+        enable_version_counter: false
     - class_path: lightning.pytorch.callbacks.LearningRateMonitor
       init_args: {logging_interval: step}
     - class_path: lightning.pytorch.callbacks.RichProgressBar

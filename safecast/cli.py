@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
 
 from jsonargparse import ArgumentParser, Namespace, lazy_instance
+from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import WandbLogger
 from omegaconf import OmegaConf
@@ -24,10 +26,12 @@ from rich.logging import RichHandler
 from rich.table import Table
 
 from safecast.data import SUMODataModule, TrajectoryDataModule
+from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
-from safecast.lit import SafeCastModule
+from safecast.errors import ConfigError, TrainingError
 from safecast.model import SafeCast, SafeCastConfig, parameter_table
 from safecast.report import ablation_markdown, rmse_table, write_results
+from safecast.trainer_cli import lightning_cli
 
 console = Console()
 
@@ -68,6 +72,8 @@ def simulate_cmd(argv: list[str]) -> None:
     parser.add_argument("--demand_main", type=float | None, default=None, help="veh/h")
     parser.add_argument("--out_dir", type=str | None, default=None)
     args = parser.parse_args(argv)
+    if args.scenario not in PRESETS:
+        raise ConfigError(f"--scenario {args.scenario!r}: choose one of {sorted(PRESETS)}")
     changes = {"seeds": tuple(args.seeds), "duration_s": args.duration_s}
     if args.demand_main is not None:
         changes["demand_main"] = args.demand_main
@@ -82,19 +88,6 @@ def data_stats_cmd(argv: list[str]) -> None:
     dm, _ = _parse_data(_data_parser("safecast data-stats", data_stats_cmd.__doc__), argv)
     dm.prepare_data()
     print_stats(dataset_stats(dm), console)
-
-
-def lightning_cli(argv: list[str], run: bool = True) -> LightningCLI:
-    """LightningCLI with omegaconf interpolation in the YAML configs."""
-    return LightningCLI(
-        SafeCastModule,
-        TrajectoryDataModule,
-        subclass_mode_data=True,
-        args=argv,
-        run=run,
-        save_config_kwargs={"overwrite": True},
-        parser_kwargs={"parser_mode": "omegaconf"},
-    )
 
 
 def fit_and_test(cli: LightningCLI) -> tuple[dict[str, dict[str, float]], str | None]:
@@ -132,9 +125,9 @@ def ablation_cmd(argv: list[str]) -> None:
     rows: dict[str, dict[str, float]] = {}
     for method in methods:
         cli = lightning_cli([*rest, "--model.model.ablation", method], run=False)
-        checkpoint = cli.trainer.checkpoint_callback
-        if checkpoint is not None and checkpoint.dirpath:
-            checkpoint.dirpath = str(Path(checkpoint.dirpath) / f"ablation_{method}")
+        for checkpoint in cli.trainer.checkpoint_callbacks:
+            if isinstance(checkpoint, ModelCheckpoint) and checkpoint.dirpath:
+                checkpoint.dirpath = str(Path(checkpoint.dirpath) / f"ablation_{method}")
         results, _ = fit_and_test(cli)
         for logger in cli.trainer.loggers:
             if isinstance(logger, WandbLogger):
@@ -190,8 +183,28 @@ COMMANDS = {
 }
 
 
+USER_ERRORS = (ConfigError, DataFormatError, TrainingError, FileNotFoundError)
+"""Errors caused by the input or the settings: printed as one line (``--debug`` or
+``SAFECAST_DEBUG=1`` shows the traceback). Any other exception is a bug and keeps its
+traceback."""
+
+
 def main(argv: list[str] | None = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
+    """Entry point: runs the command; a user error prints one line and exits with status 2."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv or os.environ.get("SAFECAST_DEBUG", "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
+    try:
+        dispatch(argv)
+    except USER_ERRORS as error:
+        if debug:
+            raise
+        console.print(f"[bold red]error:[/bold red] {error}", highlight=False, soft_wrap=True)
+        raise SystemExit(2) from None
+
+
+def dispatch(argv: list[str]) -> None:
+    """Run one ``safecast`` command."""
     warnings.filterwarnings("ignore", "LightningCLI's args parameter", UserWarning)
     logging.basicConfig(
         level=logging.INFO, format="%(message)s", handlers=[RichHandler(console=console)]

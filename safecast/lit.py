@@ -9,17 +9,20 @@ same batches with the same metrics.
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
-from typing import Any
+from typing import Any, Literal
 
 import lightning as L
 import torch
-from lightning.pytorch.utilities import rank_zero_info
+from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
 from torchmetrics import MetricCollection
 
 from safecast import losses
 from safecast.baselines import ConstantVelocity
+from safecast.data.sampling import epoch_seed
+from safecast.errors import TrainingError, require
 from safecast.metrics import ADEFDE, HorizonRMSE, ManeuverAccuracy, MeanNLL, PerTypeADEFDE
 from safecast.model import SafeCast, SafeCastConfig
 from safecast.nn.decoder import mode_log_probs, most_probable_mode
@@ -50,6 +53,15 @@ class SafeCastModule(L.LightningModule):
         estimate_rss: estimate the RSS accelerations from the training split at the start of
             fitting (DESIGN.md); the values are printed and stored in the checkpoint.
         per_type_metrics: also report ADE/FDE per agent type and WSADE/WSFDE (ApolloScape).
+        nonfinite_loss: what a non-finite training loss does: ``"raise"`` stops the run with a
+            :class:`TrainingError` naming the batch's recordings, vehicles and frames;
+            ``"skip"`` skips that batch's update, counts it (``train/skipped_batches``) and
+            warns. (Skipping is for single-process runs: under DDP every rank must step.)
+
+    Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
+    dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
+    loader's order is a function of (``data.seed``, epoch) — so a run resumed from
+    ``last.ckpt`` reaches the same weights as an uninterrupted one.
     """
 
     def __init__(
@@ -63,9 +75,19 @@ class SafeCastModule(L.LightningModule):
         horizons_s: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0),
         estimate_rss: bool = True,
         per_type_metrics: bool = False,
+        nonfinite_loss: Literal["raise", "skip"] = "raise",
     ) -> None:
         super().__init__()
+        require(lr > 0, "model.lr", lr, "> 0")
+        require(pretrain_epochs >= 0, "model.pretrain_epochs", pretrain_epochs, "an integer >= 0")
+        require(restart_epochs >= 1, "model.restart_epochs", restart_epochs, "an integer >= 1")
+        require(rate_hz > 0, "model.rate_hz", rate_hz, "> 0 Hz")
+        require(
+            nonfinite_loss in ("raise", "skip"), "model.nonfinite_loss", nonfinite_loss,
+            "'raise' or 'skip'",
+        )  # fmt: skip
         self.save_hyperparameters()
+        self.skipped_batches = 0
         self.config = model or SafeCastConfig()
         if abs(self.config.dt * rate_hz - 1.0) > 1e-6:
             raise ValueError(f"model.dt = {self.config.dt} s does not match rate_hz = {rate_hz}")
@@ -108,17 +130,57 @@ class SafeCastModule(L.LightningModule):
     def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         return self.net(batch)
 
-    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
+    def on_train_epoch_start(self) -> None:
+        base = int(os.environ.get("PL_GLOBAL_SEED", 0))
+        torch.manual_seed(epoch_seed(base, self.current_epoch, self.global_rank))
+
+    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor | None:
         pretraining = self.current_epoch < self.hparams.pretrain_epochs
+        out = self.net(batch)
         parts = losses.forecast_loss(
-            self.net(batch), batch, nll=not pretraining, ce_weight=self.hparams.maneuver_weight
+            out, batch, nll=not pretraining, ce_weight=self.hparams.maneuver_weight
         )
         size = batch["fut"].shape[0]
+        if not torch.isfinite(parts["loss"]):
+            message = self._nonfinite_message(out, batch, batch_idx)
+            if self.hparams.nonfinite_loss == "raise":
+                raise TrainingError(message)
+            self.skipped_batches += 1
+            rank_zero_warn(f"{message}; batch skipped ({self.skipped_batches} so far)")
+            self.log("train/skipped_batches", float(self.skipped_batches), reduce_fx="max")
+            return None
         name = "train/mse" if pretraining else "train/nll"
         self.log(name, parts["traj"], batch_size=size)
         self.log("train/maneuver_ce", parts["ce"], batch_size=size)
         self.log("train/loss", parts["loss"], prog_bar=True, batch_size=size)
         return parts["loss"]
+
+    def _nonfinite_message(
+        self, out: dict[str, Tensor], batch: dict[str, Tensor], index: int
+    ) -> str:
+        """Which samples of the batch gave the non-finite loss (recording, vehicle, frame)."""
+        bad = ~torch.isfinite(out["traj"]).flatten(1).all(1)
+        bad |= ~torch.isfinite(batch["hist"]).flatten(1).all(1)
+        bad |= ~torch.isfinite(batch["fut"]).flatten(1).all(1)
+        rows = bad.nonzero().flatten() if bad.any() else torch.arange(len(bad))
+        names = getattr(getattr(self.trainer, "datamodule", None), "sets", None) or []
+        listed = []
+        for row in rows[:5].tolist():
+            rec, vehicle, frame = batch["meta"][row].tolist()
+            name = names[rec].dense.name if rec < len(names) else f"recording {rec}"
+            listed.append(f"{name} vehicle {vehicle} frame {frame}")
+        more = f" and {len(rows) - 5} more" if len(rows) > 5 else ""
+        return (
+            f"non-finite training loss at epoch {self.current_epoch}, batch {index}; "
+            f"samples: {'; '.join(listed)}{more}"
+        )
+
+    def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
+        """Log the total gradient 2-norm (before clipping) at the logging cadence."""
+        if self.trainer.global_step % max(1, self.trainer.log_every_n_steps) == 0:
+            total = grad_norm(self, norm_type=2).get("grad_2.0_norm_total")
+            if total is not None:
+                self.log("train/grad_norm", total)
 
     def _evaluate(self, batch: dict[str, Tensor], stage: str) -> None:
         self.eval_metrics[stage].update(self.net(batch), batch)

@@ -13,31 +13,15 @@ import yaml
 from safecast.cli import main
 from safecast.metrics import HorizonRMSE
 from safecast.prediction import to_dataset_frame
+from tests.tiny_config import write_tiny_config
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """experiments/sumo.yaml shrunk to one 60 s recording and a few hundred samples."""
     root = tmp_path_factory.mktemp("cli")
-    cfg = yaml.safe_load((REPO / "experiments" / "sumo.yaml").read_text())
-    out = str(root / "out")
-    cfg["trainer"].update(
-        max_epochs=1, default_root_dir=out, log_every_n_steps=1, enable_model_summary=False
-    )
-    for logger in cfg["trainer"]["logger"]:
-        logger["init_args"]["save_dir"] = out
-    cfg["trainer"]["callbacks"][0]["init_args"]["dirpath"] = f"{out}/checkpoints"
-    cfg["trainer"]["callbacks"] = cfg["trainer"]["callbacks"][:2]
-    cfg["model"]["pretrain_epochs"] = 1
-    cfg["data"]["init_args"].update(
-        seeds=[1], duration_s=60.0, warmup_s=60.0, progress=False, batch_size=32,
-        cache_dir=str(root / "cache"), max_samples={"train": 128, "val": 64, "test": 96},
-    )  # fmt: skip
-    path = root / "tiny.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    return path
+    return write_tiny_config(root, root / "cache")
 
 
 def _metrics_csv(config: Path) -> list[dict[str, str]]:

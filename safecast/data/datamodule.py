@@ -9,6 +9,7 @@ from pathlib import Path
 
 import lightning as L
 import numpy as np
+import torch
 from torch.utils.data import DataLoader
 
 from safecast.data import cache
@@ -16,6 +17,8 @@ from safecast.data.contract import collate
 from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
 from safecast.data.samples import SampleSet, WindowConfig, assign_split
+from safecast.data.sampling import EpochShuffleSampler
+from safecast.errors import ConfigError, require
 
 SPLITS = ("train", "val", "test")
 
@@ -58,8 +61,18 @@ class TrajectoryDataModule(L.LightningDataModule):
         cache_dir: str | None = None,
     ) -> None:
         super().__init__()
-        if abs(sum(split_fractions) - 1.0) > 1e-6:
-            raise ValueError(f"split_fractions must sum to 1, got {split_fractions}")
+        require(batch_size >= 1, "data.batch_size", batch_size, "an integer >= 1")
+        require(num_workers >= 0, "data.num_workers", num_workers, "an integer >= 0")
+        require(
+            len(split_fractions) == 3
+            and all(0 <= f <= 1 for f in split_fractions)
+            and abs(sum(split_fractions) - 1.0) < 1e-6,
+            "data.split_fractions", split_fractions,
+            "three fractions (train, val, test) in [0, 1] that sum to 1",
+        )  # fmt: skip
+        for name, limit in (max_samples or {}).items():
+            require(name in SPLITS, "data.max_samples", name, f"a split name out of {SPLITS}")
+            require(limit >= 1, f"data.max_samples.{name}", limit, "an integer >= 1")
         self.window = window or WindowConfig()
         self.batch_size = batch_size
         self.num_workers = num_workers
@@ -131,16 +144,29 @@ class TrajectoryDataModule(L.LightningDataModule):
         return out
 
     def _loader(self, name: str, shuffle: bool) -> DataLoader:
+        dataset = self.datasets[name]
+        if len(dataset) == 0:
+            files = ", ".join(str(p) for p in self.source_files())
+            raise ConfigError(
+                f"the {name} split has no samples (files: {files}; split_fractions "
+                f"{self.split_fractions}, max_samples {self.max_samples}): give more or longer "
+                "recordings or change the split"
+            )
         return DataLoader(
-            self.datasets[name],
+            dataset,
             batch_size=self.batch_size,
-            shuffle=shuffle,
+            sampler=EpochShuffleSampler(len(dataset), self.seed) if shuffle else None,
+            # Its own generator: creating an iterator must not draw from the global RNG, or
+            # the training noise would depend on when the loader was (re)built.
+            generator=torch.Generator().manual_seed(self.seed),
             num_workers=self.num_workers,
             collate_fn=collate,
             persistent_workers=self.num_workers > 0,
         )
 
     def train_dataloader(self) -> DataLoader:
+        """Shuffled by (``seed``, epoch), so a resumed run sees the same order as an
+        uninterrupted one."""
         return self._loader("train", shuffle=True)
 
     def val_dataloader(self) -> DataLoader:

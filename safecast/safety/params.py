@@ -43,7 +43,10 @@ class RSSParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
+            # Plain Python floats: a numpy scalar would compute in another precision inside
+            # torch ops than the same value restored from a checkpoint (resume must be exact).
+            value = float(getattr(self, f.name))
+            object.__setattr__(self, f.name, value)
             if not np.isfinite(value) or value < 0 or (value == 0 and f.name != "mu"):
                 raise ValueError(f"RSSParams.{f.name} must be finite and positive, got {value}")
 

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from safecast.errors import require
+
 
 @dataclass(frozen=True)
 class VehicleType:
@@ -109,6 +111,14 @@ class Scenario:
     noise_std_m: float = 0.0
 
     def __post_init__(self) -> None:
+        require(self.duration_s > 0, "duration_s", self.duration_s, "> 0 simulated seconds")
+        require(self.warmup_s >= 0, "warmup_s", self.warmup_s, ">= 0 seconds")
+        require(len(self.seeds) > 0, "seeds", self.seeds, "at least one seed")
+        require(self.demand_main > 0, "demand_main", self.demand_main, "> 0 veh/h")
+        require(self.demand_ramp >= 0, "demand_ramp", self.demand_ramp, ">= 0 veh/h")
+        require(0 <= self.truck_share <= 1, "truck_share", self.truck_share, "in [0, 1]")
+        require(self.noise_std_m >= 0, "noise_std_m", self.noise_std_m, ">= 0 m")
+        require(self.lanes >= 1, "lanes", self.lanes, ">= 1")
         if self.merge_m + self.accel_lane_m > self.window_m:
             raise ValueError("the acceleration lane must end inside the recorded window")
         steps = 0.1 / self.step_length

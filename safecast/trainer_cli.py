@@ -1,0 +1,119 @@
+"""LightningCLI for SafeCast with the guards a careless command line needs.
+
+- ``test``, ``validate`` and ``predict`` need ``--ckpt_path`` (a file or ``last``); scoring the
+  untrained weights takes an explicit ``--untrained true``.
+- ``--ckpt_path last`` is resolved to the newest ``last*.ckpt`` in the configured checkpoint
+  folders *before* the checkpoint's hyper-parameters are read, so the model is rebuilt as it
+  was trained; when there is none, ``fit`` starts fresh (and says so) and the other
+  subcommands stop with an error.
+- A model option given on the command line that contradicts the checkpoint's hyper-parameters
+  (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
+  YAML's model section is replaced by the checkpoint's, as Lightning does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from jsonargparse import Namespace
+from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+from lightning.pytorch.utilities import rank_zero_info
+
+from safecast.data import TrajectoryDataModule
+from safecast.errors import ConfigError
+from safecast.lit import SafeCastModule
+
+EVALUATING = ("test", "validate", "predict")
+NAMED_CHECKPOINTS = ("last", "best", "hpc")
+
+
+class SafeCastCLI(LightningCLI):
+    """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`."""
+
+    def __init__(self, args: list[str], run: bool = True) -> None:
+        self._argv = list(args)
+        super().__init__(
+            SafeCastModule,
+            TrajectoryDataModule,
+            subclass_mode_data=True,
+            args=args,
+            run=run,
+            save_config_kwargs={"overwrite": True},
+            parser_kwargs={"parser_mode": "omegaconf"},
+        )
+
+    def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
+        parser.add_argument(
+            "--untrained",
+            type=bool,
+            default=False,
+            help="test/validate/predict without a checkpoint, i.e. with untrained weights",
+        )
+
+    def _parse_ckpt_path(self) -> None:
+        subcommand = self.config.get("subcommand")
+        if not subcommand:
+            return
+        section = self.config[subcommand]
+        ckpt_path = section.get("ckpt_path")
+        if ckpt_path is None:
+            if subcommand in EVALUATING and not section.get("untrained"):
+                raise ConfigError(
+                    f"`safecast {subcommand}` needs --ckpt_path (a checkpoint file or 'last'); "
+                    "add --untrained true to score untrained weights on purpose"
+                )
+            return
+        if ckpt_path == "last":
+            section.ckpt_path = ckpt_path = self._find_last(section, subcommand)
+            if ckpt_path is None:
+                return
+        elif ckpt_path not in NAMED_CHECKPOINTS and not Path(ckpt_path).is_file():
+            raise ConfigError(f"--ckpt_path {ckpt_path}: no such checkpoint file")
+        given = self._command_line_model_options(section)
+        super()._parse_ckpt_path()
+        self._check_contradictions(given, self.config[subcommand], ckpt_path)
+
+    def _find_last(self, section: Namespace, subcommand: str) -> str | None:
+        """Newest ``last*.ckpt`` in the folders of the configured ``ModelCheckpoint``s."""
+        folders = {
+            Path(cb.init_args.dirpath)
+            for cb in section.trainer.get("callbacks") or []
+            if isinstance(cb, Namespace)
+            and str(cb.get("class_path", "")).endswith("ModelCheckpoint")
+            and cb.init_args.get("dirpath")
+        }
+        found = [p for folder in folders for p in folder.glob("last*.ckpt")]
+        if found:
+            newest = max(found, key=lambda p: p.stat().st_mtime)
+            rank_zero_info(f"--ckpt_path last: {newest}")
+            return str(newest)
+        where = ", ".join(map(str, sorted(folders))) or "no ModelCheckpoint folder configured"
+        if subcommand == "fit":
+            rank_zero_info(f"--ckpt_path last: no last checkpoint in {where}; starting fresh")
+            return None
+        raise ConfigError(f"--ckpt_path last: no last*.ckpt in {where}")
+
+    def _command_line_model_options(self, section: Namespace) -> dict[str, Any]:
+        """``{dotted key: value}`` of the ``--model.*`` options on the command line."""
+        keys = []
+        for arg in self._argv:
+            if arg.startswith("--model."):
+                keys.append(arg[len("--model.") :].split("=", 1)[0])
+        model = section.model
+        return {key: model.get(key) for key in keys if model.get(key) is not None}
+
+    @staticmethod
+    def _check_contradictions(given: dict[str, Any], section: Namespace, ckpt_path: str) -> None:
+        for key, value in given.items():
+            stored = section.model.get(key)
+            if stored != value:
+                raise ConfigError(
+                    f"--model.{key} {value!r} contradicts the checkpoint {ckpt_path} "
+                    f"(model.{key} = {stored!r}); drop the option or pick a matching checkpoint"
+                )
+
+
+def lightning_cli(argv: list[str], run: bool = True) -> SafeCastCLI:
+    """The CLI for ``argv`` (omegaconf interpolation in the YAML configs)."""
+    return SafeCastCLI(argv, run=run)

@@ -1,0 +1,114 @@
+"""Faithful resume: a fit SIGKILLed mid-epoch and resumed from last.ckpt ends bit-identical to
+the uninterrupted run; last.ckpt is the latest epoch even when validation did not improve."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from safecast.data.sampling import EpochShuffleSampler
+from tests.tiny_config import REPO, write_tiny_config
+
+EPOCHS = 3
+BATCHES_PER_EPOCH = 4  # 128 training samples, batch 32
+
+
+def _fit(config: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(REPO), "WANDB_MODE": "offline"}
+    command = [sys.executable, "-m", "safecast.cli", "fit", "--config", str(config), *extra]
+    return subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+
+
+def _last(config: Path) -> dict:
+    path = config.parent / "out" / "checkpoints" / "last.ckpt"
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def _assert_identical(a: dict, b: dict) -> None:
+    assert a["epoch"] == b["epoch"] and a["global_step"] == b["global_step"]
+    assert a["state_dict"].keys() == b["state_dict"].keys()
+    for key, value in a["state_dict"].items():
+        assert torch.equal(value, b["state_dict"][key]), key
+    for x, y in zip(
+        a["optimizer_states"][0]["state"].values(),
+        b["optimizer_states"][0]["state"].values(),
+        strict=True,
+    ):
+        assert all(torch.equal(x[k], y[k]) for k in x)
+    assert a["lr_schedulers"] == b["lr_schedulers"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    cache = tmp_path_factory.mktemp("resume-cache")
+    configs = {
+        name: write_tiny_config(tmp_path_factory.mktemp(name), cache, max_epochs=EPOCHS)
+        for name in ("straight", "killed")
+    }
+    done = _fit(configs["straight"])
+    assert done.returncode == 0, done.stderr[-3000:]
+    mid_epoch = BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
+    killed = _fit(
+        configs["killed"],
+        "--trainer.callbacks+=tests.kill_callback.KillAtStep",
+        f"--trainer.callbacks.step={mid_epoch}",
+    )
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    return configs
+
+
+def test_killed_and_resumed_fit_is_bit_identical(runs: dict[str, Path]) -> None:
+    interrupted = _last(runs["killed"])
+    assert interrupted["epoch"] == 0  # killed in the middle of epoch 1
+    resumed = _fit(runs["killed"], "--ckpt_path", "last")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    _assert_identical(_last(runs["straight"]), _last(runs["killed"]))
+
+
+def test_test_metrics_of_resumed_run_equal_uninterrupted(runs: dict[str, Path]) -> None:
+    from safecast.cli import lightning_cli
+
+    scores = []
+    for name in ("straight", "killed"):
+        config = runs[name]
+        ckpt = config.parent / "out" / "checkpoints" / "last.ckpt"
+        cli = lightning_cli(["--config", str(config), "--trainer.logger", "false"], run=False)
+        scores.append(cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt)[0])
+    assert scores[0] == scores[1]
+    assert scores[0]["test/rmse_avg"] > 0
+
+
+def test_last_checkpoint_is_the_latest_epoch_every_epoch(runs: dict[str, Path]) -> None:
+    """The best checkpoint may be older than the last epoch; last.ckpt never is."""
+    last = _last(runs["straight"])
+    assert last["epoch"] == EPOCHS - 1
+    assert last["global_step"] == EPOCHS * BATCHES_PER_EPOCH
+
+
+def test_last_checkpoint_written_after_a_non_improving_epoch(tmp_path: Path) -> None:
+    """lr = 0 after the first epoch: validation cannot improve, last.ckpt still moves on."""
+    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=2)
+    done = _fit(config, "--model.lr", "1e-12", "--model.pretrain_epochs", "0")
+    assert done.returncode == 0, done.stderr[-3000:]
+    last = _last(config)
+    assert last["epoch"] == 1
+    best = [p for p in (tmp_path / "out" / "checkpoints").glob("best-*.ckpt")]
+    assert len(best) == 1
+
+
+def test_epoch_sampler_order_depends_on_seed_and_epoch_only() -> None:
+    sampler = EpochShuffleSampler(50, seed=7)
+    sampler.set_epoch(3)
+    third = list(sampler)
+    fresh = EpochShuffleSampler(50, seed=7)
+    fresh.set_epoch(3)
+    assert list(fresh) == third and sorted(third) == list(range(50))
+    fresh.set_epoch(4)
+    assert list(fresh) != third
+    assert list(EpochShuffleSampler(50, seed=8)) != list(EpochShuffleSampler(50, seed=7))
