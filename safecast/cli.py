@@ -196,11 +196,25 @@ def main(argv: list[str] | None = None) -> None:
     argv = [a for a in argv if a != "--debug"]
     try:
         dispatch(argv)
-    except USER_ERRORS as error:
-        if debug:
+    except Exception as error:
+        cause = user_error(error)
+        if debug or cause is None:
             raise
-        console.print(f"[bold red]error:[/bold red] {error}", highlight=False, soft_wrap=True)
+        console.print(f"[bold red]error:[/bold red] {cause}", highlight=False, soft_wrap=True)
         raise SystemExit(2) from None
+
+
+def user_error(error: BaseException) -> BaseException | None:
+    """``error`` or the user error it wraps (jsonargparse re-raises errors of the classes it
+    instantiates as a ``ValueError`` with the original as its cause/context); else None."""
+    seen: set[int] = set()
+    current: BaseException | None = error
+    while current is not None and id(current) not in seen:
+        if isinstance(current, USER_ERRORS):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
 
 
 def dispatch(argv: list[str]) -> None:

@@ -21,6 +21,13 @@ from safecast.data.sampling import EpochShuffleSampler
 from safecast.errors import ConfigError, require
 
 SPLITS = ("train", "val", "test")
+STAGE_SPLITS = {
+    "fit": ("train", "val"),
+    "validate": ("val",),
+    "test": ("test",),
+    "predict": ("test",),
+}
+"""Splits a Lightning stage cannot run without (``predict`` writes the test split)."""
 
 
 def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
@@ -116,6 +123,11 @@ class TrajectoryDataModule(L.LightningDataModule):
             cache.ensure_samples(self._entry(path), lambda p=path: self.build_file(p))
 
     def setup(self, stage: str | None = None) -> None:
+        self._load()
+        for name in STAGE_SPLITS.get(stage or "", ()):
+            self._require(name)
+
+    def _load(self) -> None:
         if self.sets:
             return
         for path in self.source_files():
@@ -128,6 +140,18 @@ class TrajectoryDataModule(L.LightningDataModule):
             indices = self._limit(indices, self.max_samples.get(name), code)
             self.datasets[name] = TrajectoryDataset(self.sets, indices)
             log.info("%s: %d samples", name, len(self.datasets[name]))
+
+    def _require(self, name: str) -> TrajectoryDataset:
+        """The ``name`` split's dataset; an empty one is a :class:`ConfigError` naming it."""
+        dataset = self.datasets[name]
+        if len(dataset) == 0:
+            files = ", ".join(str(p) for p in self.source_files())
+            raise ConfigError(
+                f"the {name} split has no samples (files: {files}; split_fractions "
+                f"{self.split_fractions}, max_samples {self.max_samples}): give more or longer "
+                "recordings or change the split"
+            )
+        return dataset
 
     def _limit(self, indices: list[np.ndarray], limit: int | None, code: int) -> list[np.ndarray]:
         """Keep a deterministic random subset of ``limit`` samples (sorted per recording)."""
@@ -144,14 +168,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         return out
 
     def _loader(self, name: str, shuffle: bool) -> DataLoader:
-        dataset = self.datasets[name]
-        if len(dataset) == 0:
-            files = ", ".join(str(p) for p in self.source_files())
-            raise ConfigError(
-                f"the {name} split has no samples (files: {files}; split_fractions "
-                f"{self.split_fractions}, max_samples {self.max_samples}): give more or longer "
-                "recordings or change the split"
-            )
+        dataset = self._require(name)
         return DataLoader(
             dataset,
             batch_size=self.batch_size,
@@ -186,7 +203,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         ApolloScape) project each row's acceleration onto its own direction of travel and its
         normal, skipping rows slower than ``min_speed`` (m/s) whose direction is undefined.
         """
-        self.setup()
+        self._load()
         lon, lat = [], []
         for sset, labels in zip(self.sets, self.split, strict=True):
             dense = sset.dense

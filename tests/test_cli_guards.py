@@ -1,0 +1,131 @@
+"""The CLI refuses what it should (issue: "Nothing lost, nothing silent", CLI and training
+guards): missing checkpoints, contradicting options, out-of-range settings, non-finite losses —
+each as one clear line, with the traceback behind --debug."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from safecast import losses
+from safecast.cli import main
+from safecast.errors import ConfigError
+from tests.tiny_config import write_tiny_config
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny config with one fitted epoch (last.ckpt exists)."""
+    root = tmp_path_factory.mktemp("guards")
+    config = write_tiny_config(root, root / "cache")
+    main(["fit", "--config", str(config)])
+    return config
+
+
+def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_test_and_predict_need_a_checkpoint(trained: Path, capsys) -> None:
+    for command in ("test", "predict", "validate"):
+        text = _fails([command, "--config", str(trained)], capsys)
+        assert "needs --ckpt_path" in text and "Traceback" not in text
+
+
+def test_untrained_weights_only_on_request(trained: Path) -> None:
+    main(["validate", "--config", str(trained), "--untrained", "true"])
+
+
+def test_ckpt_path_last_without_checkpoint_is_an_error(tmp_path: Path, capsys) -> None:
+    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    text = _fails(["test", "--config", str(config), "--ckpt_path", "last"], capsys)
+    assert "no last*.ckpt in" in text and str(tmp_path / "out" / "checkpoints") in text
+
+
+def test_missing_checkpoint_file_is_an_error(trained: Path, tmp_path: Path, capsys) -> None:
+    missing = tmp_path / "nope.ckpt"
+    text = _fails(["test", "--config", str(trained), "--ckpt_path", str(missing)], capsys)
+    assert f"--ckpt_path {missing}: no such checkpoint file" in text
+
+
+def test_model_option_contradicting_the_checkpoint_is_an_error(trained: Path, capsys) -> None:
+    argv = ["test", "--config", str(trained), "--ckpt_path", "last", "--model.model.ablation", "D"]
+    text = _fails(argv, capsys)
+    assert "--model.model.ablation 'D' contradicts the checkpoint" in text
+    assert "model.model.ablation = 'G'" in text
+
+
+def test_ckpt_path_last_rebuilds_the_checkpoint_model(trained: Path, tmp_path: Path) -> None:
+    """A D checkpoint tested under a G config is rebuilt as D (its hyper-parameters win)."""
+    config = write_tiny_config(tmp_path, trained.parent / "cache")
+    main(["fit", "--config", str(config), "--model.model.ablation", "D"])
+    main(["test", "--config", str(config), "--ckpt_path", "last"])
+    main(["test", "--config", str(config), "--ckpt_path", "last", "--model.model.ablation", "D"])
+
+
+def test_user_errors_print_one_line_and_debug_shows_the_traceback(capsys) -> None:
+    text = _fails(["simulate", "--duration_s", "-5"], capsys)
+    assert text == "error: duration_s = -5.0 is not allowed: expected > 0 simulated seconds"
+    with pytest.raises(ConfigError):
+        main(["simulate", "--duration_s", "-5", "--debug"])
+
+
+def test_unknown_scenario_names_the_choices(capsys) -> None:
+    text = _fails(["simulate", "--scenario", "rush_hour"], capsys)
+    assert "choose one of ['congested', 'free_flow']" in text
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--data.init_args.batch_size", "0", "data.batch_size = 0 is not allowed"),
+        ("--data.init_args.num_workers", "-1", "data.num_workers = -1 is not allowed"),
+        ("--model.lr", "-0.1", "model.lr = -0.1 is not allowed"),
+        ("--model.restart_epochs", "0", "model.restart_epochs = 0 is not allowed"),
+    ],
+)
+def test_numeric_settings_are_validated(trained: Path, option, value, message, capsys) -> None:
+    assert message in _fails(["fit", "--config", str(trained), option, value], capsys)
+
+
+def test_empty_training_split_names_the_split(trained: Path, capsys) -> None:
+    argv = ["fit", "--config", str(trained), "--data.init_args.split_fractions", "[0, 0.5, 0.5]"]
+    text = _fails(argv, capsys)
+    assert "the train split has no samples" in text
+
+
+def _nan_loss(monkeypatch: pytest.MonkeyPatch) -> None:
+    real = losses.forecast_loss
+
+    def poisoned(*args, **kwargs):
+        parts = real(*args, **kwargs)
+        return {**parts, "loss": parts["loss"] * float("nan")}
+
+    monkeypatch.setattr(losses, "forecast_loss", poisoned)
+
+
+def test_nonfinite_loss_stops_naming_the_samples(trained: Path, monkeypatch, capsys) -> None:
+    _nan_loss(monkeypatch)
+    text = _fails(["fit", "--config", str(trained)], capsys)
+    assert "non-finite training loss at epoch 0, batch 0" in text
+    assert "vehicle" in text and "frame" in text and "more" in text
+
+
+def test_nonfinite_loss_skip_counts_the_batches(trained: Path, tmp_path: Path, monkeypatch):
+    _nan_loss(monkeypatch)
+    config = write_tiny_config(tmp_path, trained.parent / "cache")
+    main(["fit", "--config", str(config), "--model.nonfinite_loss", "skip"])
+    last = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert last["optimizer_states"][0]["state"] == {}  # every batch skipped: Adam never stepped
+    metrics = (tmp_path / "out" / "csv" / "version_0" / "metrics.csv").read_text()
+    assert "train/skipped_batches" in metrics.splitlines()[0]
+
+
+def test_gradient_norm_is_logged(trained: Path) -> None:
+    header = (trained.parent / "out" / "csv" / "version_0" / "metrics.csv").read_text()
+    assert "train/grad_norm" in header.splitlines()[0]
