@@ -84,6 +84,11 @@ class SafeCastConfig:
 
     ``ablation`` switches the named component off (``"G"``: none); it is applied to the
     booleans in ``__post_init__``, which may also be set directly.
+
+    ``use_rss`` off is the paper's SafeCast(−RSS) of its visualisation figure: the RSS node
+    features ``d_lon_max, d_lat_max`` are replaced by zeros wherever they enter (the safety
+    spatial GAT's nodes, the temporal encoder's input, SafeCast-small's merged GAT), so every
+    block keeps its shape and parameter count and only the safety information is removed.
     """
 
     variant: Literal["full", "small"] = "full"
@@ -95,6 +100,7 @@ class SafeCastConfig:
     multimodal: bool = True
     fusion_attention: bool = True
     guf_noise: bool = True
+    use_rss: bool = True
     hidden: int = 64
     gat_hidden: int = 128
     gat_heads: int = 2
@@ -180,7 +186,10 @@ class SafeCast(nn.Module):
         hist = batch["hist"].to(dtype) * mask[..., None]
         lane = batch["lane"].masked_fill(~mask, -1)
         nodes = torch.cat((hist, agent_type_one_hot(batch["agent_type"], mask, dtype)), -1)
-        rss = rss_node_features(hist, mask, lane, c.rss, c.lane_width)
+        if c.use_rss:
+            rss = rss_node_features(hist, mask, lane, c.rss, c.lane_width)
+        else:
+            rss = hist.new_zeros(*hist.shape[:3], RSS_DIM)
         pos = hist[..., :2]
         target_valid = mask[:, :, 0]
         if c.variant == "small":

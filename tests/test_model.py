@@ -288,3 +288,16 @@ def test_config_is_a_dataclass_with_paper_defaults() -> None:
     assert dataclasses.is_dataclass(cfg)
     assert (cfg.hidden, cfg.gat_heads, cfg.attn_heads, cfg.d_close) == (64, 2, 4, 25.0)
     assert cfg.rss == RSSParams.highway()
+
+
+@pytest.mark.parametrize("variant", ["full", "small"])
+def test_no_rss_switch_changes_the_output_not_the_blocks(variant: str) -> None:
+    """SafeCast(−RSS): same blocks and parameter counts, RSS features zeroed, other output."""
+    full = model(variant=variant)
+    no_rss = model(variant=variant, use_rss=False)
+    assert parameter_table(no_rss) == parameter_table(full)
+    batch = make_batch()
+    out_full, out_no_rss = full.eval()(batch), no_rss.eval()(batch)
+    assert not torch.allclose(out_full["traj"], out_no_rss["traj"])
+    zero_limits = model(variant=variant, use_rss=False, rss=RSSParams(a_max=9.0, b_max=9.5))
+    torch.testing.assert_close(zero_limits.eval()(batch)["traj"], out_no_rss["traj"])
