@@ -180,11 +180,11 @@ def _set(line, text):
 
 
 BAD_INPUT = {
-    "extra-field": (_set(5, lambda s: s + " 1.0"), r"line 5: expected 10 space-separated"),
+    "extra-field": (_set(5, lambda s: s + " 1.0"), r"line 5: expected 10 whitespace-sep"),
     "missing-field": (_set(3, lambda s: " ".join(s.split()[:9])), r"line 3: expected 10 .*found 9"),
     "non-numeric": (_set(7, lambda s: s.replace(".", "x", 1)), r"line 7: field x: expected a num"),
     "unknown-type": (_set(4, lambda s: "1 2 7" + s[5:]), r"line 4: object_type: expected 1-5"),
-    "fractional-frame": (_set(6, lambda s: "2.5" + s[1:]), r"line 6: frame_id: expected an int"),
+    "fractional-frame": (_set(6, lambda s: "2.5" + s[1:]), r"line 6: field frame_id: expected an"),
     "non-monotonic": (lambda ls: ls.insert(8, "0 9 1 1 2 3 4 1.8 1.5 0"), r"line 9: frame_id decr"),
 }
 
@@ -206,7 +206,10 @@ def test_duplicate_and_nan_rows_are_dropped_and_counted(tmp_path):
 
     tracks, report = read_apolloscape(_bad(tmp_path, edit))
     assert report.total_rows == 13 and len(tracks) == 11
-    assert report.dropped == {"NaN field": 1, "duplicate (frame_id, object_id), first kept": 1}
+    assert report.dropped == {
+        "NaN or inf in y": 1,
+        "duplicate (frame_id, object_id), first kept": 1,
+    }
 
 
 def test_empty_file_is_an_error(tmp_path):

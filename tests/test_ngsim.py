@@ -169,7 +169,7 @@ def test_mat_round_trip_gives_the_raw_samples(tmp_path, layout, v73):
     path = tmp_path / "TestSet.mat"
     write_mat(path, [tracks], [raw], layout=layout, v73=v73)
     sets, extra = read_samples(path, W)
-    assert extra == {"split": 2}
+    assert extra["split"] == 2 and extra["drops"]["dropped"] == {}
     mat = _sorted_neighbours(sets[0])
     raw = _sorted_neighbours(raw)
     np.testing.assert_array_equal(mat.target, raw.target)

@@ -26,18 +26,24 @@ are "constant": ``r < 0.8`` decelerate, ``r > 1.25`` accelerate.
 Split by file (each file an independent recording): a seeded permutation of the sorted file
 names, 70/10/20, so no sample's window reaches into another split.
 
-Checks: an empty file, a line with the wrong number of fields, a non-numeric field, a
-non-integer frame/object/type, an unknown object type (not 1-5) and frames that decrease down
-the file raise :class:`DataFormatError` naming file and line. Rows with a NaN field and
-duplicate (frame, object) rows are dropped (first kept) and counted in the :class:`DropReport`.
-Missing frames are holes: windows are by frame number. Known artefact of the real files, kept:
-about 6 % of frame transitions are longer than 0.5 s (every object jumps by 2-3x its usual
-step), which shows up as speed spikes.
+Columns used, and what happens to a bad value (see :mod:`safecast.data.checks`):
+
+* ``frame_id``, ``object_id``, ``object_type``: NaN/inf → row dropped, counted; a non-integer or
+  out-of-range value, an unknown object type (not 1-5) and frames that decrease down the file
+  → :class:`DataFormatError` naming file and line.
+* ``x``, ``y``: NaN/inf → row dropped, counted (warning).
+* ``z``, ``length``, ``width``, ``height``, ``heading`` are not used: any number, NaN included,
+  is kept.
+
+Other errors naming file and line: an empty file, a line with the wrong number of fields, a
+non-numeric field, and a file with no usable row left. Duplicate (frame, object) rows are
+dropped (first kept) and counted. Missing frames are holes: windows are by frame number. Known
+artefact of the real files, kept: about 6 % of frame transitions are longer than 0.5 s (every
+object jumps by 2-3x its usual step), which shows up as speed spikes.
 """
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -46,9 +52,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from safecast.data.checks import finite_rows, integer_ids
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
 from safecast.data.datamodule import TrajectoryDataModule, expand_paths
-from safecast.data.errors import DataFormatError, DropReport, log
+from safecast.data.errors import DropReport, log
+from safecast.data.parsing import TextSource, read_table
 from safecast.data.samples import (
     SampleSet,
     WindowConfig,
@@ -63,6 +71,7 @@ COLUMNS = (
     "frame_id", "object_id", "object_type", "x", "y", "z", "length", "width", "height", "heading",
 )  # fmt: skip
 INTEGER_COLUMNS = ("frame_id", "object_id", "object_type")
+USED = (*INTEGER_COLUMNS, "x", "y")
 SCORED_TYPES = (
     AgentType.SMALL_VEHICLE, AgentType.BIG_VEHICLE, AgentType.PEDESTRIAN, AgentType.BICYCLE,
 )  # fmt: skip
@@ -88,87 +97,40 @@ class ApolloLabels:
 def read_apolloscape(path: Path | str) -> tuple[Tracks, DropReport]:
     """One trajectory file as world-frame :class:`Tracks` (lane -1) and its drop report."""
     path = Path(path)
-    text = path.read_bytes()
-    if not text.strip():
-        raise DataFormatError(path, f"empty file: expected rows of {' '.join(COLUMNS)}")
-    try:
-        rows = pd.read_csv(
-            io.BytesIO(text), sep=r"\s+", header=None, names=COLUMNS, dtype=np.float64,
-            engine="c",
-        )  # fmt: skip
-    except (ValueError, pd.errors.ParserError):
-        _diagnose(path, text)
-        raise
-    if rows.isna().any(axis=None):
-        _diagnose(path, text)
+    source = TextSource.read(path, f"rows of {' '.join(COLUMNS)}")
+    rows = read_table(source, COLUMNS)
     report = DropReport(source=str(path), total_rows=len(rows))
-    nan = rows.isna().any(axis=1).to_numpy()
-    report.drop("NaN field", int(nan.sum()))
-    lines = _data_lines(text)[~nan]
-    rows = rows.loc[~nan]
-    values = {c: rows[c].to_numpy() for c in COLUMNS}
-    for column in INTEGER_COLUMNS:
-        bad = values[column] != np.round(values[column])
-        _raise_at(path, lines, bad, f"{column}: expected an integer")
-    _raise_at(path, lines[1:], np.diff(values["frame_id"]) < 0,
-              "frame_id decreases: frames must be in non-decreasing order")  # fmt: skip
-    known = np.isin(values["object_type"], [int(t) for t in AgentType if t != AgentType.PAD])
-    _raise_at(path, lines, ~known, "object_type: expected 1-5 (ApolloScape codes)")
-
-    frame = values["frame_id"].astype(np.int64)
-    vehicle = values["object_id"].astype(np.int64)
-    key = pd.DataFrame({"f": frame, "v": vehicle})
-    dup = key.duplicated(keep="first").to_numpy()
+    rows = rows.loc[finite_rows(rows[list(USED)].to_numpy(), USED, report)]
+    report.require_rows(len(rows))
+    index = rows.index.to_numpy()
+    frame, vehicle, kind = (
+        integer_ids(rows[c].to_numpy(), c, source.error, index) for c in INTEGER_COLUMNS
+    )
+    decreasing = np.diff(frame) < 0
+    if decreasing.any():
+        raise source.error(
+            "frame_id decreases: frames must be in non-decreasing order",
+            int(index[1:][decreasing][0]),
+        )
+    unknown = ~np.isin(kind, [int(t) for t in AgentType if t != AgentType.PAD])
+    if unknown.any():
+        raise source.error("object_type: expected 1-5 (ApolloScape codes)", int(index[unknown][0]))
+    dup = pd.DataFrame({"f": frame, "v": vehicle}).duplicated(keep="first").to_numpy()
     report.drop("duplicate (frame_id, object_id), first kept", int(dup.sum()))
     keep = ~dup
     tracks = Tracks(
         name=path.stem, rate_hz=APOLLO_RATE_HZ, vehicle=vehicle[keep], frame=frame[keep],
-        x=values["x"][keep], y=values["y"][keep], lane=np.full(int(keep.sum()), -1, np.int64),
-        agent_type=values["object_type"][keep].astype(np.int64),
+        x=rows["x"].to_numpy()[keep], y=rows["y"].to_numpy()[keep],
+        lane=np.full(int(keep.sum()), -1, np.int64), agent_type=kind[keep], source=str(path),
     )  # fmt: skip
     return tracks, report
-
-
-def _data_lines(text: bytes) -> np.ndarray:
-    """1-based line number of each non-blank line (= each parsed row)."""
-    lines = pd.Series(text.decode("utf-8", "replace").splitlines())
-    return np.nonzero((lines.str.strip().str.len() > 0).to_numpy())[0] + 1
-
-
-def _raise_at(path: Path, lines: np.ndarray, bad: np.ndarray, what: str) -> None:
-    if bad.any():
-        raise DataFormatError(path, what, int(lines[int(np.argmax(bad))]))
-
-
-def _diagnose(path: Path, text: bytes) -> None:
-    """Error path only: the first line with a wrong field count or a non-numeric field."""
-    lines = pd.Series(text.decode("utf-8", "replace").splitlines())
-    fields = lines.str.split()
-    counts = fields.str.len()
-    bad = (counts > 0) & (counts != len(COLUMNS))
-    if bad.any():
-        at = int(np.argmax(bad.to_numpy()))
-        raise DataFormatError(
-            path, f"expected {len(COLUMNS)} space-separated fields ({' '.join(COLUMNS)}), "
-            f"found {counts[at]}", at + 1,
-        )  # fmt: skip
-    used = counts > 0
-    table = pd.DataFrame(fields[used].tolist(), index=np.nonzero(used.to_numpy())[0] + 1)
-    for k, name in enumerate(COLUMNS):
-        number = pd.to_numeric(table[k], errors="coerce")
-        wrong = number.isna() & (table[k].str.lower() != "nan")
-        if wrong.any():
-            line = int(table.index[int(np.argmax(wrong.to_numpy()))])
-            raise DataFormatError(
-                path, f"field {name}: expected a number, found {table[k].loc[line]!r}", line
-            )
 
 
 def build_apollo_samples(
     tracks: Tracks, config: WindowConfig, labels: ApolloLabels = ApolloLabels()
 ) -> SampleSet:
     """Full-window targets of types 1-4, radius neighbours, heading frame and maneuvers."""
-    dense = densify(tracks, diff_frames=config.step)
+    dense = densify(tracks, diff_frames=config.step, limits=config.limits)
     veh, frame = full_window_candidates(dense, config)
     heading = travel_heading(dense, veh, frame, config, labels.heading_min_disp_m)
     lat = lateral_from_displacement(dense, veh, frame, heading, config, labels.lat_threshold_m)
@@ -254,8 +216,9 @@ def radius_neighbours(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Objects present at ``t`` within ``radius`` of the target (CSR, nearest first).
 
-    Vectorised: valid rows sorted by (frame, x); each sample's candidates are one
-    ``searchsorted`` range of that order (|dx| <= radius), then filtered by distance.
+    Vectorised: valid rows sorted by the key ``frame rank * span + x``; each sample's candidates
+    are one ``searchsorted`` range of that order (|dx| <= radius), then filtered by distance.
+    The rank of the frame among the frames present, not the frame id, keeps keys exact.
     """
     n = veh.size
     rows = np.nonzero(dense.valid)[0]
@@ -266,16 +229,14 @@ def radius_neighbours(
     row_x = dense.pos[rows, 0]
     x0 = row_x.min() - radius - 1.0
     span = float(np.ptp(row_x)) + 2 * radius + 2.0
-    f0 = int(row_frame.min())
-
-    def key(frames: np.ndarray, x: np.ndarray) -> np.ndarray:
-        return (frames - f0) * span + (x - x0)
-
-    order = np.argsort(key(row_frame, row_x), kind="stable")
-    sorted_key = key(row_frame, row_x)[order]
+    frames, rank = np.unique(row_frame, return_inverse=True)
+    row_key = rank * span + (row_x - x0)
+    order = np.argsort(row_key, kind="stable")
+    sorted_key = row_key[order]
     t_pos = dense.pos[dense.rows(veh, frame)[0]]
-    lo = np.searchsorted(sorted_key, key(frame, t_pos[:, 0] - radius), side="left")
-    hi = np.searchsorted(sorted_key, key(frame, t_pos[:, 0] + radius), side="right")
+    t_key = np.searchsorted(frames, frame) * span + (t_pos[:, 0] - x0)
+    lo = np.searchsorted(sorted_key, t_key - radius, side="left")
+    hi = np.searchsorted(sorted_key, t_key + radius, side="right")
     ptr, cand = gather_ranges(lo[:, None], hi[:, None], row_veh[order], veh)
     owner = np.repeat(np.arange(n), np.diff(ptr))
     offset = dense.pos[dense.rows(cand, frame[owner])[0]] - t_pos[owner]

@@ -12,6 +12,21 @@ Samples are the file's ``traj`` rows and neighbours its grid ids, so a user's CS
 neighbour sets are kept. Lateral labels come from the file; longitudinal labels are recomputed
 with the 3-class speed-ratio rule (CS-LSTM stores only normal/brake). Lengths are multiplied by
 ``scale`` (feet → metres by default).
+
+Values used, and what happens to a bad one (see :mod:`safecast.data.checks`); the drop report
+counts ``traj`` rows (samples) and ``tracks`` columns (one vehicle at one frame) together:
+
+* ``traj`` dsId, vehId, frame, lateral maneuver, the 39 grid ids (and lane, CS-LSTM layout):
+  NaN/inf → the row (sample) is dropped, counted; a non-integer or out-of-range id, a lateral
+  code other than 1-3 and a grid id without a ``tracks`` entry → :class:`DataFormatError`
+  naming the file, the row and the column. A row whose (vehId, frame) is not in ``tracks`` is
+  dropped and counted. Its x, y (and v, a, class, lon) are not used.
+* ``tracks`` frame, x, y (and v, a, lane, class, STDAN/HLTP layout): NaN/inf → that column of
+  the cell is dropped, counted; a non-integer frame, lane or class → error. Lane ids outside
+  0..99 become -1, counted as flagged.
+
+An unreadable file (anything the MATLAB or HDF5 reader rejects), a missing variable, an
+unknown layout, an empty ``traj`` and a file with no usable row left are errors naming the file.
 """
 
 from __future__ import annotations
@@ -24,13 +39,15 @@ import h5py
 import numpy as np
 import scipy.io
 
+from safecast.data.checks import finite_rows, integer_ids, plausible_lanes
 from safecast.data.contract import AgentType
-from safecast.data.errors import DataFormatError
+from safecast.data.errors import DataFormatError, DropReport
 from safecast.data.ngsim import CLASS_TO_TYPE, FEET
 from safecast.data.samples import SampleSet, WindowConfig, longitudinal_from_speed
 from safecast.data.tracks import Tracks, densify
 
 GRID_CELLS = 39
+TRACK_ROWS_HLTP = ("frame", "x", "y", "v", "a", "lane", "class")
 SPLIT_BY_NAME = {"train": 0, "val": 1, "test": 2}
 
 
@@ -51,12 +68,18 @@ HLTP = Layout(track_rows=9, lane=7, lat=9, grid=11, v_class=8)
 
 def load_mat(path: Path) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
     """``traj`` [R, C] and ``tracks[ds][veh]`` ([rows, T] arrays, None where empty)."""
-    if h5py.is_hdf5(path):
-        return _load_v73(path)
     try:
-        content = scipy.io.loadmat(path)
-    except (ValueError, OSError, NotImplementedError) as err:
-        raise DataFormatError(path, f"not a readable MATLAB file: {err}") from None
+        return _load_v73(path) if h5py.is_hdf5(path) else _load_v5(path)
+    except DataFormatError:
+        raise
+    except Exception as err:  # scipy/h5py on untrusted bytes: any failure is the file's
+        raise DataFormatError(
+            path, f"not a readable MATLAB file: {type(err).__name__}: {err}"
+        ) from None
+
+
+def _load_v5(path: Path) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
+    content = scipy.io.loadmat(path)
     for key in ("traj", "tracks"):
         if key not in content:
             raise DataFormatError(path, f"missing variable {key!r}; found {sorted(content)}")
@@ -78,7 +101,7 @@ def _load_v73(path: Path) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
                 raise DataFormatError(path, f"missing variable {key!r}; found {sorted(handle)}")
         traj = np.asarray(handle["traj"], np.float64).T
         refs = handle["tracks"]
-        if refs.dtype != h5py.ref_dtype:
+        if not isinstance(refs, h5py.Dataset) or refs.dtype != h5py.ref_dtype:
             raise DataFormatError(path, "variable 'tracks' must be a cell array (HDF5 references)")
         refs = np.asarray(refs).T
         tracks = [[_cell(np.asarray(handle[r]).T) for r in row] for row in refs]
@@ -86,9 +109,11 @@ def _load_v73(path: Path) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
 
 
 def _layout(path: Path, traj: np.ndarray, tracks: list[list[np.ndarray | None]]) -> Layout:
+    if traj.ndim != 2 or traj.shape[0] == 0:
+        raise DataFormatError(path, f"'traj' must be a 2-D table with rows, has shape {traj.shape}")
+    if any(c.ndim != 2 for row in tracks for c in row if c is not None):
+        raise DataFormatError(path, "every non-empty 'tracks' cell must be a 2-D array")
     rows = {c.shape[0] for row in tracks for c in row if c is not None}
-    if traj.ndim != 2:
-        raise DataFormatError(path, f"'traj' must be 2-D, has shape {traj.shape}")
     for layout in (CSLSTM, HLTP):
         if rows == {layout.track_rows} and traj.shape[1] == layout.grid + GRID_CELLS:
             return layout
@@ -107,22 +132,57 @@ def read_samples(
     path = Path(path)
     traj, tracks = load_mat(path)
     layout = _layout(path, traj, tracks)
-    lat_codes = traj[:, layout.lat]
-    bad = ~np.isin(lat_codes, (1, 2, 3))
-    if bad.any():
-        row = int(np.argmax(bad))
-        raise DataFormatError(
-            path, f"traj row {row + 1}, column {layout.lat + 1} (lateral maneuver): expected "
-            f"1, 2 or 3, found {lat_codes[row]!r}"
-        )  # fmt: skip
+    n_track_rows = sum(c.shape[1] for row in tracks for c in row if c is not None)
+    report = DropReport(source=str(path), total_rows=traj.shape[0] + n_track_rows)
+    traj = _usable_traj(path, traj, layout, report)
     sets = []
     for ds in np.unique(traj[:, 0]).astype(int):
         rows = traj[traj[:, 0] == ds]
         if ds < 1 or ds > len(tracks):
             raise DataFormatError(path, f"traj dsId {ds} has no tracks column")
-        sets.append(_dataset(path, ds, rows, tracks[ds - 1], layout, window, scale, rate_hz))
+        cells = tracks[ds - 1]
+        sets.append(_dataset(path, ds, rows, cells, layout, window, scale, rate_hz, report))
+    report.require_rows(sum(map(len, sets)))
     split = next((v for k, v in SPLIT_BY_NAME.items() if re.match(k, path.stem, re.I)), None)
-    return sets, {} if split is None else {"split": split}
+    extra: dict[str, object] = {"drops": report.to_dict()}
+    return sets, extra if split is None else {**extra, "split": split}
+
+
+def _traj_columns(layout: Layout) -> dict[int, str]:
+    """Used ``traj`` columns (index → name)."""
+    used = {0: "dsId", 1: "vehId", 2: "frame", layout.lat: "lateral maneuver"}
+    if layout.v_class is None:
+        used[layout.lane] = "lane"
+    return used | {layout.grid + k: f"grid cell {k + 1}" for k in range(GRID_CELLS)}
+
+
+def _usable_traj(path: Path, traj: np.ndarray, layout: Layout, report: DropReport) -> np.ndarray:
+    """``traj`` rows with every used value finite and integer (module docstring)."""
+    used = _traj_columns(layout)
+    columns = list(used)
+    keep = finite_rows(traj[:, columns], [f"traj {n}" for n in used.values()], report)
+    traj = traj[keep]
+    rows = np.nonzero(keep)[0]
+
+    def error(what: str, row: int) -> DataFormatError:
+        return DataFormatError(path, f"traj row {row + 1}: {what}")
+
+    for column, name in used.items():
+        integer_ids(traj[:, column], f"{name} (column {column + 1})", error, rows)
+    bad = ~np.isin(traj[:, layout.lat], (1, 2, 3))
+    if bad.any():
+        row = int(np.argmax(bad))
+        raise error(
+            f"column {layout.lat + 1} (lateral maneuver): expected 1, 2 or 3, "
+            f"found {traj[row, layout.lat]:g}", int(rows[row]),
+        )  # fmt: skip
+    return traj
+
+
+def _track_rows(layout: Layout) -> dict[int, str]:
+    """Used rows of a ``tracks`` cell (index → name)."""
+    names = ("frame", "x", "y") if layout.v_class is None else TRACK_ROWS_HLTP
+    return dict(enumerate(names))
 
 
 def _dataset(
@@ -134,20 +194,29 @@ def _dataset(
     window: WindowConfig,
     scale: float,
     rate_hz: float,
+    report: DropReport,
 ) -> SampleSet:
     ids = [k + 1 for k, c in enumerate(cells) if c is not None]
     blocks = [cells[k - 1] for k in ids]
     counts = [b.shape[1] for b in blocks]
-    stacked = np.concatenate(blocks, axis=1)
-    vehicle = np.repeat(ids, counts)
-    frame = stacked[0].astype(np.int64)
+    stacked = np.concatenate(blocks, axis=1) if blocks else np.zeros((layout.track_rows, 0))
+    vehicle = np.repeat(np.asarray(ids, np.int64), counts)
+    used = _track_rows(layout)
+    keep = finite_rows(stacked[list(used)].T, [f"tracks {n}" for n in used.values()], report)
+    stacked, vehicle = stacked[:, keep], vehicle[keep]
+
+    def error(what: str, column: int) -> DataFormatError:
+        return DataFormatError(path, f"tracks{{{ds}, {vehicle[column]}}}: {what}")
+
+    index = np.arange(vehicle.size)
+    frame = integer_ids(stacked[0], "frame", error, index)
     if layout.v_class is None:
         lane = _lane_from_traj(rows, vehicle, frame, layout)
         agent_type = np.full(vehicle.size, int(AgentType.OTHER))
         speed = accel = None
     else:
-        lane = stacked[5].astype(np.int64)
-        v_class = stacked[6].astype(np.int64)
+        lane = integer_ids(stacked[5], "lane", error, index)
+        v_class = integer_ids(stacked[6], "class", error, index)
         agent_type = np.full(vehicle.size, int(AgentType.OTHER))
         for code, kind in CLASS_TO_TYPE.items():
             agent_type[v_class == code] = int(kind)
@@ -155,16 +224,18 @@ def _dataset(
     try:
         tracks = Tracks(
             name=f"{path.stem}:ds{ds}", rate_hz=rate_hz, vehicle=vehicle, frame=frame,
-            x=stacked[1] * scale, y=stacked[2] * scale, lane=lane, agent_type=agent_type,
-            speed=speed, accel=accel,
+            x=stacked[1] * scale, y=stacked[2] * scale,
+            lane=plausible_lanes(lane, "lane", report), agent_type=agent_type,
+            speed=speed, accel=accel, source=str(path),
         )  # fmt: skip
     except ValueError as err:
         raise DataFormatError(path, str(err)) from None
-    dense = densify(tracks, diff_frames=window.step)
+    dense = densify(tracks, diff_frames=window.step, limits=window.limits)
 
     target = _vehicle_index(path, dense.vehicle_id, rows[:, 1].astype(np.int64), "vehId")
     t = rows[:, 2].astype(np.int64)
     present = dense.rows(target, t)[1]
+    report.drop("traj (vehId, frame) not in tracks", int((~present).sum()))
     target, t, rows = target[present], t[present], rows[present]
     grid = rows[:, layout.grid :].astype(np.int64)
     owner, cell = np.nonzero(grid)
@@ -184,8 +255,8 @@ def _dataset(
 
 def _vehicle_index(path: Path, known: np.ndarray, ids: np.ndarray, what: str) -> np.ndarray:
     index = np.searchsorted(known, ids)
-    index = np.clip(index, 0, known.size - 1)
-    missing = known[index] != ids
+    index = np.clip(index, 0, max(known.size - 1, 0))
+    missing = known[index] != ids if known.size else np.ones(ids.size, bool)
     if missing.any():
         raise DataFormatError(path, f"{what} {ids[missing][0]} has no entry in 'tracks'")
     return index
@@ -196,9 +267,12 @@ def _lane_from_traj(
 ) -> np.ndarray:
     """3-row tracks carry no lane: take it from traj rows of the same (vehicle, frame)."""
     lane = np.full(vehicle.size, -1, np.int64)
-    span = int(max(frame.max(), rows[:, 2].max())) + 1
-    key = vehicle.astype(np.int64) * span + frame
-    row_key = rows[:, 1].astype(np.int64) * span + rows[:, 2].astype(np.int64)
+    if vehicle.size == 0:
+        return lane
+    f0 = int(min(frame.min(), rows[:, 2].min()))
+    span = int(max(frame.max(), rows[:, 2].max())) - f0 + 1
+    key = vehicle.astype(np.int64) * span + (frame - f0)
+    row_key = rows[:, 1].astype(np.int64) * span + (rows[:, 2].astype(np.int64) - f0)
     order = np.argsort(key)
     pos = np.clip(np.searchsorted(key[order], row_key), 0, key.size - 1)
     hit = key[order][pos] == row_key

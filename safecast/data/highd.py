@@ -21,18 +21,28 @@ model steps of ``frameRate / 5`` frames, CS-LSTM horizons, neighbours from
 :func:`~safecast.data.samples.lane_neighbours` within ±90 ft. Splits are by vehicle id, 70/10/20,
 drawn separately for each (recording, direction) track set.
 
-Checks: a missing meta file, a missing column, a line with the wrong number of fields, a
-non-numeric field, an unknown ``class`` or ``drivingDirection``, a track id absent from the
-meta file and a frame rate that does not divide to 5 Hz raise :class:`DataFormatError` naming
-the file (and line). Rows with an empty field and duplicate (id, frame) rows are dropped and
-counted in the :class:`DropReport`; rows whose ``laneId`` is not a lane of their carriageway keep
-their position with lane -1 (logged).
+Columns used, and what happens to a bad value (see :mod:`safecast.data.checks`):
+
+* tracks ``frame``, ``id``, ``laneId``: NaN/inf → row dropped, counted; a non-integer or
+  out-of-range value → :class:`DataFormatError` (file, line, field).
+* tracks ``x``, ``y``, ``width``, ``height``, ``xVelocity``, ``xAcceleration``: NaN/inf → row
+  dropped, counted (warning); a ``width`` or ``height`` <= 0 (no bounding box, its centre
+  unknown) → row dropped, counted.
+* a ``laneId`` that is no lane of the row's carriageway: the row keeps its position with lane -1,
+  counted as flagged.
+* tracksMeta ``id``, ``class``, ``drivingDirection`` and recordingMeta ``frameRate``, lane
+  markings: every value must be valid (a bad one is an error naming file and line): they describe
+  whole tracks or the recording, so no row could be dropped in their place.
+
+Other errors, naming the file (and line): a missing meta file, a missing or doubled column, a
+line with the wrong number of fields, a non-numeric field, an empty or header-only file, a
+track id absent from (or doubled in) the meta file, a frame rate that does not divide to 5 Hz
+and a tracks file with no usable row left. Duplicate (id, frame) rows are dropped (first kept)
+and counted.
 """
 
 from __future__ import annotations
 
-import io
-import re
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -42,14 +52,16 @@ import numpy as np
 import pandas as pd
 
 from safecast.data import cache
+from safecast.data.checks import finite_rows, integer_ids
 from safecast.data.contract import AgentType
 from safecast.data.datamodule import TrajectoryDataModule, expand_paths
 from safecast.data.errors import DataFormatError, DropReport, log
-from safecast.data.parsing import csv_line_of, numeric_columns
+from safecast.data.parsing import TextSource, numeric_columns, read_csv_table
 from safecast.data.samples import NGSIM_NEIGHBOUR_RANGE_M, SampleSet, WindowConfig, build_samples
-from safecast.data.tracks import Tracks
+from safecast.data.tracks import MAX_ABS_VALUE, Tracks
 
 MODEL_RATE_HZ = 5.0
+MAX_FRAME_RATE_HZ = 1000.0
 TRACK_COLUMNS = ("frame", "id", "x", "y", "width", "height", "xVelocity", "xAcceleration", "laneId")
 META_COLUMNS = ("id", "class", "drivingDirection")
 RECORDING_COLUMNS = ("frameRate", "upperLaneMarkings", "lowerLaneMarkings")
@@ -78,8 +90,12 @@ def meta_paths(tracks_path: Path) -> tuple[Path, Path]:
 
 def highd_window(frame_rate: float, source: Path | str = "recordingMeta") -> WindowConfig:
     """CS-LSTM windows at 5 Hz in raw frames of a ``frame_rate`` recording (25 Hz: step 5)."""
+    if not 0 < frame_rate <= MAX_FRAME_RATE_HZ:
+        raise DataFormatError(
+            source, f"frameRate {frame_rate:g} Hz: expected a rate in (0, {MAX_FRAME_RATE_HZ:g}] Hz"
+        )
     step = frame_rate / MODEL_RATE_HZ
-    if frame_rate <= 0 or abs(step - round(step)) > 1e-9:
+    if abs(step - round(step)) > 1e-9:
         raise DataFormatError(
             source, f"frameRate {frame_rate:g} Hz does not divide to the {MODEL_RATE_HZ:g} Hz "
             "model rate (an integer number of frames per step is required)"
@@ -98,14 +114,7 @@ def read_highd(tracks_path: Path | str) -> tuple[list[Tracks], DropReport, float
     tracks_meta, recording_meta = meta_paths(tracks_path)
     rate, upper, lower = _recording(recording_meta)
     classes, directions = _tracks_meta(tracks_meta)
-    rows = _read_csv(tracks_path, TRACK_COLUMNS)
-    report = DropReport(source=str(tracks_path), total_rows=len(rows))
-    empty = rows.isna().any(axis=1).to_numpy()
-    report.drop("empty field in a used column", int(empty.sum()))
-    rows = rows.loc[~empty]
-    dup = rows.duplicated(subset=["id", "frame"], keep="first").to_numpy()
-    report.drop("duplicate (id, frame), first kept", int(dup.sum()))
-    rows = rows.loc[~dup]
+    rows, report = _track_rows(tracks_path)
 
     vid = rows["id"].to_numpy().astype(np.int64)
     meta_index = np.searchsorted(directions.index.to_numpy(), vid)
@@ -130,22 +139,39 @@ def read_highd(tracks_path: Path | str) -> tuple[list[Tracks], DropReport, float
             continue
         lane = sign * (lane_id[part] - median)
         off = (lane < 1) | (lane > n_lanes)
-        if off.any():
-            log.warning("%s: %d row(s) of direction %d off its lanes: lane -1",
-                        tracks_path, int(off.sum()), code)  # fmt: skip
+        report.flag(f"laneId no lane of direction {code}: lane unknown (-1)", int(off.sum()))
         out.append(Tracks(
             name=f"{recording_name(tracks_path)}_dir{code}", rate_hz=rate,
             vehicle=vid[part], frame=rows["frame"].to_numpy().astype(np.int64)[part],
             x=sign * (y_c[part] - lateral_origin), y=sign * x_c[part],
             lane=np.where(off, -1, lane).astype(np.int64), agent_type=agent_type[part],
             speed=sign * rows["xVelocity"].to_numpy()[part],
-            accel=sign * rows["xAcceleration"].to_numpy()[part],
+            accel=sign * rows["xAcceleration"].to_numpy()[part], source=str(tracks_path),
         ))  # fmt: skip
     return out, report, rate
 
 
+def _track_rows(path: Path) -> tuple[pd.DataFrame, DropReport]:
+    """The used columns of the tracks file, bad rows dropped and counted (module docstring)."""
+    source = TextSource.read(path, "highD track rows", header_lines=1)
+    rows = _read_csv(source, TRACK_COLUMNS)
+    report = DropReport(source=str(path), total_rows=len(rows))
+    rows = rows.loc[finite_rows(rows.to_numpy(np.float64), TRACK_COLUMNS, report)]
+    for column in ("frame", "id", "laneId"):
+        integer_ids(rows[column].to_numpy(), column, source.error, rows.index.to_numpy())
+    no_box = ((rows["width"] <= 0) | (rows["height"] <= 0)).to_numpy()
+    report.drop("width or height <= 0 (bounding box centre unknown)", int(no_box.sum()))
+    rows = rows.loc[~no_box]
+    dup = rows.duplicated(subset=["id", "frame"], keep="first").to_numpy()
+    report.drop("duplicate (id, frame), first kept", int(dup.sum()))
+    rows = rows.loc[~dup]
+    report.require_rows(len(rows))
+    return rows, report
+
+
 def _recording(path: Path) -> tuple[float, np.ndarray, np.ndarray]:
-    meta = _read_csv(path, RECORDING_COLUMNS, numeric=("frameRate",))
+    source = TextSource.read(path, "a highD recording row", header_lines=1)
+    meta = _read_csv(source, RECORDING_COLUMNS, numeric=("frameRate",))
     if len(meta) != 1:
         raise DataFormatError(path, f"expected one recording row, found {len(meta)}")
     markings = []
@@ -157,9 +183,9 @@ def _recording(path: Path) -> tuple[float, np.ndarray, np.ndarray]:
             raise DataFormatError(
                 path, f"{column}: expected ';'-separated numbers, found {text!r}", 2
             ) from None
-        if values.size < 2 or np.any(np.diff(values) <= 0):
+        if values.size < 2 or not np.all(np.diff(values) > 0) or not _plausible(values):
             raise DataFormatError(
-                path, f"{column}: expected >= 2 increasing values, got {text!r}", 2
+                path, f"{column}: expected >= 2 increasing finite values, got {text!r}", 2
             )
         markings.append(values)
     rate = float(meta["frameRate"].iloc[0])
@@ -167,23 +193,28 @@ def _recording(path: Path) -> tuple[float, np.ndarray, np.ndarray]:
     return rate, markings[0], markings[1]
 
 
+def _plausible(values: np.ndarray) -> bool:
+    return bool(np.all(np.abs(values) <= MAX_ABS_VALUE))
+
+
 def _tracks_meta(path: Path) -> tuple[pd.Series, pd.Series]:
     """Agent type and driving direction per track id (index sorted)."""
-    meta = _read_csv(path, META_COLUMNS, numeric=("id", "drivingDirection"))
+    source = TextSource.read(path, "highD track meta rows", header_lines=1)
+    meta = _read_csv(source, META_COLUMNS, numeric=("id", "drivingDirection"))
     kind = meta["class"].astype(str).str.strip().str.lower()
     checks = (
-        ("id", meta["id"].isna(), "a number"),
+        ("id", ~np.isfinite(meta["id"]), "a number"),
         ("class", ~kind.isin(list(CLASS_TO_TYPE)), "Car or Truck"),
         ("drivingDirection", ~meta["drivingDirection"].isin([1, 2]), "1 or 2"),
+        ("id", meta["id"].duplicated(), "each track id once"),
     )
     for column, bad, expected in checks:
         if bad.any():
             row = int(np.argmax(bad.to_numpy()))
-            raise DataFormatError(
-                path, f"{column}: expected {expected}, found {meta[column].iloc[row]!r}",
-                csv_line_of(path, row),
-            )  # fmt: skip
-    ids = meta["id"].to_numpy().astype(np.int64)
+            raise source.error(
+                f"{column}: expected {expected}, found {meta[column].iloc[row]!r}", row
+            )
+    ids = integer_ids(meta["id"].to_numpy(), "id", source.error, meta.index.to_numpy())
     types = kind.map({k: int(v) for k, v in CLASS_TO_TYPE.items()}).to_numpy(np.int64)
     order = np.argsort(ids)
     directions = pd.Series(meta["drivingDirection"].to_numpy(np.int64)[order], index=ids[order])
@@ -191,46 +222,12 @@ def _tracks_meta(path: Path) -> tuple[pd.Series, pd.Series]:
 
 
 def _read_csv(
-    path: Path, columns: Sequence[str], numeric: Sequence[str] | None = None
+    source: TextSource, columns: Sequence[str], numeric: Sequence[str] | None = None
 ) -> pd.DataFrame:
     """``columns`` of a comma-separated file with header; ``numeric`` (default all) as floats."""
-    text = path.read_bytes()
-    if not text.strip():
-        raise DataFormatError(path, "empty file")
-    try:
-        frame = pd.read_csv(io.BytesIO(text), engine="c", low_memory=False)
-    except pd.errors.ParserError as err:
-        found = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(err))
-        if found is None:
-            raise DataFormatError(path, f"not a well-formed CSV file: {err}") from None
-        expected, line, saw = map(int, found.groups())
-        raise DataFormatError(
-            path, f"expected {expected} comma-separated fields, found {saw}", line
-        ) from None
-    frame.columns = [str(c).strip() for c in frame.columns]
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        raise DataFormatError(
-            path, f"missing column(s) {missing}; header has {list(frame.columns)}"
-        )
-    if frame.isna().any(axis=None):
-        _check_field_counts(path, text, len(frame.columns))
-    frame = frame[list(columns)].copy()
-    numeric_columns(path, frame, columns if numeric is None else numeric)
+    frame = read_csv_table(source, columns)[list(columns)].copy()
+    numeric_columns(source, frame, columns if numeric is None else numeric)
     return frame
-
-
-def _check_field_counts(path: Path, text: bytes, expected: int) -> None:
-    """A short line leaves NaNs that pandas does not report: find it (only when one exists)."""
-    lines = pd.Series(text.decode("utf-8", "replace").splitlines())
-    used = lines.str.strip().str.len() > 0
-    counts = lines.str.count(",") + 1
-    bad = used & (counts != expected)
-    if bad.any():
-        at = int(np.argmax(bad.to_numpy()))
-        raise DataFormatError(
-            path, f"expected {expected} comma-separated fields, found {counts[at]}", at + 1
-        )
 
 
 class HighDDataModule(TrajectoryDataModule):

@@ -2,25 +2,46 @@
 
 Raw files are 18 whitespace-separated columns without header (US-101 / I-80 layout); the CSV
 export of the full data set has a header, extra columns (O_Zone, Location, ...) and column names
-in varying case. Both become :class:`~safecast.data.tracks.Tracks`, one per recording (a CSV with
-a ``Location`` column yields one recording per location).
+in varying case. Both become :class:`~safecast.data.tracks.Tracks`, one per recording.
 
-Checks, each naming the file and line: a line with a wrong number of fields, a non-numeric
-field, a missing CSV column and an empty file raise :class:`DataFormatError`. Rows with NaN
-values and duplicate (vehicle, frame) rows are dropped, counted in the :class:`DropReport`.
+Recordings. A raw file is one recording (one 15-minute period); ``Global_Time`` is not used.
+The CSV export concatenates locations and, per location, periods, each with its own
+``Vehicle_ID``/``Frame_ID`` numbering, so a CSV row's recording is keyed by (``Location``,
+period). The period comes from the row's epoch offset ``Global_Time - 100 ms · Frame_ID``,
+constant within a period: per location, the sorted offsets are cut where two consecutive ones
+are more than ``PERIOD_GAP_MS`` apart, and each cut-out cluster holding at least
+``MIN_PERIOD_SHARE`` of the location's rows is a period ``p0, p1, ...`` (in time order). Rows of a
+smaller cluster (a jumped or corrupt ``Global_Time``) are dropped and counted, never a phantom
+recording.
+
+Columns used, and what happens to a bad value (see :mod:`safecast.data.checks`):
+
+* ``Vehicle_ID``, ``Frame_ID``, ``v_Class``, ``Lane_ID``: NaN/inf → row dropped, counted; a
+  non-integer or out-of-range value → :class:`DataFormatError` (file, line, field). A
+  ``Lane_ID`` outside 0..99 keeps the row with lane -1, counted as flagged.
+* ``Local_X``, ``Local_Y``, ``v_Vel``, ``v_Acc``: NaN/inf → row dropped, counted (warning).
+* CSV only: ``Global_Time`` NaN/inf and an empty ``Location`` → row dropped, counted.
+* Other columns are not used: any number (NaN included) is accepted.
+
+Format errors, each naming the file and line: a line with a field count other than 18 (raw), a
+non-numeric field, a CSV data line with another field count than the header, a missing CSV
+column, two CSV columns naming the same field (also when they differ only in case), an empty or
+header-only file, and a file with no usable row left after drops. Duplicate (vehicle, frame)
+rows of a recording are dropped (first kept) and counted.
 """
 
 from __future__ import annotations
 
-import io
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from safecast.data.checks import finite_rows, integer_ids, plausible_lanes
 from safecast.data.contract import AgentType
-from safecast.data.errors import DataFormatError, DropReport
-from safecast.data.parsing import numeric_columns
+from safecast.data.errors import DropReport
+from safecast.data.parsing import TextSource, numeric_columns, read_csv_table, read_table
 from safecast.data.tracks import Tracks
 
 FEET = 0.3048
@@ -31,113 +52,93 @@ RAW_COLUMNS = (
     "Preceding", "Following", "Space_Headway", "Time_Headway",
 )  # fmt: skip
 REQUIRED = ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_Class", "v_Vel", "v_Acc", "Lane_ID")
+ID_COLUMNS = ("Vehicle_ID", "Frame_ID", "v_Class", "Lane_ID")
 PERIOD_GAP_MS = 60_000.0
+MIN_PERIOD_SHARE = 0.01
 CLASS_TO_TYPE = {1: AgentType.BICYCLE, 2: AgentType.SMALL_VEHICLE, 3: AgentType.BIG_VEHICLE}
 
 
 def read_ngsim(path: Path | str) -> tuple[list[Tracks], DropReport]:
     """Read one NGSIM raw txt or CSV-export file into SI tracks (one per recording)."""
     path = Path(path)
-    text = path.read_bytes()
-    if not text.strip():
-        raise DataFormatError(path, "empty file: expected NGSIM trajectory rows")
-    first = text.lstrip()[:1]
-    frame = _read_csv(path, text) if first.isalpha() else _read_raw(path, text)
+    source = TextSource.read(path, "NGSIM trajectory rows")
+    is_csv = source.head(1)[0][1].lstrip()[:1].isalpha()
+    if is_csv:
+        source = replace(source, header_lines=1)
+    frame = _read_csv(source) if is_csv else read_table(source, RAW_COLUMNS)
     report = DropReport(source=str(path), total_rows=len(frame))
-    keys = [frame["Location"]] if "Location" in frame else []
-    periods = _periods(frame)
-    keys.append(pd.Series(periods, index=frame.index, name="period"))
+    frame = _usable_rows(source, frame, report, is_csv)
+    recording = _recordings(frame, report) if is_csv else pd.Series("", index=frame.index)
+    report.require_rows(int(recording.notna().sum()))
     tracks = []
-    for key, part in frame.groupby(keys, sort=True):
-        location = key[0] if "Location" in frame else None
-        name = path.stem if location is None else f"{path.stem}:{location}"
-        if periods.max() > 0:
-            name += f":p{key[-1]}"
-        tracks.append(_to_tracks(name, part, report))
+    for key, part in frame.groupby(recording, sort=True):
+        name = f"{path.stem}{key}"
+        tracks.append(_to_tracks(name, str(path), part, report))
     return tracks, report
 
 
-def _periods(frame: pd.DataFrame) -> np.ndarray:
-    """Recording period of each row, from its epoch offset ``Global_Time - 100 ms · Frame_ID``.
-
-    The CSV export concatenates the 15-minute periods of a location (US-101 has three), each with
-    its own Vehicle_ID and Frame_ID numbering; the offset is constant within a period, so offsets
-    more than a minute apart are different recordings. A raw file is one period; rows without a
-    Global_Time go with the first period.
-    """
-    if "Global_Time" not in frame:
-        return np.zeros(len(frame), np.int64)
-    offset = (frame["Global_Time"] - 100.0 * frame["Frame_ID"]).fillna(-np.inf).to_numpy()
-    values = np.unique(offset)
-    period = np.concatenate(([0], np.cumsum(np.diff(values) > PERIOD_GAP_MS)))
-    return period[np.searchsorted(values, offset)]
-
-
-def _read_raw(path: Path, text: bytes) -> pd.DataFrame:
-    try:
-        frame = pd.read_csv(
-            io.BytesIO(text), sep=r"\s+", header=None, names=RAW_COLUMNS, dtype=np.float64,
-            engine="c", skip_blank_lines=True,
-        )  # fmt: skip
-    except (ValueError, pd.errors.ParserError):
-        _diagnose_raw(path, text)
-        raise
-    if frame[list(RAW_COLUMNS)].isna().any(axis=None):
-        _diagnose_raw(path, text)
-    return frame
-
-
-def _diagnose_raw(path: Path, text: bytes) -> None:
-    """Slow path, only for a file pandas rejects or that has holes: find the offending line."""
-    for number, line in enumerate(text.decode("utf-8", "replace").splitlines(), start=1):
-        fields = line.split()
-        if not fields:
-            continue
-        if len(fields) != len(RAW_COLUMNS):
-            raise DataFormatError(
-                path, f"expected {len(RAW_COLUMNS)} whitespace-separated fields "
-                f"({', '.join(RAW_COLUMNS)}), found {len(fields)} (truncated line?)", number
-            )  # fmt: skip
-        for name, value in zip(RAW_COLUMNS, fields, strict=True):
-            try:
-                float(value)
-            except ValueError:
-                raise DataFormatError(
-                    path, f"field {name}: expected a number, found {value!r}", number
-                ) from None
-
-
-def _read_csv(path: Path, text: bytes) -> pd.DataFrame:
-    try:
-        frame = pd.read_csv(io.BytesIO(text), engine="c", low_memory=False)
-    except pd.errors.ParserError as err:
-        raise DataFormatError(path, f"not a well-formed CSV export: {err}") from None
+def _read_csv(source: TextSource) -> pd.DataFrame:
+    """The used columns of a CSV export under their raw names (``Location`` kept if present)."""
+    frame = read_csv_table(source, REQUIRED, case_insensitive=True)
     by_lower = {c.lower(): c for c in frame.columns}
-    missing = [c for c in REQUIRED if c.lower() not in by_lower]
-    if missing:
-        raise DataFormatError(
-            path, f"missing column(s) {missing}; header has {list(frame.columns)}"
-        )
     keep = {by_lower[c.lower()]: c for c in RAW_COLUMNS if c.lower() in by_lower}
     if "location" in by_lower:
         keep[by_lower["location"]] = "Location"
     frame = frame[list(keep)].rename(columns=keep)
-    numeric_columns(path, frame, frame.columns.drop("Location", errors="ignore"))
+    numeric_columns(source, frame, frame.columns.drop("Location", errors="ignore"))
     return frame
 
 
-def _to_tracks(name: str, frame: pd.DataFrame, report: DropReport) -> Tracks:
-    used = list(REQUIRED)
-    nan = frame[used].isna().any(axis=1).to_numpy()
-    report.drop(f"{name}: NaN in one of {used}", int(nan.sum()))
-    frame = frame.loc[~nan]
+def _usable_rows(
+    source: TextSource, frame: pd.DataFrame, report: DropReport, is_csv: bool
+) -> pd.DataFrame:
+    """Rows with every used value present and finite, ids checked (module docstring)."""
+    if "Location" in frame:
+        empty = frame["Location"].isna() | (frame["Location"].astype(str).str.strip() == "")
+        report.drop("empty Location", int(empty.sum()))
+        frame = frame.loc[~empty.to_numpy()]
+    used = list(REQUIRED) + (["Global_Time"] if is_csv else [])
+    frame = frame.loc[finite_rows(frame[used].to_numpy(np.float64), used, report)]
+    for column in ID_COLUMNS:
+        values = frame[column].to_numpy(np.float64)
+        integer_ids(values, column, source.error, frame.index.to_numpy())
+    return frame
+
+
+def _recordings(frame: pd.DataFrame, report: DropReport) -> pd.Series:
+    """Recording suffix of each CSV row (``:location``, ``:pK``); NaN for rows of no period."""
+    location = frame["Location"].astype(str) if "Location" in frame else None
+    offset = (frame["Global_Time"] - 100.0 * frame["Frame_ID"]).to_numpy()
+    period = np.empty(len(frame), np.int64)
+    groups = {"": np.arange(len(frame))} if location is None else location.groupby(location).indices
+    for rows in groups.values():
+        period[rows] = _periods(offset[rows])
+    report.drop("Global_Time matches no recording period (jumped clock?)", int((period < 0).sum()))
+    label = pd.Series("", index=frame.index) if location is None else ":" + location
+    if period.max(initial=0) > 0:
+        label = label + ":p" + pd.Series(period, index=frame.index).astype(str)
+    return label.where(period >= 0)
+
+
+def _periods(offset: np.ndarray) -> np.ndarray:
+    """Period number (time order) of each row of one location from its epoch offset; -1 for a
+    row whose offset cluster holds less than ``MIN_PERIOD_SHARE`` of the rows."""
+    values, inverse = np.unique(offset, return_inverse=True)
+    cluster = np.concatenate(([0], np.cumsum(np.diff(values) > PERIOD_GAP_MS)))[inverse]
+    genuine = np.bincount(cluster) >= MIN_PERIOD_SHARE * offset.size
+    number = np.cumsum(genuine) - 1
+    return np.where(genuine[cluster], number[cluster], -1)
+
+
+def _to_tracks(name: str, source: str, frame: pd.DataFrame, report: DropReport) -> Tracks:
     dup = frame.duplicated(subset=["Vehicle_ID", "Frame_ID"], keep="first").to_numpy()
-    report.drop(f"{name}: duplicate (Vehicle_ID, Frame_ID), first kept", int(dup.sum()))
+    report.drop("duplicate (Vehicle_ID, Frame_ID), first kept", int(dup.sum()))
     frame = frame.loc[~dup]
     v_class = frame["v_Class"].to_numpy().astype(np.int64)
     agent_type = np.full(v_class.shape, int(AgentType.OTHER), np.int64)
     for code, kind in CLASS_TO_TYPE.items():
         agent_type[v_class == code] = int(kind)
+    lane = plausible_lanes(frame["Lane_ID"].to_numpy().astype(np.int64), "Lane_ID", report)
     return Tracks(
         name=name,
         rate_hz=NGSIM_RATE_HZ,
@@ -145,8 +146,9 @@ def _to_tracks(name: str, frame: pd.DataFrame, report: DropReport) -> Tracks:
         frame=frame["Frame_ID"].to_numpy().astype(np.int64),
         x=frame["Local_X"].to_numpy() * FEET,
         y=frame["Local_Y"].to_numpy() * FEET,
-        lane=frame["Lane_ID"].to_numpy().astype(np.int64),
+        lane=lane,
         agent_type=agent_type,
         speed=frame["v_Vel"].to_numpy() * FEET,
         accel=frame["v_Acc"].to_numpy() * FEET,
+        source=source,
     )

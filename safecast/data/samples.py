@@ -1,4 +1,4 @@
-"""Sample index: target times, neighbours, maneuver labels (DESIGN.md; CS-LSTM conventions).
+"""Sample index: target times, neighbours, maneuver labels (CS-LSTM conventions).
 
 A :class:`SampleSet` holds a recording's dense tracks plus, per sample, the target vehicle, the
 frame ``t`` of its last observed point, its maneuver labels and its neighbour list (CSR, any
@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from safecast.data.contract import LatManeuver, LonManeuver
-from safecast.data.tracks import DenseTracks, Tracks, densify
+from safecast.data.tracks import DenseTracks, TrackLimits, Tracks, densify
 
 NGSIM_NEIGHBOUR_RANGE_M = 90 * 0.3048
 
@@ -26,6 +26,7 @@ class WindowConfig:
     ``step`` raw frames per model step; ``stride`` raw frames between sample times (samples are
     taken where ``frame % stride == 0``); lateral label window ``lat_window`` raw frames either
     side (4 s); longitudinal ratio over ``lon_past``/``lon_future`` raw frames (3 s / 5 s).
+    ``max_track_s``/``max_gap_s`` bound the dense layout (:class:`TrackLimits`).
     """
 
     hist_len: int = 16
@@ -38,9 +39,15 @@ class WindowConfig:
     lon_future: int = 50
     accel_ratio: float = 1.25
     decel_ratio: float = 0.8
+    max_track_s: float = TrackLimits.max_track_s
+    max_gap_s: float = TrackLimits.max_gap_s
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
+
+    @property
+    def limits(self) -> TrackLimits:
+        return TrackLimits(self.max_track_s, self.max_gap_s)
 
 
 @dataclass
@@ -66,7 +73,7 @@ class SampleSet:
 
 def build_samples(tracks: Tracks, config: WindowConfig) -> SampleSet:
     """Highway samples: lane-based neighbours and lane-change / speed-ratio maneuvers."""
-    dense = densify(tracks, diff_frames=config.step)
+    dense = densify(tracks, diff_frames=config.step, limits=config.limits)
     target, frame = candidate_times(dense, config)
     lat = lateral_from_lanes(dense, target, frame, config.lat_window)
     lon = longitudinal_from_speed(dense, target, frame, config)
@@ -157,24 +164,30 @@ def lane_neighbours(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vehicles in the target's and both adjacent lanes within ±lon_range at t (CS-LSTM grid).
 
-    Vectorised: every valid dense row gets a sortable key (frame, lane, y); each sample's
-    neighbours in a lane are one contiguous ``searchsorted`` range of that order.
+    Vectorised: valid rows are grouped by (frame, lane); every row gets the sortable key
+    ``group rank * span + y``, so each sample's neighbours in a lane are one contiguous
+    ``searchsorted`` range. Ranks, not raw frame or lane numbers, keep the keys small and exact
+    whatever the frame ids are.
     """
     rows = np.nonzero(dense.valid & (dense.lane >= 0))[0]
+    if rows.size == 0:
+        return np.zeros(veh.size + 1, np.int64), np.zeros(0, np.int32)
     row_veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
     row_frame = dense.first[row_veh] + rows - dense.start[row_veh]
     row_lane = dense.lane[rows].astype(np.int64)
     row_y = dense.pos[rows, 1]
-    lanes = int(row_lane.max()) + 3 if rows.size else 3
-    span = float(np.ptp(row_y)) + 4 * lon_range + 1.0 if rows.size else 1.0
-    y0 = row_y.min() - 2 * lon_range if rows.size else 0.0
-    f0 = int(row_frame.min()) if rows.size else 0
+    span = float(np.ptp(row_y)) + 4 * lon_range + 1.0
+    y0 = row_y.min() - 2 * lon_range
+    f0 = int(row_frame.min())
+    lanes = int(row_lane.max()) + 3
 
-    def key(frames: np.ndarray, lane: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return ((frames - f0) * lanes + lane + 1) * span + (y - y0)
+    def pair(frames: np.ndarray, lane: np.ndarray) -> np.ndarray:
+        return (frames - f0) * lanes + lane + 1
 
-    order = np.argsort(key(row_frame, row_lane, row_y), kind="stable")
-    sorted_key = key(row_frame, row_lane, row_y)[order]
+    groups, group = np.unique(pair(row_frame, row_lane), return_inverse=True)
+    row_key = group * span + (row_y - y0)
+    order = np.argsort(row_key, kind="stable")
+    sorted_key = row_key[order]
     sorted_veh = row_veh[order]
 
     t_rows, _ = dense.rows(veh, frame)
@@ -183,9 +196,11 @@ def lane_neighbours(
     starts, stops = [], []
     for d_lane in (-1, 0, 1):
         lane = t_lane + d_lane
-        usable = (t_lane >= 0) & (lane >= 0)
-        lo = np.searchsorted(sorted_key, key(frame, lane, t_y - lon_range), side="left")
-        hi = np.searchsorted(sorted_key, key(frame, lane, t_y + lon_range), side="right")
+        wanted = pair(frame, lane)
+        rank = np.minimum(np.searchsorted(groups, wanted), groups.size - 1)
+        usable = (t_lane >= 0) & (lane >= 0) & (groups[rank] == wanted)
+        lo = np.searchsorted(sorted_key, rank * span + (t_y - lon_range - y0), side="left")
+        hi = np.searchsorted(sorted_key, rank * span + (t_y + lon_range - y0), side="right")
         starts.append(lo)
         stops.append(np.where(usable, hi, lo))
     return gather_ranges(np.stack(starts, 1), np.stack(stops, 1), sorted_veh, veh)

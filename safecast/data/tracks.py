@@ -4,6 +4,14 @@ Every reader turns its format into a :class:`Tracks` table (SI units, one row pe
 frame, sorted, unique). :func:`densify` lays each vehicle's rows out contiguously from its first
 to its last frame, so the row of (vehicle, frame) is found by arithmetic — windows are taken by
 *frame number*, never by row index, and missing frames are holes in the valid mask.
+
+Bounded by construction: before allocating, :func:`densify` checks the tracks against
+:class:`TrackLimits` and raises a :class:`DataFormatError` naming the file and the vehicle for
+a non-finite or implausibly large value (``|x|``, ``|y|``, speed or acceleration above
+``MAX_ABS_VALUE``: beyond any road, and where float32 features lose their metre), a track
+longer than ``max_track_s``, a gap inside one track longer than ``max_gap_s``, or holes that
+would make the layout more than ``MAX_FILL`` times the rows (plus ``FILL_SLACK``). So one row
+at frame 10⁹ is an error, not tens of gigabytes.
 """
 
 from __future__ import annotations
@@ -13,6 +21,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from safecast.data.contract import AgentType
+from safecast.data.errors import DataFormatError
+
+MAX_ABS_VALUE = 1e6
+MAX_FILL = 4
+FILL_SLACK = 100_000
+
+
+@dataclass(frozen=True)
+class TrackLimits:
+    """Longest plausible track and longest gap inside one track, in seconds.
+
+    The defaults are far beyond the public data sets (NGSIM periods last 15 min, highD
+    recordings about 17 min; the longest ApolloScape gap is 7 s) and only stop outliers.
+    """
+
+    max_track_s: float = 3600.0
+    max_gap_s: float = 60.0
 
 
 @dataclass
@@ -22,7 +47,8 @@ class Tracks:
     ``x`` is lateral (increasing to the right of travel for highway data), ``y`` longitudinal;
     ``lane`` increases to the right of travel (NGSIM: lane 1 is the leftmost), -1 if unknown.
     ``speed``/``accel`` are optional per-row values from the source, used only where a
-    velocity cannot be differenced (a vehicle's first frame).
+    velocity cannot be differenced (a vehicle's first frame). ``source`` is the file the rows
+    come from (named in errors).
     """
 
     name: str
@@ -35,6 +61,7 @@ class Tracks:
     agent_type: np.ndarray
     speed: np.ndarray | None = None
     accel: np.ndarray | None = None
+    source: str = ""
 
     def __post_init__(self) -> None:
         order = np.lexsort((self.frame, self.vehicle))
@@ -75,17 +102,20 @@ class DenseTracks:
         return rows, inside & self.valid[rows]
 
 
-def densify(tracks: Tracks, diff_frames: int) -> DenseTracks:
+def densify(tracks: Tracks, diff_frames: int, limits: TrackLimits = TrackLimits()) -> DenseTracks:
     """Lay tracks out per vehicle and compute velocities/accelerations by backward differences.
 
     Velocity at frame f is (p(f) - p(f - diff_frames)) / (diff_frames / rate): backward only, so
     no feature of the last observed step looks into the future. A vehicle's first frames, where
     no earlier frame exists, take the source's speed along travel (or 0) and its acceleration.
+    The tracks are checked against ``limits`` first (module docstring).
     """
+    check_values(tracks)
     veh_ids, first_row, counts = np.unique(tracks.vehicle, return_index=True, return_counts=True)
     last_row = first_row + counts - 1
     first = tracks.frame[first_row]
     length = tracks.frame[last_row] - first + 1
+    check_spans(tracks, veh_ids, counts, length, limits)
     start = np.concatenate(([0], np.cumsum(length)[:-1]))
     v_index = np.repeat(np.arange(veh_ids.size), counts)
     rows = start[v_index] + tracks.frame - first[v_index]
@@ -129,6 +159,60 @@ def densify(tracks: Tracks, diff_frames: int) -> DenseTracks:
         kin=kin.astype(np.float32),
         lane=lane,
     )
+
+
+def _error(tracks: Tracks, what: str) -> DataFormatError:
+    return DataFormatError(tracks.source or tracks.name, what)
+
+
+def check_values(tracks: Tracks) -> None:
+    """Positions (and source speeds/accelerations) finite and within ``MAX_ABS_VALUE``."""
+    for name in ("x", "y", "speed", "accel"):
+        value = getattr(tracks, name)
+        if value is None:
+            continue
+        bad = ~(np.abs(value) <= MAX_ABS_VALUE)
+        if bad.any():
+            at = int(np.argmax(bad))
+            raise _error(
+                tracks, f"vehicle {tracks.vehicle[at]}, frame {tracks.frame[at]}: {name} = "
+                f"{value[at]:.6g} (SI) is not finite or beyond the plausible ±{MAX_ABS_VALUE:g}",
+            )  # fmt: skip
+
+
+def check_spans(
+    tracks: Tracks, veh_ids: np.ndarray, counts: np.ndarray, length: np.ndarray,
+    limits: TrackLimits,
+) -> None:  # fmt: skip
+    """Track lengths, gaps inside tracks and total holes within limits (module docstring)."""
+    if not veh_ids.size:
+        return
+    longest = int(np.argmax(length))
+    if length[longest] > limits.max_track_s * tracks.rate_hz:
+        raise _error(
+            tracks, f"vehicle {veh_ids[longest]}: track spans {length[longest]} frames "
+            f"({length[longest] / tracks.rate_hz:.6g} s), beyond the plausible "
+            f"{limits.max_track_s:g} s (an outlier frame id?)",
+        )  # fmt: skip
+    step = np.diff(tracks.frame)
+    inside = np.diff(tracks.vehicle) == 0
+    gap = np.where(inside, step, 0)
+    widest = int(np.argmax(gap)) if gap.size else 0
+    if gap.size and gap[widest] - 1 > limits.max_gap_s * tracks.rate_hz:
+        raise _error(
+            tracks, f"vehicle {tracks.vehicle[widest]}: no row from frame "
+            f"{tracks.frame[widest]} to {tracks.frame[widest + 1]} "
+            f"({(gap[widest] - 1) / tracks.rate_hz:.6g} s), beyond the plausible "
+            f"{limits.max_gap_s:g} s gap inside one track",
+        )  # fmt: skip
+    if length.sum() > MAX_FILL * len(tracks) + FILL_SLACK:
+        missing = length - counts
+        worst = int(np.argmax(missing))
+        raise _error(
+            tracks, f"tracks have {int(missing.sum())} missing frames inside them for "
+            f"{len(tracks)} rows; vehicle {veh_ids[worst]} misses {missing[worst]} of its "
+            f"{length[worst]} frames",
+        )  # fmt: skip
 
 
 def _backward_diff(values: np.ndarray, offset: np.ndarray, lag: int, dt: float) -> np.ndarray:
