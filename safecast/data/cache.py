@@ -1,9 +1,17 @@
-"""Content-keyed, atomic on-disk cache of preprocessed sample sets.
+"""Content-keyed, atomic, self-healing on-disk cache of preprocessed sample sets.
 
-The key hashes the source file's bytes, the reader, the window settings and ``CACHE_VERSION``;
-a changed file or setting is a different entry. An entry is written to a temporary file in the
-cache folder and moved into place with ``os.replace``, so a killed run never leaves a partial
-file under a trusted name.
+The key hashes the source file's bytes, the reader, the reader's settings and
+``CACHE_VERSION``; a changed file or setting is a different entry, named ``<stem>-<key>.npz``.
+An entry's header records that key and the version, and ``extra``: the reader's drop report
+(``drops``) and a plausibility summary (``plausibility``, :mod:`safecast.data.plausibility`).
+
+Writes are atomic: an entry is written to a ``*.part`` file in the cache folder and moved into
+place with ``os.replace``, so a killed run never leaves a partial file under a trusted name;
+``*.part`` files older than ``STALE_PART_S`` (left by killed runs) are removed whenever the
+cache is used. Loads heal: an entry that cannot be read (truncated, bit-flipped, emptied: its
+zip CRCs are checked first) or whose header key or version does not match its name is
+reported with its path, deleted and rebuilt. On every load the drop report is logged again,
+so a user sees dropped rows on every run, not only on the one that built the entry.
 """
 
 from __future__ import annotations
@@ -12,17 +20,33 @@ import hashlib
 import json
 import os
 import tempfile
+import time
+import tokenize
+import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from safecast.data.errors import DropReport, log
+from safecast.data.plausibility import summarise
 from safecast.data.samples import SampleSet, WindowConfig
 from safecast.data.tracks import DenseTracks
 
-CACHE_VERSION = 2
+CACHE_VERSION = 3
+STALE_PART_S = 3600.0
 _DENSE = ("vehicle_id", "vehicle_type", "start", "first", "length", "valid", "pos", "kin", "lane")
 _SAMPLES = ("target", "frame", "lat", "lon", "nbr_ptr", "nbr")
+_UNREADABLE = (
+    zipfile.BadZipFile, EOFError, ValueError, KeyError, TypeError, AttributeError, OSError,
+    zlib.error, SyntaxError, tokenize.TokenError,
+)  # fmt: skip
+"""What a damaged entry raises (the last two: numpy parsing a damaged array header)."""
+
+
+class StaleEntry(ValueError):
+    """An entry whose header does not match its name (key) or this code (version)."""
 
 
 def default_cache_dir() -> Path:
@@ -49,10 +73,15 @@ def cache_key(path: Path, reader: str, settings: dict[str, object]) -> str:
     return hashlib.sha256(payload.encode()).hexdigest()[:24]
 
 
+def _name_key(entry: Path) -> str:
+    """The key part of an entry's file name ``<stem>-<key>.npz``."""
+    return entry.stem.rsplit("-", 1)[-1]
+
+
 def save(sets: list[SampleSet], target: Path, extra: dict[str, object]) -> None:
     """Write sample sets (one recording each) to ``target`` atomically."""
     arrays: dict[str, np.ndarray] = {}
-    header = {"extra": extra, "sets": []}
+    header = {"key": _name_key(target), "version": CACHE_VERSION, "extra": extra, "sets": []}
     for k, sset in enumerate(sets):
         for name in _DENSE:
             arrays[f"{k}/dense/{name}"] = getattr(sset.dense, name)
@@ -79,9 +108,29 @@ def save(sets: list[SampleSet], target: Path, extra: dict[str, object]) -> None:
         raise
 
 
+def _header(archive: np.lib.npyio.NpzFile, source: Path) -> dict:
+    header = json.loads(archive["header"].tobytes())
+    if header.get("version") != CACHE_VERSION or header.get("key") != _name_key(source):
+        raise StaleEntry(
+            f"header has key {header.get('key')!r}, version {header.get('version')!r}; "
+            f"expected {_name_key(source)!r}, {CACHE_VERSION}"
+        )
+    return header
+
+
+def _verified(source: Path) -> None:
+    """Every member's CRC checked: a flipped bit anywhere is an error, not a changed value."""
+    with zipfile.ZipFile(source) as archive:
+        bad = archive.testzip()
+    if bad is not None:
+        raise zipfile.BadZipFile(f"bad CRC-32 in member {bad!r}")
+
+
 def load(source: Path) -> tuple[list[SampleSet], dict[str, object]]:
+    """An entry's sample sets and ``extra``; raises one of ``_UNREADABLE`` if it is damaged."""
+    _verified(source)
     with np.load(source) as archive:
-        header = json.loads(archive["header"].tobytes())
+        header = _header(archive, source)
         sets = []
         for k, info in enumerate(header["sets"]):
             dense = DenseTracks(
@@ -101,6 +150,12 @@ def load(source: Path) -> tuple[list[SampleSet], dict[str, object]]:
     return sets, header["extra"]
 
 
+def read_extra(entry: Path) -> dict[str, object]:
+    """Only the ``extra`` of an entry (drop report, plausibility), without its arrays."""
+    with np.load(entry) as archive:
+        return _header(archive, entry)["extra"]
+
+
 Builder = Callable[[], tuple[list[SampleSet], dict[str, object]]]
 
 
@@ -112,16 +167,61 @@ def entry_path(
     return folder / f"{Path(path).stem}-{cache_key(Path(path), reader, settings)}.npz"
 
 
-def cached_samples(entry: Path, build: Builder) -> tuple[list[SampleSet], dict[str, object]]:
-    """Load ``entry``, or build the sample sets and store them there."""
-    if entry.exists():
+def remove_stale_parts(folder: Path, older_than_s: float = STALE_PART_S) -> None:
+    """Delete ``*.part`` files a killed run left in ``folder`` (those older than the limit)."""
+    if not folder.is_dir():
+        return
+    now = time.time()
+    for part in folder.glob("*.part"):
+        try:
+            if now - part.stat().st_mtime > older_than_s:
+                part.unlink()
+                log.info("%s: removed a stale partial cache file", part)
+        except FileNotFoundError:
+            continue
+
+
+def _load_healing(entry: Path) -> tuple[list[SampleSet], dict[str, object]] | None:
+    """The entry, or None after deleting it when it is damaged or stale (with a warning)."""
+    try:
         return load(entry)
+    except _UNREADABLE as err:
+        log.warning(
+            "%s: unreadable cache entry (%s: %s); deleting it and rebuilding",
+            entry, type(err).__name__, err,
+        )  # fmt: skip
+        entry.unlink(missing_ok=True)
+        return None
+
+
+def _announce(extra: dict[str, object], cached: bool) -> None:
+    """Log what a user must see on every run: dropped rows and recordings without samples."""
+    drops = extra.get("drops")
+    if cached and isinstance(drops, dict):
+        report = DropReport.from_dict(drops)
+        if report.dropped or report.flagged:
+            log.warning("%s (cached): %s", report.source, report.summary())
+    summary = extra.get("plausibility", {})
+    for name, reason in summary.get("no_samples", {}).items():
+        log.warning("recording %s yields no samples: %s", name, reason)
+
+
+def cached_samples(entry: Path, build: Builder) -> tuple[list[SampleSet], dict[str, object]]:
+    """Load ``entry`` (healing a damaged one), or build the sample sets and store them there."""
+    remove_stale_parts(entry.parent)
+    loaded = _load_healing(entry) if entry.exists() else None
+    if loaded is not None:
+        _announce(loaded[1], cached=True)
+        return loaded
     sets, extra = build()
+    extra = {**extra, "plausibility": summarise(sets)}
     save(sets, entry, extra)
+    _announce(extra, cached=False)
     return sets, extra
 
 
 def ensure_samples(entry: Path, build: Builder) -> None:
     """Build and store ``entry`` unless it exists; an existing entry is not loaded."""
+    remove_stale_parts(entry.parent)
     if not entry.exists():
         cached_samples(entry, build)
