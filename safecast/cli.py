@@ -17,9 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from jsonargparse import ArgumentParser, Namespace, lazy_instance
-from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
-from lightning.pytorch.loggers import WandbLogger
 from omegaconf import OmegaConf
 from rich.console import Console
 from rich.logging import RichHandler
@@ -30,7 +28,7 @@ from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
 from safecast.errors import ConfigError, TrainingError
 from safecast.model import SafeCast, SafeCastConfig, parameter_table
-from safecast.report import ablation_markdown, rmse_table, write_results
+from safecast.report import rmse_table, write_results
 from safecast.trainer_cli import lightning_cli
 
 console = Console()
@@ -113,34 +111,82 @@ def run_cmd(argv: list[str]) -> None:
         console.print(f"dashboard ({type(logger).__name__}): {logger.save_dir}")
 
 
-def ablation_cmd(argv: list[str]) -> None:
-    """Paper Table "ablation": fit and test methods A-G on one config, print RMSE and Δ vs G.
+MATRIX_OPTIONS = {
+    "--methods": "method keys (ablation: A-G,noRSS; compare: safecast,small,cslstm)",
+    "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare)",
+    "--root": "matrix folder (default <trainer.default_root_dir>/<ablation|compare>)",
+    "--launcher": "inline (default) or submitit",
+    "--cluster": "submitit cluster: local, slurm or debug (default: SLURM when available)",
+    "--timeout_min": "submitit job time limit in minutes",
+    "--slurm_partition": "SLURM partition",
+    "--gpus_per_node": "GPUs per SLURM job (one DDP rank per GPU)",
+}
 
-    ``--methods A,D,G`` picks a subset. Each method's checkpoints go to ``<dirpath>/ablation_<m>``;
-    the table is written to ``<default_root_dir>/ablation.md`` and ``ablation.json``.
-    """
-    at = argv.index("--methods") if "--methods" in argv else None
-    methods = argv[at + 1].split(",") if at is not None else list("ABCDEFG")
-    rest = argv if at is None else argv[:at] + argv[at + 2 :]
-    rows: dict[str, dict[str, float]] = {}
-    for method in methods:
-        cli = lightning_cli([*rest, "--model.model.ablation", method], run=False)
-        for checkpoint in cli.trainer.checkpoint_callbacks:
-            if isinstance(checkpoint, ModelCheckpoint) and checkpoint.dirpath:
-                checkpoint.dirpath = str(Path(checkpoint.dirpath) / f"ablation_{method}")
-        results, _ = fit_and_test(cli)
-        for logger in cli.trainer.loggers:
-            if isinstance(logger, WandbLogger):
-                logger.experiment.finish()
-        rows[f"Method {method}"] = results["model"]
-    rows["constant_velocity"] = results["constant_velocity"]
-    horizons = cli.model.hparams.horizons_s
-    folder = Path(cli.trainer.default_root_dir)
-    table = ablation_markdown(rows, horizons, reference="Method G")
-    (folder / "ablation.md").write_text(table)
-    (folder / "ablation.json").write_text(json.dumps(rows, indent=2, sort_keys=True))
-    console.print(rmse_table(rows, horizons, "Ablation: RMSE (m) on the test split"))
-    console.print(f"ablation table with Δ vs G: {folder / 'ablation.md'}")
+
+def _split_matrix_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
+    """The matrix's own ``--option value`` pairs, and the LightningCLI options left over."""
+    own: dict[str, str] = {}
+    rest: list[str] = []
+    args = iter(argv)
+    for arg in args:
+        key, eq, value = arg.partition("=")
+        if key in MATRIX_OPTIONS:
+            own[key[2:]] = value if eq else next(args, "")
+        else:
+            rest.append(arg)
+    return own, rest
+
+
+def _matrix_cmd(argv: list[str], kind: str) -> None:
+    from safecast import matrix, matrix_report
+
+    if "-h" in argv or "--help" in argv:
+        console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
+                      "[LightningCLI options]")  # fmt: skip
+        for key, text in MATRIX_OPTIONS.items():
+            console.print(f"  {key:18} {text}")
+        return
+    own, rest = _split_matrix_options(argv)
+    defaults = matrix.ABLATION_METHODS if kind == "ablation" else matrix.COMPARE_METHODS
+    methods = matrix.parse_methods(own.get("methods", ""), defaults)
+    seeds_text = own.get("seeds", "0,1,2" if kind == "ablation" else "0")
+    try:
+        seeds = [int(s) for s in seeds_text.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--seeds {seeds_text!r}: expected comma-separated integers") from None
+    probe = lightning_cli(rest, run=False)
+    root = Path(own.get("root") or Path(probe.trainer.default_root_dir) / kind)
+    launcher = matrix.Launcher(
+        kind=own.get("launcher", "inline"),
+        cluster=own.get("cluster"),
+        timeout_min=int(own.get("timeout_min", 24 * 60)),
+        slurm_partition=own.get("slurm_partition"),
+        gpus_per_node=int(own.get("gpus_per_node", 0)),
+    )
+    del probe
+    cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group=f"{kind}-{root.name}")
+    reference = matrix.REFERENCE[kind]
+    if kind == "ablation":
+        path = matrix_report.write_report(root, cells, reference, "ablation")
+    else:
+        from safecast.compare import markdown
+
+        path = root / "compare.md"
+        path.write_text(markdown(rest, root, cells, reference))
+    console.print(path.read_text())
+    console.print(f"written: {path} (and the cells under {root})")
+
+
+def ablation_cmd(argv: list[str]) -> None:
+    """Paper Table "ablation" as a resumable matrix: methods A-G and -RSS × seeds, mean ± std,
+    Δ vs G and a paired verdict per method (``<root>/ablation.md``, ``.csv``, ``.png``)."""
+    _matrix_cmd(argv, "ablation")
+
+
+def compare_cmd(argv: list[str]) -> None:
+    """SafeCast beside SafeCast-small, CS-LSTM and constant velocity on one split
+    (``<root>/compare.md``: metrics, parameters, ms per 128-batch)."""
+    _matrix_cmd(argv, "compare")
 
 
 def params_cmd(argv: list[str]) -> None:
@@ -176,6 +222,7 @@ LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
 COMMANDS = {
     "run": run_cmd,
     "ablation": ablation_cmd,
+    "compare": compare_cmd,
     "simulate": simulate_cmd,
     "data-stats": data_stats_cmd,
     "params": params_cmd,

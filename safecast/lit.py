@@ -21,10 +21,12 @@ from torchmetrics import MetricCollection
 
 from safecast import losses
 from safecast.baselines import ConstantVelocity
-from safecast.data.sampling import epoch_seed
+from safecast.data.sampling import derived_seed
 from safecast.errors import TrainingError, require
 from safecast.metrics import ADEFDE, HorizonRMSE, ManeuverAccuracy, MeanNLL, PerTypeADEFDE
-from safecast.model import SafeCast, SafeCastConfig
+from safecast.model import SafeCastConfig
+from safecast.networks import Network, build_network
+from safecast.nn.cslstm import CSLSTMConfig
 from safecast.nn.decoder import mode_log_probs, most_probable_mode
 from safecast.safety.params import RSSParams, estimate_rss_params
 
@@ -42,7 +44,11 @@ class SafeCastModule(L.LightningModule):
     """SafeCast in Lightning.
 
     Args:
-        model: network configuration (variant, ablation switches, widths, RSS parameters).
+        model: SafeCast's configuration (variant, ablation switches, widths, RSS parameters);
+            its ``t_f``/``dt`` are the time base of every network.
+        network: ``"safecast"`` (default) or the ``"cslstm"`` baseline (``safecast.networks``),
+            trained and scored by the same losses and metrics.
+        cslstm: CS-LSTM's sizes (published ones by default); used when ``network="cslstm"``.
         lr: Adam learning rate (paper: 1e-3).
         pretrain_epochs: epochs trained with the masked MSE of the ground-truth mode's means
             before switching to NLL + maneuver cross-entropy.
@@ -60,13 +66,15 @@ class SafeCastModule(L.LightningModule):
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
-    loader's order is a function of (``data.seed``, epoch) — so a run resumed from
+    loader's order is a function of (``data.seed``, that seed, epoch) — so a run resumed from
     ``last.ckpt`` reaches the same weights as an uninterrupted one.
     """
 
     def __init__(
         self,
         model: SafeCastConfig | None = None,
+        network: Network = "safecast",
+        cslstm: CSLSTMConfig | None = None,
         lr: float = 1e-3,
         pretrain_epochs: int = 1,
         maneuver_weight: float = 1.0,
@@ -91,7 +99,7 @@ class SafeCastModule(L.LightningModule):
         self.config = model or SafeCastConfig()
         if abs(self.config.dt * rate_hz - 1.0) > 1e-6:
             raise ValueError(f"model.dt = {self.config.dt} s does not match rate_hz = {rate_hz}")
-        self.net = SafeCast(self.config)
+        self.net = build_network(network, self.config, cslstm)
         self.rss_estimated = False
         t_f = self.config.t_f
         self.eval_metrics = nn.ModuleDict(
@@ -104,14 +112,17 @@ class SafeCastModule(L.LightningModule):
         self.cv = ConstantVelocity(dt=1.0 / rate_hz, t_f=t_f)
 
     @property
-    def rss(self) -> RSSParams:
-        return self.net.config.rss
+    def rss(self) -> RSSParams | None:
+        """The RSS parameters the network uses (None for a network without RSS: CS-LSTM)."""
+        return getattr(self.net.config, "rss", None)
 
     def set_rss(self, params: RSSParams) -> None:
         self.net.config = replace(self.net.config, rss=params)
 
     def setup(self, stage: str) -> None:
         if stage != "fit" or not self.hparams.estimate_rss or self.rss_estimated:
+            return
+        if self.rss is None:
             return
         datamodule = self.trainer.datamodule
         lon, lat = datamodule.train_accelerations()
@@ -120,10 +131,11 @@ class SafeCastModule(L.LightningModule):
         rank_zero_info(f"RSS parameters from the training split: {self.rss.to_dict()}")
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        checkpoint["rss_params"] = self.rss.to_dict()
+        if self.rss is not None:
+            checkpoint["rss_params"] = self.rss.to_dict()
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        if "rss_params" in checkpoint:
+        if "rss_params" in checkpoint and self.rss is not None:
             self.set_rss(RSSParams.from_dict(checkpoint["rss_params"]))
             self.rss_estimated = True
 
@@ -132,7 +144,7 @@ class SafeCastModule(L.LightningModule):
 
     def on_train_epoch_start(self) -> None:
         base = int(os.environ.get("PL_GLOBAL_SEED", 0))
-        torch.manual_seed(epoch_seed(base, self.current_epoch, self.global_rank))
+        torch.manual_seed(derived_seed(base, self.current_epoch, self.global_rank))
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor | None:
         pretraining = self.current_epoch < self.hparams.pretrain_epochs

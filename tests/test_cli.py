@@ -134,15 +134,3 @@ def test_plot_sample_and_data_stats_commands(tmp_path: Path, capsys) -> None:
     main(["data-stats", *data])
     text = capsys.readouterr().out
     assert "Dataset statistics" in text and "vehicles" in text
-
-
-def test_ablation_command_writes_the_paper_table(config: Path) -> None:
-    main(["ablation", "--config", str(config), "--methods", "D,G"])
-    cfg = yaml.safe_load(config.read_text())
-    out = Path(cfg["trainer"]["default_root_dir"])
-    table = (out / "ablation.md").read_text().splitlines()
-    assert table[0] == "| Horizon (s) | Method D | Method G | Constant velocity |"
-    assert table[2].startswith("| 1 | ") and " %)" in table[2]
-    assert (out / "checkpoints" / "ablation_D" / "last.ckpt").exists()
-    rows = json.loads((out / "ablation.json").read_text())
-    assert rows["Method D"]["rmse_avg"] != rows["Method G"]["rmse_avg"]

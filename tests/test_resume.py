@@ -112,3 +112,4 @@ def test_epoch_sampler_order_depends_on_seed_and_epoch_only() -> None:
     fresh.set_epoch(4)
     assert list(fresh) != third
     assert list(EpochShuffleSampler(50, seed=8)) != list(EpochShuffleSampler(50, seed=7))
+    assert list(EpochShuffleSampler(50, seed=(7, 1))) != list(EpochShuffleSampler(50, seed=7))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import os
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -172,7 +173,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         return DataLoader(
             dataset,
             batch_size=self.batch_size,
-            sampler=EpochShuffleSampler(len(dataset), self.seed) if shuffle else None,
+            sampler=EpochShuffleSampler(len(dataset), self._shuffle_seed()) if shuffle else None,
             # Its own generator: creating an iterator must not draw from the global RNG, or
             # the training noise would depend on when the loader was (re)built.
             generator=torch.Generator().manual_seed(self.seed),
@@ -181,8 +182,13 @@ class TrajectoryDataModule(L.LightningDataModule):
             persistent_workers=self.num_workers > 0,
         )
 
+    def _shuffle_seed(self) -> tuple[int, int]:
+        """``(data.seed, seed_everything's seed)``: the split stays fixed by ``data.seed`` while
+        runs with different global seeds also see different training orders."""
+        return self.seed, int(os.environ.get("PL_GLOBAL_SEED", 0))
+
     def train_dataloader(self) -> DataLoader:
-        """Shuffled by (``seed``, epoch), so a resumed run sees the same order as an
+        """Shuffled by (``_shuffle_seed``, epoch), so a resumed run sees the same order as an
         uninterrupted one."""
         return self._loader("train", shuffle=True)
 

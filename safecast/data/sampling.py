@@ -1,4 +1,4 @@
-"""Training-order sampler whose permutation is a function of (seed, epoch) alone.
+"""Training-order sampler whose permutation is a function of (seeds, epoch) alone.
 
 ``DataLoader(shuffle=True)`` draws its order from the global RNG, so a run resumed from a
 checkpoint repeats epoch 0's order; with this sampler the order of epoch ``e`` is the same
@@ -16,11 +16,11 @@ from torch.utils.data import Sampler
 
 
 class EpochShuffleSampler(Sampler[int]):
-    """Random permutation of ``range(size)`` seeded by ``(seed, epoch)``."""
+    """Random permutation of ``range(size)`` seeded by ``(*seed, epoch)``."""
 
-    def __init__(self, size: int, seed: int) -> None:
+    def __init__(self, size: int, seed: int | tuple[int, ...]) -> None:
         self.size = size
-        self.seed = seed
+        self.seed = seed if isinstance(seed, tuple) else (seed,)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -30,13 +30,12 @@ class EpochShuffleSampler(Sampler[int]):
         return self.size
 
     def __iter__(self) -> Iterator[int]:
-        generator = torch.Generator().manual_seed(epoch_seed(self.seed, self.epoch))
+        generator = torch.Generator().manual_seed(derived_seed(*self.seed, self.epoch))
         yield from torch.randperm(self.size, generator=generator).tolist()
 
 
-def epoch_seed(seed: int, epoch: int, rank: int = 0) -> int:
-    """A 63-bit seed for ``(seed, epoch, rank)`` from numpy's ``SeedSequence`` (well mixed, so
-    neighbouring epochs, seeds or ranks do not give correlated streams)."""
-    entropy = [int(seed), int(epoch), int(rank)]
-    state = np.random.SeedSequence(entropy).generate_state(1, np.uint64)
+def derived_seed(*entropy: int) -> int:
+    """A 63-bit seed for a tuple of integers (e.g. seed, epoch, rank) from numpy's
+    ``SeedSequence``: well mixed, so neighbouring tuples do not give correlated streams."""
+    state = np.random.SeedSequence([int(e) for e in entropy]).generate_state(1, np.uint64)
     return int(state[0] >> np.uint64(1))

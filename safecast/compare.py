@@ -1,0 +1,80 @@
+"""SafeCast beside its baselines on one split: the matrix's test metrics plus parameter counts
+and inference time per 128-batch, measured in the same run on the same test batches."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+
+from safecast.baselines import ConstantVelocity
+from safecast.lit import SafeCastModule
+from safecast.matrix import METHODS, Cell
+from safecast.matrix_report import _label, collect, summarise
+
+LATENCY_BATCH = 128
+LATENCY_BATCHES = 10
+
+
+def test_batches(argv: Sequence[str], count: int = LATENCY_BATCHES + 1) -> list[dict]:
+    """``count`` test batches of 128 samples from the matrix's data config."""
+    from safecast.trainer_cli import lightning_cli
+
+    cli = lightning_cli([*argv, f"--data.init_args.batch_size={LATENCY_BATCH}"], run=False)
+    datamodule = cli.datamodule
+    datamodule.setup("test")
+    batches = []
+    for batch in datamodule.test_dataloader():
+        batches.append(batch)
+        if len(batches) == count:
+            break
+    return batches
+
+
+@torch.inference_mode()
+def ms_per_batch(net: torch.nn.Module, batches: list[dict]) -> float:
+    """Mean milliseconds of ``net(batch)`` over ``LATENCY_BATCHES`` calls after one warm-up
+    call, eval mode; the batches are reused in turn when there are fewer."""
+    net.eval()
+    net(batches[0])
+    times = []
+    for i in range(LATENCY_BATCHES):
+        batch = batches[(i + 1) % len(batches)]
+        start = time.perf_counter()
+        net(batch)
+        times.append(time.perf_counter() - start)
+    return 1000.0 * sum(times) / len(times)
+
+
+def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: str) -> str:
+    """RMSE 1–5 s, AVG (WSADE/WSFDE when scored) as mean ± std over seeds, parameters and ms
+    per 128-batch of each method's first seed's best checkpoint, constant velocity last."""
+    done = collect(root, cells)
+    names, table, cv = summarise(done, reference)
+    batches = test_batches(argv)
+    head = ["Model", *(_label(n) for n in names), "parameters", "ms / 128-batch"]
+    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
+    for method, rows in table.items():
+        first = done[method][min(done[method])]
+        module = SafeCastModule.load_from_checkpoint(first["best_checkpoint"], map_location="cpu")
+        params = sum(p.numel() for p in module.net.parameters() if p.requires_grad)
+        values = [rows[n].formatted() for n in names]
+        ms = ms_per_batch(module.net, batches)
+        lines.append(
+            f"| {METHODS[method].label} | " + " | ".join(values) + f" | {params:,} | {ms:.1f} |"
+        )
+    t_f, dt = module.config.t_f, module.config.dt
+    cv_ms = ms_per_batch(ConstantVelocity(dt=dt, t_f=t_f), batches)
+    cv_values = " | ".join(f"{cv[n]:.3f}" for n in names)
+    lines.append(f"| Constant velocity | {cv_values} | 0 | {cv_ms:.2f} |")
+    seeds = sorted({s for by_seed in done.values() for s in by_seed})
+    threads = torch.get_num_threads()
+    lines += [
+        "",
+        f"Test metrics in metres, mean ± std over seeds {seeds}; time: mean of "
+        f"{LATENCY_BATCHES} test batches of {LATENCY_BATCH} after one warm-up batch, eval mode, "
+        f"{threads} CPU thread(s), measured in this run.",
+    ]
+    return "\n".join(lines) + "\n"

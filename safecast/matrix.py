@@ -1,0 +1,223 @@
+"""Experiment matrix: (dataset config, method, seed, budget) cells, resumable, in-process or
+through submitit (SLURM, or its local executor on one machine).
+
+Each cell has its own folder ``<root>/<method>/seed<k>/`` holding its checkpoints (best on the
+config's monitor, ``last.ckpt`` every epoch), CSV/TensorBoard logs and an offline wandb run
+(``group`` = the matrix name, ``name`` = ``<method>-seed<k>``, tags = method and seed), and,
+when it has finished, ``results.json`` (test metrics of the best checkpoint, SafeCast and
+constant velocity on the same batches). Re-running a matrix skips finished cells and resumes
+an interrupted cell from its ``last.ckpt`` — bit-identical to an uninterrupted run (see
+``SafeCastModule``). A failing cell writes its error to ``results.json`` and ``error.txt`` and
+does not stop the others; the next run retries it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
+
+from safecast.errors import ConfigError
+from safecast.model import ABLATIONS
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of a matrix: its label in tables and the config options that make it."""
+
+    label: str
+    options: tuple[tuple[str, str], ...] = ()
+
+
+METHODS: dict[str, Method] = {
+    **{
+        letter: Method(f"Method {letter}", (("model.model.ablation", letter),))
+        for letter in ABLATIONS
+    },
+    "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
+    "safecast": Method("SafeCast"),
+    "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
+    "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
+}
+"""Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
+ABLATION_METHODS = (*ABLATIONS, "noRSS")
+COMPARE_METHODS = ("safecast", "small", "cslstm")
+REFERENCE = {"ablation": "G", "compare": "safecast"}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (method, seed) run of a matrix over fixed configs."""
+
+    method: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.method}-seed{self.seed}"
+
+    def folder(self, root: Path) -> Path:
+        return root / self.method / f"seed{self.seed}"
+
+
+def parse_methods(text: str, default: Sequence[str]) -> list[str]:
+    """Comma-separated method keys (``A,D,G,noRSS``); empty → ``default``."""
+    methods = [m.strip() for m in text.split(",") if m.strip()] if text else list(default)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ConfigError(f"--methods: unknown {unknown}; choose from {list(METHODS)}")
+    return methods
+
+
+def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
+    """The cell's ``results.json`` (None if it never finished writing one)."""
+    path = cell.folder(root) / "results.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def is_done(root: Path, cell: Cell) -> bool:
+    results = cell_results(root, cell)
+    return results is not None and results.get("status") == "done"
+
+
+def run_cell(argv: Sequence[str], root: str, cell: Cell, group: str) -> dict[str, Any]:
+    """Fit (or resume) and test one cell; returns and writes its ``results.json``.
+
+    ``argv``: the LightningCLI options shared by every cell (``--config`` files, overrides).
+    Errors are caught, recorded and returned as ``{"status": "failed", ...}``.
+    """
+    folder = cell.folder(Path(root))
+    folder.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    try:
+        results = _fit_and_test_cell(list(argv), folder, cell, group)
+        record = {"status": "done", **results}
+    except Exception as error:
+        (folder / "error.txt").write_text(traceback.format_exc())
+        record = {"status": "failed", "error": f"{type(error).__name__}: {error}"}
+    record.update(method=cell.method, seed=cell.seed, wall_s=time.perf_counter() - started)
+    tmp = folder / "results.json.part"
+    tmp.write_text(json.dumps(record, indent=2, sort_keys=True))
+    tmp.replace(folder / "results.json")
+    return record
+
+
+def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) -> dict[str, Any]:
+    from safecast.trainer_cli import lightning_cli
+
+    options = [f"--{key}={value}" for key, value in METHODS[cell.method].options]
+    cli = lightning_cli(
+        [
+            *argv,
+            *options,
+            f"--seed_everything={cell.seed}",
+            f"--trainer.default_root_dir={folder}",
+        ],
+        run=False,
+    )
+    trainer = cli.trainer
+    for callback in trainer.checkpoint_callbacks:
+        if isinstance(callback, ModelCheckpoint):
+            callback.dirpath = str(folder / "checkpoints")
+    trainer.loggers = _cell_loggers(trainer.loggers, folder, cell, group)
+    last = folder / "checkpoints" / "last.ckpt"
+    try:
+        trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=last if last.exists() else None)
+        best = trainer.checkpoint_callback.best_model_path or str(last)
+        metrics = trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
+    finally:
+        for logger in trainer.loggers:
+            if isinstance(logger, WandbLogger):
+                logger.experiment.finish()
+    return {
+        "best_checkpoint": best,
+        "epochs": trainer.current_epoch,
+        "model": {k.split("/", 1)[1]: v for k, v in metrics.items() if k.startswith("test/")},
+        "constant_velocity": {k[3:]: v for k, v in metrics.items() if k.startswith("cv/")},
+    }
+
+
+def _cell_loggers(configured: Sequence[Any], folder: Path, cell: Cell, group: str) -> list[Any]:
+    """The configured logger kinds, re-made under the cell folder (wandb grouped by matrix)."""
+    loggers: list[Any] = []
+    for logger in configured:
+        if isinstance(logger, CSVLogger):
+            loggers.append(CSVLogger(folder, name="csv"))
+        elif isinstance(logger, TensorBoardLogger):
+            loggers.append(TensorBoardLogger(folder, name="tensorboard"))
+        elif isinstance(logger, WandbLogger):
+            loggers.append(
+                WandbLogger(
+                    save_dir=str(folder),
+                    project="safecast",
+                    offline=True,
+                    group=group,
+                    name=cell.name,
+                    tags=[cell.method, f"seed{cell.seed}"],
+                )
+            )
+    return loggers or [CSVLogger(folder, name="csv")]
+
+
+@dataclass
+class Launcher:
+    """How pending cells run: ``inline`` (in this process, one after another) or ``submitit``
+    (one job each; ``cluster`` "local" runs them on this machine through submitit's local
+    executor, "slurm" or None lets submitit pick SLURM where it is available)."""
+
+    kind: str = "inline"
+    cluster: str | None = None
+    timeout_min: int = 24 * 60
+    slurm_partition: str | None = None
+    gpus_per_node: int = 0
+    cpus_per_task: int = 2
+
+    def run(self, argv: Sequence[str], root: Path, cells: Sequence[Cell], group: str) -> None:
+        if self.kind == "inline":
+            for cell in cells:
+                run_cell(argv, str(root), cell, group)
+        elif self.kind == "submitit":
+            self._submitit(argv, root, cells, group)
+        else:
+            raise ConfigError(f"--launcher {self.kind!r}: choose 'inline' or 'submitit'")
+
+    def _submitit(self, argv: Sequence[str], root: Path, cells: Sequence[Cell], group: str):
+        import submitit
+
+        executor = submitit.AutoExecutor(folder=root / "submitit", cluster=self.cluster)
+        params: dict[str, Any] = {"timeout_min": self.timeout_min, "name": group}
+        if executor.cluster == "slurm":
+            params.update(
+                slurm_partition=self.slurm_partition, gpus_per_node=self.gpus_per_node,
+                tasks_per_node=max(1, self.gpus_per_node), cpus_per_task=self.cpus_per_task,
+            )  # fmt: skip
+        executor.update_parameters(**{k: v for k, v in params.items() if v is not None})
+        jobs = [executor.submit(run_cell, list(argv), str(root), cell, group) for cell in cells]
+        for job in jobs:
+            job.result()
+
+
+def run_matrix(
+    argv: Sequence[str],
+    root: Path,
+    methods: Sequence[str],
+    seeds: Sequence[int],
+    launcher: Launcher,
+    group: str,
+) -> list[Cell]:
+    """Run every unfinished cell of ``methods × seeds``; returns all cells (finished or not)."""
+    cells = [Cell(method, seed) for method in methods for seed in seeds]
+    pending = [cell for cell in cells if not is_done(root, cell)]
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "matrix.json").write_text(
+        json.dumps({"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}, indent=2)
+    )
+    launcher.run(argv, root, pending, group)
+    return cells

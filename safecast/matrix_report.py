@@ -1,0 +1,217 @@
+"""Aggregate tables of an experiment matrix: mean ± std over seeds, change against the reference
+method, and whether that change holds across seeds (paired by seed).
+
+A difference "holds" when every seed moves the same way *and* a two-sided paired t-test over
+seeds (``scipy.stats.ttest_rel``) gives p < 0.05; with 3 seeds only a large, steady difference
+passes. RMSE and every other metric here are errors: lower is better, a positive Δ is worse.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from safecast.matrix import METHODS, Cell, cell_results
+
+ALPHA = 0.05
+_RMSE = re.compile(r"^rmse_(\d+(?:\.\d+)?)s$")
+
+
+@dataclass
+class Summary:
+    """One method's values of one metric over seeds, and its paired comparison."""
+
+    values: dict[int, float]
+    delta_pct: float | None = None
+    worse_seeds: int = 0
+    paired_seeds: int = 0
+    p_value: float | None = None
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(list(self.values.values())))
+
+    @property
+    def std(self) -> float:
+        values = list(self.values.values())
+        return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+
+    def formatted(self) -> str:
+        """``mean ± std`` (the mean alone for a single seed)."""
+        return f"{self.mean:.3f} ± {self.std:.3f}" if len(self.values) > 1 else f"{self.mean:.3f}"
+
+    @property
+    def holds(self) -> bool:
+        steady = self.worse_seeds in (0, self.paired_seeds) and self.paired_seeds > 1
+        return steady and self.p_value is not None and self.p_value < ALPHA
+
+
+def metric_names(results: dict[str, float]) -> list[str]:
+    """RMSE per horizon (in order), ``rmse_avg``, then WSADE/WSFDE when present."""
+    horizons = sorted((float(m.group(1)), k) for k in results if (m := _RMSE.match(k)))
+    names = [k for _, k in horizons] + ["rmse_avg"]
+    return names + [k for k in ("wsade", "wsfde") if k in results]
+
+
+def collect(root: Path, cells: Sequence[Cell]) -> dict[str, dict[int, dict[str, Any]]]:
+    """``{method: {seed: results.json}}`` of the finished cells."""
+    done: dict[str, dict[int, dict[str, Any]]] = {}
+    for cell in cells:
+        results = cell_results(root, cell)
+        if results is not None and results.get("status") == "done":
+            done.setdefault(cell.method, {})[cell.seed] = results
+    return done
+
+
+def summarise(
+    done: dict[str, dict[int, dict[str, Any]]], reference: str
+) -> tuple[list[str], dict[str, dict[str, Summary]], dict[str, float]]:
+    """Metric names, ``{method: {metric: Summary}}`` and the constant-velocity values."""
+    if not done:
+        raise ValueError("no finished cell to summarise")
+    first = next(iter(next(iter(done.values())).values()))
+    names = metric_names(first["model"])
+    table: dict[str, dict[str, Summary]] = {}
+    for method, by_seed in done.items():
+        table[method] = {
+            name: Summary({seed: float(r["model"][name]) for seed, r in by_seed.items()})
+            for name in names
+        }
+    if reference in table:
+        for method, rows in table.items():
+            if method != reference:
+                for name, summary in rows.items():
+                    _compare(summary, table[reference][name])
+    cv = {name: float(first["constant_velocity"][name]) for name in names}
+    return names, table, cv
+
+
+def _compare(summary: Summary, reference: Summary) -> None:
+    seeds = sorted(set(summary.values) & set(reference.values))
+    ours = np.array([summary.values[s] for s in seeds])
+    theirs = np.array([reference.values[s] for s in seeds])
+    if reference.mean > 0:
+        summary.delta_pct = 100.0 * (summary.mean / reference.mean - 1.0)
+    summary.paired_seeds = len(seeds)
+    summary.worse_seeds = int((ours > theirs).sum())
+    if len(seeds) > 1 and np.any(ours != theirs):
+        p = float(stats.ttest_rel(ours, theirs).pvalue)
+        summary.p_value = p if math.isfinite(p) else None
+
+
+def _label(name: str) -> str:
+    match = _RMSE.match(name)
+    if match:
+        return f"{float(match.group(1)):g}"
+    return {"rmse_avg": "AVG", "wsade": "WSADE", "wsfde": "WSFDE"}[name]
+
+
+def markdown(
+    names: list[str], table: dict[str, dict[str, Summary]], cv: dict[str, float], reference: str
+) -> str:
+    """Paper layout: one row per horizon (and AVG, WSADE/WSFDE), one column per method with
+    ``mean ± std (Δ% vs reference)``, constant velocity last; then the paired verdict on AVG."""
+    methods = list(table)
+    head = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
+    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
+    ref_label = METHODS[reference].label
+    for name in names:
+        cells = [_label(name)]
+        for method in methods:
+            s = table[method][name]
+            delta = "" if s.delta_pct is None else f" ({s.delta_pct:+.1f} %)"
+            cells.append(f"{s.formatted()}{delta}")
+        ref_mean = table[reference][name].mean if reference in table else None
+        cv_delta = "" if not ref_mean else f" ({100 * (cv[name] / ref_mean - 1):+.1f} %)"
+        cells.append(f"{cv[name]:.3f}{cv_delta}")
+        lines.append("| " + " | ".join(cells) + " |")
+    verdict = [f"vs {ref_label} (AVG, paired)"]
+    key = "wsade" if "wsade" in names else "rmse_avg"
+    for method in methods:
+        s = table[method][key]
+        if s.p_value is None and s.delta_pct is None:
+            verdict.append("reference")
+        else:
+            p = "n/a" if s.p_value is None else f"{s.p_value:.3f}"
+            word = "holds" if s.holds else "within seed noise"
+            verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p = {p}: {word}")
+    verdict.append("")
+    lines.append("| " + " | ".join(verdict) + " |")
+    seeds = sorted({seed for rows in table.values() for seed in rows[key].values})
+    lines.append("")
+    lines.append(
+        f"Test metrics in metres, mean ± std over seeds {seeds}; in brackets the change of the "
+        f"mean against {ref_label} (positive = worse). A difference holds when every seed moves "
+        f"the same way and a paired t-test over seeds gives p < {ALPHA}."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, table: dict[str, dict[str, Summary]]) -> None:
+    """One row per (method, metric): mean, std, seeds, per-seed values, Δ %, paired test."""
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ["method", "label", "metric", "mean", "std", "n_seeds", "values", "delta_pct",
+             "worse_seeds", "paired_seeds", "p_value", "holds"]
+        )  # fmt: skip
+        for method, rows in table.items():
+            for name, s in rows.items():
+                values = ";".join(f"{seed}:{v:.6f}" for seed, v in sorted(s.values.items()))
+                writer.writerow(
+                    [method, METHODS[method].label, name, f"{s.mean:.6f}", f"{s.std:.6f}",
+                     len(s.values), values,
+                     "" if s.delta_pct is None else f"{s.delta_pct:.3f}",
+                     s.worse_seeds, s.paired_seeds,
+                     "" if s.p_value is None else f"{s.p_value:.4f}", s.holds]
+                )  # fmt: skip
+
+
+def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv: dict[str, float]):
+    """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    horizons = [n for n in names if _RMSE.match(n)]
+    x = [float(_label(n)) for n in horizons]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    for method, rows in table.items():
+        ax.errorbar(
+            x, [rows[n].mean for n in horizons], yerr=[rows[n].std for n in horizons],
+            label=METHODS[method].label, capsize=3, marker="o", markersize=3,
+        )  # fmt: skip
+    ax.plot(x, [cv[n] for n in horizons], "k--", label="Constant velocity")
+    ax.set_xlabel("horizon (s)")
+    ax.set_ylabel("RMSE (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
+    """``<root>/<stem>.md``, ``.csv`` and ``.png`` from the finished cells; returns the .md."""
+    names, table, cv = summarise(collect(root, cells), reference)
+    text = markdown(names, table, cv, reference)
+    failed = [
+        f"- {c.name}: {r.get('error')}"
+        for c in cells
+        if (r := cell_results(root, c)) is not None and r.get("status") == "failed"
+    ]
+    if failed:
+        text += "\nFailed cells (rerun the command to retry them):\n" + "\n".join(failed) + "\n"
+    (root / f"{stem}.md").write_text(text)
+    write_csv(root / f"{stem}.csv", table)
+    plot(root / f"{stem}.png", names, table, cv)
+    return root / f"{stem}.md"

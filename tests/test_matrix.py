@@ -1,0 +1,138 @@
+"""The experiment matrix: toy ablation table, kill-and-restart, submitit's local launcher,
+the compare table, and the seed statistics."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from safecast.cli import main
+from safecast.matrix import Cell
+from safecast.matrix_report import markdown, summarise
+from tests.tiny_config import REPO, write_tiny_config
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("matrix-cache")
+
+
+def _results(root: Path, method: str, seed: int) -> dict:
+    return json.loads((root / method / f"seed{seed}" / "results.json").read_text())
+
+
+def test_toy_matrix_writes_the_table(tmp_path: Path, cache: Path) -> None:
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "ablation"
+    main(["ablation", "--config", str(config), "--methods", "D,G", "--seeds", "0,1",
+          "--root", str(root)])  # fmt: skip
+    table = (root / "ablation.md").read_text().splitlines()
+    assert table[0] == "| Horizon (s) | Method D | Method G | Constant velocity |"
+    rows = [line for line in table if line.startswith("| ") and line[2].isdigit()]
+    assert [r.split(" | ")[0] for r in rows] == ["| 1", "| 2", "| 3", "| 4", "| 5"]
+    assert " ± " in rows[0] and " %)" in rows[0]
+    assert any(line.startswith("| AVG |") for line in table)
+    assert "seeds, p = " in table[table.index(next(t for t in table if "paired" in t))]
+    csv = (root / "ablation.csv").read_text().splitlines()
+    assert csv[0].startswith("method,label,metric,mean,std,n_seeds")
+    assert len(csv) == 1 + 2 * 6
+    assert (root / "ablation.png").read_bytes()[:4] == b"\x89PNG"
+    for method in "DG":
+        for seed in (0, 1):
+            cell = root / method / f"seed{seed}"
+            assert (cell / "checkpoints" / "last.ckpt").exists()
+            assert list((cell / "csv").glob("version_*/metrics.csv"))
+            assert _results(root, method, seed)["status"] == "done"
+    assert _results(root, "G", 0)["model"] != _results(root, "G", 1)["model"]
+
+
+def test_killed_matrix_restarts_where_it_stopped(tmp_path: Path, cache: Path) -> None:
+    config = write_tiny_config(tmp_path, cache, max_epochs=2)
+    root = tmp_path / "ablation"
+    base = [sys.executable, "-m", "safecast.cli", "ablation", "--config", str(config),
+            "--methods", "D,G", "--seeds", "0", "--root", str(root)]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(REPO), "WANDB_MODE": "offline"}
+    killer = ["--trainer.callbacks+=tests.kill_callback.KillAtStep",
+              "--trainer.callbacks.step=6", "--trainer.callbacks.root_contains=/G/"]  # fmt: skip
+    killed = subprocess.run([*base, *killer], cwd=REPO, env=env, capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    finished = root / "D" / "seed0" / "results.json"
+    stamp = finished.stat().st_mtime_ns
+    assert not (root / "G" / "seed0" / "results.json").exists()
+    assert (root / "G" / "seed0" / "checkpoints" / "last.ckpt").exists()
+
+    again = subprocess.run(base, cwd=REPO, env=env, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert finished.stat().st_mtime_ns == stamp  # the finished cell was not redone
+    assert _results(root, "G", 0)["status"] == "done"
+
+    straight = tmp_path / "straight"
+    main(["ablation", "--config", str(config), "--methods", "G", "--seeds", "0",
+          "--root", str(straight)])  # fmt: skip
+    assert _results(straight, "G", 0)["model"] == _results(root, "G", 0)["model"]
+
+
+def test_submitit_local_launcher_runs_a_cell(tmp_path: Path, cache: Path) -> None:
+    pytest.importorskip("submitit")
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "ablation"
+    main(["ablation", "--config", str(config), "--methods", "G", "--seeds", "0",
+          "--root", str(root), "--launcher", "submitit", "--cluster", "local"])  # fmt: skip
+    assert _results(root, "G", 0)["status"] == "done"
+    assert list((root / "submitit").glob("*_result.pkl"))
+
+
+def test_failing_cell_is_recorded_and_others_run(tmp_path: Path, cache: Path) -> None:
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "ablation"
+    main(["ablation", "--config", str(config), "--methods", "G,small", "--seeds", "0",
+          "--root", str(root), "--model.model.ablation", "A"])  # fmt: skip
+    failed = _results(root, "small", 0)
+    assert failed["status"] == "failed" and "full model only" in failed["error"]
+    assert (root / "small" / "seed0" / "error.txt").exists()
+    assert "Failed cells" in (root / "ablation.md").read_text()
+
+
+def test_compare_table(tmp_path: Path, cache: Path) -> None:
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "compare"
+    main(["compare", "--config", str(config), "--root", str(root)])
+    lines = (root / "compare.md").read_text().splitlines()
+    assert lines[0] == "| Model | 1 | 2 | 3 | 4 | 5 | AVG | parameters | ms / 128-batch |"
+    labels = [line.split(" | ")[0] for line in lines[2:6]]
+    assert labels == ["| SafeCast", "| SafeCast (small)", "| CS-LSTM", "| Constant velocity"]
+    assert "| 194,954 |" in lines[4]
+
+
+def _fake(values: dict[str, list[float]]) -> dict:
+    metrics = {f"rmse_{h}s": float(h) for h in range(1, 6)}
+    done = {}
+    for method, seeds in values.items():
+        done[method] = {
+            seed: {
+                "model": {**metrics, "rmse_avg": v},
+                "constant_velocity": {**metrics, "rmse_avg": 9.0},
+            }
+            for seed, v in enumerate(seeds)
+        }
+    return done
+
+
+def test_seed_statistics_and_the_paired_verdict() -> None:
+    done = _fake({"G": [1.0, 1.1, 1.2], "C": [1.5, 1.62, 1.69], "D": [0.9, 1.2, 1.25]})
+    names, table, cv = summarise(done, "G")
+    assert table["G"]["rmse_avg"].mean == pytest.approx(1.1)
+    assert table["G"]["rmse_avg"].std == pytest.approx(0.1)
+    steady, noisy = table["C"]["rmse_avg"], table["D"]["rmse_avg"]
+    assert steady.delta_pct == pytest.approx(100 * (1.6033333 / 1.1 - 1), rel=1e-4)
+    assert steady.worse_seeds == 3 and steady.holds
+    assert noisy.worse_seeds == 2 and not noisy.holds
+    text = markdown(names, table, cv, "G")
+    assert "1.100 ± 0.100" in text and "worse in 3/3 seeds" in text and ": holds" in text
+    assert Cell("G", 2).name == "G-seed2"
