@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint simulate data-stats bench bench-data bench-infer
+.PHONY: run test lint simulate data-stats ablation compare bench bench-data bench-infer
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,26 @@ run: $(STAMP)
 	$(BIN)/safecast simulate
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml
 	WANDB_MODE=offline $(BIN)/safecast run $(QUICK)
+
+## Experiment matrices (resumable: rerun the same command to finish an interrupted one).
+## DATA = a config in experiments/ (sumo, ngsim, highd, apolloscape, mocad); PROFILE = a budget
+## overlay in experiments/ (ablation: about 1 h for the SUMO ablation) or "full" for the
+## dataset config's own budget; SEEDS and METHODS are comma-separated; ARGS adds CLI options.
+DATA ?= sumo
+PROFILE ?= ablation
+SEEDS ?= 0,1,2
+METHODS ?=
+MATRIX = --config experiments/$(DATA).yaml $(if $(filter full,$(PROFILE)),,--config experiments/$(PROFILE).yaml) \
+	$(if $(METHODS),--methods $(METHODS)) $(ARGS)
+
+## Methods A-G and SafeCast(-RSS) x SEEDS: <default_root_dir>/ablation/ablation.{md,csv,png}.
+ablation: $(STAMP)
+	WANDB_MODE=offline $(BIN)/safecast ablation $(MATRIX) --seeds $(SEEDS)
+
+## SafeCast, SafeCast-small, CS-LSTM and constant velocity on one split (seed 0 unless SEEDS
+## is given on the command line): <default_root_dir>/compare/compare.md.
+compare: $(STAMP)
+	WANDB_MODE=offline $(BIN)/safecast compare $(MATRIX) --seeds $(if $(filter command line,$(origin SEEDS)),$(SEEDS),0)
 
 ## The test suite.
 test: $(STAMP)
