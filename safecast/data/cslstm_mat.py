@@ -148,7 +148,7 @@ def read_samples(
     return sets, extra if split is None else {**extra, "split": split}
 
 
-def _traj_columns(layout: Layout) -> dict[int, str]:
+def traj_columns(layout: Layout) -> dict[int, str]:
     """Used ``traj`` columns (index → name)."""
     used = {0: "dsId", 1: "vehId", 2: "frame", layout.lat: "lateral maneuver"}
     if layout.v_class is None:
@@ -158,7 +158,7 @@ def _traj_columns(layout: Layout) -> dict[int, str]:
 
 def _usable_traj(path: Path, traj: np.ndarray, layout: Layout, report: DropReport) -> np.ndarray:
     """``traj`` rows with every used value finite and integer (module docstring)."""
-    used = _traj_columns(layout)
+    used = traj_columns(layout)
     columns = list(used)
     keep = finite_rows(traj[:, columns], [f"traj {n}" for n in used.values()], report)
     traj = traj[keep]
@@ -179,7 +179,7 @@ def _usable_traj(path: Path, traj: np.ndarray, layout: Layout, report: DropRepor
     return traj
 
 
-def _track_rows(layout: Layout) -> dict[int, str]:
+def track_rows(layout: Layout) -> dict[int, str]:
     """Used rows of a ``tracks`` cell (index → name)."""
     names = ("frame", "x", "y") if layout.v_class is None else TRACK_ROWS_HLTP
     return dict(enumerate(names))
@@ -201,7 +201,7 @@ def _dataset(
     counts = [b.shape[1] for b in blocks]
     stacked = np.concatenate(blocks, axis=1) if blocks else np.zeros((layout.track_rows, 0))
     vehicle = np.repeat(np.asarray(ids, np.int64), counts)
-    used = _track_rows(layout)
+    used = track_rows(layout)
     keep = finite_rows(stacked[list(used)].T, [f"tracks {n}" for n in used.values()], report)
     stacked, vehicle = stacked[:, keep], vehicle[keep]
 

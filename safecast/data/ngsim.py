@@ -12,7 +12,7 @@ constant within a period: per location, the sorted offsets are cut where two con
 are more than ``PERIOD_GAP_MS`` apart, and each cut-out cluster holding at least
 ``MIN_PERIOD_SHARE`` of the location's rows is a period ``p0, p1, ...`` (in time order). Rows of a
 smaller cluster (a jumped or corrupt ``Global_Time``) are dropped and counted, never a phantom
-recording.
+recording. Without a ``Global_Time`` column, each location is one period.
 
 Columns used, and what happens to a bad value (see :mod:`safecast.data.checks`):
 
@@ -97,7 +97,7 @@ def _usable_rows(
         empty = frame["Location"].isna() | (frame["Location"].astype(str).str.strip() == "")
         report.drop("empty Location", int(empty.sum()))
         frame = frame.loc[~empty.to_numpy()]
-    used = list(REQUIRED) + (["Global_Time"] if is_csv else [])
+    used = list(REQUIRED) + (["Global_Time"] if is_csv and "Global_Time" in frame else [])
     frame = frame.loc[finite_rows(frame[used].to_numpy(np.float64), used, report)]
     for column in ID_COLUMNS:
         values = frame[column].to_numpy(np.float64)
@@ -108,7 +108,10 @@ def _usable_rows(
 def _recordings(frame: pd.DataFrame, report: DropReport) -> pd.Series:
     """Recording suffix of each CSV row (``:location``, ``:pK``); NaN for rows of no period."""
     location = frame["Location"].astype(str) if "Location" in frame else None
-    offset = (frame["Global_Time"] - 100.0 * frame["Frame_ID"]).to_numpy()
+    if "Global_Time" in frame:
+        offset = (frame["Global_Time"] - 100.0 * frame["Frame_ID"]).to_numpy()
+    else:
+        offset = np.zeros(len(frame))
     period = np.empty(len(frame), np.int64)
     groups = {"": np.arange(len(frame))} if location is None else location.groupby(location).indices
     for rows in groups.values():

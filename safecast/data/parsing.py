@@ -144,9 +144,13 @@ def read_csv_table(
     ``case_insensitive``), a data line with another field count than the header, a header
     without data rows.
     """
-    number, header_line = source.head(1)[0]
+    lines = source.head(2)
+    number, header_line = lines[0]
     header = [name.strip() for name in next(csv.reader([header_line.decode("utf-8", "replace")]))]
     _check_header(source, header, required, case_insensitive)
+    if len(lines) < 2:
+        raise DataFormatError(source.path, f"no data rows after the header (line {number})")
+    _check_first_row(source, lines[1], len(header))
     try:
         frame = pd.read_csv(
             io.BytesIO(source.text), engine="c", low_memory=False, index_col=False,
@@ -163,9 +167,6 @@ def read_csv_table(
     except ValueError as err:
         raise source.error(f"not a well-formed CSV file: {err}") from None
     frame.columns = [str(c).strip() for c in frame.columns]
-    if frame.empty:
-        raise DataFormatError(source.path, f"no data rows after the header (line {number})")
-    _check_first_row(source, len(header))
     if frame.isna().any(axis=None):
         _check_field_counts(source, len(header))
     return frame
@@ -190,9 +191,9 @@ def _check_header(
         raise DataFormatError(source.path, f"missing column(s) {missing}; header has {header}")
 
 
-def _check_first_row(source: TextSource, expected: int) -> None:
+def _check_first_row(source: TextSource, first: tuple[int, bytes], expected: int) -> None:
     """pandas takes surplus fields of the first data row as an index: count them here."""
-    number, line = source.head(2)[1]
+    number, line = first
     fields = next(csv.reader([line.decode("utf-8", "replace")]))
     if len(fields) != expected:
         raise DataFormatError(
