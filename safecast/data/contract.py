@@ -1,4 +1,4 @@
-"""The one sample/batch contract every dataset produces (DESIGN.md, "One sample, one batch").
+"""The one sample/batch contract every dataset produces ("one sample, one batch").
 
 A sample is one target at one time ``t`` with ``N`` agents, index 0 being the target. Every
 quantity is SI and expressed in the target frame at ``t``: origin at the target, ``y`` along the

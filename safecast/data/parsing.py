@@ -175,7 +175,7 @@ def read_csv_table(
 def _check_header(
     source: TextSource, header: list[str], required: Sequence[str], case_insensitive: bool
 ) -> None:
-    norm = (lambda s: s.lower()) if case_insensitive else (lambda s: s)
+    norm = str.lower if case_insensitive else str
     wanted = {norm(c) for c in required}
     seen: dict[str, str] = {}
     for name in header:

@@ -8,10 +8,10 @@ to its last frame, so the row of (vehicle, frame) is found by arithmetic — win
 Bounded by construction: before allocating, :func:`densify` checks the tracks against
 :class:`TrackLimits` and raises a :class:`DataFormatError` naming the file and the vehicle for
 a non-finite or implausibly large value (``|x|``, ``|y|``, speed or acceleration above
-``MAX_ABS_VALUE``: beyond any road, and where float32 features lose their metre), a track
-longer than ``max_track_s``, a gap inside one track longer than ``max_gap_s``, or holes that
-would make the layout more than ``MAX_FILL`` times the rows (plus ``FILL_SLACK``). So one row
-at frame 10⁹ is an error, not tens of gigabytes.
+``MAX_ABS_VALUE``, far beyond any recording area; float32 features still resolve 0.1 m there),
+a track longer than ``max_track_s``, a gap inside one track longer than ``max_gap_s``, or holes
+that would make the layout more than ``MAX_FILL`` times the rows (plus ``FILL_SLACK``). So one
+row at frame 10⁹ is an error, not tens of gigabytes.
 """
 
 from __future__ import annotations
