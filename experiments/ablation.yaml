@@ -1,5 +1,5 @@
 # Budget profile of `make ablation` / `make compare`: each cell (method × seed) trains 4 epochs
-# on a fixed 16 000-sample subset of the training split and is tested on a fixed 16 000-sample
+# on a fixed 12 000-sample subset of the training split and is tested on a fixed 16 000-sample
 # subset of the test split (the subsets depend on data.seed only, so every cell sees the same
 # samples), sized so that 8 methods × 3 seeds on the SUMO default take about an hour on 2 CPU
 # cores. Use on top of a dataset config; PROFILE=full in make drops it (the dataset's own budget).
@@ -11,6 +11,6 @@ model:
 data:
   init_args:
     max_samples:
-      train: 16000
+      train: 12000
       val: 4000
       test: 16000

@@ -1,4 +1,4 @@
-"""Constant-velocity (CV) reference (DESIGN.md, "The SUMO default" and "Evaluation protocol").
+"""Constant-velocity (CV) reference (docs/design.md, "The SUMO default" and "Evaluation protocol").
 
 The target (agent 0) is extrapolated from its last observed position ``hist[:, -1, 0, :2]``
 (the origin of the target frame) with its last observed velocity. The velocity is the finite

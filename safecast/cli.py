@@ -17,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from jsonargparse import ArgumentParser, Namespace, lazy_instance
+from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.cli import LightningCLI
 from omegaconf import OmegaConf
 from rich.console import Console
@@ -230,7 +231,13 @@ COMMANDS = {
 }
 
 
-USER_ERRORS = (ConfigError, DataFormatError, TrainingError, FileNotFoundError)
+USER_ERRORS = (
+    ConfigError,
+    DataFormatError,
+    TrainingError,
+    FileNotFoundError,
+    MisconfigurationException,
+)
 """Errors caused by the input or the settings: printed as one line (``--debug`` or
 ``SAFECAST_DEBUG=1`` shows the traceback). Any other exception is a bug and keeps its
 traceback."""

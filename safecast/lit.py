@@ -57,7 +57,7 @@ class SafeCastModule(L.LightningModule):
         rate_hz: model rate of the future points (5 Hz highway, 2 Hz ApolloScape).
         horizons_s: horizons reported as RMSE (seconds ahead).
         estimate_rss: estimate the RSS accelerations from the training split at the start of
-            fitting (DESIGN.md); the values are printed and stored in the checkpoint.
+            fitting (docs/design.md, "RSS"); the values are printed and stored in the checkpoint.
         per_type_metrics: also report ADE/FDE per agent type and WSADE/WSFDE (ApolloScape).
         nonfinite_loss: what a non-finite training loss does: ``"raise"`` stops the run with a
             :class:`TrainingError` naming the batch's recordings, vehicles and frames;

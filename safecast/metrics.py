@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md, "Evaluation protocol").
+"""Evaluation metrics (docs/design.md, "Evaluation protocol").
 
 Every metric is a ``torchmetrics.Metric`` whose states are sums and counts reduced with
 ``dist_reduce_fx="sum"``, so results are exact across batches and under DDP. Sums are kept in

@@ -87,6 +87,7 @@ def test_unknown_scenario_names_the_choices(capsys) -> None:
         ("--data.init_args.num_workers", "-1", "data.num_workers = -1 is not allowed"),
         ("--model.lr", "-0.1", "model.lr = -0.1 is not allowed"),
         ("--model.restart_epochs", "0", "model.restart_epochs = 0 is not allowed"),
+        ("--trainer.max_epochs", "-5", "`max_epochs` must be a non-negative integer or -1"),
     ],
 )
 def test_numeric_settings_are_validated(trained: Path, option, value, message, capsys) -> None:
