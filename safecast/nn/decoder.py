@@ -147,7 +147,7 @@ def select_mode(out: dict[str, Tensor], mode: Tensor) -> Tensor:
 
 def most_probable_mode(out: dict[str, Tensor]) -> Tensor:
     """The mode argmax lateral × argmax longitudinal (the single mode under ablation D),
-    ``[B, T_f, 5]`` — the evaluation mode (docs/design.md, "Evaluation protocol") for RMSE/ADE/FDE."""
+    ``[B, T_f, 5]`` — the mode RMSE/ADE/FDE score (docs/design.md, "Evaluation protocol")."""
     if "lat_logits" not in out:
         return out["traj"][:, 0]
     n_lon = out["lon_logits"].shape[-1]

@@ -5,8 +5,8 @@ acceleration lane inside a 600 m recorded window and a downstream speed-limit bo
 stop-and-go waves travel back through the window. ``FREE_FLOW`` is highD-like: no bottleneck,
 lighter demand, 20 % trucks, calmer drivers and no overtaking on the right.
 
-``CONGESTED`` uses the documented settings with one change: cars' ``lcSpeedGainRight`` is 1.0 (SUMO's
-default 0.1 left about 0.35 lane changes per vehicle-km). Measured on seeds 1-3, 15 min each
+``CONGESTED`` uses the documented settings with one change: cars' ``lcSpeedGainRight`` is 1.0
+(SUMO's default 0.1 left about 0.35 lane changes per vehicle-km). Measured on seeds 1-3, 15 min each
 (constant-velocity baseline, 3 s history, 5 s future, 5 Hz): RMSE 2.42-2.86 m at 3 s (mean 2.64,
 US-101 2.98) and 6.03-7.12 m at 5 s (mean 6.58, US-101 6.46), 0.56-0.94 lane changes per
 vehicle-km (US-101 0.91), median speed 12.8-13.8 m/s, median time headway 1.83 s. Lateral motion
