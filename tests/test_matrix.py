@@ -58,7 +58,7 @@ def test_killed_matrix_restarts_where_it_stopped(tmp_path: Path, cache: Path) ->
     base = [sys.executable, "-m", "safecast.cli", "ablation", "--config", str(config),
             "--methods", "D,G", "--seeds", "0", "--root", str(root)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(REPO), "WANDB_MODE": "offline"}
-    killer = ["--trainer.callbacks+=tests.kill_callback.KillAtStep",
+    killer = ["--trainer.callbacks+=tests.callbacks.KillAtStep",
               "--trainer.callbacks.step=6", "--trainer.callbacks.root_contains=/G/"]  # fmt: skip
     killed = subprocess.run([*base, *killer], cwd=REPO, env=env, capture_output=True, text=True)
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]

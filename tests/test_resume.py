@@ -56,7 +56,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     mid_epoch = BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
     killed = _fit(
         configs["killed"],
-        "--trainer.callbacks+=tests.kill_callback.KillAtStep",
+        "--trainer.callbacks+=tests.callbacks.KillAtStep",
         f"--trainer.callbacks.step={mid_epoch}",
     )
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
@@ -92,14 +92,13 @@ def test_last_checkpoint_is_the_latest_epoch_every_epoch(runs: dict[str, Path]) 
 
 
 def test_last_checkpoint_written_after_a_non_improving_epoch(tmp_path: Path) -> None:
-    """lr = 0 after the first epoch: validation cannot improve, last.ckpt still moves on."""
-    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=2)
-    done = _fit(config, "--model.lr", "1e-12", "--model.pretrain_epochs", "0")
+    """Validation gets worse after epoch 0: best stays at epoch 0, last.ckpt moves on."""
+    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=3)
+    done = _fit(config, "--trainer.callbacks+=tests.callbacks.WorseningMonitor")
     assert done.returncode == 0, done.stderr[-3000:]
-    last = _last(config)
-    assert last["epoch"] == 1
-    best = [p for p in (tmp_path / "out" / "checkpoints").glob("best-*.ckpt")]
-    assert len(best) == 1
+    assert _last(config)["epoch"] == 2
+    best = list((tmp_path / "out" / "checkpoints").glob("best-*.ckpt"))
+    assert [p.name for p in best] == ["best-epoch=00.ckpt"]
 
 
 def test_epoch_sampler_order_depends_on_seed_and_epoch_only() -> None:

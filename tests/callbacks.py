@@ -1,4 +1,4 @@
-"""A callback that SIGKILLs its own process at a given training step (for the resume test)."""
+"""Callbacks the tests put into real ``fit`` runs through the CLI."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import os
 import signal
 
 import lightning as L
+import torch
 
 
 class KillAtStep(L.Callback):
@@ -19,3 +20,14 @@ class KillAtStep(L.Callback):
     def on_train_batch_start(self, trainer: L.Trainer, *args: object) -> None:
         if trainer.global_step == self.step and self.root_contains in trainer.default_root_dir:
             os.kill(os.getpid(), signal.SIGKILL)
+
+
+class WorseningMonitor(L.Callback):
+    """Overwrite ``monitor`` with the epoch number after every validation, so no epoch after
+    the first improves (runs before the ``ModelCheckpoint``s, which Lightning calls last)."""
+
+    def __init__(self, monitor: str = "val/rmse_avg") -> None:
+        self.monitor = monitor
+
+    def on_validation_end(self, trainer: L.Trainer, *args: object) -> None:
+        trainer.callback_metrics[self.monitor] = torch.tensor(float(trainer.current_epoch))
