@@ -15,6 +15,7 @@ import numpy as np
 
 from safecast.data.contract import LatManeuver, LonManeuver
 from safecast.data.tracks import DenseTracks, TrackLimits, Tracks, densify
+from safecast.errors import require
 
 NGSIM_NEIGHBOUR_RANGE_M = 90 * 0.3048
 
@@ -41,6 +42,17 @@ class WindowConfig:
     decel_ratio: float = 0.8
     max_track_s: float = TrackLimits.max_track_s
     max_gap_s: float = TrackLimits.max_gap_s
+
+    def __post_init__(self) -> None:
+        for name in ("hist_len", "fut_len", "step", "stride"):
+            require(getattr(self, name) >= 1, f"window.{name}", getattr(self, name), ">= 1")
+        for name in ("neighbour_range_m", "max_track_s", "max_gap_s"):
+            require(getattr(self, name) > 0, f"window.{name}", getattr(self, name), "> 0")
+        require(
+            0 < self.decel_ratio < 1 < self.accel_ratio,
+            "window.decel_ratio/accel_ratio", (self.decel_ratio, self.accel_ratio),
+            "0 < decel_ratio < 1 < accel_ratio",
+        )  # fmt: skip
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
