@@ -36,21 +36,47 @@ def constant_velocity(batch: Mapping[str, Tensor], t_f: int, dt: float) -> Tenso
     return last[:, None, :] + times[None, :, None] * velocity[:, None, :]
 
 
+def mean_velocity(batch: Mapping[str, Tensor], t_f: int, dt: float) -> Tensor:
+    """Constant-velocity forecast from the target's *mean* observed velocity, ``[B, t_f, 2]``:
+    the displacement from its first to its last observed history point over the time between
+    them (the recorded velocity when only the last point is observed). Averaging over the
+    history smooths the frame-timing jitter of low-rate data such as ApolloScape's 2 Hz."""
+    hist, hist_mask = batch["hist"], batch["hist_mask"]
+    steps = torch.arange(hist.shape[1], device=hist.device)
+    observed = hist_mask[:, :, 0]
+    first = torch.where(observed, steps, hist.shape[1]).amin(1)
+    last = hist[:, -1, 0, :2]
+    start = hist[
+        torch.arange(hist.shape[0], device=hist.device), first.clamp(max=hist.shape[1] - 1), 0, :2
+    ]
+    span = (hist.shape[1] - 1 - first).to(hist.dtype) * dt
+    velocity = torch.where(
+        (span > 0)[:, None], (last - start) / span.clamp(min=dt)[:, None], hist[:, -1, 0, 2:4]
+    )
+    times = dt * torch.arange(1, t_f + 1, dtype=hist.dtype, device=hist.device)
+    return last[:, None, :] + times[None, :, None] * velocity[:, None, :]
+
+
 class ConstantVelocity(nn.Module):
     """CV baseline with the model's output layout, so the same evaluation code runs it.
 
     ``forward(batch)`` returns ``{"traj": [B, 1, T_f, 5]}``: one mode with channels
     (mu_x, mu_y, sigma_x, sigma_y, rho) = (CV means, 1, 1, 0). It has no parameters.
+    ``velocity``: ``"last"`` (the last two points, :func:`constant_velocity`) or ``"mean"``
+    (:func:`mean_velocity`).
     """
 
-    def __init__(self, dt: float, t_f: int) -> None:
+    def __init__(self, dt: float, t_f: int, velocity: str = "last") -> None:
         super().__init__()
+        if velocity not in ("last", "mean"):
+            raise ValueError(f"velocity must be 'last' or 'mean', got {velocity!r}")
         self.dt = dt
         self.t_f = t_f
+        self.extrapolate = constant_velocity if velocity == "last" else mean_velocity
 
     def forward(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:
         """Unimodal CV forecast with unit sigma and zero correlation."""
-        mean = constant_velocity(batch, self.t_f, self.dt)
+        mean = self.extrapolate(batch, self.t_f, self.dt)
         ones = torch.ones_like(mean)
         rho = torch.zeros_like(mean[..., :1])
         return {"traj": torch.cat([mean, ones, rho], dim=-1)[:, None]}

@@ -114,13 +114,14 @@ def run_cmd(argv: list[str]) -> None:
 
 MATRIX_OPTIONS = {
     "--methods": "method keys (ablation: A-G,noRSS; compare: safecast,small,cslstm)",
-    "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare)",
+    "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare and cv)",
     "--root": "matrix folder (default <trainer.default_root_dir>/<ablation|compare>)",
     "--launcher": "inline (default) or submitit",
     "--cluster": "submitit cluster: local, slurm or debug (default: SLURM when available)",
     "--timeout_min": "submitit job time limit in minutes",
     "--slurm_partition": "SLURM partition",
     "--gpus_per_node": "GPUs per SLURM job (one DDP rank per GPU)",
+    "--folds": "cv only: number of folds of the k-fold by recording (default 5)",
 }
 
 
@@ -148,9 +149,14 @@ def _matrix_cmd(argv: list[str], kind: str) -> None:
             console.print(f"  {key:18} {text}")
         return
     own, rest = _split_matrix_options(argv)
-    defaults = matrix.ABLATION_METHODS if kind == "ablation" else matrix.COMPARE_METHODS
+    defaults = {
+        "ablation": matrix.ABLATION_METHODS,
+        "compare": matrix.COMPARE_METHODS,
+        "cv": matrix.KFOLD_METHODS,
+    }[kind]
     methods = matrix.parse_methods(own.get("methods", ""), defaults)
     seeds_text = own.get("seeds", "0,1,2" if kind == "ablation" else "0")
+    folds = int(own.get("folds", 5)) if kind == "cv" else None
     try:
         seeds = [int(s) for s in seeds_text.split(",") if s.strip()]
     except ValueError:
@@ -165,10 +171,14 @@ def _matrix_cmd(argv: list[str], kind: str) -> None:
         gpus_per_node=int(own.get("gpus_per_node", 0)),
     )
     del probe
-    cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group=f"{kind}-{root.name}")
-    reference = matrix.REFERENCE[kind]
+    group = f"{kind}-{root.name}"
+    cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group, folds)
+    reference = matrix.REFERENCE.get(kind, "safecast")
     if kind == "ablation":
         path = matrix_report.write_report(root, cells, reference, "ablation")
+    elif kind == "cv":
+        path = root / "cv.md"
+        path.write_text(matrix_report.kfold_markdown(root, cells))
     else:
         from safecast.compare import markdown
 
@@ -188,6 +198,12 @@ def compare_cmd(argv: list[str]) -> None:
     """SafeCast beside SafeCast-small, CS-LSTM and constant velocity on one split
     (``<root>/compare.md``: metrics, parameters, ms per 128-batch)."""
     _matrix_cmd(argv, "compare")
+
+
+def cv_cmd(argv: list[str]) -> None:
+    """k-fold cross-validation by recording (``--folds 5``): SafeCast and SafeCast-small beside
+    both constant-velocity references, mean ± std over folds (``<root>/cv.md``)."""
+    _matrix_cmd(argv, "cv")
 
 
 def params_cmd(argv: list[str]) -> None:
@@ -224,6 +240,7 @@ COMMANDS = {
     "run": run_cmd,
     "ablation": ablation_cmd,
     "compare": compare_cmd,
+    "cv": cv_cmd,
     "simulate": simulate_cmd,
     "data-stats": data_stats_cmd,
     "params": params_cmd,

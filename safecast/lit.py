@@ -3,8 +3,8 @@
 Ground-truth maneuvers select the mode the loss trains (the decoder always decodes all 9
 maneuver combinations, so the labels never enter the network); validation and test score the
 most probable mode (argmax lateral × argmax longitudinal) and never look at the labels except
-to compute maneuver accuracy. Every test also evaluates the constant-velocity reference on the
-same batches with the same metrics.
+to compute maneuver accuracy. Every test also evaluates two constant-velocity references (last
+two points, ``cv/``; mean observed velocity, ``cvm/``) on the same batches with the same metrics.
 """
 
 from __future__ import annotations
@@ -29,6 +29,11 @@ from safecast.networks import Network, build_network
 from safecast.nn.cslstm import CSLSTMConfig
 from safecast.nn.decoder import mode_log_probs, most_probable_mode
 from safecast.safety.params import RSSParams, estimate_rss_params
+
+REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mean")}
+"""Kinematic references scored on every test batch: log prefix → (results name, velocity):
+constant velocity from the last two points (``cv/``) and from the mean observed velocity
+(``cvm/``)."""
 
 
 def _trajectory_metrics(
@@ -108,8 +113,18 @@ class SafeCastModule(L.LightningModule):
                 for stage in ("val", "test")
             }
         )
-        self.cv_metrics = _trajectory_metrics(rate_hz, horizons_s, t_f, per_type_metrics)
-        self.cv = ConstantVelocity(dt=1.0 / rate_hz, t_f=t_f)
+        self.references = nn.ModuleDict(
+            {
+                prefix: ConstantVelocity(dt=1.0 / rate_hz, t_f=t_f, velocity=velocity)
+                for prefix, (_, velocity) in REFERENCES.items()
+            }
+        )
+        self.reference_metrics = nn.ModuleDict(
+            {
+                prefix: _trajectory_metrics(rate_hz, horizons_s, t_f, per_type_metrics)
+                for prefix in REFERENCES
+            }
+        )
 
     @property
     def rss(self) -> RSSParams | None:
@@ -197,8 +212,9 @@ class SafeCastModule(L.LightningModule):
     def _evaluate(self, batch: dict[str, Tensor], stage: str) -> None:
         self.eval_metrics[stage].update(self.net(batch), batch)
         if stage == "test":
-            cv = most_probable_mode(self.cv(batch))[..., :2]
-            _update(self.cv_metrics, cv, batch)
+            for prefix, reference in self.references.items():
+                pred = most_probable_mode(reference(batch))[..., :2]
+                _update(self.reference_metrics[prefix], pred, batch)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         self._evaluate(batch, "val")
@@ -211,10 +227,12 @@ class SafeCastModule(L.LightningModule):
 
     def on_test_epoch_end(self) -> None:
         results = self._log_epoch("test")
-        cv = _flatten(self.cv_metrics.compute())
-        self.cv_metrics.reset()
-        self.log_dict({f"cv/{k}": v for k, v in cv.items()})
-        self.test_results = {"model": results, "constant_velocity": cv}
+        self.test_results = {"model": results}
+        for prefix, (name, _) in REFERENCES.items():
+            values = _flatten(self.reference_metrics[prefix].compute())
+            self.reference_metrics[prefix].reset()
+            self.log_dict({f"{prefix}/{k}": v for k, v in values.items()})
+            self.test_results[name] = values
 
     def _log_epoch(self, stage: str) -> dict[str, float]:
         values = self.eval_metrics[stage].compute_and_reset(self.net.config.multimodal)

@@ -49,22 +49,38 @@ METHODS: dict[str, Method] = {
 """Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
 ABLATION_METHODS = (*ABLATIONS, "noRSS")
 COMPARE_METHODS = ("safecast", "small", "cslstm")
+KFOLD_METHODS = ("safecast", "small")
 REFERENCE = {"ablation": "G", "compare": "safecast"}
 
 
 @dataclass(frozen=True)
 class Cell:
-    """One (method, seed) run of a matrix over fixed configs."""
+    """One (method, seed[, fold of a k-fold]) run of a matrix over fixed configs."""
 
     method: str
     seed: int
+    fold: int | None = None
+    folds: int | None = None
 
     @property
     def name(self) -> str:
-        return f"{self.method}-seed{self.seed}"
+        fold = "" if self.fold is None else f"-fold{self.fold}"
+        return f"{self.method}-seed{self.seed}{fold}"
 
     def folder(self, root: Path) -> Path:
-        return root / self.method / f"seed{self.seed}"
+        folder = root / self.method / f"seed{self.seed}"
+        return folder if self.fold is None else folder / f"fold{self.fold}"
+
+    def options(self) -> list[str]:
+        """The CLI options that make this cell out of the matrix's shared ones."""
+        options = [f"--{key}={value}" for key, value in METHODS[self.method].options]
+        options.append(f"--seed_everything={self.seed}")
+        if self.fold is not None:
+            options += [
+                f"--data.init_args.folds={self.folds}",
+                f"--data.init_args.fold={self.fold}",
+            ]
+        return options
 
 
 def parse_methods(text: str, default: Sequence[str]) -> list[str]:
@@ -112,14 +128,8 @@ def run_cell(argv: Sequence[str], root: str, cell: Cell, group: str) -> dict[str
 def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) -> dict[str, Any]:
     from safecast.trainer_cli import lightning_cli
 
-    options = [f"--{key}={value}" for key, value in METHODS[cell.method].options]
     cli = lightning_cli(
-        [
-            *argv,
-            *options,
-            f"--seed_everything={cell.seed}",
-            f"--trainer.default_root_dir={folder}",
-        ],
+        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"],
         run=False,
     )
     trainer = cli.trainer
@@ -141,6 +151,7 @@ def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) ->
         "epochs": trainer.current_epoch,
         "model": {k.split("/", 1)[1]: v for k, v in metrics.items() if k.startswith("test/")},
         "constant_velocity": {k[3:]: v for k, v in metrics.items() if k.startswith("cv/")},
+        "mean_velocity": {k[4:]: v for k, v in metrics.items() if k.startswith("cvm/")},
     }
 
 
@@ -211,13 +222,21 @@ def run_matrix(
     seeds: Sequence[int],
     launcher: Launcher,
     group: str,
+    folds: int | None = None,
 ) -> list[Cell]:
-    """Run every unfinished cell of ``methods × seeds``; returns all cells (finished or not)."""
-    cells = [Cell(method, seed) for method in methods for seed in seeds]
+    """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording);
+    returns all cells (finished or not)."""
+    fold_ids: list[int | None] = list(range(folds)) if folds else [None]
+    cells = [
+        Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
+    ]
     pending = [cell for cell in cells if not is_done(root, cell)]
     root.mkdir(parents=True, exist_ok=True)
     (root / "matrix.json").write_text(
-        json.dumps({"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}, indent=2)
+        json.dumps(
+            {"argv": list(argv), "methods": list(methods), "seeds": list(seeds), "folds": folds},
+            indent=2,
+        )
     )
     launcher.run(argv, root, pending, group)
     return cells

@@ -215,3 +215,53 @@ def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -
     write_csv(root / f"{stem}.csv", table)
     plot(root / f"{stem}.png", names, table, cv)
     return root / f"{stem}.md"
+
+
+PER_TYPE = ("wsade", "wsfde", "ade_vehicle", "fde_vehicle", "ade_pedestrian", "fde_pedestrian",
+            "ade_bicycle", "fde_bicycle")  # fmt: skip
+KFOLD_REFERENCES = {
+    "constant_velocity": "CV (last two points)",
+    "mean_velocity": "CV (mean velocity)",
+}
+
+
+def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
+    """k-fold table: one row per method and per kinematic reference, each metric as mean ± std
+    over folds (a fold's value is the mean over its seeds). ApolloScape-style results get
+    WSADE, WSFDE and the per-class ADE/FDE; others RMSE per horizon, AVG, ADE and FDE."""
+    done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
+    if not done:
+        raise ValueError("no finished fold to summarise")
+    sample = done[0][1]["model"]
+    names = list(PER_TYPE) if "wsade" in sample else [*metric_names(sample), "ade", "fde"]
+    per_fold: dict[str, dict[int, list[dict[str, float]]]] = {}
+    for cell, results in done:
+        per_fold.setdefault(cell.method, {}).setdefault(cell.fold, []).append(results["model"])
+        for key in KFOLD_REFERENCES:
+            per_fold.setdefault(key, {}).setdefault(cell.fold, []).append(results[key])
+    labels = {**{m: METHODS[m].label for m in METHODS}, **KFOLD_REFERENCES}
+    head = ["Model", *(_kfold_label(n) for n in names), "folds"]
+    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
+    for key, folds in per_fold.items():
+        row = [labels[key]]
+        for name in names:
+            values = [np.mean([r[name] for r in runs]) for runs in folds.values()]
+            std = np.std(values, ddof=1) if len(values) > 1 else 0.0
+            row.append(f"{np.mean(values):.3f} ± {std:.3f}")
+        row.append(str(len(folds)))
+        lines.append("| " + " | ".join(row) + " |")
+    seeds = sorted({c.seed for c, _ in done})
+    lines += [
+        "",
+        f"Mean ± std over folds (k-fold by recording; seeds {seeds} averaged inside each fold); "
+        "errors in metres, lower is better. The references are scored on the same test windows.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _kfold_label(name: str) -> str:
+    if name in ("ade", "fde"):
+        return name.upper()
+    if name.startswith(("ade_", "fde_")):
+        return f"{name[:3].upper()} {name[4:]}"
+    return _label(name)

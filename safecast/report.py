@@ -8,7 +8,11 @@ from pathlib import Path
 
 from rich.table import Table
 
-ROW_NAMES = {"model": "SafeCast", "constant_velocity": "Constant velocity"}
+ROW_NAMES = {
+    "model": "SafeCast",
+    "constant_velocity": "Constant velocity",
+    "mean_velocity": "Constant velocity (mean observed)",
+}
 
 
 def _columns(horizons_s: Sequence[float]) -> list[tuple[str, str]]:

@@ -260,7 +260,9 @@ class ApolloScapeDataModule(TrajectoryDataModule):
 
     ``radius_m`` sets the neighbour radius (it overrides ``window.neighbour_range_m``);
     ``lat_threshold_m``, ``min_speed_m_s`` and ``heading_min_disp_m`` are the label and heading
-    thresholds of :class:`ApolloLabels`. Split: by file, seeded, 70/10/20 of the files.
+    thresholds of :class:`ApolloLabels`. ``stride``: frames between sample times (1 = every
+    frame; 6 = one window per challenge block of 6 + 6 frames). Split: by file, seeded,
+    70/10/20 of the files.
     """
 
     reader_name = "apolloscape"
@@ -272,10 +274,13 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         lat_threshold_m: float = 1.0,
         min_speed_m_s: float = 0.5,
         heading_min_disp_m: float = 0.5,
+        stride: int | None = None,
         window: WindowConfig | None = None,
         **kwargs: Any,
     ) -> None:
         window = replace(window or apollo_window(), neighbour_range_m=radius_m)
+        if stride is not None:
+            window = replace(window, stride=stride)
         super().__init__(window=window, **kwargs)
         self.paths = list(paths)
         self.labels = ApolloLabels(lat_threshold_m, min_speed_m_s, heading_min_disp_m)

@@ -17,6 +17,7 @@ from safecast.data import cache
 from safecast.data.contract import collate
 from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
+from safecast.data.folds import fold_split
 from safecast.data.samples import SampleSet, WindowConfig, assign_split
 from safecast.data.sampling import EpochShuffleSampler
 from safecast.errors import ConfigError, require
@@ -54,6 +55,10 @@ class TrajectoryDataModule(L.LightningDataModule):
 
     Subclasses say which files exist (:meth:`source_files`), how one file becomes sample sets
     (:meth:`build_file`) and how samples are split (:meth:`split_labels`).
+
+    ``folds``/``fold`` replace that split by fold ``fold`` of a k-fold cross-validation by
+    recording (``safecast.data.folds``): its recordings are the test split, and
+    ``val_fraction`` of the other recordings' vehicles the validation split.
     """
 
     reader_name = "base"
@@ -67,8 +72,15 @@ class TrajectoryDataModule(L.LightningDataModule):
         split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2),
         max_samples: dict[str, int] | None = None,
         cache_dir: str | None = None,
+        folds: int | None = None,
+        fold: int = 0,
+        val_fraction: float = 0.1,
     ) -> None:
         super().__init__()
+        if folds is not None:
+            require(folds >= 2, "data.folds", folds, "an integer >= 2 (or null: no k-fold)")
+            require(0 <= fold < folds, "data.fold", fold, f"0 <= fold < data.folds = {folds}")
+            require(0 < val_fraction < 1, "data.val_fraction", val_fraction, "in (0, 1)")
         require(batch_size >= 1, "data.batch_size", batch_size, "an integer >= 1")
         require(num_workers >= 0, "data.num_workers", num_workers, "an integer >= 0")
         require(
@@ -88,6 +100,9 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.split_fractions = tuple(split_fractions)
         self.max_samples = max_samples or {}
         self.cache_dir = Path(cache_dir) if cache_dir else None
+        self.folds = folds
+        self.fold = fold
+        self.val_fraction = val_fraction
         self.sets: list[SampleSet] = []
         self.split: list[np.ndarray] = []
         self.datasets: dict[str, TrajectoryDataset] = {}
@@ -133,9 +148,16 @@ class TrajectoryDataModule(L.LightningDataModule):
             return
         for path in self.source_files():
             sets, extra = self.load_file(path)
+            if self.folds is not None and "split" in extra:
+                raise ConfigError(
+                    f"data.folds: {path} brings its own split (a Train/Val/Test .mat set); "
+                    "k-fold needs recordings"
+                )
             for sset in sets:
                 self.sets.append(sset)
                 self.split.append(self.split_labels(sset, extra))
+        if self.folds is not None:
+            self.split = fold_split(self.sets, self.folds, self.fold, self.val_fraction, self.seed)
         for code, name in enumerate(SPLITS):
             indices = [np.nonzero(s == code)[0] for s in self.split]
             indices = self._limit(indices, self.max_samples.get(name), code)
