@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint simulate data-stats ablation compare bench bench-data bench-infer
+.PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -40,6 +40,16 @@ ablation: $(STAMP)
 ## is given on the command line): <default_root_dir>/compare/compare.md.
 compare: $(STAMP)
 	WANDB_MODE=offline $(BIN)/safecast compare $(MATRIX) --seeds $(if $(filter command line,$(origin SEEDS)),$(SEEDS),0)
+
+## Sim-to-real: the checkpoint CKPT (default: the best of `make run`) tested on every window of
+## the real NGSIM US-101 recordings in US101 (default: the shared ones), CV beside it.
+CKPT ?= $(firstword $(wildcard outputs/sumo/checkpoints/best-*.ckpt))
+US101 ?= ../shared/data/ngsim_us101
+sim2real: $(STAMP)
+	WANDB_MODE=offline $(BIN)/safecast test --config experiments/ngsim.yaml \
+		--data.init_args.paths '[$(US101)]' --data.init_args.split_fractions '[0, 0, 1]' \
+		--trainer.logger false --trainer.default_root_dir outputs/sim2real \
+		--ckpt_path $(or $(CKPT),$(error no checkpoint: run make run first, or give CKPT=path))
 
 ## The test suite.
 test: $(STAMP)

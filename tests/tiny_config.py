@@ -1,4 +1,5 @@
-"""experiments/sumo.yaml shrunk to one 60 s SUMO recording and a few hundred samples."""
+"""Experiment configs shrunk for tests: one 60 s SUMO recording, or the shared ApolloScape
+files, with a few hundred samples and 1 epoch; outputs under the test's folder."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ from typing import Any
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
+APOLLO = REPO.parent / "shared" / "data" / "apolloscape" / "prediction_train"
 
 
-def write_tiny_config(root: Path, cache_dir: Path, **trainer: Any) -> Path:
-    """A SUMO config under ``root`` (outputs in ``root/out``, CSV logger and checkpoints only,
-    1 epoch unless ``trainer`` says otherwise); returns its path."""
-    cfg = yaml.safe_load((REPO / "experiments" / "sumo.yaml").read_text())
+def _shrunk(name: str, root: Path, trainer: dict[str, Any]) -> dict[str, Any]:
+    """``experiments/<name>.yaml`` with outputs in ``root/out`` (its loggers included),
+    its checkpoint callbacks only, 1 epoch unless ``trainer`` says otherwise."""
+    cfg = yaml.safe_load((REPO / "experiments" / f"{name}.yaml").read_text())
     out = str(root / "out")
     cfg["trainer"].update(
         max_epochs=1, default_root_dir=out, log_every_n_steps=1, enable_model_summary=False
@@ -27,39 +29,32 @@ def write_tiny_config(root: Path, cache_dir: Path, **trainer: Any) -> Path:
     for callback in cfg["trainer"]["callbacks"]:
         callback["init_args"]["dirpath"] = f"{out}/checkpoints"
     cfg["model"]["pretrain_epochs"] = 1
+    return cfg
+
+
+def _write(cfg: dict[str, Any], path: Path) -> Path:
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def write_tiny_config(root: Path, cache_dir: Path, **trainer: Any) -> Path:
+    """The SUMO config on one 60 s recording; returns its path."""
+    cfg = _shrunk("sumo", root, trainer)
     cfg["data"]["init_args"].update(
         seeds=[1], duration_s=60.0, warmup_s=60.0, progress=False, batch_size=32,
         cache_dir=str(cache_dir), max_samples={"train": 128, "val": 64, "test": 96},
     )  # fmt: skip
-    path = root / "tiny.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    return path
-
-
-APOLLO = REPO.parent / "shared" / "data" / "apolloscape" / "prediction_train"
+    return _write(cfg, root / "tiny.yaml")
 
 
 def write_tiny_apollo_config(root: Path, cache_dir: Path, **trainer: Any) -> Path:
-    """experiments/apolloscape.yaml on the shared files with a few hundred training samples."""
-    cfg = yaml.safe_load((REPO / "experiments" / "apolloscape.yaml").read_text())
-    out = str(root / "out")
-    cfg["trainer"].update(
-        max_epochs=1, default_root_dir=out, log_every_n_steps=1, enable_model_summary=False
-    )
-    cfg["trainer"].update(trainer)
+    """The ApolloScape config on the shared files, CSV logger only; returns its path."""
+    cfg = _shrunk("apolloscape", root, trainer)
     cfg["trainer"]["logger"] = [
-        {"class_path": "lightning.pytorch.loggers.CSVLogger", "init_args": {"save_dir": out}}
+        lg for lg in cfg["trainer"]["logger"] if lg["class_path"].endswith("CSVLogger")
     ]
-    cfg["trainer"]["callbacks"] = [
-        cb for cb in cfg["trainer"]["callbacks"] if cb["class_path"].endswith("ModelCheckpoint")
-    ]
-    for callback in cfg["trainer"]["callbacks"]:
-        callback["init_args"]["dirpath"] = f"{out}/checkpoints"
-    cfg["model"]["pretrain_epochs"] = 1
     cfg["data"]["init_args"].update(
         paths=[str(APOLLO)], batch_size=32, cache_dir=str(cache_dir),
         max_samples={"train": 256, "val": 64, "test": 256},
     )  # fmt: skip
-    path = root / "tiny-apollo.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    return path
+    return _write(cfg, root / "tiny-apollo.yaml")
