@@ -20,10 +20,14 @@ from jsonargparse import Namespace
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info
 
+from safecast import data
 from safecast.data import TrajectoryDataModule
 from safecast.errors import ConfigError
 from safecast.lit import SafeCastModule
 
+DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
+"""Every DataModule, imported so that jsonargparse resolves short names (``--data
+HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
 

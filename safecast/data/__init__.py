@@ -1,18 +1,29 @@
-"""Dataset readers, the shared sample contract and LightningDataModules."""
+"""Dataset readers, the shared sample contract and LightningDataModules.
 
-from safecast.data.apolloscape import ApolloScapeDataModule
-from safecast.data.datamodule import TrajectoryDataModule
-from safecast.data.highd import HighDDataModule
-from safecast.data.mocad import MoCADDataModule
-from safecast.data.ngsim_datamodule import NGSIMDataModule, SUMODataModule
-from safecast.data.samples import WindowConfig
+The DataModules are imported on first use (``from safecast.data import NGSIMDataModule``), so
+importing a light module of this package (``safecast.data.contract``, as the network does)
+loads neither Lightning, pandas, h5py nor the simulator.
+"""
 
-__all__ = [
-    "ApolloScapeDataModule",
-    "HighDDataModule",
-    "MoCADDataModule",
-    "NGSIMDataModule",
-    "SUMODataModule",
-    "TrajectoryDataModule",
-    "WindowConfig",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "ApolloScapeDataModule": "safecast.data.apolloscape",
+    "HighDDataModule": "safecast.data.highd",
+    "MoCADDataModule": "safecast.data.mocad",
+    "NGSIMDataModule": "safecast.data.ngsim_datamodule",
+    "SUMODataModule": "safecast.data.ngsim_datamodule",
+    "TrajectoryDataModule": "safecast.data.datamodule",
+    "WindowConfig": "safecast.data.samples",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'safecast.data' has no attribute {name!r}")

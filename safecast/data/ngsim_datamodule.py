@@ -12,7 +12,7 @@ from safecast.data.datamodule import TrajectoryDataModule, expand_paths
 from safecast.data.errors import log
 from safecast.data.ngsim import read_ngsim
 from safecast.data.samples import SampleSet, WindowConfig, build_samples
-from safecast.sim import PRESETS, simulate
+from safecast.errors import ConfigError
 
 
 class NGSIMDataModule(TrajectoryDataModule):
@@ -49,7 +49,8 @@ class NGSIMDataModule(TrajectoryDataModule):
 class SUMODataModule(NGSIMDataModule):
     """The built-in default: SUMO recordings written as NGSIM raw files, read by the NGSIM path.
 
-    ``prepare_data`` runs the simulation once (cached by its settings) and then preprocesses.
+    ``prepare_data`` runs the simulation once (cached by its settings) and then preprocesses;
+    the simulator is imported only then.
     ``scenario`` is a preset of :mod:`safecast.sim` ("congested", US-101-like, or "free_flow");
     ``seeds`` one recording each, ``duration_s`` simulated seconds recorded per seed.
     """
@@ -70,11 +71,15 @@ class SUMODataModule(NGSIMDataModule):
         self.duration_s = duration_s
         self.warmup_s = warmup_s
         self.progress = progress
+        from safecast.sim import PRESETS
+
         if scenario not in PRESETS:
-            raise ValueError(f"unknown scenario {scenario!r}; choose one of {sorted(PRESETS)}")
+            raise ConfigError(f"data.scenario {scenario!r}: choose one of {sorted(PRESETS)}")
 
     def source_files(self) -> list[Path]:
         if not self.paths:
+            from safecast.sim import PRESETS, simulate
+
             scenario = replace(
                 PRESETS[self.scenario], seeds=self.seeds, duration_s=self.duration_s,
                 **({} if self.warmup_s is None else {"warmup_s": self.warmup_s}),
