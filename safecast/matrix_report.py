@@ -1,9 +1,10 @@
 """Aggregate tables of an experiment matrix: mean ± std over seeds, change against the reference
 method, and whether that change holds across seeds (paired by seed).
 
-A difference "holds" when every seed moves the same way *and* a two-sided paired t-test over
-seeds (``scipy.stats.ttest_rel``) gives p < 0.05; with 3 seeds only a large, steady difference
-passes. RMSE and every other metric here are errors: lower is better, a positive Δ is worse.
+A difference holds (and the verdict says "better" or "worse") when every seed moves the same
+way *and* a two-sided paired t-test over seeds (``scipy.stats.ttest_rel``) gives p < 0.05; with
+3 seeds only a large, steady difference passes; otherwise it is "within seed noise". RMSE and
+every other metric here are errors: lower is better, a positive Δ is worse.
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ def markdown(
             verdict.append("reference")
         else:
             p = "n/a" if s.p_value is None else f"{s.p_value:.3f}"
-            word = "holds" if s.holds else "within seed noise"
+            better = s.delta_pct is not None and s.delta_pct < 0
+            word = ("better" if better else "worse") if s.holds else "within seed noise"
             verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p = {p}: {word}")
     verdict.append("")
     lines.append("| " + " | ".join(verdict) + " |")
@@ -150,7 +152,8 @@ def markdown(
     lines.append(
         f"Test metrics in metres, mean ± std over seeds {seeds}; in brackets the change of the "
         f"mean against {ref_label} (positive = worse). A difference holds when every seed moves "
-        f"the same way and a paired t-test over seeds gives p < {ALPHA}."
+        f"the same way and a paired t-test over seeds gives p < {ALPHA}; otherwise it is within "
+        "seed noise."
     )
     return "\n".join(lines) + "\n"
 

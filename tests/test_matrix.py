@@ -134,5 +134,6 @@ def test_seed_statistics_and_the_paired_verdict() -> None:
     assert steady.worse_seeds == 3 and steady.holds
     assert noisy.worse_seeds == 2 and not noisy.holds
     text = markdown(names, table, cv, "G")
-    assert "1.100 ± 0.100" in text and "worse in 3/3 seeds" in text and ": holds" in text
+    assert "1.100 ± 0.100" in text and "worse in 3/3 seeds, p = 0.0" in text and ": worse |" in text
+    assert "worse in 2/3 seeds" in text and ": within seed noise" in text
     assert Cell("G", 2).name == "G-seed2"
