@@ -16,6 +16,7 @@ from safecast.matrix_report import _label, collect, summarise
 
 LATENCY_BATCH = 128
 LATENCY_BATCHES = 10
+WARMUP_CALLS = 3
 
 
 def test_batches(argv: Sequence[str], count: int = LATENCY_BATCHES + 1) -> list[dict]:
@@ -35,10 +36,12 @@ def test_batches(argv: Sequence[str], count: int = LATENCY_BATCHES + 1) -> list[
 
 @torch.inference_mode()
 def ms_per_batch(net: torch.nn.Module, batches: list[dict]) -> float:
-    """Mean milliseconds of ``net(batch)`` over ``LATENCY_BATCHES`` calls after one warm-up
-    call, eval mode; the batches are reused in turn when there are fewer."""
+    """Mean milliseconds of ``net(batch)`` over ``LATENCY_BATCHES`` calls after
+    ``WARMUP_CALLS`` warm-up calls, eval mode; the batches are reused in turn when there are
+    fewer."""
     net.eval()
-    net(batches[0])
+    for _ in range(WARMUP_CALLS):
+        net(batches[0])
     times = []
     for i in range(LATENCY_BATCHES):
         batch = batches[(i + 1) % len(batches)]
@@ -74,7 +77,8 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
     lines += [
         "",
         f"Test metrics in metres, mean ± std over seeds {seeds}; time: mean of "
-        f"{LATENCY_BATCHES} test batches of {LATENCY_BATCH} after one warm-up batch, eval mode, "
+        f"{LATENCY_BATCHES} test batches of {LATENCY_BATCH} after {WARMUP_CALLS} warm-up calls, "
+        "eval mode, "
         f"{threads} CPU thread(s), measured in this run.",
     ]
     return "\n".join(lines) + "\n"

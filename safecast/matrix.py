@@ -45,10 +45,13 @@ METHODS: dict[str, Method] = {
     "safecast": Method("SafeCast"),
     "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
     "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
+    "cslstm_cv": Method(
+        "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
+    ),
 }
 """Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
 ABLATION_METHODS = (*ABLATIONS, "noRSS")
-COMPARE_METHODS = ("safecast", "small", "cslstm")
+COMPARE_METHODS = ("safecast", "small", "cslstm", "cslstm_cv")
 KFOLD_METHODS = ("safecast", "small")
 REFERENCE = {"ablation": "G", "compare": "safecast"}
 

@@ -105,9 +105,12 @@ def test_compare_table(tmp_path: Path, cache: Path) -> None:
     main(["compare", "--config", str(config), "--root", str(root)])
     lines = (root / "compare.md").read_text().splitlines()
     assert lines[0] == "| Model | 1 | 2 | 3 | 4 | 5 | AVG | parameters | ms / 128-batch |"
-    labels = [line.split(" | ")[0] for line in lines[2:6]]
-    assert labels == ["| SafeCast", "| SafeCast (small)", "| CS-LSTM", "| Constant velocity"]
-    assert "| 194,954 |" in lines[4]
+    labels = [line.split(" | ")[0] for line in lines[2:7]]
+    assert labels == [
+        "| SafeCast", "| SafeCast (small)", "| CS-LSTM", "| CS-LSTM (CV anchor)",
+        "| Constant velocity",
+    ]  # fmt: skip
+    assert "| 194,954 |" in lines[4] and "| 194,954 |" in lines[5]
 
 
 def _fake(values: dict[str, list[float]]) -> dict:
