@@ -44,6 +44,9 @@ METHODS: dict[str, Method] = {
     "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
     "safecast": Method("SafeCast"),
     "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
+    "mean_anchor": Method(
+        "SafeCast (mean-velocity anchor)", (("model.model.anchor_velocity", "mean"),)
+    ),
     "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
     "cslstm_cv": Method(
         "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))

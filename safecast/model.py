@@ -36,7 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from safecast.baselines import constant_velocity
+from safecast.baselines import constant_velocity, mean_velocity
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.nn.decoder import ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
@@ -80,7 +80,10 @@ class SafeCastConfig:
     constant-velocity extrapolation of the target's last observed velocity
     (``safecast.baselines.constant_velocity``), so the network learns the departure from
     kinematics instead of re-learning kinematics itself; set it False for the paper's plain
-    ``f_dec`` output. The anchor uses only the observed history.
+    ``f_dec`` output. The anchor uses only the observed history. ``anchor_velocity``:
+    ``"last"`` (default) extrapolates the velocity of the last two history points, ``"mean"``
+    the mean observed velocity (``safecast.baselines.mean_velocity``), which smooths the
+    frame-timing jitter of low-rate data.
 
     ``ablation`` switches the named component off (``"G"``: none); it is applied to the
     booleans in ``__post_init__``, which may also be set directly.
@@ -111,6 +114,7 @@ class SafeCastConfig:
     disp_scale: float = 4.0
     dt: float = 0.2
     cv_anchor: bool = True
+    anchor_velocity: Literal["last", "mean"] = "last"
     dropout: float = 0.1
     guf_sigma_init: float = 0.1
     d_close: float = D_CLOSE
@@ -123,6 +127,10 @@ class SafeCastConfig:
             raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}")
         if ABLATIONS[self.ablation] is not None:
             setattr(self, ABLATIONS[self.ablation], False)
+        if self.anchor_velocity not in ("last", "mean"):
+            raise ValueError(
+                f"anchor_velocity must be 'last' or 'mean', got {self.anchor_velocity!r}"
+            )
         if self.variant not in ("full", "small"):
             raise ValueError(f"variant must be 'full' or 'small', got {self.variant!r}")
         if self.variant == "small" and not (
@@ -215,7 +223,8 @@ class SafeCast(nn.Module):
         """Constant-velocity means ``[B, T_f, 2]`` the decoder offsets (``cv_anchor``)."""
         if not self.config.cv_anchor:
             return None
-        return constant_velocity(batch, self.config.t_f, self.config.dt).to(torch.float32)
+        extrapolate = mean_velocity if self.config.anchor_velocity == "mean" else constant_velocity
+        return extrapolate(batch, self.config.t_f, self.config.dt).to(torch.float32)
 
 
 def parameter_table(model: nn.Module) -> list[tuple[str, int]]:

@@ -301,3 +301,14 @@ def test_no_rss_switch_changes_the_output_not_the_blocks(variant: str) -> None:
     assert not torch.allclose(out_full["traj"], out_no_rss["traj"])
     zero_limits = model(variant=variant, use_rss=False, rss=RSSParams(a_max=9.0, b_max=9.5))
     torch.testing.assert_close(zero_limits.eval()(batch)["traj"], out_no_rss["traj"])
+
+
+def test_mean_velocity_anchor() -> None:
+    from safecast.baselines import constant_velocity, mean_velocity
+
+    batch = make_batch()
+    last, mean = model(), model(anchor_velocity="mean")
+    torch.testing.assert_close(last._anchor(batch), constant_velocity(batch, 25, 0.2).float())
+    torch.testing.assert_close(mean._anchor(batch), mean_velocity(batch, 25, 0.2).float())
+    with pytest.raises(ValueError, match="anchor_velocity"):
+        SafeCastConfig(anchor_velocity="median")
