@@ -19,7 +19,7 @@ from pathlib import Path
 from jsonargparse import ArgumentParser, Namespace, lazy_instance
 from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.cli import LightningCLI
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.logging import RichHandler
 from rich.table import Table
@@ -48,13 +48,18 @@ def _data_parser(prog: str, description: str) -> ArgumentParser:
     return parser
 
 
-def _parse_data(parser: ArgumentParser, argv: list[str]) -> tuple[TrajectoryDataModule, Namespace]:
-    """Parse ``--data`` options, taking the merged ``data`` sections of every ``--config``."""
+def _merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
+    """The ``--config`` files of ``argv`` merged in order, and the options left over."""
     configs = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--config"]
     rest = [
         a for i, a in enumerate(argv) if a != "--config" and (i == 0 or argv[i - 1] != "--config")
     ]
-    merged = OmegaConf.merge(*(OmegaConf.load(c) for c in configs)) if configs else {}
+    return OmegaConf.merge({}, *(OmegaConf.load(c) for c in configs)), rest
+
+
+def _parse_data(parser: ArgumentParser, argv: list[str]) -> tuple[TrajectoryDataModule, Namespace]:
+    """Parse ``--data`` options, taking the merged ``data`` sections of every ``--config``."""
+    merged, rest = _merged_configs(argv)
     data = OmegaConf.to_container(merged["data"]) if "data" in merged else None
     cfg = parser.parse_args((["--data", json.dumps(data)] if data else []) + rest)
     return parser.instantiate(cfg).data, cfg
@@ -139,6 +144,18 @@ def _split_matrix_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
     return own, rest
 
 
+def _default_root_dir(argv: list[str]) -> Path:
+    """``trainer.default_root_dir`` of the configs, or as given on the command line, read
+    without building the experiment."""
+    merged, rest = _merged_configs(argv)
+    root = OmegaConf.select(merged, "trainer.default_root_dir", default=".")
+    for i, arg in enumerate(rest):
+        key, eq, value = arg.partition("=")
+        if key == "--trainer.default_root_dir":
+            root = value if eq else rest[i + 1]
+    return Path(root)
+
+
 def _matrix_cmd(argv: list[str], kind: str) -> None:
     from safecast import matrix, matrix_report
 
@@ -149,20 +166,15 @@ def _matrix_cmd(argv: list[str], kind: str) -> None:
             console.print(f"  {key:18} {text}")
         return
     own, rest = _split_matrix_options(argv)
-    defaults = {
-        "ablation": matrix.ABLATION_METHODS,
-        "compare": matrix.COMPARE_METHODS,
-        "cv": matrix.KFOLD_METHODS,
-    }[kind]
-    methods = matrix.parse_methods(own.get("methods", ""), defaults)
-    seeds_text = own.get("seeds", "0,1,2" if kind == "ablation" else "0")
+    defaults = matrix.KINDS[kind]
+    methods = matrix.parse_methods(own.get("methods", ""), defaults.methods)
+    seeds_text = own.get("seeds", defaults.seeds)
     folds = int(own.get("folds", 5)) if kind == "cv" else None
     try:
         seeds = [int(s) for s in seeds_text.split(",") if s.strip()]
     except ValueError:
         raise ConfigError(f"--seeds {seeds_text!r}: expected comma-separated integers") from None
-    probe = lightning_cli(rest, run=False)
-    root = Path(own.get("root") or Path(probe.trainer.default_root_dir) / kind)
+    root = Path(own.get("root") or _default_root_dir(rest) / kind)
     launcher = matrix.Launcher(
         kind=own.get("launcher", "inline"),
         cluster=own.get("cluster"),
@@ -170,10 +182,9 @@ def _matrix_cmd(argv: list[str], kind: str) -> None:
         slurm_partition=own.get("slurm_partition"),
         gpus_per_node=int(own.get("gpus_per_node", 0)),
     )
-    del probe
     group = f"{kind}-{root.name}"
     cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group, folds)
-    reference = matrix.REFERENCE.get(kind, "safecast")
+    reference = defaults.reference
     if kind == "ablation":
         path = matrix_report.write_report(root, cells, reference, "ablation")
     elif kind == "cv":

@@ -12,7 +12,7 @@ import torch
 from safecast.baselines import ConstantVelocity
 from safecast.lit import SafeCastModule
 from safecast.matrix import METHODS, Cell
-from safecast.matrix_report import _label, collect, summarise
+from safecast.matrix_report import collect, metric_label, summarise
 
 LATENCY_BATCH = 128
 LATENCY_BATCHES = 10
@@ -57,7 +57,7 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
     done = collect(root, cells)
     names, table, cv = summarise(done, reference)
     batches = test_batches(argv)
-    head = ["Model", *(_label(n) for n in names), "parameters", "ms / 128-batch"]
+    head = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for method, rows in table.items():
         first = done[method][min(done[method])]

@@ -9,7 +9,6 @@ two points, ``cv/``; mean observed velocity, ``cvm/``) on the same batches with 
 
 from __future__ import annotations
 
-import os
 from dataclasses import replace
 from typing import Any, Literal
 
@@ -21,7 +20,7 @@ from torchmetrics import MetricCollection
 
 from safecast import losses
 from safecast.baselines import ConstantVelocity
-from safecast.data.sampling import derived_seed
+from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import TrainingError, require
 from safecast.metrics import ADEFDE, HorizonRMSE, ManeuverAccuracy, MeanNLL, PerTypeADEFDE
 from safecast.model import SafeCastConfig
@@ -158,8 +157,7 @@ class SafeCastModule(L.LightningModule):
         return self.net(batch)
 
     def on_train_epoch_start(self) -> None:
-        base = int(os.environ.get("PL_GLOBAL_SEED", 0))
-        torch.manual_seed(derived_seed(base, self.current_epoch, self.global_rank))
+        torch.manual_seed(derived_seed(global_seed(), self.current_epoch, self.global_rank))
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor | None:
         pretraining = self.current_epoch < self.hparams.pretrain_epochs

@@ -53,10 +53,22 @@ METHODS: dict[str, Method] = {
     ),
 }
 """Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
-ABLATION_METHODS = (*ABLATIONS, "noRSS")
-COMPARE_METHODS = ("safecast", "small", "cslstm", "cslstm_cv")
-KFOLD_METHODS = ("safecast", "small")
-REFERENCE = {"ablation": "G", "compare": "safecast"}
+
+
+@dataclass(frozen=True)
+class MatrixKind:
+    """Defaults of one matrix command: its methods, seeds and the reference of its Δ."""
+
+    methods: tuple[str, ...]
+    seeds: str
+    reference: str
+
+
+KINDS = {
+    "ablation": MatrixKind((*ABLATIONS, "noRSS"), "0,1,2", "G"),
+    "compare": MatrixKind(("safecast", "small", "cslstm", "cslstm_cv"), "0", "safecast"),
+    "cv": MatrixKind(("safecast", "small"), "0", "safecast"),
+}
 
 
 @dataclass(frozen=True)

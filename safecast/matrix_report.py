@@ -108,7 +108,8 @@ def _compare(summary: Summary, reference: Summary) -> None:
         summary.p_value = p if math.isfinite(p) else None
 
 
-def _label(name: str) -> str:
+def metric_label(name: str) -> str:
+    """Table heading of a metric: the horizon in seconds, AVG, WSADE or WSFDE."""
     match = _RMSE.match(name)
     if match:
         return f"{float(match.group(1)):g}"
@@ -125,7 +126,7 @@ def markdown(
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     ref_label = METHODS[reference].label
     for name in names:
-        cells = [_label(name)]
+        cells = [metric_label(name)]
         for method in methods:
             s = table[method][name]
             delta = "" if s.delta_pct is None else f" ({s.delta_pct:+.1f} %)"
@@ -186,7 +187,7 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
     import matplotlib.pyplot as plt
 
     horizons = [n for n in names if _RMSE.match(n)]
-    x = [float(_label(n)) for n in horizons]
+    x = [float(metric_label(n)) for n in horizons]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
     for method, rows in table.items():
         ax.errorbar(
@@ -267,4 +268,4 @@ def _kfold_label(name: str) -> str:
         return name.upper()
     if name.startswith(("ade_", "fde_")):
         return f"{name[:3].upper()} {name[4:]}"
-    return _label(name)
+    return metric_label(name)

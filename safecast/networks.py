@@ -5,7 +5,7 @@ returns the decoder's output layout (``safecast.nn.decoder``)."""
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Literal
+from typing import Literal, get_args
 
 from torch import nn
 
@@ -14,7 +14,7 @@ from safecast.model import SafeCast, SafeCastConfig
 from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
 
 Network = Literal["safecast", "cslstm"]
-NETWORKS: tuple[str, ...] = ("safecast", "cslstm")
+NETWORKS: tuple[str, ...] = get_args(Network)
 
 
 def build_network(

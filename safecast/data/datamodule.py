@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import glob
-import os
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -19,7 +18,7 @@ from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
 from safecast.data.samples import SampleSet, WindowConfig, assign_split
-from safecast.data.sampling import EpochShuffleSampler
+from safecast.data.sampling import EpochShuffleSampler, global_seed
 from safecast.errors import ConfigError, require
 
 SPLITS = ("train", "val", "test")
@@ -207,7 +206,7 @@ class TrajectoryDataModule(L.LightningDataModule):
     def _shuffle_seed(self) -> tuple[int, int]:
         """``(data.seed, seed_everything's seed)``: the split stays fixed by ``data.seed`` while
         runs with different global seeds also see different training orders."""
-        return self.seed, int(os.environ.get("PL_GLOBAL_SEED", 0))
+        return self.seed, global_seed()
 
     def train_dataloader(self) -> DataLoader:
         """Shuffled by (``_shuffle_seed``, epoch), so a resumed run sees the same order as an

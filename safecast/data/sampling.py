@@ -8,6 +8,7 @@ loader's sampler at the start of every training epoch).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 
 import numpy as np
@@ -39,3 +40,8 @@ def derived_seed(*entropy: int) -> int:
     ``SeedSequence``: well mixed, so neighbouring tuples do not give correlated streams."""
     state = np.random.SeedSequence([int(e) for e in entropy]).generate_state(1, np.uint64)
     return int(state[0] >> np.uint64(1))
+
+
+def global_seed() -> int:
+    """The seed ``seed_everything`` set for this run (Lightning's ``PL_GLOBAL_SEED``; 0 if none)."""
+    return int(os.environ.get("PL_GLOBAL_SEED", 0))
