@@ -143,7 +143,7 @@ def test_drop_report_is_logged_again_on_every_cache_hit(tmp_path, caplog):
 def test_entry_keeps_a_plausibility_summary(tmp_path):
     entry, build = _entry(tmp_path)
     cache.ensure_samples(entry, build)
-    summary = cache.read_extra(entry)["plausibility"]
+    summary = cache.load(entry)[1]["plausibility"]
     assert summary["rows"] == 2400 and summary["samples"] > 0 and summary["frame_gaps"] == 0
     assert summary["speed_m_s"]["p50"] == pytest.approx(12.0, abs=0.01)
     assert summary["speed_m_s"]["max"] == pytest.approx(13.0, abs=0.01)

@@ -150,12 +150,6 @@ def load(source: Path) -> tuple[list[SampleSet], dict[str, object]]:
     return sets, header["extra"]
 
 
-def read_extra(entry: Path) -> dict[str, object]:
-    """Only the ``extra`` of an entry (drop report, plausibility), without its arrays."""
-    with np.load(entry) as archive:
-        return _header(archive, entry)["extra"]
-
-
 Builder = Callable[[], tuple[list[SampleSet], dict[str, object]]]
 
 

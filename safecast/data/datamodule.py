@@ -105,6 +105,9 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.sets: list[SampleSet] = []
         self.split: list[np.ndarray] = []
         self.datasets: dict[str, TrajectoryDataset] = {}
+        self.extras: dict[Path, dict[str, object]] = {}
+        """Per source file, what its cache entry keeps beside the samples (drop report,
+        plausibility summary)."""
 
     def source_files(self) -> list[Path]:
         raise NotImplementedError
@@ -147,6 +150,7 @@ class TrajectoryDataModule(L.LightningDataModule):
             return
         for path in self.source_files():
             sets, extra = self.load_file(path)
+            self.extras[path] = extra
             if self.folds is not None and "split" in extra:
                 raise ConfigError(
                     f"data.folds: {path} brings its own split (a Train/Val/Test .mat set); "

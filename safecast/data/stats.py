@@ -1,8 +1,8 @@
 """Dataset statistics printed by ``safecast data-stats`` (and the main job).
 
 Besides the counts over every recording, a per-file plausibility table: speeds and
-accelerations (:mod:`safecast.data.plausibility`), frame gaps and dropped rows by cause, read
-from each file's cache entry, so what a reader dropped is shown on every run.
+accelerations (:mod:`safecast.data.plausibility`), frame gaps and dropped rows by cause, kept
+in each file's cache entry and loaded with it, so what a reader dropped is shown on every run.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from safecast.data import cache
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
 from safecast.data.datamodule import SPLITS, TrajectoryDataModule
 
@@ -77,13 +76,11 @@ def dataset_stats(dm: TrajectoryDataModule) -> dict[str, object]:
 
 
 def plausibility(dm: TrajectoryDataModule) -> dict[str, dict[str, object]]:
-    """Per source file: its cache entry's plausibility summary and drop report."""
-    out = {}
-    for path in dm.source_files():
-        entry = cache.entry_path(path, dm.reader_name, dm.cache_settings(path), dm.cache_dir)
-        extra = cache.read_extra(entry)
-        out[path.name] = {**extra.get("plausibility", {}), "drops": extra.get("drops", {})}
-    return out
+    """Per source file: its plausibility summary and drop report, as loaded by ``dm.setup``."""
+    return {
+        path.name: {**extra.get("plausibility", {}), "drops": extra.get("drops", {})}
+        for path, extra in dm.extras.items()
+    }
 
 
 def print_stats(stats: dict[str, object], console: Console | None = None) -> None:
