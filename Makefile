@@ -15,11 +15,22 @@ $(STAMP): pyproject.toml
 QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 
 ## The main job on the built-in default dataset (SUMO): simulate -> statistics -> fit -> test
-## -> RMSE table beside constant velocity (quick profile, about 10 min on 2 CPU cores).
+## -> RMSE table beside constant velocity (quick profile, about 10 min on 2 CPU cores); then,
+## where real NGSIM US-101 recordings are at US101 (the shared ones by default), sim-to-real:
+## the SUMO model fine-tuned on 70 % of their vehicles and tested on the unseen 20 %
+## (outputs/sim2real), and the SUMO model alone on the same vehicles (about 3 min more).
+US101_SHARED := ../shared/data/ngsim_us101
+US101 ?= $(US101_SHARED)
+ADAPT := --config experiments/sim2real.yaml --data.init_args.paths '[$(US101)]'
 run: $(STAMP)
 	$(BIN)/safecast simulate
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml
 	WANDB_MODE=offline $(BIN)/safecast run $(QUICK)
+	@if [ -d "$(US101)" ]; then \
+		WANDB_MODE=offline $(BIN)/safecast run $(ADAPT) --model.init_checkpoint outputs/sumo/best.ckpt && \
+		echo "The SUMO model without fine-tuning, on the same unseen vehicles:" && \
+		$(BIN)/safecast test $(ADAPT) --trainer.logger false --ckpt_path outputs/sumo/best.ckpt; \
+	else echo "no real US-101 recordings at $(US101): sim-to-real fine-tuning skipped"; fi
 
 ## Experiment matrices (resumable: rerun the same command to finish an interrupted one).
 ## DATA = a config in experiments/ (sumo, ngsim, highd, apolloscape, mocad); PROFILE = a budget
@@ -41,15 +52,20 @@ ablation: $(STAMP)
 compare: $(STAMP)
 	WANDB_MODE=offline $(BIN)/safecast compare $(MATRIX) --seeds $(if $(filter command line,$(origin SEEDS)),$(SEEDS),0)
 
-## Sim-to-real: the checkpoint CKPT (default: the best of `make run`) tested on every window of
-## the real NGSIM US-101 recordings in US101 (default: the shared ones), CV beside it.
-CKPT ?= $(firstword $(wildcard outputs/sumo/checkpoints/best-*.ckpt))
-US101 ?= ../shared/data/ngsim_us101
+## Sim-to-real on recordings the models never saw: the fine-tuned model of `make run` (CKPT,
+## default outputs/sim2real/best.ckpt) and the SUMO model alone (SUMO_CKPT) tested on every
+## window of the NGSIM US-101 files in US101, CV beside them. On the shared files, which the
+## fine-tuning trained on, only their unseen test vehicles are scored.
+CKPT ?= outputs/sim2real/best.ckpt
+SUMO_CKPT ?= outputs/sumo/best.ckpt
+UNSEEN = $(if $(filter $(US101_SHARED),$(US101)),,--data.init_args.split_fractions '[0, 0, 1]')
 sim2real: $(STAMP)
-	WANDB_MODE=offline $(BIN)/safecast test --config experiments/ngsim.yaml \
-		--data.init_args.paths '[$(US101)]' --data.init_args.split_fractions '[0, 0, 1]' \
-		--trainer.logger false --trainer.default_root_dir outputs/sim2real \
-		--ckpt_path $(or $(CKPT),$(error no checkpoint: run make run first, or give CKPT=path))
+	@for ckpt in $(SUMO_CKPT) $(CKPT); do \
+		test -f $$ckpt || { echo "no checkpoint $$ckpt: run make run first, or give CKPT=path"; exit 2; }; \
+		echo "== $$ckpt on $(US101)"; \
+		WANDB_MODE=offline $(BIN)/safecast test $(ADAPT) $(UNSEEN) --trainer.logger false \
+			--ckpt_path $$ckpt || exit 1; \
+	done
 
 ## The test suite.
 test: $(STAMP)

@@ -103,12 +103,23 @@ def fit_and_test(cli: LightningCLI) -> tuple[dict[str, dict[str, float]], str | 
     return cli.model.test_results, best
 
 
+def link_best(best: Path, link: Path) -> None:
+    """Point ``link`` (``<default_root_dir>/best.ckpt``) at the checkpoint ``run`` tested, so
+    later commands (``make sim2real``, fine-tuning) need not guess among ``best-*.ckpt``."""
+    if link.is_symlink() or link.exists():
+        link.unlink()
+    link.symlink_to(os.path.relpath(best.resolve(), link.parent.resolve()))
+
+
 def run_cmd(argv: list[str]) -> None:
     """The main job: fit, test the best checkpoint beside constant velocity, print the table."""
     cli = lightning_cli(argv, run=False)
     results, best = fit_and_test(cli)
     horizons = cli.model.hparams.horizons_s
-    as_json, as_md = write_results(results, horizons, Path(cli.trainer.default_root_dir))
+    root = Path(cli.trainer.default_root_dir)
+    as_json, as_md = write_results(results, horizons, root)
+    if best:
+        link_best(Path(best), root / "best.ckpt")
     console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
     console.print(f"results: {as_md} and {as_json}")
     checkpoint = cli.trainer.checkpoint_callback

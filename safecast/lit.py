@@ -10,6 +10,7 @@ two points, ``cv/``; mean observed velocity, ``cvm/``) on the same batches with 
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
@@ -21,7 +22,7 @@ from torchmetrics import MetricCollection
 from safecast import losses
 from safecast.baselines import ConstantVelocity
 from safecast.data.sampling import derived_seed, global_seed
-from safecast.errors import TrainingError, require
+from safecast.errors import ConfigError, TrainingError, require
 from safecast.metrics import ADEFDE, HorizonRMSE, ManeuverAccuracy, MeanNLL, PerTypeADEFDE
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
@@ -67,6 +68,9 @@ class SafeCastModule(L.LightningModule):
             :class:`TrainingError` naming the batch's recordings, vehicles and frames;
             ``"skip"`` skips that batch's update, counts it (``train/skipped_batches``) and
             warns. (Skipping is for single-process runs: under DDP every rank must step.)
+        init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
+            ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
+            schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
@@ -88,6 +92,7 @@ class SafeCastModule(L.LightningModule):
         estimate_rss: bool = True,
         per_type_metrics: bool = False,
         nonfinite_loss: Literal["raise", "skip"] = "raise",
+        init_checkpoint: str | None = None,
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
@@ -105,6 +110,7 @@ class SafeCastModule(L.LightningModule):
             raise ValueError(f"model.dt = {self.config.dt} s does not match rate_hz = {rate_hz}")
         self.net = build_network(network, self.config, cslstm)
         self.rss_estimated = False
+        self.initialised = False
         t_f = self.config.t_f
         self.eval_metrics = nn.ModuleDict(
             {
@@ -134,6 +140,8 @@ class SafeCastModule(L.LightningModule):
         self.net.config = replace(self.net.config, rss=params)
 
     def setup(self, stage: str) -> None:
+        if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:
+            self.load_initial_weights(self.hparams.init_checkpoint)
         if stage != "fit" or not self.hparams.estimate_rss or self.rss_estimated:
             return
         if self.rss is None:
@@ -143,6 +151,28 @@ class SafeCastModule(L.LightningModule):
         self.set_rss(estimate_rss_params(lon, lat, base=self.rss))
         self.rss_estimated = True
         rank_zero_info(f"RSS parameters from the training split: {self.rss.to_dict()}")
+
+    def load_initial_weights(self, path: str) -> None:
+        """Start ``fit`` from the weights and RSS parameters of the checkpoint ``path`` (fine-
+        tuning, e.g. a SUMO model on real recordings); optimiser and epochs start afresh."""
+        file = Path(path)
+        if not file.is_file():
+            raise ConfigError(f"model.init_checkpoint: {path} is not a file")
+        checkpoint = torch.load(file, map_location="cpu", weights_only=False)
+        if "state_dict" not in checkpoint:
+            raise ConfigError(f"model.init_checkpoint: {path} is not a Lightning checkpoint")
+        state = {k: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
+        result = self.load_state_dict(state, strict=False)
+        wrong = [k for k in result.missing_keys if k.startswith("net.")] + result.unexpected_keys
+        if wrong:
+            raise ConfigError(
+                f"model.init_checkpoint: {path} holds a different network than model.* "
+                f"configures (mismatched weights: {', '.join(wrong[:5])}); give the same "
+                "model.model/model.network settings as the run that wrote it"
+            )
+        self.on_load_checkpoint(checkpoint)
+        self.initialised = True
+        rank_zero_info(f"initial weights from {path}")
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         if self.rss is not None:

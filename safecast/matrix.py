@@ -47,6 +47,12 @@ METHODS: dict[str, Method] = {
     "mean_anchor": Method(
         "SafeCast (mean-velocity anchor)", (("model.model.anchor_velocity", "mean"),)
     ),
+    "learned_anchor": Method(
+        "SafeCast (learned per-type anchor)", (("model.model.anchor_velocity", "learned"),)
+    ),
+    "zero_shot": Method(
+        "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
+    ),
     "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
     "cslstm_cv": Method(
         "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
@@ -158,7 +164,7 @@ def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) ->
     last = folder / "checkpoints" / "last.ckpt"
     try:
         trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=last if last.exists() else None)
-        best = trainer.checkpoint_callback.best_model_path or str(last)
+        best = trainer.checkpoint_callback.best_model_path or (str(last) if last.exists() else None)
         metrics = trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
     finally:
         for logger in trainer.loggers:

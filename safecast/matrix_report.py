@@ -257,7 +257,8 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     seeds = sorted({c.seed for c, _ in done})
     lines += [
         "",
-        f"Mean ± std over folds (k-fold by recording; seeds {seeds} averaged inside each fold); "
+        f"Mean ± std over folds (k-fold by recording, or by vehicle with data.fold_by vehicle; "
+        f"seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
     return "\n".join(lines) + "\n"

@@ -83,7 +83,9 @@ class SafeCastConfig:
     ``f_dec`` output. The anchor uses only the observed history. ``anchor_velocity``:
     ``"last"`` (default) extrapolates the velocity of the last two history points, ``"mean"``
     the mean observed velocity (``safecast.baselines.mean_velocity``), which smooths the
-    frame-timing jitter of low-rate data.
+    frame-timing jitter of low-rate data; ``"learned"`` blends the two per agent type,
+    ``last + sigmoid(w_type) * (mean - last)`` with one learned weight per type (starting at
+    an even mix), so the data decide how much each kind of road user is smoothed.
 
     ``ablation`` switches the named component off (``"G"``: none); it is applied to the
     booleans in ``__post_init__``, which may also be set directly.
@@ -114,7 +116,7 @@ class SafeCastConfig:
     disp_scale: float = 4.0
     dt: float = 0.2
     cv_anchor: bool = True
-    anchor_velocity: Literal["last", "mean"] = "last"
+    anchor_velocity: Literal["last", "mean", "learned"] = "last"
     dropout: float = 0.1
     guf_sigma_init: float = 0.1
     d_close: float = D_CLOSE
@@ -127,9 +129,9 @@ class SafeCastConfig:
             raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}")
         if ABLATIONS[self.ablation] is not None:
             setattr(self, ABLATIONS[self.ablation], False)
-        if self.anchor_velocity not in ("last", "mean"):
+        if self.anchor_velocity not in ("last", "mean", "learned"):
             raise ValueError(
-                f"anchor_velocity must be 'last' or 'mean', got {self.anchor_velocity!r}"
+                f"anchor_velocity must be 'last', 'mean' or 'learned', got {self.anchor_velocity!r}"
             )
         if self.variant not in ("full", "small"):
             raise ValueError(f"variant must be 'full' or 'small', got {self.variant!r}")
@@ -186,6 +188,8 @@ class SafeCast(nn.Module):
         self.decoder = ManeuverDecoder(
             c.hidden, c.t_f, c.hidden, c.dec_mlp_hidden, c.multimodal, c.disp_scale
         )
+        if c.cv_anchor and c.anchor_velocity == "learned":
+            self.anchor_mix = nn.Parameter(torch.zeros(NUM_AGENT_TYPES))
 
     def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         c = self.config
@@ -221,10 +225,17 @@ class SafeCast(nn.Module):
 
     def _anchor(self, batch: dict[str, Tensor]) -> Tensor | None:
         """Constant-velocity means ``[B, T_f, 2]`` the decoder offsets (``cv_anchor``)."""
-        if not self.config.cv_anchor:
+        c = self.config
+        if not c.cv_anchor:
             return None
-        extrapolate = mean_velocity if self.config.anchor_velocity == "mean" else constant_velocity
-        return extrapolate(batch, self.config.t_f, self.config.dt).to(torch.float32)
+        if c.anchor_velocity == "last":
+            return constant_velocity(batch, c.t_f, c.dt).to(torch.float32)
+        smooth = mean_velocity(batch, c.t_f, c.dt).to(torch.float32)
+        if c.anchor_velocity == "mean":
+            return smooth
+        last = constant_velocity(batch, c.t_f, c.dt).to(torch.float32)
+        weight = torch.sigmoid(self.anchor_mix)[batch["agent_type"][:, 0].long()]
+        return last + weight[:, None, None] * (smooth - last)
 
 
 def parameter_table(model: nn.Module) -> list[tuple[str, int]]:

@@ -312,3 +312,20 @@ def test_mean_velocity_anchor() -> None:
     torch.testing.assert_close(mean._anchor(batch), mean_velocity(batch, 25, 0.2).float())
     with pytest.raises(ValueError, match="anchor_velocity"):
         SafeCastConfig(anchor_velocity="median")
+
+
+def test_learned_anchor_blends_last_and_mean_per_type() -> None:
+    from safecast.baselines import constant_velocity, mean_velocity
+
+    batch = make_batch()
+    learned = model(anchor_velocity="learned")
+    last, mean = constant_velocity(batch, 25, 0.2).float(), mean_velocity(batch, 25, 0.2).float()
+    torch.testing.assert_close(learned._anchor(batch), (last + mean) / 2)
+    with torch.no_grad():
+        learned.anchor_mix.fill_(-30.0)
+        learned.anchor_mix[int(batch["agent_type"][0, 0])] = 30.0
+    first_type = batch["agent_type"][:, 0] == batch["agent_type"][0, 0]
+    anchor = learned._anchor(batch)
+    torch.testing.assert_close(anchor[first_type], mean[first_type])
+    torch.testing.assert_close(anchor[~first_type], last[~first_type])
+    assert learned.anchor_mix.requires_grad

@@ -10,6 +10,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 APOLLO = REPO.parent / "shared" / "data" / "apolloscape" / "prediction_train"
+US101 = REPO.parent / "shared" / "data" / "ngsim_us101"
 
 
 def _shrunk(name: str, root: Path, trainer: dict[str, Any]) -> dict[str, Any]:

@@ -6,6 +6,7 @@ import glob
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import Literal
 
 import lightning as L
 import numpy as np
@@ -57,7 +58,8 @@ class TrajectoryDataModule(L.LightningDataModule):
 
     ``folds``/``fold`` replace that split by fold ``fold`` of a k-fold cross-validation by
     recording (``safecast.data.folds``): its recordings are the test split, and
-    ``val_fraction`` of the other recordings' vehicles the validation split.
+    ``val_fraction`` of the other recordings' vehicles the validation split. ``fold_by:
+    vehicle`` folds by target vehicle inside each recording instead (one or two recordings).
     """
 
     reader_name = "base"
@@ -74,12 +76,17 @@ class TrajectoryDataModule(L.LightningDataModule):
         folds: int | None = None,
         fold: int = 0,
         val_fraction: float = 0.1,
+        fold_by: Literal["recording", "vehicle"] = "recording",
     ) -> None:
         super().__init__()
         if folds is not None:
             require(folds >= 2, "data.folds", folds, "an integer >= 2 (or null: no k-fold)")
             require(0 <= fold < folds, "data.fold", fold, f"0 <= fold < data.folds = {folds}")
             require(0 < val_fraction < 1, "data.val_fraction", val_fraction, "in (0, 1)")
+        require(
+            fold_by in ("recording", "vehicle"), "data.fold_by", fold_by,
+            "'recording' or 'vehicle'",
+        )  # fmt: skip
         require(batch_size >= 1, "data.batch_size", batch_size, "an integer >= 1")
         require(num_workers >= 0, "data.num_workers", num_workers, "an integer >= 0")
         require(
@@ -102,6 +109,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.folds = folds
         self.fold = fold
         self.val_fraction = val_fraction
+        self.fold_by = fold_by
         self.sets: list[SampleSet] = []
         self.split: list[np.ndarray] = []
         self.datasets: dict[str, TrajectoryDataset] = {}
@@ -160,7 +168,9 @@ class TrajectoryDataModule(L.LightningDataModule):
                 self.sets.append(sset)
                 self.split.append(self.split_labels(sset, extra))
         if self.folds is not None:
-            self.split = fold_split(self.sets, self.folds, self.fold, self.val_fraction, self.seed)
+            self.split = fold_split(
+                self.sets, self.folds, self.fold, self.val_fraction, self.seed, self.fold_by
+            )
         for code, name in enumerate(SPLITS):
             indices = [np.nonzero(s == code)[0] for s in self.split]
             indices = self._limit(indices, self.max_samples.get(name), code)
