@@ -21,6 +21,7 @@ from torchmetrics import MetricCollection
 
 from safecast import losses
 from safecast.baselines import ConstantVelocity
+from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
 from safecast.metrics import ADEFDE, HorizonRMSE, ManeuverAccuracy, MeanNLL, PerTypeADEFDE
@@ -68,6 +69,10 @@ class SafeCastModule(L.LightningModule):
             :class:`TrainingError` naming the batch's recordings, vehicles and frames;
             ``"skip"`` skips that batch's update, counts it (``train/skipped_batches``) and
             warns. (Skipping is for single-process runs: under DDP every rank must step.)
+        type_weights: per-sample training-loss weight by the target's agent type, one per
+            ``AgentType`` code (PAD, small vehicle, big vehicle, pedestrian, bicycle, other);
+            None = every sample alike. The benchmark's class weights (ApolloScape's WSADE)
+            over the training split's class frequencies train for the benchmark's metric.
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
@@ -93,6 +98,7 @@ class SafeCastModule(L.LightningModule):
         per_type_metrics: bool = False,
         nonfinite_loss: Literal["raise", "skip"] = "raise",
         init_checkpoint: str | None = None,
+        type_weights: tuple[float, ...] | None = None,
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
@@ -103,6 +109,12 @@ class SafeCastModule(L.LightningModule):
             nonfinite_loss in ("raise", "skip"), "model.nonfinite_loss", nonfinite_loss,
             "'raise' or 'skip'",
         )  # fmt: skip
+        if type_weights is not None:
+            require(
+                len(type_weights) == NUM_AGENT_TYPES and min(type_weights) >= 0,
+                "model.type_weights", type_weights,
+                f"{NUM_AGENT_TYPES} weights >= 0, one per AgentType code (PAD first)",
+            )  # fmt: skip
         self.save_hyperparameters()
         self.skipped_batches = 0
         self.config = model or SafeCastConfig()
@@ -111,6 +123,8 @@ class SafeCastModule(L.LightningModule):
         self.net = build_network(network, self.config, cslstm)
         self.rss_estimated = False
         self.initialised = False
+        weights = torch.tensor(type_weights or (), dtype=torch.float32)
+        self.register_buffer("type_weights", weights if type_weights else None, persistent=False)
         t_f = self.config.t_f
         self.eval_metrics = nn.ModuleDict(
             {
@@ -193,7 +207,11 @@ class SafeCastModule(L.LightningModule):
         pretraining = self.current_epoch < self.hparams.pretrain_epochs
         out = self.net(batch)
         parts = losses.forecast_loss(
-            out, batch, nll=not pretraining, ce_weight=self.hparams.maneuver_weight
+            out,
+            batch,
+            nll=not pretraining,
+            ce_weight=self.hparams.maneuver_weight,
+            type_weights=self.type_weights,
         )
         size = batch["fut"].shape[0]
         if not torch.isfinite(parts["loss"]):

@@ -19,11 +19,15 @@ from safecast.nn.decoder import lon_labels_for, mode_log_probs, select_mode
 LOG_2PI = math.log(2.0 * math.pi)
 
 
-def masked_mean(values: Tensor, mask: Tensor) -> Tensor:
-    """Mean of ``values`` over ``mask`` (same shape); 0 when nothing is valid."""
+def masked_mean(values: Tensor, mask: Tensor, weight: Tensor | None = None) -> Tensor:
+    """Mean of ``values`` over ``mask`` (same shape); 0 when nothing is valid. ``weight``
+    (broadcast to ``values``, e.g. ``[B, 1]`` per sample) makes it the weighted mean."""
     mask = mask.bool()
     picked = torch.where(mask, values, values.new_zeros(()))
-    return picked.sum() / mask.sum().clamp(min=1)
+    if weight is None:
+        return picked.sum() / mask.sum().clamp(min=1)
+    weight = torch.where(mask, weight.to(values.dtype).expand_as(values), values.new_zeros(()))
+    return (picked * weight).sum() / weight.sum().clamp(min=1e-12)
 
 
 def bivariate_nll(pred: Tensor, target: Tensor) -> Tensor:
@@ -40,15 +44,15 @@ def bivariate_nll(pred: Tensor, target: Tensor) -> Tensor:
     return LOG_2PI + sigma.log().sum(-1) + 0.5 * torch.log(one_m_rho2) + quad
 
 
-def masked_mse(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+def masked_mse(pred: Tensor, target: Tensor, mask: Tensor, weight: Tensor | None = None) -> Tensor:
     """Mean over valid steps of the squared Euclidean error of ``pred[..., :2]`` (``pred`` may
     carry the Gaussian parameters) to ``target [..., 2]``; ``mask [...]``."""
-    return masked_mean((pred[..., :2] - target).square().sum(-1), mask)
+    return masked_mean((pred[..., :2] - target).square().sum(-1), mask, weight)
 
 
-def masked_nll(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+def masked_nll(pred: Tensor, target: Tensor, mask: Tensor, weight: Tensor | None = None) -> Tensor:
     """Mean over valid steps of ``bivariate_nll``."""
-    return masked_mean(bivariate_nll(pred, target), mask)
+    return masked_mean(bivariate_nll(pred, target), mask, weight)
 
 
 def ground_truth_mode(out: dict[str, Tensor], lat: Tensor, lon: Tensor) -> Tensor:
@@ -62,17 +66,22 @@ def ground_truth_mode(out: dict[str, Tensor], lat: Tensor, lon: Tensor) -> Tenso
 
 
 def maneuver_ce(
-    out: dict[str, Tensor], lat: Tensor, lon: Tensor, mask: Tensor | None = None
+    out: dict[str, Tensor],
+    lat: Tensor,
+    lon: Tensor,
+    mask: Tensor | None = None,
+    weight: Tensor | None = None,
 ) -> Tensor:
-    """Lateral + longitudinal cross-entropy, averaged over the samples in ``mask [B]`` (all by
-    default); 0 under ablation D. Longitudinal labels go through ``lon_labels_for``."""
+    """Lateral + longitudinal cross-entropy, averaged (``weight [B]``: weighted) over the samples
+    in ``mask [B]`` (all by default); 0 under ablation D. Longitudinal labels go through
+    ``lon_labels_for``."""
     if "lat_logits" not in out:
         return out["traj"].new_zeros(())
     lon = lon_labels_for(lon, out["lon_logits"].shape[-1])
     ce = F.cross_entropy(out["lat_logits"], lat.long(), reduction="none") + F.cross_entropy(
         out["lon_logits"], lon, reduction="none"
     )
-    return masked_mean(ce, torch.ones_like(ce, dtype=torch.bool) if mask is None else mask)
+    return masked_mean(ce, torch.ones_like(ce, dtype=torch.bool) if mask is None else mask, weight)
 
 
 def mixture_nll(out: dict[str, Tensor], target: Tensor) -> Tensor:
@@ -87,12 +96,21 @@ def mixture_nll(out: dict[str, Tensor], target: Tensor) -> Tensor:
 
 
 def forecast_loss(
-    out: dict[str, Tensor], batch: dict[str, Tensor], nll: bool = True, ce_weight: float = 1.0
+    out: dict[str, Tensor],
+    batch: dict[str, Tensor],
+    nll: bool = True,
+    ce_weight: float = 1.0,
+    type_weights: Tensor | None = None,
 ) -> dict[str, Tensor]:
     """Training loss on the ground-truth mode: masked MSE (pre-training, ``nll=False``) or masked
-    NLL, plus ``ce_weight`` × maneuver cross-entropy. Returns ``{"loss", "traj", "ce"}``."""
+    NLL, plus ``ce_weight`` × maneuver cross-entropy. ``type_weights [NUM_AGENT_TYPES]`` weighs
+    each sample by its target's agent type. Returns ``{"loss", "traj", "ce"}``."""
     mode = ground_truth_mode(out, batch["lat_maneuver"], batch["lon_maneuver"])
     fut, fut_mask = batch["fut"].to(mode.dtype), batch["fut_mask"]
-    traj = masked_nll(mode, fut, fut_mask) if nll else masked_mse(mode, fut, fut_mask)
-    ce = maneuver_ce(out, batch["lat_maneuver"], batch["lon_maneuver"])
+    weight = None
+    if type_weights is not None:
+        weight = type_weights.to(mode.dtype)[batch["agent_type"][:, 0].long()]
+    step_weight = None if weight is None else weight[:, None]
+    traj = (masked_nll if nll else masked_mse)(mode, fut, fut_mask, step_weight)
+    ce = maneuver_ce(out, batch["lat_maneuver"], batch["lon_maneuver"], weight=weight)
     return {"loss": traj + ce_weight * ce, "traj": traj, "ce": ce}

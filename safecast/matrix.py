@@ -50,6 +50,10 @@ METHODS: dict[str, Method] = {
     "learned_anchor": Method(
         "SafeCast (learned per-type anchor)", (("model.model.anchor_velocity", "learned"),)
     ),
+    "wsade_weights": Method(
+        "SafeCast (loss weighted to WSADE)",
+        (("model.type_weights", "[1.0, 0.333, 0.333, 2.37, 1.42, 1.0]"),),
+    ),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),

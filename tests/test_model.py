@@ -17,6 +17,7 @@ from safecast.losses import (
     masked_nll,
     mixture_nll,
 )
+from safecast.lit import SafeCastModule
 from safecast.model import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
 from safecast.nn import most_probable_mode
 from safecast.safety import RSSParams
@@ -329,3 +330,29 @@ def test_learned_anchor_blends_last_and_mean_per_type() -> None:
     torch.testing.assert_close(anchor[first_type], mean[first_type])
     torch.testing.assert_close(anchor[~first_type], last[~first_type])
     assert learned.anchor_mix.requires_grad
+
+
+def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
+    from safecast.losses import forecast_loss
+
+    batch = make_batch(b=4)
+    batch["agent_type"][:, 0] = torch.tensor([1, 3, 3, 4])
+    out = model(multimodal=False).eval()(batch)
+    per_sample = [
+        forecast_loss(
+            {k: v[i : i + 1] for k, v in out.items()},
+            {k: v[i : i + 1] for k, v in batch.items()},
+            nll=False,
+        )["traj"]
+        for i in range(4)
+    ]
+    weights = torch.tensor([0.0, 0.5, 0.0, 2.0, 1.0, 0.0])
+    weighted = forecast_loss(out, batch, nll=False, type_weights=weights)["traj"]
+    valid = batch["fut_mask"].sum(1).float()
+    w = weights[batch["agent_type"][:, 0]] * valid
+    expected = sum(w[i] * per_sample[i] for i in range(4)) / w.sum()
+    torch.testing.assert_close(weighted, expected)
+    ones = forecast_loss(out, batch, nll=False, type_weights=torch.ones(6))["traj"]
+    torch.testing.assert_close(ones, forecast_loss(out, batch, nll=False)["traj"])
+    with pytest.raises(ValueError, match="type_weights"):
+        SafeCastModule(type_weights=(1.0, 2.0))
