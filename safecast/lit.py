@@ -20,6 +20,7 @@ from torch import Tensor, nn
 from torchmetrics import MetricCollection
 
 from safecast import losses
+from safecast.augment import random_mirror
 from safecast.baselines import ConstantVelocity
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
@@ -73,6 +74,8 @@ class SafeCastModule(L.LightningModule):
             ``AgentType`` code (PAD, small vehicle, big vehicle, pedestrian, bicycle, other);
             None = every sample alike. The benchmark's class weights (ApolloScape's WSADE)
             over the training split's class frequencies train for the benchmark's metric.
+        mirror_prob: probability that a training sample is mirrored about the target's
+            direction of travel (``safecast.augment``; 0 = no augmentation).
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
@@ -99,9 +102,11 @@ class SafeCastModule(L.LightningModule):
         nonfinite_loss: Literal["raise", "skip"] = "raise",
         init_checkpoint: str | None = None,
         type_weights: tuple[float, ...] | None = None,
+        mirror_prob: float = 0.0,
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
+        require(0 <= mirror_prob <= 1, "model.mirror_prob", mirror_prob, "in [0, 1]")
         require(pretrain_epochs >= 0, "model.pretrain_epochs", pretrain_epochs, "an integer >= 0")
         require(restart_epochs >= 1, "model.restart_epochs", restart_epochs, "an integer >= 1")
         require(rate_hz > 0, "model.rate_hz", rate_hz, "> 0 Hz")
@@ -205,6 +210,7 @@ class SafeCastModule(L.LightningModule):
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor | None:
         pretraining = self.current_epoch < self.hparams.pretrain_epochs
+        batch = random_mirror(batch, self.hparams.mirror_prob)
         out = self.net(batch)
         parts = losses.forecast_loss(
             out,

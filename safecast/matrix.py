@@ -54,6 +54,7 @@ METHODS: dict[str, Method] = {
         "SafeCast (loss weighted to WSADE)",
         (("model.type_weights", "[1.0, 0.333, 0.333, 2.37, 1.42, 1.0]"),),
     ),
+    "mirror": Method("SafeCast (mirroring, p = 0.5)", (("model.mirror_prob", "0.5"),)),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),

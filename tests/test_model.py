@@ -8,6 +8,7 @@ import pytest
 import torch
 from torch.distributions import MultivariateNormal
 
+from safecast.lit import SafeCastModule
 from safecast.losses import (
     bivariate_nll,
     forecast_loss,
@@ -17,7 +18,6 @@ from safecast.losses import (
     masked_nll,
     mixture_nll,
 )
-from safecast.lit import SafeCastModule
 from safecast.model import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
 from safecast.nn import most_probable_mode
 from safecast.safety import RSSParams
