@@ -47,8 +47,9 @@ METHODS: dict[str, Method] = {
     "mean_anchor": Method(
         "SafeCast (mean-velocity anchor)", (("model.model.anchor_velocity", "mean"),)
     ),
-    "learned_anchor": Method(
-        "SafeCast (learned per-type anchor)", (("model.model.anchor_velocity", "learned"),)
+    "type_anchor": Method(
+        "SafeCast (mean-velocity anchor for pedestrians)",
+        (("model.model.anchor_velocity", "per_type"),),
     ),
     "wsade_weights": Method(
         "SafeCast (loss weighted to WSADE)",

@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity, mean_velocity
-from safecast.data.contract import NUM_AGENT_TYPES
+from safecast.data.contract import NUM_AGENT_TYPES, AgentType
 from safecast.nn.decoder import ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
 from safecast.nn.gat import UncertaintyGAT
@@ -83,9 +83,9 @@ class SafeCastConfig:
     ``f_dec`` output. The anchor uses only the observed history. ``anchor_velocity``:
     ``"last"`` (default) extrapolates the velocity of the last two history points, ``"mean"``
     the mean observed velocity (``safecast.baselines.mean_velocity``), which smooths the
-    frame-timing jitter of low-rate data; ``"learned"`` blends the two per agent type,
-    ``last + sigmoid(w_type) * (mean - last)`` with one learned weight per type (starting at
-    an even mix), so the data decide how much each kind of road user is smoothed.
+    frame-timing jitter of low-rate data; ``"per_type"`` uses the mean for targets whose agent
+    type is in ``anchor_mean_types`` (pedestrians by default, whose 2 Hz positions jitter
+    most) and the last two points for the others.
 
     ``ablation`` switches the named component off (``"G"``: none); it is applied to the
     booleans in ``__post_init__``, which may also be set directly.
@@ -116,7 +116,8 @@ class SafeCastConfig:
     disp_scale: float = 4.0
     dt: float = 0.2
     cv_anchor: bool = True
-    anchor_velocity: Literal["last", "mean", "learned"] = "last"
+    anchor_velocity: Literal["last", "mean", "per_type"] = "last"
+    anchor_mean_types: tuple[int, ...] = (int(AgentType.PEDESTRIAN),)
     dropout: float = 0.1
     guf_sigma_init: float = 0.1
     d_close: float = D_CLOSE
@@ -129,9 +130,16 @@ class SafeCastConfig:
             raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}")
         if ABLATIONS[self.ablation] is not None:
             setattr(self, ABLATIONS[self.ablation], False)
-        if self.anchor_velocity not in ("last", "mean", "learned"):
+        if self.anchor_velocity not in ("last", "mean", "per_type"):
             raise ValueError(
-                f"anchor_velocity must be 'last', 'mean' or 'learned', got {self.anchor_velocity!r}"
+                "anchor_velocity must be 'last', 'mean' or 'per_type', "
+                f"got {self.anchor_velocity!r}"
+            )
+        self.anchor_mean_types = tuple(int(t) for t in self.anchor_mean_types)
+        if not all(0 < t < NUM_AGENT_TYPES for t in self.anchor_mean_types):
+            raise ValueError(
+                f"anchor_mean_types must be AgentType codes 1-{NUM_AGENT_TYPES - 1}, "
+                f"got {self.anchor_mean_types}"
             )
         if self.variant not in ("full", "small"):
             raise ValueError(f"variant must be 'full' or 'small', got {self.variant!r}")
@@ -188,8 +196,6 @@ class SafeCast(nn.Module):
         self.decoder = ManeuverDecoder(
             c.hidden, c.t_f, c.hidden, c.dec_mlp_hidden, c.multimodal, c.disp_scale
         )
-        if c.cv_anchor and c.anchor_velocity == "learned":
-            self.anchor_mix = nn.Parameter(torch.zeros(NUM_AGENT_TYPES))
 
     def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         c = self.config
@@ -234,8 +240,9 @@ class SafeCast(nn.Module):
         if c.anchor_velocity == "mean":
             return smooth
         last = constant_velocity(batch, c.t_f, c.dt).to(torch.float32)
-        weight = torch.sigmoid(self.anchor_mix)[batch["agent_type"][:, 0].long()]
-        return last + weight[:, None, None] * (smooth - last)
+        types = torch.tensor(c.anchor_mean_types, device=last.device, dtype=torch.long)
+        smoothed = torch.isin(batch["agent_type"][:, 0].long(), types)
+        return torch.where(smoothed[:, None, None], smooth, last)
 
 
 def parameter_table(model: nn.Module) -> list[tuple[str, int]]:

@@ -315,21 +315,21 @@ def test_mean_velocity_anchor() -> None:
         SafeCastConfig(anchor_velocity="median")
 
 
-def test_learned_anchor_blends_last_and_mean_per_type() -> None:
+def test_per_type_anchor_smooths_only_the_chosen_types() -> None:
     from safecast.baselines import constant_velocity, mean_velocity
 
-    batch = make_batch()
-    learned = model(anchor_velocity="learned")
+    batch = make_batch(b=4)
+    batch["agent_type"][:, 0] = torch.tensor([1, 3, 4, 3])
+    per_type = model(anchor_velocity="per_type")
     last, mean = constant_velocity(batch, 25, 0.2).float(), mean_velocity(batch, 25, 0.2).float()
-    torch.testing.assert_close(learned._anchor(batch), (last + mean) / 2)
-    with torch.no_grad():
-        learned.anchor_mix.fill_(-30.0)
-        learned.anchor_mix[int(batch["agent_type"][0, 0])] = 30.0
-    first_type = batch["agent_type"][:, 0] == batch["agent_type"][0, 0]
-    anchor = learned._anchor(batch)
-    torch.testing.assert_close(anchor[first_type], mean[first_type])
-    torch.testing.assert_close(anchor[~first_type], last[~first_type])
-    assert learned.anchor_mix.requires_grad
+    pedestrian = batch["agent_type"][:, 0] == 3
+    anchor = per_type._anchor(batch)
+    torch.testing.assert_close(anchor[pedestrian], mean[pedestrian])
+    torch.testing.assert_close(anchor[~pedestrian], last[~pedestrian])
+    bikes_too = model(anchor_velocity="per_type", anchor_mean_types=(3, 4))._anchor(batch)
+    torch.testing.assert_close(bikes_too[2], mean[2])
+    with pytest.raises(ValueError, match="anchor_mean_types"):
+        SafeCastConfig(anchor_velocity="per_type", anchor_mean_types=(0,))
 
 
 def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
