@@ -51,5 +51,8 @@ data:
     lat_threshold_m: 1.0
     min_speed_m_s: 0.5
     heading_min_disp_m: 0.5
+    # test: 20 % of the files; validation: 1/8 of the vehicles of every other file (not whole
+    # files: a handful of files made checkpoint selection a coin toss).
+    val_split: vehicles
     batch_size: 128
     seed: 42

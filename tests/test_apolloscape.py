@@ -325,3 +325,23 @@ def test_train_accelerations_are_along_and_across_each_agents_travel(tmp_path):
     steady = np.abs(lon + 1.0) < 1e-4
     assert steady.mean() > 0.9
     np.testing.assert_allclose(lat, 0.0, atol=1e-6)
+
+
+def test_validation_from_vehicles_of_every_training_file(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    for k in range(10):
+        objects = [moving(v, 1, (float(v), 5.0 + k), start=(10.0 * v, 0.0)) for v in range(1, 11)]
+        write(data / f"rec{k}.txt", *objects)
+    dm = ApolloScapeDataModule(
+        paths=[str(data)], cache_dir=str(tmp_path / "cache"), val_split="vehicles"
+    )
+    dm.setup()
+    files = {n: set(np.unique(dm.datasets[n].recording).tolist()) for n in ("train", "val", "test")}
+    assert len(files["test"]) == 2 and not files["test"] & (files["train"] | files["val"])
+    assert len(files["val"]) > 2  # drawn across the training files, not from one or two
+    for sset, labels in zip(dm.sets, dm.split, strict=True):
+        targets = sset.dense.vehicle_id[sset.target]
+        assert not set(targets[labels == 0]) & set(targets[labels == 1])
+    with pytest.raises(ValueError, match="val_split"):
+        ApolloScapeDataModule(paths=[str(data)], val_split="frames")

@@ -47,7 +47,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -65,6 +65,7 @@ from safecast.data.samples import (
     gather_ranges,
 )
 from safecast.data.tracks import DenseTracks, Tracks, densify
+from safecast.errors import require
 
 APOLLO_RATE_HZ = 2.0
 COLUMNS = (
@@ -262,7 +263,9 @@ class ApolloScapeDataModule(TrajectoryDataModule):
     ``lat_threshold_m``, ``min_speed_m_s`` and ``heading_min_disp_m`` are the label and heading
     thresholds of :class:`ApolloLabels`. ``stride``: frames between sample times (1 = every
     frame; 6 = one window per challenge block of 6 + 6 frames). Split: by file, seeded,
-    70/10/20 of the files.
+    70/10/20 of the files; ``val_split="vehicles"`` keeps the test files and draws validation
+    from the vehicles of every other file instead (their share ``val / (train + val)`` of the
+    ``split_fractions``), so checkpoint selection does not hang on a handful of files.
     """
 
     reader_name = "apolloscape"
@@ -275,15 +278,21 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         min_speed_m_s: float = 0.5,
         heading_min_disp_m: float = 0.5,
         stride: int | None = None,
+        val_split: Literal["files", "vehicles"] = "files",
         window: WindowConfig | None = None,
         **kwargs: Any,
     ) -> None:
+        require(
+            val_split in ("files", "vehicles"), "data.val_split", val_split,
+            "'files' or 'vehicles'",
+        )  # fmt: skip
         window = replace(window or apollo_window(), neighbour_range_m=radius_m)
         if stride is not None:
             window = replace(window, stride=stride)
         super().__init__(window=window, **kwargs)
         self.paths = list(paths)
         self.labels = ApolloLabels(lat_threshold_m, min_speed_m_s, heading_min_disp_m)
+        self.val_split = val_split
         self._file_split: dict[str, int] | None = None
 
     def source_files(self) -> list[Path]:
@@ -302,7 +311,15 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         return [sset], {"drops": report.to_dict()}
 
     def split_labels(self, sset: SampleSet, extra: dict[str, object]) -> np.ndarray:
+        train, val, test = self.split_fractions
         if self._file_split is None:
             names = [p.stem for p in self.source_files()]
-            self._file_split = file_splits(names, self.seed, self.split_fractions)
-        return np.full(len(sset), self._file_split[sset.dense.name], np.int8)
+            by_file = self.split_fractions if self.val_split == "files" else (1 - test, 0, test)
+            self._file_split = file_splits(names, self.seed, by_file)
+        code = self._file_split[sset.dense.name]
+        if self.val_split == "files" or code == 2:
+            return np.full(len(sset), code, np.int8)
+        share = val / (train + val) if train + val > 0 else 0.0
+        vehicles = sset.dense.vehicle_id
+        per_vehicle = assign_split(vehicles, self.seed, sset.dense.name, (1 - share, share, 0))
+        return per_vehicle[sset.target].astype(np.int8)
