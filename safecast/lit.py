@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
+import numpy as np
 import torch
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
@@ -25,7 +26,15 @@ from safecast.baselines import ConstantVelocity
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
-from safecast.metrics import ADEFDE, HorizonRMSE, ManeuverAccuracy, MeanNLL, PerTypeADEFDE
+from safecast.metrics import (
+    ADEFDE,
+    APOLLO_TYPE_GROUPS,
+    APOLLO_WEIGHTS,
+    HorizonRMSE,
+    ManeuverAccuracy,
+    MeanNLL,
+    PerTypeADEFDE,
+)
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
 from safecast.nn.cslstm import CSLSTMConfig
@@ -36,6 +45,21 @@ REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mea
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
 constant velocity from the last two points (``cv/``) and from the mean observed velocity
 (``cvm/``)."""
+
+
+def benchmark_type_weights(target_types: np.ndarray) -> list[float]:
+    """Per-``AgentType`` loss weights that make the mean training loss weigh each WSADE class
+    (vehicle = small + big vehicles, pedestrian, bicycle) by its WSADE weight: class weight
+    over the class's share of the training targets. Types outside the classes, and classes
+    without training targets, get 0."""
+    weights = [0.0] * NUM_AGENT_TYPES
+    scored = np.isin(target_types, [t for codes in APOLLO_TYPE_GROUPS.values() for t in codes])
+    total = max(int(scored.sum()), 1)
+    for name, codes in APOLLO_TYPE_GROUPS.items():
+        share = np.isin(target_types, codes).sum() / total
+        for code in codes:
+            weights[code] = float(APOLLO_WEIGHTS[name] / share) if share > 0 else 0.0
+    return weights
 
 
 def _trajectory_metrics(
@@ -72,8 +96,9 @@ class SafeCastModule(L.LightningModule):
             warns. (Skipping is for single-process runs: under DDP every rank must step.)
         type_weights: per-sample training-loss weight by the target's agent type, one per
             ``AgentType`` code (PAD, small vehicle, big vehicle, pedestrian, bicycle, other);
-            None = every sample alike. The benchmark's class weights (ApolloScape's WSADE)
-            over the training split's class frequencies train for the benchmark's metric.
+            None = every sample alike; ``"wsade"`` = ApolloScape's WSADE class weights over the
+            training split's class frequencies (:func:`benchmark_type_weights`), so the loss
+            weighs the classes as the benchmark's metric does.
         mirror_prob: probability that a training sample is mirrored about the target's
             direction of travel (``safecast.augment``; 0 = no augmentation).
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
@@ -101,7 +126,7 @@ class SafeCastModule(L.LightningModule):
         per_type_metrics: bool = False,
         nonfinite_loss: Literal["raise", "skip"] = "raise",
         init_checkpoint: str | None = None,
-        type_weights: tuple[float, ...] | None = None,
+        type_weights: tuple[float, ...] | Literal["wsade"] | None = None,
         mirror_prob: float = 0.0,
     ) -> None:
         super().__init__()
@@ -114,7 +139,7 @@ class SafeCastModule(L.LightningModule):
             nonfinite_loss in ("raise", "skip"), "model.nonfinite_loss", nonfinite_loss,
             "'raise' or 'skip'",
         )  # fmt: skip
-        if type_weights is not None:
+        if type_weights is not None and type_weights != "wsade":
             require(
                 len(type_weights) == NUM_AGENT_TYPES and min(type_weights) >= 0,
                 "model.type_weights", type_weights,
@@ -128,8 +153,9 @@ class SafeCastModule(L.LightningModule):
         self.net = build_network(network, self.config, cslstm)
         self.rss_estimated = False
         self.initialised = False
-        weights = torch.tensor(type_weights or (), dtype=torch.float32)
-        self.register_buffer("type_weights", weights if type_weights else None, persistent=False)
+        fixed = type_weights is not None and type_weights != "wsade"
+        weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
+        self.register_buffer("type_weights", weights, persistent=False)
         t_f = self.config.t_f
         self.eval_metrics = nn.ModuleDict(
             {
@@ -161,6 +187,10 @@ class SafeCastModule(L.LightningModule):
     def setup(self, stage: str) -> None:
         if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:
             self.load_initial_weights(self.hparams.init_checkpoint)
+        if stage == "fit" and self.hparams.type_weights == "wsade":
+            types = self.trainer.datamodule.train_target_types()
+            self.type_weights = torch.tensor(benchmark_type_weights(types), dtype=torch.float32)
+            rank_zero_info(f"loss weights per agent type (WSADE): {self.type_weights.tolist()}")
         if stage != "fit" or not self.hparams.estimate_rss or self.rss_estimated:
             return
         if self.rss is None:

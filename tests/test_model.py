@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 from torch.distributions import MultivariateNormal
@@ -356,3 +357,19 @@ def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
     torch.testing.assert_close(ones, forecast_loss(out, batch, nll=False)["traj"])
     with pytest.raises(ValueError, match="type_weights"):
         SafeCastModule(type_weights=(1.0, 2.0))
+
+
+def test_benchmark_type_weights_weigh_classes_as_wsade() -> None:
+    from safecast.lit import benchmark_type_weights
+
+    types = np.array([1, 1, 1, 2, 3, 4, 4, 5])
+    weights = np.array(benchmark_type_weights(types))
+    per_sample = weights[types]
+    scored = types != 5
+    share = {
+        name: per_sample[np.isin(types, codes)].sum() / scored.sum()
+        for name, codes in {"vehicle": (1, 2), "pedestrian": (3,), "bicycle": (4,)}.items()
+    }
+    assert share == pytest.approx({"vehicle": 0.20, "pedestrian": 0.58, "bicycle": 0.22})
+    assert weights[0] == 0 and weights[5] == 0 and weights[1] == weights[2]
+    assert benchmark_type_weights(np.array([1, 2]))[3] == 0.0  # no pedestrians: weight 0
