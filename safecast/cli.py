@@ -228,6 +228,34 @@ def cv_cmd(argv: list[str]) -> None:
     _matrix_cmd(argv, "cv")
 
 
+def evaluate_apolloscape_cmd(argv: list[str]) -> None:
+    """Score an ApolloScape challenge result file by the challenge's rules."""
+    from safecast.apollo_eval import evaluate, read_object_ids, read_points
+
+    parser = ArgumentParser(
+        prog="safecast evaluate-apolloscape", description=evaluate_apolloscape_cmd.__doc__
+    )
+    parser.add_argument("--gt", type=str, required=True, help="ground-truth trajectory file")
+    parser.add_argument("--result", type=str, required=True, help="result file (5 columns)")
+    parser.add_argument(
+        "--objects", type=str | None, default=None,
+        help="object ids to score: one per line, or a prediction_test.txt-style file",
+    )  # fmt: skip
+    parser.add_argument("--json", type=str | None, default=None, help="also write the scores here")
+    args = parser.parse_args(argv)
+    objects = read_object_ids(args.objects) if args.objects else None
+    scores = evaluate(
+        read_points(args.gt), read_points(args.result), objects, names=(args.gt, args.result)
+    )
+    table = Table(title=f"ApolloScape challenge scores of {args.result}")
+    for name in scores:
+        table.add_column(name, justify="right")
+    table.add_row(*(f"{v:.4f}" if k != "missing_points" else f"{v:.0f}" for k, v in scores.items()))
+    console.print(table)
+    if args.json:
+        Path(args.json).write_text(json.dumps(scores, indent=2))
+
+
 def params_cmd(argv: list[str]) -> None:
     """Print per-block parameter counts of SafeCast and SafeCast-small."""
     parser = ArgumentParser(prog="safecast params", description=params_cmd.__doc__)
@@ -267,6 +295,7 @@ COMMANDS = {
     "data-stats": data_stats_cmd,
     "params": params_cmd,
     "plot-sample": plot_sample_cmd,
+    "evaluate-apolloscape": evaluate_apolloscape_cmd,
 }
 
 

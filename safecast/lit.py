@@ -329,6 +329,9 @@ class SafeCastModule(L.LightningModule):
             "origin": batch["origin"],
             "heading": batch["heading"],
             "meta": batch["meta"],
+            "agent_type": batch["agent_type"][:, 0],
+            "fut": batch["fut"],
+            "fut_mask": batch["fut_mask"],
         }
 
     def configure_optimizers(self) -> dict[str, Any]:

@@ -13,7 +13,16 @@ traj_target    [S, M, T_f, 5]   mu_x, mu_y, sigma_x, sigma_y, rho in the target 
 traj_dataset   [S, M, T_f, 5]   the same Gaussians in the dataset frame (m)
 origin         [S, 2] float64   target position at t in the dataset frame
 heading        [S] float64      rotation a with p_target = R(a) (p_dataset - origin)
+agent_type     [S] int64        the target's AgentType code
+fut_dataset    [S, T_f, 2]      the true future in the dataset frame (NaN where unobserved)
 ============== ================ =========================================================
+
+With ``apolloscape=True`` it also writes, per recording, the ApolloScape challenge's result file
+``<output_dir>/apolloscape/<recording>_result.txt`` (the most probable mode, one line per
+target and future frame; ``safecast.apollo_eval``) and the matching ground truth
+``<recording>_gt.txt``, which ``safecast evaluate-apolloscape`` scores by the challenge's rules.
+Use ``--data.init_args.stride 6`` for the challenge's blocks (one prediction per object and
+frame).
 """
 
 from __future__ import annotations
@@ -25,6 +34,8 @@ import lightning as L
 import numpy as np
 import torch
 from lightning.pytorch.callbacks import BasePredictionWriter
+
+from safecast.apollo_eval import write_result
 
 
 def to_dataset_frame(traj: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
@@ -46,9 +57,10 @@ def to_dataset_frame(traj: np.ndarray, origin: np.ndarray, heading: np.ndarray) 
 class PredictionWriter(BasePredictionWriter):
     """Collects ``predict_step`` outputs and writes the documented ``predictions.npz``."""
 
-    def __init__(self, output_dir: str = "outputs/predictions") -> None:
+    def __init__(self, output_dir: str = "outputs/predictions", apolloscape: bool = False) -> None:
         super().__init__(write_interval="epoch")
         self.output_dir = Path(output_dir)
+        self.apolloscape = apolloscape
 
     def write_on_epoch_end(
         self,
@@ -64,6 +76,11 @@ class PredictionWriter(BasePredictionWriter):
         traj = joined["traj"].astype(np.float64)
         dataset_traj = to_dataset_frame(traj, joined["origin"], joined["heading"])
         sets = getattr(trainer.datamodule, "sets", [])
+        fut = np.where(joined["fut_mask"][..., None], joined["fut"], np.nan).astype(np.float64)
+        fut_dataset = to_dataset_frame(
+            np.concatenate([fut[:, None], np.ones((*fut.shape[:2], 3))[:, None]], -1),
+            joined["origin"], joined["heading"],
+        )[:, 0, :, :2]  # fmt: skip
         self.output_dir.mkdir(parents=True, exist_ok=True)
         np.savez(
             self.output_dir / "predictions.npz",
@@ -74,4 +91,31 @@ class PredictionWriter(BasePredictionWriter):
             traj_dataset=dataset_traj.astype(np.float32),
             origin=joined["origin"],
             heading=joined["heading"],
+            agent_type=joined["agent_type"],
+            fut_dataset=fut_dataset.astype(np.float32),
         )
+        if self.apolloscape:
+            step = trainer.datamodule.window.step
+            best = joined["mode_prob"].argmax(1)
+            mean = dataset_traj[np.arange(len(best)), best, :, :2]
+            names = [s.dense.name for s in sets] or ["predictions"]
+            for k, name in enumerate(names):
+                rows = joined["meta"][:, 0] == k
+                if not rows.any():
+                    continue
+                folder = self.output_dir / "apolloscape"
+                write_result(folder / f"{name}_result.txt", _points(joined, mean, rows, step))
+                truth = _points(joined, fut_dataset, rows, step)
+                write_result(folder / f"{name}_gt.txt", truth[np.isfinite(truth[:, 3])])
+
+
+def _points(
+    joined: dict[str, np.ndarray], xy: np.ndarray, rows: np.ndarray, step: int
+) -> np.ndarray:
+    """Rows (frame, object, type, x, y) of the ``rows`` samples' future ``xy [S, T_f, 2]``."""
+    meta, xy = joined["meta"][rows], xy[rows]
+    t_f = xy.shape[1]
+    frames = meta[:, 2:3] + step * np.arange(1, t_f + 1)[None]
+    objects = np.repeat(meta[:, 1:2], t_f, 1)
+    types = np.repeat(joined["agent_type"][rows][:, None], t_f, 1)
+    return np.stack([frames, objects, types, xy[..., 0], xy[..., 1]], -1).reshape(-1, 5)
