@@ -256,6 +256,27 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
         Path(args.json).write_text(json.dumps(scores, indent=2))
 
 
+def export_cmd(argv: list[str]) -> None:
+    """Export a checkpoint's network for deployment (ONNX, dynamic batch/history/agent axes)."""
+    from safecast.export import export_onnx
+    from safecast.lit import SafeCastModule
+
+    parser = ArgumentParser(prog="safecast export", description=export_cmd.__doc__)
+    parser.add_argument("--ckpt_path", type=str, required=True)
+    parser.add_argument("--format", type=str, default="onnx", help="onnx (the only one)")
+    parser.add_argument("--out", type=str | None, default=None, help="default: <ckpt>.onnx")
+    args = parser.parse_args(argv)
+    if args.format != "onnx":
+        raise ConfigError(f"--format {args.format!r}: only 'onnx' is supported")
+    checkpoint = Path(args.ckpt_path)
+    if not checkpoint.is_file():
+        raise ConfigError(f"--ckpt_path {checkpoint} is not a file")
+    module = SafeCastModule.load_from_checkpoint(checkpoint, map_location="cpu")
+    out = Path(args.out) if args.out else checkpoint.with_suffix(".onnx")
+    outputs = export_onnx(module.net, out)
+    console.print(f"ONNX model: {out} (outputs: {', '.join(outputs)})")
+
+
 def params_cmd(argv: list[str]) -> None:
     """Print per-block parameter counts of SafeCast and SafeCast-small."""
     parser = ArgumentParser(prog="safecast params", description=params_cmd.__doc__)
@@ -296,6 +317,7 @@ COMMANDS = {
     "params": params_cmd,
     "plot-sample": plot_sample_cmd,
     "evaluate-apolloscape": evaluate_apolloscape_cmd,
+    "export": export_cmd,
 }
 
 
