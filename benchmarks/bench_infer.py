@@ -4,7 +4,8 @@ Eval mode, no autograd, all 9 modes decoded, ``torch.set_num_threads(2)``. Print
 median milliseconds per batch over ``--batches`` batches after ``--warmup`` warm-up batches
 (target <= 50 ms per 128-batch; printed, not asserted). The batches are the SUMO default's
 test batches (T_h = 16, agents padded per batch by ``collate``); any other source of contract
-batches can be timed with ``benchmark(model, batches)``.
+batches can be timed with ``benchmark(model, batches)``. The full model is also exported to
+ONNX (``safecast.export``) and timed in onnxruntime on the same batches and threads.
 """
 
 from __future__ import annotations
@@ -48,6 +49,33 @@ def benchmark(
     return {"mean": statistics.fmean(times), "median": statistics.median(times), "min": min(times)}
 
 
+def benchmark_onnx(
+    model: torch.nn.Module, batches: list[dict[str, Tensor]], warmup: int, threads: int
+) -> dict[str, float]:
+    """The same timing for ``model`` exported to ONNX and run by onnxruntime."""
+    import tempfile
+    from pathlib import Path
+
+    import onnxruntime as ort
+
+    from safecast.export import INPUTS, export_onnx
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "model.onnx"
+        export_onnx(model, path)
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads
+        session = ort.InferenceSession(str(path), options)
+    feeds = [{k: b[k].numpy() for k in INPUTS} for b in batches]
+    times = []
+    for i, feed in enumerate(feeds):
+        start = time.perf_counter()
+        session.run(None, feed)
+        if i >= warmup:
+            times.append((time.perf_counter() - start) * 1e3)
+    return {"mean": statistics.fmean(times), "median": statistics.median(times), "min": min(times)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--batches", type=int, default=10)
@@ -69,6 +97,13 @@ def main() -> None:
             f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms per {args.batch_size}-batch "
             f"(target <= 50 ms)"
         )
+        if variant == "full":
+            ms = benchmark_onnx(model, batches, args.warmup, args.threads)
+            print(
+                f"SafeCast-full  onnxruntime:   mean {ms['mean']:6.1f} ms, "
+                f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms "
+                f"per {args.batch_size}-batch"
+            )
 
 
 if __name__ == "__main__":
