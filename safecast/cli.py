@@ -306,7 +306,12 @@ def plot_sample_cmd(argv: list[str]) -> None:
     console.print(f"wrote {path}")
 
 
-LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
+LIGHTNING_COMMANDS = {
+    "fit": "train a model (--config experiments/<name>.yaml; --ckpt_path last resumes)",
+    "validate": "score a checkpoint on the validation split",
+    "test": "score a checkpoint on the test split, constant velocity beside it",
+    "predict": "write a checkpoint's forecasts (PredictionWriter callback)",
+}
 COMMANDS = {
     "run": run_cmd,
     "ablation": ablation_cmd,
@@ -361,6 +366,21 @@ def user_error(error: BaseException) -> BaseException | None:
     return None
 
 
+def print_usage() -> None:
+    """``safecast --help``: every command with its one-line purpose."""
+    table = Table(title="usage: safecast <command> [--help] [options]", show_header=False)
+    purposes = {
+        **LIGHTNING_COMMANDS,
+        **{
+            name: (cmd.__doc__ or "").split("\n\n")[0].replace("\n    ", " ")
+            for name, cmd in COMMANDS.items()
+        },
+    }
+    for name, purpose in purposes.items():
+        table.add_row(name, purpose)
+    console.print(table)
+
+
 def dispatch(argv: list[str]) -> None:
     """Run one ``safecast`` command."""
     warnings.filterwarnings("ignore", "LightningCLI's args parameter", UserWarning)
@@ -371,8 +391,7 @@ def dispatch(argv: list[str]) -> None:
         lightning_cli(argv)
         return
     if not argv or argv[0] not in COMMANDS:
-        names = ",".join((*LIGHTNING_COMMANDS, *COMMANDS))
-        console.print(f"usage: safecast {{{names}}} [--help]")
+        print_usage()
         raise SystemExit(0 if argv and argv[0] in ("-h", "--help") else 2)
     COMMANDS[argv[0]](argv[1:])
 

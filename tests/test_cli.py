@@ -134,3 +134,14 @@ def test_plot_sample_and_data_stats_commands(tmp_path: Path, capsys) -> None:
     main(["data-stats", *data])
     text = capsys.readouterr().out
     assert "Dataset statistics" in text and "vehicles" in text
+
+
+def test_help_lists_every_command_with_its_purpose(capsys) -> None:
+    from safecast.cli import COMMANDS, LIGHTNING_COMMANDS
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    printed = " ".join(capsys.readouterr().out.split())
+    for name in (*LIGHTNING_COMMANDS, *COMMANDS):
+        assert name in printed
