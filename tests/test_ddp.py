@@ -1,0 +1,43 @@
+"""Scale-out with Lightning: a 2-process DDP test (CPU, gloo) gives exactly the single-process
+test metrics (the metrics' sum/count states are reduced across ranks)."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from safecast.cli import main
+from safecast.trainer_cli import lightning_cli
+from tests.tiny_config import REPO, write_tiny_config
+
+
+def _csv_metrics(folder: Path) -> dict[str, float]:
+    rows = list(csv.DictReader(next(folder.rglob("metrics.csv")).open()))
+    return {
+        k: float(v) for row in rows for k, v in row.items() if v and k.startswith(("test/", "cv"))
+    }
+
+
+def test_two_process_ddp_test_equals_single_process(tmp_path: Path) -> None:
+    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    main(["fit", "--config", str(config)])
+    ckpt = str(next((tmp_path / "out" / "checkpoints").glob("last*.ckpt")))
+    cli = lightning_cli(["--config", str(config), "--trainer.logger", "false"], run=False)
+    single = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt)[0]
+    assert cli.datamodule.datasets["test"].__len__() % 2 == 0  # no DistributedSampler padding
+    command = [
+        sys.executable, "-m", "safecast.cli", "test", "--config", str(config), "--ckpt_path", ckpt,
+        "--trainer.strategy", "ddp", "--trainer.devices", "2", "--trainer.accelerator", "cpu",
+        "--trainer.logger", "lightning.pytorch.loggers.CSVLogger",
+        "--trainer.logger.save_dir", str(tmp_path / "ddp"),
+    ]  # fmt: skip
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    ddp = _csv_metrics(tmp_path / "ddp")
+    assert set(ddp) == set(single)
+    for name, value in single.items():
+        assert ddp[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
