@@ -306,6 +306,56 @@ def plot_sample_cmd(argv: list[str]) -> None:
     console.print(f"wrote {path}")
 
 
+def _load_module(path: str):
+    from safecast.lit import SafeCastModule
+
+    if not Path(path).is_file():
+        raise ConfigError(f"checkpoint {path} is not a file")
+    return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
+
+
+def figures_cmd(argv: list[str]) -> None:
+    """The paper's figures from a checkpoint: mixture heat maps, GUF noise, two checkpoints side
+    by side, RMSE vs horizon (PNGs in --out)."""
+    from safecast import figures
+
+    parser = _data_parser("safecast figures", figures_cmd.__doc__)
+    parser.add_argument("--ckpt_path", type=str, required=True)
+    parser.add_argument("--compare_ckpt", type=str | None, default=None,
+                        help="a second checkpoint to draw beside the first")  # fmt: skip
+    parser.add_argument("--labels", type=list[str], default=["SafeCast", "other"])
+    parser.add_argument("--scenes", type=int, default=3)
+    parser.add_argument("--pick", type=str, default="error", help=f"{figures.PICKS}")
+    parser.add_argument("--out", type=str | None, default=None,
+                        help="default: figures/ beside the checkpoint's folder")  # fmt: skip
+    dm, options = _parse_data(parser, argv)
+    module = _load_module(options.ckpt_path)
+    out = Path(options.out) if options.out else Path(options.ckpt_path).parent.parent / "figures"
+    dm.prepare_data()
+    dm.setup("test")
+    data = dm.datasets["test"]
+    rows = figures.pick_scenes(module.net, data, options.scenes, options.pick)
+    batch, result = figures.forecast(module.net, [data[i] for i in rows])
+    written = [
+        figures.multimodal_figure(batch, result, k, out / f"multimodal_{k}.png")
+        for k in range(len(rows))
+    ]
+    if hasattr(module.net, "intention_gat") or hasattr(module.net, "merged_gat"):
+        written.append(figures.guf_figure(module.net, out / "guf_noise.png"))
+    if options.compare_ckpt:
+        other = _load_module(options.compare_ckpt)
+        _, other_result = figures.forecast(other.net, [data[i] for i in rows])
+        written.append(figures.comparison_figure(
+            batch, [result, other_result], options.labels[:2], list(range(len(rows))),
+            out / "comparison.png",
+        ))  # fmt: skip
+    model_rmse, cv_rmse = figures.horizon_rmse(module.net, data, module.config.dt)
+    written.append(
+        figures.horizon_figure(model_rmse, cv_rmse, module.config.dt, out / "rmse_horizon.png")
+    )
+    console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
+
+
 LIGHTNING_COMMANDS = {
     "fit": "train a model (--config experiments/<name>.yaml; --ckpt_path last resumes)",
     "validate": "score a checkpoint on the validation split",
@@ -323,6 +373,7 @@ COMMANDS = {
     "plot-sample": plot_sample_cmd,
     "evaluate-apolloscape": evaluate_apolloscape_cmd,
     "export": export_cmd,
+    "figures": figures_cmd,
 }
 
 

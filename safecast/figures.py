@@ -1,0 +1,244 @@
+"""The paper's figures from any checkpoint (``safecast figures``), drawn with matplotlib's Agg
+canvas in the target frame (metres; ``x`` lateral, ``y`` along travel).
+
+- ``multimodal_<k>.png`` — paper Fig. "multimodal": history, ground truth and the predicted
+  mixture's density (all modes, summed over the future steps; brighter = more probable);
+- ``guf_noise.png`` — paper Fig. "distribution": the learned GUF noise ``N(μ, σ_i²)`` per input
+  feature of the intention and the safety GAT, σ per feature beside it;
+- ``comparison_<k>.png`` — paper Fig. "visualization": the same scenes forecast by two
+  checkpoints side by side (e.g. SafeCast and SafeCast(−RSS));
+- ``rmse_horizon.png`` — RMSE per future step of the model and of constant velocity.
+
+Scenes are chosen reproducibly (:func:`pick_scenes`): evenly spaced test indices, the largest
+errors of the model, or lane changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from torch import Tensor
+
+from safecast.baselines import constant_velocity
+from safecast.data.contract import LatManeuver, collate
+from safecast.data.dataset import TrajectoryDataset
+from safecast.errors import ConfigError
+from safecast.nn.decoder import mode_log_probs, most_probable_mode
+
+INTENTION_FEATURES = (
+    "x",
+    "y",
+    "vx",
+    "vy",
+    "ax",
+    "ay",
+    "small veh",
+    "big veh",
+    "ped",
+    "bike",
+    "other",
+)
+SAFETY_FEATURES = ("x", "y", "d_lon_max", "d_lat_max")
+PICKS = ("index", "error", "lane_change")
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png", bbox_inches="tight")
+    return path
+
+
+def forecast(net: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, dict[str, Tensor]]:
+    """The batch of ``samples`` and the network's output on it (eval mode, no gradients)."""
+    batch = collate(list(samples))
+    net.eval()
+    with torch.no_grad():
+        return batch, net(batch)
+
+
+def pick_scenes(
+    net: torch.nn.Module, data: TrajectoryDataset, count: int, how: str, pool: int = 2048
+) -> list[int]:
+    """``count`` test indices: evenly spaced (``index``), the model's largest ADE among the first
+    ``pool`` samples (``error``), or evenly spaced lane changes among them (``lane_change``)."""
+    if how not in PICKS:
+        raise ConfigError(f"--pick {how!r}: choose one of {PICKS}")
+    if len(data) == 0:
+        raise ConfigError("the test split has no samples to draw")
+    if how == "index":
+        return np.linspace(0, len(data) - 1, count).round().astype(int).tolist()
+    candidates = list(range(min(pool, len(data))))
+    if how == "lane_change":
+        lat = np.array([int(data[i]["lat_maneuver"]) for i in candidates])
+        changes = [i for i, m in zip(candidates, lat, strict=True) if m != LatManeuver.KEEP]
+        chosen = changes or candidates
+        return [chosen[k] for k in np.linspace(0, len(chosen) - 1, count).round().astype(int)]
+    errors = []
+    for start in range(0, len(candidates), 256):
+        batch, out = forecast(net, [data[i] for i in candidates[start : start + 256]])
+        err = (most_probable_mode(out)[..., :2] - batch["fut"]).norm(dim=-1)
+        mask = batch["fut_mask"].float()
+        errors.append((err * mask).sum(1) / mask.sum(1).clamp(min=1))
+    order = torch.cat(errors).argsort(descending=True)[:count]
+    return [candidates[int(i)] for i in order]
+
+
+def _mixture_density(
+    out: dict[str, Tensor], row: int, xs: np.ndarray, ys: np.ndarray
+) -> np.ndarray:
+    """Density of the predicted mixture on the grid, summed over future steps."""
+    traj = out["traj"][row].double()
+    weights = mode_log_probs(out)[row].exp().double()
+    gx, gy = torch.meshgrid(torch.from_numpy(xs), torch.from_numpy(ys), indexing="xy")
+    mx, my, sx, sy, rho = (traj[..., k][..., None, None] for k in range(5))
+    zx, zy = (gx - mx) / sx, (gy - my) / sy
+    one = 1 - rho.square()
+    pdf = torch.exp(-(zx.square() + zy.square() - 2 * rho * zx * zy) / (2 * one))
+    pdf = pdf / (2 * np.pi * sx * sy * one.sqrt())
+    return (weights[:, None, None, None] * pdf).sum((0, 1)).numpy()
+
+
+def _scene(ax, batch: dict, row: int) -> None:
+    hist, mask = batch["hist"][row].numpy(), batch["hist_mask"][row].numpy().astype(bool)
+    fut = batch["fut"][row].numpy()[batch["fut_mask"][row].numpy().astype(bool)]
+    for n in range(hist.shape[1] - 1, -1, -1):
+        seen = mask[:, n]
+        if seen.any():
+            color = "tab:red" if n == 0 else "tab:cyan"
+            ax.plot(hist[seen, n, 0], hist[seen, n, 1], "-", color=color, lw=2 if n == 0 else 1)
+            ax.plot(hist[seen, n, 0][-1:], hist[seen, n, 1][-1:], "o", color=color, ms=3)
+    if fut.size:
+        ax.plot(np.r_[0.0, fut[:, 0]], np.r_[0.0, fut[:, 1]], "--", color="white", lw=1.5,
+                label="ground truth")  # fmt: skip
+
+
+def multimodal_figure(batch: dict, out: dict[str, Tensor], row: int, path: Path) -> Path:
+    """Scene ``row`` with the mixture density of all modes (paper Fig. "multimodal")."""
+    means = out["traj"][row, ..., :2].numpy()
+    fut = batch["fut"][row].numpy()
+    points = np.concatenate([means.reshape(-1, 2), fut, [[0.0, 0.0]]])
+    lo, hi = points.min(0) - 4.0, points.max(0) + 4.0
+    xs, ys = np.linspace(lo[0], hi[0], 160), np.linspace(lo[1], hi[1], 240)
+    density = _mixture_density(out, row, xs, ys)
+    fig = _figure(5, 8)
+    ax = fig.add_subplot()
+    ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
+              cmap="magma", aspect="auto")  # fmt: skip
+    _scene(ax, batch, row)
+    best = int(mode_log_probs(out)[row].argmax())
+    ax.plot(means[best, :, 0], means[best, :, 1], "-", color="lime", lw=1.5, label="most probable")
+    ax.set_xlim(xs[0], xs[-1])
+    ax.set_ylim(ys[0], ys[-1])
+    ax.set_title(
+        f"predicted mixture ({means.shape[0]} modes), brighter = more probable", fontsize=9
+    )
+    ax.set_xlabel("lateral x (m)")
+    ax.set_ylabel("longitudinal y (m)")
+    ax.legend(loc="lower right", fontsize=7)
+    return _save(fig, path)
+
+
+def guf_figure(net: torch.nn.Module, path: Path) -> Path:
+    """The learned GUF noise of the intention and safety GATs (paper Fig. "distribution")."""
+    blocks = [
+        (name, getattr(net, attr).guf, features)
+        for name, attr, features in (
+            ("intention GAT", "intention_gat", INTENTION_FEATURES),
+            ("safety GAT", "safety_gat", SAFETY_FEATURES),
+            ("merged GAT (small)", "merged_gat", (*INTENTION_FEATURES, *SAFETY_FEATURES[2:])),
+        )
+        if getattr(net, attr, None) is not None and getattr(net, attr).guf is not None
+    ]
+    if not blocks:
+        raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
+    fig = _figure(11, 3.6 * len(blocks))
+    for k, (name, guf, features) in enumerate(blocks):
+        mu, sigma = float(guf.mu.detach()), guf.sigma.detach().numpy()
+        dist = fig.add_subplot(len(blocks), 2, 2 * k + 1)
+        grid = np.linspace(mu - 4 * sigma.max(), mu + 4 * sigma.max(), 400)
+        for label, s in zip(features, sigma, strict=True):
+            dist.plot(grid, np.exp(-0.5 * ((grid - mu) / s) ** 2) / (s * np.sqrt(2 * np.pi)),
+                      lw=1, label=label)  # fmt: skip
+        dist.set_title(f"{name}: p_i ~ N(μ = {mu:.3f}, σ_i²)", fontsize=9)
+        dist.set_xlabel("noise on the normalised feature")
+        dist.legend(fontsize=6, ncol=2)
+        bars = fig.add_subplot(len(blocks), 2, 2 * k + 2)
+        bars.bar(range(len(sigma)), sigma, color="tab:purple")
+        bars.set_xticks(range(len(sigma)), features, rotation=45, fontsize=7)
+        bars.set_ylabel("σ_i")
+        bars.set_title(f"{name}: learned σ per input feature", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def comparison_figure(
+    batch: dict, outs: Sequence[dict[str, Tensor]], labels: Sequence[str], rows: Sequence[int],
+    path: Path,
+) -> Path:  # fmt: skip
+    """The scenes ``rows`` forecast by each output in ``outs`` side by side (paper Fig.
+    "visualization"): one column per model, most probable mode and its 1σ band."""
+    fig = _figure(3.2 * len(outs), 5.5 * len(rows))
+    for r, row in enumerate(rows):
+        for c, (out, label) in enumerate(zip(outs, labels, strict=True)):
+            ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
+            ax.set_facecolor("0.15")
+            _scene(ax, batch, row)
+            best = most_probable_mode({k: v[row : row + 1] for k, v in out.items()})[0].numpy()
+            ax.plot(best[:, 0], best[:, 1], "-", color="lime", lw=1.5, label="prediction")
+            ax.fill_betweenx(best[:, 1], best[:, 0] - best[:, 2], best[:, 0] + best[:, 2],
+                             color="lime", alpha=0.25, lw=0)  # fmt: skip
+            fut = batch["fut"][row].numpy()
+            err = np.linalg.norm(best[:, :2] - fut, axis=1)[batch["fut_mask"][row].numpy()]
+            ax.set_title(f"{label}\nADE {err.mean():.2f} m", fontsize=8)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.tick_params(labelsize=6)
+            if r == 0 and c == 0:
+                ax.legend(fontsize=6, loc="lower right")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def horizon_rmse(
+    net: torch.nn.Module, data: TrajectoryDataset, dt: float, limit: int = 4096
+) -> tuple[np.ndarray, np.ndarray]:
+    """RMSE per future step (m) of the model's most probable mode and of constant velocity over
+    the first ``limit`` test samples."""
+    sums, cv_sums, counts = 0.0, 0.0, 0.0
+    for start in range(0, min(limit, len(data)), 256):
+        batch, out = forecast(
+            net, [data[i] for i in range(start, min(start + 256, limit, len(data)))]
+        )
+        mask = batch["fut_mask"].double()
+        t_f = batch["fut"].shape[1]
+        err = (most_probable_mode(out)[..., :2] - batch["fut"]).double().square().sum(-1)
+        cv = (constant_velocity(batch, t_f, dt) - batch["fut"]).double().square().sum(-1)
+        sums = sums + (err * mask).sum(0)
+        cv_sums = cv_sums + (cv * mask).sum(0)
+        counts = counts + mask.sum(0)
+    counts = torch.as_tensor(counts).clamp(min=1)
+    return (sums / counts).sqrt().numpy(), (cv_sums / counts).sqrt().numpy()
+
+
+def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
+    """RMSE vs horizon, model and constant velocity."""
+    t = dt * np.arange(1, model.size + 1)
+    fig = _figure(6, 4)
+    ax = fig.add_subplot()
+    ax.plot(t, model, "o-", ms=3, label="model (most probable mode)")
+    ax.plot(t, cv, "s--", ms=3, label="constant velocity")
+    ax.set_xlabel("horizon (s)")
+    ax.set_ylabel("RMSE (m)")
+    ax.grid(True, color="0.9")
+    ax.legend()
+    return _save(fig, path)

@@ -1,0 +1,42 @@
+"""``safecast figures`` writes every figure, non-empty PNGs, on a tiny run; scene picks are
+reproducible."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from safecast.cli import main
+from tests.tiny_config import write_tiny_config
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("figures")
+    config = write_tiny_config(root, root / "cache")
+    main(["fit", "--config", str(config)])
+    return config, next((root / "out" / "checkpoints").glob("last*.ckpt"))
+
+
+def test_figures_are_written(trained, tmp_path: Path, capsys) -> None:
+    config, ckpt = trained
+    out = tmp_path / "figs"
+    argv = ["figures", "--config", str(config), "--ckpt_path", str(ckpt), "--scenes", "2",
+            "--compare_ckpt", str(ckpt), "--out", str(out)]  # fmt: skip
+    main(argv)
+    names = {p.name for p in out.glob("*.png")}
+    expected = {"multimodal_0.png", "multimodal_1.png", "guf_noise.png", "comparison.png",
+                "rmse_horizon.png"}  # fmt: skip
+    assert names == expected
+    assert all((out / n).stat().st_size > 5000 for n in names)
+    first = capsys.readouterr().out
+    main(argv)  # the same scenes again
+    assert first.split("(error)")[0] == capsys.readouterr().out.split("(error)")[0]
+
+
+def test_unknown_pick_is_an_error(trained, capsys) -> None:
+    config, ckpt = trained
+    with pytest.raises(SystemExit):
+        main(["figures", "--config", str(config), "--ckpt_path", str(ckpt), "--pick", "best"])
+    assert "--pick 'best'" in capsys.readouterr().out
