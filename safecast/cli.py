@@ -111,6 +111,48 @@ def link_best(best: Path, link: Path) -> None:
     link.symlink_to(os.path.relpath(best.resolve(), link.parent.resolve()))
 
 
+def write_run_report(
+    cli: LightningCLI, results: dict[str, dict[str, float]], best: Path, root: Path
+) -> Path:
+    """``<root>/report.html`` of a finished run: results beside CV, learning curves, figures
+    of the best checkpoint (two largest-error test scenes, GUF noise, RMSE vs horizon)."""
+    from lightning.pytorch.loggers import CSVLogger
+
+    from safecast import figures
+    from safecast.html_report import write_report
+
+    module = _load_module(str(best))
+    data = cli.datamodule.datasets["test"]
+    folder = root / "figures"
+    rows = figures.pick_scenes(module.net, data, 2, "error")
+    batch, out = figures.forecast(module.net, [data[i] for i in rows])
+    drawn = [
+        figures.multimodal_figure(batch, out, k, folder / f"multimodal_{k}.png") for k in (0, 1)
+    ]
+    if hasattr(module.net, "intention_gat") or hasattr(module.net, "merged_gat"):
+        drawn.append(figures.guf_figure(module.net, folder / "guf_noise.png"))
+    model_rmse, cv_rmse = figures.horizon_rmse(module.net, data, module.config.dt)
+    drawn.append(
+        figures.horizon_figure(model_rmse, cv_rmse, module.config.dt, folder / "rmse_horizon.png")
+    )
+    csv_log = next(
+        (
+            Path(lg.log_dir) / "metrics.csv"
+            for lg in cli.trainer.loggers
+            if isinstance(lg, CSVLogger)
+        ),
+        None,
+    )
+    config = root / "config.yaml"
+    sizes = ", ".join(f"{name} {len(ds)}" for name, ds in cli.datamodule.datasets.items())
+    return write_report(
+        root / "report.html", f"SafeCast run: {root}", results,
+        config.read_text() if config.is_file() else "", csv_log, drawn,
+        notes=[f"samples per split: {sizes}", f"tested checkpoint: {best}",
+               f"figures: test scenes {rows} (largest ADE)"],
+    )  # fmt: skip
+
+
 def run_cmd(argv: list[str]) -> None:
     """The main job: fit, test the best checkpoint beside constant velocity, print the table."""
     cli = lightning_cli(argv, run=False)
@@ -120,6 +162,8 @@ def run_cmd(argv: list[str]) -> None:
     as_json, as_md = write_results(results, horizons, root)
     if best:
         link_best(Path(best), root / "best.ckpt")
+        report = write_run_report(cli, results, Path(best), root)
+        console.print(f"report: {report}")
     console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
     console.print(f"results: {as_md} and {as_json}")
     checkpoint = cli.trainer.checkpoint_callback

@@ -1,0 +1,112 @@
+"""A run's static report: ``<run>/report.html``, one self-contained file (inline CSS, images as
+``data:`` URIs; no script, no server, no network) that opens with a double click.
+
+It holds the results table beside the constant-velocity references, the learning curves from
+the CSV log, the figures passed in (``safecast.figures``) and the run's configuration.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from safecast.report import ROW_NAMES
+
+STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; }
+th, td { border: 1px solid #ccc; padding: 4px 10px; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+img { max-width: 100%; border: 1px solid #eee; margin: 0.5em 0; }
+pre { background: #f6f6f6; padding: 1em; overflow-x: auto; font-size: 12px; }
+"""
+
+
+def _png_uri(data: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+
+
+def learning_curves(metrics_csv: Path) -> bytes | None:
+    """PNG of every train/val series in a Lightning CSV log against the step; None if empty."""
+    if not metrics_csv.is_file():
+        return None
+    series: dict[str, list[tuple[float, float]]] = {}
+    with metrics_csv.open() as handle:
+        for row in csv.DictReader(handle):
+            step = float(row.get("step") or 0)
+            for key, value in row.items():
+                if value and key.startswith(("train/", "val/")) and key.split("/")[1] in (
+                    "loss", "mse", "nll", "rmse_avg", "wsade", "ade",
+                ):  # fmt: skip
+                    series.setdefault(key, []).append((step, float(value)))
+    if not series:
+        return None
+    fig = Figure(figsize=(8, 3.5), dpi=100)
+    FigureCanvasAgg(fig)
+    train, val = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    for key, points in sorted(series.items()):
+        ax = train if key.startswith("train/") else val
+        xs, ys = zip(*points, strict=True)
+        ax.plot(xs, ys, "-" if ax is train else "o-", ms=3, label=key)
+    for ax, title in ((train, "training"), (val, "validation (per epoch)")):
+        ax.set_title(title)
+        ax.set_xlabel("step")
+        ax.grid(True, color="0.9")
+        ax.legend(fontsize=7)
+    buffer = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def _results_table(results: Mapping[str, Mapping[str, float]]) -> str:
+    keys = sorted({k for values in results.values() for k in values})
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
+    rows = []
+    for name, values in results.items():
+        cells = "".join(f"<td>{values[k]:.3f}</td>" if k in values else "<td></td>" for k in keys)
+        rows.append(f"<tr><td>{html.escape(ROW_NAMES.get(name, name))}</td>{cells}</tr>")
+    return f"<table><tr><th>model</th>{head}</tr>{''.join(rows)}</table>"
+
+
+def write_report(
+    path: Path,
+    title: str,
+    results: Mapping[str, Mapping[str, float]],
+    config_text: str,
+    metrics_csv: Path | None = None,
+    figures: Sequence[Path] = (),
+    notes: Sequence[str] = (),
+) -> Path:
+    """Write the self-contained report to ``path`` and return it."""
+    parts = [f"<h1>{html.escape(title)}</h1>"]
+    parts += [f"<p>{html.escape(note)}</p>" for note in notes]
+    parts += ["<h2>Test results</h2>", _results_table(results)]
+    curves = learning_curves(metrics_csv) if metrics_csv else None
+    if curves:
+        parts += [
+            "<h2>Learning curves</h2>",
+            f'<img alt="learning curves" src="{_png_uri(curves)}">',
+        ]
+    if figures:
+        parts.append("<h2>Figures</h2>")
+        for figure in figures:
+            name = html.escape(Path(figure).stem)
+            uri = _png_uri(Path(figure).read_bytes())
+            parts.append(f'<h3>{name}</h3><img alt="{name}" src="{uri}">')
+    parts += ["<h2>Configuration</h2>", f"<pre>{html.escape(config_text)}</pre>"]
+    page = (
+        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+        f"<title>{html.escape(title)}</title><style>{STYLE}</style></head>"
+        f"<body>{''.join(parts)}</body></html>"
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(page, encoding="utf-8")
+    return path

@@ -1,0 +1,57 @@
+"""``safecast run`` end to end on a tiny config: results, the best.ckpt link and a
+self-contained report.html (checked in headless Chromium when the system has it)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from safecast.cli import main
+from tests.tiny_config import write_tiny_config
+
+CHROMIUM = next(
+    (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
+    None,
+)
+
+
+@pytest.fixture(scope="module")
+def run_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("run")
+    config = write_tiny_config(root, root / "cache")
+    main(["run", "--config", str(config)])
+    return root / "out"
+
+
+def test_run_writes_results_best_link_and_report(run_root: Path) -> None:
+    assert (run_root / "results.md").read_text().count("|") > 10
+    assert (run_root / "best.ckpt").is_symlink() and (run_root / "best.ckpt").resolve().is_file()
+    page = (run_root / "report.html").read_text()
+    images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', page)
+    assert {name for name, _ in images} >= {"learning curves", "multimodal_0", "rmse_horizon"}
+    assert all(len(data) > 1000 for _, data in images)
+    assert "Constant velocity" in page and "SafeCast" in page
+    assert "http://" not in page and "https://" not in page and "<script" not in page
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium/Chrome on this machine")
+def test_report_renders_in_headless_chromium(run_root: Path, tmp_path: Path) -> None:
+    page = run_root / "report.html"
+    shot = tmp_path / "shot.png"
+    done = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr",
+         "--v=0", f"--screenshot={shot}", "--window-size=1200,3000", page.as_uri()],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert shot.stat().st_size > 20000  # the images were drawn, not a blank page
+    assert "Uncaught" not in done.stderr and "CONSOLE(" not in done.stderr
+    dom = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", page.as_uri()],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert dom.stdout.count("<img") >= 3
