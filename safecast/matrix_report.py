@@ -269,4 +269,6 @@ def _kfold_label(name: str) -> str:
         return name.upper()
     if name.startswith(("ade_", "fde_")):
         return f"{name[:3].upper()} {name[4:]}"
+    if _RMSE.match(name):
+        return f"RMSE {metric_label(name)} s"
     return metric_label(name)
