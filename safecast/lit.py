@@ -30,6 +30,7 @@ from safecast.metrics import (
     ADEFDE,
     APOLLO_TYPE_GROUPS,
     APOLLO_WEIGHTS,
+    EllipseCoverage,
     HorizonRMSE,
     ManeuverAccuracy,
     MeanNLL,
@@ -355,7 +356,8 @@ def _update(metrics: MetricCollection, pred: Tensor, batch: dict[str, Tensor]) -
 
 
 class EvaluationMetrics(nn.Module):
-    """One stage's metrics: trajectory (most probable mode), mixture NLL, maneuver accuracy."""
+    """One stage's metrics: trajectory (most probable mode), mixture NLL, 1σ/2σ ellipse
+    coverage of the most probable mode (calibration), maneuver accuracy."""
 
     def __init__(
         self, rate_hz: float, horizons_s: tuple[float, ...], t_f: int, per_type: bool
@@ -363,11 +365,17 @@ class EvaluationMetrics(nn.Module):
         super().__init__()
         self.trajectory = _trajectory_metrics(rate_hz, horizons_s, t_f, per_type)
         self.nll = MeanNLL(rate_hz, horizons_s, num_steps=t_f)
+        self.coverage = nn.ModuleList(
+            EllipseCoverage(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for k in (1, 2)
+        )
         self.maneuver = ManeuverAccuracy()
 
     def update(self, out: dict[str, Tensor], batch: dict[str, Tensor]) -> None:
-        _update(self.trajectory, most_probable_mode(out)[..., :2], batch)
+        mode = most_probable_mode(out)
+        _update(self.trajectory, mode[..., :2], batch)
         self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
+        for coverage in self.coverage:
+            coverage.update(mode, batch["fut"], batch["fut_mask"])
         if "lat_logits" in out:
             self.maneuver.update(
                 out["lat_logits"], batch["lat_maneuver"], out["lon_logits"], batch["lon_maneuver"]
@@ -376,6 +384,9 @@ class EvaluationMetrics(nn.Module):
     def compute_and_reset(self, multimodal: bool) -> dict[str, float]:
         values = _flatten(self.trajectory.compute())
         values.update({k: float(v) for k, v in self.nll.compute().items()})
+        for coverage in self.coverage:
+            values.update({k: float(v) for k, v in coverage.compute().items()})
+            coverage.reset()
         if multimodal:
             values.update({k: float(v) for k, v in self.maneuver.compute().items()})
         for metric in (self.trajectory, self.nll, self.maneuver):

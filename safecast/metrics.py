@@ -17,6 +17,7 @@ size even before its first update; ``update`` rejects any other ``T_f``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -179,6 +180,44 @@ class MeanNLL(_PerStepMean):
         return {
             "nll": self.value_sum.sum() / self.count.sum(),
             **self._at_horizons(self._per_step(), "nll"),
+        }
+
+
+ELLIPSE_NOMINAL = {1: 1 - math.exp(-0.5), 2: 1 - math.exp(-2.0)}
+"""Probability mass of a 2-D Gaussian inside its k-sigma ellipse: 39.3 % (k = 1), 86.5 % (2)."""
+
+
+class EllipseCoverage(_PerStepMean):
+    """Calibration: the fraction of true future points inside the predicted mode's ``k``-sigma
+    ellipse, ``(z_x² + z_y² − 2ρ z_x z_y) / (1 − ρ²) <= k²`` with ``z = (y − μ) / σ``.
+
+    A calibrated forecaster gives :data:`ELLIPSE_NOMINAL` (39.3 % at 1σ, 86.5 % at 2σ); less
+    means over-confident, more under-confident. ``compute()`` returns ``{"cover<k>sigma",
+    "cover<k>sigma_1s", ...}``.
+    """
+
+    higher_is_better = None
+
+    def __init__(self, rate_hz: float, sigmas: int = 1, **kwargs: Any) -> None:
+        super().__init__(rate_hz, **kwargs)
+        if sigmas not in ELLIPSE_NOMINAL:
+            raise ValueError(f"sigmas must be one of {sorted(ELLIPSE_NOMINAL)}, got {sigmas}")
+        self.sigmas = sigmas
+
+    def update(self, mode: Tensor, fut: Tensor, fut_mask: Tensor) -> None:
+        """Accumulate ``mode [B,T_f,5]`` (μx, μy, σx, σy, ρ) against ``fut [B,T_f,2]``."""
+        if mode.ndim != 3 or mode.shape[-1] != 5:
+            raise ValueError(f"mode must be [B, T_f, 5], got {tuple(mode.shape)}")
+        z = (fut.to(mode.dtype) - mode[..., :2]) / mode[..., 2:4]
+        rho = mode[..., 4]
+        squared = (z.square().sum(-1) - 2 * rho * z[..., 0] * z[..., 1]) / (1 - rho.square())
+        self._accumulate((squared <= self.sigmas**2).to(torch.float64), fut_mask)
+
+    def compute(self) -> dict[str, Tensor]:
+        name = f"cover{self.sigmas}sigma"
+        return {
+            name: self.value_sum.sum() / self.count.sum(),
+            **self._at_horizons(self._per_step(), name),
         }
 
 

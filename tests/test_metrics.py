@@ -274,3 +274,34 @@ def test_constant_velocity_straight_line_and_masked_previous_point() -> None:
     assert traj.shape == (2, 1, T_F, 5)
     np.testing.assert_array_equal(traj[:, 0, :, :2].numpy(), out)
     assert (traj[..., 2:4] == 1).all() and (traj[..., 4] == 0).all()
+
+
+def test_ellipse_coverage_is_nominal_for_samples_of_the_predicted_gaussians() -> None:
+    from torch.distributions import MultivariateNormal
+
+    from safecast.metrics import ELLIPSE_NOMINAL, EllipseCoverage
+
+    g = torch.Generator().manual_seed(0)
+    b, t_f = 4000, 10
+    mode = torch.zeros(b, t_f, 5)
+    mode[..., :2] = torch.randn(b, t_f, 2, generator=g) * 5
+    mode[..., 2:4] = 0.2 + torch.rand(b, t_f, 2, generator=g) * 3
+    mode[..., 4] = torch.rand(b, t_f, generator=g) * 1.8 - 0.9
+    sx, sy, rho = mode[..., 2], mode[..., 3], mode[..., 4]
+    cov = torch.stack(
+        [torch.stack([sx * sx, rho * sx * sy], -1), torch.stack([rho * sx * sy, sy * sy], -1)], -2
+    )
+    torch.manual_seed(1)
+    fut = MultivariateNormal(mode[..., :2], covariance_matrix=cov).sample()
+    mask = torch.ones(b, t_f, dtype=torch.bool)
+    for k in (1, 2):
+        metric = EllipseCoverage(5.0, k, horizons_s=(1.0, 2.0), num_steps=t_f)
+        metric.update(mode, fut, mask)
+        values = metric.compute()
+        assert float(values[f"cover{k}sigma"]) == pytest.approx(ELLIPSE_NOMINAL[k], abs=0.01)
+        assert float(values[f"cover{k}sigma_2s"]) == pytest.approx(ELLIPSE_NOMINAL[k], abs=0.03)
+    overconfident = mode.clone()
+    overconfident[..., 2:4] /= 3
+    metric = EllipseCoverage(5.0, 1, horizons_s=(1.0,), num_steps=t_f)
+    metric.update(overconfident, fut, mask)
+    assert float(metric.compute()["cover1sigma"]) < 0.2
