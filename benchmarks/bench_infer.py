@@ -65,6 +65,7 @@ def benchmark_onnx(
         export_onnx(model, path)
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
+        options.log_severity_level = 3  # no buffer-reuse notes for the dynamic axes
         session = ort.InferenceSession(str(path), options)
     feeds = [{k: b[k].numpy() for k in INPUTS} for b in batches]
     times = []
