@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer
+.PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -81,8 +81,15 @@ simulate: $(STAMP)
 data-stats: $(STAMP)
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml
 
-## Benchmarks (printed, never asserted).
-bench: bench-data bench-infer
+## Benchmarks (printed, never asserted); `make bench` also writes them, with the date and the
+## machine, to benchmarks/results.md.
+bench: $(STAMP)
+	{ echo "# make bench, $$(date -u +%Y-%m-%dT%H:%MZ), $$(nproc) CPU cores, $$(uname -m)"; echo; echo '```'; \
+	  $(BIN)/python benchmarks/bench_data.py && $(BIN)/python benchmarks/bench_infer.py && \
+	  $(BIN)/python -m benchmarks.bench_agents; echo '```'; } 2>/dev/null | tee benchmarks/results.md
+
+bench-agents: $(STAMP)
+	$(BIN)/python -m benchmarks.bench_agents
 
 bench-infer: $(STAMP)
 	$(BIN)/python benchmarks/bench_infer.py

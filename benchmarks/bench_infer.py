@@ -53,6 +53,8 @@ def benchmark_onnx(
     model: torch.nn.Module, batches: list[dict[str, Tensor]], warmup: int, threads: int
 ) -> dict[str, float]:
     """The same timing for ``model`` exported to ONNX and run by onnxruntime."""
+    import contextlib
+    import io
     import tempfile
     from pathlib import Path
 
@@ -62,7 +64,8 @@ def benchmark_onnx(
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "model.onnx"
-        export_onnx(model, path)
+        with contextlib.redirect_stdout(io.StringIO()):  # the exporter's progress lines
+            export_onnx(model, path)
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.log_severity_level = 3  # no buffer-reuse notes for the dynamic axes
