@@ -63,6 +63,7 @@ from safecast.data.samples import (
     assign_split,
     candidate_times,
     gather_ranges,
+    target_split,
 )
 from safecast.data.tracks import DenseTracks, Tracks, densify
 from safecast.errors import require
@@ -320,6 +321,4 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         if self.val_split == "files" or code == 2:
             return np.full(len(sset), code, np.int8)
         share = val / (train + val) if train + val > 0 else 0.0
-        vehicles = sset.dense.vehicle_id
-        per_vehicle = assign_split(vehicles, self.seed, sset.dense.name, (1 - share, share, 0))
-        return per_vehicle[sset.target].astype(np.int8)
+        return target_split(sset, self.seed, (1 - share, share, 0))

@@ -18,7 +18,7 @@ from safecast.data.contract import collate
 from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
-from safecast.data.samples import SampleSet, WindowConfig, assign_split
+from safecast.data.samples import SampleSet, WindowConfig, target_split
 from safecast.data.sampling import EpochShuffleSampler, global_seed
 from safecast.errors import ConfigError, require
 
@@ -128,10 +128,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         ``TestSet.mat``), else by target vehicle id within the recording."""
         if "split" in extra:
             return np.full(len(sset), int(extra["split"]), np.int8)
-        per_vehicle = assign_split(
-            sset.dense.vehicle_id, self.seed, sset.dense.name, self.split_fractions
-        )
-        return per_vehicle[sset.target]
+        return target_split(sset, self.seed, self.split_fractions)
 
     def cache_settings(self, path: Path) -> dict[str, object]:
         """Everything besides the file's bytes that changes what :meth:`build_file` returns."""

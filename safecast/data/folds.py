@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import zlib
 from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 
-from safecast.data.samples import SampleSet, assign_split
+from safecast.data.samples import SampleSet, target_split
 from safecast.errors import ConfigError
 
 
@@ -54,12 +55,11 @@ def fold_split(
     fold: int,
     val_fraction: float,
     seed: int,
-    by: str = "recording",
+    by: Literal["recording", "vehicle"] = "recording",
 ) -> list[np.ndarray]:
     """Split code per sample (0 train, 1 val, 2 test) of every set for fold ``fold``; ``by``
-    is ``"recording"`` or ``"vehicle"`` (the target vehicle's fold decides)."""
-    if by not in ("recording", "vehicle"):
-        raise ConfigError(f"data.fold_by = {by!r}: expected 'recording' or 'vehicle'")
+    is ``"recording"`` or ``"vehicle"`` (the target vehicle's fold decides; the DataModule
+    checks the value)."""
     if by == "vehicle":
         return [_vehicle_fold_split(s, folds, fold, val_fraction, seed) for s in sets]
     assignment = recording_folds([s.dense.name for s in sets], folds, seed)
@@ -68,17 +68,13 @@ def fold_split(
         if assignment[sset.dense.name] == fold:
             labels.append(np.full(len(sset), 2, np.int8))
             continue
-        fractions = (1.0 - val_fraction, val_fraction, 0.0)
-        per_vehicle = assign_split(sset.dense.vehicle_id, seed, sset.dense.name, fractions)
-        labels.append(per_vehicle[sset.target].astype(np.int8))
+        labels.append(target_split(sset, seed, (1.0 - val_fraction, val_fraction, 0.0)))
     return labels
 
 
 def _vehicle_fold_split(
     sset: SampleSet, folds: int, fold: int, val_fraction: float, seed: int
 ) -> np.ndarray:
-    vehicles = sset.dense.vehicle_id
-    in_test = vehicle_folds(vehicles, sset.dense.name, folds, seed) == fold
-    per_vehicle = assign_split(vehicles, seed, sset.dense.name, (1 - val_fraction, val_fraction, 0))
-    per_vehicle = np.where(in_test, 2, per_vehicle).astype(np.int8)
-    return per_vehicle[sset.target]
+    in_test = vehicle_folds(sset.dense.vehicle_id, sset.dense.name, folds, seed) == fold
+    labels = target_split(sset, seed, (1 - val_fraction, val_fraction, 0))
+    return np.where(in_test[sset.target], 2, labels).astype(np.int8)

@@ -255,3 +255,9 @@ def assign_split(
     labels = np.empty(ids.size, np.int8)
     labels[np.searchsorted(ids, shuffled)] = label_sorted
     return labels[np.searchsorted(ids, vehicle_id)]
+
+
+def target_split(sset: SampleSet, seed: int, fractions: tuple[float, float, float]) -> np.ndarray:
+    """Split label per sample (int8) from its target vehicle's :func:`assign_split` label."""
+    per_vehicle = assign_split(sset.dense.vehicle_id, seed, sset.dense.name, fractions)
+    return per_vehicle[sset.target].astype(np.int8)
