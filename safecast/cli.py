@@ -122,18 +122,8 @@ def write_run_report(
     from safecast.html_report import write_report
 
     module = _load_module(str(best))
-    data = cli.datamodule.datasets["test"]
-    folder = root / "figures"
-    rows = figures.pick_scenes(module.net, data, 2, "error")
-    batch, out = figures.forecast(module.net, [data[i] for i in rows])
-    drawn = [
-        figures.multimodal_figure(batch, out, k, folder / f"multimodal_{k}.png") for k in (0, 1)
-    ]
-    if hasattr(module.net, "intention_gat") or hasattr(module.net, "merged_gat"):
-        drawn.append(figures.guf_figure(module.net, folder / "guf_noise.png"))
-    model_rmse, cv_rmse = figures.horizon_rmse(module.net, data, module.config.dt)
-    drawn.append(
-        figures.horizon_figure(model_rmse, cv_rmse, module.config.dt, folder / "rmse_horizon.png")
+    rows, drawn = figures.write_figures(
+        module.net, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
     )
     csv_log = next(
         (
@@ -303,7 +293,6 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
 def export_cmd(argv: list[str]) -> None:
     """Export a checkpoint's network for deployment (ONNX, dynamic batch/history/agent axes)."""
     from safecast.export import export_onnx
-    from safecast.lit import SafeCastModule
 
     parser = ArgumentParser(prog="safecast export", description=export_cmd.__doc__)
     parser.add_argument("--ckpt_path", type=str, required=True)
@@ -312,11 +301,8 @@ def export_cmd(argv: list[str]) -> None:
     args = parser.parse_args(argv)
     if args.format != "onnx":
         raise ConfigError(f"--format {args.format!r}: only 'onnx' is supported")
-    checkpoint = Path(args.ckpt_path)
-    if not checkpoint.is_file():
-        raise ConfigError(f"--ckpt_path {checkpoint} is not a file")
-    module = SafeCastModule.load_from_checkpoint(checkpoint, map_location="cpu")
-    out = Path(args.out) if args.out else checkpoint.with_suffix(".onnx")
+    module = _load_module(args.ckpt_path)
+    out = Path(args.out) if args.out else Path(args.ckpt_path).with_suffix(".onnx")
     outputs = export_onnx(module.net, out)
     console.print(f"ONNX model: {out} (outputs: {', '.join(outputs)})")
 
@@ -351,6 +337,7 @@ def plot_sample_cmd(argv: list[str]) -> None:
 
 
 def _load_module(path: str):
+    """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU."""
     from safecast.lit import SafeCastModule
 
     if not Path(path).is_file():
@@ -377,26 +364,13 @@ def figures_cmd(argv: list[str]) -> None:
     out = Path(options.out) if options.out else Path(options.ckpt_path).parent.parent / "figures"
     dm.prepare_data()
     dm.setup("test")
-    data = dm.datasets["test"]
-    rows = figures.pick_scenes(module.net, data, options.scenes, options.pick)
-    batch, result = figures.forecast(module.net, [data[i] for i in rows])
-    written = [
-        figures.multimodal_figure(batch, result, k, out / f"multimodal_{k}.png")
-        for k in range(len(rows))
-    ]
-    if hasattr(module.net, "intention_gat") or hasattr(module.net, "merged_gat"):
-        written.append(figures.guf_figure(module.net, out / "guf_noise.png"))
+    compare = None
     if options.compare_ckpt:
-        other = _load_module(options.compare_ckpt)
-        _, other_result = figures.forecast(other.net, [data[i] for i in rows])
-        written.append(figures.comparison_figure(
-            batch, [result, other_result], options.labels[:2], list(range(len(rows))),
-            out / "comparison.png",
-        ))  # fmt: skip
-    model_rmse, cv_rmse = figures.horizon_rmse(module.net, data, module.config.dt)
-    written.append(
-        figures.horizon_figure(model_rmse, cv_rmse, module.config.dt, out / "rmse_horizon.png")
-    )
+        compare = (_load_module(options.compare_ckpt).net, options.labels)
+    rows, written = figures.write_figures(
+        module.net, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
+        compare,
+    )  # fmt: skip
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
 
 
@@ -464,13 +438,9 @@ def user_error(error: BaseException) -> BaseException | None:
 def print_usage() -> None:
     """``safecast --help``: every command with its one-line purpose."""
     table = Table(title="usage: safecast <command> [--help] [options]", show_header=False)
-    purposes = {
-        **LIGHTNING_COMMANDS,
-        **{
-            name: (cmd.__doc__ or "").split("\n\n")[0].replace("\n    ", " ")
-            for name, cmd in COMMANDS.items()
-        },
-    }
+    purposes = dict(LIGHTNING_COMMANDS)
+    for name, command in COMMANDS.items():
+        purposes[name] = " ".join((command.__doc__ or "").split("\n\n")[0].split())
     for name, purpose in purposes.items():
         table.add_row(name, purpose)
     console.print(table)

@@ -67,31 +67,81 @@ def forecast(net: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, dict[
         return batch, net(batch)
 
 
+def score_samples(
+    net: torch.nn.Module, data: TrajectoryDataset, dt: float, limit: int = 4096
+) -> dict[str, np.ndarray]:
+    """One pass over the first ``limit`` test samples: per-sample ADE of the most probable mode
+    (``ade [S]``) and RMSE per future step of the model and of constant velocity (``rmse``,
+    ``cv_rmse [T_f]``, metres)."""
+    count = min(limit, len(data))
+    ade, sums, cv_sums, steps = [], 0.0, 0.0, 0.0
+    for start in range(0, count, 256):
+        batch, out = forecast(net, [data[i] for i in range(start, min(start + 256, count))])
+        mask = batch["fut_mask"].double()
+        err = (most_probable_mode(out)[..., :2] - batch["fut"]).double().norm(dim=-1)
+        cv = constant_velocity(batch, batch["fut"].shape[1], dt) - batch["fut"]
+        ade.append((err * mask).sum(1) / mask.sum(1).clamp(min=1))
+        sums = sums + (err.square() * mask).sum(0)
+        cv_sums = cv_sums + (cv.double().square().sum(-1) * mask).sum(0)
+        steps = steps + mask.sum(0)
+    steps = torch.as_tensor(steps).clamp(min=1)
+    return {
+        "ade": torch.cat(ade).numpy(),
+        "rmse": (sums / steps).sqrt().numpy(),
+        "cv_rmse": (cv_sums / steps).sqrt().numpy(),
+    }
+
+
 def pick_scenes(
-    net: torch.nn.Module, data: TrajectoryDataset, count: int, how: str, pool: int = 2048
+    data: TrajectoryDataset, count: int, how: str, ade: np.ndarray | None = None
 ) -> list[int]:
-    """``count`` test indices: evenly spaced (``index``), the model's largest ADE among the first
-    ``pool`` samples (``error``), or evenly spaced lane changes among them (``lane_change``)."""
+    """``count`` test indices: evenly spaced (``index``), the largest per-sample ``ade`` (from
+    :func:`score_samples`, over the samples it scored; ``error``), or evenly spaced lane changes
+    among those samples (``lane_change``)."""
     if how not in PICKS:
         raise ConfigError(f"--pick {how!r}: choose one of {PICKS}")
     if len(data) == 0:
         raise ConfigError("the test split has no samples to draw")
     if how == "index":
         return np.linspace(0, len(data) - 1, count).round().astype(int).tolist()
-    candidates = list(range(min(pool, len(data))))
-    if how == "lane_change":
-        lat = np.array([int(data[i]["lat_maneuver"]) for i in candidates])
-        changes = [i for i, m in zip(candidates, lat, strict=True) if m != LatManeuver.KEEP]
-        chosen = changes or candidates
-        return [chosen[k] for k in np.linspace(0, len(chosen) - 1, count).round().astype(int)]
-    errors = []
-    for start in range(0, len(candidates), 256):
-        batch, out = forecast(net, [data[i] for i in candidates[start : start + 256]])
-        err = (most_probable_mode(out)[..., :2] - batch["fut"]).norm(dim=-1)
-        mask = batch["fut_mask"].float()
-        errors.append((err * mask).sum(1) / mask.sum(1).clamp(min=1))
-    order = torch.cat(errors).argsort(descending=True)[:count]
-    return [candidates[int(i)] for i in order]
+    if ade is None:
+        raise ValueError(f"--pick {how} needs the per-sample ADE of score_samples")
+    candidates = list(range(len(ade)))
+    if how == "error":
+        return np.argsort(-ade, kind="stable")[:count].tolist()
+    lat = np.array([int(data[i]["lat_maneuver"]) for i in candidates])
+    changes = [i for i, m in zip(candidates, lat, strict=True) if m != LatManeuver.KEEP]
+    chosen = changes or candidates
+    return [chosen[k] for k in np.linspace(0, len(chosen) - 1, count).round().astype(int)]
+
+
+def write_figures(
+    net: torch.nn.Module,
+    data: TrajectoryDataset,
+    dt: float,
+    out: Path,
+    count: int = 2,
+    how: str = "error",
+    compare: tuple[torch.nn.Module, Sequence[str]] | None = None,
+) -> tuple[list[int], list[Path]]:
+    """Every figure of the module docstring for ``count`` scenes picked by ``how``; ``compare``
+    = (a second network, the two column labels). Returns the scenes and the files written."""
+    scores = score_samples(net, data, dt)
+    rows = pick_scenes(data, count, how, scores["ade"])
+    batch, result = forecast(net, [data[i] for i in rows])
+    written = [
+        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png") for k in range(len(rows))
+    ]
+    if _guf_blocks(net):
+        written.append(guf_figure(net, out / "guf_noise.png"))
+    if compare is not None:
+        other, labels = compare
+        _, other_result = forecast(other, [data[i] for i in rows])
+        scenes = list(range(len(rows)))
+        path = out / "comparison.png"
+        written.append(comparison_figure(batch, [result, other_result], labels[:2], scenes, path))
+    written.append(horizon_figure(scores["rmse"], scores["cv_rmse"], dt, out / "rmse_horizon.png"))
+    return rows, written
 
 
 def _mixture_density(
@@ -149,9 +199,9 @@ def multimodal_figure(batch: dict, out: dict[str, Tensor], row: int, path: Path)
     return _save(fig, path)
 
 
-def guf_figure(net: torch.nn.Module, path: Path) -> Path:
-    """The learned GUF noise of the intention and safety GATs (paper Fig. "distribution")."""
-    blocks = [
+def _guf_blocks(net: torch.nn.Module) -> list[tuple[str, torch.nn.Module, tuple[str, ...]]]:
+    """(name, GUF module, input feature names) of every GAT of ``net`` that has GUF noise."""
+    return [
         (name, getattr(net, attr).guf, features)
         for name, attr, features in (
             ("intention GAT", "intention_gat", INTENTION_FEATURES),
@@ -160,6 +210,11 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
         )
         if getattr(net, attr, None) is not None and getattr(net, attr).guf is not None
     ]
+
+
+def guf_figure(net: torch.nn.Module, path: Path) -> Path:
+    """The learned GUF noise of the intention and safety GATs (paper Fig. "distribution")."""
+    blocks = _guf_blocks(net)
     if not blocks:
         raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
     fig = _figure(11, 3.6 * len(blocks))
@@ -207,27 +262,6 @@ def comparison_figure(
                 ax.legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     return _save(fig, path)
-
-
-def horizon_rmse(
-    net: torch.nn.Module, data: TrajectoryDataset, dt: float, limit: int = 4096
-) -> tuple[np.ndarray, np.ndarray]:
-    """RMSE per future step (m) of the model's most probable mode and of constant velocity over
-    the first ``limit`` test samples."""
-    sums, cv_sums, counts = 0.0, 0.0, 0.0
-    for start in range(0, min(limit, len(data)), 256):
-        batch, out = forecast(
-            net, [data[i] for i in range(start, min(start + 256, limit, len(data)))]
-        )
-        mask = batch["fut_mask"].double()
-        t_f = batch["fut"].shape[1]
-        err = (most_probable_mode(out)[..., :2] - batch["fut"]).double().square().sum(-1)
-        cv = (constant_velocity(batch, t_f, dt) - batch["fut"]).double().square().sum(-1)
-        sums = sums + (err * mask).sum(0)
-        cv_sums = cv_sums + (cv * mask).sum(0)
-        counts = counts + mask.sum(0)
-    counts = torch.as_tensor(counts).clamp(min=1)
-    return (sums / counts).sqrt().numpy(), (cv_sums / counts).sqrt().numpy()
 
 
 def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
