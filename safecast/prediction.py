@@ -38,12 +38,23 @@ from lightning.pytorch.callbacks import BasePredictionWriter
 from safecast.apollo_eval import write_result
 
 
+def _inverse_rotation(heading: np.ndarray) -> np.ndarray:
+    """``R(a)ᵀ`` per sample, ``[S, 2, 2]``."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
+
+
+def points_to_dataset_frame(xy: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Target-frame points ``[S, ..., 2]`` back to the dataset frame: ``R(a)ᵀ p + origin``."""
+    extra = (1,) * (xy.ndim - 2)
+    inverse = _inverse_rotation(heading).reshape(len(xy), *extra, 2, 2)
+    return (inverse @ xy[..., None])[..., 0] + origin.reshape(len(xy), *extra, 2)
+
+
 def to_dataset_frame(traj: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
     """Rotate Gaussians [S, M, T, 5] back: mean R(a)ᵀ μ + origin, covariance R(a)ᵀ Σ R(a)."""
-    c, s = np.cos(heading), np.sin(heading)
-    inverse = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)  # R(a)ᵀ, [S, 2, 2]
-    inverse = inverse[:, None, None]
-    mean = (inverse @ traj[..., :2, None])[..., 0] + origin[:, None, None, :]
+    inverse = _inverse_rotation(heading)[:, None, None]
+    mean = points_to_dataset_frame(traj[..., :2], origin, heading)
     sx, sy, rho = traj[..., 2], traj[..., 3], traj[..., 4]
     cov = np.stack(
         [np.stack([sx * sx, rho * sx * sy], -1), np.stack([rho * sx * sy, sy * sy], -1)], -2
@@ -77,10 +88,7 @@ class PredictionWriter(BasePredictionWriter):
         dataset_traj = to_dataset_frame(traj, joined["origin"], joined["heading"])
         sets = getattr(trainer.datamodule, "sets", [])
         fut = np.where(joined["fut_mask"][..., None], joined["fut"], np.nan).astype(np.float64)
-        fut_dataset = to_dataset_frame(
-            np.concatenate([fut[:, None], np.ones((*fut.shape[:2], 3))[:, None]], -1),
-            joined["origin"], joined["heading"],
-        )[:, 0, :, :2]  # fmt: skip
+        fut_dataset = points_to_dataset_frame(fut, joined["origin"], joined["heading"])
         self.output_dir.mkdir(parents=True, exist_ok=True)
         np.savez(
             self.output_dir / "predictions.npz",
