@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 import torch
 from torch import Tensor
@@ -31,22 +32,27 @@ def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
     return [next(loader) for _ in range(count)]
 
 
-def benchmark(
-    model: torch.nn.Module, batches: Iterable[dict[str, Tensor]], warmup: int = 3
-) -> dict[str, float]:
-    """Milliseconds per batch (mean, median, min) in eval mode without autograd; the first
-    ``warmup`` batches are run but not timed."""
-    model.eval()
+def time_calls(call: Callable[[Any], Any], inputs: Iterable[Any], warmup: int) -> dict[str, float]:
+    """Milliseconds per ``call(input)`` (mean, median, min); the first ``warmup`` calls are run
+    but not timed."""
     times = []
-    with torch.inference_mode():
-        for i, batch in enumerate(batches):
-            start = time.perf_counter()
-            model(batch)
-            if i >= warmup:
-                times.append((time.perf_counter() - start) * 1e3)
+    for i, item in enumerate(inputs):
+        start = time.perf_counter()
+        call(item)
+        if i >= warmup:
+            times.append((time.perf_counter() - start) * 1e3)
     if not times:
         raise ValueError("no timed batches: pass more batches than warm-up batches")
     return {"mean": statistics.fmean(times), "median": statistics.median(times), "min": min(times)}
+
+
+def benchmark(
+    model: torch.nn.Module, batches: Iterable[dict[str, Tensor]], warmup: int = 3
+) -> dict[str, float]:
+    """Milliseconds per batch of ``model`` in eval mode without autograd (:func:`time_calls`)."""
+    model.eval()
+    with torch.inference_mode():
+        return time_calls(model, batches, warmup)
 
 
 def benchmark_onnx(
@@ -71,13 +77,7 @@ def benchmark_onnx(
         options.log_severity_level = 3  # no buffer-reuse notes for the dynamic axes
         session = ort.InferenceSession(str(path), options)
     feeds = [{k: b[k].numpy() for k in INPUTS} for b in batches]
-    times = []
-    for i, feed in enumerate(feeds):
-        start = time.perf_counter()
-        session.run(None, feed)
-        if i >= warmup:
-            times.append((time.perf_counter() - start) * 1e3)
-    return {"mean": statistics.fmean(times), "median": statistics.median(times), "min": min(times)}
+    return time_calls(lambda feed: session.run(None, feed), feeds, warmup)
 
 
 def main() -> None:
