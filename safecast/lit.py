@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
-import numpy as np
 import torch
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
@@ -28,8 +27,6 @@ from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
 from safecast.metrics import (
     ADEFDE,
-    APOLLO_TYPE_GROUPS,
-    APOLLO_WEIGHTS,
     EllipseCoverage,
     HorizonRMSE,
     ManeuverAccuracy,
@@ -46,21 +43,6 @@ REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mea
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
 constant velocity from the last two points (``cv/``) and from the mean observed velocity
 (``cvm/``)."""
-
-
-def benchmark_type_weights(target_types: np.ndarray) -> list[float]:
-    """Per-``AgentType`` loss weights that make the mean training loss weigh each WSADE class
-    (vehicle = small + big vehicles, pedestrian, bicycle) by its WSADE weight: class weight
-    over the class's share of the training targets. Types outside the classes, and classes
-    without training targets, get 0."""
-    weights = [0.0] * NUM_AGENT_TYPES
-    scored = np.isin(target_types, [t for codes in APOLLO_TYPE_GROUPS.values() for t in codes])
-    total = max(int(scored.sum()), 1)
-    for name, codes in APOLLO_TYPE_GROUPS.items():
-        share = np.isin(target_types, codes).sum() / total
-        for code in codes:
-            weights[code] = float(APOLLO_WEIGHTS[name] / share) if share > 0 else 0.0
-    return weights
 
 
 def _trajectory_metrics(
@@ -98,7 +80,7 @@ class SafeCastModule(L.LightningModule):
         type_weights: per-sample training-loss weight by the target's agent type, one per
             ``AgentType`` code (PAD, small vehicle, big vehicle, pedestrian, bicycle, other);
             None = every sample alike; ``"wsade"`` = ApolloScape's WSADE class weights over the
-            training split's class frequencies (:func:`benchmark_type_weights`), so the loss
+            training split's class frequencies (``losses.benchmark_type_weights``), so the loss
             weighs the classes as the benchmark's metric does.
         mirror_prob: probability that a training sample is mirrored about the target's
             direction of travel (``safecast.augment``; 0 = no augmentation).
@@ -190,7 +172,8 @@ class SafeCastModule(L.LightningModule):
             self.load_initial_weights(self.hparams.init_checkpoint)
         if stage == "fit" and self.hparams.type_weights == "wsade":
             types = self.trainer.datamodule.train_target_types()
-            self.type_weights = torch.tensor(benchmark_type_weights(types), dtype=torch.float32)
+            weights = losses.benchmark_type_weights(types)
+            self.type_weights = torch.tensor(weights, dtype=torch.float32)
             rank_zero_info(f"loss weights per agent type (WSADE): {self.type_weights.tolist()}")
         if stage != "fit" or not self.hparams.estimate_rss or self.rss_estimated:
             return

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from safecast.data.contract import NUM_AGENT_TYPES
+from safecast.metrics import APOLLO_TYPE_GROUPS, APOLLO_WEIGHTS
 from safecast.nn.decoder import lon_labels_for, mode_log_probs, select_mode
 
 LOG_2PI = math.log(2.0 * math.pi)
@@ -114,3 +117,18 @@ def forecast_loss(
     traj = (masked_nll if nll else masked_mse)(mode, fut, fut_mask, step_weight)
     ce = maneuver_ce(out, batch["lat_maneuver"], batch["lon_maneuver"], weight=weight)
     return {"loss": traj + ce_weight * ce, "traj": traj, "ce": ce}
+
+
+def benchmark_type_weights(target_types: np.ndarray) -> list[float]:
+    """Per-``AgentType`` loss weights that make the mean training loss weigh each WSADE class
+    (vehicle = small + big vehicles, pedestrian, bicycle) by its WSADE weight: class weight
+    over the class's share of the training targets. Types outside the classes, and classes
+    without training targets, get 0."""
+    weights = [0.0] * NUM_AGENT_TYPES
+    scored = np.isin(target_types, [t for codes in APOLLO_TYPE_GROUPS.values() for t in codes])
+    total = max(int(scored.sum()), 1)
+    for name, codes in APOLLO_TYPE_GROUPS.items():
+        share = np.isin(target_types, codes).sum() / total
+        for code in codes:
+            weights[code] = float(APOLLO_WEIGHTS[name] / share) if share > 0 else 0.0
+    return weights

@@ -53,7 +53,7 @@ METHODS: dict[str, Method] = {
     ),
     "wsade_weights": Method(
         "SafeCast (loss weighted to WSADE)",
-        (("model.type_weights", "[1.0, 0.333, 0.333, 2.37, 1.42, 1.0]"),),
+        (("model.type_weights", "wsade"),),
     ),
     "mirror": Method("SafeCast (mirroring, p = 0.5)", (("model.mirror_prob", "0.5"),)),
     "zero_shot": Method(

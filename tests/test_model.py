@@ -360,7 +360,7 @@ def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
 
 
 def test_benchmark_type_weights_weigh_classes_as_wsade() -> None:
-    from safecast.lit import benchmark_type_weights
+    from safecast.losses import benchmark_type_weights
 
     types = np.array([1, 1, 1, 2, 3, 4, 4, 5])
     weights = np.array(benchmark_type_weights(types))
