@@ -19,6 +19,8 @@ from matplotlib.figure import Figure
 
 from safecast.report import ROW_NAMES
 
+CURVES = ("loss", "mse", "nll", "rmse_avg", "wsade", "ade")
+"""Series of the CSV log drawn as learning curves (under ``train/`` and ``val/``)."""
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
 table { border-collapse: collapse; margin: 1em 0; }
@@ -42,9 +44,8 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
         for row in csv.DictReader(handle):
             step = float(row.get("step") or 0)
             for key, value in row.items():
-                if value and key.startswith(("train/", "val/")) and key.split("/")[1] in (
-                    "loss", "mse", "nll", "rmse_avg", "wsade", "ade",
-                ):  # fmt: skip
+                stage, _, name = key.partition("/")
+                if value and stage in ("train", "val") and name in CURVES:
                     series.setdefault(key, []).append((step, float(value)))
     if not series:
         return None

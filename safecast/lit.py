@@ -122,7 +122,8 @@ class SafeCastModule(L.LightningModule):
             nonfinite_loss in ("raise", "skip"), "model.nonfinite_loss", nonfinite_loss,
             "'raise' or 'skip'",
         )  # fmt: skip
-        if type_weights is not None and type_weights != "wsade":
+        fixed = type_weights is not None and type_weights != "wsade"
+        if fixed:
             require(
                 len(type_weights) == NUM_AGENT_TYPES and min(type_weights) >= 0,
                 "model.type_weights", type_weights,
@@ -136,7 +137,6 @@ class SafeCastModule(L.LightningModule):
         self.net = build_network(network, self.config, cslstm)
         self.rss_estimated = False
         self.initialised = False
-        fixed = type_weights is not None and type_weights != "wsade"
         weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
         self.register_buffer("type_weights", weights, persistent=False)
         t_f = self.config.t_f
