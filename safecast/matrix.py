@@ -56,6 +56,10 @@ METHODS: dict[str, Method] = {
         (("model.type_weights", "wsade"),),
     ),
     "mirror": Method("SafeCast (mirroring, p = 0.5)", (("model.mirror_prob", "0.5"),)),
+    "partial_targets": Method(
+        "SafeCast (+ partial-window training targets)",
+        (("data.init_args.train_targets", "partial"),),
+    ),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),

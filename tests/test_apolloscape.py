@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from safecast.data.apolloscape import (
     COLUMNS,
@@ -14,11 +15,14 @@ from safecast.data.apolloscape import (
     apollo_window,
     build_apollo_samples,
     file_splits,
+    full_windows,
     read_apolloscape,
 )
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver, collate
 from safecast.data.dataset import make_sample
 from safecast.data.errors import DataFormatError
+from safecast.losses import forecast_loss
+from safecast.model import SafeCast, SafeCastConfig
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "apolloscape" / "prediction_train"
 W = apollo_window()
@@ -345,3 +349,68 @@ def test_validation_from_vehicles_of_every_training_file(tmp_path):
         assert not set(targets[labels == 0]) & set(targets[labels == 1])
     with pytest.raises(ValueError, match="val_split"):
         ApolloScapeDataModule(paths=[str(data)], val_split="frames")
+
+
+def test_partial_targets_add_entering_and_leaving_objects_with_masks(tmp_path):
+    """Object 2 enters at frame 10 and object 3 leaves after frame 9: as partial targets they
+    train wherever ``t`` and ``t - 1`` and one future point are observed, their missing points
+    masked; the full windows and their labels are the same in both modes."""
+    path = write(
+        tmp_path / "partial.txt",
+        moving(1, 1, (0.0, 5.0)),
+        moving(2, 3, (1.0, 0.0), start=(90.0, 50.0), frames=range(10, 20)),
+        moving(3, 4, (0.0, 4.0), start=(105.0, 50.0), frames=range(10)),
+    )
+    tracks, _ = read_apolloscape(path)
+    full = build_apollo_samples(tracks, W)
+    part = build_apollo_samples(tracks, W, targets="partial")
+    ids = part.dense.vehicle_id
+    frames = pd.Series(part.frame).groupby(ids[part.target]).agg(list).to_dict()
+    assert frames[1] == list(range(1, 19))
+    assert frames[2] == list(range(11, 19)) and frames[3] == list(range(1, 9))
+    assert 2 not in ids[full.target] and 3 not in ids[full.target]
+    keep = full_windows(part)
+    assert keep.sum() == len(full) == 9
+    np.testing.assert_array_equal(part.frame[keep], full.frame)
+    np.testing.assert_array_equal(part.lat[keep], full.lat)
+    np.testing.assert_array_equal(part.lon[keep], full.lon)
+    entering = make_sample(part, sample_at(part, 2, 11), 0)
+    assert entering["hist_mask"][:, 0].tolist() == [False] * 4 + [True] * 2
+    assert entering["fut_mask"].all()
+    leaving = make_sample(part, sample_at(part, 3, 6), 0)
+    assert leaving["fut_mask"].tolist() == [True] * 3 + [False] * 3
+    np.testing.assert_allclose(leaving["fut"][:3, 1], [2.0, 4.0, 6.0], atol=1e-3)
+    assert (leaving["fut"][3:] == 0).all()
+    assert part.lon[sample_at(part, 3, 6)] == LonManeuver.CONSTANT
+
+
+def test_partial_targets_train_only_and_leave_validation_and_test_unchanged(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    for k in range(10):
+        objects = [moving(v, 1, (float(v), 5.0 + k), start=(10.0 * v, 0.0)) for v in range(1, 6)]
+        objects.append(moving(9, 3, (1.0, 0.0), start=(0.0, 5.0), frames=range(12 + k % 3, 20)))
+        write(data / f"rec{k}.txt", *objects)
+
+    def splits(targets):
+        dm = ApolloScapeDataModule(
+            paths=[str(data)], cache_dir=str(tmp_path / targets), val_split="vehicles",
+            train_targets=targets,
+        )  # fmt: skip
+        dm.setup()
+        return dm, {n: len(dm.datasets[n]) for n in ("train", "val", "test")}
+
+    _, full = splits("full")
+    dm, part = splits("partial")
+    assert part["val"] == full["val"] and part["test"] == full["test"]
+    assert part["train"] > full["train"]
+    train = [dm.datasets["train"][i] for i in range(len(dm.datasets["train"]))]
+    assert not all(s["fut_mask"].all() & s["hist_mask"][:, 0].all() for s in train)
+    batch = collate(train)
+    net = SafeCast(SafeCastConfig(t_f=6, dt=0.5))
+    loss = forecast_loss(net(batch), batch)["loss"]
+    loss.backward()
+    assert torch.isfinite(loss)
+    assert all(torch.isfinite(p.grad).all() for p in net.parameters() if p.grad is not None)
+    with pytest.raises(ValueError, match="train_targets"):
+        ApolloScapeDataModule(paths=[str(data)], train_targets="some")

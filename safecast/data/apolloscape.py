@@ -129,11 +129,16 @@ def read_apolloscape(path: Path | str) -> tuple[Tracks, DropReport]:
 
 
 def build_apollo_samples(
-    tracks: Tracks, config: WindowConfig, labels: ApolloLabels = ApolloLabels()
+    tracks: Tracks,
+    config: WindowConfig,
+    labels: ApolloLabels = ApolloLabels(),
+    targets: Literal["full", "partial"] = "full",
 ) -> SampleSet:
-    """Full-window targets of types 1-4, radius neighbours, heading frame and maneuvers."""
+    """Targets of types 1-4 (``targets``: full windows, or also partial ones, see
+    :func:`partial_window_candidates`), radius neighbours, heading frame and maneuvers."""
     dense = densify(tracks, diff_frames=config.step, limits=config.limits)
-    veh, frame = full_window_candidates(dense, config)
+    pick = full_window_candidates if targets == "full" else partial_window_candidates
+    veh, frame = pick(dense, config)
     heading = travel_heading(dense, veh, frame, config, labels.heading_min_disp_m)
     lat = lateral_from_displacement(dense, veh, frame, heading, config, labels.lat_threshold_m)
     lon = longitudinal_from_path_speed(dense, veh, frame, config, labels.min_speed_m_s)
@@ -152,6 +157,32 @@ def full_window_candidates(
     _, ok = dense.rows(veh[:, None], frame[:, None] + offsets[None, :])
     full = ok.all(axis=1)
     return veh[full], frame[full]
+
+
+def partial_window_candidates(
+    dense: DenseTracks, config: WindowConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(object, t) of scored types observed at ``t`` and ``t - step`` (the velocity the
+    constant-velocity anchor needs) and at one future point at least; the other points may be
+    missing (masked). Like GRIP++'s training on every object, this brings the objects that
+    enter or leave the scene during a window into training; see :func:`full_windows`."""
+    rows = np.nonzero(dense.valid)[0]
+    veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
+    frame = dense.first[veh] + rows - dense.start[veh]
+    ok = np.isin(dense.vehicle_type[veh], [int(t) for t in SCORED_TYPES])
+    ok &= frame % config.stride == 0
+    ok &= dense.rows(veh, frame - config.step)[1]
+    ahead = config.step * np.arange(1, config.fut_len + 1)
+    ok &= dense.rows(veh[:, None], frame[:, None] + ahead[None, :])[1].any(axis=1)
+    return veh[ok], frame[ok]
+
+
+def full_windows(sset: SampleSet) -> np.ndarray:
+    """Per sample: is its target observed at every history and future point?"""
+    cfg = sset.config
+    offsets = cfg.step * np.arange(1 - cfg.hist_len, cfg.fut_len + 1)
+    _, ok = sset.dense.rows(sset.target[:, None], sset.frame[:, None] + offsets[None, :])
+    return ok.all(axis=1)
 
 
 def travel_heading(
@@ -181,9 +212,13 @@ def lateral_from_displacement(
     config: WindowConfig,
     threshold: float,
 ) -> np.ndarray:
-    """Left/right when the target-frame x at ``t + lat_window`` is beyond ∓/± threshold."""
+    """Left/right when the target-frame x at ``t + lat_window`` (the last observed point up to
+    it, for a partial window) is beyond ∓/± threshold."""
     now = dense.pos[dense.rows(veh, frame)[0]]
-    end = dense.pos[dense.rows(veh, frame + config.lat_window)[0]]
+    ahead = np.arange(1, config.lat_window + 1)
+    rows, ok = dense.rows(veh[:, None], frame[:, None] + ahead[None, :])
+    last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+    end = np.where(ok.any(axis=1)[:, None], dense.pos[rows[np.arange(veh.size), last]], now)
     d = end - now
     x = np.cos(heading) * d[:, 0] - np.sin(heading) * d[:, 1]
     lat = np.full(veh.size, int(LatManeuver.KEEP), np.int64)
@@ -192,20 +227,33 @@ def lateral_from_displacement(
     return lat
 
 
-def _path_length(dense: DenseTracks, veh: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    rows, _ = dense.rows(veh[:, None], frames)
-    steps = np.diff(dense.pos[rows], axis=1)
-    return np.hypot(steps[..., 0], steps[..., 1]).sum(axis=1)
+def _path_speed(
+    dense: DenseTracks, veh: np.ndarray, frames: np.ndarray, rate_hz: float
+) -> np.ndarray:
+    """Path length through the observed points of ``frames [S, K]`` over the time from the
+    first to the last of them (m/s); 0 with fewer than two observed points."""
+    rows, ok = dense.rows(veh[:, None], frames)
+    pos = dense.pos[rows]
+    k = np.arange(frames.shape[1])
+    last_seen = np.maximum.accumulate(np.where(ok, k, -1), axis=1)
+    first = np.argmax(ok, axis=1)
+    fill = np.where(last_seen >= 0, last_seen, first[:, None])
+    pos = np.take_along_axis(pos, fill[..., None], axis=1)
+    steps = np.diff(pos, axis=1)
+    length = np.hypot(steps[..., 0], steps[..., 1]).sum(axis=1)
+    span = (last_seen[:, -1] - first) / rate_hz
+    return np.where(span > 0, length / np.where(span > 0, span, 1.0), 0.0)
 
 
 def longitudinal_from_path_speed(
     dense: DenseTracks, veh: np.ndarray, frame: np.ndarray, config: WindowConfig, v0: float
 ) -> np.ndarray:
-    """Speed ratio over ``t..t+lon_future`` vs ``t-lon_past..t`` (path speeds floored at v0)."""
+    """Speed ratio over ``t..t+lon_future`` vs ``t-lon_past..t`` (path speeds through the
+    observed points, floored at v0)."""
     past = frame[:, None] + np.arange(-config.lon_past, 1)[None, :]
     fut = frame[:, None] + np.arange(0, config.lon_future + 1)[None, :]
-    v_past = _path_length(dense, veh, past) / (config.lon_past / dense.rate_hz)
-    v_fut = _path_length(dense, veh, fut) / (config.lon_future / dense.rate_hz)
+    v_past = _path_speed(dense, veh, past, dense.rate_hz)
+    v_fut = _path_speed(dense, veh, fut, dense.rate_hz)
     ratio = np.maximum(v_fut, v0) / np.maximum(v_past, v0)
     lon = np.full(veh.size, int(LonManeuver.CONSTANT), np.int64)
     lon[ratio < config.decel_ratio] = LonManeuver.DECELERATE
@@ -267,6 +315,9 @@ class ApolloScapeDataModule(TrajectoryDataModule):
     70/10/20 of the files; ``val_split="vehicles"`` keeps the test files and draws validation
     from the vehicles of every other file instead (their share ``val / (train + val)`` of the
     ``split_fractions``), so checkpoint selection does not hang on a handful of files.
+    ``train_targets="partial"`` also trains on the windows whose target is missing at some
+    history or future points (:func:`partial_window_candidates`; the loss skips the missing
+    future points); validation and test keep full windows only, so their scores are unchanged.
     """
 
     reader_name = "apolloscape"
@@ -280,12 +331,17 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         heading_min_disp_m: float = 0.5,
         stride: int | None = None,
         val_split: Literal["files", "vehicles"] = "files",
+        train_targets: Literal["full", "partial"] = "full",
         window: WindowConfig | None = None,
         **kwargs: Any,
     ) -> None:
         require(
             val_split in ("files", "vehicles"), "data.val_split", val_split,
             "'files' or 'vehicles'",
+        )  # fmt: skip
+        require(
+            train_targets in ("full", "partial"), "data.train_targets", train_targets,
+            "'full' or 'partial'",
         )  # fmt: skip
         window = replace(window or apollo_window(), neighbour_range_m=radius_m)
         if stride is not None:
@@ -294,6 +350,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         self.paths = list(paths)
         self.labels = ApolloLabels(lat_threshold_m, min_speed_m_s, heading_min_disp_m)
         self.val_split = val_split
+        self.train_targets = train_targets
         self._file_split: dict[str, int] | None = None
 
     def source_files(self) -> list[Path]:
@@ -303,11 +360,14 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         return files
 
     def cache_settings(self, path: Path) -> dict[str, object]:
-        return {"window": asdict(self.window), "labels": asdict(self.labels)}
+        settings = {"window": asdict(self.window), "labels": asdict(self.labels)}
+        if self.train_targets == "partial":
+            settings["targets"] = "partial"
+        return settings
 
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         tracks, report = read_apolloscape(path)
-        sset = build_apollo_samples(tracks, self.window, self.labels)
+        sset = build_apollo_samples(tracks, self.window, self.labels, self.train_targets)
         log.info("%s: %d rows kept, %d samples", path, report.kept_rows, len(sset))
         return [sset], {"drops": report.to_dict()}
 
@@ -322,3 +382,6 @@ class ApolloScapeDataModule(TrajectoryDataModule):
             return np.full(len(sset), code, np.int8)
         share = val / (train + val) if train + val > 0 else 0.0
         return target_split(sset, self.seed, (1 - share, share, 0))
+
+    def scored(self, sset: SampleSet) -> np.ndarray | None:
+        return full_windows(sset) if self.train_targets == "partial" else None

@@ -130,6 +130,11 @@ class TrajectoryDataModule(L.LightningDataModule):
             return np.full(len(sset), int(extra["split"]), np.int8)
         return target_split(sset, self.seed, self.split_fractions)
 
+    def scored(self, sset: SampleSet) -> np.ndarray | None:
+        """Which samples may be validated and tested on (``None``: all); the others, training
+        targets only, are left out of the validation and test splits."""
+        return None
+
     def cache_settings(self, path: Path) -> dict[str, object]:
         """Everything besides the file's bytes that changes what :meth:`build_file` returns."""
         return {"window": asdict(self.window)}
@@ -168,6 +173,10 @@ class TrajectoryDataModule(L.LightningDataModule):
             self.split = fold_split(
                 self.sets, self.folds, self.fold, self.val_fraction, self.seed, self.fold_by
             )
+        for sset, labels in zip(self.sets, self.split, strict=True):
+            scored = self.scored(sset)
+            if scored is not None:
+                labels[(labels != 0) & ~scored] = -1
         for code, name in enumerate(SPLITS):
             indices = [np.nonzero(s == code)[0] for s in self.split]
             indices = self._limit(indices, self.max_samples.get(name), code)
