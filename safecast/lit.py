@@ -225,7 +225,7 @@ class SafeCastModule(L.LightningModule):
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor | None:
         pretraining = self.current_epoch < self.hparams.pretrain_epochs
         batch = random_mirror(batch, self.hparams.mirror_prob)
-        out = self.net(batch)
+        out = self.net(batch, (batch["lat_maneuver"], batch["lon_maneuver"]))
         parts = losses.forecast_loss(
             out,
             batch,

@@ -59,10 +59,10 @@ def masked_nll(pred: Tensor, target: Tensor, mask: Tensor, weight: Tensor | None
 
 
 def ground_truth_mode(out: dict[str, Tensor], lat: Tensor, lon: Tensor) -> Tensor:
-    """The decoded mode of the ground-truth maneuvers, ``[B, T_f, 5]`` (the only mode under
-    ablation D): ``m = lat * n_lon + lon_labels_for(lon, n_lon)``, ``n_lon`` from
-    ``out["lon_logits"]``."""
-    if "lat_logits" not in out:
+    """The decoded mode of the ground-truth maneuvers, ``[B, T_f, 5]``: the only mode when one
+    was decoded (ablation D, or a network given ``maneuvers``, which decodes their mode only),
+    else ``m = lat * n_lon + lon_labels_for(lon, n_lon)``, ``n_lon`` from ``out["lon_logits"]``."""
+    if "lat_logits" not in out or out["traj"].shape[1] == 1:
         return out["traj"][:, 0]
     n_lon = out["lon_logits"].shape[-1]
     return select_mode(out, lat.long() * n_lon + lon_labels_for(lon, n_lon))

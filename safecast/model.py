@@ -38,7 +38,7 @@ from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity, mean_velocity
 from safecast.data.contract import NUM_AGENT_TYPES, AgentType
-from safecast.nn.decoder import ManeuverDecoder
+from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
 from safecast.nn.gat import UncertaintyGAT
 from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, dig_adjacency, dsg_adjacency
@@ -168,7 +168,9 @@ def agent_type_one_hot(agent_type: Tensor, mask: Tensor, dtype: torch.dtype) -> 
 
 class SafeCast(nn.Module):
     """SafeCast (``variant="full"``) or SafeCast-small; ``forward(batch) -> dict`` (see
-    ``nn.decoder`` for the output layout). Ground-truth maneuvers are never read."""
+    ``nn.decoder`` for the output layout). Ground-truth maneuvers are never read from the batch;
+    training passes them as ``maneuvers = (lat, lon)`` (``[B]`` labels) to decode only their
+    mode, the one its loss reads (``traj [B, 1, T_f, 5]``)."""
 
     def __init__(self, config: SafeCastConfig | None = None) -> None:
         super().__init__()
@@ -197,8 +199,11 @@ class SafeCast(nn.Module):
             c.hidden, c.t_f, c.hidden, c.dec_mlp_hidden, c.multimodal, c.disp_scale
         )
 
-    def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def forward(
+        self, batch: dict[str, Tensor], maneuvers: tuple[Tensor, Tensor] | None = None
+    ) -> dict[str, Tensor]:
         c = self.config
+        modes = None if maneuvers is None else maneuvers[0].long() * N_LON + maneuvers[1].long()
         dtype = self.decoder.head.weight.dtype
         mask = batch["hist_mask"].bool()
         hist = batch["hist"].to(dtype) * mask[..., None]
@@ -214,7 +219,7 @@ class SafeCast(nn.Module):
             f_t = self.merged_gat(
                 torch.cat((nodes, rss), -1), dig_adjacency(pos, mask, c.d_close), mask, True
             )
-            return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch))
+            return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes)
         streams = []
         dig = dig_adjacency(pos, mask, c.d_close)
         if c.use_intention:
@@ -227,7 +232,7 @@ class SafeCast(nn.Module):
         if c.use_safety_temporal:
             target = torch.cat((nodes[:, :, 0], rss[:, :, 0]), -1)
             f_t = self.temporal_encoder(target, target_valid)
-        return self.decoder(self.fusion(f_is, target_valid, f_t), self._anchor(batch))
+        return self.decoder(self.fusion(f_is, target_valid, f_t), self._anchor(batch), modes)
 
     def _anchor(self, batch: dict[str, Tensor]) -> Tensor | None:
         """Constant-velocity means ``[B, T_f, 2]`` the decoder offsets (``cv_anchor``)."""

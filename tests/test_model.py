@@ -373,3 +373,27 @@ def test_benchmark_type_weights_weigh_classes_as_wsade() -> None:
     assert share == pytest.approx({"vehicle": 0.20, "pedestrian": 0.58, "bicycle": 0.22})
     assert weights[0] == 0 and weights[5] == 0 and weights[1] == weights[2]
     assert benchmark_type_weights(np.array([1, 2]))[3] == 0.0  # no pedestrians: weight 0
+
+
+@pytest.mark.parametrize("network", ["safecast", "small", "cslstm"])
+def test_decoding_the_ground_truth_maneuvers_only_gives_their_mode_of_the_full_pass(network):
+    """Training decodes the ground-truth mode only (``maneuvers=``): the same trajectory as that
+    mode of the 9-mode (CS-LSTM: 6-mode) pass, and the same maneuver logits."""
+    from safecast.losses import ground_truth_mode
+    from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
+
+    torch.manual_seed(0)
+    if network == "cslstm":
+        net = CSLSTM(CSLSTMConfig(t_f=5))
+    else:
+        net = SafeCast(SafeCastConfig(t_f=5, variant="full" if network == "safecast" else network))
+    net.eval()
+    batch = make_batch(b=6, t_h=8, n=4, t_f=5)
+    lat = torch.tensor([0, 1, 2, 0, 1, 2])
+    lon = torch.tensor([0, 0, 1, 2, 2, 1])
+    full = net(batch)
+    one = net(batch, (lat, lon))
+    assert one["traj"].shape == (6, 1, 5, 5)
+    torch.testing.assert_close(one["traj"][:, 0], ground_truth_mode(full, lat, lon))
+    torch.testing.assert_close(ground_truth_mode(one, lat, lon), ground_truth_mode(full, lat, lon))
+    torch.testing.assert_close(one["lat_logits"], full["lat_logits"])

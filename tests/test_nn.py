@@ -20,7 +20,7 @@ from safecast.nn import (
     dsg_adjacency,
     most_probable_mode,
 )
-from safecast.nn.gat import masked_softmax
+from safecast.nn.gat import attention_bias
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -45,13 +45,17 @@ def test_adjacency_radius_mask_no_self_loops() -> None:
     assert not dsg_adjacency(pos, mask, 1e-3).any()
 
 
-def test_masked_softmax_matches_softmax() -> None:
+def test_attention_bias_softmax_is_the_softmax_over_the_neighbours() -> None:
     g = torch.Generator().manual_seed(1)
     scores = torch.randn(4, 6, 6, generator=g) * 5
     mask = torch.rand(4, 6, 6, generator=g) > 0.5
+    mask[..., 0] = True
     mask[0, 0] = False
-    ref = torch.softmax(scores.masked_fill(~mask, float("-inf")), -1).nan_to_num(0.0)
-    torch.testing.assert_close(masked_softmax(scores, mask), ref)
+    mask[0, 0, 3] = True
+    ref = torch.softmax(scores.masked_fill(~mask, float("-inf")), -1)
+    alpha = torch.softmax(scores + attention_bias(mask), -1)
+    torch.testing.assert_close(alpha, ref)
+    assert (alpha[~mask] == 0).all()
 
 
 def test_masked_batchnorm_ignores_padding() -> None:
@@ -100,8 +104,9 @@ def test_gat_layer_matches_textbook_formulation() -> None:
     adj = dig_adjacency(pos, mask) | torch.eye(5, dtype=torch.bool)
     layer = GATLayer(7, 16, heads=2)
     ref = _reference_gat(layer, x, adj)
-    torch.testing.assert_close(layer(x, adj), ref)
-    torch.testing.assert_close(layer(x, adj[:, :, :1], rows=1), ref[:, :, :1])
+    bias = attention_bias(adj)
+    torch.testing.assert_close(layer(x, bias), ref)
+    torch.testing.assert_close(layer(x, bias[:, :, :1], rows=1), ref[:, :, :1])
 
 
 def test_uncertainty_gat_target_rows_isolated_nodes_and_padding() -> None:

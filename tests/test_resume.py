@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -112,3 +113,27 @@ def test_epoch_sampler_order_depends_on_seed_and_epoch_only() -> None:
     assert list(fresh) != third
     assert list(EpochShuffleSampler(50, seed=8)) != list(EpochShuffleSampler(50, seed=7))
     assert list(EpochShuffleSampler(50, seed=(7, 1))) != list(EpochShuffleSampler(50, seed=7))
+
+
+def test_agent_count_batches_partition_each_epoch_and_depend_on_seed_and_epoch_only() -> None:
+    from safecast.data.sampling import AgentCountBatchSampler
+
+    counts = np.random.default_rng(0).integers(1, 40, 1000)
+
+    def epoch(e: int, seed: int = 7) -> list[list[int]]:
+        order = EpochShuffleSampler(1000, seed=seed)
+        order.set_epoch(e)
+        return list(AgentCountBatchSampler(order, 32, False, counts, (seed,), pool=8))
+
+    first = epoch(0)
+    assert sorted(i for b in first for i in b) == list(range(1000))
+    assert [len(b) for b in first].count(32) == len(first) - 1 == 1000 // 32
+    assert epoch(0) == first and epoch(1) != first and epoch(0, seed=8) != first
+    padded = sum(len(b) * counts[b].max() for b in first)
+    shuffled = np.asarray(list(EpochShuffleSampler(1000, seed=7)))
+    plain = [shuffled[k : k + 32] for k in range(0, 1000, 32)]
+    assert padded < 0.75 * sum(len(b) * counts[b].max() for b in plain)
+    spread = [counts[b].max() - counts[b].min() for b in first[:-1]]
+    assert np.median(spread) <= 6
+    heavy = [counts[b].mean() for b in first[:8]]
+    assert heavy != sorted(heavy), "the batches of a pool are visited in random order"

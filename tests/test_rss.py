@@ -165,3 +165,38 @@ def test_estimate_rss_params_floors_and_errors() -> None:
         estimate_rss_params(np.array([]), np.zeros(3), RSSParams.highway())
     with pytest.raises(ValueError, match="non-finite"):
         estimate_rss_params(np.array([1.0, np.nan, -1.0]), np.zeros(3), RSSParams.highway())
+
+
+def _pairwise_reference(hist, mask, lane, p):
+    """Every pair's Eq. rss1/rss2 distance in both role orders, then the largest per agent."""
+    x, y, vx, vy = hist[..., 0], hist[..., 1], hist[..., 2], hist[..., 3]
+    n = hist.shape[2]
+    pair = mask[..., :, None] & mask[..., None, :] & ~torch.eye(n, dtype=torch.bool)
+    same, adjacent = lane_relations(x, lane)
+
+    def role_max(first, second, coord, related):
+        i_first = (coord[..., :, None] <= coord[..., None, :]) & related
+        i_second = (coord[..., :, None] >= coord[..., None, :]) & related
+        return torch.maximum(first * i_first, second * i_second).amax(-1)
+
+    v_i, v_j = vy[..., :, None], vy[..., None, :]
+    lon = role_max(rss_longitudinal(v_i, v_j, p), rss_longitudinal(v_j, v_i, p), y, pair & same)
+    u_i, u_j = vx[..., :, None], vx[..., None, :]
+    lat = role_max(rss_lateral(u_i, u_j, p), rss_lateral(u_j, u_i, p), x, pair & adjacent)
+    return torch.stack((lon, lat), -1)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_node_features_equal_the_pairwise_maximum(seed) -> None:
+    g = torch.Generator().manual_seed(seed)
+    b, t, n = 3, 4, 9
+    hist = torch.randn(b, t, n, 6, generator=g) * torch.tensor([4.0, 30.0, 1.0, 8.0, 1.0, 1.0])
+    hist[..., 3] += 10.0
+    hist[..., 0, 0] = hist[..., 1, 0]  # a tie in x
+    mask = torch.rand(b, t, n, generator=g) > 0.2
+    lane = torch.randint(-1, 4, (b, t, n), generator=g)
+    for p in (P, RSSParams.urban()):
+        torch.testing.assert_close(
+            rss_node_features(hist * mask[..., None], mask, lane, p),
+            _pairwise_reference(hist * mask[..., None], mask, lane, p),
+        )

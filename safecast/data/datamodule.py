@@ -6,7 +6,7 @@ import glob
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import lightning as L
 import numpy as np
@@ -19,7 +19,7 @@ from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
 from safecast.data.samples import SampleSet, WindowConfig, target_split
-from safecast.data.sampling import EpochShuffleSampler, global_seed
+from safecast.data.sampling import AgentCountBatchSampler, EpochShuffleSampler, global_seed
 from safecast.errors import ConfigError, require
 
 SPLITS = ("train", "val", "test")
@@ -60,6 +60,10 @@ class TrajectoryDataModule(L.LightningDataModule):
     recording (``safecast.data.folds``): its recordings are the test split, and
     ``val_fraction`` of the other recordings' vehicles the validation split. ``fold_by:
     vehicle`` folds by target vehicle inside each recording instead (one or two recordings).
+
+    ``bucket_by_agents`` (default on): training batches group samples of similar agent counts
+    (:class:`~safecast.data.sampling.AgentCountBatchSampler`), which cuts the padding of the
+    per-agent tensors; off, batches are drawn from the shuffled order as it comes.
     """
 
     reader_name = "base"
@@ -77,6 +81,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         fold: int = 0,
         val_fraction: float = 0.1,
         fold_by: Literal["recording", "vehicle"] = "recording",
+        bucket_by_agents: bool = True,
     ) -> None:
         super().__init__()
         if folds is not None:
@@ -110,6 +115,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.fold = fold
         self.val_fraction = val_fraction
         self.fold_by = fold_by
+        self.bucket_by_agents = bucket_by_agents
         self.sets: list[SampleSet] = []
         self.split: list[np.ndarray] = []
         self.datasets: dict[str, TrajectoryDataset] = {}
@@ -211,10 +217,16 @@ class TrajectoryDataModule(L.LightningDataModule):
 
     def _loader(self, name: str, shuffle: bool) -> DataLoader:
         dataset = self._require(name)
+        order = EpochShuffleSampler(len(dataset), self._shuffle_seed()) if shuffle else None
+        batching: dict[str, Any] = {"batch_size": self.batch_size, "sampler": order}
+        if shuffle and self.bucket_by_agents:
+            batches = AgentCountBatchSampler(
+                order, self.batch_size, False, dataset.agent_counts(), self._shuffle_seed()
+            )
+            batching = {"batch_sampler": batches}
         return DataLoader(
             dataset,
-            batch_size=self.batch_size,
-            sampler=EpochShuffleSampler(len(dataset), self._shuffle_seed()) if shuffle else None,
+            **batching,
             # Its own generator: creating an iterator must not draw from the global RNG, or
             # the training noise would depend on when the loader was (re)built.
             generator=torch.Generator().manual_seed(self.seed),

@@ -68,6 +68,15 @@ class TrajectoryDataset(Dataset):
     def __len__(self) -> int:
         return int(self.local.size)
 
+    def agent_counts(self) -> np.ndarray:
+        """Agents (target + neighbours) of every sample, without building the samples."""
+        counts = np.empty(len(self), np.int64)
+        for k, sset in enumerate(self.sets):
+            rows = self.recording == k
+            local = self.local[rows]
+            counts[rows] = 1 + sset.nbr_ptr[local + 1] - sset.nbr_ptr[local]
+        return counts
+
     def __getitem__(self, i: int) -> dict[str, np.ndarray]:
         k = int(self.recording[i])
         return make_sample(self.sets[k], int(self.local[i]), k)

@@ -42,7 +42,7 @@ from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity
 from safecast.data.contract import LatManeuver
-from safecast.nn.decoder import LOG_SIGMA_RANGE, RHO_MAX
+from safecast.nn.decoder import LOG_SIGMA_RANGE, RHO_MAX, lon_labels_for
 from safecast.safety.rss import LANE_WIDTH
 
 FOOT = 0.3048
@@ -153,7 +153,9 @@ def social_grid_cells(
 class CSLSTM(nn.Module):
     """CS-LSTM; ``forward(batch) -> {"traj": [B, 6, T_f, 5], "lat_logits": [B, 3],
     "lon_logits": [B, 2]}`` (module docstring). Reads ``hist[..., :2]``, ``hist_mask`` and
-    ``lane``; ground-truth maneuvers are never read. Any ``B``, ``N >= 1`` and ``T_h``."""
+    ``lane``; ground-truth maneuvers are never read from the batch. Training passes them as
+    ``maneuvers = (lat, lon)`` (the framework's 3-class ``lon``) to decode only their mode, the
+    one the loss reads (``traj [B, 1, T_f, 5]``). Any ``B``, ``N >= 1`` and ``T_h``."""
 
     def __init__(self, config: CSLSTMConfig | None = None) -> None:
         super().__init__()
@@ -193,7 +195,9 @@ class CSLSTM(nn.Module):
             h, c = torch.where(step, h_t, h), torch.where(step, c_t, c)
         return h
 
-    def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def forward(
+        self, batch: dict[str, Tensor], maneuvers: tuple[Tensor, Tensor] | None = None
+    ) -> dict[str, Tensor]:
         c = self.config
         dtype = self.output.weight.dtype
         hist, mask, lane = batch["hist"], batch["hist_mask"].bool(), batch["lane"]
@@ -215,11 +219,16 @@ class CSLSTM(nn.Module):
         context = torch.cat((social, self.act(self.dynamics_embedding(h[:b]))), 1)
 
         out = {"lat_logits": self.lat_head(context), "lon_logits": self.lon_head(context)}
-        rows = torch.cat(
-            (context[:, None].expand(b, N_MODES, -1), self.modes.to(dtype).expand(b, -1, -1)), -1
-        ).reshape(b * N_MODES, 1, -1)
+        modes = self.modes.to(dtype)
+        if maneuvers is None:
+            rows = torch.cat(
+                (context[:, None].expand(b, N_MODES, -1), modes.expand(b, -1, -1)), -1
+            ).reshape(b * N_MODES, 1, -1)
+        else:
+            lat, lon = maneuvers[0].long(), lon_labels_for(maneuvers[1], N_LON)
+            rows = torch.cat((context, modes[lat * N_LON + lon]), -1)[:, None]
         dec, _ = self.decoder(rows.expand(-1, c.t_f, -1))
-        raw = self.output(dec).view(b, N_MODES, c.t_f, 5)
+        raw = self.output(dec).view(b, -1, c.t_f, 5)
         mu = raw[..., :2]
         if c.cv_anchor:
             mu = mu + constant_velocity(batch, c.t_f, c.dt).to(dtype)[:, None]

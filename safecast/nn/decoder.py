@@ -44,7 +44,9 @@ class ManeuverDecoder(nn.Module):
     paper's ``ε = f_dec(F ‖ P(M_lat) ‖ P(M_lon))`` plus the one-hot maneuver that names the mode
     (as in CS-LSTM). The probabilities are detached, so the maneuver heads are trained by the
     cross-entropy alone and stay calibrated as mixture weights. Under ablation D the input is
-    ``F`` alone and one mode is decoded.
+    ``F`` alone and one mode is decoded. Given ``modes [B]`` (training on the ground-truth
+    maneuvers, whose loss reads that mode only), only row ``(b, modes[b])`` is decoded: the same
+    values as the full pass's, for a ninth of its cost; ``traj`` is then ``[B, 1, T_f, 5]``.
 
     ``MLP(·)`` (Linear → ELU → Linear) gives one vector that is fed to the LSTM at each of the
     ``T_f`` steps; the output "MLP" is one linear layer (as CS-LSTM's output layer: a hidden layer
@@ -79,7 +81,9 @@ class ManeuverDecoder(nn.Module):
         self.lstm = nn.LSTM(lstm_hidden, lstm_hidden, batch_first=True)
         self.head = nn.Linear(lstm_hidden, 5)
 
-    def forward(self, f: Tensor, anchor: Tensor | None = None) -> dict[str, Tensor]:
+    def forward(
+        self, f: Tensor, anchor: Tensor | None = None, modes: Tensor | None = None
+    ) -> dict[str, Tensor]:
         """``f [B, C]`` → ``{"traj": [B, M, T_f, 5], "lat_logits": [B, 3], "lon_logits": ...}``.
 
         ``anchor [B, T_f, 2]``, when given, is added to every mode's means.
@@ -92,14 +96,18 @@ class ManeuverDecoder(nn.Module):
             probs = torch.cat(
                 (out["lat_logits"].softmax(-1), out["lon_logits"].softmax(-1)), -1
             ).detach()
-            rows = torch.cat(
-                (
-                    f[:, None].expand(b, N_MODES, -1),
-                    self.modes.to(f.dtype).expand(b, -1, -1),
-                    probs[:, None].expand(b, N_MODES, -1),
-                ),
-                -1,
-            ).reshape(b * N_MODES, -1)
+            conditions = self.modes.to(f.dtype)
+            if modes is None:
+                rows = torch.cat(
+                    (
+                        f[:, None].expand(b, N_MODES, -1),
+                        conditions.expand(b, -1, -1),
+                        probs[:, None].expand(b, N_MODES, -1),
+                    ),
+                    -1,
+                ).reshape(b * N_MODES, -1)
+            else:
+                rows = torch.cat((f, conditions[modes.long()], probs), -1)
         else:
             rows = f
         e = self.mlp_in(rows)

@@ -10,20 +10,19 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+NO_EDGE = -1e4
+"""Attention score offset of a non-edge: ``exp`` of it underflows to exactly 0 in float32."""
 
-def masked_softmax(scores: Tensor, mask: Tensor) -> Tensor:
-    """Softmax over the last axis restricted to ``mask``; rows with no ``True`` give zeros.
 
-    The row maximum is taken over the unmasked scores (masked ones pushed down by ``1e4``);
-    exponents are clamped at ``-80`` (``exp(-80) ≈ 2e-35``, a normal float: CPU ``exp`` is ~20x
-    slower for large negative inputs and ~80x for denormal results), and masked entries are
-    zeroed after the ``exp``. Written out because ``torch.softmax`` over a short last axis (N
-    agents) is several times slower on CPU.
+def attention_bias(adj: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
+    """Additive attention mask of a bool adjacency: 0 on edges, ``NO_EDGE`` elsewhere.
+
+    ``softmax(scores + bias)`` is then the softmax over each row's neighbours (non-edges weigh
+    exactly 0); a row without any edge gets meaningless weights, which the callers mask. Built
+    once per graph and shared by both GAT layers and all heads: on CPU this plain softmax is
+    2-3x faster on the ``[B, T, heads, N, N]`` scores than a masked softmax written out.
     """
-    m = mask.to(scores.dtype)
-    shifted = scores + (m - 1.0) * 1e4
-    w = (shifted - shifted.amax(-1, keepdim=True)).clamp(min=-80.0).exp() * m
-    return w / w.sum(-1, keepdim=True).clamp(min=1e-30)
+    return torch.where(adj, 0.0, NO_EDGE).to(dtype)
 
 
 class MaskedBatchNorm(nn.Module):
@@ -59,6 +58,32 @@ class MaskedBatchNorm(nn.Module):
         else:
             mean, var = self.running_mean, self.running_var
         return ((x - mean) * torch.rsqrt(var + self.eps) * self.weight + self.bias) * m
+
+
+class Dropout(nn.Module):
+    """Inverted dropout whose mask comes from 16-bit random integers.
+
+    Same function as ``nn.Dropout`` (zero with probability ``p``, scale the rest by
+    ``1 / (1 - p)``), with ``p`` rounded to a multiple of ``2⁻¹⁶``. Written out for speed: on CPU,
+    ``nn.Dropout``'s Bernoulli draw costs about 15 ns per element, the largest single cost of a
+    SafeCast training step on highway batches; one 64-bit draw here masks four elements, which
+    makes the whole dropout about 3x cheaper.
+    """
+
+    def __init__(self, p: float = 0.1) -> None:
+        super().__init__()
+        if not 0 <= p < 1:
+            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
+        self.p = p
+        self.threshold = round(p * 65536) - 32768
+
+    def forward(self, x: Tensor) -> Tensor:
+        if not self.training or self.p == 0:
+            return x
+        words = torch.empty((x.numel() + 3) // 4, dtype=torch.int64, device=x.device)
+        bits = words.random_(-(2**63), 2**63 - 1).view(torch.int16)[: x.numel()]
+        keep = (bits >= self.threshold).view(x.shape)
+        return torch.where(keep, x * (1.0 / (1.0 - self.p)), 0.0)
 
 
 class GraphUncertaintyFeature(nn.Module):
@@ -104,19 +129,20 @@ class GATLayer(nn.Module):
         for w in (self.weight, self.att_src, self.att_dst):
             nn.init.xavier_uniform_(w)
 
-    def forward(self, x: Tensor, adj: Tensor, rows: int | None = None) -> Tensor:
-        """``x [B, T, N, F]``, ``adj [B, T, R, N]`` bool (neighbourhoods of the first ``R = rows``
-        nodes, self-loops included) → ``[B, T, R, out_dim]``; rows without neighbours give 0."""
+    def forward(self, x: Tensor, bias: Tensor, rows: int | None = None) -> Tensor:
+        """``x [B, T, N, F]``, ``bias [B, T, R, N]`` (``attention_bias`` of the neighbourhoods of
+        the first ``R = rows`` nodes, self-loops included) → ``[B, T, R, out_dim]``; rows
+        without neighbours give meaningless values (mask them)."""
         b, t, n, f = x.shape
         rows = n if rows is None else rows
         heads, out_dim, _ = self.weight.shape
-        u_src = torch.einsum("kh,khf->kf", self.att_src, self.weight)
-        u_dst = torch.einsum("kh,khf->kf", self.att_dst, self.weight)
-        s = (u_src @ x[:, :, :rows].reshape(-1, f).T).view(heads, b, t, rows, 1)
-        d = (u_dst @ x.reshape(-1, f).T).view(heads, b, t, 1, n)
-        gamma = F.leaky_relu(s + d, self.negative_slope)
-        alpha = masked_softmax(gamma, adj).permute(1, 2, 0, 3, 4)
-        agg = torch.bmm(alpha.reshape(b * t, heads * rows, n), x.reshape(b * t, n, f))
+        u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
+        u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
+        s = (x[:, :, :rows] @ u_src).transpose(2, 3)[..., None]
+        d = (x @ u_dst).transpose(2, 3)[..., None, :]
+        gamma = F.leaky_relu(s + d, self.negative_slope) + bias[:, :, None]
+        alpha = torch.softmax(gamma, -1)
+        agg = torch.bmm(alpha.view(b * t, heads * rows, n), x.reshape(b * t, n, f))
         agg = agg.view(b, t, heads, rows, f).transpose(2, 3).reshape(b, t, rows, heads * f)
         w = (self.weight / heads).permute(0, 2, 1).reshape(heads * f, out_dim)
         return F.elu(agg @ w)
@@ -146,7 +172,7 @@ class UncertaintyGAT(nn.Module):
         self.norm = MaskedBatchNorm(in_dim)
         self.guf = GraphUncertaintyFeature(in_dim, sigma_init) if noise else None
         self.gat1 = GATLayer(in_dim, hidden, heads)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         self.gat2 = GATLayer(hidden, hidden, heads)
         self.out = nn.Linear(hidden, out_dim)
 
@@ -156,9 +182,9 @@ class UncertaintyGAT(nn.Module):
         if self.guf is not None:
             v = self.guf(v) * m
         eye = torch.eye(x.shape[2], dtype=torch.bool, device=x.device)
-        adj = adj | (eye & mask[..., :, None])
-        h1 = self.dropout(self.gat1(v, adj))
+        bias = attention_bias(adj | (eye & mask[..., :, None]), x.dtype)
+        h1 = self.dropout(self.gat1(v, bias))
         rows = 1 if target_only else x.shape[2]
-        h2 = self.gat2(h1, adj[:, :, :rows], rows)
+        h2 = self.gat2(h1, bias[:, :, :rows], rows)
         out = self.out(h1[:, :, :rows] + h2) * m[:, :, :rows]
         return out[:, :, 0] if target_only else out

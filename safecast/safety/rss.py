@@ -36,9 +36,7 @@ def rss_longitudinal(v_rear: ArrayT, v_front: ArrayT, p: RSSParams) -> ArrayT:
     computed before they broadcast, so pairwise calls (``v[..., :, None]``, ``v[..., None, :]``)
     cost one pairwise subtraction.
     """
-    v_r, v_f = _pos(v_rear), _pos(v_front)
-    rear = v_r * p.rho + 0.5 * p.a_max * p.rho**2 + (v_r + p.rho * p.a_max) ** 2 / (2.0 * p.b_min)
-    return _pos(rear - v_f**2 / (2.0 * p.b_max))
+    return _pos(_rear_term(v_rear, p) - _front_term(v_front, p))
 
 
 def _lateral_travel(v_toward: ArrayT, p: RSSParams) -> ArrayT:
@@ -63,14 +61,19 @@ def rss_lateral(v_left: ArrayT, v_right: ArrayT, p: RSSParams) -> ArrayT:
     return p.mu + _pos(_lateral_travel(v_left, p) + _lateral_travel(-v_right, p))
 
 
-def _role_max(first: Tensor, second: Tensor, coord: Tensor, related: Tensor) -> Tensor:
-    """``max_j`` over ``related[..., i, j]`` of the pair distance, ``first[..., i, j]`` when ``i``
-    takes the first role (``coord_i < coord_j``: rear / left), ``second[..., i, j]`` otherwise;
-    the larger on ties. All distances are ``>= 0``, so 0 means no related pair."""
-    i_first = (coord[..., :, None] <= coord[..., None, :]) & related
-    i_second = (coord[..., :, None] >= coord[..., None, :]) & related
-    d = torch.maximum(first * i_first.to(first.dtype), second * i_second.to(second.dtype))
-    return d.amax(-1)
+NO_PAIR = 1e9
+"""Sentinel distance (m) standing in for "no such neighbour" inside the reductions."""
+
+
+def _rear_term(v_rear: ArrayT, p: RSSParams) -> ArrayT:
+    """Eq. rss1's rear-vehicle part: response-time travel plus braking distance at ``b_min``."""
+    v_r = _pos(v_rear)
+    return v_r * p.rho + 0.5 * p.a_max * p.rho**2 + (v_r + p.rho * p.a_max) ** 2 / (2.0 * p.b_min)
+
+
+def _front_term(v_front: ArrayT, p: RSSParams) -> ArrayT:
+    """Eq. rss1's front-vehicle part: its braking distance at ``b_max``."""
+    return _pos(v_front) ** 2 / (2.0 * p.b_max)
 
 
 def lane_relations(
@@ -82,12 +85,29 @@ def lane_relations(
     Otherwise from the lateral offset: same if ``|Δx| < w/2``, adjacent if
     ``w/2 <= |Δx| < 1.5 w``. Both cases are one "gap in lanes" compared with 0.5 and 1.5.
     """
-    known = ((lane[..., :, None] >= 0) & (lane[..., None, :] >= 0)).to(x.dtype)
-    lanes = lane.to(x.dtype)
-    d_lane = (lanes[..., :, None] - lanes[..., None, :]).abs()
-    d_x = (x[..., :, None] - x[..., None, :]).abs() / lane_width
-    gap = d_x + known * (d_lane - d_x)
-    return gap < 0.5, (gap >= 0.5) & (gap < 1.5)
+    known = lane >= 0
+    lanes, offsets = lane.to(x.dtype), x / lane_width
+    gap = torch.where(
+        known[..., :, None] & known[..., None, :],
+        (lanes[..., :, None] - lanes[..., None, :]).abs(),
+        (offsets[..., :, None] - offsets[..., None, :]).abs(),
+    )
+    same = gap < 0.5
+    return same, ~same & (gap < 1.5)
+
+
+def _largest_around(
+    coord: Tensor, related: Tensor, ahead_values: Tensor, behind_values: Tensor
+) -> tuple[Tensor, Tensor]:
+    """For every agent ``i``: ``max_j ahead_values_j`` over the related ``j`` ahead of it
+    (``coord_j >= coord_i``) and ``max_j behind_values_j`` over those behind it
+    (``coord_j <= coord_i``); ``-NO_PAIR`` where there is none. ``related [..., N, N]`` must
+    exclude ``i = j``."""
+    ahead = (coord[..., None, :] >= coord[..., :, None]) & related
+    behind = (coord[..., None, :] <= coord[..., :, None]) & related
+    front = torch.where(ahead, ahead_values[..., None, :], -NO_PAIR).amax(-1)
+    rear = torch.where(behind, behind_values[..., None, :], -NO_PAIR).amax(-1)
+    return front, rear
 
 
 def rss_node_features(
@@ -106,13 +126,22 @@ def rss_node_features(
 
     ``hist`` is ``[B, T, N, >=4]`` with ``x, y, vx, vy`` first; ``mask`` ``[B, T, N]`` bool;
     ``lane`` ``[B, T, N]`` int (``-1`` unknown).
+
+    Both pair distances split into a term of each vehicle (``_rear_term`` − ``_front_term``;
+    ``_lateral_travel`` of each toward the other), so the largest over the neighbours is a
+    masked maximum of per-agent terms: ``max_j [R_i − F_j]_+ = [R_i − min_j F_j]_+``. That is
+    the pairwise maximum of Eqs. rss1/rss2 with four ``[B, T, N, N]`` reductions instead of
+    every pair's distance evaluated twice.
     """
     x, y, vx, vy = hist[..., 0], hist[..., 1], hist[..., 2], hist[..., 3]
     eye = torch.eye(hist.shape[2], dtype=torch.bool, device=hist.device)
     pair = mask[..., :, None] & mask[..., None, :] & ~eye
     same, adjacent = lane_relations(x, lane, lane_width)
-    v_i, v_j = vy[..., :, None], vy[..., None, :]
-    lon = _role_max(rss_longitudinal(v_i, v_j, p), rss_longitudinal(v_j, v_i, p), y, pair & same)
-    u_i, u_j = vx[..., :, None], vx[..., None, :]
-    lat = _role_max(rss_lateral(u_i, u_j, p), rss_lateral(u_j, u_i, p), x, pair & adjacent)
-    return torch.stack((lon, lat), -1)
+    rear, front = _rear_term(vy, p), _front_term(vy, p)
+    minus_min_front, max_rear = _largest_around(y, pair & same, -front, rear)
+    lon = torch.maximum(_pos(rear + minus_min_front), _pos(max_rear - front))
+    toward_right, toward_left = _lateral_travel(vx, p), _lateral_travel(-vx, p)
+    right, left = _largest_around(x, pair & adjacent, toward_left, toward_right)
+    best = torch.maximum(toward_right + right, left + toward_left)
+    lat = torch.where(best > -NO_PAIR / 2, p.mu + _pos(best), 0.0)
+    return torch.stack((lon, lat), -1) * mask[..., None]
