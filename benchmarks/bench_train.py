@@ -1,7 +1,8 @@
 """Training throughput: samples/s of SafeCast's training step (forward, loss, backward and Adam
-step, as ``SafeCastModule.training_step`` runs it) on SUMO batches (the default's test batches,
-T_h = 16, T_f = 25) and, where the shared files exist, real ApolloScape batches (T_h = T_f = 6),
-plus the process's peak resident memory. Printed, not asserted.
+step, as ``SafeCastModule.training_step`` runs it) on the first training batches of an epoch as
+the training loader deals them (its sampler's batching included), on the SUMO default
+(T_h = 16, T_f = 25) and, where the shared files exist, real ApolloScape (T_h = T_f = 6), plus
+the process's peak resident memory. Printed, not asserted.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from benchmarks.bench_infer import sumo_batches, time_calls
+from benchmarks.bench_infer import time_calls
+from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
 from safecast.lit import SafeCastModule
 from safecast.model import SafeCastConfig
 
@@ -22,15 +24,18 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 APOLLO = SHARED / "apolloscape" / "prediction_train"
 
 
-def apollo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
-    """The first ``count`` training batches of the shared ApolloScape files (shuffled, seeded)."""
-    from safecast.data.apolloscape import ApolloScapeDataModule
-
-    dm = ApolloScapeDataModule(paths=[str(APOLLO)], batch_size=batch_size, val_split="vehicles")
+def first_batches(dm: TrajectoryDataModule, count: int) -> list[dict[str, Tensor]]:
+    """The first ``count`` batches of epoch 0 of ``dm``'s training loader."""
     dm.prepare_data()
     dm.setup("fit")
     loader = iter(dm.train_dataloader())
     return [next(loader) for _ in range(count)]
+
+
+def apollo_module(batch_size: int) -> TrajectoryDataModule:
+    from safecast.data.apolloscape import ApolloScapeDataModule
+
+    return ApolloScapeDataModule(paths=[str(APOLLO)], batch_size=batch_size, val_split="vehicles")
 
 
 def train_step_ms(
@@ -56,26 +61,28 @@ def train_step_ms(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--batches", type=int, default=10)
+    parser.add_argument("--batches", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     count = args.warmup + args.batches
-    sources = {"SUMO": (sumo_batches(count, args.batch_size), SafeCastConfig())}
+    sumo = SUMODataModule(window=WindowConfig(stride=5), batch_size=args.batch_size)
+    sources = {"SUMO": (first_batches(sumo, count), SafeCastConfig())}
     if APOLLO.is_dir():
         apollo = SafeCastConfig(t_f=6, dt=0.5)
-        sources["ApolloScape"] = (apollo_batches(count, args.batch_size), apollo)
+        sources["ApolloScape"] = (first_batches(apollo_module(args.batch_size), count), apollo)
     else:
         print(f"ApolloScape skipped: no shared files at {APOLLO}")
     print(f"threads: {torch.get_num_threads()}; training step = forward + loss + backward + Adam")
     for name, (batches, config) in sources.items():
         ms = train_step_ms(config, batches, args.warmup)
-        shape = tuple(batches[0]["hist"].shape)
+        agents = [b["hist"].shape[2] for b in batches[args.warmup :]]
         print(
-            f"{name:11s} hist {shape}: median {ms['median']:6.1f} ms per step, "
-            f"{args.batch_size / ms['median'] * 1e3:6.0f} training samples/s"
+            f"{name:11s} mean {ms['mean']:6.1f} ms per {args.batch_size}-batch step "
+            f"({args.batch_size / ms['mean'] * 1e3:4.0f} training samples/s; padded agents per "
+            f"batch {min(agents)}-{max(agents)}, mean {sum(agents) / len(agents):.1f})"
         )
     kib = 1024 if sys.platform != "darwin" else 1024**2
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / kib

@@ -18,9 +18,11 @@ def attention_bias(adj: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
     """Additive attention mask of a bool adjacency: 0 on edges, ``NO_EDGE`` elsewhere.
 
     ``softmax(scores + bias)`` is then the softmax over each row's neighbours (non-edges weigh
-    exactly 0); a row without any edge gets meaningless weights, which the callers mask. Built
-    once per graph and shared by both GAT layers and all heads: on CPU this plain softmax is
-    2-3x faster on the ``[B, T, heads, N, N]`` scores than a masked softmax written out.
+    exactly 0); a row without any edge gets meaningless weights, which the callers mask. The
+    GAT adds it before its LeakyReLU, which leaves a non-edge at about ``0.2 * NO_EDGE``, still
+    an exact 0 after ``exp``. Built once per graph and shared by both GAT layers and all heads:
+    on CPU this plain softmax is 2-3x faster on the ``[B, T, heads, N, N]`` scores than a
+    masked softmax written out.
     """
     return torch.where(adj, 0.0, NO_EDGE).to(dtype)
 
@@ -138,14 +140,14 @@ class GATLayer(nn.Module):
         heads, out_dim, _ = self.weight.shape
         u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
         u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
-        s = (x[:, :, :rows] @ u_src).transpose(2, 3)[..., None]
-        d = (x @ u_dst).transpose(2, 3)[..., None, :]
-        gamma = F.leaky_relu(s + d, self.negative_slope) + bias[:, :, None]
-        alpha = torch.softmax(gamma, -1)
+        s = (x[:, :, :rows] @ u_src).transpose(2, 3).contiguous()[..., None]
+        d = (x @ u_dst).transpose(2, 3).contiguous()[..., None, :]
+        gamma = (s + d).add_(bias[:, :, None])
+        alpha = torch.softmax(F.leaky_relu(gamma, self.negative_slope, inplace=True), -1)
         agg = torch.bmm(alpha.view(b * t, heads * rows, n), x.reshape(b * t, n, f))
         agg = agg.view(b, t, heads, rows, f).transpose(2, 3).reshape(b, t, rows, heads * f)
         w = (self.weight / heads).permute(0, 2, 1).reshape(heads * f, out_dim)
-        return F.elu(agg @ w)
+        return F.elu(agg @ w, inplace=True)
 
 
 class UncertaintyGAT(nn.Module):
