@@ -25,6 +25,9 @@ def mirror(batch: dict[str, Tensor], flip: Tensor) -> dict[str, Tensor]:
     out["hist"] = torch.where(flip[:, None, None, None], batch["hist"] * sign, batch["hist"])
     fut_sign = torch.tensor([-1.0, 1.0], dtype=batch["fut"].dtype, device=flip.device)
     out["fut"] = torch.where(flip[:, None, None], batch["fut"] * fut_sign, batch["fut"])
+    if "agents_fut" in batch:
+        futures = batch["agents_fut"]
+        out["agents_fut"] = torch.where(flip[:, None, None, None], futures * fut_sign, futures)
     lat = batch["lat_maneuver"]
     swapped = torch.where(
         lat == LatManeuver.LEFT, int(LatManeuver.RIGHT),

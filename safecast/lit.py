@@ -32,6 +32,7 @@ from safecast.metrics import (
     ManeuverAccuracy,
     MeanNLL,
     PerTypeADEFDE,
+    RSSViolationRate,
 )
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
@@ -48,7 +49,11 @@ constant velocity from the last two points (``cv/``) and from the mean observed 
 def _trajectory_metrics(
     rate_hz: float, horizons_s: tuple[float, ...], t_f: int, per_type: bool
 ) -> MetricCollection:
-    metrics = {"rmse": HorizonRMSE(rate_hz, horizons_s, num_steps=t_f), "adefde": ADEFDE()}
+    metrics = {
+        "rmse": HorizonRMSE(rate_hz, horizons_s, num_steps=t_f),
+        "adefde": ADEFDE(),
+        "rss": RSSViolationRate(dt=1.0 / rate_hz),
+    }
     if per_type:
         metrics["per_type"] = PerTypeADEFDE()
     return MetricCollection(metrics, compute_groups=False)
@@ -276,11 +281,12 @@ class SafeCastModule(L.LightningModule):
                 self.log("train/grad_norm", total)
 
     def _evaluate(self, batch: dict[str, Tensor], stage: str) -> None:
-        self.eval_metrics[stage].update(self.net(batch), batch)
+        params = self.rss or self.config.rss
+        self.eval_metrics[stage].update(self.net(batch), batch, params)
         if stage == "test":
             for prefix, reference in self.references.items():
                 pred = most_probable_mode(reference(batch))[..., :2]
-                _update(self.reference_metrics[prefix], pred, batch)
+                _update(self.reference_metrics[prefix], pred, batch, params)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         self._evaluate(batch, "val")
@@ -329,11 +335,15 @@ class SafeCastModule(L.LightningModule):
         }
 
 
-def _update(metrics: MetricCollection, pred: Tensor, batch: dict[str, Tensor]) -> None:
-    """Trajectory metrics of the predicted means ``pred [B, T_f, 2]``."""
+def _update(
+    metrics: MetricCollection, pred: Tensor, batch: dict[str, Tensor], rss: RSSParams
+) -> None:
+    """Trajectory metrics of the predicted means ``pred [B, T_f, 2]``; RSS violations against
+    the safe distances of ``rss``."""
     fut, mask = batch["fut"], batch["fut_mask"]
     metrics["rmse"].update(pred, fut, mask)
     metrics["adefde"].update(pred, fut, mask)
+    metrics["rss"].update(pred, batch, rss)
     if "per_type" in metrics:
         metrics["per_type"].update(pred, fut, mask, batch["agent_type"][:, 0])
 
@@ -353,9 +363,9 @@ class EvaluationMetrics(nn.Module):
         )
         self.maneuver = ManeuverAccuracy()
 
-    def update(self, out: dict[str, Tensor], batch: dict[str, Tensor]) -> None:
+    def update(self, out: dict[str, Tensor], batch: dict[str, Tensor], rss: RSSParams) -> None:
         mode = most_probable_mode(out)
-        _update(self.trajectory, mode[..., :2], batch)
+        _update(self.trajectory, mode[..., :2], batch, rss)
         self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
         for coverage in self.coverage:
             coverage.update(mode, batch["fut"], batch["fut_mask"])

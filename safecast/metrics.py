@@ -29,6 +29,9 @@ from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
 from safecast.nn.decoder import lon_labels_for
+from safecast.safety.params import RSSParams
+from safecast.safety.rss import LANE_WIDTH
+from safecast.safety.violations import violated_steps
 
 APOLLO_TYPE_GROUPS: dict[str, tuple[int, ...]] = {
     "vehicle": (AgentType.SMALL_VEHICLE, AgentType.BIG_VEHICLE),
@@ -391,3 +394,42 @@ class ManeuverAccuracy(MultitaskWrapper):
     ) -> dict[str, Tensor]:
         """Accumulate and return the accuracies of this batch alone."""
         return super().forward(*self._inputs(lat_pred, lat_target, lon_pred, lon_target))
+
+
+class RSSViolationRate(Metric):
+    """Fraction of valid future steps at which the forecast target violates an RSS safe
+    distance to another agent's true future position (``safety.violations``), beside the same
+    fraction for the true future (``compute()``: ``{"rss_violation", "rss_violation_true"}``).
+
+    A step counts where the target's future and the step before it are observed (the true
+    velocity needs both). Batches without ``agents_fut`` are skipped.
+    """
+
+    full_state_update = False
+    higher_is_better = False
+
+    def __init__(self, dt: float, lane_width: float = LANE_WIDTH, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.dt = dt
+        self.lane_width = lane_width
+        zero = torch.zeros((), dtype=torch.float64)
+        self.add_state("predicted", default=zero.clone(), dist_reduce_fx="sum")
+        self.add_state("true", default=zero.clone(), dist_reduce_fx="sum")
+        self.add_state("steps", default=zero.clone(), dist_reduce_fx="sum")
+
+    def update(self, pred: Tensor, batch: Mapping[str, Tensor], params: RSSParams) -> None:
+        """Accumulate the violations of ``pred [B, T_f, 2]`` and of ``batch["fut"]``."""
+        if "agents_fut" not in batch:
+            return
+        mask = batch["fut_mask"].bool()
+        valid = mask & torch.cat((torch.ones_like(mask[:, :1]), mask[:, :-1]), 1)
+        for state, target in (("predicted", pred), ("true", batch["fut"])):
+            hits = violated_steps(
+                target.to(pred.dtype), dict(batch), params, self.dt, self.lane_width
+            )
+            setattr(self, state, getattr(self, state) + (hits & valid).sum())
+        self.steps += valid.sum()
+
+    def compute(self) -> dict[str, Tensor]:
+        steps = self.steps.clamp(min=1.0)
+        return {"rss_violation": self.predicted / steps, "rss_violation_true": self.true / steps}

@@ -46,6 +46,32 @@ def rmse_markdown(results: Mapping[str, Mapping[str, float]], horizons_s: Sequen
     return "\n".join([head, rule, *rows]) + "\n"
 
 
+SAFETY_COLUMNS = (
+    ("RSS violations, forecast", "rss_violation"),
+    ("RSS violations, true future", "rss_violation_true"),
+    ("in 1σ ellipse (nominal 39.3 %)", "cover1sigma"),
+    ("in 2σ ellipse (nominal 86.5 %)", "cover2sigma"),
+)
+
+
+def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
+    """Safety and calibration per row, in %: the fraction of future steps that violate an RSS
+    safe distance to another agent's true future position (forecast and true future) and the
+    fraction of true points inside the most probable mode's 1σ/2σ ellipses (— where a row has no
+    such value, e.g. the deterministic references' ellipses)."""
+    head = "| Model | " + " | ".join(label for label, _ in SAFETY_COLUMNS) + " |"
+    rule = "|---|" + "---:|" * len(SAFETY_COLUMNS)
+    rows = [
+        f"| {ROW_NAMES.get(name, name)} | "
+        + " | ".join(
+            f"{values[key] * 100:.1f}" if key in values else "—" for _, key in SAFETY_COLUMNS
+        )
+        + " |"
+        for name, values in results.items()
+    ]
+    return "\n".join([head, rule, *rows]) + "\n"
+
+
 def ablation_markdown(
     results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float], reference: str
 ) -> str:
@@ -71,12 +97,16 @@ def ablation_markdown(
 def write_results(
     results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float], folder: Path
 ) -> tuple[Path, Path]:
-    """``results.json`` (every metric) and ``results.md`` (the RMSE table) in ``folder``."""
+    """``results.json`` (every metric) and ``results.md`` (the RMSE table, then safety and
+    calibration) in ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
     as_json = folder / "results.json"
     as_json.write_text(json.dumps(results, indent=2, sort_keys=True))
     as_md = folder / "results.md"
     as_md.write_text(
-        "RMSE (m) on the test split, most probable mode.\n\n" + rmse_markdown(results, horizons_s)
+        "RMSE (m) on the test split, most probable mode.\n\n"
+        + rmse_markdown(results, horizons_s)
+        + "\nSafety and calibration on the test split (%).\n\n"
+        + safety_markdown(results)
     )
     return as_json, as_md

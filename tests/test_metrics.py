@@ -305,3 +305,60 @@ def test_ellipse_coverage_is_nominal_for_samples_of_the_predicted_gaussians() ->
     metric = EllipseCoverage(5.0, 1, horizons_s=(1.0,), num_steps=t_f)
     metric.update(overconfident, fut, mask)
     assert float(metric.compute()["cover1sigma"]) < 0.2
+
+
+def _scene(others_xy: list[tuple[float, float]], speed: float = 10.0, t_f: int = 5) -> dict:
+    """Target at the origin and other agents at fixed offsets, all driving at ``speed`` along
+    +y at 5 Hz; one sample."""
+    n = 1 + len(others_xy)
+    start = torch.tensor([(0.0, 0.0), *others_xy])
+    times = torch.arange(1, t_f + 1, dtype=torch.float32)[:, None, None] * 0.2
+    agents_fut = start[None] + times * torch.tensor([0.0, speed])
+    hist = torch.zeros(1, 2, n, 6)
+    hist[0, -1, :, :2] = start
+    return {
+        "hist": hist,
+        "hist_mask": torch.ones(1, 2, n, dtype=torch.bool),
+        "agents_fut": agents_fut[None],
+        "agents_fut_mask": torch.ones(1, t_f, n, dtype=torch.bool),
+        "fut": agents_fut[None, :, 0].clone(),
+        "fut_mask": torch.ones(1, t_f, dtype=torch.bool),
+    }
+
+
+def test_rss_violation_rate_hand_made_scenes() -> None:
+    from safecast.metrics import RSSViolationRate
+    from safecast.safety.params import RSSParams
+    from safecast.safety.rss import rss_lateral, rss_longitudinal
+
+    p = RSSParams(rho=0.5, a_max=2.0, b_min=4.0, b_max=8.0, alpha_max_lat=0.2, beta_min_lat=0.8,
+                  mu=0.5)  # fmt: skip
+    gap = float(rss_longitudinal(10.0, 10.0, p))
+    assert 5.0 < gap < 40.0
+    assert float(rss_lateral(0.0, 0.0, p)) < 3.7
+
+    def rates(others, pred=None, **kw):
+        batch = _scene(others, **kw)
+        metric = RSSViolationRate(dt=0.2)
+        metric.update(batch["fut"] if pred is None else pred, batch, p)
+        return {k: float(v) for k, v in metric.compute().items()}
+
+    close = rates([(0.0, 5.0)])
+    assert close == {"rss_violation": 1.0, "rss_violation_true": 1.0}
+    assert rates([(0.0, gap + 1.0)])["rss_violation"] == 0.0
+    assert rates([(0.0, -5.0)])["rss_violation"] == 1.0  # the other agent is the rear one
+    assert rates([(3.7, 0.0)])["rss_violation"] == 0.0  # adjacent lane, wider than Eq. rss2
+    assert rates([(8.0, 1.0)])["rss_violation"] == 0.0  # two lanes away: unrelated
+    slow = _scene([(0.0, 5.0)])["fut"] * 0.0  # a forecast that stands still stays behind
+    standing = rates([(0.0, 5.0)], pred=slow)
+    assert standing["rss_violation"] < 1.0 and standing["rss_violation_true"] == 1.0
+    batch = _scene([(0.0, 5.0)])
+    batch["agents_fut_mask"][:, :, 1] = False
+    metric = RSSViolationRate(dt=0.2)
+    metric.update(batch["fut"], batch, p)
+    assert float(metric.compute()["rss_violation"]) == 0.0  # unobserved agents are ignored
+    batch = _scene([(0.0, 5.0)])
+    batch["fut_mask"][:, 2] = False
+    metric = RSSViolationRate(dt=0.2)
+    metric.update(batch["fut"], batch, p)
+    assert float(metric.steps) == 3  # step 2 and the step after it have no true velocity

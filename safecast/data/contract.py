@@ -12,6 +12,9 @@ Sample (numpy, as returned by a ``Dataset``)::
     agent_type  [N]         int64    AgentType code
     fut         [T_f, 2]    float32  target's future x, y (0 where masked)
     fut_mask    [T_f]       bool
+    agents_fut  [T_f, N, 2] float32  every agent's true future x, y (index 0 = ``fut``; 0 where
+                                     masked): scoring only (RSS violations), no model reads it
+    agents_fut_mask [T_f, N] bool
     lat_maneuver, lon_maneuver       int64 scalars (LatManeuver, LonManeuver)
     origin      [2]         float64  target position at t in the dataset frame (m)
     heading     []          float64  rotation (rad) from dataset frame to target frame
@@ -61,8 +64,10 @@ class AgentType(IntEnum):
 
 NUM_AGENT_TYPES = len(AgentType)
 
-PER_AGENT_KEYS = ("hist", "hist_mask", "lane")
-"""Keys whose agent axis (axis 1 in a sample) is padded by ``collate``."""
+PER_AGENT_FILL = {"hist": 0.0, "hist_mask": False, "lane": -1, "agents_fut": 0.0,
+                  "agents_fut_mask": False}  # fmt: skip
+"""Keys whose agent axis (axis 1 in a sample) ``collate`` pads, and their padding value
+(``agents_fut*`` are optional: a source without them leaves them out)."""
 
 
 def _pad_agents(arrays: Sequence[np.ndarray], n_max: int, axis: int, fill: float) -> np.ndarray:
@@ -80,11 +85,11 @@ def collate(samples: Sequence[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]
     """Stack samples into a batch, padding the agent axis to the largest ``N`` in the batch."""
     n_max = max(s["hist"].shape[1] for s in samples)
     batch = {
-        "hist": _pad_agents([s["hist"] for s in samples], n_max, 1, 0.0),
-        "hist_mask": _pad_agents([s["hist_mask"] for s in samples], n_max, 1, False),
-        "lane": _pad_agents([s["lane"] for s in samples], n_max, 1, -1),
-        "agent_type": _pad_agents([s["agent_type"] for s in samples], n_max, 0, AgentType.PAD),
+        key: _pad_agents([s[key] for s in samples], n_max, 1, fill)
+        for key, fill in PER_AGENT_FILL.items()
+        if key in samples[0]
     }
+    batch["agent_type"] = _pad_agents([s["agent_type"] for s in samples], n_max, 0, AgentType.PAD)
     for key in ("fut", "fut_mask", "lat_maneuver", "lon_maneuver", "origin", "heading", "meta"):
         batch[key] = np.stack([np.asarray(s[key]) for s in samples])
     return {k: torch.from_numpy(v) for k, v in batch.items()}

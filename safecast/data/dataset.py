@@ -35,9 +35,10 @@ def make_sample(sset: SampleSet, i: int, recording: int) -> dict[str, np.ndarray
     hist = kin.reshape(*rows.shape, 6)
     hist[~ok] = 0.0
 
-    f_rows, f_ok = dense.rows(np.full(cfg.fut_len, veh), fut_frames)
-    fut = (dense.pos[f_rows] - origin) @ rotation(angle).T
-    fut[~f_ok] = 0.0
+    a_rows, a_ok = dense.rows(agents[None, :], fut_frames[:, None])
+    agents_fut = (dense.pos[a_rows] - origin) @ rotation(angle).T
+    agents_fut[~a_ok] = 0.0
+    fut, f_ok = agents_fut[:, 0].copy(), a_ok[:, 0].copy()
     return {
         "hist": hist.astype(np.float32),
         "hist_mask": ok,
@@ -45,6 +46,8 @@ def make_sample(sset: SampleSet, i: int, recording: int) -> dict[str, np.ndarray
         "agent_type": dense.vehicle_type[agents],
         "fut": fut.astype(np.float32),
         "fut_mask": f_ok,
+        "agents_fut": agents_fut.astype(np.float32),
+        "agents_fut_mask": a_ok,
         "lat_maneuver": np.int64(sset.lat[i]),
         "lon_maneuver": np.int64(sset.lon[i]),
         "origin": origin.astype(np.float64),
