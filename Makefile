@@ -4,7 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents
+.PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
+	bench-train
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -86,10 +87,14 @@ data-stats: $(STAMP)
 bench: $(STAMP)
 	{ echo "# make bench, $$(date -u +%Y-%m-%dT%H:%MZ), $$(nproc) CPU cores, $$(uname -m)"; echo; echo '```'; \
 	  $(BIN)/python benchmarks/bench_data.py && $(BIN)/python benchmarks/bench_infer.py && \
-	  $(BIN)/python -m benchmarks.bench_agents; echo '```'; } 2>/dev/null | tee benchmarks/results.md
+	  $(BIN)/python -m benchmarks.bench_agents && $(BIN)/python -m benchmarks.bench_train; \
+	  echo '```'; } 2>/dev/null | tee benchmarks/results.md
 
 bench-agents: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_agents
+
+bench-train: $(STAMP)
+	$(BIN)/python -m benchmarks.bench_train
 
 bench-infer: $(STAMP)
 	$(BIN)/python benchmarks/bench_infer.py

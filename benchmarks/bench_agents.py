@@ -1,6 +1,8 @@
-"""Cost vs agents: SafeCast forward ms per 128-batch of 16 history steps at N = 4 … 48 agents
-(synthetic highway-like batches, eval mode, no autograd, 2 threads) and the fitted growth
-exponent ``ms ∝ N^k`` (printed, not asserted)."""
+"""Cost vs agents: SafeCast forward ms per 128-batch at N = 4 … 48 agents (eval mode, no
+autograd, 2 threads) and the fitted growth exponent ``ms ∝ N^k`` (printed, not asserted): on
+synthetic highway-like batches of 16 history steps, and, where the shared files exist, on real
+ApolloScape batches (6 steps) binned by agent count (128 training windows with
+``N_prev < agents <= N``, padded to the bin's largest)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,8 @@ import numpy as np
 import torch
 
 from benchmarks.bench_infer import benchmark
+from benchmarks.bench_train import APOLLO, apollo_module
+from safecast.data.contract import collate
 from safecast.model import SafeCast, SafeCastConfig
 
 
@@ -30,6 +34,42 @@ def synthetic_batch(n: int, batch: int = 128, steps: int = 16, seed: int = 0) ->
     }
 
 
+def apollo_bins(agents: list[int], batch: int = 128) -> dict[int, dict]:
+    """One real ApolloScape batch per bin ``(previous N, N]`` of agent counts that has
+    ``batch`` training windows."""
+    dm = apollo_module(batch)
+    dm.prepare_data()
+    dm.setup("fit")
+    train = dm.datasets["train"]
+    counts = train.agent_counts()
+    rng = np.random.default_rng(0)
+    bins, low = {}, 0
+    for n in agents:
+        pool = np.nonzero((counts > low) & (counts <= n))[0]
+        low = n
+        if pool.size >= batch:
+            bins[n] = collate([train[int(i)] for i in rng.choice(pool, batch, replace=False)])
+    return bins
+
+
+def report(model: SafeCast, batches: dict[int, dict], warmup: int, timed: int, what: str) -> None:
+    means = []
+    for n, batch in batches.items():
+        ms = benchmark(model, [batch] * (warmup + timed), warmup)
+        means.append(ms["mean"])
+        print(
+            f"{what}, N = {n:3d} agents (padded {batch['hist'].shape[2]:2d}): "
+            f"mean {ms['mean']:7.1f} ms, median {ms['median']:7.1f} ms per 128-batch"
+        )
+    agents = list(batches)
+    slope = np.polyfit(np.log(agents), np.log(means), 1)[0]
+    ratio = means[-1] / means[agents.index(8)] if 8 in agents else float("nan")
+    print(
+        f"{what}: growth exponent k (ms ∝ N^k over N = {agents[0]}-{agents[-1]}) {slope:.2f}; "
+        f"N = {agents[-1]} costs {ratio:.1f}x N = 8"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--agents", type=int, nargs="+", default=[4, 8, 16, 32, 48])
@@ -40,17 +80,14 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig())
-    means = []
-    for n in args.agents:
-        batch = synthetic_batch(n)
-        ms = benchmark(model, [batch] * (args.warmup + args.batches), args.warmup)
-        means.append(ms["mean"])
-        print(
-            f"N = {n:3d} agents: mean {ms['mean']:7.1f} ms, median {ms['median']:7.1f} ms "
-            "per 128-batch"
-        )
-    slope = np.polyfit(np.log(args.agents), np.log(means), 1)[0]
-    print(f"growth exponent k (ms ∝ N^k over N = {args.agents[0]}-{args.agents[-1]}): {slope:.2f}")
+    synthetic = {n: synthetic_batch(n) for n in args.agents}
+    report(model, synthetic, args.warmup, args.batches, "synthetic, 16 steps")
+    if APOLLO.is_dir():
+        torch.manual_seed(0)
+        apollo = SafeCast(SafeCastConfig(t_f=6, dt=0.5))
+        report(apollo, apollo_bins(args.agents), args.warmup, args.batches, "ApolloScape, 6 steps")
+    else:
+        print(f"ApolloScape bins skipped: no shared files at {APOLLO}")
 
 
 if __name__ == "__main__":

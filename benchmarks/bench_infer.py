@@ -2,7 +2,8 @@
 
 Eval mode, no autograd, all 9 modes decoded, ``torch.set_num_threads(2)``. Prints the mean and
 median milliseconds per batch over ``--batches`` batches after ``--warmup`` warm-up batches
-(target <= 50 ms per 128-batch; printed, not asserted). The batches are the SUMO default's
+(target <= 50 ms per 128-batch; printed, not asserted), and the full model's p50/p99 latency on
+100 single-sample batches (after 10 warm-up calls). The batches are the SUMO default's
 test batches (T_h = 16, agents padded per batch by ``collate``); any other source of contract
 batches can be timed with ``benchmark(model, batches)``. The full model is also exported to
 ONNX (``safecast.export``) and timed in onnxruntime on the same batches and threads.
@@ -32,9 +33,11 @@ def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
     return [next(loader) for _ in range(count)]
 
 
-def time_calls(call: Callable[[Any], Any], inputs: Iterable[Any], warmup: int) -> dict[str, float]:
-    """Milliseconds per ``call(input)`` (mean, median, min); the first ``warmup`` calls are run
-    but not timed."""
+def time_calls(
+    call: Callable[[Any], Any], inputs: Iterable[Any], warmup: int, keep: bool = False
+) -> dict[str, Any]:
+    """Milliseconds per ``call(input)`` (mean, median, min; ``keep``: every call's under
+    ``"times"``); the first ``warmup`` calls are run but not timed."""
     times = []
     for i, item in enumerate(inputs):
         start = time.perf_counter()
@@ -43,7 +46,12 @@ def time_calls(call: Callable[[Any], Any], inputs: Iterable[Any], warmup: int) -
             times.append((time.perf_counter() - start) * 1e3)
     if not times:
         raise ValueError("no timed batches: pass more batches than warm-up batches")
-    return {"mean": statistics.fmean(times), "median": statistics.median(times), "min": min(times)}
+    summary: dict[str, Any] = {
+        "mean": statistics.fmean(times), "median": statistics.median(times), "min": min(times),
+    }  # fmt: skip
+    if keep:
+        summary["times"] = times
+    return summary
 
 
 def benchmark(
@@ -102,6 +110,12 @@ def main() -> None:
             f"(target <= 50 ms)"
         )
         if variant == "full":
+            singles = [{k: v[i : i + 1] for k, v in batches[0].items()} for i in range(110)]
+            model.eval()
+            with torch.inference_mode():
+                times = time_calls(model, singles, 10, keep=True)["times"]
+            cuts = statistics.quantiles(times, n=100)
+            print(f"SafeCast-full  batch of 1:     p50 {cuts[49]:6.2f} ms, p99 {cuts[98]:6.2f} ms")
             ms = benchmark_onnx(model, batches, args.warmup, args.threads)
             print(
                 f"SafeCast-full  onnxruntime:   mean {ms['mean']:6.1f} ms, "

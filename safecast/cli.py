@@ -240,8 +240,14 @@ def _matrix_cmd(argv: list[str], kind: str) -> None:
 
         path = root / "compare.md"
         path.write_text(markdown(rest, root, cells, reference))
+    from safecast.html_report import write_matrix_report
+
+    page = write_matrix_report(
+        path.with_suffix(".html"), f"safecast {kind}: {root}", path.read_text(),
+        [str(c.folder(Path(".")) / "report.html") for c in cells], path.with_suffix(".png"),
+    )  # fmt: skip
     console.print(path.read_text())
-    console.print(f"written: {path} (and the cells under {root})")
+    console.print(f"written: {path}, {page} (and the cells under {root})")
 
 
 def ablation_cmd(argv: list[str]) -> None:

@@ -103,6 +103,25 @@ def write_report(
             uri = _png_uri(Path(figure).read_bytes())
             parts.append(f'<h3>{name}</h3><img alt="{name}" src="{uri}">')
     parts += ["<h2>Configuration</h2>", f"<pre>{html.escape(config_text)}</pre>"]
+    return _write_page(path, title, parts)
+
+
+def write_matrix_report(
+    path: Path, title: str, summary: str, cells: Sequence[str], figure: Path | None = None
+) -> Path:
+    """A matrix's page: its summary table (markdown, as text), its figure and a link to every
+    cell's own ``report.html`` (``cells``: paths relative to ``path``'s folder)."""
+    parts = [f"<h1>{html.escape(title)}</h1>", f"<pre>{html.escape(summary)}</pre>"]
+    if figure is not None and figure.is_file():
+        parts.append(
+            f'<img alt="{html.escape(figure.stem)}" src="{_png_uri(figure.read_bytes())}">'
+        )
+    links = "".join(f'<li><a href="{html.escape(c)}">{html.escape(c)}</a></li>' for c in cells)
+    parts += ["<h2>Cells</h2>", f"<ul>{links}</ul>"]
+    return _write_page(path, title, parts)
+
+
+def _write_page(path: Path, title: str, parts: Sequence[str]) -> Path:
     page = (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{STYLE}</style></head>"

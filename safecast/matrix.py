@@ -25,6 +25,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 
 from safecast.errors import ConfigError
+from safecast.html_report import write_report
 from safecast.model import ABLATIONS
 
 
@@ -180,13 +181,18 @@ def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) ->
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):
                 logger.experiment.finish()
-    return {
-        "best_checkpoint": best,
-        "epochs": trainer.current_epoch,
+    results = {
         "model": {k.split("/", 1)[1]: v for k, v in metrics.items() if k.startswith("test/")},
         "constant_velocity": {k[3:]: v for k, v in metrics.items() if k.startswith("cv/")},
         "mean_velocity": {k[4:]: v for k, v in metrics.items() if k.startswith("cvm/")},
     }
+    csv_log = next((Path(lg.log_dir) / "metrics.csv" for lg in trainer.loggers
+                    if isinstance(lg, CSVLogger)), None)  # fmt: skip
+    write_report(
+        folder / "report.html", f"{group}: {cell.name}", results,
+        " ".join([*argv, *cell.options()]), csv_log, notes=[f"tested checkpoint: {best}"],
+    )  # fmt: skip
+    return {"best_checkpoint": best, "epochs": trainer.current_epoch, **results}
 
 
 def _cell_loggers(configured: Sequence[Any], folder: Path, cell: Cell, group: str) -> list[Any]:

@@ -50,6 +50,14 @@ def test_toy_matrix_writes_the_table(tmp_path: Path, cache: Path) -> None:
             assert list((cell / "csv").glob("version_*/metrics.csv"))
             assert _results(root, method, seed)["status"] == "done"
     assert _results(root, "G", 0)["model"] != _results(root, "G", 1)["model"]
+    page = (root / "ablation.html").read_text()
+    assert "Method D" in page and "data:image/png;base64," in page
+    for method in "DG":
+        for seed in (0, 1):
+            link = f"{method}/seed{seed}/report.html"
+            assert f'href="{link}"' in page
+            cell_page = (root / link).read_text()
+            assert "rmse_avg" in cell_page and "Constant velocity" in cell_page
 
 
 def test_killed_matrix_restarts_where_it_stopped(tmp_path: Path, cache: Path) -> None:
