@@ -31,6 +31,7 @@ from safecast.metrics import (
     HorizonRMSE,
     ManeuverAccuracy,
     MeanNLL,
+    MixtureCoverage,
     PerTypeADEFDE,
     RSSViolationRate,
 )
@@ -147,7 +148,9 @@ class SafeCastModule(L.LightningModule):
         t_f = self.config.t_f
         self.eval_metrics = nn.ModuleDict(
             {
-                stage: EvaluationMetrics(rate_hz, horizons_s, t_f, per_type_metrics)
+                stage: EvaluationMetrics(
+                    rate_hz, horizons_s, t_f, per_type_metrics, mixture=stage == "test"
+                )
                 for stage in ("val", "test")
             }
         )
@@ -350,16 +353,23 @@ def _update(
 
 class EvaluationMetrics(nn.Module):
     """One stage's metrics: trajectory (most probable mode), mixture NLL, 1σ/2σ ellipse
-    coverage of the most probable mode (calibration), maneuver accuracy."""
+    coverage of the most probable mode and (``mixture``: the test stage, Monte Carlo) of the
+    whole mixture's matching regions (calibration), maneuver accuracy."""
 
     def __init__(
-        self, rate_hz: float, horizons_s: tuple[float, ...], t_f: int, per_type: bool
+        self,
+        rate_hz: float,
+        horizons_s: tuple[float, ...],
+        t_f: int,
+        per_type: bool,
+        mixture: bool = False,
     ) -> None:
         super().__init__()
         self.trajectory = _trajectory_metrics(rate_hz, horizons_s, t_f, per_type)
         self.nll = MeanNLL(rate_hz, horizons_s, num_steps=t_f)
+        kinds = [EllipseCoverage] + ([MixtureCoverage] if mixture else [])
         self.coverage = nn.ModuleList(
-            EllipseCoverage(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for k in (1, 2)
+            kind(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for kind in kinds for k in (1, 2)
         )
         self.maneuver = ManeuverAccuracy()
 
@@ -368,7 +378,10 @@ class EvaluationMetrics(nn.Module):
         _update(self.trajectory, mode[..., :2], batch, rss)
         self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
         for coverage in self.coverage:
-            coverage.update(mode, batch["fut"], batch["fut_mask"])
+            if isinstance(coverage, MixtureCoverage):
+                coverage.update(out["traj"], mode_log_probs(out), batch["fut"], batch["fut_mask"])
+            else:
+                coverage.update(mode, batch["fut"], batch["fut_mask"])
         if "lat_logits" in out:
             self.maneuver.update(
                 out["lat_logits"], batch["lat_maneuver"], out["lon_logits"], batch["lon_maneuver"]

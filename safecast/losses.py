@@ -8,18 +8,15 @@ select the decoded mode here, inside the loss: they never enter ``SafeCast.forwa
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
 from safecast.data.contract import NUM_AGENT_TYPES
+from safecast.gaussian import bivariate_nll
 from safecast.metrics import APOLLO_TYPE_GROUPS, APOLLO_WEIGHTS
 from safecast.nn.decoder import lon_labels_for, mode_log_probs, select_mode
-
-LOG_2PI = math.log(2.0 * math.pi)
 
 
 def masked_mean(values: Tensor, mask: Tensor, weight: Tensor | None = None) -> Tensor:
@@ -31,20 +28,6 @@ def masked_mean(values: Tensor, mask: Tensor, weight: Tensor | None = None) -> T
         return picked.sum() / mask.sum().clamp(min=1)
     weight = torch.where(mask, weight.to(values.dtype).expand_as(values), values.new_zeros(()))
     return (picked * weight).sum() / weight.sum().clamp(min=1e-12)
-
-
-def bivariate_nll(pred: Tensor, target: Tensor) -> Tensor:
-    """Per-point negative log-likelihood of ``target [..., 2]`` under
-    ``pred [..., 5] = (μx, μy, σx, σy, ρ)``:
-
-    ``log 2π + log σx + log σy + ½ log(1 − ρ²) + (zx² + zy² − 2ρ zx zy) / (2 (1 − ρ²))``,
-    ``z = (target − μ) / σ``. Returns ``[...]``.
-    """
-    mu, sigma, rho = pred[..., :2], pred[..., 2:4], pred[..., 4]
-    z = (target - mu) / sigma
-    one_m_rho2 = 1.0 - rho.square()
-    quad = (z.square().sum(-1) - 2.0 * rho * z[..., 0] * z[..., 1]) / (2.0 * one_m_rho2)
-    return LOG_2PI + sigma.log().sum(-1) + 0.5 * torch.log(one_m_rho2) + quad
 
 
 def masked_mse(pred: Tensor, target: Tensor, mask: Tensor, weight: Tensor | None = None) -> Tensor:

@@ -28,6 +28,7 @@ from torchmetrics.classification import MulticlassAccuracy
 from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
+from safecast.gaussian import bivariate_nll
 from safecast.nn.decoder import lon_labels_for
 from safecast.safety.params import RSSParams
 from safecast.safety.rss import LANE_WIDTH
@@ -218,6 +219,64 @@ class EllipseCoverage(_PerStepMean):
 
     def compute(self) -> dict[str, Tensor]:
         name = f"cover{self.sigmas}sigma"
+        return {
+            name: self.value_sum.sum() / self.count.sum(),
+            **self._at_horizons(self._per_step(), name),
+        }
+
+
+def mixture_log_density(traj: Tensor, log_w: Tensor, points: Tensor) -> Tensor:
+    """``log p(points)`` under the per-step mixture ``Σ_m w_m N(μ_mt, Σ_mt)``:
+    ``traj [B, M, T_f, 5]``, ``log_w [B, M]``, ``points [B, S, T_f, 2]`` → ``[B, S, T_f]``."""
+    log_p = -bivariate_nll(traj[:, None], points[:, :, None])
+    return torch.logsumexp(log_w[:, None, :, None] + log_p, dim=2)
+
+
+class MixtureCoverage(_PerStepMean):
+    """Calibration of the whole mixture: the fraction of true future points inside its highest-
+    density region of mass :data:`ELLIPSE_NOMINAL` ``[k]`` (39.3 % for ``k = 1``, 86.5 % for
+    ``k = 2``, the masses of a Gaussian's 1σ/2σ ellipses), per step.
+
+    The region has no closed form for a mixture, so it is found by Monte Carlo: ``draws``
+    points per sample and step from the mixture; the true point is inside if its density is at
+    least the ``(1 − mass)`` quantile of theirs. Draws come from the metric's own generator
+    (seeded by ``seed``), so a test run is reproducible. ``compute()`` returns
+    ``{"mixture_cover<k>sigma", ..._1s, ...}``.
+    """
+
+    higher_is_better = None
+
+    def __init__(
+        self, rate_hz: float, sigmas: int = 1, draws: int = 128, seed: int = 0, **kwargs: Any
+    ) -> None:
+        super().__init__(rate_hz, **kwargs)
+        if sigmas not in ELLIPSE_NOMINAL:
+            raise ValueError(f"sigmas must be one of {sorted(ELLIPSE_NOMINAL)}, got {sigmas}")
+        self.sigmas = sigmas
+        self.draws = draws
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def update(self, traj: Tensor, log_w: Tensor, fut: Tensor, fut_mask: Tensor) -> None:
+        """Accumulate ``traj [B, M, T_f, 5]`` with mode log-weights ``log_w [B, M]`` against
+        ``fut [B, T_f, 2]``."""
+        b, _, t_f, _ = traj.shape
+        shape = (b, self.draws, t_f)
+        weights = log_w.exp().cpu().repeat_interleave(self.draws * t_f, 0)
+        pick = torch.multinomial(weights, 1, generator=self.generator).view(shape).to(traj.device)
+        rows = torch.arange(b, device=traj.device)[:, None, None]
+        modes = traj[rows, pick, torch.arange(t_f, device=traj.device)]
+        eps = torch.randn(*shape, 2, generator=self.generator).to(traj)
+        mu, sigma, rho = modes[..., :2], modes[..., 2:4], modes[..., 4]
+        across = rho * eps[..., 0] + (1 - rho.square()).sqrt() * eps[..., 1]
+        drawn = mixture_log_density(
+            traj, log_w, torch.stack((eps[..., 0], across), -1) * sigma + mu
+        )
+        truth = mixture_log_density(traj, log_w, fut.to(traj.dtype)[:, None])[:, 0]
+        level = torch.quantile(drawn, 1.0 - ELLIPSE_NOMINAL[self.sigmas], dim=1)
+        self._accumulate((truth >= level).to(torch.float64), fut_mask)
+
+    def compute(self) -> dict[str, Tensor]:
+        name = f"mixture_cover{self.sigmas}sigma"
         return {
             name: self.value_sum.sum() / self.count.sum(),
             **self._at_horizons(self._per_step(), name),

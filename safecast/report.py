@@ -51,14 +51,17 @@ SAFETY_COLUMNS = (
     ("RSS violations, true future", "rss_violation_true"),
     ("in 1σ ellipse (nominal 39.3 %)", "cover1sigma"),
     ("in 2σ ellipse (nominal 86.5 %)", "cover2sigma"),
+    ("in mixture's 39.3 % region", "mixture_cover1sigma"),
+    ("in mixture's 86.5 % region", "mixture_cover2sigma"),
 )
 
 
 def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
     """Safety and calibration per row, in %: the fraction of future steps that violate an RSS
-    safe distance to another agent's true future position (forecast and true future) and the
-    fraction of true points inside the most probable mode's 1σ/2σ ellipses (— where a row has no
-    such value, e.g. the deterministic references' ellipses)."""
+    safe distance to another agent's true future position (forecast and true future), and the
+    fraction of true points inside the most probable mode's 1σ/2σ ellipses and inside the
+    mixture's highest-density regions of the same masses (— where a row has no such value, e.g.
+    the deterministic references)."""
     head = "| Model | " + " | ".join(label for label, _ in SAFETY_COLUMNS) + " |"
     rule = "|---|" + "---:|" * len(SAFETY_COLUMNS)
     rows = [

@@ -362,3 +362,38 @@ def test_rss_violation_rate_hand_made_scenes() -> None:
     metric = RSSViolationRate(dt=0.2)
     metric.update(batch["fut"], batch, p)
     assert float(metric.steps) == 3  # step 2 and the step after it have no true velocity
+
+
+@pytest.mark.parametrize("sigmas", [1, 2])
+def test_mixture_coverage_is_nominal_for_points_drawn_from_the_mixture(sigmas) -> None:
+    """Two well-separated modes (weights 0.3/0.7) and a single Gaussian: true points drawn from
+    the forecast itself fall inside its 39.3 % / 86.5 % highest-density region at that rate."""
+    from safecast.metrics import ELLIPSE_NOMINAL, EllipseCoverage, MixtureCoverage
+
+    g = torch.Generator().manual_seed(0)
+    b, t_f = 3000, 2
+    traj = torch.zeros(b, 2, t_f, 5)
+    traj[:, 1, :, 0] = 30.0
+    traj[..., 2], traj[..., 3], traj[..., 4] = 1.0, 2.0, 0.5
+    log_w = torch.tensor([0.3, 0.7]).log().expand(b, 2)
+    mode = (torch.rand(b, generator=g) < 0.7).long()
+    eps = torch.randn(b, t_f, 2, generator=g)
+    chosen = traj[torch.arange(b), mode]
+    fut = (
+        chosen[..., :2]
+        + torch.stack((eps[..., 0], 0.5 * eps[..., 0] + 0.75**0.5 * eps[..., 1]), -1)
+        * chosen[..., 2:4]
+    )
+    mask = torch.ones(b, t_f, dtype=torch.bool)
+    mixture = MixtureCoverage(RATE, sigmas, horizons_s=(0.2,), num_steps=t_f)
+    mixture.update(traj, log_w, fut, mask)
+    assert float(mixture.compute()[f"mixture_cover{sigmas}sigma"]) == pytest.approx(
+        ELLIPSE_NOMINAL[sigmas], abs=0.03
+    )
+    single = EllipseCoverage(RATE, sigmas, horizons_s=(0.2,), num_steps=t_f)
+    single.update(chosen, fut, mask)
+    one_mode = MixtureCoverage(RATE, sigmas, horizons_s=(0.2,), num_steps=t_f)
+    one_mode.update(chosen[:, None], torch.zeros(b, 1), fut, mask)
+    assert float(one_mode.compute()[f"mixture_cover{sigmas}sigma"]) == pytest.approx(
+        float(single.compute()[f"cover{sigmas}sigma"]), abs=0.03
+    )
