@@ -107,3 +107,40 @@ def test_official_scores_equal_the_framework_wsade(tmp_path: Path) -> None:
     assert scores["missing_points"] == 0
     assert scores["wsade"] == pytest.approx(metrics["test/wsade"], abs=1e-3)
     assert scores["wsfde"] == pytest.approx(metrics["test/wsfde"], abs=1e-3)
+    _history_only_input_gives_a_result_for_every_considered_object(tmp_path, config, ckpt)
+
+
+def _history_only_input_gives_a_result_for_every_considered_object(
+    tmp_path: Path, config: Path, ckpt: str
+) -> None:
+    """A ``prediction_test.txt``-style input (the first 6 frames of every 12-frame block of a
+    shared file): ``predict`` with ``history_only`` writes 6 points for every object of types 1-4
+    in each sequence's last frame, at the 6 frames after it, scored against the cut futures."""
+    source = sorted(APOLLO.glob("*.txt"))[0]
+    rows = np.loadtxt(source)
+    frames = rows[:, 0].astype(int) - int(rows[:, 0].min())
+    history, future = rows[frames % 12 < 6], rows[frames % 12 >= 6]
+    (tmp_path / "challenge").mkdir()
+    test_file = tmp_path / "challenge" / "prediction_test.txt"
+    np.savetxt(test_file, history, fmt=["%d"] * 3 + ["%.3f"] * 7)
+    out = tmp_path / "challenge_pred"
+    main([
+        "predict", "--config", str(config), "--ckpt_path", ckpt,
+        f"--data.init_args.paths=[{test_file.parent}]", "--data.init_args.history_only=true",
+        "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+        f"--trainer.callbacks.output_dir={out}", "--trainer.callbacks.apolloscape=true",
+    ])  # fmt: skip
+    result = read_points(out / "apolloscape" / "prediction_test_result.txt")
+    h_frames = history[:, 0].astype(int)
+    last = np.setdiff1d(h_frames, h_frames - 1)
+    considered = history[np.isin(h_frames, last) & np.isin(history[:, 2], [1, 2, 3, 4])]
+    assert len(result) == 6 * len(considered) > 0
+    for t, obj in considered[:, :2].astype(int):
+        mine = result[result[:, 1] == obj]
+        assert np.isin(np.arange(t + 1, t + 7), mine[:, 0]).all()
+    scored = considered[np.isin(considered[:, 0] + 6, future[:, 0])]  # the file's last one ends
+    wanted = {(t + k, obj) for t, obj in scored[:, :2].astype(int) for k in range(1, 7)}
+    truth = future[[(int(f), int(o)) in wanted for f, o in future[:, :2]]][:, :5]
+    result = result[np.isin(result[:, 0], truth[:, 0])]
+    scores = evaluate(truth, result, objects=scored[:, 1].astype(int))
+    assert scores["missing_points"] == 0 and 0 < scores["wsade"] < 10

@@ -132,12 +132,17 @@ def build_apollo_samples(
     tracks: Tracks,
     config: WindowConfig,
     labels: ApolloLabels = ApolloLabels(),
-    targets: Literal["full", "partial"] = "full",
+    targets: Literal["full", "partial", "last_frames"] = "full",
 ) -> SampleSet:
-    """Targets of types 1-4 (``targets``: full windows, or also partial ones, see
-    :func:`partial_window_candidates`), radius neighbours, heading frame and maneuvers."""
+    """Targets of types 1-4 (``targets``: full windows, also partial ones (see
+    :func:`partial_window_candidates`), or the challenge's history-only inputs (see
+    :func:`sequence_end_candidates`)), radius neighbours, heading frame and maneuvers."""
     dense = densify(tracks, diff_frames=config.step, limits=config.limits)
-    pick = full_window_candidates if targets == "full" else partial_window_candidates
+    pick = {
+        "full": full_window_candidates,
+        "partial": partial_window_candidates,
+        "last_frames": sequence_end_candidates,
+    }[targets]
     veh, frame = pick(dense, config)
     heading = travel_heading(dense, veh, frame, config, labels.heading_min_disp_m)
     lat = lateral_from_displacement(dense, veh, frame, heading, config, labels.lat_threshold_m)
@@ -174,6 +179,23 @@ def partial_window_candidates(
     ok &= dense.rows(veh, frame - config.step)[1]
     ahead = config.step * np.arange(1, config.fut_len + 1)
     ok &= dense.rows(veh[:, None], frame[:, None] + ahead[None, :])[1].any(axis=1)
+    return veh[ok], frame[ok]
+
+
+def sequence_end_candidates(
+    dense: DenseTracks, config: WindowConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(object, t) of scored types present at the last frame ``t`` of each sequence (a run of
+    frames ``step`` apart) of a history-only file such as the challenge's
+    ``prediction_test.txt``, whose considered objects are those of every sequence's last
+    frame; no future point is needed."""
+    rows = np.nonzero(dense.valid)[0]
+    veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
+    frame = dense.first[veh] + rows - dense.start[veh]
+    present = np.unique(frame)
+    last = ~np.isin(present + config.step, present)
+    ok = np.isin(frame, present[last])
+    ok &= np.isin(dense.vehicle_type[veh], [int(t) for t in SCORED_TYPES])
     return veh[ok], frame[ok]
 
 
@@ -318,6 +340,10 @@ class ApolloScapeDataModule(TrajectoryDataModule):
     ``train_targets="partial"`` also trains on the windows whose target is missing at some
     history or future points (:func:`partial_window_candidates`; the loss skips the missing
     future points); validation and test keep full windows only, so their scores are unchanged.
+    ``history_only=True`` reads the files as the challenge's test inputs (history only, e.g.
+    ``prediction_test.txt``): every sample is an object of the last frame of a sequence
+    (:func:`sequence_end_candidates`), all in the test split, so ``safecast predict`` with the
+    ApolloScape writer produces the result file to submit.
     """
 
     reader_name = "apolloscape"
@@ -332,6 +358,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         stride: int | None = None,
         val_split: Literal["files", "vehicles"] = "files",
         train_targets: Literal["full", "partial"] = "full",
+        history_only: bool = False,
         window: WindowConfig | None = None,
         **kwargs: Any,
     ) -> None:
@@ -351,6 +378,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         self.labels = ApolloLabels(lat_threshold_m, min_speed_m_s, heading_min_disp_m)
         self.val_split = val_split
         self.train_targets = train_targets
+        self.history_only = history_only
         self._file_split: dict[str, int] | None = None
 
     def source_files(self) -> list[Path]:
@@ -361,17 +389,23 @@ class ApolloScapeDataModule(TrajectoryDataModule):
 
     def cache_settings(self, path: Path) -> dict[str, object]:
         settings = {"window": asdict(self.window), "labels": asdict(self.labels)}
-        if self.train_targets == "partial":
-            settings["targets"] = "partial"
+        if self.targets != "full":
+            settings["targets"] = self.targets
         return settings
+
+    @property
+    def targets(self) -> Literal["full", "partial", "last_frames"]:
+        return "last_frames" if self.history_only else self.train_targets
 
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         tracks, report = read_apolloscape(path)
-        sset = build_apollo_samples(tracks, self.window, self.labels, self.train_targets)
+        sset = build_apollo_samples(tracks, self.window, self.labels, self.targets)
         log.info("%s: %d rows kept, %d samples", path, report.kept_rows, len(sset))
         return [sset], {"drops": report.to_dict()}
 
     def split_labels(self, sset: SampleSet, extra: dict[str, object]) -> np.ndarray:
+        if self.history_only:
+            return np.full(len(sset), 2, np.int8)
         train, val, test = self.split_fractions
         if self._file_split is None:
             names = [p.stem for p in self.source_files()]
@@ -384,4 +418,4 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         return target_split(sset, self.seed, (1 - share, share, 0))
 
     def scored(self, sset: SampleSet) -> np.ndarray | None:
-        return full_windows(sset) if self.train_targets == "partial" else None
+        return full_windows(sset) if self.targets == "partial" else None
