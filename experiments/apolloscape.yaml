@@ -54,5 +54,8 @@ data:
     # test: 20 % of the files; validation: 1/8 of the vehicles of every other file (not whole
     # files: a handful of files made checkpoint selection a coin toss).
     val_split: vehicles
+    # Also train on windows whose target is missing at some history/future points (masked);
+    # validation and test keep full windows. 5-fold CV: WSADE -3.7 %, better in 5/5 folds.
+    train_targets: partial
     batch_size: 128
     seed: 42

@@ -61,6 +61,10 @@ METHODS: dict[str, Method] = {
         "SafeCast (+ partial-window training targets)",
         (("data.init_args.train_targets", "partial"),),
     ),
+    "full_targets": Method(
+        "SafeCast (full-window training targets only)",
+        (("data.init_args.train_targets", "full"),),
+    ),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),
