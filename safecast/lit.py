@@ -367,10 +367,11 @@ class EvaluationMetrics(nn.Module):
         super().__init__()
         self.trajectory = _trajectory_metrics(rate_hz, horizons_s, t_f, per_type)
         self.nll = MeanNLL(rate_hz, horizons_s, num_steps=t_f)
-        kinds = [EllipseCoverage] + ([MixtureCoverage] if mixture else [])
         self.coverage = nn.ModuleList(
-            kind(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for kind in kinds for k in (1, 2)
+            EllipseCoverage(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for k in (1, 2)
         )
+        if mixture:
+            self.coverage.append(MixtureCoverage(rate_hz, horizons_s=horizons_s, num_steps=t_f))
         self.maneuver = ManeuverAccuracy()
 
     def update(self, out: dict[str, Tensor], batch: dict[str, Tensor], rss: RSSParams) -> None:

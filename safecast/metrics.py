@@ -226,45 +226,57 @@ class EllipseCoverage(_PerStepMean):
 
 
 def mixture_log_density(traj: Tensor, log_w: Tensor, points: Tensor) -> Tensor:
-    """``log p(points)`` under the per-step mixture ``Σ_m w_m N(μ_mt, Σ_mt)``:
+    """``log p(points)`` under the per-step mixture ``Σ_m w_m N(μ_mt, Σ_mt)`` (the density of
+    ``gaussian.bivariate_nll``, with every per-mode term computed once, not per point):
     ``traj [B, M, T_f, 5]``, ``log_w [B, M]``, ``points [B, S, T_f, 2]`` → ``[B, S, T_f]``."""
-    log_p = -bivariate_nll(traj[:, None], points[:, :, None])
-    return torch.logsumexp(log_w[:, None, :, None] + log_p, dim=2)
+    mu, sigma, rho = traj[..., :2], traj[..., 2:4], traj[..., 4]
+    one_m_rho2 = 1.0 - rho.square()
+    const = log_w[..., None] - bivariate_nll(traj, mu)  # the log density at the mode's mean
+    z = (points[:, :, None] - mu[:, None]) / sigma[:, None]
+    quad = (z.square().sum(-1) - 2.0 * rho[:, None] * z[..., 0] * z[..., 1]) / (
+        2.0 * one_m_rho2[:, None]
+    )
+    return torch.logsumexp(const[:, None] - quad, dim=2)
 
 
 class MixtureCoverage(_PerStepMean):
     """Calibration of the whole mixture: the fraction of true future points inside its highest-
-    density region of mass :data:`ELLIPSE_NOMINAL` ``[k]`` (39.3 % for ``k = 1``, 86.5 % for
-    ``k = 2``, the masses of a Gaussian's 1σ/2σ ellipses), per step.
+    density regions of mass 39.3 % and 86.5 % (:data:`ELLIPSE_NOMINAL`, the masses of a
+    Gaussian's 1σ/2σ ellipses), per step.
 
-    The region has no closed form for a mixture, so it is found by Monte Carlo: ``draws``
-    points per sample and step from the mixture; the true point is inside if its density is at
-    least the ``(1 − mass)`` quantile of theirs. Draws come from the metric's own generator
+    The regions have no closed form for a mixture, so they are found by Monte Carlo: ``draws``
+    points per sample and step from the mixture; the true point is inside a region if its
+    density is at least the ``(1 − mass)`` quantile of theirs. To keep a test pass cheap only
+    the first ``per_batch`` samples of every batch are scored (test batches are not shuffled,
+    so this is a fixed, evenly spread subset). Draws come from the metric's own generator
     (seeded by ``seed``), so a test run is reproducible. ``compute()`` returns
-    ``{"mixture_cover<k>sigma", ..._1s, ...}``.
+    ``{"mixture_cover1sigma", "mixture_cover1sigma_1s", ..., "mixture_cover2sigma", ...}``.
     """
 
     higher_is_better = None
 
     def __init__(
-        self, rate_hz: float, sigmas: int = 1, draws: int = 128, seed: int = 0, **kwargs: Any
+        self, rate_hz: float, draws: int = 64, per_batch: int = 32, seed: int = 0, **kwargs: Any
     ) -> None:
         super().__init__(rate_hz, **kwargs)
-        if sigmas not in ELLIPSE_NOMINAL:
-            raise ValueError(f"sigmas must be one of {sorted(ELLIPSE_NOMINAL)}, got {sigmas}")
-        self.sigmas = sigmas
         self.draws = draws
+        self.per_batch = per_batch
         self.generator = torch.Generator().manual_seed(seed)
+        zeros = torch.zeros(self.num_steps, dtype=torch.float64)
+        self.add_state("wide_sum", default=zeros.clone(), dist_reduce_fx="sum")
 
     def update(self, traj: Tensor, log_w: Tensor, fut: Tensor, fut_mask: Tensor) -> None:
         """Accumulate ``traj [B, M, T_f, 5]`` with mode log-weights ``log_w [B, M]`` against
         ``fut [B, T_f, 2]``."""
+        keep = slice(0, self.per_batch)
+        traj, log_w, fut, fut_mask = traj[keep], log_w[keep], fut[keep], fut_mask[keep]
         b, _, t_f, _ = traj.shape
         shape = (b, self.draws, t_f)
-        weights = log_w.exp().cpu().repeat_interleave(self.draws * t_f, 0)
-        pick = torch.multinomial(weights, 1, generator=self.generator).view(shape).to(traj.device)
-        rows = torch.arange(b, device=traj.device)[:, None, None]
-        modes = traj[rows, pick, torch.arange(t_f, device=traj.device)]
+        cdf = log_w.softmax(-1).cumsum(-1).cpu()
+        u = torch.rand(b, self.draws * t_f, generator=self.generator)
+        pick = torch.searchsorted(cdf, u).clamp(max=cdf.shape[-1] - 1).view(shape)
+        rows = torch.arange(b)[:, None, None]
+        modes = traj[rows, pick.to(traj.device), torch.arange(t_f, device=traj.device)]
         eps = torch.randn(*shape, 2, generator=self.generator).to(traj)
         mu, sigma, rho = modes[..., :2], modes[..., 2:4], modes[..., 4]
         across = rho * eps[..., 0] + (1 - rho.square()).sqrt() * eps[..., 1]
@@ -272,15 +284,21 @@ class MixtureCoverage(_PerStepMean):
             traj, log_w, torch.stack((eps[..., 0], across), -1) * sigma + mu
         )
         truth = mixture_log_density(traj, log_w, fut.to(traj.dtype)[:, None])[:, 0]
-        level = torch.quantile(drawn, 1.0 - ELLIPSE_NOMINAL[self.sigmas], dim=1)
-        self._accumulate((truth >= level).to(torch.float64), fut_mask)
+        masses = torch.tensor([1.0 - ELLIPSE_NOMINAL[1], 1.0 - ELLIPSE_NOMINAL[2]]).to(drawn)
+        levels = torch.quantile(drawn, masses, dim=1)
+        self._accumulate((truth >= levels[0]).to(torch.float64), fut_mask)
+        mask = fut_mask.bool()
+        self.wide_sum += torch.where(mask, (truth >= levels[1]).double(), 0.0).sum(dim=0)
 
     def compute(self) -> dict[str, Tensor]:
-        name = f"mixture_cover{self.sigmas}sigma"
-        return {
-            name: self.value_sum.sum() / self.count.sum(),
-            **self._at_horizons(self._per_step(), name),
-        }
+        out = {}
+        for name, sums in (
+            ("mixture_cover1sigma", self.value_sum),
+            ("mixture_cover2sigma", self.wide_sum),
+        ):
+            out[name] = sums.sum() / self.count.sum()
+            out.update(self._at_horizons(sums / self.count, name))
+        return out
 
 
 class ADEFDE(Metric):

@@ -385,14 +385,14 @@ def test_mixture_coverage_is_nominal_for_points_drawn_from_the_mixture(sigmas) -
         * chosen[..., 2:4]
     )
     mask = torch.ones(b, t_f, dtype=torch.bool)
-    mixture = MixtureCoverage(RATE, sigmas, horizons_s=(0.2,), num_steps=t_f)
+    mixture = MixtureCoverage(RATE, per_batch=b, horizons_s=(0.2,), num_steps=t_f)
     mixture.update(traj, log_w, fut, mask)
     assert float(mixture.compute()[f"mixture_cover{sigmas}sigma"]) == pytest.approx(
         ELLIPSE_NOMINAL[sigmas], abs=0.03
     )
     single = EllipseCoverage(RATE, sigmas, horizons_s=(0.2,), num_steps=t_f)
     single.update(chosen, fut, mask)
-    one_mode = MixtureCoverage(RATE, sigmas, horizons_s=(0.2,), num_steps=t_f)
+    one_mode = MixtureCoverage(RATE, per_batch=b, horizons_s=(0.2,), num_steps=t_f)
     one_mode.update(chosen[:, None], torch.zeros(b, 1), fut, mask)
     assert float(one_mode.compute()[f"mixture_cover{sigmas}sigma"]) == pytest.approx(
         float(single.compute()[f"cover{sigmas}sigma"]), abs=0.03
