@@ -31,7 +31,6 @@ from safecast.data.contract import AgentType, LatManeuver, LonManeuver
 from safecast.gaussian import bivariate_nll
 from safecast.nn.decoder import lon_labels_for
 from safecast.safety.params import RSSParams
-from safecast.safety.rss import LANE_WIDTH
 from safecast.safety.violations import violated_steps
 
 APOLLO_TYPE_GROUPS: dict[str, tuple[int, ...]] = {
@@ -474,9 +473,10 @@ class ManeuverAccuracy(MultitaskWrapper):
 
 
 class RSSViolationRate(Metric):
-    """Fraction of valid future steps at which the forecast target violates an RSS safe
-    distance to another agent's true future position (``safety.violations``), beside the same
-    fraction for the true future (``compute()``: ``{"rss_violation", "rss_violation_true"}``).
+    """Fraction of valid future steps at which the forecast target is in an RSS-dangerous
+    situation (closer than the safe distance longitudinally and laterally) with another agent's
+    true future position (``safety.violations``), beside the same fraction for the true future
+    (``compute()``: ``{"rss_violation", "rss_violation_true"}``).
 
     A step counts where the target's future and the step before it are observed (the true
     velocity needs both). Batches without ``agents_fut`` are skipped.
@@ -485,10 +485,9 @@ class RSSViolationRate(Metric):
     full_state_update = False
     higher_is_better = False
 
-    def __init__(self, dt: float, lane_width: float = LANE_WIDTH, **kwargs: Any) -> None:
+    def __init__(self, dt: float, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.dt = dt
-        self.lane_width = lane_width
         zero = torch.zeros((), dtype=torch.float64)
         self.add_state("predicted", default=zero.clone(), dist_reduce_fx="sum")
         self.add_state("true", default=zero.clone(), dist_reduce_fx="sum")
@@ -501,9 +500,7 @@ class RSSViolationRate(Metric):
         mask = batch["fut_mask"].bool()
         valid = mask & torch.cat((torch.ones_like(mask[:, :1]), mask[:, :-1]), 1)
         for state, target in (("predicted", pred), ("true", batch["fut"])):
-            hits = violated_steps(
-                target.to(pred.dtype), dict(batch), params, self.dt, self.lane_width
-            )
+            hits = violated_steps(target.to(pred.dtype), dict(batch), params, self.dt)
             setattr(self, state, getattr(self, state) + (hits & valid).sum())
         self.steps += valid.sum()
 

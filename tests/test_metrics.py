@@ -347,8 +347,9 @@ def test_rss_violation_rate_hand_made_scenes() -> None:
     assert close == {"rss_violation": 1.0, "rss_violation_true": 1.0}
     assert rates([(0.0, gap + 1.0)])["rss_violation"] == 0.0
     assert rates([(0.0, -5.0)])["rss_violation"] == 1.0  # the other agent is the rear one
-    assert rates([(3.7, 0.0)])["rss_violation"] == 0.0  # adjacent lane, wider than Eq. rss2
-    assert rates([(8.0, 1.0)])["rss_violation"] == 0.0  # two lanes away: unrelated
+    assert rates([(3.7, 0.0)])["rss_violation"] == 0.0  # alongside, laterally safe (Eq. rss2)
+    assert rates([(0.3, 0.0)])["rss_violation"] == 1.0  # alongside and laterally too close
+    assert rates([(0.3, gap + 1.0)])["rss_violation"] == 0.0  # longitudinally safe
     slow = _scene([(0.0, 5.0)])["fut"] * 0.0  # a forecast that stands still stays behind
     standing = rates([(0.0, 5.0)], pred=slow)
     assert standing["rss_violation"] < 1.0 and standing["rss_violation_true"] == 1.0

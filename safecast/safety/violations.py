@@ -1,14 +1,13 @@
-"""RSS violations of a forecast: how often the predicted target would stand closer to another
-agent's *true* future position than the RSS safe distance (paper Eqs. rss1, rss2).
+"""RSS violations of a forecast: how often the predicted target would stand in a dangerous
+situation with another agent's *true* future position (paper Eqs. rss1, rss2).
 
-Per future step ``k`` and agent ``j`` (all in the target frame at ``t``): the lane relation comes
-from the lateral offset ``|x_j − x̂_k|`` in lane widths (same below 0.5, adjacent from 0.5 to
-1.5; future lane ids are not in the sample contract). Same lane: the rear of the two by ``y``
-takes ``v_r`` of Eq. rss1, and the step is a violation if ``|y_j − ŷ_k|`` is below it.
-Adjacent lanes: left/right by ``x``, Eq. rss2, violated if ``|x_j − x̂_k|`` is below it.
-Distances are centre to centre (the contract has no vehicle lengths). Velocities are the
-finite differences of the positions (the target starts at the origin at ``t``; agent ``j``
-at its last observed point).
+As in RSS, a pair is in danger when it is closer than the safe distance *both* longitudinally
+and laterally: per future step ``k`` and agent ``j`` (target frame at ``t``), ``|y_j − ŷ_k|`` is
+below Eq. rss1 (the rear of the two by ``y`` takes ``v_r``) and ``|x_j − x̂_k|`` is below Eq.
+rss2 (left/right by ``x``). Same-lane traffic is laterally unsafe by construction, so it reduces
+to the longitudinal rule; a car two lanes over never is. Distances are centre to centre (the
+sample contract has no vehicle sizes). Velocities are the finite differences of the positions
+(the target starts at the origin at ``t``; agent ``j`` at its last observed point).
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ import torch
 from torch import Tensor
 
 from safecast.safety.params import RSSParams
-from safecast.safety.rss import LANE_WIDTH, rss_lateral, rss_longitudinal
+from safecast.safety.rss import rss_lateral, rss_longitudinal
 
 
 def _steps(positions: Tensor, start: Tensor, valid: Tensor, start_valid: Tensor, dt: float):
@@ -28,15 +27,9 @@ def _steps(positions: Tensor, start: Tensor, valid: Tensor, start_valid: Tensor,
     return (positions - previous) / dt, valid & previous_valid
 
 
-def violated_steps(
-    target: Tensor,
-    batch: dict[str, Tensor],
-    p: RSSParams,
-    dt: float,
-    lane_width: float = LANE_WIDTH,
-) -> Tensor:
+def violated_steps(target: Tensor, batch: dict[str, Tensor], p: RSSParams, dt: float) -> Tensor:
     """``[B, T_f]`` bool: the steps at which ``target [B, T_f, 2]`` (a forecast or the truth) is
-    closer to some other agent's true future position than the RSS safe distance."""
+    in an RSS-dangerous situation with some other agent's true future position."""
     others, others_ok = batch["agents_fut"][:, :, 1:], batch["agents_fut_mask"][:, :, 1:]
     last, last_ok = batch["hist"][:, -1, 1:, :2], batch["hist_mask"][:, -1, 1:]
     other_v, other_ok = _steps(others, last, others_ok, last_ok, dt)
@@ -45,13 +38,9 @@ def violated_steps(
     target_v, _ = _steps(target, origin, always, always[:, 0], dt)
     dx = others[..., 0] - target[..., None, 0]
     dy = others[..., 1] - target[..., None, 1]
-    lanes = dx.abs() / lane_width
     tvx, tvy = target_v[..., None, 0], target_v[..., None, 1]
     ovx, ovy = other_v[..., 0], other_v[..., 1]
-    behind = dy >= 0
-    lon_safe = torch.where(behind, rss_longitudinal(tvy, ovy, p), rss_longitudinal(ovy, tvy, p))
-    left = dx >= 0
-    lat_safe = torch.where(left, rss_lateral(tvx, ovx, p), rss_lateral(ovx, tvx, p))
-    same = (lanes < 0.5) & (dy.abs() < lon_safe)
-    adjacent = (lanes >= 0.5) & (lanes < 1.5) & (dx.abs() < lat_safe)
-    return ((same | adjacent) & other_ok).any(-1)
+    lon_safe = torch.where(dy >= 0, rss_longitudinal(tvy, ovy, p), rss_longitudinal(ovy, tvy, p))
+    lat_safe = torch.where(dx >= 0, rss_lateral(tvx, ovx, p), rss_lateral(ovx, tvx, p))
+    dangerous = (dy.abs() < lon_safe) & (dx.abs() < lat_safe)
+    return (dangerous & other_ok).any(-1)
