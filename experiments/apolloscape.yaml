@@ -57,5 +57,9 @@ data:
     # Also train on windows whose target is missing at some history/future points (masked);
     # validation and test keep full windows. 5-fold CV: WSADE -3.7 %, better in 5/5 folds.
     train_targets: partial
+    # Batches of similar agent counts: 4x faster training steps here; measured by the same
+    # 5-fold CV with no accuracy change on ApolloScape (WSADE 1.174; 1.172 without, measured on
+    # the previous release's code).
+    bucket_by_agents: true
     batch_size: 128
     seed: 42

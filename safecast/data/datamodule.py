@@ -61,9 +61,12 @@ class TrajectoryDataModule(L.LightningDataModule):
     ``val_fraction`` of the other recordings' vehicles the validation split. ``fold_by:
     vehicle`` folds by target vehicle inside each recording instead (one or two recordings).
 
-    ``bucket_by_agents`` (default on): training batches group samples of similar agent counts
+    ``bucket_by_agents`` (default off): training batches group samples of similar agent counts
     (:class:`~safecast.data.sampling.AgentCountBatchSampler`), which cuts the padding of the
-    per-agent tensors; off, batches are drawn from the shuffled order as it comes.
+    per-agent tensors (ApolloScape training steps 4x faster) but makes batches non-iid: the
+    GATs' BatchNorm then normalises each batch by statistics of one kind of scene and evaluates
+    with the running mix, and on the SUMO quick profile that cost 10 % test RMSE AVG (1.82
+    against 1.65 m). Off, batches are drawn from the shuffled order as it comes.
     """
 
     reader_name = "base"
@@ -81,7 +84,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         fold: int = 0,
         val_fraction: float = 0.1,
         fold_by: Literal["recording", "vehicle"] = "recording",
-        bucket_by_agents: bool = True,
+        bucket_by_agents: bool = False,
     ) -> None:
         super().__init__()
         if folds is not None:
