@@ -1,8 +1,9 @@
 """Training throughput: samples/s of SafeCast's training step (forward, loss, backward and Adam
 step, as ``SafeCastModule.training_step`` runs it) on the first training batches of an epoch as
 the training loader deals them (its sampler's batching included), on the SUMO default
-(T_h = 16, T_f = 25) and, where the shared files exist, real ApolloScape (T_h = T_f = 6), plus
-the process's peak resident memory. Printed, not asserted.
+(T_h = 16, T_f = 25) and, where the shared files exist, real ApolloScape (T_h = T_f = 6,
+batched by agent count as ``experiments/apolloscape.yaml`` does), plus the process's peak
+resident memory. Printed, not asserted.
 """
 
 from __future__ import annotations
@@ -35,7 +36,9 @@ def first_batches(dm: TrajectoryDataModule, count: int) -> list[dict[str, Tensor
 def apollo_module(batch_size: int) -> TrajectoryDataModule:
     from safecast.data.apolloscape import ApolloScapeDataModule
 
-    return ApolloScapeDataModule(paths=[str(APOLLO)], batch_size=batch_size, val_split="vehicles")
+    return ApolloScapeDataModule(
+        paths=[str(APOLLO)], batch_size=batch_size, val_split="vehicles", bucket_by_agents=True
+    )
 
 
 def train_step_ms(
