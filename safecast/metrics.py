@@ -248,7 +248,9 @@ class MixtureCoverage(_PerStepMean):
     density is at least the ``(1 − mass)`` quantile of theirs. To keep a test pass cheap only
     the first ``per_batch`` samples of every batch are scored (test batches are not shuffled,
     so this is a fixed, evenly spread subset). Draws come from the metric's own generator
-    (seeded by ``seed``), so a test run is reproducible. ``compute()`` returns
+    (seeded by ``seed``), so a test run is reproducible; under DDP every rank draws its own
+    points for its own batches, so the result agrees with a single process's only within the
+    Monte Carlo noise (all other metrics here are exact). ``compute()`` returns
     ``{"mixture_cover1sigma", "mixture_cover1sigma_1s", ..., "mixture_cover2sigma", ...}``.
     """
 

@@ -1,5 +1,6 @@
 """Scale-out with Lightning: a 2-process DDP test (CPU, gloo) gives exactly the single-process
-test metrics (the metrics' sum/count states are reduced across ranks)."""
+test metrics (the metrics' sum/count states are reduced across ranks), all but the Monte Carlo
+mixture coverage, which only agrees within its sampling noise."""
 
 from __future__ import annotations
 
@@ -40,4 +41,8 @@ def test_two_process_ddp_test_equals_single_process(tmp_path: Path) -> None:
     ddp = _csv_metrics(tmp_path / "ddp")
     assert set(ddp) == set(single)
     for name, value in single.items():
+        if name.startswith("test/mixture_cover"):
+            # Monte Carlo: each rank draws its own points for its own batches' first samples.
+            assert ddp[name] == pytest.approx(value, abs=0.05), name
+            continue
         assert ddp[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
