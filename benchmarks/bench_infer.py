@@ -1,12 +1,13 @@
 """Inference latency of SafeCast and SafeCast-small (paper Table "infer": 10 batches of 128).
 
-Eval mode, no autograd, all 9 modes decoded, ``torch.set_num_threads(2)``. Prints the mean and
-median milliseconds per batch over ``--batches`` batches after ``--warmup`` warm-up batches
-(target <= 50 ms per 128-batch; printed, not asserted), and the full model's p50/p99 latency on
-100 single-sample batches (after 10 warm-up calls). The batches are the SUMO default's
-test batches (T_h = 16, agents padded per batch by ``collate``); any other source of contract
-batches can be timed with ``benchmark(model, batches)``. The full model is also exported to
-ONNX (``safecast.export``) and timed in onnxruntime on the same batches and threads.
+Eval mode, no autograd, all 9 modes decoded, ``torch.set_num_threads(2)`` (the full model also
+at 1 thread). Prints the mean and median milliseconds per batch over ``--batches`` batches after
+``--warmup`` warm-up batches (target <= 50 ms per 128-batch; printed, not asserted), and the
+full model's p50/p99 latency on 100 single-sample batches (after 10 warm-up calls). The batches
+are the SUMO default's test batches (T_h = 16, agents padded per batch by ``collate``); any other
+source of contract batches can be timed with ``benchmark(model, batches)``. The full model is
+also exported to ONNX (``safecast.export``) and timed in onnxruntime on the same batches and
+threads.
 """
 
 from __future__ import annotations
@@ -110,6 +111,14 @@ def main() -> None:
             f"(target <= 50 ms)"
         )
         if variant == "full":
+            torch.set_num_threads(1)
+            ms = benchmark(model, batches, args.warmup)
+            torch.set_num_threads(args.threads)
+            print(
+                f"SafeCast-full  1 thread:      mean {ms['mean']:6.1f} ms, "
+                f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms "
+                f"per {args.batch_size}-batch"
+            )
             singles = [{k: v[i : i + 1] for k, v in batches[0].items()} for i in range(110)]
             model.eval()
             with torch.inference_mode():
