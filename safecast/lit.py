@@ -370,8 +370,9 @@ class EvaluationMetrics(nn.Module):
         self.coverage = nn.ModuleList(
             EllipseCoverage(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for k in (1, 2)
         )
-        if mixture:
-            self.coverage.append(MixtureCoverage(rate_hz, horizons_s=horizons_s, num_steps=t_f))
+        self.mixture = (
+            MixtureCoverage(rate_hz, horizons_s=horizons_s, num_steps=t_f) if mixture else None
+        )
         self.maneuver = ManeuverAccuracy()
 
     def update(self, out: dict[str, Tensor], batch: dict[str, Tensor], rss: RSSParams) -> None:
@@ -379,10 +380,9 @@ class EvaluationMetrics(nn.Module):
         _update(self.trajectory, mode[..., :2], batch, rss)
         self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
         for coverage in self.coverage:
-            if isinstance(coverage, MixtureCoverage):
-                coverage.update(out["traj"], mode_log_probs(out), batch["fut"], batch["fut_mask"])
-            else:
-                coverage.update(mode, batch["fut"], batch["fut_mask"])
+            coverage.update(mode, batch["fut"], batch["fut_mask"])
+        if self.mixture is not None:
+            self.mixture.update(out["traj"], mode_log_probs(out), batch["fut"], batch["fut_mask"])
         if "lat_logits" in out:
             self.maneuver.update(
                 out["lat_logits"], batch["lat_maneuver"], out["lon_logits"], batch["lon_maneuver"]
@@ -391,7 +391,7 @@ class EvaluationMetrics(nn.Module):
     def compute_and_reset(self, multimodal: bool) -> dict[str, float]:
         values = _flatten(self.trajectory.compute())
         values.update({k: float(v) for k, v in self.nll.compute().items()})
-        for coverage in self.coverage:
+        for coverage in [*self.coverage, *([self.mixture] if self.mixture is not None else [])]:
             values.update({k: float(v) for k, v in coverage.compute().items()})
             coverage.reset()
         if multimodal:

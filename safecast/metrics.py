@@ -502,7 +502,7 @@ class RSSViolationRate(Metric):
         mask = batch["fut_mask"].bool()
         valid = mask & torch.cat((torch.ones_like(mask[:, :1]), mask[:, :-1]), 1)
         for state, target in (("predicted", pred), ("true", batch["fut"])):
-            hits = violated_steps(target.to(pred.dtype), dict(batch), params, self.dt)
+            hits = violated_steps(target.to(pred.dtype), batch, params, self.dt)
             setattr(self, state, getattr(self, state) + (hits & valid).sum())
         self.steps += valid.sum()
 

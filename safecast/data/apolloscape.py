@@ -158,10 +158,23 @@ def full_window_candidates(
     veh, frame = candidate_times(dense, config)
     scored = np.isin(dense.vehicle_type[veh], [int(t) for t in SCORED_TYPES])
     veh, frame = veh[scored], frame[scored]
-    offsets = config.step * np.arange(1 - config.hist_len, config.fut_len + 1)
-    _, ok = dense.rows(veh[:, None], frame[:, None] + offsets[None, :])
-    full = ok.all(axis=1)
+    full = _observed_throughout(dense, veh, frame, config)
     return veh[full], frame[full]
+
+
+def observed_points(dense: DenseTracks) -> tuple[np.ndarray, np.ndarray]:
+    """(object, frame) of every observed point, in the dense layout's order."""
+    rows = np.nonzero(dense.valid)[0]
+    veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
+    return veh, dense.first[veh] + rows - dense.start[veh]
+
+
+def _observed_throughout(
+    dense: DenseTracks, veh: np.ndarray, frame: np.ndarray, config: WindowConfig
+) -> np.ndarray:
+    """Is each (object, t) observed at every history and future point of its window?"""
+    offsets = config.step * np.arange(1 - config.hist_len, config.fut_len + 1)
+    return dense.rows(veh[:, None], frame[:, None] + offsets[None, :])[1].all(axis=1)
 
 
 def partial_window_candidates(
@@ -171,9 +184,7 @@ def partial_window_candidates(
     constant-velocity anchor needs) and at one future point at least; the other points may be
     missing (masked). Like GRIP++'s training on every object, this brings the objects that
     enter or leave the scene during a window into training; see :func:`full_windows`."""
-    rows = np.nonzero(dense.valid)[0]
-    veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
-    frame = dense.first[veh] + rows - dense.start[veh]
+    veh, frame = observed_points(dense)
     ok = np.isin(dense.vehicle_type[veh], [int(t) for t in SCORED_TYPES])
     ok &= frame % config.stride == 0
     ok &= dense.rows(veh, frame - config.step)[1]
@@ -189,9 +200,7 @@ def sequence_end_candidates(
     frames ``step`` apart) of a history-only file such as the challenge's
     ``prediction_test.txt``, whose considered objects are those of every sequence's last
     frame; no future point is needed."""
-    rows = np.nonzero(dense.valid)[0]
-    veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
-    frame = dense.first[veh] + rows - dense.start[veh]
+    veh, frame = observed_points(dense)
     present = np.unique(frame)
     last = ~np.isin(present + config.step, present)
     ok = np.isin(frame, present[last])
@@ -201,10 +210,7 @@ def sequence_end_candidates(
 
 def full_windows(sset: SampleSet) -> np.ndarray:
     """Per sample: is its target observed at every history and future point?"""
-    cfg = sset.config
-    offsets = cfg.step * np.arange(1 - cfg.hist_len, cfg.fut_len + 1)
-    _, ok = sset.dense.rows(sset.target[:, None], sset.frame[:, None] + offsets[None, :])
-    return ok.all(axis=1)
+    return _observed_throughout(sset.dense, sset.target, sset.frame, sset.config)
 
 
 def travel_heading(
@@ -293,11 +299,10 @@ def radius_neighbours(
     The rank of the frame among the frames present, not the frame id, keeps keys exact.
     """
     n = veh.size
-    rows = np.nonzero(dense.valid)[0]
-    if rows.size == 0 or n == 0:
+    row_veh, row_frame = observed_points(dense)
+    if row_veh.size == 0 or n == 0:
         return np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
-    row_veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
-    row_frame = dense.first[row_veh] + rows - dense.start[row_veh]
+    rows = np.nonzero(dense.valid)[0]
     row_x = dense.pos[rows, 0]
     x0 = row_x.min() - radius - 1.0
     span = float(np.ptp(row_x)) + 2 * radius + 2.0

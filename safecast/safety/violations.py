@@ -12,6 +12,8 @@ sample contract has no vehicle sizes). Velocities are the finite differences of 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import torch
 from torch import Tensor
 
@@ -19,7 +21,9 @@ from safecast.safety.params import RSSParams
 from safecast.safety.rss import rss_lateral, rss_longitudinal
 
 
-def _steps(positions: Tensor, start: Tensor, valid: Tensor, start_valid: Tensor, dt: float):
+def _steps(
+    positions: Tensor, start: Tensor, valid: Tensor, start_valid: Tensor, dt: float
+) -> tuple[Tensor, Tensor]:
     """Velocities ``[B, T_f, ..., 2]`` of ``positions`` from ``start`` and where both ends are
     valid."""
     previous = torch.cat((start[:, None], positions[:, :-1]), 1)
@@ -27,7 +31,7 @@ def _steps(positions: Tensor, start: Tensor, valid: Tensor, start_valid: Tensor,
     return (positions - previous) / dt, valid & previous_valid
 
 
-def violated_steps(target: Tensor, batch: dict[str, Tensor], p: RSSParams, dt: float) -> Tensor:
+def violated_steps(target: Tensor, batch: Mapping[str, Tensor], p: RSSParams, dt: float) -> Tensor:
     """``[B, T_f]`` bool: the steps at which ``target [B, T_f, 2]`` (a forecast or the truth) is
     in an RSS-dangerous situation with some other agent's true future position."""
     others, others_ok = batch["agents_fut"][:, :, 1:], batch["agents_fut_mask"][:, :, 1:]
