@@ -269,7 +269,7 @@ def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> 
     t = dt * np.arange(1, model.size + 1)
     fig = _figure(6, 4)
     ax = fig.add_subplot()
-    ax.plot(t, model, "o-", ms=3, label="model (most probable mode)")
+    ax.plot(t, model, "o-", ms=3, label="model")
     ax.plot(t, cv, "s--", ms=3, label="constant velocity")
     ax.set_xlabel("horizon (s)")
     ax.set_ylabel("RMSE (m)")

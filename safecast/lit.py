@@ -2,19 +2,20 @@
 
 Ground-truth maneuvers select the mode the loss trains (the decoder always decodes all 9
 maneuver combinations, so the labels never enter the network); validation and test score the
-most probable mode (argmax lateral × argmax longitudinal) and never look at the labels except
-to compute maneuver accuracy. Every test also evaluates two constant-velocity references (last
-two points, ``cv/``; mean observed velocity, ``cvm/``) on the same batches with the same metrics.
+point forecast (``point_forecast``: the mixture mean by default, or the most probable mode) and
+never look at the labels except to compute maneuver accuracy. Every test also evaluates two
+constant-velocity references (last two points, ``cv/``; mean observed velocity, ``cvm/``) on the
+same batches with the same metrics.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
 import torch
+from lightning.pytorch.callbacks import Callback
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
 from torchmetrics import MetricCollection
@@ -22,6 +23,7 @@ from torchmetrics import MetricCollection
 from safecast import losses
 from safecast.augment import random_mirror
 from safecast.baselines import ConstantVelocity
+from safecast.callbacks import RSSEstimation
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
@@ -38,8 +40,8 @@ from safecast.metrics import (
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
 from safecast.nn.cslstm import CSLSTMConfig
-from safecast.nn.decoder import mode_log_probs, most_probable_mode
-from safecast.safety.params import RSSParams, estimate_rss_params
+from safecast.nn.decoder import PointForecast, mode_log_probs, most_probable_mode, point_forecast
+from safecast.safety.params import RSSParams
 
 REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mean")}
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
@@ -64,8 +66,9 @@ class SafeCastModule(L.LightningModule):
     """SafeCast in Lightning.
 
     Args:
-        model: SafeCast's configuration (variant, ablation switches, widths, RSS parameters);
-            its ``t_f``/``dt`` are the time base of every network.
+        model: SafeCast's configuration (variant, ablation switches, widths, RSS parameters;
+            or its ``to_dict()``, as saved hyper-parameters hold it); its ``t_f``/``dt`` are the
+            time base of every network.
         network: ``"safecast"`` (default) or the ``"cslstm"`` baseline (``safecast.networks``),
             trained and scored by the same losses and metrics.
         cslstm: CS-LSTM's sizes (published ones by default); used when ``network="cslstm"``.
@@ -90,6 +93,11 @@ class SafeCastModule(L.LightningModule):
             weighs the classes as the benchmark's metric does.
         mirror_prob: probability that a training sample is mirrored about the target's
             direction of travel (``safecast.augment``; 0 = no augmentation).
+        point_forecast: the trajectory that validation/test RMSE, ADE and FDE score and
+            ``predict``'s challenge file submits: ``"mixture_mean"`` (Σ_m P(m) μ_m, default) or
+            ``"mode"`` (the most probable mode, the paper's protocol; docs/design.md,
+            "Evaluation protocol"). An evaluation choice, not a weight: ``test``/``predict`` may
+            set it against a checkpoint trained with the other.
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
@@ -117,10 +125,15 @@ class SafeCastModule(L.LightningModule):
         init_checkpoint: str | None = None,
         type_weights: tuple[float, ...] | Literal["wsade"] | None = None,
         mirror_prob: float = 0.0,
+        point_forecast: PointForecast = "mixture_mean",
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
         require(0 <= mirror_prob <= 1, "model.mirror_prob", mirror_prob, "in [0, 1]")
+        require(
+            point_forecast in ("mode", "mixture_mean"), "model.point_forecast", point_forecast,
+            "'mode' or 'mixture_mean'",
+        )  # fmt: skip
         require(pretrain_epochs >= 0, "model.pretrain_epochs", pretrain_epochs, "an integer >= 0")
         require(restart_epochs >= 1, "model.restart_epochs", restart_epochs, "an integer >= 1")
         require(rate_hz > 0, "model.rate_hz", rate_hz, "> 0 Hz")
@@ -137,11 +150,11 @@ class SafeCastModule(L.LightningModule):
             )  # fmt: skip
         self.save_hyperparameters()
         self.skipped_batches = 0
-        self.config = model or SafeCastConfig()
+        config = SafeCastConfig.from_dict(model) if isinstance(model, dict) else model
+        self.config = config or SafeCastConfig()
         if abs(self.config.dt * rate_hz - 1.0) > 1e-6:
             raise ValueError(f"model.dt = {self.config.dt} s does not match rate_hz = {rate_hz}")
         self.net = build_network(network, self.config, cslstm)
-        self.rss_estimated = False
         self.initialised = False
         weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
         self.register_buffer("type_weights", weights, persistent=False)
@@ -149,7 +162,12 @@ class SafeCastModule(L.LightningModule):
         self.eval_metrics = nn.ModuleDict(
             {
                 stage: EvaluationMetrics(
-                    rate_hz, horizons_s, t_f, per_type_metrics, mixture=stage == "test"
+                    rate_hz,
+                    horizons_s,
+                    t_f,
+                    per_type_metrics,
+                    mixture=stage == "test",
+                    point=point_forecast,
                 )
                 for stage in ("val", "test")
             }
@@ -169,11 +187,13 @@ class SafeCastModule(L.LightningModule):
 
     @property
     def rss(self) -> RSSParams | None:
-        """The RSS parameters the network uses (None for a network without RSS: CS-LSTM)."""
-        return getattr(self.net.config, "rss", None)
+        """The RSS parameters the network uses (its ``rss`` buffer; None for a network without
+        RSS: CS-LSTM)."""
+        return getattr(self.net.config, "rss", None) if hasattr(self.net, "set_rss") else None
 
-    def set_rss(self, params: RSSParams) -> None:
-        self.net.config = replace(self.net.config, rss=params)
+    def configure_callbacks(self) -> list[Callback]:
+        """``RSSEstimation`` when the RSS accelerations are estimated from the training split."""
+        return [RSSEstimation()] if self.hparams.estimate_rss and self.rss is not None else []
 
     def setup(self, stage: str) -> None:
         if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:
@@ -183,15 +203,6 @@ class SafeCastModule(L.LightningModule):
             weights = losses.benchmark_type_weights(types)
             self.type_weights = torch.tensor(weights, dtype=torch.float32)
             rank_zero_info(f"loss weights per agent type (WSADE): {self.type_weights.tolist()}")
-        if stage != "fit" or not self.hparams.estimate_rss or self.rss_estimated:
-            return
-        if self.rss is None:
-            return
-        datamodule = self.trainer.datamodule
-        lon, lat = datamodule.train_accelerations()
-        self.set_rss(estimate_rss_params(lon, lat, base=self.rss))
-        self.rss_estimated = True
-        rank_zero_info(f"RSS parameters from the training split: {self.rss.to_dict()}")
 
     def load_initial_weights(self, path: str) -> None:
         """Start ``fit`` from the weights and RSS parameters of the checkpoint ``path`` (fine-
@@ -202,6 +213,7 @@ class SafeCastModule(L.LightningModule):
         checkpoint = torch.load(file, map_location="cpu", weights_only=False)
         if "state_dict" not in checkpoint:
             raise ConfigError(f"model.init_checkpoint: {path} is not a Lightning checkpoint")
+        self.on_load_checkpoint(checkpoint)
         state = {k: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
         result = self.load_state_dict(state, strict=False)
         wrong = [k for k in result.missing_keys if k.startswith("net.")] + result.unexpected_keys
@@ -211,18 +223,16 @@ class SafeCastModule(L.LightningModule):
                 f"configures (mismatched weights: {', '.join(wrong[:5])}); give the same "
                 "model.model/model.network settings as the run that wrote it"
             )
-        self.on_load_checkpoint(checkpoint)
         self.initialised = True
         rank_zero_info(f"initial weights from {path}")
 
-    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        if self.rss is not None:
-            checkpoint["rss_params"] = self.rss.to_dict()
-
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        if "rss_params" in checkpoint and self.rss is not None:
-            self.set_rss(RSSParams.from_dict(checkpoint["rss_params"]))
-            self.rss_estimated = True
+        """Checkpoints written before the RSS parameters became the ``net.rss`` buffer kept
+        them beside the state dict (``rss_params``): move them into it."""
+        state = checkpoint["state_dict"]
+        if "rss_params" in checkpoint and "net.rss" not in state and self.rss is not None:
+            values = RSSParams.from_dict(checkpoint["rss_params"]).to_tuple()
+            state["net.rss"] = torch.tensor(values, dtype=torch.float64)
 
     def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         return self.net(batch)
@@ -319,6 +329,7 @@ class SafeCastModule(L.LightningModule):
         return {
             "traj": out["traj"],
             "mode_prob": mode_log_probs(out).exp(),
+            "point": point_forecast(out, self.hparams.point_forecast),
             "origin": batch["origin"],
             "heading": batch["heading"],
             "meta": batch["meta"],
@@ -352,7 +363,7 @@ def _update(
 
 
 class EvaluationMetrics(nn.Module):
-    """One stage's metrics: trajectory (most probable mode), mixture NLL, 1σ/2σ ellipse
+    """One stage's metrics: trajectory (of the ``point`` forecast), mixture NLL, 1σ/2σ ellipse
     coverage of the most probable mode and (``mixture``: the test stage, Monte Carlo) of the
     whole mixture's matching regions (calibration), maneuver accuracy."""
 
@@ -363,8 +374,10 @@ class EvaluationMetrics(nn.Module):
         t_f: int,
         per_type: bool,
         mixture: bool = False,
+        point: PointForecast = "mode",
     ) -> None:
         super().__init__()
+        self.point = point
         self.trajectory = _trajectory_metrics(rate_hz, horizons_s, t_f, per_type)
         self.nll = MeanNLL(rate_hz, horizons_s, num_steps=t_f)
         self.coverage = nn.ModuleList(
@@ -377,7 +390,7 @@ class EvaluationMetrics(nn.Module):
 
     def update(self, out: dict[str, Tensor], batch: dict[str, Tensor], rss: RSSParams) -> None:
         mode = most_probable_mode(out)
-        _update(self.trajectory, mode[..., :2], batch, rss)
+        _update(self.trajectory, point_forecast(out, self.point), batch, rss)
         self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
         for coverage in self.coverage:
             coverage.update(mode, batch["fut"], batch["fut_mask"])

@@ -43,6 +43,9 @@ METHODS: dict[str, Method] = {
         for letter in ABLATIONS
     },
     "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
+    "fixed_rss": Method(
+        "SafeCast (config's RSS accelerations, not estimated)", (("model.estimate_rss", "false"),)
+    ),
     "safecast": Method("SafeCast"),
     "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
     "mean_anchor": Method(

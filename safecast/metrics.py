@@ -2,8 +2,8 @@
 
 Every metric is a ``torchmetrics.Metric`` whose states are sums and counts reduced with
 ``dist_reduce_fx="sum"``, so results are exact across batches and under DDP. Sums are kept in
-float64. Trajectory metrics take the mean of the most probable mode, already selected by the
-caller (argmax lateral x argmax longitudinal maneuver):
+float64. Trajectory metrics take the point forecast, already made by the caller (the mixture
+mean or the most probable mode's mean, ``nn.decoder.point_forecast``):
 
     pred      [B, T_f, 2]  predicted x, y (target frame, metres)
     fut       [B, T_f, 2]  ground truth

@@ -29,7 +29,7 @@ A–C apply to the full model only (SafeCast-small merges the encoders and has n
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
 import torch
@@ -166,15 +166,27 @@ def agent_type_one_hot(agent_type: Tensor, mask: Tensor, dtype: torch.dtype) -> 
     return one_hot[:, None].to(dtype) * mask[..., None]
 
 
+def _refresh_rss_view(module: nn.Module, incompatible: Any) -> None:
+    """``load_state_dict`` post-hook: ``config.rss`` follows the loaded ``rss`` buffer."""
+    module.config = replace(module.config, rss=RSSParams.from_tuple(module.rss.tolist()))
+
+
 class SafeCast(nn.Module):
     """SafeCast (``variant="full"``) or SafeCast-small; ``forward(batch) -> dict`` (see
     ``nn.decoder`` for the output layout). Ground-truth maneuvers are never read from the batch;
     training passes them as ``maneuvers = (lat, lon)`` (``[B]`` labels) to decode only their
-    mode, the one its loss reads (``traj [B, 1, T_f, 5]``)."""
+    mode, the one its loss reads (``traj [B, 1, T_f, 5]``).
+
+    The RSS parameters are model state: the float64 buffer ``rss`` (``RSSParams`` field order)
+    travels in ``state_dict`` and checkpoints; ``config.rss`` is its view, refreshed whenever a
+    state dict is loaded, and the forward pass reads the view's plain floats (constants in an
+    exported graph)."""
 
     def __init__(self, config: SafeCastConfig | None = None) -> None:
         super().__init__()
         c = self.config = config or SafeCastConfig()
+        self.register_buffer("rss", torch.tensor(c.rss.to_tuple(), dtype=torch.float64))
+        self.register_load_state_dict_post_hook(_refresh_rss_view)
         gat = {
             "hidden": c.gat_hidden,
             "heads": c.gat_heads,
@@ -198,6 +210,11 @@ class SafeCast(nn.Module):
         self.decoder = ManeuverDecoder(
             c.hidden, c.t_f, c.hidden, c.dec_mlp_hidden, c.multimodal, c.disp_scale
         )
+
+    def set_rss(self, params: RSSParams) -> None:
+        """Use ``params`` from now on (estimated from a training split, or restored)."""
+        self.rss.copy_(torch.tensor(params.to_tuple(), dtype=torch.float64))
+        self.config = replace(self.config, rss=params)
 
     def forward(
         self, batch: dict[str, Tensor], maneuvers: tuple[Tensor, Tensor] | None = None

@@ -11,6 +11,7 @@ recordings     [R] str          recording names (``meta[:, 0]`` indexes them)
 mode_prob      [S, M] float32   P(mode) = P(lat) P(lon)
 traj_target    [S, M, T_f, 5]   mu_x, mu_y, sigma_x, sigma_y, rho in the target frame (m)
 traj_dataset   [S, M, T_f, 5]   the same Gaussians in the dataset frame (m)
+point_dataset  [S, T_f, 2]      the point forecast (``model.point_forecast``) in the dataset frame
 origin         [S, 2] float64   target position at t in the dataset frame
 heading        [S] float64      rotation a with p_target = R(a) (p_dataset - origin)
 agent_type     [S] int64        the target's AgentType code
@@ -18,7 +19,7 @@ fut_dataset    [S, T_f, 2]      the true future in the dataset frame (NaN where 
 ============== ================ =========================================================
 
 With ``apolloscape=True`` it also writes, per recording, the ApolloScape challenge's result file
-``<output_dir>/apolloscape/<recording>_result.txt`` (the most probable mode, one line per
+``<output_dir>/apolloscape/<recording>_result.txt`` (the point forecast, one line per
 target and future frame; ``safecast.apollo_eval``) and the matching ground truth
 ``<recording>_gt.txt``, which ``safecast evaluate-apolloscape`` scores by the challenge's rules.
 Use ``--data.init_args.stride 6`` for the challenge's blocks (one prediction per object and
@@ -89,6 +90,8 @@ class PredictionWriter(BasePredictionWriter):
         sets = getattr(trainer.datamodule, "sets", [])
         fut = np.where(joined["fut_mask"][..., None], joined["fut"], np.nan).astype(np.float64)
         fut_dataset = points_to_dataset_frame(fut, joined["origin"], joined["heading"])
+        point = joined["point"].astype(np.float64)
+        point_dataset = points_to_dataset_frame(point, joined["origin"], joined["heading"])
         self.output_dir.mkdir(parents=True, exist_ok=True)
         np.savez(
             self.output_dir / "predictions.npz",
@@ -97,6 +100,7 @@ class PredictionWriter(BasePredictionWriter):
             mode_prob=joined["mode_prob"].astype(np.float32),
             traj_target=traj.astype(np.float32),
             traj_dataset=dataset_traj.astype(np.float32),
+            point_dataset=point_dataset.astype(np.float32),
             origin=joined["origin"],
             heading=joined["heading"],
             agent_type=joined["agent_type"],
@@ -104,15 +108,14 @@ class PredictionWriter(BasePredictionWriter):
         )
         if self.apolloscape:
             step = trainer.datamodule.window.step
-            best = joined["mode_prob"].argmax(1)
-            mean = dataset_traj[np.arange(len(best)), best, :, :2]
             names = [s.dense.name for s in sets] or ["predictions"]
             for k, name in enumerate(names):
                 rows = joined["meta"][:, 0] == k
                 if not rows.any():
                     continue
                 folder = self.output_dir / "apolloscape"
-                write_result(folder / f"{name}_result.txt", _points(joined, mean, rows, step))
+                forecast = _points(joined, point_dataset, rows, step)
+                write_result(folder / f"{name}_result.txt", forecast)
                 truth = _points(joined, fut_dataset, rows, step)
                 write_result(folder / f"{name}_gt.txt", truth[np.isfinite(truth[:, 3])])
 

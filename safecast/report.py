@@ -107,7 +107,7 @@ def write_results(
     as_json.write_text(json.dumps(results, indent=2, sort_keys=True))
     as_md = folder / "results.md"
     as_md.write_text(
-        "RMSE (m) on the test split, most probable mode.\n\n"
+        "RMSE (m) on the test split, point forecast `model.point_forecast`.\n\n"
         + rmse_markdown(results, horizons_s)
         + "\nSafety and calibration on the test split (%).\n\n"
         + safety_markdown(results)

@@ -8,7 +8,8 @@
   subcommands stop with an error.
 - A model option given on the command line that contradicts the checkpoint's hyper-parameters
   (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
-  YAML's model section is replaced by the checkpoint's, as Lightning does.
+  YAML's model section is replaced by the checkpoint's, as Lightning does. Evaluation choices
+  that change no weight (``--model.point_forecast``) may differ from the checkpoint's.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("Da
 HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
+EVALUATION_CHOICES = ("point_forecast",)
+"""Model options that change how a checkpoint is scored, not its weights: the command line's
+value wins over the checkpoint's."""
 
 
 class SafeCastCLI(LightningCLI):
@@ -76,6 +80,10 @@ class SafeCastCLI(LightningCLI):
             raise ConfigError(f"--ckpt_path {ckpt_path}: no such checkpoint file")
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()
+        model = self.config[subcommand].model
+        for key in EVALUATION_CHOICES:
+            if key in given:
+                model[key] = given.pop(key)
         self._check_contradictions(given, self.config[subcommand], ckpt_path)
 
     def _find_last(self, section: Namespace, subcommand: str) -> str | None:

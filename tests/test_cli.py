@@ -13,6 +13,7 @@ import yaml
 from safecast.cli import main
 from safecast.metrics import HorizonRMSE
 from safecast.prediction import to_dataset_frame
+from safecast.safety.params import RSSParams
 from tests.tiny_config import write_tiny_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,14 +43,18 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     last = out / "checkpoints" / "last.ckpt"
     assert last.exists()
     first = torch.load(last, map_location="cpu", weights_only=False)
-    assert first["epoch"] == 0 and "rss_params" in first
-    assert first["rss_params"]["a_max"] > 0
+    assert first["epoch"] == 0
+    estimated = RSSParams.from_tuple(first["state_dict"]["net.rss"].tolist())
+    assert estimated != RSSParams.highway(), "estimated from the training split"
+    assert first["hyper_parameters"]["model"]["rss"] == estimated.to_dict(), "hparams: what it uses"
+    logged = yaml.safe_load((out / "csv" / "version_0" / "hparams.yaml").read_text())
+    assert logged["model"]["rss"]["a_max"] == estimated.a_max
 
     main(["fit", "--config", str(config), "--trainer.max_epochs", "2", "--ckpt_path", "last"])
     resumed = torch.load(last, map_location="cpu", weights_only=False)
     assert resumed["epoch"] == 1
     assert resumed["global_step"] > first["global_step"]
-    assert resumed["rss_params"] == first["rss_params"]
+    assert torch.equal(resumed["state_dict"]["net.rss"], first["state_dict"]["net.rss"])
 
     main(["test", "--config", str(config), "--ckpt_path", str(last)])
     logged = [r for r in _metrics_csv(config) if r.get("test/rmse_avg")][-1]
@@ -77,10 +82,12 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     test = cli.datamodule.datasets["test"]
     fut = np.stack([test[i]["fut"] for i in range(len(test))])
     mask = np.stack([test[i]["fut_mask"] for i in range(len(test))])
-    best = saved["mode_prob"].argmax(1)
-    means = saved["traj_target"][np.arange(len(best)), best, :, :2]
-    lat, lon = np.divmod(best, 3)
-    assert means.shape == fut.shape and lat.max() <= 2 and lon.max() <= 2
+    # The default point forecast: the mixture mean, sum_m P(m) mu_m.
+    prob = saved["mode_prob"].astype(np.float64)
+    means = np.einsum("sm,smtc->stc", prob, saved["traj_target"][..., :2].astype(np.float64))
+    assert means.shape == fut.shape
+    mixed = (prob[:, :, None, None] * saved["traj_dataset"][..., :2]).sum(1)
+    assert np.allclose(saved["point_dataset"], mixed, atol=1e-3)
     rmse = HorizonRMSE(5.0)
     rmse.update(torch.from_numpy(means), torch.from_numpy(fut), torch.from_numpy(mask))
     assert rmse.compute()["rmse_avg"].item() == pytest.approx(

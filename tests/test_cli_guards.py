@@ -12,6 +12,7 @@ import torch
 from safecast import losses
 from safecast.cli import main
 from safecast.errors import ConfigError
+from safecast.trainer_cli import lightning_cli
 from tests.tiny_config import write_tiny_config
 
 
@@ -130,3 +131,15 @@ def test_nonfinite_loss_skip_counts_the_batches(trained: Path, tmp_path: Path, m
 def test_gradient_norm_is_logged(trained: Path) -> None:
     header = (trained.parent / "out" / "csv" / "version_0" / "metrics.csv").read_text()
     assert "train/grad_norm" in header.splitlines()[0]
+
+
+def test_point_forecast_may_differ_from_the_checkpoint(trained: Path) -> None:
+    """An evaluation choice, not a weight: the command line's point forecast wins, and scores
+    a different trajectory than the checkpoint's most probable mode."""
+    scored = {}
+    for kind in ("mode", "mixture_mean"):
+        argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
+        cli = lightning_cli([*argv, "--model.point_forecast", kind, "--trainer.logger", "false"])
+        assert cli.model.hparams.point_forecast == kind
+        scored[kind] = float(cli.trainer.callback_metrics["test/ade"])
+    assert scored["mode"] != scored["mixture_mean"]

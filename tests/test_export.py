@@ -22,13 +22,12 @@ def test_onnx_equals_pytorch_on_real_batches(tmp_path: Path) -> None:
 
     torch.manual_seed(0)
     module = SafeCastModule()
-    module.set_rss(RSSParams(a_max=3.3, b_max=5.1, b_min=2.9))
+    module.net.set_rss(RSSParams(a_max=3.3, b_max=5.1, b_min=2.9))  # baked in as constants
     module.eval()
     ckpt = tmp_path / "model.ckpt"
     checkpoint = {
         "state_dict": module.state_dict(),
         "hyper_parameters": dict(module.hparams),
-        "rss_params": module.rss.to_dict(),  # baked into the graph as constants
         "pytorch-lightning_version": "2.6.0",
     }
     torch.save(checkpoint, ckpt)

@@ -18,7 +18,10 @@ from safecast.nn import (
     UncertaintyGAT,
     dig_adjacency,
     dsg_adjacency,
+    mixture_mean,
+    mode_log_probs,
     most_probable_mode,
+    point_forecast,
 )
 from safecast.nn.gat import attention_bias
 
@@ -200,3 +203,16 @@ def test_most_probable_mode() -> None:
     assert best.shape == (2, 4, 5)
     assert best[0, 0, 0].item() == 1 * 3 + 2 and best[1, 0, 0].item() == 9 + 0 * 3 + 1
     assert torch.equal(most_probable_mode({"traj": traj[:, :1]}), traj[:, 0])
+
+
+def test_mixture_mean_weighs_every_mode_by_its_probability() -> None:
+    torch.manual_seed(0)
+    out = {"traj": torch.randn(2, 9, 4, 5), "lat_logits": torch.randn(2, 3)}
+    out["lon_logits"] = torch.randn(2, 3)
+    weights = mode_log_probs(out).exp()
+    expected = torch.einsum("bm,bmtc->btc", weights, out["traj"][..., :2])
+    torch.testing.assert_close(mixture_mean(out), expected)
+    torch.testing.assert_close(point_forecast(out, "mixture_mean"), expected)
+    torch.testing.assert_close(point_forecast(out, "mode"), most_probable_mode(out)[..., :2])
+    one = {"traj": out["traj"][:, :1]}
+    torch.testing.assert_close(mixture_mean(one), one["traj"][:, 0, :, :2])

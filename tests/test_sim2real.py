@@ -20,22 +20,34 @@ from tests.tiny_config import US101
 
 def _checkpoint(tmp_path: Path, module: SafeCastModule) -> Path:
     path = tmp_path / "init.ckpt"
-    torch.save({"state_dict": module.state_dict(), "rss_params": module.rss.to_dict()}, path)
+    torch.save({"state_dict": module.state_dict()}, path)
     return path
 
 
 def test_init_checkpoint_starts_fit_from_its_weights_and_rss(tmp_path: Path) -> None:
     torch.manual_seed(0)
     source = SafeCastModule()
-    source.set_rss(RSSParams(a_max=3.1, b_max=4.2, b_min=2.2))
+    source.net.set_rss(RSSParams(a_max=3.1, b_max=4.2, b_min=2.2))
     path = _checkpoint(tmp_path, source)
     torch.manual_seed(1)
     module = SafeCastModule(init_checkpoint=str(path))
     assert not torch.equal(module.net.decoder.head.weight, source.net.decoder.head.weight)
-    module.setup("fit")  # loads before any RSS estimation, which it then skips
+    module.setup("fit")  # RSSEstimation skips a fine-tuning run: the checkpoint's values stay
     for name, value in source.net.state_dict().items():
         assert torch.equal(module.net.state_dict()[name], value), name
-    assert module.rss == source.rss and module.rss_estimated
+    assert module.rss == source.rss
+
+
+def test_checkpoint_of_the_earlier_layout_brings_its_rss_parameters(tmp_path: Path) -> None:
+    """Before the ``net.rss`` buffer, checkpoints kept the RSS parameters beside the state."""
+    source = SafeCastModule()
+    source.net.set_rss(RSSParams(a_max=2.7, b_max=6.1, b_min=1.9))
+    state = {k: v for k, v in source.state_dict().items() if k != "net.rss"}
+    path = tmp_path / "legacy.ckpt"
+    torch.save({"state_dict": state, "rss_params": source.rss.to_dict()}, path)
+    module = SafeCastModule(init_checkpoint=str(path))
+    module.setup("fit")
+    assert module.rss == source.rss
 
 
 def test_init_checkpoint_of_another_network_is_a_clear_error(tmp_path: Path) -> None:

@@ -4,8 +4,11 @@ maneuver decoder."""
 from safecast.nn.decoder import (
     N_MODES,
     ManeuverDecoder,
+    PointForecast,
+    mixture_mean,
     mode_log_probs,
     most_probable_mode,
+    point_forecast,
     select_mode,
 )
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
@@ -20,14 +23,17 @@ __all__ = [
     "GraphUncertaintyFeature",
     "ManeuverDecoder",
     "MaskedBatchNorm",
+    "PointForecast",
     "SpatialMerge",
     "TemporalEncoder",
     "UncertaintyGAT",
     "dig_adjacency",
     "dsg_adjacency",
+    "mixture_mean",
     "mlp",
     "mode_log_probs",
     "most_probable_mode",
+    "point_forecast",
     "proximity_adjacency",
     "select_mode",
 ]

@@ -12,6 +12,8 @@ labels onto such a head wherever labels meet logits.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -161,3 +163,22 @@ def most_probable_mode(out: dict[str, Tensor]) -> Tensor:
     n_lon = out["lon_logits"].shape[-1]
     mode = out["lat_logits"].argmax(-1) * n_lon + out["lon_logits"].argmax(-1)
     return select_mode(out, mode)
+
+
+def mixture_mean(out: dict[str, Tensor]) -> Tensor:
+    """The mean of the whole mixture, ``Σ_m P(m) μ_m``, ``[B, T_f, 2]`` (the single mode's mean
+    under ablation D): the point forecast of least expected squared error under the model."""
+    weights = mode_log_probs(out).exp().to(out["traj"].dtype)
+    return (weights[:, :, None, None] * out["traj"][..., :2]).sum(1)
+
+
+PointForecast = Literal["mode", "mixture_mean"]
+"""Which trajectory RMSE/ADE/FDE score and ``predict`` submits: the most probable mode's means
+(the paper's protocol) or the mixture mean (docs/design.md, "Evaluation protocol")."""
+
+
+def point_forecast(out: dict[str, Tensor], kind: PointForecast) -> Tensor:
+    """The ``kind`` point forecast of ``out``, ``[B, T_f, 2]``."""
+    if kind == "mixture_mean":
+        return mixture_mean(out)
+    return most_probable_mode(out)[..., :2]

@@ -71,6 +71,17 @@ class RSSParams:
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 
+    def to_tuple(self) -> tuple[float, ...]:
+        """The values in field order (``from_tuple`` inverts it): a model buffer's layout."""
+        return tuple(getattr(self, f.name) for f in fields(self))
+
+    @classmethod
+    def from_tuple(cls, values: tuple[float, ...] | list[float]) -> RSSParams:
+        names = [f.name for f in fields(cls)]
+        if len(values) != len(names):
+            raise ValueError(f"RSSParams takes {len(names)} values ({names}), got {len(values)}")
+        return cls(**dict(zip(names, map(float, values), strict=True)))
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RSSParams:
         names = {f.name for f in fields(cls)}
