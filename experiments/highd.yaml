@@ -37,7 +37,6 @@ model:
   model:
     variant: full
     t_f: 25
-    dt: 0.2
   lr: 0.001
   pretrain_epochs: 2
   rate_hz: 5.0

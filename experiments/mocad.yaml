@@ -35,7 +35,6 @@ model:
   model:
     variant: full
     t_f: 25
-    dt: 0.2
     rss: {mu: 2.5}   # urban margin (paper); accelerations are estimated from the data
   lr: 0.001
   pretrain_epochs: 2

@@ -31,7 +31,6 @@ model:
   model:
     variant: full
     t_f: 25
-    dt: 0.2
   lr: 0.001
   pretrain_epochs: 0
   restart_epochs: 20

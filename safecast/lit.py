@@ -10,6 +10,7 @@ same batches with the same metrics.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -152,8 +153,14 @@ class SafeCastModule(L.LightningModule):
         self.skipped_batches = 0
         config = SafeCastConfig.from_dict(model) if isinstance(model, dict) else model
         self.config = config or SafeCastConfig()
-        if abs(self.config.dt * rate_hz - 1.0) > 1e-6:
-            raise ValueError(f"model.dt = {self.config.dt} s does not match rate_hz = {rate_hz}")
+        # dt is derived from the rate; a value typed by hand (not the default) must agree.
+        typed = self.config.dt != SafeCastConfig.dt
+        if typed and abs(self.config.dt * rate_hz - 1.0) > 1e-6:
+            raise ConfigError(
+                f"model.model.dt = {self.config.dt:g} s contradicts model.rate_hz = {rate_hz:g} "
+                "(dt is derived from the rate: drop model.model.dt)"
+            )
+        self.config = replace(self.config, dt=1.0 / rate_hz)
         self.net = build_network(network, self.config, cslstm)
         self.initialised = False
         weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None

@@ -26,6 +26,7 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 
 from safecast.errors import ConfigError
 from safecast.html_report import write_report
+from safecast.io import atomic_write_text
 from safecast.model import ABLATIONS
 
 
@@ -161,9 +162,7 @@ def run_cell(argv: Sequence[str], root: str, cell: Cell, group: str) -> dict[str
         (folder / "error.txt").write_text(traceback.format_exc())
         record = {"status": "failed", "error": f"{type(error).__name__}: {error}"}
     record.update(method=cell.method, seed=cell.seed, wall_s=time.perf_counter() - started)
-    tmp = folder / "results.json.part"
-    tmp.write_text(json.dumps(record, indent=2, sort_keys=True))
-    tmp.replace(folder / "results.json")
+    atomic_write_text(folder / "results.json", json.dumps(record, indent=2, sort_keys=True))
     return record
 
 

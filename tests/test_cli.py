@@ -123,7 +123,10 @@ def test_every_experiment_config_parses(configs: list[str]) -> None:
 
     argv = [a for c in configs for a in ("--config", str(REPO / "experiments" / f"{c}.yaml"))]
     cli = lightning_cli(argv, run=False)
-    assert cli.model.config.t_f == cli.datamodule.window.fut_len
+    assert cli.model.config.t_f == cli.datamodule.future_steps
+    assert cli.model.hparams.rate_hz == cli.datamodule.model_rate_hz
+    assert cli.model.config.dt * cli.datamodule.model_rate_hz == pytest.approx(1.0)
+    assert cli.model.net.config.dt == cli.model.config.dt, "the network reads the derived dt"
     assert cli.model.config.variant == ("small" if "small" in configs else "full")
 
 

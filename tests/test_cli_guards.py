@@ -143,3 +143,11 @@ def test_point_forecast_may_differ_from_the_checkpoint(trained: Path) -> None:
         assert cli.model.hparams.point_forecast == kind
         scored[kind] = float(cli.trainer.callback_metrics["test/ade"])
     assert scored["mode"] != scored["mixture_mean"]
+
+
+def test_time_base_contradicting_the_data_names_both_settings(trained: Path, capsys) -> None:
+    argv = ["validate", "--config", str(trained), "--untrained", "true"]
+    text = _fails([*argv, "--model.model.t_f", "26"], capsys)
+    assert "model.model.t_f = 26 contradicts" in text and "data.window.fut_len gives 25" in text
+    text = _fails([*argv, "--model.model.dt", "0.5"], capsys)
+    assert "model.model.dt = 0.5 s contradicts model.rate_hz = 5" in text

@@ -352,6 +352,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
     """
 
     reader_name = "apolloscape"
+    raw_rate_hz = APOLLO_RATE_HZ
 
     def __init__(
         self,

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import time
 import tokenize
 import zipfile
@@ -33,6 +31,7 @@ from safecast.data.errors import DropReport, log
 from safecast.data.plausibility import summarise
 from safecast.data.samples import SampleSet, WindowConfig
 from safecast.data.tracks import DenseTracks
+from safecast.io import PART_SUFFIX, atomic_path, cache_root
 
 CACHE_VERSION = 3
 STALE_PART_S = 3600.0
@@ -47,14 +46,6 @@ _UNREADABLE = (
 
 class StaleEntry(ValueError):
     """An entry whose header does not match its name (key) or this code (version)."""
-
-
-def default_cache_dir() -> Path:
-    """``$SAFECAST_CACHE`` or ``$XDG_CACHE_HOME/safecast`` (``~/.cache/safecast``)."""
-    root = os.environ.get("SAFECAST_CACHE")
-    if root:
-        return Path(root)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "safecast"
 
 
 def file_digest(path: Path) -> str:
@@ -97,15 +88,8 @@ def save(sets: list[SampleSet], target: Path, extra: dict[str, object]) -> None:
             }
         )
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **arrays)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(target) as tmp, open(tmp, "wb") as handle:
+        np.savez(handle, **arrays)
 
 
 def _header(archive: np.lib.npyio.NpzFile, source: Path) -> dict:
@@ -157,7 +141,7 @@ def entry_path(
     path: Path, reader: str, settings: dict[str, object], cache_dir: Path | None = None
 ) -> Path:
     """Where the entry for (file content, reader, settings) lives."""
-    folder = (cache_dir or default_cache_dir()) / "samples"
+    folder = (cache_dir or cache_root()) / "samples"
     return folder / f"{Path(path).stem}-{cache_key(Path(path), reader, settings)}.npz"
 
 
@@ -166,7 +150,7 @@ def remove_stale_parts(folder: Path, older_than_s: float = STALE_PART_S) -> None
     if not folder.is_dir():
         return
     now = time.time()
-    for part in folder.glob("*.part"):
+    for part in folder.glob(f"*{PART_SUFFIX}"):
         try:
             if now - part.stat().st_mtime > older_than_s:
                 part.unlink()

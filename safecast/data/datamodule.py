@@ -70,6 +70,8 @@ class TrajectoryDataModule(L.LightningDataModule):
     """
 
     reader_name = "base"
+    raw_rate_hz: float = 10.0
+    """Frame rate of the recordings (Hz); with ``window.step`` it fixes the model rate."""
 
     def __init__(
         self,
@@ -125,6 +127,17 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.extras: dict[Path, dict[str, object]] = {}
         """Per source file, what its cache entry keeps beside the samples (drop report,
         plausibility summary)."""
+
+    @property
+    def model_rate_hz(self) -> float:
+        """Rate of the windows' points (Hz), ``raw_rate_hz / window.step``: the CLI links it
+        into ``model.rate_hz`` and ``model.model.dt`` (docs/design.md, "Time base")."""
+        return self.raw_rate_hz / self.window.step
+
+    @property
+    def future_steps(self) -> int:
+        """Future points per window (``window.fut_len``), linked into ``model.model.t_f``."""
+        return self.window.fut_len
 
     def source_files(self) -> list[Path]:
         raise NotImplementedError

@@ -241,6 +241,7 @@ class HighDDataModule(TrajectoryDataModule):
     """
 
     reader_name = "highd"
+    raw_rate_hz = 25.0
 
     def __init__(
         self,
@@ -251,6 +252,12 @@ class HighDDataModule(TrajectoryDataModule):
         super().__init__(window=window or highd_window(25.0), **kwargs)
         self.paths = list(paths)
         self.derive_window = window is None
+
+    @property
+    def model_rate_hz(self) -> float:
+        """5 Hz for derived windows, whatever each recording's ``frameRate``; an explicit window
+        counts raw frames of highD's 25 Hz."""
+        return MODEL_RATE_HZ if self.derive_window else super().model_rate_hz
 
     def source_files(self) -> list[Path]:
         found = [p for p in expand_paths(self.paths) if p.name.endswith("_tracks.csv")]

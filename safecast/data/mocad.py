@@ -45,7 +45,7 @@ class MoCADDataModule(TrajectoryDataModule):
         super().__init__(window=window, **kwargs)
         self.paths = list(paths)
         self.scale = scale
-        self.rate_hz = rate_hz
+        self.rate_hz = self.raw_rate_hz = rate_hz
 
     def source_files(self) -> list[Path]:
         files = [p for p in expand_paths(self.paths) if p.suffix == ".mat"]

@@ -43,14 +43,8 @@ from safecast.data.contract import AgentType
 from safecast.data.errors import DropReport
 from safecast.data.parsing import TextSource, numeric_columns, read_csv_table, read_table
 from safecast.data.tracks import Tracks
+from safecast.ngsim_format import FEET, NGSIM_RATE_HZ, RAW_COLUMNS
 
-FEET = 0.3048
-NGSIM_RATE_HZ = 10.0
-RAW_COLUMNS = (
-    "Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y",
-    "Global_X", "Global_Y", "v_Length", "v_Width", "v_Class", "v_Vel", "v_Acc", "Lane_ID",
-    "Preceding", "Following", "Space_Headway", "Time_Headway",
-)  # fmt: skip
 REQUIRED = ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_Class", "v_Vel", "v_Acc", "Lane_ID")
 ID_COLUMNS = ("Vehicle_ID", "Frame_ID", "v_Class", "Lane_ID")
 PERIOD_GAP_MS = 60_000.0

@@ -18,6 +18,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import sumo
 
+from safecast.io import atomic_path, atomic_write_text
 from safecast.sim.scenario import Scenario, VehicleType
 
 RAMP_ANGLE_DEG = 8.0
@@ -69,17 +70,6 @@ def lane_ids(s: Scenario, local_x: np.ndarray) -> np.ndarray:
 
 def _tool(name: str) -> str:
     return os.path.join(sumo.SUMO_HOME, "bin", name)
-
-
-def _tmp(path: Path) -> Path:
-    """A private temporary name beside ``path`` (safe when several processes build at once)."""
-    return path.with_name(f"{path.name}.{os.getpid()}.tmp")
-
-
-def _write(path: Path, text: str) -> None:
-    tmp = _tmp(path)
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _elements(tag: str, rows: list[dict[str, object]]) -> str:
@@ -207,9 +197,15 @@ def build(s: Scenario, folder: Path) -> tuple[Path, Path]:
         "freeway.con.xml": _connections_xml(s),
     }
     for name, text in inputs.items():
-        _write(folder / name, text)
-    _write(routes, routes_xml(s))
-    tmp_net = _tmp(net)
+        atomic_write_text(folder / name, text)
+    atomic_write_text(routes, routes_xml(s))
+    with atomic_path(net) as tmp_net:
+        _netconvert(folder, tmp_net)
+    return net, routes
+
+
+def _netconvert(folder: Path, output: Path) -> None:
+    """netconvert of ``folder``'s plain XML inputs into the network file ``output``."""
     args = [
         _tool("netconvert"),
         "--node-files", str(folder / "freeway.nod.xml"),
@@ -218,8 +214,6 @@ def build(s: Scenario, folder: Path) -> tuple[Path, Path]:
         "--offset.disable-normalization", "true",
         "--no-turnarounds", "true",
         "--no-warnings", "true",
-        "--output-file", str(tmp_net),
+        "--output-file", str(output),
     ]  # fmt: skip
     subprocess.run(args, check=True, capture_output=True)
-    os.replace(tmp_net, net)
-    return net, routes

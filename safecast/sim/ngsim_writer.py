@@ -9,20 +9,17 @@ Time_Headway is 9999.99 for a stopped vehicle.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-FT_PER_M = 1.0 / 0.3048
+from safecast.io import atomic_path
+from safecast.ngsim_format import FEET, RAW_COLUMNS
+
+FT_PER_M = 1.0 / FEET
 NO_HEADWAY = 9999.99
-COLUMNS = (
-    "Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "Global_X",
-    "Global_Y", "v_Length", "v_Width", "v_Class", "v_Vel", "v_Acc", "Lane_ID", "Preceding",
-    "Following", "Space_Headway", "Time_Headway",
-)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -93,14 +90,14 @@ def to_frame(r: Recording, time_origin_ms: int) -> pd.DataFrame:
             "Space_Headway": np.round(gap_ft, 2),
             "Time_Headway": np.round(np.minimum(headway, NO_HEADWAY), 2),
         },
-        columns=list(COLUMNS),
+        columns=list(RAW_COLUMNS),
     )
     return table.sort_values(["Vehicle_ID", "Frame_ID"], kind="stable", ignore_index=True)
 
 
 def write(r: Recording, path: Path, time_origin_ms: int) -> Path:
-    """Write ``r`` to ``path`` atomically (temporary name, then ``os.replace``)."""
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    to_frame(r, time_origin_ms).to_csv(tmp, sep=" ", header=False, index=False, lineterminator="\n")
-    os.replace(tmp, path)
+    """Write ``r`` to ``path`` atomically (``safecast.io.atomic_path``)."""
+    with atomic_path(path) as tmp:
+        frame = to_frame(r, time_origin_ms)
+        frame.to_csv(tmp, sep=" ", header=False, index=False, lineterminator="\n")
     return path

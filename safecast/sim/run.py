@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import libsumo
 import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+from safecast.io import cache_root
 from safecast.sim import network
 from safecast.sim.ngsim_writer import Recording, write
 from safecast.sim.scenario import CONGESTED, Scenario
@@ -32,9 +32,8 @@ _POS, _SPEED, _ACC, _ROAD = (
 
 
 def default_cache_dir() -> Path:
-    """``$SAFECAST_CACHE/sumo``, else ``~/.cache/safecast/sumo``."""
-    root = os.environ.get("SAFECAST_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "safecast") / "sumo"
+    """The simulations' folder in the cache: ``safecast.io.cache_root() / "sumo"``."""
+    return cache_root() / "sumo"
 
 
 def settings(s: Scenario) -> dict:
