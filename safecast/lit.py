@@ -30,6 +30,7 @@ from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
 from safecast.metrics import (
     ADEFDE,
+    CollisionRate,
     EllipseCoverage,
     HorizonRMSE,
     ManeuverAccuracy,
@@ -57,6 +58,7 @@ def _trajectory_metrics(
         "rmse": HorizonRMSE(rate_hz, horizons_s, num_steps=t_f),
         "adefde": ADEFDE(),
         "rss": RSSViolationRate(dt=1.0 / rate_hz),
+        "collision": CollisionRate(),
     }
     if per_type:
         metrics["per_type"] = PerTypeADEFDE()
@@ -360,11 +362,12 @@ def _update(
     metrics: MetricCollection, pred: Tensor, batch: dict[str, Tensor], rss: RSSParams
 ) -> None:
     """Trajectory metrics of the predicted means ``pred [B, T_f, 2]``; RSS violations against
-    the safe distances of ``rss``."""
+    the safe distances of ``rss``; collisions of the target's box."""
     fut, mask = batch["fut"], batch["fut_mask"]
     metrics["rmse"].update(pred, fut, mask)
     metrics["adefde"].update(pred, fut, mask)
     metrics["rss"].update(pred, batch, rss)
+    metrics["collision"].update(pred, batch)
     if "per_type" in metrics:
         metrics["per_type"].update(pred, fut, mask, batch["agent_type"][:, 0])
 

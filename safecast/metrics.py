@@ -30,6 +30,7 @@ from torchmetrics.wrappers import MultitaskWrapper
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
 from safecast.gaussian import bivariate_nll
 from safecast.nn.decoder import lon_labels_for
+from safecast.safety.collisions import colliding_steps
 from safecast.safety.params import RSSParams
 from safecast.safety.violations import violated_steps
 
@@ -472,6 +473,40 @@ class ManeuverAccuracy(MultitaskWrapper):
     ) -> dict[str, Tensor]:
         """Accumulate and return the accuracies of this batch alone."""
         return super().forward(*self._inputs(lat_pred, lat_target, lon_pred, lon_target))
+
+
+class CollisionRate(Metric):
+    """Fraction of the target's valid future steps at which its box at the forecast position
+    overlaps another agent's box at its true future position (``safety.collisions``), beside
+    the same fraction for the true future (``compute()``: ``{"collision", "collision_true"}``).
+
+    Only targets of known size count (``agent_size``: NGSIM/SUMO, highD and ApolloScape carry
+    it; the CS-LSTM ``.mat`` layouts do not). Batches without sizes are skipped.
+    """
+
+    full_state_update = False
+    higher_is_better = False
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        zero = torch.zeros((), dtype=torch.float64)
+        self.add_state("predicted", default=zero.clone(), dist_reduce_fx="sum")
+        self.add_state("true", default=zero.clone(), dist_reduce_fx="sum")
+        self.add_state("steps", default=zero.clone(), dist_reduce_fx="sum")
+
+    def update(self, pred: Tensor, batch: Mapping[str, Tensor]) -> None:
+        """Accumulate the collisions of ``pred [B, T_f, 2]`` and of ``batch["fut"]``."""
+        if "agent_size" not in batch or "agents_fut" not in batch:
+            return
+        mask = batch["fut_mask"].bool() & (batch["agent_size"][:, :1] > 0).all(-1)
+        always = torch.ones_like(mask)
+        self.predicted += (colliding_steps(pred, always, batch) & mask).sum()
+        self.true += colliding_steps(batch["fut"].to(pred.dtype), mask, batch).sum()
+        self.steps += mask.sum()
+
+    def compute(self) -> dict[str, Tensor]:
+        steps = self.steps.clamp(min=1.0)
+        return {"collision": self.predicted / steps, "collision_true": self.true / steps}
 
 
 class RSSViolationRate(Metric):

@@ -49,6 +49,8 @@ def rmse_markdown(results: Mapping[str, Mapping[str, float]], horizons_s: Sequen
 SAFETY_COLUMNS = (
     ("RSS violations, forecast", "rss_violation"),
     ("RSS violations, true future", "rss_violation_true"),
+    ("collisions, forecast", "collision"),
+    ("collisions, true future", "collision_true"),
     ("in 1σ ellipse (nominal 39.3 %)", "cover1sigma"),
     ("in 2σ ellipse (nominal 86.5 %)", "cover2sigma"),
     ("in mixture's 39.3 % region", "mixture_cover1sigma"),
@@ -58,7 +60,8 @@ SAFETY_COLUMNS = (
 
 def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
     """Safety and calibration per row, in %: the fraction of future steps that violate an RSS
-    safe distance to another agent's true future position (forecast and true future), and the
+    safe distance to another agent's true future position and at which the target's box overlaps
+    another agent's box there (forecast and true future each), and the
     fraction of true points inside the most probable mode's 1σ/2σ ellipses and inside the
     mixture's highest-density regions of the same masses (— where a row has no such value, e.g.
     the deterministic references)."""

@@ -11,6 +11,7 @@ from safecast.data.contract import collate
 from safecast.metrics import (
     ADEFDE,
     APOLLO_WEIGHTS,
+    CollisionRate,
     HorizonRMSE,
     ManeuverAccuracy,
     MeanNLL,
@@ -398,3 +399,50 @@ def test_mixture_coverage_is_nominal_for_points_drawn_from_the_mixture(sigmas) -
     assert float(one_mode.compute()[f"mixture_cover{sigmas}sigma"]) == pytest.approx(
         float(single.compute()[f"cover{sigmas}sigma"]), abs=0.03
     )
+
+
+def test_oriented_boxes_overlap_by_the_separating_axis_test() -> None:
+    from safecast.safety.collisions import boxes_overlap
+
+    size, up = torch.tensor([4.0, 2.0]), torch.tensor([0.0, 1.0])
+    at = lambda *xy: torch.tensor(xy)  # noqa: E731
+    assert boxes_overlap(at(0.0, 0.0), up, size, at(0.0, 3.9), up, size)
+    assert not boxes_overlap(at(0.0, 0.0), up, size, at(0.0, 4.1), up, size)
+    side = torch.tensor([1.0, 0.0])  # B turned 90°: its half-length 2 m reaches across
+    assert boxes_overlap(at(0.0, 0.0), up, size, at(2.9, 0.0), side, size)
+    assert not boxes_overlap(at(0.0, 0.0), up, size, at(3.1, 0.0), side, size)
+    # Two 4 x 1 m boxes at 45°, side by side: their axis-aligned hulls overlap, they do not.
+    diagonal, thin = torch.tensor([1.0, 1.0]) / 2**0.5, torch.tensor([4.0, 1.0])
+    assert not boxes_overlap(at(0.0, 0.0), diagonal, thin, at(1.5, -1.5), diagonal, thin)
+    assert boxes_overlap(at(0.0, 0.0), diagonal, thin, at(0.5, -0.5), diagonal, thin)
+
+
+def test_collision_rate_hand_made_scene() -> None:
+    """A 4 x 2 m car ahead comes back towards the target: the forecast meets it at the last of
+    three steps (gaps 9, 5, 2 m), the true future never (9.8, 6.6, 4.4 m); a third agent of
+    unknown size right on the target is ignored."""
+    hist = torch.zeros(1, 2, 3, 6)
+    hist[0, :, 1, 1], hist[0, :, 1, 3] = 12.0, -5.0
+    hist[0, :, 2, 1] = 0.5
+    batch = {
+        "hist": hist,
+        "hist_mask": torch.ones(1, 2, 3, dtype=torch.bool),
+        "fut": torch.tensor([[[0.0, 0.2], [0.0, 0.4], [0.0, 0.6]]]),
+        "fut_mask": torch.ones(1, 3, dtype=torch.bool),
+        "agent_size": torch.tensor([[[4.0, 2.0], [4.0, 2.0], [0.0, 0.0]]]),
+        "agents_fut": torch.zeros(1, 3, 3, 2),
+        "agents_fut_mask": torch.ones(1, 3, 3, dtype=torch.bool),
+    }
+    batch["agents_fut"][0, :, 1, 1] = torch.tensor([10.0, 7.0, 5.0])
+    batch["agents_fut"][0, :, 2, 1] = torch.tensor([1.0, 2.0, 3.0])
+    pred = torch.tensor([[[0.0, 1.0], [0.0, 2.0], [0.0, 3.0]]])
+    metric = CollisionRate()
+    metric.update(pred, batch)
+    out = metric.compute()
+    assert out["collision"].item() == pytest.approx(1 / 3)
+    assert out["collision_true"].item() == 0.0
+    batch["fut_mask"][0, 2] = False  # the colliding step is unobserved: not scored
+    metric.reset()
+    metric.update(pred, batch)
+    assert metric.compute()["collision"].item() == 0.0
+    assert metric.steps.item() == 2

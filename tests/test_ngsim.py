@@ -42,6 +42,25 @@ def test_raw_and_csv_agree_and_convert_feet(tmp_path):
     first = rows.sort_values(["Vehicle_ID", "Frame_ID"]).iloc[0]
     assert a.y[0] == pytest.approx(first["Local_Y"] * 0.3048, abs=1e-6)
     assert a.x[0] == pytest.approx(first["Local_X"] * 0.3048, abs=1e-6)
+    np.testing.assert_allclose(a.veh_length, b.veh_length)
+    assert a.veh_length[0] == pytest.approx(first["v_Length"] * FEET)
+    assert a.veh_width[0] == pytest.approx(first["v_Width"] * FEET)
+
+
+def test_vehicle_sizes_reach_the_batch(tmp_path):
+    """Per vehicle, the median box size over its track (m; 0 unknown) travels as the sample's
+    ``agent_size``, padded with 0 in the batch."""
+    rows = scene()
+    rows.loc[rows["Vehicle_ID"] == rows["Vehicle_ID"].iloc[0], "v_Length"] = 20.0
+    _, sset = one_set(write_raw(tmp_path / "trajectories-0750am-0805am.txt", rows))
+    lengths = sset.dense.vehicle_size[:, 0]
+    assert lengths[0] == pytest.approx(20.0 * FEET) and lengths[1] == pytest.approx(15.0 * FEET)
+    sample = make_sample(sset, 0, 0)
+    agents = np.concatenate(([sset.target[0]], sset.neighbours(0)))
+    np.testing.assert_allclose(sample["agent_size"], sset.dense.vehicle_size[agents])
+    batch = collate([sample, make_sample(sset, 1, 0)])
+    assert batch["agent_size"].shape == (*batch["agent_type"].shape, 2)
+    assert (batch["agent_size"][batch["agent_type"] == 0] == 0).all()
 
 
 def test_csv_location_column_gives_one_recording_each(tmp_path):

@@ -32,8 +32,9 @@ Columns used, and what happens to a bad value (see :mod:`safecast.data.checks`):
   out-of-range value, an unknown object type (not 1-5) and frames that decrease down the file
   → :class:`DataFormatError` naming file and line.
 * ``x``, ``y``: NaN/inf → row dropped, counted (warning).
-* ``z``, ``length``, ``width``, ``height``, ``heading`` are not used: any number, NaN included,
-  is kept.
+* ``length``, ``width``: the object's box, scored only (collision rate); NaN, inf or <= 0 is
+  an unknown size (the object is left out of that metric).
+* ``z``, ``height``, ``heading`` are not used: any number, NaN included, is kept.
 
 Other errors naming file and line: an empty file, a line with the wrong number of fields, a
 non-numeric field, and a file with no usable row left. Duplicate (frame, object) rows are
@@ -123,7 +124,9 @@ def read_apolloscape(path: Path | str) -> tuple[Tracks, DropReport]:
     tracks = Tracks(
         name=path.stem, rate_hz=APOLLO_RATE_HZ, vehicle=vehicle[keep], frame=frame[keep],
         x=rows["x"].to_numpy()[keep], y=rows["y"].to_numpy()[keep],
-        lane=np.full(int(keep.sum()), -1, np.int64), agent_type=kind[keep], source=str(path),
+        lane=np.full(int(keep.sum()), -1, np.int64), agent_type=kind[keep],
+        veh_length=rows["length"].to_numpy(np.float64)[keep],
+        veh_width=rows["width"].to_numpy(np.float64)[keep], source=str(path),
     )  # fmt: skip
     return tracks, report
 

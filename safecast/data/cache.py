@@ -33,9 +33,12 @@ from safecast.data.samples import SampleSet, WindowConfig
 from safecast.data.tracks import DenseTracks
 from safecast.io import PART_SUFFIX, atomic_path, cache_root
 
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 STALE_PART_S = 3600.0
-_DENSE = ("vehicle_id", "vehicle_type", "start", "first", "length", "valid", "pos", "kin", "lane")
+_DENSE = (
+    "vehicle_id", "vehicle_type", "vehicle_size", "start", "first", "length", "valid", "pos",
+    "kin", "lane",
+)  # fmt: skip
 _SAMPLES = ("target", "frame", "lat", "lon", "nbr_ptr", "nbr")
 _UNREADABLE = (
     zipfile.BadZipFile, EOFError, ValueError, KeyError, TypeError, AttributeError, OSError,

@@ -10,6 +10,8 @@ Sample (numpy, as returned by a ``Dataset``)::
     hist_mask   [T_h, N]    bool     agent observed at that step
     lane        [T_h, N]    int64    lane id, -1 where unknown or masked
     agent_type  [N]         int64    AgentType code
+    agent_size  [N, 2]      float32  bounding-box length, width (m; 0 unknown): scoring only
+                                     (collision rate), no model reads it
     fut         [T_f, 2]    float32  target's future x, y (0 where masked)
     fut_mask    [T_f]       bool
     agents_fut  [T_f, N, 2] float32  every agent's true future x, y (index 0 = ``fut``; 0 where
@@ -90,6 +92,8 @@ def collate(samples: Sequence[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]
         if key in samples[0]
     }
     batch["agent_type"] = _pad_agents([s["agent_type"] for s in samples], n_max, 0, AgentType.PAD)
+    if "agent_size" in samples[0]:
+        batch["agent_size"] = _pad_agents([s["agent_size"] for s in samples], n_max, 0, 0.0)
     for key in ("fut", "fut_mask", "lat_maneuver", "lon_maneuver", "origin", "heading", "meta"):
         batch[key] = np.stack([np.asarray(s[key]) for s in samples])
     return {k: torch.from_numpy(v) for k, v in batch.items()}

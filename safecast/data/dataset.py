@@ -44,6 +44,7 @@ def make_sample(sset: SampleSet, i: int, recording: int) -> dict[str, np.ndarray
         "hist_mask": ok,
         "lane": np.where(ok, dense.lane[rows], -1).astype(np.int64),
         "agent_type": dense.vehicle_type[agents],
+        "agent_size": dense.vehicle_size[agents],
         "fut": fut.astype(np.float32),
         "fut_mask": f_ok,
         "agents_fut": agents_fut.astype(np.float32),

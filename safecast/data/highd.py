@@ -146,7 +146,9 @@ def read_highd(tracks_path: Path | str) -> tuple[list[Tracks], DropReport, float
             x=sign * (y_c[part] - lateral_origin), y=sign * x_c[part],
             lane=np.where(off, -1, lane).astype(np.int64), agent_type=agent_type[part],
             speed=sign * rows["xVelocity"].to_numpy()[part],
-            accel=sign * rows["xAcceleration"].to_numpy()[part], source=str(tracks_path),
+            accel=sign * rows["xAcceleration"].to_numpy()[part],
+            veh_length=rows["width"].to_numpy()[part], veh_width=rows["height"].to_numpy()[part],
+            source=str(tracks_path),
         ))  # fmt: skip
     return out, report, rate
 

@@ -147,5 +147,14 @@ def _to_tracks(name: str, source: str, frame: pd.DataFrame, report: DropReport) 
         agent_type=agent_type,
         speed=frame["v_Vel"].to_numpy() * FEET,
         accel=frame["v_Acc"].to_numpy() * FEET,
+        veh_length=_column(frame, "v_Length") * FEET,
+        veh_width=_column(frame, "v_Width") * FEET,
         source=source,
     )
+
+
+def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
+    """``frame[name]`` as floats (non-numeric values NaN), all NaN where the file lacks it."""
+    if name not in frame:
+        return np.full(len(frame), np.nan)
+    return pd.to_numeric(frame[name], errors="coerce").to_numpy(np.float64)

@@ -40,6 +40,12 @@ class TrackLimits:
     max_gap_s: float = 60.0
 
 
+ROW_ATTRIBUTES = (
+    "vehicle", "frame", "x", "y", "lane", "agent_type", "speed", "accel", "veh_length", "veh_width",
+)  # fmt: skip
+"""The per-row arrays of :class:`Tracks` (reordered together)."""
+
+
 @dataclass
 class Tracks:
     """One recording's trajectories in the road (or world) frame, SI units.
@@ -47,8 +53,9 @@ class Tracks:
     ``x`` is lateral (increasing to the right of travel for highway data), ``y`` longitudinal;
     ``lane`` increases to the right of travel (NGSIM: lane 1 is the leftmost), -1 if unknown.
     ``speed``/``accel`` are optional per-row values from the source, used only where a
-    velocity cannot be differenced (a vehicle's first frame). ``source`` is the file the rows
-    come from (named in errors).
+    velocity cannot be differenced (a vehicle's first frame). ``veh_length``/``veh_width`` are
+    the optional per-row bounding-box size (m; NaN or <= 0 where unknown), scored only (the
+    collision rate). ``source`` is the file the rows come from (named in errors).
     """
 
     name: str
@@ -61,12 +68,14 @@ class Tracks:
     agent_type: np.ndarray
     speed: np.ndarray | None = None
     accel: np.ndarray | None = None
+    veh_length: np.ndarray | None = None
+    veh_width: np.ndarray | None = None
     source: str = ""
 
     def __post_init__(self) -> None:
         order = np.lexsort((self.frame, self.vehicle))
         if not np.all(order == np.arange(order.size)):
-            for attr in ("vehicle", "frame", "x", "y", "lane", "agent_type", "speed", "accel"):
+            for attr in ROW_ATTRIBUTES:
                 value = getattr(self, attr)
                 if value is not None:
                     setattr(self, attr, value[order])
@@ -86,6 +95,7 @@ class DenseTracks:
     rate_hz: float
     vehicle_id: np.ndarray  # [V] source ids
     vehicle_type: np.ndarray  # [V] AgentType (most frequent over the track)
+    vehicle_size: np.ndarray  # [V, 2] float32 length, width (m; median over the track; 0 unknown)
     start: np.ndarray  # [V] first dense row
     first: np.ndarray  # [V] first frame
     length: np.ndarray  # [V] frames from first to last inclusive
@@ -146,11 +156,14 @@ def densify(tracks: Tracks, diff_frames: int, limits: TrackLimits = TrackLimits(
     kin = np.concatenate([pos, vel, acc], axis=1)
     kin[~valid] = 0.0
     types = _majority(v_index, tracks.agent_type, veh_ids.size)
+    sizes = (tracks.veh_length, tracks.veh_width)
+    size = np.stack([_median_size(v_index, v, veh_ids.size) for v in sizes], axis=1)
     return DenseTracks(
         name=tracks.name,
         rate_hz=tracks.rate_hz,
         vehicle_id=veh_ids.astype(np.int64),
         vehicle_type=types,
+        vehicle_size=size,
         start=start.astype(np.int64),
         first=first.astype(np.int64),
         length=length.astype(np.int64),
@@ -229,3 +242,21 @@ def _majority(groups: np.ndarray, values: np.ndarray, n_groups: int) -> np.ndarr
     counts = np.zeros((n_groups, codes.size), np.int64)
     np.add.at(counts, (groups, np.clip(values, 0, codes.size - 1)), 1)
     return counts.argmax(axis=1).astype(np.int64)
+
+
+def _median_size(v_index: np.ndarray, values: np.ndarray | None, n: int) -> np.ndarray:
+    """Per-vehicle median of the known (finite, > 0) ``values``, ``[n]`` float32; 0 where a
+    vehicle has none."""
+    out = np.zeros(n, np.float32)
+    if values is None:
+        return out
+    known = np.isfinite(values) & (values > 0)
+    if not known.any():
+        return out
+    veh, vals = v_index[known], values[known]
+    order = np.lexsort((vals, veh))
+    veh, vals = veh[order], vals[order]
+    ids, begin, counts = np.unique(veh, return_index=True, return_counts=True)
+    low, high = vals[begin + (counts - 1) // 2], vals[begin + counts // 2]
+    out[ids] = (low + high) / 2
+    return out
