@@ -3,7 +3,8 @@
 ``fit | validate | test | predict`` are LightningCLI subcommands over :class:`SafeCastModule`
 and any :class:`TrajectoryDataModule` (``--config experiments/<name>.yaml``, command-line
 overrides as ``--model.lr 3e-4``); ``run`` is the main job (fit, test on the best checkpoint,
-report); ``simulate``, ``data-stats`` and ``params`` are data/model tools.
+report; orchestrated in ``safecast.experiment``); ``simulate``, ``data-stats`` and ``params``
+are data/model tools.
 """
 
 from __future__ import annotations
@@ -18,9 +19,7 @@ from pathlib import Path
 
 from jsonargparse import ArgumentParser, Namespace, lazy_instance
 from lightning.fabric.utilities.exceptions import MisconfigurationException
-from lightning.pytorch.cli import LightningCLI
-from omegaconf import DictConfig, OmegaConf
-from rich.console import Console
+from omegaconf import OmegaConf
 from rich.logging import RichHandler
 from rich.table import Table
 
@@ -28,11 +27,15 @@ from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
 from safecast.errors import ConfigError, TrainingError
+from safecast.experiment import (
+    console,
+    load_module,
+    merged_configs,
+    run_experiment,
+    run_matrix_command,
+)
 from safecast.model import SafeCast, SafeCastConfig, parameter_table
-from safecast.report import rmse_table, write_results
 from safecast.trainer_cli import lightning_cli
-
-console = Console()
 
 
 def _data_parser(prog: str, description: str) -> ArgumentParser:
@@ -48,18 +51,9 @@ def _data_parser(prog: str, description: str) -> ArgumentParser:
     return parser
 
 
-def _merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
-    """The ``--config`` files of ``argv`` merged in order, and the options left over."""
-    configs = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--config"]
-    rest = [
-        a for i, a in enumerate(argv) if a != "--config" and (i == 0 or argv[i - 1] != "--config")
-    ]
-    return OmegaConf.merge({}, *(OmegaConf.load(c) for c in configs)), rest
-
-
 def _parse_data(parser: ArgumentParser, argv: list[str]) -> tuple[TrajectoryDataModule, Namespace]:
     """Parse ``--data`` options, taking the merged ``data`` sections of every ``--config``."""
-    merged, rest = _merged_configs(argv)
+    merged, rest = merged_configs(argv)
     data = OmegaConf.to_container(merged["data"]) if "data" in merged else None
     cfg = parser.parse_args((["--data", json.dumps(data)] if data else []) + rest)
     return parser.instantiate(cfg).data, cfg
@@ -94,178 +88,27 @@ def data_stats_cmd(argv: list[str]) -> None:
     print_stats(dataset_stats(dm), console)
 
 
-def fit_and_test(cli: LightningCLI) -> tuple[dict[str, dict[str, float]], str | None]:
-    """Fit, then test the best checkpoint (validation RMSE AVG); returns results and its path."""
-    cli.trainer.fit(cli.model, datamodule=cli.datamodule)
-    checkpoint = cli.trainer.checkpoint_callback
-    best = checkpoint.best_model_path if checkpoint and checkpoint.best_model_path else None
-    cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)
-    return cli.model.test_results, best
-
-
-def link_best(best: Path, link: Path) -> None:
-    """Point ``link`` (``<default_root_dir>/best.ckpt``) at the checkpoint ``run`` tested, so
-    later commands (``make sim2real``, fine-tuning) need not guess among ``best-*.ckpt``."""
-    if link.is_symlink() or link.exists():
-        link.unlink()
-    link.symlink_to(os.path.relpath(best.resolve(), link.parent.resolve()))
-
-
-def write_run_report(
-    cli: LightningCLI, results: dict[str, dict[str, float]], best: Path, root: Path
-) -> Path:
-    """``<root>/report.html`` of a finished run: results beside CV, learning curves, figures
-    of the best checkpoint (two largest-error test scenes, GUF noise, RMSE vs horizon)."""
-    from lightning.pytorch.loggers import CSVLogger
-
-    from safecast import figures
-    from safecast.html_report import write_report
-
-    module = _load_module(str(best))
-    rows, drawn = figures.write_figures(
-        module.net, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
-    )
-    csv_log = next(
-        (
-            Path(lg.log_dir) / "metrics.csv"
-            for lg in cli.trainer.loggers
-            if isinstance(lg, CSVLogger)
-        ),
-        None,
-    )
-    config = root / "config.yaml"
-    sizes = ", ".join(f"{name} {len(ds)}" for name, ds in cli.datamodule.datasets.items())
-    return write_report(
-        root / "report.html", f"SafeCast run: {root}", results,
-        config.read_text() if config.is_file() else "", csv_log, drawn,
-        notes=[f"samples per split: {sizes}", f"tested checkpoint: {best}",
-               f"figures: test scenes {rows} (largest ADE)"],
-    )  # fmt: skip
-
-
 def run_cmd(argv: list[str]) -> None:
     """The main job: fit, test the best checkpoint beside constant velocity, print the table."""
-    cli = lightning_cli(argv, run=False)
-    results, best = fit_and_test(cli)
-    horizons = cli.model.hparams.horizons_s
-    root = Path(cli.trainer.default_root_dir)
-    as_json, as_md = write_results(results, horizons, root)
-    if best:
-        link_best(Path(best), root / "best.ckpt")
-        report = write_run_report(cli, results, Path(best), root)
-        console.print(f"report: {report}")
-    console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
-    console.print(f"results: {as_md} and {as_json}")
-    checkpoint = cli.trainer.checkpoint_callback
-    console.print(f"checkpoints: {checkpoint.dirpath if checkpoint else None} (best: {best})")
-    for logger in cli.trainer.loggers:
-        console.print(f"dashboard ({type(logger).__name__}): {logger.save_dir}")
-
-
-MATRIX_OPTIONS = {
-    "--methods": "method keys (ablation: A-G,noRSS; compare: safecast,small,cslstm)",
-    "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare and cv)",
-    "--root": "matrix folder (default <trainer.default_root_dir>/<ablation|compare>)",
-    "--launcher": "inline (default) or submitit",
-    "--cluster": "submitit cluster: local, slurm or debug (default: SLURM when available)",
-    "--timeout_min": "submitit job time limit in minutes",
-    "--slurm_partition": "SLURM partition",
-    "--gpus_per_node": "GPUs per SLURM job (one DDP rank per GPU)",
-    "--folds": "cv only: number of folds of the k-fold by recording (default 5)",
-}
-
-
-def _split_matrix_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
-    """The matrix's own ``--option value`` pairs, and the LightningCLI options left over."""
-    own: dict[str, str] = {}
-    rest: list[str] = []
-    args = iter(argv)
-    for arg in args:
-        key, eq, value = arg.partition("=")
-        if key in MATRIX_OPTIONS:
-            own[key[2:]] = value if eq else next(args, "")
-        else:
-            rest.append(arg)
-    return own, rest
-
-
-def _default_root_dir(argv: list[str]) -> Path:
-    """``trainer.default_root_dir`` of the configs, or as given on the command line, read
-    without building the experiment."""
-    merged, rest = _merged_configs(argv)
-    root = OmegaConf.select(merged, "trainer.default_root_dir", default=".")
-    for i, arg in enumerate(rest):
-        key, eq, value = arg.partition("=")
-        if key == "--trainer.default_root_dir":
-            root = value if eq else rest[i + 1]
-    return Path(root)
-
-
-def _matrix_cmd(argv: list[str], kind: str) -> None:
-    from safecast import matrix, matrix_report
-
-    if "-h" in argv or "--help" in argv:
-        console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
-                      "[LightningCLI options]")  # fmt: skip
-        for key, text in MATRIX_OPTIONS.items():
-            console.print(f"  {key:18} {text}")
-        return
-    own, rest = _split_matrix_options(argv)
-    defaults = matrix.KINDS[kind]
-    methods = matrix.parse_methods(own.get("methods", ""), defaults.methods)
-    seeds_text = own.get("seeds", defaults.seeds)
-    folds = int(own.get("folds", 5)) if kind == "cv" else None
-    try:
-        seeds = [int(s) for s in seeds_text.split(",") if s.strip()]
-    except ValueError:
-        raise ConfigError(f"--seeds {seeds_text!r}: expected comma-separated integers") from None
-    root = Path(own.get("root") or _default_root_dir(rest) / kind)
-    launcher = matrix.Launcher(
-        kind=own.get("launcher", "inline"),
-        cluster=own.get("cluster"),
-        timeout_min=int(own.get("timeout_min", 24 * 60)),
-        slurm_partition=own.get("slurm_partition"),
-        gpus_per_node=int(own.get("gpus_per_node", 0)),
-    )
-    group = f"{kind}-{root.name}"
-    cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group, folds)
-    reference = defaults.reference
-    if kind == "ablation":
-        path = matrix_report.write_report(root, cells, reference, "ablation")
-    elif kind == "cv":
-        path = root / "cv.md"
-        path.write_text(matrix_report.kfold_markdown(root, cells))
-    else:
-        from safecast.compare import markdown
-
-        path = root / "compare.md"
-        path.write_text(markdown(rest, root, cells, reference))
-    from safecast.html_report import write_matrix_report
-
-    page = write_matrix_report(
-        path.with_suffix(".html"), f"safecast {kind}: {root}", path.read_text(),
-        [str(c.folder(Path(".")) / "report.html") for c in cells], path.with_suffix(".png"),
-    )  # fmt: skip
-    console.print(path.read_text())
-    console.print(f"written: {path}, {page} (and the cells under {root})")
+    run_experiment(argv)
 
 
 def ablation_cmd(argv: list[str]) -> None:
     """Paper Table "ablation" as a resumable matrix: methods A-G and -RSS × seeds, mean ± std,
     Δ vs G and a paired verdict per method (``<root>/ablation.md``, ``.csv``, ``.png``)."""
-    _matrix_cmd(argv, "ablation")
+    run_matrix_command(argv, "ablation")
 
 
 def compare_cmd(argv: list[str]) -> None:
     """SafeCast beside SafeCast-small, CS-LSTM and constant velocity on one split
     (``<root>/compare.md``: metrics, parameters, ms per 128-batch)."""
-    _matrix_cmd(argv, "compare")
+    run_matrix_command(argv, "compare")
 
 
 def cv_cmd(argv: list[str]) -> None:
     """k-fold cross-validation by recording (``--folds 5``): SafeCast and SafeCast-small beside
     both constant-velocity references, mean ± std over folds (``<root>/cv.md``)."""
-    _matrix_cmd(argv, "cv")
+    run_matrix_command(argv, "cv")
 
 
 def evaluate_apolloscape_cmd(argv: list[str]) -> None:
@@ -307,7 +150,7 @@ def export_cmd(argv: list[str]) -> None:
     args = parser.parse_args(argv)
     if args.format != "onnx":
         raise ConfigError(f"--format {args.format!r}: only 'onnx' is supported")
-    module = _load_module(args.ckpt_path)
+    module = load_module(args.ckpt_path)
     out = Path(args.out) if args.out else Path(args.ckpt_path).with_suffix(".onnx")
     outputs = export_onnx(module.net, out)
     console.print(f"ONNX model: {out} (outputs: {', '.join(outputs)})")
@@ -342,15 +185,6 @@ def plot_sample_cmd(argv: list[str]) -> None:
     console.print(f"wrote {path}")
 
 
-def _load_module(path: str):
-    """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU."""
-    from safecast.lit import SafeCastModule
-
-    if not Path(path).is_file():
-        raise ConfigError(f"checkpoint {path} is not a file")
-    return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
-
-
 def figures_cmd(argv: list[str]) -> None:
     """The paper's figures from a checkpoint: mixture heat maps, GUF noise, two checkpoints side
     by side, RMSE vs horizon (PNGs in --out)."""
@@ -366,13 +200,13 @@ def figures_cmd(argv: list[str]) -> None:
     parser.add_argument("--out", type=str | None, default=None,
                         help="default: figures/ beside the checkpoint's folder")  # fmt: skip
     dm, options = _parse_data(parser, argv)
-    module = _load_module(options.ckpt_path)
+    module = load_module(options.ckpt_path)
     out = Path(options.out) if options.out else Path(options.ckpt_path).parent.parent / "figures"
     dm.prepare_data()
     dm.setup("test")
     compare = None
     if options.compare_ckpt:
-        compare = (_load_module(options.compare_ckpt).net, options.labels)
+        compare = (load_module(options.compare_ckpt).net, options.labels)
     rows, written = figures.write_figures(
         module.net, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
         compare,

@@ -51,6 +51,18 @@ constant velocity from the last two points (``cv/``) and from the mean observed 
 (``cvm/``)."""
 
 
+def test_results(logged: dict[str, float]) -> dict[str, dict[str, float]]:
+    """What ``trainer.test()`` returns (``test/…``, ``cv/…``, ``cvm/…``) as results per row:
+    ``{"model": …, "constant_velocity": …, "mean_velocity": …}``."""
+    rows = {"test": "model", **{prefix: name for prefix, (name, _) in REFERENCES.items()}}
+    results: dict[str, dict[str, float]] = {}
+    for key, value in logged.items():
+        prefix, _, name = key.partition("/")
+        if prefix in rows:
+            results.setdefault(rows[prefix], {})[name] = float(value)
+    return results
+
+
 def _trajectory_metrics(
     rate_hz: float, horizons_s: tuple[float, ...], t_f: int, per_type: bool
 ) -> MetricCollection:
@@ -320,18 +332,15 @@ class SafeCastModule(L.LightningModule):
         self._log_epoch("val")
 
     def on_test_epoch_end(self) -> None:
-        results = self._log_epoch("test")
-        self.test_results = {"model": results}
-        for prefix, (name, _) in REFERENCES.items():
+        self._log_epoch("test")
+        for prefix in REFERENCES:
             values = _flatten(self.reference_metrics[prefix].compute())
             self.reference_metrics[prefix].reset()
             self.log_dict({f"{prefix}/{k}": v for k, v in values.items()})
-            self.test_results[name] = values
 
-    def _log_epoch(self, stage: str) -> dict[str, float]:
+    def _log_epoch(self, stage: str) -> None:
         values = self.eval_metrics[stage].compute_and_reset(self.net.config.multimodal)
         self.log_dict({f"{stage}/{k}": v for k, v in values.items()})
-        return values
 
     def predict_step(self, batch: dict[str, Tensor], batch_idx: int) -> dict[str, Tensor]:
         out = self.net(batch)

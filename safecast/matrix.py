@@ -27,6 +27,7 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 from safecast.errors import ConfigError
 from safecast.html_report import write_report
 from safecast.io import atomic_write_text
+from safecast.lit import test_results
 from safecast.model import ABLATIONS
 
 
@@ -187,11 +188,7 @@ def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) ->
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):
                 logger.experiment.finish()
-    results = {
-        "model": {k.split("/", 1)[1]: v for k, v in metrics.items() if k.startswith("test/")},
-        "constant_velocity": {k[3:]: v for k, v in metrics.items() if k.startswith("cv/")},
-        "mean_velocity": {k[4:]: v for k, v in metrics.items() if k.startswith("cvm/")},
-    }
+    results = test_results(metrics)
     csv_log = next((Path(lg.log_dir) / "metrics.csv" for lg in trainer.loggers
                     if isinstance(lg, CSVLogger)), None)  # fmt: skip
     write_report(

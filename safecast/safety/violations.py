@@ -6,8 +6,9 @@ and laterally: per future step ``k`` and agent ``j`` (target frame at ``t``), ``
 below Eq. rss1 (the rear of the two by ``y`` takes ``v_r``) and ``|x_j − x̂_k|`` is below Eq.
 rss2 (left/right by ``x``). Same-lane traffic is laterally unsafe by construction, so it reduces
 to the longitudinal rule; a car two lanes over never is. Distances are centre to centre, as
-Eqs. rss1/rss2 define them (box overlaps are ``safety.collisions``). Velocities are the finite differences of the positions
-(the target starts at the origin at ``t``; agent ``j`` at its last observed point).
+Eqs. rss1/rss2 define them (box overlaps are ``safety.collisions``). Velocities are the finite
+differences of the positions (the target starts at the origin at ``t``; agent ``j`` at its last
+observed point).
 """
 
 from __future__ import annotations

@@ -1,0 +1,194 @@
+"""Experiment orchestration behind the CLI: the main job (``safecast run``: fit, test the best
+checkpoint, results, report) and the matrices (``ablation``, ``compare``, ``cv``)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from lightning.pytorch.cli import LightningCLI
+from omegaconf import DictConfig, OmegaConf
+from rich.console import Console
+
+from safecast.errors import ConfigError
+from safecast.lit import test_results
+from safecast.report import rmse_table, write_results
+from safecast.trainer_cli import lightning_cli
+
+console = Console()
+
+
+def merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
+    """The ``--config`` files of ``argv`` merged in order, and the options left over."""
+    configs = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--config"]
+    rest = [
+        a for i, a in enumerate(argv) if a != "--config" and (i == 0 or argv[i - 1] != "--config")
+    ]
+    return OmegaConf.merge({}, *(OmegaConf.load(c) for c in configs)), rest
+
+
+def load_module(path: str):
+    """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU."""
+    from safecast.lit import SafeCastModule
+
+    if not Path(path).is_file():
+        raise ConfigError(f"checkpoint {path} is not a file")
+    return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
+
+
+def fit_and_test(cli: LightningCLI) -> tuple[dict[str, dict[str, float]], str | None]:
+    """Fit, then test the best checkpoint (validation RMSE AVG); returns results and its path."""
+    cli.trainer.fit(cli.model, datamodule=cli.datamodule)
+    checkpoint = cli.trainer.checkpoint_callback
+    best = checkpoint.best_model_path if checkpoint and checkpoint.best_model_path else None
+    logged = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
+    return test_results(logged), best
+
+
+def link_best(best: Path, link: Path) -> None:
+    """Point ``link`` (``<default_root_dir>/best.ckpt``) at the checkpoint ``run`` tested, so
+    later commands (``make sim2real``, fine-tuning) need not guess among ``best-*.ckpt``."""
+    if link.is_symlink() or link.exists():
+        link.unlink()
+    link.symlink_to(os.path.relpath(best.resolve(), link.parent.resolve()))
+
+
+def write_run_report(
+    cli: LightningCLI, results: dict[str, dict[str, float]], best: Path, root: Path
+) -> Path:
+    """``<root>/report.html`` of a finished run: results beside CV, learning curves, figures
+    of the best checkpoint (two largest-error test scenes, GUF noise, RMSE vs horizon)."""
+    from lightning.pytorch.loggers import CSVLogger
+
+    from safecast import figures
+    from safecast.html_report import write_report
+
+    module = load_module(str(best))
+    rows, drawn = figures.write_figures(
+        module.net, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
+    )
+    csv_log = next(
+        (
+            Path(lg.log_dir) / "metrics.csv"
+            for lg in cli.trainer.loggers
+            if isinstance(lg, CSVLogger)
+        ),
+        None,
+    )
+    config = root / "config.yaml"
+    sizes = ", ".join(f"{name} {len(ds)}" for name, ds in cli.datamodule.datasets.items())
+    return write_report(
+        root / "report.html", f"SafeCast run: {root}", results,
+        config.read_text() if config.is_file() else "", csv_log, drawn,
+        notes=[f"samples per split: {sizes}", f"tested checkpoint: {best}",
+               f"figures: test scenes {rows} (largest ADE)"],
+    )  # fmt: skip
+
+
+def run_experiment(argv: list[str]) -> None:
+    """The main job: fit, test the best checkpoint beside constant velocity, print the table,
+    write ``results.{json,md}``, ``best.ckpt`` and ``report.html``."""
+    cli = lightning_cli(argv, run=False)
+    results, best = fit_and_test(cli)
+    horizons = cli.model.hparams.horizons_s
+    root = Path(cli.trainer.default_root_dir)
+    as_json, as_md = write_results(results, horizons, root)
+    if best:
+        link_best(Path(best), root / "best.ckpt")
+        report = write_run_report(cli, results, Path(best), root)
+        console.print(f"report: {report}")
+    console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
+    console.print(f"results: {as_md} and {as_json}")
+    checkpoint = cli.trainer.checkpoint_callback
+    console.print(f"checkpoints: {checkpoint.dirpath if checkpoint else None} (best: {best})")
+    for logger in cli.trainer.loggers:
+        console.print(f"dashboard ({type(logger).__name__}): {logger.save_dir}")
+
+
+MATRIX_OPTIONS = {
+    "--methods": "method keys (ablation: A-G,noRSS; compare: safecast,small,cslstm)",
+    "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare and cv)",
+    "--root": "matrix folder (default <trainer.default_root_dir>/<ablation|compare>)",
+    "--launcher": "inline (default) or submitit",
+    "--cluster": "submitit cluster: local, slurm or debug (default: SLURM when available)",
+    "--timeout_min": "submitit job time limit in minutes",
+    "--slurm_partition": "SLURM partition",
+    "--gpus_per_node": "GPUs per SLURM job (one DDP rank per GPU)",
+    "--folds": "cv only: number of folds of the k-fold by recording (default 5)",
+}
+
+
+def _split_matrix_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
+    """The matrix's own ``--option value`` pairs, and the LightningCLI options left over."""
+    own: dict[str, str] = {}
+    rest: list[str] = []
+    args = iter(argv)
+    for arg in args:
+        key, eq, value = arg.partition("=")
+        if key in MATRIX_OPTIONS:
+            own[key[2:]] = value if eq else next(args, "")
+        else:
+            rest.append(arg)
+    return own, rest
+
+
+def _default_root_dir(argv: list[str]) -> Path:
+    """``trainer.default_root_dir`` of the configs, or as given on the command line, read
+    without building the experiment."""
+    merged, rest = merged_configs(argv)
+    root = OmegaConf.select(merged, "trainer.default_root_dir", default=".")
+    for i, arg in enumerate(rest):
+        key, eq, value = arg.partition("=")
+        if key == "--trainer.default_root_dir":
+            root = value if eq else rest[i + 1]
+    return Path(root)
+
+
+def run_matrix_command(argv: list[str], kind: str) -> None:
+    """``safecast ablation|compare|cv``: the matrix of ``kind`` over ``argv``, its report."""
+    from safecast import matrix, matrix_report
+
+    if "-h" in argv or "--help" in argv:
+        console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
+                      "[LightningCLI options]")  # fmt: skip
+        for key, text in MATRIX_OPTIONS.items():
+            console.print(f"  {key:18} {text}")
+        return
+    own, rest = _split_matrix_options(argv)
+    defaults = matrix.KINDS[kind]
+    methods = matrix.parse_methods(own.get("methods", ""), defaults.methods)
+    seeds_text = own.get("seeds", defaults.seeds)
+    folds = int(own.get("folds", 5)) if kind == "cv" else None
+    try:
+        seeds = [int(s) for s in seeds_text.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--seeds {seeds_text!r}: expected comma-separated integers") from None
+    root = Path(own.get("root") or _default_root_dir(rest) / kind)
+    launcher = matrix.Launcher(
+        kind=own.get("launcher", "inline"),
+        cluster=own.get("cluster"),
+        timeout_min=int(own.get("timeout_min", 24 * 60)),
+        slurm_partition=own.get("slurm_partition"),
+        gpus_per_node=int(own.get("gpus_per_node", 0)),
+    )
+    group = f"{kind}-{root.name}"
+    cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group, folds)
+    reference = defaults.reference
+    if kind == "ablation":
+        path = matrix_report.write_report(root, cells, reference, "ablation")
+    elif kind == "cv":
+        path = root / "cv.md"
+        path.write_text(matrix_report.kfold_markdown(root, cells))
+    else:
+        from safecast.compare import markdown
+
+        path = root / "compare.md"
+        path.write_text(markdown(rest, root, cells, reference))
+    from safecast.html_report import write_matrix_report
+
+    page = write_matrix_report(
+        path.with_suffix(".html"), f"safecast {kind}: {root}", path.read_text(),
+        [str(c.folder(Path(".")) / "report.html") for c in cells], path.with_suffix(".png"),
+    )  # fmt: skip
+    console.print(path.read_text())
+    console.print(f"written: {path}, {page} (and the cells under {root})")
