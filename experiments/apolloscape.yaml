@@ -41,6 +41,9 @@ model:
   rate_hz: 2.0
   horizons_s: [1.0, 2.0, 3.0]
   per_type_metrics: true
+  # Score (and select checkpoints, write the challenge file by) the mixture mean, not the most
+  # probable mode: 5-fold CV WSADE -2.0 % (4/5 folds), -1.7 %/-2.0 % re-scoring the same models.
+  point_forecast: mixture_mean
 data:
   class_path: safecast.data.apolloscape.ApolloScapeDataModule
   init_args:

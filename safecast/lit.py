@@ -2,7 +2,7 @@
 
 Ground-truth maneuvers select the mode the loss trains (the decoder always decodes all 9
 maneuver combinations, so the labels never enter the network); validation and test score the
-point forecast (``point_forecast``: the mixture mean by default, or the most probable mode) and
+point forecast (``point_forecast``: the most probable mode by default, or the mixture mean) and
 never look at the labels except to compute maneuver accuracy. Every test also evaluates two
 constant-velocity references (last two points, ``cv/``; mean observed velocity, ``cvm/``) on the
 same batches with the same metrics.
@@ -109,10 +109,10 @@ class SafeCastModule(L.LightningModule):
         mirror_prob: probability that a training sample is mirrored about the target's
             direction of travel (``safecast.augment``; 0 = no augmentation).
         point_forecast: the trajectory that validation/test RMSE, ADE and FDE score and
-            ``predict``'s challenge file submits: ``"mixture_mean"`` (Σ_m P(m) μ_m, default) or
-            ``"mode"`` (the most probable mode, the paper's protocol; docs/design.md,
-            "Evaluation protocol"). An evaluation choice, not a weight: ``test``/``predict`` may
-            set it against a checkpoint trained with the other.
+            ``predict``'s challenge file submits: ``"mode"`` (the most probable mode, the paper's
+            protocol; default) or ``"mixture_mean"`` (Σ_m P(m) μ_m; ``apolloscape.yaml``'s
+            choice, docs/design.md "Evaluation protocol"). An evaluation choice, not a weight:
+            ``test``/``predict`` may set it against a checkpoint trained with the other.
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
@@ -140,7 +140,7 @@ class SafeCastModule(L.LightningModule):
         init_checkpoint: str | None = None,
         type_weights: tuple[float, ...] | Literal["wsade"] | None = None,
         mirror_prob: float = 0.0,
-        point_forecast: PointForecast = "mixture_mean",
+        point_forecast: PointForecast = "mode",
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")

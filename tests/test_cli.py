@@ -82,12 +82,13 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     test = cli.datamodule.datasets["test"]
     fut = np.stack([test[i]["fut"] for i in range(len(test))])
     mask = np.stack([test[i]["fut_mask"] for i in range(len(test))])
-    # The default point forecast: the mixture mean, sum_m P(m) mu_m.
-    prob = saved["mode_prob"].astype(np.float64)
-    means = np.einsum("sm,smtc->stc", prob, saved["traj_target"][..., :2].astype(np.float64))
-    assert means.shape == fut.shape
-    mixed = (prob[:, :, None, None] * saved["traj_dataset"][..., :2]).sum(1)
-    assert np.allclose(saved["point_dataset"], mixed, atol=1e-3)
+    best = saved["mode_prob"].argmax(1)
+    means = saved["traj_target"][np.arange(len(best)), best, :, :2]
+    lat, lon = np.divmod(best, 3)
+    assert means.shape == fut.shape and lat.max() <= 2 and lon.max() <= 2
+    # The default point forecast is the most probable mode's mean.
+    chosen = saved["traj_dataset"][np.arange(len(best)), best, :, :2]
+    assert np.allclose(saved["point_dataset"], chosen, atol=1e-3)
     rmse = HorizonRMSE(5.0)
     rmse.update(torch.from_numpy(means), torch.from_numpy(fut), torch.from_numpy(mask))
     assert rmse.compute()["rmse_avg"].item() == pytest.approx(
