@@ -92,7 +92,7 @@ def run_experiment(argv: list[str]) -> None:
     results, best = fit_and_test(cli)
     horizons = cli.model.hparams.horizons_s
     root = Path(cli.trainer.default_root_dir)
-    as_json, as_md = write_results(results, horizons, root)
+    as_json, as_md = write_results(results, horizons, root, cli.model.hparams.point_forecast)
     if best:
         link_best(Path(best), root / "best.ckpt")
         report = write_run_report(cli, results, Path(best), root)

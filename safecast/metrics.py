@@ -498,7 +498,7 @@ class CollisionRate(Metric):
         """Accumulate the collisions of ``pred [B, T_f, 2]`` and of ``batch["fut"]``."""
         if "agent_size" not in batch or "agents_fut" not in batch:
             return
-        mask = batch["fut_mask"].bool() & (batch["agent_size"][:, :1] > 0).all(-1)
+        mask = batch["fut_mask"].bool() & (batch["agent_size"][:, :1, :2] > 0).all(-1)
         always = torch.ones_like(mask)
         self.predicted += (colliding_steps(pred, always, batch) & mask).sum()
         self.true += colliding_steps(batch["fut"].to(pred.dtype), mask, batch).sum()

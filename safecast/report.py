@@ -46,6 +46,9 @@ def rmse_markdown(results: Mapping[str, Mapping[str, float]], horizons_s: Sequen
     return "\n".join([head, rule, *rows]) + "\n"
 
 
+POINT_FORECASTS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
+"""How ``results.md`` names ``model.point_forecast``."""
+
 SAFETY_COLUMNS = (
     ("RSS violations, forecast", "rss_violation"),
     ("RSS violations, true future", "rss_violation_true"),
@@ -101,16 +104,19 @@ def ablation_markdown(
 
 
 def write_results(
-    results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float], folder: Path
+    results: Mapping[str, Mapping[str, float]],
+    horizons_s: Sequence[float],
+    folder: Path,
+    point_forecast: str = "mode",
 ) -> tuple[Path, Path]:
-    """``results.json`` (every metric) and ``results.md`` (the RMSE table, then safety and
-    calibration) in ``folder``."""
+    """``results.json`` (every metric) and ``results.md`` (the RMSE table of the model's
+    ``point_forecast``, then safety and calibration) in ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
     as_json = folder / "results.json"
     as_json.write_text(json.dumps(results, indent=2, sort_keys=True))
     as_md = folder / "results.md"
     as_md.write_text(
-        "RMSE (m) on the test split, point forecast `model.point_forecast`.\n\n"
+        f"RMSE (m) on the test split; point forecast: {POINT_FORECASTS[point_forecast]}.\n\n"
         + rmse_markdown(results, horizons_s)
         + "\nSafety and calibration on the test split (%).\n\n"
         + safety_markdown(results)

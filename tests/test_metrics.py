@@ -429,7 +429,7 @@ def test_collision_rate_hand_made_scene() -> None:
         "hist_mask": torch.ones(1, 2, 3, dtype=torch.bool),
         "fut": torch.tensor([[[0.0, 0.2], [0.0, 0.4], [0.0, 0.6]]]),
         "fut_mask": torch.ones(1, 3, dtype=torch.bool),
-        "agent_size": torch.tensor([[[4.0, 2.0], [4.0, 2.0], [0.0, 0.0]]]),
+        "agent_size": torch.tensor([[[4.0, 2.0, 0.0], [4.0, 2.0, 0.0], [0.0, 0.0, 0.0]]]),
         "agents_fut": torch.zeros(1, 3, 3, 2),
         "agents_fut_mask": torch.ones(1, 3, 3, dtype=torch.bool),
     }
@@ -446,3 +446,21 @@ def test_collision_rate_hand_made_scene() -> None:
     metric.update(pred, batch)
     assert metric.compute()["collision"].item() == 0.0
     assert metric.steps.item() == 2
+
+
+def test_collision_boxes_sit_behind_front_centre_positions() -> None:
+    """NGSIM positions are front centres: a 4 m car whose front is at 3 m and a 2 m car whose
+    front is at 5.5 m are 1 m apart (no collision); read as box centres they would overlap."""
+    batch = {
+        "hist": torch.zeros(1, 1, 2, 6),
+        "hist_mask": torch.ones(1, 1, 2, dtype=torch.bool),
+        "fut": torch.tensor([[[0.0, 3.0]]]),
+        "fut_mask": torch.ones(1, 1, dtype=torch.bool),
+        "agents_fut": torch.tensor([[[[0.0, 3.0], [0.0, 5.5]]]]),
+        "agents_fut_mask": torch.ones(1, 1, 2, dtype=torch.bool),
+    }
+    for back, expected in (((2.0, 1.0), 0.0), ((0.0, 0.0), 1.0)):
+        batch["agent_size"] = torch.tensor([[[4.0, 2.0, back[0]], [2.0, 2.0, back[1]]]])
+        metric = CollisionRate()
+        metric.update(batch["fut"], batch)
+        assert metric.compute()["collision"].item() == expected, back

@@ -49,7 +49,8 @@ def test_raw_and_csv_agree_and_convert_feet(tmp_path):
 
 def test_vehicle_sizes_reach_the_batch(tmp_path):
     """Per vehicle, the median box size over its track (m; 0 unknown) travels as the sample's
-    ``agent_size``, padded with 0 in the batch."""
+    ``agent_size`` (with the box centre half a length behind NGSIM's front-centre position),
+    padded with 0 in the batch."""
     rows = scene()
     rows.loc[rows["Vehicle_ID"] == rows["Vehicle_ID"].iloc[0], "v_Length"] = 20.0
     _, sset = one_set(write_raw(tmp_path / "trajectories-0750am-0805am.txt", rows))
@@ -59,7 +60,8 @@ def test_vehicle_sizes_reach_the_batch(tmp_path):
     agents = np.concatenate(([sset.target[0]], sset.neighbours(0)))
     np.testing.assert_allclose(sample["agent_size"], sset.dense.vehicle_size[agents])
     batch = collate([sample, make_sample(sset, 1, 0)])
-    assert batch["agent_size"].shape == (*batch["agent_type"].shape, 2)
+    assert batch["agent_size"].shape == (*batch["agent_type"].shape, 3)
+    np.testing.assert_allclose(sset.dense.vehicle_size[:, 2], lengths / 2)  # front-centre positions
     assert (batch["agent_size"][batch["agent_type"] == 0] == 0).all()
 
 

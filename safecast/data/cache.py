@@ -33,7 +33,7 @@ from safecast.data.samples import SampleSet, WindowConfig
 from safecast.data.tracks import DenseTracks
 from safecast.io import PART_SUFFIX, atomic_path, cache_root
 
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 STALE_PART_S = 3600.0
 _DENSE = (
     "vehicle_id", "vehicle_type", "vehicle_size", "start", "first", "length", "valid", "pos",

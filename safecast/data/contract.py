@@ -10,8 +10,10 @@ Sample (numpy, as returned by a ``Dataset``)::
     hist_mask   [T_h, N]    bool     agent observed at that step
     lane        [T_h, N]    int64    lane id, -1 where unknown or masked
     agent_type  [N]         int64    AgentType code
-    agent_size  [N, 2]      float32  bounding-box length, width (m; 0 unknown): scoring only
-                                     (collision rate), no model reads it
+    agent_size  [N, 3]      float32  bounding box: length, width (m; 0 unknown) and how far
+                                     behind the position its centre lies along the direction of
+                                     travel (NGSIM's front-centre positions: length / 2):
+                                     scoring only (collision rate), no model reads it
     fut         [T_f, 2]    float32  target's future x, y (0 where masked)
     fut_mask    [T_f]       bool
     agents_fut  [T_f, N, 2] float32  every agent's true future x, y (index 0 = ``fut``; 0 where

@@ -149,6 +149,7 @@ def _to_tracks(name: str, source: str, frame: pd.DataFrame, report: DropReport) 
         accel=frame["v_Acc"].to_numpy() * FEET,
         veh_length=_column(frame, "v_Length") * FEET,
         veh_width=_column(frame, "v_Width") * FEET,
+        front_reference=True,
         source=source,
     )
 

@@ -55,7 +55,8 @@ class Tracks:
     ``speed``/``accel`` are optional per-row values from the source, used only where a
     velocity cannot be differenced (a vehicle's first frame). ``veh_length``/``veh_width`` are
     the optional per-row bounding-box size (m; NaN or <= 0 where unknown), scored only (the
-    collision rate). ``source`` is the file the rows come from (named in errors).
+    collision rate); ``front_reference``: the positions are the box's front centre (NGSIM's
+    convention), not its centre. ``source`` is the file the rows come from (named in errors).
     """
 
     name: str
@@ -70,6 +71,7 @@ class Tracks:
     accel: np.ndarray | None = None
     veh_length: np.ndarray | None = None
     veh_width: np.ndarray | None = None
+    front_reference: bool = False
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -95,7 +97,9 @@ class DenseTracks:
     rate_hz: float
     vehicle_id: np.ndarray  # [V] source ids
     vehicle_type: np.ndarray  # [V] AgentType (most frequent over the track)
-    vehicle_size: np.ndarray  # [V, 2] float32 length, width (m; median over the track; 0 unknown)
+    vehicle_size: np.ndarray  # [V, 3] float32 length, width (m; median over the track; 0 unknown)
+    # and the distance back from the recorded position to the box centre (length / 2 for
+    # front-centre positions, else 0)
     start: np.ndarray  # [V] first dense row
     first: np.ndarray  # [V] first frame
     length: np.ndarray  # [V] frames from first to last inclusive
@@ -157,7 +161,9 @@ def densify(tracks: Tracks, diff_frames: int, limits: TrackLimits = TrackLimits(
     kin[~valid] = 0.0
     types = _majority(v_index, tracks.agent_type, veh_ids.size)
     sizes = (tracks.veh_length, tracks.veh_width)
-    size = np.stack([_median_size(v_index, v, veh_ids.size) for v in sizes], axis=1)
+    box_length, box_width = (_median_size(v_index, v, veh_ids.size) for v in sizes)
+    back = box_length / 2 if tracks.front_reference else np.zeros_like(box_length)
+    size = np.stack([box_length, box_width, back], axis=1)
     return DenseTracks(
         name=tracks.name,
         rate_hz=tracks.rate_hz,

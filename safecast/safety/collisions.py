@@ -2,7 +2,8 @@
 its *true* future position.
 
 Boxes are oriented rectangles (``agent_size``: length along the direction of travel, width
-across it) centred on the positions, in the target frame at ``t``. An agent's direction of
+across it, centred ``agent_size[..., 2]`` behind the position: NGSIM records the front centre),
+in the target frame at ``t``. An agent's direction of
 travel at a step is that of its last displacement of at least ``MIN_STEP_M``; before it has
 one, its velocity at ``t`` (``hist``), else the target frame's ``+y``. Two boxes overlap when
 no separating axis exists among their four edge normals (separating-axis test).
@@ -70,7 +71,7 @@ def colliding_steps(target: Tensor, valid: Tensor, batch: Mapping[str, Tensor]) 
     future position. Agents of unknown size (0) never collide; nor does a target of unknown
     size, or at an invalid step."""
     size = batch["agent_size"].to(target.dtype)
-    known = (size > 0).all(-1)
+    known = (size[..., :2] > 0).all(-1)
     hist = batch["hist"].to(target.dtype)
     last, last_ok = hist[:, -1, :, :2], batch["hist_mask"][:, -1].bool()
     velocity = torch.where(last_ok[..., None], hist[:, -1, :, 2:4], torch.zeros_like(last))
@@ -82,8 +83,11 @@ def colliding_steps(target: Tensor, valid: Tensor, batch: Mapping[str, Tensor]) 
     other_axis = directions(others, last[:, 1:], initial[:, 1:], others_ok)
     origin = torch.zeros_like(last[:, 0])
     target_axis = directions(target, origin, initial[:, 0], valid)
+    back = size[..., 2:3]
+    target_centre = target - back[:, None, 0] * target_axis
+    others_centre = others - back[:, None, 1:] * other_axis
     hit = boxes_overlap(
-        target[:, :, None], target_axis[:, :, None], size[:, None, :1],
-        others, other_axis, size[:, None, 1:],
+        target_centre[:, :, None], target_axis[:, :, None], size[:, None, :1, :2],
+        others_centre, other_axis, size[:, None, 1:, :2],
     )  # fmt: skip
     return (hit & others_ok).any(-1) & valid & known[:, :1]
