@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 
 from safecast.errors import ConfigError
-from safecast.lit import test_results
+from safecast.lit import SafeCastModule, test_results
 from safecast.report import rmse_table, write_results
 from safecast.trainer_cli import lightning_cli
 
@@ -27,17 +27,16 @@ def merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
     return OmegaConf.merge({}, *(OmegaConf.load(c) for c in configs)), rest
 
 
-def load_module(path: str):
+def load_module(path: str) -> SafeCastModule:
     """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU."""
-    from safecast.lit import SafeCastModule
-
     if not Path(path).is_file():
         raise ConfigError(f"checkpoint {path} is not a file")
     return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
 
 
 def fit_and_test(cli: LightningCLI) -> tuple[dict[str, dict[str, float]], str | None]:
-    """Fit, then test the best checkpoint (validation RMSE AVG); returns results and its path."""
+    """Fit, then test the best checkpoint (by the ``ModelCheckpoint``'s monitor); returns the
+    results and its path."""
     cli.trainer.fit(cli.model, datamodule=cli.datamodule)
     checkpoint = cli.trainer.checkpoint_callback
     best = checkpoint.best_model_path if checkpoint and checkpoint.best_model_path else None

@@ -210,7 +210,7 @@ class SafeCastModule(L.LightningModule):
     def rss(self) -> RSSParams | None:
         """The RSS parameters the network uses (its ``rss`` buffer; None for a network without
         RSS: CS-LSTM)."""
-        return getattr(self.net.config, "rss", None) if hasattr(self.net, "set_rss") else None
+        return getattr(self.net.config, "rss", None)
 
     def configure_callbacks(self) -> list[Callback]:
         """``RSSEstimation`` when the RSS accelerations are estimated from the training split."""

@@ -475,17 +475,13 @@ class ManeuverAccuracy(MultitaskWrapper):
         return super().forward(*self._inputs(lat_pred, lat_target, lon_pred, lon_target))
 
 
-class CollisionRate(Metric):
-    """Fraction of the target's valid future steps at which its box at the forecast position
-    overlaps another agent's box at its true future position (``safety.collisions``), beside
-    the same fraction for the true future (``compute()``: ``{"collision", "collision_true"}``).
-
-    Only targets of known size count (``agent_size``: NGSIM/SUMO, highD and ApolloScape carry
-    it; the CS-LSTM ``.mat`` layouts do not). Batches without sizes are skipped.
-    """
+class _StepRate(Metric):
+    """Fraction of scored future steps at which an event happens to the forecast target and, as
+    the reference, to its true future: ``compute()`` gives ``{name: …, name + "_true": …}``."""
 
     full_state_update = False
     higher_is_better = False
+    name = ""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -494,22 +490,38 @@ class CollisionRate(Metric):
         self.add_state("true", default=zero.clone(), dist_reduce_fx="sum")
         self.add_state("steps", default=zero.clone(), dist_reduce_fx="sum")
 
+    def _accumulate(self, predicted: Tensor, true: Tensor, scored: Tensor) -> None:
+        """Add the events ``[B, T_f]`` of the forecast and the truth at the ``scored`` steps."""
+        self.predicted += (predicted & scored).sum()
+        self.true += (true & scored).sum()
+        self.steps += scored.sum()
+
+    def compute(self) -> dict[str, Tensor]:
+        steps = self.steps.clamp(min=1.0)
+        return {self.name: self.predicted / steps, f"{self.name}_true": self.true / steps}
+
+
+class CollisionRate(_StepRate):
+    """Fraction of the target's valid future steps at which its box at the forecast position
+    overlaps another agent's box at its true future position (``safety.collisions``), beside
+    the same fraction for the true future (``compute()``: ``{"collision", "collision_true"}``).
+
+    Only targets of known size count (``agent_size``: NGSIM/SUMO, highD and ApolloScape carry
+    it; the CS-LSTM ``.mat`` layouts do not). Batches without sizes are skipped.
+    """
+
+    name = "collision"
+
     def update(self, pred: Tensor, batch: Mapping[str, Tensor]) -> None:
         """Accumulate the collisions of ``pred [B, T_f, 2]`` and of ``batch["fut"]``."""
         if "agent_size" not in batch or "agents_fut" not in batch:
             return
         mask = batch["fut_mask"].bool() & (batch["agent_size"][:, :1, :2] > 0).all(-1)
-        always = torch.ones_like(mask)
-        self.predicted += (colliding_steps(pred, always, batch) & mask).sum()
-        self.true += colliding_steps(batch["fut"].to(pred.dtype), mask, batch).sum()
-        self.steps += mask.sum()
-
-    def compute(self) -> dict[str, Tensor]:
-        steps = self.steps.clamp(min=1.0)
-        return {"collision": self.predicted / steps, "collision_true": self.true / steps}
+        predicted = colliding_steps(pred, torch.ones_like(mask), batch)
+        self._accumulate(predicted, colliding_steps(batch["fut"].to(pred.dtype), mask, batch), mask)
 
 
-class RSSViolationRate(Metric):
+class RSSViolationRate(_StepRate):
     """Fraction of valid future steps at which the forecast target is in an RSS-dangerous
     situation (closer than the safe distance longitudinally and laterally) with another agent's
     true future position (``safety.violations``), beside the same fraction for the true future
@@ -519,16 +531,11 @@ class RSSViolationRate(Metric):
     velocity needs both). Batches without ``agents_fut`` are skipped.
     """
 
-    full_state_update = False
-    higher_is_better = False
+    name = "rss_violation"
 
     def __init__(self, dt: float, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.dt = dt
-        zero = torch.zeros((), dtype=torch.float64)
-        self.add_state("predicted", default=zero.clone(), dist_reduce_fx="sum")
-        self.add_state("true", default=zero.clone(), dist_reduce_fx="sum")
-        self.add_state("steps", default=zero.clone(), dist_reduce_fx="sum")
 
     def update(self, pred: Tensor, batch: Mapping[str, Tensor], params: RSSParams) -> None:
         """Accumulate the violations of ``pred [B, T_f, 2]`` and of ``batch["fut"]``."""
@@ -536,11 +543,6 @@ class RSSViolationRate(Metric):
             return
         mask = batch["fut_mask"].bool()
         valid = mask & torch.cat((torch.ones_like(mask[:, :1]), mask[:, :-1]), 1)
-        for state, target in (("predicted", pred), ("true", batch["fut"])):
-            hits = violated_steps(target.to(pred.dtype), batch, params, self.dt)
-            setattr(self, state, getattr(self, state) + (hits & valid).sum())
-        self.steps += valid.sum()
-
-    def compute(self) -> dict[str, Tensor]:
-        steps = self.steps.clamp(min=1.0)
-        return {"rss_violation": self.predicted / steps, "rss_violation_true": self.true / steps}
+        predicted = violated_steps(pred, batch, params, self.dt)
+        true = violated_steps(batch["fut"].to(pred.dtype), batch, params, self.dt)
+        self._accumulate(predicted, true, valid)

@@ -31,11 +31,6 @@ DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("Da
 HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
-TIME_BASE = (
-    ("future_steps", "data.window.fut_len", "t_f", "model.model.t_f"),
-    ("model_rate_hz", "data: frame rate / window.step", "rate_hz", "model.rate_hz"),
-)
-"""(DataModule property, its setting, model attribute, its setting): what must agree."""
 EVALUATION_CHOICES = ("point_forecast",)
 """Model options that change how a checkpoint is scored, not its weights: the command line's
 value wins over the checkpoint's."""
@@ -138,9 +133,12 @@ class SafeCastCLI(LightningCLI):
 def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> None:
     """The model's future length and rate must be the DataModule's: a contradiction is a
     ``ConfigError`` at start-up naming both settings, not a shape error deep in the loss."""
-    for data_attr, data_setting, model_attr, model_setting in TIME_BASE:
-        ours = getattr(datamodule, data_attr)
-        theirs = model.config.t_f if model_attr == "t_f" else model.hparams[model_attr]
+    pairs = (
+        ("model.model.t_f", model.config.t_f, "data.window.fut_len", datamodule.future_steps),
+        ("model.rate_hz", model.hparams.rate_hz, "data: frame rate / window.step",
+         datamodule.model_rate_hz),
+    )  # fmt: skip
+    for model_setting, theirs, data_setting, ours in pairs:
         if abs(float(ours) - float(theirs)) > 1e-9:
             raise ConfigError(
                 f"{model_setting} = {theirs:g} contradicts the data's time base "

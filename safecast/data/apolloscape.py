@@ -165,11 +165,11 @@ def full_window_candidates(
     return veh[full], frame[full]
 
 
-def observed_points(dense: DenseTracks) -> tuple[np.ndarray, np.ndarray]:
-    """(object, frame) of every observed point, in the dense layout's order."""
+def observed_points(dense: DenseTracks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(dense row, object, frame) of every observed point, in the dense layout's order."""
     rows = np.nonzero(dense.valid)[0]
     veh = np.repeat(np.arange(dense.first.size), dense.length)[rows]
-    return veh, dense.first[veh] + rows - dense.start[veh]
+    return rows, veh, dense.first[veh] + rows - dense.start[veh]
 
 
 def _observed_throughout(
@@ -187,7 +187,7 @@ def partial_window_candidates(
     constant-velocity anchor needs) and at one future point at least; the other points may be
     missing (masked). Like GRIP++'s training on every object, this brings the objects that
     enter or leave the scene during a window into training; see :func:`full_windows`."""
-    veh, frame = observed_points(dense)
+    _, veh, frame = observed_points(dense)
     ok = np.isin(dense.vehicle_type[veh], [int(t) for t in SCORED_TYPES])
     ok &= frame % config.stride == 0
     ok &= dense.rows(veh, frame - config.step)[1]
@@ -203,7 +203,7 @@ def sequence_end_candidates(
     frames ``step`` apart) of a history-only file such as the challenge's
     ``prediction_test.txt``, whose considered objects are those of every sequence's last
     frame; no future point is needed."""
-    veh, frame = observed_points(dense)
+    _, veh, frame = observed_points(dense)
     present = np.unique(frame)
     last = ~np.isin(present + config.step, present)
     ok = np.isin(frame, present[last])
@@ -302,10 +302,9 @@ def radius_neighbours(
     The rank of the frame among the frames present, not the frame id, keeps keys exact.
     """
     n = veh.size
-    row_veh, row_frame = observed_points(dense)
-    if row_veh.size == 0 or n == 0:
+    rows, row_veh, row_frame = observed_points(dense)
+    if rows.size == 0 or n == 0:
         return np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
-    rows = np.nonzero(dense.valid)[0]
     row_x = dense.pos[rows, 0]
     x0 = row_x.min() - radius - 1.0
     span = float(np.ptp(row_x)) + 2 * radius + 2.0

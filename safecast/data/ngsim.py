@@ -155,7 +155,5 @@ def _to_tracks(name: str, source: str, frame: pd.DataFrame, report: DropReport) 
 
 
 def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
-    """``frame[name]`` as floats (non-numeric values NaN), all NaN where the file lacks it."""
-    if name not in frame:
-        return np.full(len(frame), np.nan)
-    return pd.to_numeric(frame[name], errors="coerce").to_numpy(np.float64)
+    """``frame[name]`` (float64 once read), all NaN where a CSV export lacks it."""
+    return frame[name].to_numpy() if name in frame else np.full(len(frame), np.nan)

@@ -9,7 +9,7 @@ limits with robust percentiles of a training split's accelerations.
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, astuple, dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -73,14 +73,11 @@ class RSSParams:
 
     def to_tuple(self) -> tuple[float, ...]:
         """The values in field order (``from_tuple`` inverts it): a model buffer's layout."""
-        return tuple(getattr(self, f.name) for f in fields(self))
+        return astuple(self)
 
     @classmethod
     def from_tuple(cls, values: tuple[float, ...] | list[float]) -> RSSParams:
-        names = [f.name for f in fields(cls)]
-        if len(values) != len(names):
-            raise ValueError(f"RSSParams takes {len(names)} values ({names}), got {len(values)}")
-        return cls(**dict(zip(names, map(float, values), strict=True)))
+        return cls(*values)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RSSParams:
