@@ -24,7 +24,7 @@ from torchmetrics import MetricCollection
 from safecast import losses
 from safecast.augment import random_mirror
 from safecast.baselines import ConstantVelocity
-from safecast.callbacks import RSSEstimation
+from safecast.callbacks import RSSEstimation, WeightEMA
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
@@ -116,6 +116,9 @@ class SafeCastModule(L.LightningModule):
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
+        ema_decay: validate, checkpoint and test an exponential moving average of the weights
+            with this per-step decay, started after the pre-training epochs
+            (``callbacks.WeightEMA``); None = the weights as trained (the paper).
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
@@ -141,10 +144,13 @@ class SafeCastModule(L.LightningModule):
         type_weights: tuple[float, ...] | Literal["wsade"] | None = None,
         mirror_prob: float = 0.0,
         point_forecast: PointForecast = "mode",
+        ema_decay: float | None = None,
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
         require(0 <= mirror_prob <= 1, "model.mirror_prob", mirror_prob, "in [0, 1]")
+        if ema_decay is not None:
+            require(0 < ema_decay < 1, "model.ema_decay", ema_decay, "in (0, 1) or null")
         require(
             point_forecast in ("mode", "mixture_mean"), "model.point_forecast", point_forecast,
             "'mode' or 'mixture_mean'",
@@ -213,8 +219,14 @@ class SafeCastModule(L.LightningModule):
         return getattr(self.net.config, "rss", None)
 
     def configure_callbacks(self) -> list[Callback]:
-        """``RSSEstimation`` when the RSS accelerations are estimated from the training split."""
-        return [RSSEstimation()] if self.hparams.estimate_rss and self.rss is not None else []
+        """``RSSEstimation`` when the RSS accelerations are estimated from the training split,
+        then ``WeightEMA`` when ``ema_decay`` is set (after, so it averages the estimate)."""
+        callbacks: list[Callback] = []
+        if self.hparams.estimate_rss and self.rss is not None:
+            callbacks.append(RSSEstimation())
+        if self.hparams.ema_decay is not None:
+            callbacks.append(WeightEMA(self.hparams.ema_decay, self.hparams.pretrain_epochs))
+        return callbacks
 
     def setup(self, stage: str) -> None:
         if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:

@@ -62,6 +62,8 @@ METHODS: dict[str, Method] = {
         (("model.type_weights", "wsade"),),
     ),
     "mirror": Method("SafeCast (mirroring, p = 0.5)", (("model.mirror_prob", "0.5"),)),
+    "ema": Method("SafeCast (weight EMA, decay 0.99)", (("model.ema_decay", "0.99"),)),
+    "ema_slow": Method("SafeCast (weight EMA, decay 0.998)", (("model.ema_decay", "0.998"),)),
     "partial_targets": Method(
         "SafeCast (+ partial-window training targets)",
         (("data.init_args.train_targets", "partial"),),
