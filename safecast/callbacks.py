@@ -42,9 +42,9 @@ class WeightEMA(EMAWeightAveraging):
 
     The average starts at the first step after the ``start_epoch`` MSE pre-training epochs, so it
     mixes only weights trained on the final objective; until then validation and checkpoints see
-    the weights as they are. Loading a checkpoint outside fitting (``test``, ``predict``, a
-    matrix cell's test of its best checkpoint) keeps its ``state_dict`` — the average — instead of
-    the raw weights the base class restores for resuming.
+    the weights as they are. Resuming restores both the raw weights and the average; loading a
+    checkpoint outside fitting (``test``, ``predict``) keeps its ``state_dict``, the average,
+    whichever instance of this callback the trainer holds.
     """
 
     def __init__(self, decay: float, start_epoch: int) -> None:

@@ -137,3 +137,40 @@ def test_agent_count_batches_partition_each_epoch_and_depend_on_seed_and_epoch_o
     assert np.median(spread) <= 6
     heavy = [counts[b].mean() for b in first[:8]]
     assert heavy != sorted(heavy), "the batches of a pool are visited in random order"
+
+
+def test_weight_ema_resumes_bit_identical_and_tests_the_average(tmp_path: Path) -> None:
+    """``model.ema_decay``: the average starts after the pre-training epoch, a fit killed
+    after it started and resumed ends with the same raw weights and average as an
+    uninterrupted one, and testing a checkpoint scores its average, not the raw weights."""
+    from safecast.cli import lightning_cli
+
+    ema = ("--model.ema_decay", "0.9")
+    configs = {}
+    for name in ("straight", "killed"):
+        (tmp_path / name).mkdir()
+        configs[name] = write_tiny_config(tmp_path / name, tmp_path / "cache", max_epochs=EPOCHS)
+    done = _fit(configs["straight"], *ema)
+    assert done.returncode == 0, done.stderr[-3000:]
+    step = 2 * BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
+    killed = _fit(
+        configs["killed"], *ema, "--trainer.callbacks+=tests.callbacks.KillAtStep",
+        f"--trainer.callbacks.step={step}",
+    )  # fmt: skip
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    assert _last(configs["killed"])["averaging_state"]["n_averaged"] == BATCHES_PER_EPOCH
+    resumed = _fit(configs["killed"], *ema, "--ckpt_path", "last")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    straight, again = _last(configs["straight"]), _last(configs["killed"])
+    _assert_identical(straight, again)
+    assert int(straight["averaging_state"]["n_averaged"]) == (EPOCHS - 1) * BATCHES_PER_EPOCH
+    for key, value in straight["current_model_state"].items():
+        assert torch.equal(value, again["current_model_state"][key]), key
+    weight = "net.decoder.lat_head.weight"
+    assert not torch.equal(straight["state_dict"][weight], straight["current_model_state"][weight])
+
+    ckpt = configs["straight"].parent / "out" / "checkpoints" / "last.ckpt"
+    argv = ["--config", str(configs["straight"]), "--trainer.logger", "false", *ema]
+    cli = lightning_cli(argv, run=False)
+    cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt)
+    assert torch.equal(cli.model.state_dict()[weight], straight["state_dict"][weight])
