@@ -1,36 +1,9 @@
 # ApolloScape trajectory (2 Hz, metres, urban Beijing): 6 observed + 6 future points, targets of
 # types 1-4 in their heading frame, neighbours within radius_m. Split: by file, 70/10/20.
-seed_everything: 42
-trainer:
-  max_epochs: 30
-  gradient_clip_val: 1.0
-  default_root_dir: outputs/apolloscape
-  log_every_n_steps: 20
-  logger:
-    - class_path: lightning.pytorch.loggers.CSVLogger
-      init_args: {save_dir: outputs/apolloscape, name: csv}
-    - class_path: lightning.pytorch.loggers.TensorBoardLogger
-      init_args: {save_dir: outputs/apolloscape, name: tensorboard}
-    - class_path: lightning.pytorch.loggers.WandbLogger
-      init_args: {save_dir: outputs/apolloscape, project: safecast, offline: true}
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: outputs/apolloscape/checkpoints
-        monitor: val/wsade
-        mode: min
-        filename: "best-{epoch:02d}"
-    # last.ckpt = the state after the latest finished epoch, written every epoch (the resume
-    # point of --ckpt_path last); the checkpoint above keeps the best epoch only.
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: outputs/apolloscape/checkpoints
-        filename: last
-        save_top_k: 1
-        enable_version_counter: false
-    - class_path: lightning.pytorch.callbacks.LearningRateMonitor
-      init_args: {logging_interval: step}
-    - class_path: lightning.pytorch.callbacks.RichProgressBar
+config: base.yaml
+monitor: val/wsade
+trainer.default_root_dir: outputs/apolloscape
+trainer.max_epochs: 30
 model:
   model:
     variant: full

@@ -18,13 +18,29 @@ from safecast.trainer_cli import lightning_cli
 console = Console()
 
 
+def load_config(path: str | Path) -> DictConfig:
+    """The YAML config ``path`` as the CLI's parser reads it: the files its ``config`` key
+    includes (relative to it) first, then its own keys, dotted ones setting a single option."""
+    path = Path(path)
+    loaded = OmegaConf.load(path)
+    included = loaded.pop("config", None)
+    own = OmegaConf.create({})
+    for key, value in loaded.items():  # dotted keys (trainer.max_epochs: 30) set one option
+        OmegaConf.update(own, str(key), value, merge=True)
+    if included is None:
+        return own
+    names = [included] if isinstance(included, str) else list(included)
+    return OmegaConf.merge(*(load_config(path.parent / name) for name in names), own)
+
+
 def merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
-    """The ``--config`` files of ``argv`` merged in order, and the options left over."""
+    """The ``--config`` files of ``argv`` (with their includes) merged in order, and the
+    options left over; interpolations resolve on access."""
     configs = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--config"]
     rest = [
         a for i, a in enumerate(argv) if a != "--config" and (i == 0 or argv[i - 1] != "--config")
     ]
-    return OmegaConf.merge({}, *(OmegaConf.load(c) for c in configs)), rest
+    return OmegaConf.merge({}, *(load_config(c) for c in configs)), rest
 
 
 def load_module(path: str) -> SafeCastModule:

@@ -17,7 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from jsonargparse import Namespace
+from jsonargparse import Namespace, set_parsing_settings
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info
 
@@ -41,6 +41,9 @@ class SafeCastCLI(LightningCLI):
 
     def __init__(self, args: list[str], run: bool = True) -> None:
         self._argv = list(args)
+        # The configs' absolute interpolations (${trainer.default_root_dir}) resolve inside the
+        # subcommand's section, after every config and command-line option is merged.
+        set_parsing_settings(omegaconf_absolute_to_relative_paths=True)
         super().__init__(
             SafeCastModule,
             TrajectoryDataModule,
@@ -48,10 +51,17 @@ class SafeCastCLI(LightningCLI):
             args=args,
             run=run,
             save_config_kwargs={"overwrite": True},
-            parser_kwargs={"parser_mode": "omegaconf"},
+            parser_kwargs={"parser_mode": "omegaconf+"},
         )
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
+        parser.add_argument(
+            "--monitor",
+            type=str,
+            default="val/rmse_avg",
+            help="validation metric the best checkpoint is selected by (experiments/base.yaml "
+            "interpolates it into its ModelCheckpoint)",
+        )
         parser.add_argument(
             "--untrained",
             type=bool,

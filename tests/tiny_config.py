@@ -7,6 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from omegaconf import OmegaConf
+
+from safecast.experiment import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 APOLLO = REPO.parent / "shared" / "data" / "apolloscape" / "prediction_train"
@@ -16,7 +19,8 @@ US101 = REPO.parent / "shared" / "data" / "ngsim_us101"
 def _shrunk(name: str, root: Path, trainer: dict[str, Any]) -> dict[str, Any]:
     """``experiments/<name>.yaml`` with outputs in ``root/out`` (its loggers included),
     its checkpoint callbacks only, 1 epoch unless ``trainer`` says otherwise."""
-    cfg = yaml.safe_load((REPO / "experiments" / f"{name}.yaml").read_text())
+    loaded = load_config(REPO / "experiments" / f"{name}.yaml")
+    cfg = OmegaConf.to_container(loaded, resolve=True)
     out = str(root / "out")
     cfg["trainer"].update(
         max_epochs=1, default_root_dir=out, log_every_n_steps=1, enable_model_summary=False
