@@ -15,6 +15,8 @@ from collections.abc import Mapping
 import torch
 from torch import Tensor, nn
 
+from safecast.forecast import Forecast
+
 
 def constant_velocity(batch: Mapping[str, Tensor], t_f: int, dt: float) -> Tensor:
     """Constant-velocity forecast of the target, ``[B, t_f, 2]`` (x, y in the target frame)."""
@@ -60,7 +62,7 @@ def mean_velocity(batch: Mapping[str, Tensor], t_f: int, dt: float) -> Tensor:
 class ConstantVelocity(nn.Module):
     """CV baseline with the model's output layout, so the same evaluation code runs it.
 
-    ``forward(batch)`` returns ``{"traj": [B, 1, T_f, 5]}``: one mode with channels
+    ``forward(batch)`` returns a :class:`Forecast` of one mode, ``traj [B, 1, T_f, 5]``, channels
     (mu_x, mu_y, sigma_x, sigma_y, rho) = (CV means, 1, 1, 0). It has no parameters.
     ``velocity``: ``"last"`` (the last two points, :func:`constant_velocity`) or ``"mean"``
     (:func:`mean_velocity`).
@@ -74,9 +76,9 @@ class ConstantVelocity(nn.Module):
         self.t_f = t_f
         self.extrapolate = constant_velocity if velocity == "last" else mean_velocity
 
-    def forward(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:
+    def forward(self, batch: Mapping[str, Tensor]) -> Forecast:
         """Unimodal CV forecast with unit sigma and zero correlation."""
         mean = self.extrapolate(batch, self.t_f, self.dt)
         ones = torch.ones_like(mean)
         rho = torch.zeros_like(mean[..., :1])
-        return {"traj": torch.cat([mean, ones, rho], dim=-1)[:, None]}
+        return Forecast(torch.cat([mean, ones, rho], dim=-1)[:, None])

@@ -32,7 +32,8 @@ class ContractInputs(nn.Module):
         out = self.net(
             {"hist": hist, "hist_mask": hist_mask, "lane": lane, "agent_type": agent_type}
         )
-        return tuple(out[name] for name in self.outputs)
+        tensors = out.tensors()
+        return tuple(tensors[name] for name in self.outputs)
 
 
 def example_batch(batch: int = 3, steps: int = 6, agents: int = 4) -> dict[str, Tensor]:
@@ -52,7 +53,7 @@ def export_onnx(net: nn.Module, path: Path) -> tuple[str, ...]:
     example = example_batch()
     inputs = tuple(example[name] for name in INPUTS)
     with torch.no_grad():
-        outputs = tuple(k for k in ("traj", "lat_logits", "lon_logits") if k in net(example))
+        outputs = tuple(net(example).tensors())
     batch = torch.export.Dim("batch", min=1, max=65536)
     steps = torch.export.Dim("steps", min=2, max=1024)
     agents = torch.export.Dim("agents", min=1, max=1024)

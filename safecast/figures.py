@@ -22,13 +22,12 @@ import numpy as np
 import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from torch import Tensor
 
 from safecast.baselines import constant_velocity
 from safecast.data.contract import LatManeuver, collate
 from safecast.data.dataset import TrajectoryDataset
 from safecast.errors import ConfigError
-from safecast.nn.decoder import mode_log_probs, most_probable_mode
+from safecast.forecast import Forecast
 
 INTENTION_FEATURES = (
     "x",
@@ -59,7 +58,7 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def forecast(net: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, dict[str, Tensor]]:
+def forecast(net: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, Forecast]:
     """The batch of ``samples`` and the network's output on it (eval mode, no gradients)."""
     batch = collate(list(samples))
     net.eval()
@@ -78,7 +77,7 @@ def score_samples(
     for start in range(0, count, 256):
         batch, out = forecast(net, [data[i] for i in range(start, min(start + 256, count))])
         mask = batch["fut_mask"].double()
-        err = (most_probable_mode(out)[..., :2] - batch["fut"]).double().norm(dim=-1)
+        err = (out.most_probable()[..., :2] - batch["fut"]).double().norm(dim=-1)
         cv = constant_velocity(batch, batch["fut"].shape[1], dt) - batch["fut"]
         ade.append((err * mask).sum(1) / mask.sum(1).clamp(min=1))
         sums = sums + (err.square() * mask).sum(0)
@@ -144,12 +143,10 @@ def write_figures(
     return rows, written
 
 
-def _mixture_density(
-    out: dict[str, Tensor], row: int, xs: np.ndarray, ys: np.ndarray
-) -> np.ndarray:
+def _mixture_density(out: Forecast, row: int, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """Density of the predicted mixture on the grid, summed over future steps."""
-    traj = out["traj"][row].double()
-    weights = mode_log_probs(out)[row].exp().double()
+    traj = out.traj[row].double()
+    weights = out.mode_log_probs()[row].exp().double()
     gx, gy = torch.meshgrid(torch.from_numpy(xs), torch.from_numpy(ys), indexing="xy")
     mx, my, sx, sy, rho = (traj[..., k][..., None, None] for k in range(5))
     zx, zy = (gx - mx) / sx, (gy - my) / sy
@@ -173,9 +170,9 @@ def _scene(ax, batch: dict, row: int) -> None:
                 label="ground truth")  # fmt: skip
 
 
-def multimodal_figure(batch: dict, out: dict[str, Tensor], row: int, path: Path) -> Path:
+def multimodal_figure(batch: dict, out: Forecast, row: int, path: Path) -> Path:
     """Scene ``row`` with the mixture density of all modes (paper Fig. "multimodal")."""
-    means = out["traj"][row, ..., :2].numpy()
+    means = out.traj[row, ..., :2].numpy()
     fut = batch["fut"][row].numpy()
     points = np.concatenate([means.reshape(-1, 2), fut, [[0.0, 0.0]]])
     lo, hi = points.min(0) - 4.0, points.max(0) + 4.0
@@ -186,7 +183,7 @@ def multimodal_figure(batch: dict, out: dict[str, Tensor], row: int, path: Path)
     ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
               cmap="magma", aspect="auto")  # fmt: skip
     _scene(ax, batch, row)
-    best = int(mode_log_probs(out)[row].argmax())
+    best = int(out.mode_log_probs()[row].argmax())
     ax.plot(means[best, :, 0], means[best, :, 1], "-", color="lime", lw=1.5, label="most probable")
     ax.set_xlim(xs[0], xs[-1])
     ax.set_ylim(ys[0], ys[-1])
@@ -238,7 +235,7 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
 
 
 def comparison_figure(
-    batch: dict, outs: Sequence[dict[str, Tensor]], labels: Sequence[str], rows: Sequence[int],
+    batch: dict, outs: Sequence[Forecast], labels: Sequence[str], rows: Sequence[int],
     path: Path,
 ) -> Path:  # fmt: skip
     """The scenes ``rows`` forecast by each output in ``outs`` side by side (paper Fig.
@@ -249,7 +246,7 @@ def comparison_figure(
             ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
             ax.set_facecolor("0.15")
             _scene(ax, batch, row)
-            best = most_probable_mode({k: v[row : row + 1] for k, v in out.items()})[0].numpy()
+            best = out.rows(slice(row, row + 1)).most_probable()[0].numpy()
             ax.plot(best[:, 0], best[:, 1], "-", color="lime", lw=1.5, label="prediction")
             ax.fill_betweenx(best[:, 1], best[:, 0] - best[:, 2], best[:, 0] + best[:, 2],
                              color="lime", alpha=0.25, lw=0)  # fmt: skip

@@ -28,6 +28,7 @@ from safecast.callbacks import RSSEstimation, WeightEMA
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
+from safecast.forecast import Forecast, PointForecast
 from safecast.metrics import (
     ADEFDE,
     CollisionRate,
@@ -42,7 +43,6 @@ from safecast.metrics import (
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
 from safecast.nn.cslstm import CSLSTMConfig
-from safecast.nn.decoder import PointForecast, mode_log_probs, most_probable_mode, point_forecast
 from safecast.safety.params import RSSParams
 
 REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mean")}
@@ -267,7 +267,7 @@ class SafeCastModule(L.LightningModule):
             values = RSSParams.from_dict(checkpoint["rss_params"]).to_tuple()
             state["net.rss"] = torch.tensor(values, dtype=torch.float64)
 
-    def forward(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def forward(self, batch: dict[str, Tensor]) -> Forecast:
         return self.net(batch)
 
     def on_train_epoch_start(self) -> None:
@@ -299,11 +299,9 @@ class SafeCastModule(L.LightningModule):
         self.log("train/loss", parts["loss"], prog_bar=True, batch_size=size)
         return parts["loss"]
 
-    def _nonfinite_message(
-        self, out: dict[str, Tensor], batch: dict[str, Tensor], index: int
-    ) -> str:
+    def _nonfinite_message(self, out: Forecast, batch: dict[str, Tensor], index: int) -> str:
         """Which samples of the batch gave the non-finite loss (recording, vehicle, frame)."""
-        bad = ~torch.isfinite(out["traj"]).flatten(1).all(1)
+        bad = ~torch.isfinite(out.traj).flatten(1).all(1)
         bad |= ~torch.isfinite(batch["hist"]).flatten(1).all(1)
         bad |= ~torch.isfinite(batch["fut"]).flatten(1).all(1)
         rows = bad.nonzero().flatten() if bad.any() else torch.arange(len(bad))
@@ -331,7 +329,7 @@ class SafeCastModule(L.LightningModule):
         self.eval_metrics[stage].update(self.net(batch), batch, params)
         if stage == "test":
             for prefix, reference in self.references.items():
-                pred = most_probable_mode(reference(batch))[..., :2]
+                pred = reference(batch).most_probable()[..., :2]
                 _update(self.reference_metrics[prefix], pred, batch, params)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
@@ -351,15 +349,15 @@ class SafeCastModule(L.LightningModule):
             self.log_dict({f"{prefix}/{k}": v for k, v in values.items()})
 
     def _log_epoch(self, stage: str) -> None:
-        values = self.eval_metrics[stage].compute_and_reset(self.net.config.multimodal)
+        values = self.eval_metrics[stage].compute_and_reset()
         self.log_dict({f"{stage}/{k}": v for k, v in values.items()})
 
     def predict_step(self, batch: dict[str, Tensor], batch_idx: int) -> dict[str, Tensor]:
         out = self.net(batch)
         return {
-            "traj": out["traj"],
-            "mode_prob": mode_log_probs(out).exp(),
-            "point": point_forecast(out, self.hparams.point_forecast),
+            "traj": out.traj,
+            "mode_prob": out.mode_log_probs().exp(),
+            "point": out.point(self.hparams.point_forecast),
             "origin": batch["origin"],
             "heading": batch["heading"],
             "meta": batch["meta"],
@@ -419,26 +417,27 @@ class EvaluationMetrics(nn.Module):
         )
         self.maneuver = ManeuverAccuracy()
 
-    def update(self, out: dict[str, Tensor], batch: dict[str, Tensor], rss: RSSParams) -> None:
-        mode = most_probable_mode(out)
-        _update(self.trajectory, point_forecast(out, self.point), batch, rss)
+    def update(self, out: Forecast, batch: dict[str, Tensor], rss: RSSParams) -> None:
+        mode = out.most_probable()
+        _update(self.trajectory, out.point(self.point), batch, rss)
         self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
         for coverage in self.coverage:
             coverage.update(mode, batch["fut"], batch["fut_mask"])
         if self.mixture is not None:
-            self.mixture.update(out["traj"], mode_log_probs(out), batch["fut"], batch["fut_mask"])
-        if "lat_logits" in out:
+            self.mixture.update(out.traj, out.mode_log_probs(), batch["fut"], batch["fut_mask"])
+        if out.lat_logits is not None and out.lon_logits is not None:
             self.maneuver.update(
-                out["lat_logits"], batch["lat_maneuver"], out["lon_logits"], batch["lon_maneuver"]
+                out.lat_logits, batch["lat_maneuver"], out.lon_logits, batch["lon_maneuver"]
             )
 
-    def compute_and_reset(self, multimodal: bool) -> dict[str, float]:
+    def compute_and_reset(self) -> dict[str, float]:
+        """The stage's values (maneuver accuracy for forecasts with maneuver heads), then reset."""
         values = _flatten(self.trajectory.compute())
         values.update({k: float(v) for k, v in self.nll.compute().items()})
         for coverage in [*self.coverage, *([self.mixture] if self.mixture is not None else [])]:
             values.update({k: float(v) for k, v in coverage.compute().items()})
             coverage.reset()
-        if multimodal:
+        if self.maneuver.update_called:
             values.update({k: float(v) for k, v in self.maneuver.compute().items()})
         for metric in (self.trajectory, self.nll, self.maneuver):
             metric.reset()

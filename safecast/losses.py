@@ -14,9 +14,9 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from safecast.data.contract import NUM_AGENT_TYPES
+from safecast.forecast import Forecast, lon_labels_for
 from safecast.gaussian import bivariate_nll
 from safecast.metrics import APOLLO_TYPE_GROUPS, APOLLO_WEIGHTS
-from safecast.nn.decoder import lon_labels_for, mode_log_probs, select_mode
 
 
 def masked_mean(values: Tensor, mask: Tensor, weight: Tensor | None = None) -> Tensor:
@@ -41,18 +41,8 @@ def masked_nll(pred: Tensor, target: Tensor, mask: Tensor, weight: Tensor | None
     return masked_mean(bivariate_nll(pred, target), mask, weight)
 
 
-def ground_truth_mode(out: dict[str, Tensor], lat: Tensor, lon: Tensor) -> Tensor:
-    """The decoded mode of the ground-truth maneuvers, ``[B, T_f, 5]``: the only mode when one
-    was decoded (ablation D, or a network given ``maneuvers``, which decodes their mode only),
-    else ``m = lat * n_lon + lon_labels_for(lon, n_lon)``, ``n_lon`` from ``out["lon_logits"]``."""
-    if "lat_logits" not in out or out["traj"].shape[1] == 1:
-        return out["traj"][:, 0]
-    n_lon = out["lon_logits"].shape[-1]
-    return select_mode(out, lat.long() * n_lon + lon_labels_for(lon, n_lon))
-
-
 def maneuver_ce(
-    out: dict[str, Tensor],
+    out: Forecast,
     lat: Tensor,
     lon: Tensor,
     mask: Tensor | None = None,
@@ -61,28 +51,28 @@ def maneuver_ce(
     """Lateral + longitudinal cross-entropy, averaged (``weight [B]``: weighted) over the samples
     in ``mask [B]`` (all by default); 0 under ablation D. Longitudinal labels go through
     ``lon_labels_for``."""
-    if "lat_logits" not in out:
-        return out["traj"].new_zeros(())
-    lon = lon_labels_for(lon, out["lon_logits"].shape[-1])
-    ce = F.cross_entropy(out["lat_logits"], lat.long(), reduction="none") + F.cross_entropy(
-        out["lon_logits"], lon, reduction="none"
+    if out.lat_logits is None or out.lon_logits is None:
+        return out.traj.new_zeros(())
+    lon = lon_labels_for(lon, out.n_lon)
+    ce = F.cross_entropy(out.lat_logits, lat.long(), reduction="none") + F.cross_entropy(
+        out.lon_logits, lon, reduction="none"
     )
     return masked_mean(ce, torch.ones_like(ce, dtype=torch.bool) if mask is None else mask, weight)
 
 
-def mixture_nll(out: dict[str, Tensor], target: Tensor) -> Tensor:
+def mixture_nll(out: Forecast, target: Tensor) -> Tensor:
     """Per-sample, per-step NLL of the full mixture, ``[B, T_f]``:
 
     ``−log Σ_m P(lat_m) P(lon_m) N(y_t; μ_mt, Σ_mt)`` (log-sum-exp over the 9 modes, 6 for
     CS-LSTM; one Gaussian under ablation D). Mask the result with ``fut_mask`` for the NLL metric.
     """
-    log_w = mode_log_probs(out)[:, :, None]
-    log_p = -bivariate_nll(out["traj"], target[:, None])
+    log_w = out.mode_log_probs()[:, :, None]
+    log_p = -bivariate_nll(out.traj, target[:, None])
     return -torch.logsumexp(log_w + log_p, 1)
 
 
 def forecast_loss(
-    out: dict[str, Tensor],
+    out: Forecast,
     batch: dict[str, Tensor],
     nll: bool = True,
     ce_weight: float = 1.0,
@@ -91,7 +81,7 @@ def forecast_loss(
     """Training loss on the ground-truth mode: masked MSE (pre-training, ``nll=False``) or masked
     NLL, plus ``ce_weight`` × maneuver cross-entropy. ``type_weights [NUM_AGENT_TYPES]`` weighs
     each sample by its target's agent type. Returns ``{"loss", "traj", "ce"}``."""
-    mode = ground_truth_mode(out, batch["lat_maneuver"], batch["lon_maneuver"])
+    mode = out.maneuver_mode(batch["lat_maneuver"], batch["lon_maneuver"])
     fut, fut_mask = batch["fut"].to(mode.dtype), batch["fut_mask"]
     weight = None
     if type_weights is not None:

@@ -28,8 +28,8 @@ from torchmetrics.classification import MulticlassAccuracy
 from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
+from safecast.forecast import lon_labels_for
 from safecast.gaussian import bivariate_nll
-from safecast.nn.decoder import lon_labels_for
 from safecast.safety.collisions import colliding_steps
 from safecast.safety.params import RSSParams
 from safecast.safety.violations import violated_steps

@@ -38,6 +38,7 @@ from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity, mean_velocity
 from safecast.data.contract import NUM_AGENT_TYPES, AgentType
+from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
 from safecast.nn.gat import UncertaintyGAT
@@ -218,7 +219,7 @@ class SafeCast(nn.Module):
 
     def forward(
         self, batch: dict[str, Tensor], maneuvers: tuple[Tensor, Tensor] | None = None
-    ) -> dict[str, Tensor]:
+    ) -> Forecast:
         c = self.config
         modes = None if maneuvers is None else maneuvers[0].long() * N_LON + maneuvers[1].long()
         dtype = self.decoder.head.weight.dtype

@@ -11,17 +11,16 @@ import torch.nn.functional as F
 
 from safecast.baselines import constant_velocity
 from safecast.data.contract import LonManeuver
+from safecast.forecast import Forecast, lon_labels_for
 from safecast.losses import (
     bivariate_nll,
     forecast_loss,
-    ground_truth_mode,
     maneuver_ce,
     mixture_nll,
 )
 from safecast.metrics import ManeuverAccuracy
 from safecast.model import parameter_table
 from safecast.nn.cslstm import CSLSTM, FOOT, CSLSTMConfig, social_grid_cells
-from safecast.nn.decoder import lon_labels_for, mode_log_probs, most_probable_mode, select_mode
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -89,14 +88,15 @@ def net(seed: int = 0, **kw) -> CSLSTM:
     return CSLSTM(CSLSTMConfig(**kw)).eval()
 
 
-def assert_same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> None:
+def assert_same(a: Forecast, b: Forecast) -> None:
+    a, b = a.tensors(), b.tensors()
     assert a.keys() == b.keys()
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-5)
 
 
 def assert_differ(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> None:
-    assert (a["traj"] - b["traj"]).abs().max() > 1e-4
+    assert (a.traj - b.traj).abs().max() > 1e-4
 
 
 def test_parameter_count_from_layer_sizes() -> None:
@@ -131,12 +131,12 @@ def test_output_shapes_and_constraints(b: int, n: int, t_h: int, t_f: int) -> No
     for train in (True, False):
         model.train(train)
         out = model(batch)
-        assert out["traj"].shape == (b, 6, t_f, 5)
-        assert out["lat_logits"].shape == (b, 3) and out["lon_logits"].shape == (b, 2)
-        assert torch.isfinite(out["traj"]).all()
-        assert (out["traj"][..., 2:4] > 0).all() and (out["traj"][..., 4].abs() < 1).all()
-        assert most_probable_mode(out).shape == (b, t_f, 5)
-        assert mode_log_probs(out).shape == (b, 6)
+        assert out.traj.shape == (b, 6, t_f, 5)
+        assert out.lat_logits.shape == (b, 3) and out.lon_logits.shape == (b, 2)
+        assert torch.isfinite(out.traj).all()
+        assert (out.traj[..., 2:4] > 0).all() and (out.traj[..., 4].abs() < 1).all()
+        assert out.most_probable().shape == (b, t_f, 5)
+        assert out.mode_log_probs().shape == (b, 6)
 
 
 def test_social_grid_cells() -> None:
@@ -239,8 +239,8 @@ def test_batched_equals_one_by_one() -> None:
     assert (social_grid_cells(batch["hist"], batch["hist_mask"], batch["lane"]) >= 0).sum() > 3
     for i in range(3):
         alone = model({k: batch[k][i : i + 1] for k in ("hist", "hist_mask", "lane")})
-        for k in out:
-            torch.testing.assert_close(alone[k][0], out[k][i], rtol=1e-5, atol=1e-5)
+        for k, value in out.tensors().items():
+            torch.testing.assert_close(alone.tensors()[k][0], value[i], rtol=1e-5, atol=1e-5)
 
 
 def test_ground_truth_never_read_and_cv_anchor() -> None:
@@ -250,14 +250,14 @@ def test_ground_truth_never_read_and_cv_anchor() -> None:
     assert_same(net()(stripped), plain)
     anchored = net(cv_anchor=True)(batch)
     cv = constant_velocity(batch, 25, 0.2)[:, None]
-    torch.testing.assert_close(anchored["traj"][..., :2], plain["traj"][..., :2] + cv)
-    torch.testing.assert_close(anchored["traj"][..., 2:], plain["traj"][..., 2:])
+    torch.testing.assert_close(anchored.traj[..., :2], plain.traj[..., :2] + cv)
+    torch.testing.assert_close(anchored.traj[..., 2:], plain.traj[..., 2:])
 
 
 def test_config_round_trip() -> None:
     config = CSLSTMConfig(t_f=12, dt=0.5, cv_anchor=True)
     assert CSLSTMConfig.from_dict(config.to_dict()) == config
-    assert config.multimodal and config.cell_length_m == pytest.approx(4.572)
+    assert config.cell_length_m == pytest.approx(4.572)
     with pytest.raises(ValueError, match="grid_cells_lon"):
         CSLSTMConfig(grid_cells_lon=4)
 
@@ -276,26 +276,26 @@ def test_loss_helpers_on_cslstm_output() -> None:
     out = net()(batch)
     lat, lon = batch["lat_maneuver"], batch["lon_maneuver"]
     braking = (lon == LonManeuver.DECELERATE).long()
-    gt = ground_truth_mode(out, lat, lon)
-    torch.testing.assert_close(gt, out["traj"][torch.arange(6), lat * 2 + braking])
-    ce = F.cross_entropy(out["lat_logits"], lat) + F.cross_entropy(out["lon_logits"], braking)
+    gt = out.maneuver_mode(lat, lon)
+    torch.testing.assert_close(gt, out.traj[torch.arange(6), lat * 2 + braking])
+    ce = F.cross_entropy(out.lat_logits, lat) + F.cross_entropy(out.lon_logits, braking)
     torch.testing.assert_close(maneuver_ce(out, lat, lon), ce)
     nll = mixture_nll(out, batch["fut"])
     assert nll.shape == (6, 25) and torch.isfinite(nll).all()
-    near = out["traj"][:, 3, :, :2] + 0.1 * torch.randn(6, 25, 2)
-    p_lat, p_lon = out["lat_logits"].softmax(-1), out["lon_logits"].softmax(-1)
+    near = out.traj[:, 3, :, :2] + 0.1 * torch.randn(6, 25, 2)
+    p_lat, p_lon = out.lat_logits.softmax(-1), out.lon_logits.softmax(-1)
     dens = torch.zeros(6, 25)
     for m in range(6):
         w = p_lat[:, m // 2] * p_lon[:, m % 2]
-        dens += w[:, None] * torch.exp(-bivariate_nll(out["traj"][:, m], near))
+        dens += w[:, None] * torch.exp(-bivariate_nll(out.traj[:, m], near))
     torch.testing.assert_close(mixture_nll(out, near), -dens.log(), rtol=1e-4, atol=1e-4)
-    best = out["lat_logits"].argmax(-1) * 2 + out["lon_logits"].argmax(-1)
-    torch.testing.assert_close(most_probable_mode(out), select_mode(out, best))
+    best = out.lat_logits.argmax(-1) * 2 + out.lon_logits.argmax(-1)
+    torch.testing.assert_close(out.most_probable(), out.mode(best))
     parts = forecast_loss(out, batch)
     assert torch.isfinite(parts["loss"]) and parts["ce"] > 0
 
-    acc = ManeuverAccuracy()(out["lat_logits"], lat, out["lon_logits"], lon)
-    expect = (out["lon_logits"].argmax(-1) == braking).float().mean()
+    acc = ManeuverAccuracy()(out.lat_logits, lat, out.lon_logits, lon)
+    expect = (out.lon_logits.argmax(-1) == braking).float().mean()
     torch.testing.assert_close(acc["lon_acc"], expect)
     labels = ManeuverAccuracy(n_lon=2)(lat, lat, braking, lon)
     assert labels["lat_acc"] == 1.0 and labels["lon_acc"] == 1.0
@@ -304,24 +304,22 @@ def test_loss_helpers_on_cslstm_output() -> None:
 def test_generalised_helpers_unchanged_for_nine_modes() -> None:
     g = torch.Generator().manual_seed(5)
     b = 7
-    out = {
-        "traj": torch.randn(b, 9, 4, 5, generator=g),
-        "lat_logits": torch.randn(b, 3, generator=g),
-        "lon_logits": torch.randn(b, 3, generator=g),
-    }
-    lat, lon = torch.randint(0, 3, (b,), generator=g), torch.randint(0, 3, (b,), generator=g)
-    assert torch.equal(
-        ground_truth_mode(out, lat, lon), out["traj"][torch.arange(b), lat * 3 + lon]
+    out = Forecast(
+        traj=torch.randn(b, 9, 4, 5, generator=g),
+        lat_logits=torch.randn(b, 3, generator=g),
+        lon_logits=torch.randn(b, 3, generator=g),
     )
-    best = out["lat_logits"].argmax(-1) * 3 + out["lon_logits"].argmax(-1)
-    assert torch.equal(most_probable_mode(out), out["traj"][torch.arange(b), best])
-    ce = F.cross_entropy(out["lat_logits"], lat) + F.cross_entropy(out["lon_logits"], lon)
+    lat, lon = torch.randint(0, 3, (b,), generator=g), torch.randint(0, 3, (b,), generator=g)
+    assert torch.equal(out.maneuver_mode(lat, lon), out.traj[torch.arange(b), lat * 3 + lon])
+    best = out.lat_logits.argmax(-1) * 3 + out.lon_logits.argmax(-1)
+    assert torch.equal(out.most_probable(), out.traj[torch.arange(b), best])
+    ce = F.cross_entropy(out.lat_logits, lat) + F.cross_entropy(out.lon_logits, lon)
     torch.testing.assert_close(maneuver_ce(out, lat, lon), ce)
-    acc = ManeuverAccuracy()(out["lat_logits"], lat, out["lon_logits"], lon)
-    expect = (out["lon_logits"].argmax(-1) == lon).float().mean()
+    acc = ManeuverAccuracy()(out.lat_logits, lat, out.lon_logits, lon)
+    expect = (out.lon_logits.argmax(-1) == lon).float().mean()
     torch.testing.assert_close(acc["lon_acc"], expect)
     with pytest.raises(ValueError, match="lon_pred"):
-        ManeuverAccuracy()(out["lat_logits"], lat, torch.zeros(b, 4), lon)
+        ManeuverAccuracy()(out.lat_logits, lat, torch.zeros(b, 4), lon)
 
 
 def test_few_steps_reduce_the_loss() -> None:

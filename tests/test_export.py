@@ -44,7 +44,7 @@ def test_onnx_equals_pytorch_on_real_batches(tmp_path: Path) -> None:
         feed["hist"] = feed["hist"].astype(np.float32)
         got = dict(zip(("traj", "lat_logits", "lon_logits"), session.run(None, feed), strict=True))
         with torch.no_grad():
-            ref = module.net(batch)
+            ref = module.net(batch).tensors()
         for name, value in got.items():
             np.testing.assert_allclose(value, ref[name].numpy(), rtol=1e-5, atol=1e-5)
     assert len(sizes) == 3  # different batch and agent counts through one graph

@@ -271,7 +271,7 @@ def test_constant_velocity_straight_line_and_masked_previous_point() -> None:
     np.testing.assert_allclose(out[0], steps * v, atol=1e-5)
     np.testing.assert_allclose(out[1], shift + steps * [1.0, 20.0], atol=1e-5)
 
-    traj = ConstantVelocity(dt, T_F)(batch)["traj"]
+    traj = ConstantVelocity(dt, T_F)(batch).traj
     assert traj.shape == (2, 1, T_F, 5)
     np.testing.assert_array_equal(traj[:, 0, :, :2].numpy(), out)
     assert (traj[..., 2:4] == 1).all() and (traj[..., 4] == 0).all()

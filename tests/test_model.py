@@ -9,18 +9,17 @@ import pytest
 import torch
 from torch.distributions import MultivariateNormal
 
+from safecast.forecast import Forecast
 from safecast.lit import SafeCastModule
 from safecast.losses import (
     bivariate_nll,
     forecast_loss,
-    ground_truth_mode,
     maneuver_ce,
     masked_mse,
     masked_nll,
     mixture_nll,
 )
 from safecast.model import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
-from safecast.nn import most_probable_mode
 from safecast.safety import RSSParams
 
 PAPER_PARAMS = {"full": 234_550, "small": 135_830}
@@ -80,7 +79,8 @@ def model(seed: int = 0, **kw) -> SafeCast:
     return SafeCast(SafeCastConfig(**kw))
 
 
-def assert_same_output(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> None:
+def assert_same_output(a: Forecast, b: Forecast) -> None:
+    a, b = a.tensors(), b.tensors()
     assert a.keys() == b.keys()
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-4, atol=1e-4)
@@ -93,11 +93,11 @@ def test_output_shapes_and_constraints(variant: str, b: int, n: int, t_h: int, t
     for train in (True, False):
         net.train(train)
         out = net(make_batch(b, t_h, n, t_f))
-        assert out["traj"].shape == (b, 9, t_f, 5)
-        assert out["lat_logits"].shape == (b, 3) and out["lon_logits"].shape == (b, 3)
-        assert torch.isfinite(out["traj"]).all()
-        assert (out["traj"][..., 2:4] > 0).all() and (out["traj"][..., 4].abs() < 1).all()
-        assert most_probable_mode(out).shape == (b, t_f, 5)
+        assert out.traj.shape == (b, 9, t_f, 5)
+        assert out.lat_logits.shape == (b, 3) and out.lon_logits.shape == (b, 3)
+        assert torch.isfinite(out.traj).all()
+        assert (out.traj[..., 2:4] > 0).all() and (out.traj[..., 4].abs() < 1).all()
+        assert out.most_probable().shape == (b, t_f, 5)
 
 
 def test_ground_truth_never_read() -> None:
@@ -178,7 +178,7 @@ def test_each_ablation_changes_the_model(letter: str) -> None:
     if _count(full) != _count(ablated):
         return
     out_full, out_ablated = full.eval()(batch), ablated.eval()(batch)
-    assert not torch.allclose(out_full["traj"], out_ablated["traj"])
+    assert not torch.allclose(out_full.traj, out_ablated.traj)
 
 
 @pytest.mark.parametrize("letter", ["D", "E", "F"])
@@ -186,14 +186,14 @@ def test_small_ablations(letter: str) -> None:
     small = model(variant="small", ablation=letter)
     assert _count(small) != _count(model(variant="small"))
     out = small(make_batch())
-    assert out["traj"].shape[1] == (1 if letter == "D" else 9)
+    assert out.traj.shape[1] == (1 if letter == "D" else 9)
 
 
 def test_single_mode_under_d() -> None:
     net = model(ablation="D")
     out = net(make_batch())
-    assert out["traj"].shape == (4, 1, 25, 5) and "lat_logits" not in out
-    torch.testing.assert_close(most_probable_mode(out), out["traj"][:, 0])
+    assert out.traj.shape == (4, 1, 25, 5) and out.lat_logits is None
+    torch.testing.assert_close(out.most_probable(), out.traj[:, 0])
 
 
 @pytest.mark.parametrize("variant", ["full", "small"])
@@ -251,22 +251,22 @@ def test_mixture_nll_and_ground_truth_mode() -> None:
     net = model().eval()
     batch = make_batch()
     out = net(batch)
-    target = out["traj"][:, 4, :, :2] + 0.5 * torch.randn(4, 25, 2)
+    target = out.traj[:, 4, :, :2] + 0.5 * torch.randn(4, 25, 2)
     nll = mixture_nll(out, target)
     assert nll.shape == (4, 25)
-    p_lat, p_lon = out["lat_logits"].softmax(-1), out["lon_logits"].softmax(-1)
+    p_lat, p_lon = out.lat_logits.softmax(-1), out.lon_logits.softmax(-1)
     dens = torch.zeros(4, 25)
     for m in range(9):
         w = p_lat[:, m // 3] * p_lon[:, m % 3]
-        dens += w[:, None] * torch.exp(-bivariate_nll(out["traj"][:, m], target))
+        dens += w[:, None] * torch.exp(-bivariate_nll(out.traj[:, m], target))
     torch.testing.assert_close(nll, -dens.log(), rtol=1e-4, atol=1e-4)
-    gt = ground_truth_mode(out, batch["lat_maneuver"], batch["lon_maneuver"])
+    gt = out.maneuver_mode(batch["lat_maneuver"], batch["lon_maneuver"])
     m = batch["lat_maneuver"] * 3 + batch["lon_maneuver"]
-    torch.testing.assert_close(gt, out["traj"][torch.arange(4), m])
+    torch.testing.assert_close(gt, out.traj[torch.arange(4), m])
     assert maneuver_ce(out, batch["lat_maneuver"], batch["lon_maneuver"]) > 0
     single = model(ablation="D").eval()(batch)
     torch.testing.assert_close(
-        mixture_nll(single, batch["fut"]), bivariate_nll(single["traj"][:, 0], batch["fut"])
+        mixture_nll(single, batch["fut"]), bivariate_nll(single.traj[:, 0], batch["fut"])
     )
 
 
@@ -300,9 +300,9 @@ def test_no_rss_switch_changes_the_output_not_the_blocks(variant: str) -> None:
     assert parameter_table(no_rss) == parameter_table(full)
     batch = make_batch()
     out_full, out_no_rss = full.eval()(batch), no_rss.eval()(batch)
-    assert not torch.allclose(out_full["traj"], out_no_rss["traj"])
+    assert not torch.allclose(out_full.traj, out_no_rss.traj)
     zero_limits = model(variant=variant, use_rss=False, rss=RSSParams(a_max=9.0, b_max=9.5))
-    torch.testing.assert_close(zero_limits.eval()(batch)["traj"], out_no_rss["traj"])
+    torch.testing.assert_close(zero_limits.eval()(batch).traj, out_no_rss.traj)
 
 
 def test_mean_velocity_anchor() -> None:
@@ -341,7 +341,7 @@ def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
     out = model(multimodal=False).eval()(batch)
     per_sample = [
         forecast_loss(
-            {k: v[i : i + 1] for k, v in out.items()},
+            out.rows(slice(i, i + 1)),
             {k: v[i : i + 1] for k, v in batch.items()},
             nll=False,
         )["traj"]
@@ -379,7 +379,6 @@ def test_benchmark_type_weights_weigh_classes_as_wsade() -> None:
 def test_decoding_the_ground_truth_maneuvers_only_gives_their_mode_of_the_full_pass(network):
     """Training decodes the ground-truth mode only (``maneuvers=``): the same trajectory as that
     mode of the 9-mode (CS-LSTM: 6-mode) pass, and the same maneuver logits."""
-    from safecast.losses import ground_truth_mode
     from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
 
     torch.manual_seed(0)
@@ -393,7 +392,7 @@ def test_decoding_the_ground_truth_maneuvers_only_gives_their_mode_of_the_full_p
     lon = torch.tensor([0, 0, 1, 2, 2, 1])
     full = net(batch)
     one = net(batch, (lat, lon))
-    assert one["traj"].shape == (6, 1, 5, 5)
-    torch.testing.assert_close(one["traj"][:, 0], ground_truth_mode(full, lat, lon))
-    torch.testing.assert_close(ground_truth_mode(one, lat, lon), ground_truth_mode(full, lat, lon))
-    torch.testing.assert_close(one["lat_logits"], full["lat_logits"])
+    assert one.traj.shape == (6, 1, 5, 5)
+    torch.testing.assert_close(one.traj[:, 0], full.maneuver_mode(lat, lon))
+    torch.testing.assert_close(one.maneuver_mode(lat, lon), full.maneuver_mode(lat, lon))
+    torch.testing.assert_close(one.lat_logits, full.lat_logits)

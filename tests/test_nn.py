@@ -6,6 +6,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from safecast.forecast import Forecast
 from safecast.nn import (
     N_MODES,
     FeatureFusion,
@@ -18,10 +19,6 @@ from safecast.nn import (
     UncertaintyGAT,
     dig_adjacency,
     dsg_adjacency,
-    mixture_mean,
-    mode_log_probs,
-    most_probable_mode,
-    point_forecast,
 )
 from safecast.nn.gat import attention_bias
 
@@ -176,17 +173,17 @@ def test_fusion_ignores_unobserved_key_steps() -> None:
 def test_decoder_layout_and_constraints() -> None:
     dec = ManeuverDecoder(64, t_f=7)
     out = dec(torch.randn(4, 64))
-    assert out["traj"].shape == (4, N_MODES, 7, 5)
-    assert out["lat_logits"].shape == (4, 3) and out["lon_logits"].shape == (4, 3)
-    assert (out["traj"][..., 2:4] > 0).all() and (out["traj"][..., 4].abs() < 1).all()
+    assert out.traj.shape == (4, N_MODES, 7, 5)
+    assert out.lat_logits.shape == (4, 3) and out.lon_logits.shape == (4, 3)
+    assert (out.traj[..., 2:4] > 0).all() and (out.traj[..., 4].abs() < 1).all()
     single = ManeuverDecoder(64, t_f=7, multimodal=False)(torch.randn(4, 64))
-    assert single["traj"].shape == (4, 1, 7, 5) and "lat_logits" not in single
+    assert single.traj.shape == (4, 1, 7, 5) and single.lat_logits is None
 
 
 def test_decoder_modes_follow_their_maneuver_condition() -> None:
     dec = ManeuverDecoder(16, t_f=3)
     f = torch.randn(2, 16)
-    traj = dec(f)["traj"]
+    traj = dec(f).traj
     assert not torch.allclose(traj[:, 0], traj[:, 1]), "modes are conditioned differently"
     lat_oh, lon_oh = dec.modes[:, :3], dec.modes[:, 3:]
     assert torch.equal(lat_oh.argmax(1) * 3 + lon_oh.argmax(1), torch.arange(9))
@@ -194,25 +191,24 @@ def test_decoder_modes_follow_their_maneuver_condition() -> None:
 
 def test_most_probable_mode() -> None:
     traj = torch.arange(2 * 9, dtype=torch.float32).view(2, 9, 1, 1).expand(2, 9, 4, 5)
-    out = {
-        "traj": traj,
-        "lat_logits": torch.tensor([[0.0, 5.0, 0.0], [9.0, 0.0, 0.0]]),
-        "lon_logits": torch.tensor([[0.0, 0.0, 3.0], [0.0, 2.0, 0.0]]),
-    }
-    best = most_probable_mode(out)
+    out = Forecast(
+        traj=traj,
+        lat_logits=torch.tensor([[0.0, 5.0, 0.0], [9.0, 0.0, 0.0]]),
+        lon_logits=torch.tensor([[0.0, 0.0, 3.0], [0.0, 2.0, 0.0]]),
+    )
+    best = out.most_probable()
     assert best.shape == (2, 4, 5)
     assert best[0, 0, 0].item() == 1 * 3 + 2 and best[1, 0, 0].item() == 9 + 0 * 3 + 1
-    assert torch.equal(most_probable_mode({"traj": traj[:, :1]}), traj[:, 0])
+    assert torch.equal(Forecast(traj[:, :1]).most_probable(), traj[:, 0])
 
 
 def test_mixture_mean_weighs_every_mode_by_its_probability() -> None:
     torch.manual_seed(0)
-    out = {"traj": torch.randn(2, 9, 4, 5), "lat_logits": torch.randn(2, 3)}
-    out["lon_logits"] = torch.randn(2, 3)
-    weights = mode_log_probs(out).exp()
-    expected = torch.einsum("bm,bmtc->btc", weights, out["traj"][..., :2])
-    torch.testing.assert_close(mixture_mean(out), expected)
-    torch.testing.assert_close(point_forecast(out, "mixture_mean"), expected)
-    torch.testing.assert_close(point_forecast(out, "mode"), most_probable_mode(out)[..., :2])
-    one = {"traj": out["traj"][:, :1]}
-    torch.testing.assert_close(mixture_mean(one), one["traj"][:, 0, :, :2])
+    out = Forecast(torch.randn(2, 9, 4, 5), torch.randn(2, 3), torch.randn(2, 3))
+    weights = out.mode_log_probs().exp()
+    expected = torch.einsum("bm,bmtc->btc", weights, out.traj[..., :2])
+    torch.testing.assert_close(out.mixture_mean(), expected)
+    torch.testing.assert_close(out.point("mixture_mean"), expected)
+    torch.testing.assert_close(out.point("mode"), out.most_probable()[..., :2])
+    one = Forecast(out.traj[:, :1])
+    torch.testing.assert_close(one.mixture_mean(), one.traj[:, 0, :, :2])

@@ -19,11 +19,11 @@ Per batch (paper Sec. 4 "Model"; sizes from its Sec. 4.4 "Implementation details
    every future step to an LSTM(128) whose ``Linear(128, 5)`` output gives the bivariate
    Gaussian ``(μx, μy, σx, σy, ρ)`` of that step (Sec. 3, "Problem formulation").
 
-Output as ``safecast.nn.decoder``: ``traj [B, 6, T_f, 5]`` with mode ``m = lat * 2 + lon``,
-``lat_logits [B, 3]``, ``lon_logits [B, 2]``; the framework's 3-class longitudinal labels meet
-these logits through ``decoder.lon_labels_for``. All 6 modes are always decoded (the paper's
-training decodes only the true maneuver; selecting that mode in the loss trains the same
-function, and labels never enter ``forward``).
+Output: a ``safecast.forecast.Forecast``, ``traj [B, 6, T_f, 5]`` with mode
+``m = lat * 2 + lon``, ``lat_logits [B, 3]``, ``lon_logits [B, 2]``; the framework's 3-class
+longitudinal labels meet these logits through ``forecast.lon_labels_for``. All 6 modes are
+always decoded (the paper's training decodes only the true maneuver; selecting that mode in the
+loss trains the same function, and labels never enter ``forward``).
 
 Departures from the paper, documented where made: metres instead of feet; masked history steps
 leave the encoder state unchanged (``CSLSTM.encode``); a neighbour is placed by lane ids when
@@ -35,14 +35,15 @@ from the constant-velocity extrapolation.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import torch
 from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity
 from safecast.data.contract import LatManeuver
-from safecast.nn.decoder import LOG_SIGMA_RANGE, RHO_MAX, lon_labels_for
+from safecast.forecast import Forecast, lon_labels_for
+from safecast.nn.decoder import LOG_SIGMA_RANGE, RHO_MAX
 from safecast.safety.rss import LANE_WIDTH
 
 FOOT = 0.3048
@@ -67,9 +68,6 @@ class CSLSTMConfig:
     ``cv_anchor`` (ours, off: the paper's plain output): decoded means are offsets from the
     target's constant-velocity extrapolation (``safecast.baselines.constant_velocity``).
     """
-
-    multimodal: ClassVar[bool] = True
-    """Always maneuver based (read by the evaluation as ``SafeCastConfig.multimodal``)."""
 
     t_f: int = 25
     dt: float = 0.2
@@ -151,8 +149,8 @@ def social_grid_cells(
 
 
 class CSLSTM(nn.Module):
-    """CS-LSTM; ``forward(batch) -> {"traj": [B, 6, T_f, 5], "lat_logits": [B, 3],
-    "lon_logits": [B, 2]}`` (module docstring). Reads ``hist[..., :2]``, ``hist_mask`` and
+    """CS-LSTM; ``forward(batch)`` → a ``Forecast`` (``traj [B, 6, T_f, 5]``, ``lat_logits
+    [B, 3]``, ``lon_logits [B, 2]``; module docstring). Reads ``hist[..., :2]``, ``hist_mask`` and
     ``lane``; ground-truth maneuvers are never read from the batch. Training passes them as
     ``maneuvers = (lat, lon)`` (the framework's 3-class ``lon``) to decode only their mode, the
     one the loss reads (``traj [B, 1, T_f, 5]``). Any ``B``, ``N >= 1`` and ``T_h``."""
@@ -197,7 +195,7 @@ class CSLSTM(nn.Module):
 
     def forward(
         self, batch: dict[str, Tensor], maneuvers: tuple[Tensor, Tensor] | None = None
-    ) -> dict[str, Tensor]:
+    ) -> Forecast:
         c = self.config
         dtype = self.output.weight.dtype
         hist, mask, lane = batch["hist"], batch["hist_mask"].bool(), batch["lane"]
@@ -218,7 +216,6 @@ class CSLSTM(nn.Module):
         social = self.social_pool(social).flatten(1)
         context = torch.cat((social, self.act(self.dynamics_embedding(h[:b]))), 1)
 
-        out = {"lat_logits": self.lat_head(context), "lon_logits": self.lon_head(context)}
         modes = self.modes.to(dtype)
         if maneuvers is None:
             rows = torch.cat(
@@ -234,5 +231,5 @@ class CSLSTM(nn.Module):
             mu = mu + constant_velocity(batch, c.t_f, c.dt).to(dtype)[:, None]
         sigma = raw[..., 2:4].clamp(*LOG_SIGMA_RANGE).exp()
         rho = RHO_MAX * torch.tanh(raw[..., 4:5])
-        out["traj"] = torch.cat((mu, sigma, rho), -1)
-        return out
+        traj = torch.cat((mu, sigma, rho), -1)
+        return Forecast(traj, self.lat_head(context), self.lon_head(context))

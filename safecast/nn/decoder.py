@@ -1,24 +1,18 @@
 """Multimodal maneuver decoder (paper Eqs. M, P(Y|X), ε = f_dec, Eq. decoder).
 
-Output layout (``SafeCast.forward``): ``traj [B, M, T_f, 5]`` = ``(μx, μy, σx, σy, ρ)`` in metres,
-target frame; mode ``m = lat * 3 + lon`` (``LatManeuver``/``LonManeuver`` order), ``M = 9``, or
-``M = 1`` without the maneuver heads (ablation D, then ``lat_logits``/``lon_logits`` are absent).
-
-The mode helpers below read the number of longitudinal classes ``n_lon`` from
-``out["lon_logits"].shape[-1]``: 3 for SafeCast, 2 for CS-LSTM (``safecast.nn.cslstm``, normal /
-braking, ``M = 6``, ``m = lat * 2 + lon``). ``lon_labels_for`` maps the framework's 3-class
-labels onto such a head wherever labels meet logits.
+It returns a :class:`~safecast.forecast.Forecast`: ``traj [B, M, T_f, 5]`` =
+``(μx, μy, σx, σy, ρ)`` in metres, target frame; mode ``m = lat * 3 + lon``
+(``LatManeuver``/``LonManeuver`` order), ``M = 9``, or ``M = 1`` without the maneuver heads
+(ablation D: no logits).
 """
 
 from __future__ import annotations
 
-from typing import Literal
-
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from safecast.data.contract import LatManeuver, LonManeuver
+from safecast.forecast import Forecast
 from safecast.nn.temporal import mlp
 
 N_LAT = len(LatManeuver)
@@ -85,19 +79,16 @@ class ManeuverDecoder(nn.Module):
 
     def forward(
         self, f: Tensor, anchor: Tensor | None = None, modes: Tensor | None = None
-    ) -> dict[str, Tensor]:
-        """``f [B, C]`` → ``{"traj": [B, M, T_f, 5], "lat_logits": [B, 3], "lon_logits": ...}``.
+    ) -> Forecast:
+        """``f [B, C]`` → the forecast (``traj [B, M, T_f, 5]``, logits ``[B, 3]`` each).
 
         ``anchor [B, T_f, 2]``, when given, is added to every mode's means.
         """
         b = f.shape[0]
-        out: dict[str, Tensor] = {}
+        lat_logits = lon_logits = None
         if self.multimodal:
-            out["lat_logits"] = self.lat_head(f)
-            out["lon_logits"] = self.lon_head(f)
-            probs = torch.cat(
-                (out["lat_logits"].softmax(-1), out["lon_logits"].softmax(-1)), -1
-            ).detach()
+            lat_logits, lon_logits = self.lat_head(f), self.lon_head(f)
+            probs = torch.cat((lat_logits.softmax(-1), lon_logits.softmax(-1)), -1).detach()
             conditions = self.modes.to(f.dtype)
             if modes is None:
                 rows = torch.cat(
@@ -121,64 +112,5 @@ class ManeuverDecoder(nn.Module):
             mu = mu + anchor.repeat_interleave(n_modes, 0)
         sigma = raw[..., 2:4].clamp(*LOG_SIGMA_RANGE).exp()
         rho = RHO_MAX * torch.tanh(raw[..., 4:5])
-        out["traj"] = torch.cat((mu, sigma, rho), -1).reshape(b, -1, self.t_f, 5)
-        return out
-
-
-def lon_labels_for(lon: Tensor, n_lon: int) -> Tensor:
-    """The framework's ``LonManeuver`` labels as labels of an ``n_lon``-class longitudinal head.
-
-    ``n_lon = 3``: unchanged. ``n_lon = 2`` (CS-LSTM, "Maneuver classes": normal driving,
-    braking): ``DECELERATE`` → 1 (braking), ``CONSTANT`` and ``ACCELERATE`` → 0 (normal).
-    """
-    if n_lon == N_LON:
-        return lon.long()
-    if n_lon == 2:
-        return (lon.long() == LonManeuver.DECELERATE).long()
-    raise ValueError(f"no longitudinal label map for {n_lon} classes (only 2 or {N_LON})")
-
-
-def mode_log_probs(out: dict[str, Tensor]) -> Tensor:
-    """``log P(lat) + log P(lon)`` per mode, ``[B, M]``, ``m = lat * n_lon + lon`` (zeros
-    ``[B, 1]`` for one mode)."""
-    if "lat_logits" not in out:
-        return out["traj"].new_zeros(out["traj"].shape[0], 1)
-    lat = F.log_softmax(out["lat_logits"], -1)
-    lon = F.log_softmax(out["lon_logits"], -1)
-    return (lat[:, :, None] + lon[:, None, :]).flatten(1)
-
-
-def select_mode(out: dict[str, Tensor], mode: Tensor) -> Tensor:
-    """``traj[b, mode[b]]`` → ``[B, T_f, 5]``."""
-    traj = out["traj"]
-    index = mode.to(torch.long).view(-1, 1, 1, 1).expand(-1, 1, *traj.shape[2:])
-    return traj.gather(1, index).squeeze(1)
-
-
-def most_probable_mode(out: dict[str, Tensor]) -> Tensor:
-    """The mode argmax lateral × argmax longitudinal (the single mode under ablation D),
-    ``[B, T_f, 5]`` — the mode RMSE/ADE/FDE score (docs/design.md, "Evaluation protocol")."""
-    if "lat_logits" not in out:
-        return out["traj"][:, 0]
-    n_lon = out["lon_logits"].shape[-1]
-    mode = out["lat_logits"].argmax(-1) * n_lon + out["lon_logits"].argmax(-1)
-    return select_mode(out, mode)
-
-
-def mixture_mean(out: dict[str, Tensor]) -> Tensor:
-    """The mean of the whole mixture, ``Σ_m P(m) μ_m``, ``[B, T_f, 2]`` (the single mode's mean
-    under ablation D): the point forecast of least expected squared error under the model."""
-    weights = mode_log_probs(out).exp().to(out["traj"].dtype)
-    return (weights[:, :, None, None] * out["traj"][..., :2]).sum(1)
-
-
-PointForecast = Literal["mode", "mixture_mean"]
-"""Which trajectory RMSE/ADE/FDE score and ``predict`` submits: the most probable mode's means
-(the paper's protocol) or the mixture mean (docs/design.md, "Evaluation protocol")."""
-
-
-def point_forecast(out: dict[str, Tensor], kind: PointForecast) -> Tensor:
-    """The ``kind`` point forecast of ``out``, ``[B, T_f, 2]``."""
-    if kind == "mixture_mean":
-        return mixture_mean(out)
-    return most_probable_mode(out)[..., :2]
+        traj = torch.cat((mu, sigma, rho), -1).reshape(b, -1, self.t_f, 5)
+        return Forecast(traj, lat_logits, lon_logits)
