@@ -17,6 +17,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from safecast.data.contract import LonManeuver
+from safecast.gaussian import bivariate_nll
 
 PointForecast = Literal["mode", "mixture_mean"]
 """Which trajectory RMSE/ADE/FDE score and ``predict`` submits: the most probable mode's means
@@ -98,6 +99,13 @@ class Forecast:
         if kind == "mixture_mean":
             return self.mixture_mean()
         return self.most_probable()[..., :2]
+
+    def nll(self, target: Tensor) -> Tensor:
+        """Per-sample, per-step NLL of the whole mixture at ``target [B, T_f, 2]``, ``[B, T_f]``:
+        ``−log Σ_m P(lat_m) P(lon_m) N(y_t; μ_mt, Σ_mt)`` (log-sum-exp over the modes; one
+        Gaussian without maneuver heads). Mask the result with ``fut_mask``."""
+        log_p = -bivariate_nll(self.traj, target[:, None])
+        return -torch.logsumexp(self.mode_log_probs()[:, :, None] + log_p, 1)
 
     def rows(self, index: slice | Tensor) -> Forecast:
         """The forecast of the batch rows ``index``."""

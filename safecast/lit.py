@@ -19,7 +19,6 @@ import torch
 from lightning.pytorch.callbacks import Callback
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
-from torchmetrics import MetricCollection
 
 from safecast import losses
 from safecast.augment import random_mirror
@@ -29,17 +28,7 @@ from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
 from safecast.forecast import Forecast, PointForecast
-from safecast.metrics import (
-    ADEFDE,
-    CollisionRate,
-    EllipseCoverage,
-    HorizonRMSE,
-    ManeuverAccuracy,
-    MeanNLL,
-    MixtureCoverage,
-    PerTypeADEFDE,
-    RSSViolationRate,
-)
+from safecast.metrics import ForecastMetrics
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
 from safecast.nn.cslstm import CSLSTMConfig
@@ -61,20 +50,6 @@ def test_results(logged: dict[str, float]) -> dict[str, dict[str, float]]:
         if prefix in rows:
             results.setdefault(rows[prefix], {})[name] = float(value)
     return results
-
-
-def _trajectory_metrics(
-    rate_hz: float, horizons_s: tuple[float, ...], t_f: int, per_type: bool
-) -> MetricCollection:
-    metrics = {
-        "rmse": HorizonRMSE(rate_hz, horizons_s, num_steps=t_f),
-        "adefde": ADEFDE(),
-        "rss": RSSViolationRate(dt=1.0 / rate_hz),
-        "collision": CollisionRate(),
-    }
-    if per_type:
-        metrics["per_type"] = PerTypeADEFDE()
-    return MetricCollection(metrics, compute_groups=False)
 
 
 class SafeCastModule(L.LightningModule):
@@ -186,29 +161,26 @@ class SafeCastModule(L.LightningModule):
         weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
         self.register_buffer("type_weights", weights, persistent=False)
         t_f = self.config.t_f
-        self.eval_metrics = nn.ModuleDict(
-            {
-                stage: EvaluationMetrics(
-                    rate_hz,
-                    horizons_s,
-                    t_f,
-                    per_type_metrics,
-                    mixture=stage == "test",
-                    point=point_forecast,
-                )
-                for stage in ("val", "test")
-            }
-        )
         self.references = nn.ModuleDict(
             {
                 prefix: ConstantVelocity(dt=1.0 / rate_hz, t_f=t_f, velocity=velocity)
                 for prefix, (_, velocity) in REFERENCES.items()
             }
         )
-        self.reference_metrics = nn.ModuleDict(
+        scored = {"val": True, "test": True, **dict.fromkeys(REFERENCES, False)}
+        self.scores = nn.ModuleDict(
             {
-                prefix: _trajectory_metrics(rate_hz, horizons_s, t_f, per_type_metrics)
-                for prefix in REFERENCES
+                prefix: ForecastMetrics(
+                    rate_hz,
+                    horizons_s,
+                    t_f,
+                    per_type_metrics,
+                    distribution=own,
+                    mixture=prefix == "test",
+                    point=point_forecast,
+                    prefix=f"{prefix}/",
+                )
+                for prefix, own in scored.items()
             }
         )
 
@@ -326,11 +298,10 @@ class SafeCastModule(L.LightningModule):
 
     def _evaluate(self, batch: dict[str, Tensor], stage: str) -> None:
         params = self.rss or self.config.rss
-        self.eval_metrics[stage].update(self.net(batch), batch, params)
+        self.scores[stage].update(self.net(batch), batch, params)
         if stage == "test":
             for prefix, reference in self.references.items():
-                pred = reference(batch).most_probable()[..., :2]
-                _update(self.reference_metrics[prefix], pred, batch, params)
+                self.scores[prefix].update(reference(batch), batch, params)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         self._evaluate(batch, "val")
@@ -339,18 +310,15 @@ class SafeCastModule(L.LightningModule):
         self._evaluate(batch, "test")
 
     def on_validation_epoch_end(self) -> None:
-        self._log_epoch("val")
+        self._log_scores("val")
 
     def on_test_epoch_end(self) -> None:
-        self._log_epoch("test")
-        for prefix in REFERENCES:
-            values = _flatten(self.reference_metrics[prefix].compute())
-            self.reference_metrics[prefix].reset()
-            self.log_dict({f"{prefix}/{k}": v for k, v in values.items()})
+        self._log_scores("test", *REFERENCES)
 
-    def _log_epoch(self, stage: str) -> None:
-        values = self.eval_metrics[stage].compute_and_reset()
-        self.log_dict({f"{stage}/{k}": v for k, v in values.items()})
+    def _log_scores(self, *prefixes: str) -> None:
+        for prefix in prefixes:
+            self.log_dict(self.scores[prefix].compute())
+            self.scores[prefix].reset()
 
     def predict_step(self, batch: dict[str, Tensor], batch_idx: int) -> dict[str, Tensor]:
         out = self.net(batch)
@@ -375,80 +343,3 @@ class SafeCastModule(L.LightningModule):
             "optimizer": optimizer,
             "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"},
         }
-
-
-def _update(
-    metrics: MetricCollection, pred: Tensor, batch: dict[str, Tensor], rss: RSSParams
-) -> None:
-    """Trajectory metrics of the predicted means ``pred [B, T_f, 2]``; RSS violations against
-    the safe distances of ``rss``; collisions of the target's box."""
-    fut, mask = batch["fut"], batch["fut_mask"]
-    metrics["rmse"].update(pred, fut, mask)
-    metrics["adefde"].update(pred, fut, mask)
-    metrics["rss"].update(pred, batch, rss)
-    metrics["collision"].update(pred, batch)
-    if "per_type" in metrics:
-        metrics["per_type"].update(pred, fut, mask, batch["agent_type"][:, 0])
-
-
-class EvaluationMetrics(nn.Module):
-    """One stage's metrics: trajectory (of the ``point`` forecast), mixture NLL, 1σ/2σ ellipse
-    coverage of the most probable mode and (``mixture``: the test stage, Monte Carlo) of the
-    whole mixture's matching regions (calibration), maneuver accuracy."""
-
-    def __init__(
-        self,
-        rate_hz: float,
-        horizons_s: tuple[float, ...],
-        t_f: int,
-        per_type: bool,
-        mixture: bool = False,
-        point: PointForecast = "mode",
-    ) -> None:
-        super().__init__()
-        self.point = point
-        self.trajectory = _trajectory_metrics(rate_hz, horizons_s, t_f, per_type)
-        self.nll = MeanNLL(rate_hz, horizons_s, num_steps=t_f)
-        self.coverage = nn.ModuleList(
-            EllipseCoverage(rate_hz, k, horizons_s=horizons_s, num_steps=t_f) for k in (1, 2)
-        )
-        self.mixture = (
-            MixtureCoverage(rate_hz, horizons_s=horizons_s, num_steps=t_f) if mixture else None
-        )
-        self.maneuver = ManeuverAccuracy()
-
-    def update(self, out: Forecast, batch: dict[str, Tensor], rss: RSSParams) -> None:
-        mode = out.most_probable()
-        _update(self.trajectory, out.point(self.point), batch, rss)
-        self.nll.update(losses.mixture_nll(out, batch["fut"]), batch["fut_mask"])
-        for coverage in self.coverage:
-            coverage.update(mode, batch["fut"], batch["fut_mask"])
-        if self.mixture is not None:
-            self.mixture.update(out.traj, out.mode_log_probs(), batch["fut"], batch["fut_mask"])
-        if out.lat_logits is not None and out.lon_logits is not None:
-            self.maneuver.update(
-                out.lat_logits, batch["lat_maneuver"], out.lon_logits, batch["lon_maneuver"]
-            )
-
-    def compute_and_reset(self) -> dict[str, float]:
-        """The stage's values (maneuver accuracy for forecasts with maneuver heads), then reset."""
-        values = _flatten(self.trajectory.compute())
-        values.update({k: float(v) for k, v in self.nll.compute().items()})
-        for coverage in [*self.coverage, *([self.mixture] if self.mixture is not None else [])]:
-            values.update({k: float(v) for k, v in coverage.compute().items()})
-            coverage.reset()
-        if self.maneuver.update_called:
-            values.update({k: float(v) for k, v in self.maneuver.compute().items()})
-        for metric in (self.trajectory, self.nll, self.maneuver):
-            metric.reset()
-        return values
-
-
-def _flatten(values: dict[str, Any]) -> dict[str, float]:
-    flat: dict[str, float] = {}
-    for key, value in values.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value))
-        else:
-            flat[key] = float(value)
-    return flat

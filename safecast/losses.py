@@ -60,17 +60,6 @@ def maneuver_ce(
     return masked_mean(ce, torch.ones_like(ce, dtype=torch.bool) if mask is None else mask, weight)
 
 
-def mixture_nll(out: Forecast, target: Tensor) -> Tensor:
-    """Per-sample, per-step NLL of the full mixture, ``[B, T_f]``:
-
-    ``−log Σ_m P(lat_m) P(lon_m) N(y_t; μ_mt, Σ_mt)`` (log-sum-exp over the 9 modes, 6 for
-    CS-LSTM; one Gaussian under ablation D). Mask the result with ``fut_mask`` for the NLL metric.
-    """
-    log_w = out.mode_log_probs()[:, :, None]
-    log_p = -bivariate_nll(out.traj, target[:, None])
-    return -torch.logsumexp(log_w + log_p, 1)
-
-
 def forecast_loss(
     out: Forecast,
     batch: dict[str, Tensor],

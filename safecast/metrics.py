@@ -3,7 +3,7 @@
 Every metric is a ``torchmetrics.Metric`` whose states are sums and counts reduced with
 ``dist_reduce_fx="sum"``, so results are exact across batches and under DDP. Sums are kept in
 float64. Trajectory metrics take the point forecast, already made by the caller (the mixture
-mean or the most probable mode's mean, ``nn.decoder.point_forecast``):
+mean or the most probable mode's mean, ``Forecast.point``):
 
     pred      [B, T_f, 2]  predicted x, y (target frame, metres)
     fut       [B, T_f, 2]  ground truth
@@ -23,12 +23,12 @@ from typing import Any
 
 import torch
 from torch import Tensor
-from torchmetrics import Metric
+from torchmetrics import Metric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy
 from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver
-from safecast.forecast import lon_labels_for
+from safecast.forecast import Forecast, PointForecast, lon_labels_for
 from safecast.gaussian import bivariate_nll
 from safecast.safety.collisions import colliding_steps
 from safecast.safety.params import RSSParams
@@ -171,13 +171,15 @@ class MeanNLL(_PerStepMean):
     returns the curve ``[num_steps]``. Values at masked steps are ignored, even if not finite.
     """
 
-    def update(self, nll: Tensor, mask: Tensor) -> None:
-        """Accumulate ``nll [B,T_f]`` where ``mask [B,T_f]`` is True."""
+    def update(self, nll: Tensor, fut_mask: Tensor) -> None:
+        """Accumulate ``nll [B,T_f]`` where ``fut_mask [B,T_f]`` is True."""
         if nll.ndim != 2:
             raise ValueError(f"nll must be [B, T_f], got {tuple(nll.shape)}")
-        if mask.shape != nll.shape:
-            raise ValueError(f"mask must match nll {tuple(nll.shape)}, got {tuple(mask.shape)}")
-        self._accumulate(nll, mask)
+        if fut_mask.shape != nll.shape:
+            raise ValueError(
+                f"fut_mask must match nll {tuple(nll.shape)}, got {tuple(fut_mask.shape)}"
+            )
+        self._accumulate(nll, fut_mask)
 
     def compute(self) -> dict[str, Tensor]:
         """Overall mean NLL and the mean at each horizon."""
@@ -546,3 +548,78 @@ class RSSViolationRate(_StepRate):
         predicted = violated_steps(pred, batch, params, self.dt)
         true = violated_steps(batch["fut"].to(pred.dtype), batch, params, self.dt)
         self._accumulate(predicted, true, valid)
+
+
+class ForecastMetrics(MetricCollection):
+    """Every metric of one evaluation stage as one ``MetricCollection`` with one update call,
+    ``update(forecast, batch, rss)``.
+
+    The collection derives the shared inputs once — the ``point`` forecast (``pred``), the
+    batch's ``fut``/``fut_mask``/target ``agent_type``, and with ``distribution`` the mixture
+    NLL, the most probable mode, the mode weights and the maneuver logits — and each member
+    takes the ones its ``update`` names (torchmetrics' keyword filtering). Members: RMSE per
+    horizon, ADE/FDE, RSS-violation and collision rates, per-type ADE/FDE and WSADE
+    (``per_type``); with ``distribution`` (the network's own forecasts; not the kinematic
+    references) the NLL, 1σ/2σ ellipse coverage, maneuver accuracy (scored only for forecasts
+    with maneuver heads) and, with ``mixture`` (test), the Monte Carlo mixture coverage.
+    ``compute()`` is one flat ``{name: value}`` dict, keys prefixed by ``prefix``.
+    """
+
+    def __init__(
+        self,
+        rate_hz: float,
+        horizons_s: Sequence[float],
+        t_f: int,
+        per_type: bool = False,
+        distribution: bool = True,
+        mixture: bool = False,
+        point: PointForecast = "mode",
+        prefix: str = "",
+    ) -> None:
+        steps = {"horizons_s": tuple(horizons_s), "num_steps": t_f}
+        metrics: dict[str, Metric] = {
+            "rmse": HorizonRMSE(rate_hz, **steps),
+            "adefde": ADEFDE(),
+            "rss": RSSViolationRate(dt=1.0 / rate_hz),
+            "collision": CollisionRate(),
+        }
+        if per_type:
+            metrics["per_type"] = PerTypeADEFDE()
+        if distribution:
+            metrics["nll"] = MeanNLL(rate_hz, **steps)
+            for k in ELLIPSE_NOMINAL:
+                metrics[f"cover{k}"] = EllipseCoverage(rate_hz, k, **steps)
+            metrics["maneuver"] = ManeuverAccuracy()
+        if mixture:
+            metrics["mixture"] = MixtureCoverage(rate_hz, **steps)
+        super().__init__(metrics, compute_groups=False)
+        self.point = point
+        self.key_prefix = prefix
+
+    def update(  # type: ignore[override]
+        self, forecast: Forecast, batch: Mapping[str, Tensor], rss: RSSParams
+    ) -> None:
+        """Score ``forecast`` against ``batch`` (RSS safe distances from ``rss``)."""
+        fut, fut_mask = batch["fut"], batch["fut_mask"]
+        inputs: dict[str, Any] = {
+            "pred": forecast.point(self.point), "fut": fut, "fut_mask": fut_mask,
+            "batch": batch, "params": rss, "agent_type": batch["agent_type"][:, 0],
+        }  # fmt: skip
+        if "nll" in self:
+            inputs.update(
+                nll=forecast.nll(fut), mode=forecast.most_probable(), traj=forecast.traj,
+                log_w=forecast.mode_log_probs(), lat_pred=forecast.lat_logits,
+                lat_target=batch["lat_maneuver"], lon_pred=forecast.lon_logits,
+                lon_target=batch["lon_maneuver"],
+            )  # fmt: skip
+        for name, metric in self.items(keep_base=True, copy_state=False):
+            if name != "maneuver" or forecast.multimodal:
+                metric.update(**metric._filter_kwargs(**inputs))
+
+    def compute(self) -> dict[str, Tensor]:
+        """Every member's values that were updated, flat, keys prefixed."""
+        values: dict[str, Tensor] = {}
+        for metric in self.values(copy_state=False):
+            if metric.update_called:
+                values.update(metric.compute())
+        return {f"{self.key_prefix}{key}": value for key, value in values.items()}

@@ -16,7 +16,6 @@ from safecast.losses import (
     bivariate_nll,
     forecast_loss,
     maneuver_ce,
-    mixture_nll,
 )
 from safecast.metrics import ManeuverAccuracy
 from safecast.model import parameter_table
@@ -280,7 +279,7 @@ def test_loss_helpers_on_cslstm_output() -> None:
     torch.testing.assert_close(gt, out.traj[torch.arange(6), lat * 2 + braking])
     ce = F.cross_entropy(out.lat_logits, lat) + F.cross_entropy(out.lon_logits, braking)
     torch.testing.assert_close(maneuver_ce(out, lat, lon), ce)
-    nll = mixture_nll(out, batch["fut"])
+    nll = out.nll(batch["fut"])
     assert nll.shape == (6, 25) and torch.isfinite(nll).all()
     near = out.traj[:, 3, :, :2] + 0.1 * torch.randn(6, 25, 2)
     p_lat, p_lon = out.lat_logits.softmax(-1), out.lon_logits.softmax(-1)
@@ -288,7 +287,7 @@ def test_loss_helpers_on_cslstm_output() -> None:
     for m in range(6):
         w = p_lat[:, m // 2] * p_lon[:, m % 2]
         dens += w[:, None] * torch.exp(-bivariate_nll(out.traj[:, m], near))
-    torch.testing.assert_close(mixture_nll(out, near), -dens.log(), rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(out.nll(near), -dens.log(), rtol=1e-4, atol=1e-4)
     best = out.lat_logits.argmax(-1) * 2 + out.lon_logits.argmax(-1)
     torch.testing.assert_close(out.most_probable(), out.mode(best))
     parts = forecast_loss(out, batch)

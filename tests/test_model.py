@@ -17,7 +17,6 @@ from safecast.losses import (
     maneuver_ce,
     masked_mse,
     masked_nll,
-    mixture_nll,
 )
 from safecast.model import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
 from safecast.safety import RSSParams
@@ -252,7 +251,7 @@ def test_mixture_nll_and_ground_truth_mode() -> None:
     batch = make_batch()
     out = net(batch)
     target = out.traj[:, 4, :, :2] + 0.5 * torch.randn(4, 25, 2)
-    nll = mixture_nll(out, target)
+    nll = out.nll(target)
     assert nll.shape == (4, 25)
     p_lat, p_lon = out.lat_logits.softmax(-1), out.lon_logits.softmax(-1)
     dens = torch.zeros(4, 25)
@@ -266,7 +265,7 @@ def test_mixture_nll_and_ground_truth_mode() -> None:
     assert maneuver_ce(out, batch["lat_maneuver"], batch["lon_maneuver"]) > 0
     single = model(ablation="D").eval()(batch)
     torch.testing.assert_close(
-        mixture_nll(single, batch["fut"]), bivariate_nll(single.traj[:, 0], batch["fut"])
+        single.nll(batch["fut"]), bivariate_nll(single.traj[:, 0], batch["fut"])
     )
 
 
