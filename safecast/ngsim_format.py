@@ -4,6 +4,8 @@ frame, feet and feet/s on disk, 10 Hz frames."""
 
 from __future__ import annotations
 
+from safecast.data.contract import AgentType
+
 FEET = 0.3048
 """Metres per foot (NGSIM's length unit)."""
 NGSIM_RATE_HZ = 10.0
@@ -13,3 +15,6 @@ RAW_COLUMNS = (
     "Preceding", "Following", "Space_Headway", "Time_Headway",
 )  # fmt: skip
 """The published column order of ``trajectories-*.txt``."""
+CLASS_TO_TYPE = {1: AgentType.BICYCLE, 2: AgentType.SMALL_VEHICLE, 3: AgentType.BIG_VEHICLE}
+"""``v_Class`` codes (1 motorcycle, 2 car, 3 truck) as agent types (also the CS-LSTM ``.mat``
+layouts' class column)."""

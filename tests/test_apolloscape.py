@@ -14,13 +14,13 @@ from safecast.data.apolloscape import (
     ApolloScapeDataModule,
     apollo_window,
     build_apollo_samples,
-    file_splits,
     full_windows,
     read_apolloscape,
 )
 from safecast.data.contract import AgentType, LatManeuver, LonManeuver, collate
 from safecast.data.dataset import make_sample
 from safecast.data.errors import DataFormatError
+from safecast.data.samples import file_splits
 from safecast.losses import forecast_loss
 from safecast.model import SafeCast, SafeCastConfig
 

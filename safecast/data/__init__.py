@@ -14,8 +14,8 @@ _EXPORTS = {
     "ApolloScapeDataModule": "safecast.data.apolloscape",
     "HighDDataModule": "safecast.data.highd",
     "MoCADDataModule": "safecast.data.mocad",
-    "NGSIMDataModule": "safecast.data.ngsim_datamodule",
-    "SUMODataModule": "safecast.data.ngsim_datamodule",
+    "NGSIMDataModule": "safecast.data.ngsim",
+    "SUMODataModule": "safecast.data.sumo",
     "TrajectoryDataModule": "safecast.data.datamodule",
     "WindowConfig": "safecast.data.samples",
 }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fnmatch
 import glob
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -53,8 +54,10 @@ def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
 class TrajectoryDataModule(L.LightningDataModule):
     """Shared machinery: cached sample sets per file, deterministic splits, loaders.
 
-    Subclasses say which files exist (:meth:`source_files`), how one file becomes sample sets
-    (:meth:`build_file`) and how samples are split (:meth:`split_labels`).
+    ``paths`` are files, directories or globs; the recordings among them are the files whose
+    names match the subclass's ``file_patterns`` (:meth:`source_files`). Subclasses say how one
+    file becomes sample sets (:meth:`build_file`) and how samples are split
+    (:meth:`split_labels`).
 
     ``folds``/``fold`` replace that split by fold ``fold`` of a k-fold cross-validation by
     recording (``safecast.data.folds``): its recordings are the test split, and
@@ -70,11 +73,16 @@ class TrajectoryDataModule(L.LightningDataModule):
     """
 
     reader_name = "base"
+    file_patterns: tuple[str, ...] = ("*.txt", "*.csv", "*.mat")
+    """``fnmatch`` patterns of the recordings' file names (the format's files)."""
+    file_kind = "trajectory files"
+    """What those files are, for the error when ``paths`` holds none."""
     raw_rate_hz: float = 10.0
     """Frame rate of the recordings (Hz); with ``window.step`` it fixes the model rate."""
 
     def __init__(
         self,
+        paths: Sequence[str] = (),
         window: WindowConfig | None = None,
         batch_size: int = 128,
         num_workers: int = 0,
@@ -109,6 +117,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         for name, limit in (max_samples or {}).items():
             require(name in SPLITS, "data.max_samples", name, f"a split name out of {SPLITS}")
             require(limit >= 1, f"data.max_samples.{name}", limit, "an integer >= 1")
+        self.paths = list(paths)
         self.window = window or WindowConfig()
         self.batch_size = batch_size
         self.num_workers = num_workers
@@ -141,7 +150,15 @@ class TrajectoryDataModule(L.LightningDataModule):
         return self.window.fut_len
 
     def source_files(self) -> list[Path]:
-        raise NotImplementedError
+        """The recordings of ``paths``: the files whose names match ``file_patterns``."""
+        found = [
+            p for p in expand_paths(self.paths)
+            if any(fnmatch.fnmatch(p.name, pattern) for pattern in self.file_patterns)
+        ]  # fmt: skip
+        if not found:
+            patterns = ", ".join(self.file_patterns)
+            raise FileNotFoundError(f"no {self.file_kind} ({patterns}) in {self.paths}")
+        return found
 
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         raise NotImplementedError

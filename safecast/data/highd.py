@@ -54,7 +54,7 @@ import pandas as pd
 from safecast.data import cache
 from safecast.data.checks import finite_rows, integer_ids
 from safecast.data.contract import AgentType
-from safecast.data.datamodule import TrajectoryDataModule, expand_paths
+from safecast.data.datamodule import TrajectoryDataModule
 from safecast.data.errors import DataFormatError, DropReport, log
 from safecast.data.parsing import TextSource, numeric_columns, read_csv_table
 from safecast.data.samples import NGSIM_NEIGHBOUR_RANGE_M, SampleSet, WindowConfig, build_samples
@@ -244,15 +244,11 @@ class HighDDataModule(TrajectoryDataModule):
 
     reader_name = "highd"
     raw_rate_hz = 25.0
+    file_patterns = ("*_tracks.csv",)
+    file_kind = "highD XX_tracks.csv files"
 
-    def __init__(
-        self,
-        paths: Sequence[str] = (),
-        window: WindowConfig | None = None,
-        **kwargs: Any,
-    ) -> None:
+    def __init__(self, window: WindowConfig | None = None, **kwargs: Any) -> None:
         super().__init__(window=window or highd_window(25.0), **kwargs)
-        self.paths = list(paths)
         self.derive_window = window is None
 
     @property
@@ -260,12 +256,6 @@ class HighDDataModule(TrajectoryDataModule):
         """5 Hz for derived windows, whatever each recording's ``frameRate``; an explicit window
         counts raw frames of highD's 25 Hz."""
         return MODEL_RATE_HZ if self.derive_window else super().model_rate_hz
-
-    def source_files(self) -> list[Path]:
-        found = [p for p in expand_paths(self.paths) if p.name.endswith("_tracks.csv")]
-        if not found:
-            raise FileNotFoundError(f"no highD XX_tracks.csv files in {self.paths}")
-        return found
 
     def cache_settings(self, path: Path) -> dict[str, object]:
         return {

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from safecast.data import cslstm_mat
-from safecast.data.datamodule import TrajectoryDataModule, expand_paths
+from safecast.data.datamodule import TrajectoryDataModule
 from safecast.data.samples import SampleSet, WindowConfig
 
 MOCAD_RATE_HZ = 10.0
@@ -33,25 +32,19 @@ class MoCADDataModule(TrajectoryDataModule):
     """
 
     reader_name = "mocad"
+    file_patterns = ("*.mat",)
+    file_kind = "MoCAD .mat files (CS-LSTM/HLTP layout)"
 
     def __init__(
         self,
-        paths: Sequence[str] = (),
         scale: float = 1.0,
         rate_hz: float = MOCAD_RATE_HZ,
         window: WindowConfig | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(window=window, **kwargs)
-        self.paths = list(paths)
         self.scale = scale
         self.rate_hz = self.raw_rate_hz = rate_hz
-
-    def source_files(self) -> list[Path]:
-        files = [p for p in expand_paths(self.paths) if p.suffix == ".mat"]
-        if not files:
-            raise FileNotFoundError(f"no MoCAD .mat files (CS-LSTM/HLTP layout) in {self.paths}")
-        return files
 
     def cache_settings(self, path: Path) -> dict[str, object]:
         return {"window": asdict(self.window), "scale": self.scale, "rate_hz": self.rate_hz}

@@ -1,4 +1,5 @@
-"""NGSIM trajectory reader: raw ``trajectories-*.txt`` and the CSV export, feet → metres.
+"""NGSIM: the reader of raw ``trajectories-*.txt`` and the CSV export (feet → metres), and its
+DataModule (which also reads CS-LSTM ``.mat`` files).
 
 Raw files are 18 whitespace-separated columns without header (US-101 / I-80 layout); the CSV
 export of the full data set has a header, extra columns (O_Zone, Location, ...) and column names
@@ -38,18 +39,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from safecast.data import cslstm_mat
 from safecast.data.checks import finite_rows, integer_ids, plausible_lanes
 from safecast.data.contract import AgentType
-from safecast.data.errors import DropReport
+from safecast.data.datamodule import TrajectoryDataModule
+from safecast.data.errors import DropReport, log
 from safecast.data.parsing import TextSource, numeric_columns, read_csv_table, read_table
+from safecast.data.samples import SampleSet, build_samples
 from safecast.data.tracks import Tracks
-from safecast.ngsim_format import FEET, NGSIM_RATE_HZ, RAW_COLUMNS
+from safecast.ngsim_format import CLASS_TO_TYPE, FEET, NGSIM_RATE_HZ, RAW_COLUMNS
 
 REQUIRED = ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_Class", "v_Vel", "v_Acc", "Lane_ID")
 ID_COLUMNS = ("Vehicle_ID", "Frame_ID", "v_Class", "Lane_ID")
 PERIOD_GAP_MS = 60_000.0
 MIN_PERIOD_SHARE = 0.01
-CLASS_TO_TYPE = {1: AgentType.BICYCLE, 2: AgentType.SMALL_VEHICLE, 3: AgentType.BIG_VEHICLE}
 
 
 def read_ngsim(path: Path | str) -> tuple[list[Tracks], DropReport]:
@@ -157,3 +160,23 @@ def _to_tracks(name: str, source: str, frame: pd.DataFrame, report: DropReport) 
 def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
     """``frame[name]`` (float64 once read), all NaN where a CSV export lacks it."""
     return frame[name].to_numpy() if name in frame else np.full(len(frame), np.nan)
+
+
+class NGSIMDataModule(TrajectoryDataModule):
+    """NGSIM US-101 / I-80 (10 Hz, feet on disk, metres inside), CS-LSTM windows at 5 Hz.
+
+    ``paths``: raw ``trajectories-*.txt``, CSV exports or CS-LSTM ``.mat`` files, directories or
+    globs. Raw and CSV recordings are split 70/10/20 by vehicle id; a ``.mat`` file keeps the
+    split its name gives (``Train*``, ``Val*``, ``Test*``), as CS-LSTM's loaders do.
+    """
+
+    reader_name = "ngsim"
+    file_kind = "NGSIM trajectory files"
+
+    def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
+        if path.suffix == ".mat":
+            return cslstm_mat.read_samples(path, self.window)
+        tracks, report = read_ngsim(path)
+        sets = [build_samples(t, self.window) for t in tracks]
+        log.info("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
+        return sets, {"drops": report.to_dict()}

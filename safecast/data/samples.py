@@ -9,6 +9,7 @@ future ``t + step .. t + step*T_f``.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -261,3 +262,11 @@ def target_split(sset: SampleSet, seed: int, fractions: tuple[float, float, floa
     """Split label per sample (int8) from its target vehicle's :func:`assign_split` label."""
     per_vehicle = assign_split(sset.dense.vehicle_id, seed, sset.dense.name, fractions)
     return per_vehicle[sset.target].astype(np.int8)
+
+
+def file_splits(names: Sequence[str], seed: int, fractions: tuple[float, float, float]) -> dict:
+    """Split code (0 train, 1 val, 2 test) per file name: a seeded permutation of the sorted
+    names, cut by ``fractions`` (e.g. 70/10/20 of the files)."""
+    ordered = sorted(set(names))
+    codes = assign_split(np.arange(len(ordered)), seed, "apolloscape-files", fractions)
+    return dict(zip(ordered, codes.tolist(), strict=True))

@@ -1,4 +1,4 @@
-"""NGSIM DataModule (raw txt / CSV export / CS-LSTM .mat) and the SUMO-simulated default."""
+"""The built-in default dataset: SUMO-simulated recordings read as NGSIM raw files."""
 
 from __future__ import annotations
 
@@ -7,43 +7,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from safecast.data import cslstm_mat
-from safecast.data.datamodule import TrajectoryDataModule, expand_paths
-from safecast.data.errors import log
-from safecast.data.ngsim import read_ngsim
-from safecast.data.samples import SampleSet, WindowConfig, build_samples
+from safecast.data.ngsim import NGSIMDataModule
+from safecast.data.samples import WindowConfig
 from safecast.errors import ConfigError
-
-
-class NGSIMDataModule(TrajectoryDataModule):
-    """NGSIM US-101 / I-80 (10 Hz, feet on disk, metres inside), CS-LSTM windows at 5 Hz.
-
-    ``paths``: raw ``trajectories-*.txt``, CSV exports or CS-LSTM ``.mat`` files, directories or
-    globs. Raw and CSV recordings are split 70/10/20 by vehicle id; a ``.mat`` file keeps the
-    split its name gives (``Train*``, ``Val*``, ``Test*``), as CS-LSTM's loaders do.
-    """
-
-    reader_name = "ngsim"
-
-    def __init__(
-        self,
-        paths: Sequence[str] = (),
-        window: WindowConfig | None = None,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(window=window, **kwargs)
-        self.paths = list(paths)
-
-    def source_files(self) -> list[Path]:
-        return expand_paths(self.paths)
-
-    def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
-        if path.suffix == ".mat":
-            return cslstm_mat.read_samples(path, self.window)
-        tracks, report = read_ngsim(path)
-        sets = [build_samples(t, self.window) for t in tracks]
-        log.info("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
-        return sets, {"drops": report.to_dict()}
 
 
 class SUMODataModule(NGSIMDataModule):
