@@ -19,8 +19,10 @@ console = Console()
 
 
 def load_config(path: str | Path) -> DictConfig:
-    """The YAML config ``path`` as the CLI's parser reads it: the files its ``config`` key
-    includes (relative to it) first, then its own keys, dotted ones setting a single option."""
+    """The YAML config ``path`` with the files its ``config`` key includes (relative to it)
+    merged under its own keys, dotted ones (``trainer.max_epochs: 30``) setting one option —
+    what the CLI's parser reads for configs that, like ours, override an included group by
+    dotted keys (a nested block merges deeply here; the parser would replace the group)."""
     path = Path(path)
     loaded = OmegaConf.load(path)
     included = loaded.pop("config", None)

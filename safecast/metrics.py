@@ -562,7 +562,8 @@ class ForecastMetrics(MetricCollection):
     (``per_type``); with ``distribution`` (the network's own forecasts; not the kinematic
     references) the NLL, 1σ/2σ ellipse coverage, maneuver accuracy (scored only for forecasts
     with maneuver heads) and, with ``mixture`` (test), the Monte Carlo mixture coverage.
-    ``compute()`` is one flat ``{name: value}`` dict, keys prefixed by ``prefix``.
+    ``compute()`` is one flat ``{name: value}`` dict, keys prefixed by the collection's
+    ``prefix``.
     """
 
     def __init__(
@@ -592,9 +593,8 @@ class ForecastMetrics(MetricCollection):
             metrics["maneuver"] = ManeuverAccuracy()
         if mixture:
             metrics["mixture"] = MixtureCoverage(rate_hz, **steps)
-        super().__init__(metrics, compute_groups=False)
+        super().__init__(metrics, prefix=prefix or None, compute_groups=False)
         self.point = point
-        self.key_prefix = prefix
 
     def update(  # type: ignore[override]
         self, forecast: Forecast, batch: Mapping[str, Tensor], rss: RSSParams
@@ -622,4 +622,4 @@ class ForecastMetrics(MetricCollection):
         for metric in self.values(copy_state=False):
             if metric.update_called:
                 values.update(metric.compute())
-        return {f"{self.key_prefix}{key}": value for key, value in values.items()}
+        return {f"{self.prefix or ''}{key}": value for key, value in values.items()}
