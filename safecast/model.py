@@ -29,6 +29,7 @@ A–C apply to the full model only (SafeCast-small merges the encoders and has n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
@@ -37,6 +38,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity, mean_velocity
+from safecast.blocking import in_batch_blocks
 from safecast.data.contract import NUM_AGENT_TYPES, AgentType
 from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
@@ -234,23 +236,52 @@ class SafeCast(nn.Module):
         pos = hist[..., :2]
         target_valid = mask[:, :, 0]
         if c.variant == "small":
-            f_t = self.merged_gat(
-                torch.cat((nodes, rss), -1), dig_adjacency(pos, mask, c.d_close), mask, True
+            (f_t,) = self._graph_streams(
+                [(self.merged_gat, torch.cat((nodes, rss), -1), dig_adjacency, c.d_close)],
+                pos,
+                mask,
             )
             return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes)
-        streams = []
-        dig = dig_adjacency(pos, mask, c.d_close)
+        encoders = []
         if c.use_intention:
-            streams.append(self.intention_gat(nodes, dig, mask, True))
+            encoders.append((self.intention_gat, nodes, dig_adjacency, c.d_close))
         if c.use_safety_spatial:
-            dsg = dig if c.dsg_radius == c.d_close else dsg_adjacency(pos, mask, c.dsg_radius)
-            streams.append(self.safety_gat(torch.cat((pos, rss), -1), dsg, mask, True))
-        f_is = self.spatial_merge(streams)
+            encoders.append(
+                (self.safety_gat, torch.cat((pos, rss), -1), dsg_adjacency, c.dsg_radius)
+            )
+        f_is = self.spatial_merge(self._graph_streams(encoders, pos, mask))
         f_t = None
         if c.use_safety_temporal:
             target = torch.cat((nodes[:, :, 0], rss[:, :, 0]), -1)
             f_t = self.temporal_encoder(target, target_valid)
         return self.decoder(self.fusion(f_is, target_valid, f_t), self._anchor(batch), modes)
+
+    def _graph_streams(
+        self,
+        encoders: list[tuple[UncertaintyGAT, Tensor, Callable[..., Tensor], float]],
+        pos: Tensor,
+        mask: Tensor,
+    ) -> list[Tensor]:
+        """The target rows ``[B, T, C]`` of each ``(GAT, nodes, graph builder, radius)``.
+
+        Norm and noise see the whole batch; the graphs and attention run in cache-sized slices
+        of it (``safecast.blocking``), and encoders of the same radius share one graph (the DIG
+        and the DSG by default: same 25 m radius)."""
+        prepared = [gat.prepare(x, mask) for gat, x, _, _ in encoders]
+
+        def streams(pos: Tensor, mask: Tensor, *nodes: Tensor) -> Tensor:
+            graphs: dict[float, Tensor] = {}
+            rows = []
+            for (gat, _, build, radius), v in zip(encoders, nodes, strict=True):
+                if radius not in graphs:
+                    graphs[radius] = build(pos, mask, radius, self_loops=True)
+                rows.append(gat.attend(v, graphs[radius], mask, target_only=True))
+            return torch.stack(rows, -1)
+
+        t, n = mask.shape[1], mask.shape[2]
+        pairs = t * n * n * self.config.gat_heads
+        rows = in_batch_blocks(streams, pos, mask, *prepared, pairs_per_sample=pairs)
+        return list(rows.unbind(-1))
 
     def _anchor(self, batch: dict[str, Tensor]) -> Tensor | None:
         """Constant-velocity means ``[B, T_f, 2]`` the decoder offsets (``cv_anchor``)."""

@@ -10,6 +10,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from safecast.blocking import in_batch_blocks
+
 NO_EDGE = -1e4
 """Attention score offset of a non-edge: ``exp`` of it underflows to exactly 0 in float32."""
 
@@ -135,9 +137,14 @@ class GATLayer(nn.Module):
         """``x [B, T, N, F]``, ``bias [B, T, R, N]`` (``attention_bias`` of the neighbourhoods of
         the first ``R = rows`` nodes, self-loops included) → ``[B, T, R, out_dim]``; rows
         without neighbours give meaningless values (mask them)."""
+        return self.project(self.aggregate(x, bias, rows))
+
+    def aggregate(self, x: Tensor, bias: Tensor, rows: int | None = None) -> Tensor:
+        """The attention-weighted inputs ``Σ_j α^k_ij v_j`` of every head, ``[B, T, R,
+        heads · F]`` (arguments as ``forward``)."""
         b, t, n, f = x.shape
         rows = n if rows is None else rows
-        heads, out_dim, _ = self.weight.shape
+        heads = self.weight.shape[0]
         u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
         u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
         s = (x[:, :, :rows] @ u_src).transpose(2, 3).contiguous()[..., None]
@@ -145,7 +152,11 @@ class GATLayer(nn.Module):
         gamma = (s + d).add_(bias[:, :, None])
         alpha = torch.softmax(F.leaky_relu(gamma, self.negative_slope, inplace=True), -1)
         agg = torch.bmm(alpha.view(b * t, heads * rows, n), x.reshape(b * t, n, f))
-        agg = agg.view(b, t, heads, rows, f).transpose(2, 3).reshape(b, t, rows, heads * f)
+        return agg.view(b, t, heads, rows, f).transpose(2, 3).reshape(b, t, rows, heads * f)
+
+    def project(self, agg: Tensor) -> Tensor:
+        """``ELU(mean_k W^k agg^k)`` of ``aggregate``'s rows ``[..., heads · F]``."""
+        heads, out_dim, f = self.weight.shape
         w = (self.weight / heads).permute(0, 2, 1).reshape(heads * f, out_dim)
         return F.elu(agg @ w, inplace=True)
 
@@ -157,7 +168,9 @@ class UncertaintyGAT(nn.Module):
     Self-loops are added to every valid node's neighbourhood (standard GAT: a node attends to
     itself), so an isolated node still gets the finite output ``ELU(W v_i)``. Padded/masked nodes
     have no edges and output 0. ``target_only=True`` returns the target's rows (node 0)
-    ``[B, T, out_dim]``, computing the second layer for node 0 only; otherwise ``[B, T, N, out]``.
+    ``[B, T, out_dim]``, computing the second layer for node 0 only and the first layer's
+    projection for node 0's neighbourhood only; otherwise ``[B, T, N, out]``. The layers after
+    the norm and the noise run in cache-sized slices of the batch (``safecast.blocking``).
     """
 
     def __init__(
@@ -179,14 +192,49 @@ class UncertaintyGAT(nn.Module):
         self.out = nn.Linear(hidden, out_dim)
 
     def forward(self, x: Tensor, adj: Tensor, mask: Tensor, target_only: bool = False) -> Tensor:
-        m = mask[..., None].to(x.dtype)
+        """``x [B, T, N, in_dim]``, ``adj [B, T, N, N]`` bool without self-loops, ``mask [B, T,
+        N]`` → the output rows (see the class)."""
+        t, n = x.shape[1], x.shape[2]
+
+        def attend(v: Tensor, adj: Tensor, mask: Tensor) -> Tensor:
+            eye = torch.eye(n, dtype=torch.bool, device=v.device)
+            return self.attend(v, adj | (eye & mask[..., :, None]), mask, target_only)
+
+        scores = t * n * n * self.gat1.weight.shape[0]
+        return in_batch_blocks(attend, self.prepare(x, mask), adj, mask, pairs_per_sample=scores)
+
+    def prepare(self, x: Tensor, mask: Tensor) -> Tensor:
+        """MaskedBatchNorm and GUF noise of the nodes: the whole batch's statistics, so this part
+        runs on the whole batch and ``attend`` may run in slices of it."""
         v = self.norm(x, mask)
         if self.guf is not None:
-            v = self.guf(v) * m
-        eye = torch.eye(x.shape[2], dtype=torch.bool, device=x.device)
-        bias = attention_bias(adj | (eye & mask[..., :, None]), x.dtype)
-        h1 = self.dropout(self.gat1(v, bias))
-        rows = 1 if target_only else x.shape[2]
-        h2 = self.gat2(h1, bias[:, :, :rows], rows)
-        out = self.out(h1[:, :, :rows] + h2) * m[:, :, :rows]
-        return out[:, :, 0] if target_only else out
+            v = self.guf(v) * mask[..., None].to(x.dtype)
+        return v
+
+    def attend(self, v: Tensor, graph: Tensor, mask: Tensor, target_only: bool = False) -> Tensor:
+        """The two GAT layers, residual and output on ``prepare``'s nodes ``v``; ``graph``
+        ``[B, T, N, N]`` is the adjacency with every valid node's self-loop."""
+        m = mask[..., None].to(v.dtype)
+        bias = attention_bias(graph, v.dtype)
+        if not target_only:
+            h1 = self.dropout(self.gat1(v, bias))
+            return self.out(h1 + self.gat2(h1, bias)) * m
+        h1 = self._target_neighbourhood_rows(v, bias, graph[:, :, 0])
+        h2 = self.gat2(h1, bias[:, :, :1], 1)
+        return (self.out(h1[:, :, :1] + h2) * m[:, :, :1])[:, :, 0]
+
+    def _target_neighbourhood_rows(self, v: Tensor, bias: Tensor, neighbourhood: Tensor) -> Tensor:
+        """The first layer's output (dropout applied) ``[B, T, N, hidden]`` on the rows the
+        target's second-layer row reads — its neighbourhood ``[B, T, N]`` (itself included) —
+        and 0 elsewhere. The second layer weighs the other rows by exactly 0, so this is the
+        dense output's function at a fraction of its projection cost (about half the rows of a
+        padded highway batch). A graph being exported computes every row (its shapes may not
+        depend on the data)."""
+        agg = self.gat1.aggregate(v, bias)
+        if torch.compiler.is_exporting():
+            return self.dropout(self.gat1.project(agg))
+        b, t, n, width = agg.shape
+        rows = neighbourhood.reshape(-1).nonzero().squeeze(1)
+        packed = self.dropout(self.gat1.project(agg.reshape(-1, width).index_select(0, rows)))
+        out = packed.new_zeros(b * t * n, packed.shape[-1]).index_copy(0, rows, packed)
+        return out.view(b, t, n, -1)

@@ -1,7 +1,8 @@
 """Per-step graph builders: Dynamic Intention Graph and Dynamic Safety Graph.
 
-Both return dense boolean adjacencies ``[B, T, N, N]`` without self-loops; the
-uncertainty-aware GAT adds the self-loops (``nn.gat``). Masked agents have no edges.
+Both return dense boolean adjacencies ``[B, T, N, N]``, by default without self-loops (the
+uncertainty-aware GAT adds them, ``nn.gat``); ``self_loops=True`` gives every valid agent its
+self-loop directly (what ``UncertaintyGAT.attend`` takes). Masked agents have no edges.
 """
 
 from __future__ import annotations
@@ -17,8 +18,11 @@ DSG_RADIUS = 25.0
 """DSG edge radius (m) between vehicle centres; see ``dsg_adjacency``."""
 
 
-def proximity_adjacency(pos: Tensor, mask: Tensor, radius: float) -> Tensor:
-    """``A[b, t, i, j] = valid_i ∧ valid_j ∧ i ≠ j ∧ ||p_i − p_j|| <= radius``.
+def proximity_adjacency(
+    pos: Tensor, mask: Tensor, radius: float, self_loops: bool = False
+) -> Tensor:
+    """``A[b, t, i, j] = valid_i ∧ valid_j ∧ i ≠ j ∧ ||p_i − p_j|| <= radius`` (without the
+    ``i ≠ j`` for ``self_loops``).
 
     ``pos`` ``[B, T, N, 2]`` (m), ``mask`` ``[B, T, N]`` bool.
     """
@@ -26,16 +30,22 @@ def proximity_adjacency(pos: Tensor, mask: Tensor, radius: float) -> Tensor:
     dist2 = (x[..., :, None] - x[..., None, :]).square() + (
         y[..., :, None] - y[..., None, :]
     ).square()
-    eye = torch.eye(pos.shape[2], dtype=torch.bool, device=pos.device)
-    return (dist2 <= radius**2) & mask[..., :, None] & mask[..., None, :] & ~eye
+    adj = (dist2 <= radius**2) & mask[..., :, None] & mask[..., None, :]
+    if self_loops:
+        return adj
+    return adj & ~torch.eye(pos.shape[2], dtype=torch.bool, device=pos.device)
 
 
-def dig_adjacency(pos: Tensor, mask: Tensor, d_close: float = D_CLOSE) -> Tensor:
+def dig_adjacency(
+    pos: Tensor, mask: Tensor, d_close: float = D_CLOSE, self_loops: bool = False
+) -> Tensor:
     """DIG adjacency (paper Eq. for ``A^{t_k}``): agents within ``d_close`` of each other."""
-    return proximity_adjacency(pos, mask, d_close)
+    return proximity_adjacency(pos, mask, d_close, self_loops)
 
 
-def dsg_adjacency(pos: Tensor, mask: Tensor, radius: float = DSG_RADIUS) -> Tensor:
+def dsg_adjacency(
+    pos: Tensor, mask: Tensor, radius: float = DSG_RADIUS, self_loops: bool = False
+) -> Tensor:
     """DSG adjacency: agents whose centres are within ``radius`` (Euclidean).
 
     The paper names the DSG threshold ``d_close^lon = 2.0 m``. As a Euclidean radius between
@@ -46,4 +56,4 @@ def dsg_adjacency(pos: Tensor, mask: Tensor, radius: float = DSG_RADIUS) -> Tens
     ``lane_width = 4.0`` reproduces it exactly), and give the DSG its own documented radius,
     by default the DIG's 25 m. The RSS information enters the DSG through its node features.
     """
-    return proximity_adjacency(pos, mask, radius)
+    return proximity_adjacency(pos, mask, radius, self_loops)

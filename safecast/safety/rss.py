@@ -12,6 +12,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from safecast.blocking import in_batch_blocks
 from safecast.safety.params import RSSParams
 
 ArrayT = TypeVar("ArrayT", Tensor, np.ndarray, float)
@@ -116,6 +117,21 @@ def rss_node_features(
     lane: Tensor,
     p: RSSParams,
     lane_width: float = LANE_WIDTH,
+) -> Tensor:
+    """DSG node features ``[d_lon_max, d_lat_max]`` of ``_rss_node_features``, computed in
+    cache-sized slices of the batch (``safecast.blocking``)."""
+    t, n = hist.shape[1], hist.shape[2]
+    return in_batch_blocks(
+        lambda h, m, ln: _rss_node_features(h, m, ln, p, lane_width),
+        hist,
+        mask,
+        lane,
+        pairs_per_sample=t * n * n,
+    )
+
+
+def _rss_node_features(
+    hist: Tensor, mask: Tensor, lane: Tensor, p: RSSParams, lane_width: float
 ) -> Tensor:
     """DSG node features ``[d_lon_max, d_lat_max]`` per agent and step, ``[B, T, N, 2]`` (m).
 

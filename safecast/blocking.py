@@ -1,0 +1,43 @@
+"""Cache blocking: evaluate a batch-wise function over slices of the batch.
+
+The pairwise tensors of a scene (``[b, T, N, N]`` agent pairs) pass through chains of
+elementwise operations, each of which streams its whole input through memory. Past a few
+hundred thousand pairs a tensor no longer fits a core's cache and every operation of the chain
+waits on main memory; run on slices of the batch that fit, the same chain is 1.4-2.3x faster on
+CPU at 48 agents (measured with ``make bench-agents``). The result is the same function: the
+slices are independent samples, concatenated back in order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+PAIR_BLOCK = 1 << 21
+"""Agent pairs (``b · T · N · N``) per slice: 8 MiB per float32 pairwise tensor."""
+
+
+def samples_per_block(pairs_per_sample: int, budget: int | None = None) -> int:
+    """How many samples of ``pairs_per_sample`` pairs one slice of ``budget`` pairs (default
+    ``PAIR_BLOCK``) holds, at least one."""
+    return max(1, (PAIR_BLOCK if budget is None else budget) // max(1, pairs_per_sample))
+
+
+def in_batch_blocks(
+    fn: Callable[..., Tensor],
+    *tensors: Tensor,
+    pairs_per_sample: int,
+    budget: int | None = None,
+) -> Tensor:
+    """``fn(*tensors)``, computed on consecutive slices of the batch (dim 0) of at most
+    ``samples_per_block`` samples each and concatenated; one call when the batch fits (and
+    while a graph is being exported, whose batch size is symbolic)."""
+    batch = tensors[0].shape[0]
+    size = samples_per_block(pairs_per_sample, budget)
+    if size >= batch or torch.compiler.is_exporting():
+        return fn(*tensors)
+    return torch.cat(
+        [fn(*(t[start : start + size] for t in tensors)) for start in range(0, batch, size)]
+    )
