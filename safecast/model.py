@@ -43,7 +43,7 @@ from safecast.data.contract import NUM_AGENT_TYPES, AgentType
 from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
-from safecast.nn.gat import UncertaintyGAT
+from safecast.nn.gat import UncertaintyGAT, attention_bias
 from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, dig_adjacency, dsg_adjacency
 from safecast.nn.temporal import TemporalEncoder
 from safecast.safety.params import RSSParams
@@ -265,17 +265,18 @@ class SafeCast(nn.Module):
         """The target rows ``[B, T, C]`` of each ``(GAT, nodes, graph builder, radius)``.
 
         Norm and noise see the whole batch; the graphs and attention run in cache-sized slices
-        of it (``safecast.blocking``), and encoders of the same radius share one graph (the DIG
-        and the DSG by default: same 25 m radius)."""
+        of it (``safecast.blocking``), and encoders of the same radius share one graph and its
+        attention bias (the DIG and the DSG by default: same 25 m radius)."""
         prepared = [gat.prepare(x, mask) for gat, x, _, _ in encoders]
 
         def streams(pos: Tensor, mask: Tensor, *nodes: Tensor) -> Tensor:
-            graphs: dict[float, Tensor] = {}
+            biases: dict[float, Tensor] = {}
             rows = []
-            for (gat, _, build, radius), v in zip(encoders, nodes, strict=True):
-                if radius not in graphs:
-                    graphs[radius] = build(pos, mask, radius, self_loops=True)
-                rows.append(gat.attend(v, graphs[radius], mask, target_only=True))
+            for (gat, v_in, build, radius), v in zip(encoders, nodes, strict=True):
+                if radius not in biases:
+                    graph = build(pos, mask, radius, self_loops=True)
+                    biases[radius] = attention_bias(graph, v_in.dtype)
+                rows.append(gat.attend(v, biases[radius], mask, target_only=True))
             return torch.stack(rows, -1)
 
         t, n = mask.shape[1], mask.shape[2]

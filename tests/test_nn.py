@@ -43,6 +43,8 @@ def test_adjacency_radius_mask_no_self_loops() -> None:
     assert torch.equal(adj, expected)
     assert torch.equal(adj, adj.transpose(-1, -2))
     assert not dsg_adjacency(pos, mask, 1e-3).any()
+    looped = dig_adjacency(pos, mask, 25.0, self_loops=True)
+    assert torch.equal(looped, adj | (torch.eye(pos.shape[2], dtype=torch.bool) & mask[..., None]))
 
 
 def test_attention_bias_softmax_is_the_softmax_over_the_neighbours() -> None:

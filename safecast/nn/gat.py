@@ -198,7 +198,8 @@ class UncertaintyGAT(nn.Module):
 
         def attend(v: Tensor, adj: Tensor, mask: Tensor) -> Tensor:
             eye = torch.eye(n, dtype=torch.bool, device=v.device)
-            return self.attend(v, adj | (eye & mask[..., :, None]), mask, target_only)
+            bias = attention_bias(adj | (eye & mask[..., :, None]), v.dtype)
+            return self.attend(v, bias, mask, target_only)
 
         scores = t * n * n * self.gat1.weight.shape[0]
         return in_batch_blocks(attend, self.prepare(x, mask), adj, mask, pairs_per_sample=scores)
@@ -211,15 +212,15 @@ class UncertaintyGAT(nn.Module):
             v = self.guf(v) * mask[..., None].to(x.dtype)
         return v
 
-    def attend(self, v: Tensor, graph: Tensor, mask: Tensor, target_only: bool = False) -> Tensor:
-        """The two GAT layers, residual and output on ``prepare``'s nodes ``v``; ``graph``
-        ``[B, T, N, N]`` is the adjacency with every valid node's self-loop."""
+    def attend(self, v: Tensor, bias: Tensor, mask: Tensor, target_only: bool = False) -> Tensor:
+        """The two GAT layers, residual and output on ``prepare``'s nodes ``v``; ``bias``
+        ``[B, T, N, N]`` is the ``attention_bias`` of the adjacency with every valid node's
+        self-loop."""
         m = mask[..., None].to(v.dtype)
-        bias = attention_bias(graph, v.dtype)
         if not target_only:
             h1 = self.dropout(self.gat1(v, bias))
             return self.out(h1 + self.gat2(h1, bias)) * m
-        h1 = self._target_neighbourhood_rows(v, bias, graph[:, :, 0])
+        h1 = self._target_neighbourhood_rows(v, bias, bias[:, :, 0] == 0)
         h2 = self.gat2(h1, bias[:, :, :1], 1)
         return (self.out(h1[:, :, :1] + h2) * m[:, :, :1])[:, :, 0]
 

@@ -2,7 +2,8 @@
 
 Both return dense boolean adjacencies ``[B, T, N, N]``, by default without self-loops (the
 uncertainty-aware GAT adds them, ``nn.gat``); ``self_loops=True`` gives every valid agent its
-self-loop directly (what ``UncertaintyGAT.attend`` takes). Masked agents have no edges.
+self-loop directly (whose ``attention_bias`` ``UncertaintyGAT.attend`` takes). Masked agents
+have no edges.
 """
 
 from __future__ import annotations
