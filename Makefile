@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
-	bench-train
+	bench-train bench-compare
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -101,3 +101,9 @@ bench-infer: $(STAMP)
 
 bench-data: $(STAMP)
 	$(BIN)/python benchmarks/bench_data.py
+
+## Before/after: the SUMO training step and the 8- vs 48-agent forward of git revisions REVS,
+## interleaved over REPS (default 3) repetitions in one run.
+REVS ?= fbc77c3 HEAD
+bench-compare: $(STAMP)
+	benchmarks/compare_revisions.sh $(REVS)

@@ -76,17 +76,18 @@ def main() -> None:
     parser.add_argument("--batches", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--synthetic-only", action="store_true", help="skip the ApolloScape bins")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig())
     synthetic = {n: synthetic_batch(n) for n in args.agents}
     report(model, synthetic, args.warmup, args.batches, "synthetic, 16 steps")
-    if APOLLO.is_dir():
+    if APOLLO.is_dir() and not args.synthetic_only:
         torch.manual_seed(0)
         apollo = SafeCast(SafeCastConfig(t_f=6, dt=0.5))
         report(apollo, apollo_bins(args.agents), args.warmup, args.batches, "ApolloScape, 6 steps")
-    else:
+    elif not args.synthetic_only:
         print(f"ApolloScape bins skipped: no shared files at {APOLLO}")
 
 

@@ -68,15 +68,16 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--sumo-only", action="store_true", help="skip the ApolloScape batches")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     count = args.warmup + args.batches
     sumo = SUMODataModule(window=WindowConfig(stride=5), batch_size=args.batch_size)
     sources = {"SUMO": (first_batches(sumo, count), SafeCastConfig())}
-    if APOLLO.is_dir():
+    if APOLLO.is_dir() and not args.sumo_only:
         apollo = SafeCastConfig(t_f=6, dt=0.5)
         sources["ApolloScape"] = (first_batches(apollo_module(args.batch_size), count), apollo)
-    else:
+    elif not args.sumo_only:
         print(f"ApolloScape skipped: no shared files at {APOLLO}")
     print(f"threads: {torch.get_num_threads()}; training step = forward + loss + backward + Adam")
     for name, (batches, config) in sources.items():

@@ -3,8 +3,8 @@
 config: base.yaml
 monitor: val/wsade
 trainer.default_root_dir: outputs/apolloscape
-# 6 cosine cycles of 5 epochs: on k-fold folds 0-2, WSADE -5 % against 12 epochs and -14 %
-# against the 4-epoch ablation budget, the best checkpoint still in the last cycle (README).
+# 6 cosine cycles of 5 epochs: 5-fold CV WSADE 0.971, -4.3 % against 12 epochs (5/5 folds) and
+# -12.4 % against the 4-epoch ablation budget, the best checkpoint still in the last cycle (README).
 trainer.max_epochs: 30
 model:
   model:
