@@ -11,7 +11,7 @@ import argparse
 import numpy as np
 import torch
 
-from benchmarks.bench_infer import benchmark, cli_malloc_settings
+from benchmarks.bench_infer import benchmark
 from benchmarks.bench_train import APOLLO, apollo_module
 from safecast.data.contract import collate
 from safecast.model import SafeCast, SafeCastConfig
@@ -78,7 +78,6 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--synthetic-only", action="store_true", help="skip the ApolloScape bins")
     args = parser.parse_args()
-    cli_malloc_settings()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig())

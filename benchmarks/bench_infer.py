@@ -25,16 +25,6 @@ from safecast.data import SUMODataModule, WindowConfig
 from safecast.model import SafeCast, SafeCastConfig, parameter_table
 
 
-def cli_malloc_settings() -> bool:
-    """The ``safecast`` command's malloc settings (``safecast.allocator``), so that the figures
-    are the command's; False on a revision that predates them (``make bench-compare``)."""
-    try:
-        from safecast.allocator import keep_freed_memory
-    except ImportError:
-        return False
-    return keep_freed_memory()
-
-
 def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
     """The first ``count`` test batches of the SUMO default (simulated and cached on first use)."""
     dm = SUMODataModule(window=WindowConfig(stride=5), batch_size=batch_size)
@@ -106,7 +96,6 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
-    cli_malloc_settings()
     torch.set_num_threads(args.threads)
     batches = sumo_batches(args.warmup + args.batches, args.batch_size)
     shape = tuple(batches[0]["hist"].shape)

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from benchmarks.bench_infer import cli_malloc_settings, time_calls
+from benchmarks.bench_infer import time_calls
 from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
 from safecast.lit import SafeCastModule
 from safecast.model import SafeCastConfig
@@ -70,7 +70,6 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--sumo-only", action="store_true", help="skip the ApolloScape batches")
     args = parser.parse_args()
-    cli_malloc_settings()
     torch.set_num_threads(args.threads)
     count = args.warmup + args.batches
     sumo = SUMODataModule(window=WindowConfig(stride=5), batch_size=args.batch_size)

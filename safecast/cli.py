@@ -23,7 +23,6 @@ from omegaconf import OmegaConf
 from rich.logging import RichHandler
 from rich.table import Table
 
-from safecast.allocator import keep_freed_memory
 from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
@@ -253,7 +252,6 @@ def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv or os.environ.get("SAFECAST_DEBUG", "") not in ("", "0")
     argv = [a for a in argv if a != "--debug"]
-    keep_freed_memory()
     try:
         dispatch(argv)
     except Exception as error:
