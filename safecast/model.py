@@ -29,7 +29,6 @@ A–C apply to the full model only (SafeCast-small merges the encoders and has n
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
@@ -44,7 +43,7 @@ from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
 from safecast.nn.gat import UncertaintyGAT, attention_bias
-from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, dig_adjacency, dsg_adjacency
+from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, proximity_adjacency
 from safecast.nn.temporal import TemporalEncoder
 from safecast.safety.params import RSSParams
 from safecast.safety.rss import LANE_WIDTH, rss_node_features
@@ -237,18 +236,14 @@ class SafeCast(nn.Module):
         target_valid = mask[:, :, 0]
         if c.variant == "small":
             (f_t,) = self._graph_streams(
-                [(self.merged_gat, torch.cat((nodes, rss), -1), dig_adjacency, c.d_close)],
-                pos,
-                mask,
+                [(self.merged_gat, torch.cat((nodes, rss), -1), c.d_close)], pos, mask
             )
             return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes)
         encoders = []
         if c.use_intention:
-            encoders.append((self.intention_gat, nodes, dig_adjacency, c.d_close))
+            encoders.append((self.intention_gat, nodes, c.d_close))
         if c.use_safety_spatial:
-            encoders.append(
-                (self.safety_gat, torch.cat((pos, rss), -1), dsg_adjacency, c.dsg_radius)
-            )
+            encoders.append((self.safety_gat, torch.cat((pos, rss), -1), c.dsg_radius))
         f_is = self.spatial_merge(self._graph_streams(encoders, pos, mask))
         f_t = None
         if c.use_safety_temporal:
@@ -257,25 +252,23 @@ class SafeCast(nn.Module):
         return self.decoder(self.fusion(f_is, target_valid, f_t), self._anchor(batch), modes)
 
     def _graph_streams(
-        self,
-        encoders: list[tuple[UncertaintyGAT, Tensor, Callable[..., Tensor], float]],
-        pos: Tensor,
-        mask: Tensor,
+        self, encoders: list[tuple[UncertaintyGAT, Tensor, float]], pos: Tensor, mask: Tensor
     ) -> list[Tensor]:
-        """The target rows ``[B, T, C]`` of each ``(GAT, nodes, graph builder, radius)``.
+        """The target rows ``[B, T, C]`` of each ``(GAT, nodes, graph radius)``: the DIG's
+        ``d_close`` or the DSG's ``dsg_radius``, both proximity graphs (``nn.graphs``).
 
         Norm and noise see the whole batch; the graphs and attention run in cache-sized slices
         of it (``safecast.blocking``), and encoders of the same radius share one graph and its
         attention bias (the DIG and the DSG by default: same 25 m radius)."""
-        prepared = [gat.prepare(x, mask) for gat, x, _, _ in encoders]
+        prepared = [gat.prepare(x, mask) for gat, x, _ in encoders]
 
         def streams(pos: Tensor, mask: Tensor, *nodes: Tensor) -> Tensor:
             biases: dict[float, Tensor] = {}
             rows = []
-            for (gat, v_in, build, radius), v in zip(encoders, nodes, strict=True):
+            for (gat, _, radius), v in zip(encoders, nodes, strict=True):
                 if radius not in biases:
-                    graph = build(pos, mask, radius, self_loops=True)
-                    biases[radius] = attention_bias(graph, v_in.dtype)
+                    graph = proximity_adjacency(pos, mask, radius, self_loops=True)
+                    biases[radius] = attention_bias(graph, v.dtype)
                 rows.append(gat.attend(v, biases[radius], mask, target_only=True))
             return torch.stack(rows, -1)
 

@@ -48,26 +48,26 @@ def test_blocks_are_the_batch_in_order() -> None:
     assert calls == [10]
 
 
-def test_rss_features_and_gat_do_not_depend_on_the_blocks(monkeypatch) -> None:
+def test_rss_features_and_gat_streams_do_not_depend_on_the_blocks(monkeypatch) -> None:
+    """RSS features, and the model's GAT streams with their gradients, sliced one sample each."""
     s = _scene()
     params = RSSParams.highway()
     whole = rss_node_features(s["hist"], s["hist_mask"], s["lane"], params)
-    x = torch.randn(6, 4, 7, 5, generator=torch.Generator().manual_seed(1))
-    adj = dig_adjacency(s["hist"][..., :2], s["hist_mask"])
-    gat = UncertaintyGAT(5, 8, hidden=16, dropout=0.0, noise=False)
+    torch.manual_seed(0)
+    model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False))
 
-    def gat_and_grads() -> tuple[torch.Tensor, ...]:
-        gat.zero_grad()
-        out = gat(x, adj, s["hist_mask"], target_only=True)
+    def streams_and_grads() -> tuple[torch.Tensor, ...]:
+        model.zero_grad()
+        out = model(s).traj
         out.square().sum().backward()
-        return out.detach(), *(p.grad.clone() for p in gat.parameters())
+        return out.detach(), *(p.grad.clone() for p in model.parameters() if p.grad is not None)
 
-    reference = gat_and_grads()
+    reference = streams_and_grads()
     monkeypatch.setattr(blocking, "PAIR_BLOCK", 1)
     torch.testing.assert_close(
         rss_node_features(s["hist"], s["hist_mask"], s["lane"], params), whole
     )
-    for blocked, expected in zip(gat_and_grads(), reference, strict=True):
+    for blocked, expected in zip(streams_and_grads(), reference, strict=True):
         torch.testing.assert_close(blocked, expected)
 
 

@@ -21,6 +21,7 @@ from safecast.nn import (
     dsg_adjacency,
 )
 from safecast.nn.gat import attention_bias
+from safecast.nn.graphs import proximity_adjacency
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -43,7 +44,7 @@ def test_adjacency_radius_mask_no_self_loops() -> None:
     assert torch.equal(adj, expected)
     assert torch.equal(adj, adj.transpose(-1, -2))
     assert not dsg_adjacency(pos, mask, 1e-3).any()
-    looped = dig_adjacency(pos, mask, 25.0, self_loops=True)
+    looped = proximity_adjacency(pos, mask, 25.0, self_loops=True)
     assert torch.equal(looped, adj | (torch.eye(pos.shape[2], dtype=torch.bool) & mask[..., None]))
 
 

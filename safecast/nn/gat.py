@@ -10,8 +10,6 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from safecast.blocking import in_batch_blocks
-
 NO_EDGE = -1e4
 """Attention score offset of a non-edge: ``exp`` of it underflows to exactly 0 in float32."""
 
@@ -169,8 +167,9 @@ class UncertaintyGAT(nn.Module):
     itself), so an isolated node still gets the finite output ``ELU(W v_i)``. Padded/masked nodes
     have no edges and output 0. ``target_only=True`` returns the target's rows (node 0)
     ``[B, T, out_dim]``, computing the second layer for node 0 only and the first layer's
-    projection for node 0's neighbourhood only; otherwise ``[B, T, N, out]``. The layers after
-    the norm and the noise run in cache-sized slices of the batch (``safecast.blocking``).
+    projection for node 0's neighbourhood only; otherwise ``[B, T, N, out]``. ``prepare`` (norm
+    and noise, batch statistics) and ``attend`` (the layers, sample by sample) are separate so
+    that ``attend`` may run in cache-sized slices of the batch (``safecast.blocking``).
     """
 
     def __init__(
@@ -193,16 +192,11 @@ class UncertaintyGAT(nn.Module):
 
     def forward(self, x: Tensor, adj: Tensor, mask: Tensor, target_only: bool = False) -> Tensor:
         """``x [B, T, N, in_dim]``, ``adj [B, T, N, N]`` bool without self-loops, ``mask [B, T,
-        N]`` → the output rows (see the class)."""
-        t, n = x.shape[1], x.shape[2]
-
-        def attend(v: Tensor, adj: Tensor, mask: Tensor) -> Tensor:
-            eye = torch.eye(n, dtype=torch.bool, device=v.device)
-            bias = attention_bias(adj | (eye & mask[..., :, None]), v.dtype)
-            return self.attend(v, bias, mask, target_only)
-
-        scores = t * n * n * self.gat1.weight.shape[0]
-        return in_batch_blocks(attend, self.prepare(x, mask), adj, mask, pairs_per_sample=scores)
+        N]`` → the output rows (see the class): ``prepare`` then ``attend``, on the whole batch
+        (``SafeCast`` runs ``attend`` in slices of it, sharing one bias between its GATs)."""
+        eye = torch.eye(x.shape[2], dtype=torch.bool, device=x.device)
+        bias = attention_bias(adj | (eye & mask[..., :, None]), x.dtype)
+        return self.attend(self.prepare(x, mask), bias, mask, target_only)
 
     def prepare(self, x: Tensor, mask: Tensor) -> Tensor:
         """MaskedBatchNorm and GUF noise of the nodes: the whole batch's statistics, so this part

@@ -1,9 +1,9 @@
 """Per-step graph builders: Dynamic Intention Graph and Dynamic Safety Graph.
 
-Both return dense boolean adjacencies ``[B, T, N, N]``, by default without self-loops (the
-uncertainty-aware GAT adds them, ``nn.gat``); ``self_loops=True`` gives every valid agent its
-self-loop directly (whose ``attention_bias`` ``UncertaintyGAT.attend`` takes). Masked agents
-have no edges.
+Both return dense boolean adjacencies ``[B, T, N, N]`` without self-loops (the
+uncertainty-aware GAT adds them, ``nn.gat``); ``proximity_adjacency(..., self_loops=True)``,
+which both are, gives every valid agent its self-loop directly (the graph whose
+``attention_bias`` ``UncertaintyGAT.attend`` takes). Masked agents have no edges.
 """
 
 from __future__ import annotations
@@ -37,16 +37,12 @@ def proximity_adjacency(
     return adj & ~torch.eye(pos.shape[2], dtype=torch.bool, device=pos.device)
 
 
-def dig_adjacency(
-    pos: Tensor, mask: Tensor, d_close: float = D_CLOSE, self_loops: bool = False
-) -> Tensor:
+def dig_adjacency(pos: Tensor, mask: Tensor, d_close: float = D_CLOSE) -> Tensor:
     """DIG adjacency (paper Eq. for ``A^{t_k}``): agents within ``d_close`` of each other."""
-    return proximity_adjacency(pos, mask, d_close, self_loops)
+    return proximity_adjacency(pos, mask, d_close)
 
 
-def dsg_adjacency(
-    pos: Tensor, mask: Tensor, radius: float = DSG_RADIUS, self_loops: bool = False
-) -> Tensor:
+def dsg_adjacency(pos: Tensor, mask: Tensor, radius: float = DSG_RADIUS) -> Tensor:
     """DSG adjacency: agents whose centres are within ``radius`` (Euclidean).
 
     The paper names the DSG threshold ``d_close^lon = 2.0 m``. As a Euclidean radius between
@@ -57,4 +53,4 @@ def dsg_adjacency(
     ``lane_width = 4.0`` reproduces it exactly), and give the DSG its own documented radius,
     by default the DIG's 25 m. The RSS information enters the DSG through its node features.
     """
-    return proximity_adjacency(pos, mask, radius, self_loops)
+    return proximity_adjacency(pos, mask, radius)
