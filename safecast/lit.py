@@ -23,7 +23,7 @@ from torch import Tensor, nn
 from safecast import losses
 from safecast.augment import random_mirror
 from safecast.baselines import ConstantVelocity
-from safecast.callbacks import RSSEstimation, WeightEMA
+from safecast.callbacks import CycleWeightAverage, RSSEstimation, WeightEMA
 from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
@@ -94,6 +94,10 @@ class SafeCastModule(L.LightningModule):
         ema_decay: validate, checkpoint and test an exponential moving average of the weights
             with this per-step decay, started after the pre-training epochs
             (``callbacks.WeightEMA``); None = the weights as trained (the paper).
+        swa_cycles: validate, checkpoint and test the equal-weight average of the weights at
+            the ends of the last ``swa_cycles`` cosine cycles (stochastic weight averaging,
+            ``callbacks.CycleWeightAverage``); None = the weights as trained (the paper). Not
+            with ``ema_decay``.
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
@@ -120,12 +124,16 @@ class SafeCastModule(L.LightningModule):
         mirror_prob: float = 0.0,
         point_forecast: PointForecast = "mode",
         ema_decay: float | None = None,
+        swa_cycles: int | None = None,
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
         require(0 <= mirror_prob <= 1, "model.mirror_prob", mirror_prob, "in [0, 1]")
         if ema_decay is not None:
             require(0 < ema_decay < 1, "model.ema_decay", ema_decay, "in (0, 1) or null")
+        if swa_cycles is not None:
+            require(swa_cycles >= 1, "model.swa_cycles", swa_cycles, "an integer >= 1 or null")
+            require(ema_decay is None, "model.swa_cycles", swa_cycles, "null with an ema_decay")
         require(
             point_forecast in ("mode", "mixture_mean"), "model.point_forecast", point_forecast,
             "'mode' or 'mixture_mean'",
@@ -192,12 +200,20 @@ class SafeCastModule(L.LightningModule):
 
     def configure_callbacks(self) -> list[Callback]:
         """``RSSEstimation`` when the RSS accelerations are estimated from the training split,
-        then ``WeightEMA`` when ``ema_decay`` is set (after, so it averages the estimate)."""
+        then ``WeightEMA`` or ``CycleWeightAverage`` when ``ema_decay`` or ``swa_cycles`` is set
+        (after, so it averages the estimate)."""
         callbacks: list[Callback] = []
         if self.hparams.estimate_rss and self.rss is not None:
             callbacks.append(RSSEstimation())
         if self.hparams.ema_decay is not None:
             callbacks.append(WeightEMA(self.hparams.ema_decay, self.hparams.pretrain_epochs))
+        if self.hparams.swa_cycles is not None:
+            callbacks.append(
+                CycleWeightAverage(
+                    self.hparams.restart_epochs, self.hparams.swa_cycles,
+                    self.hparams.pretrain_epochs,
+                )
+            )  # fmt: skip
         return callbacks
 
     def setup(self, stage: str) -> None:

@@ -174,3 +174,54 @@ def test_weight_ema_resumes_bit_identical_and_tests_the_average(tmp_path: Path) 
     cli = lightning_cli(argv, run=False)
     cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt)
     assert torch.equal(cli.model.state_dict()[weight], straight["state_dict"][weight])
+
+
+def test_cycle_weight_average_is_the_mean_of_the_cycle_ends_and_resumes(tmp_path: Path) -> None:
+    """``model.swa_cycles``: the checkpointed weights are the mean of the raw weights at the
+    ends of the last two 1-epoch cycles (epochs 1 and 2), a fit killed between them resumes to
+    the same average, and testing a checkpoint scores the average."""
+    from safecast.cli import lightning_cli
+
+    swa = ("--model.swa_cycles", "2", "--model.restart_epochs", "1")
+    configs = {}
+    for name in ("straight", "killed"):
+        (tmp_path / name).mkdir()
+        configs[name] = write_tiny_config(tmp_path / name, tmp_path / "cache", max_epochs=EPOCHS)
+    done = _fit(configs["straight"], *swa)
+    assert done.returncode == 0, done.stderr[-3000:]
+    step = 2 * BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
+    killed = _fit(
+        configs["killed"], *swa, "--trainer.callbacks+=tests.callbacks.KillAtStep",
+        f"--trainer.callbacks.step={step}",
+    )  # fmt: skip
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    first_end = _last(configs["killed"])
+    assert first_end["epoch"] == 1 and int(first_end["averaging_state"]["n_averaged"]) == 1
+    resumed = _fit(configs["killed"], *swa, "--ckpt_path", "last")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    straight, again = _last(configs["straight"]), _last(configs["killed"])
+    _assert_identical(straight, again)
+    assert int(straight["averaging_state"]["n_averaged"]) == 2
+    weight = "net.decoder.lat_head.weight"
+    ends = (first_end["current_model_state"][weight], straight["current_model_state"][weight])
+    assert not torch.equal(*ends)
+    torch.testing.assert_close(straight["state_dict"][weight], (ends[0] + ends[1]) / 2)
+
+    ckpt = configs["straight"].parent / "out" / "checkpoints" / "last.ckpt"
+    argv = ["--config", str(configs["straight"]), "--trainer.logger", "false", *swa]
+    cli = lightning_cli(argv, run=False)
+    cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt)
+    assert torch.equal(cli.model.state_dict()[weight], straight["state_dict"][weight])
+
+
+def test_cycle_weight_average_needs_whole_cycles_after_pretraining() -> None:
+    from types import SimpleNamespace
+
+    from safecast.callbacks import CycleWeightAverage
+    from safecast.errors import ConfigError
+
+    average = CycleWeightAverage(cycle_epochs=5, cycles=3, start_epoch=2)
+    average.on_train_start(SimpleNamespace(max_epochs=32), None)
+    assert average.first_end == 19
+    with pytest.raises(ConfigError, match=r"model.swa_cycles = 3.*max_epochs = 12 holds 2 whole"):
+        average.on_train_start(SimpleNamespace(max_epochs=12), None)
