@@ -152,6 +152,26 @@ class GATLayer(nn.Module):
         agg = torch.bmm(alpha.view(b * t, heads * rows, n), x.reshape(b * t, n, f))
         return agg.view(b, t, heads, rows, f).transpose(2, 3).reshape(b, t, rows, heads * f)
 
+    def aggregate_groups(self, x: Tensor, groups: Tensor, queries: Tensor) -> Tensor:
+        """``aggregate`` of one query row per group over packed rows: ``x [R, F]`` are the rows of
+        every group's neighbourhood (all of it, so no bias), ``groups [R]`` their group,
+        ``queries [G, F]`` the row that attends in each group → ``[G, heads · F]`` (0 for a group
+        without rows). The softmax runs over each group's rows (a segment softmax)."""
+        heads, f = self.weight.shape[0], x.shape[-1]
+        u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
+        u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
+        scores = (queries @ u_src).index_select(0, groups) + x @ u_dst
+        gamma = F.leaky_relu(scores, self.negative_slope)
+        index = groups[:, None].expand_as(gamma)
+        with torch.no_grad():
+            top = gamma.new_full((queries.shape[0], heads), -torch.inf)
+            top = top.scatter_reduce(0, index, gamma, "amax").index_select(0, groups)
+        weight = (gamma - top).exp()
+        total = weight.new_zeros(queries.shape[0], heads).index_add(0, groups, weight)
+        alpha = weight / total.index_select(0, groups)
+        agg = x.new_zeros(queries.shape[0], heads, f)
+        return agg.index_add(0, groups, alpha[..., None] * x[:, None]).reshape(-1, heads * f)
+
     def project(self, agg: Tensor) -> Tensor:
         """``ELU(mean_k W^k agg^k)`` of ``aggregate``'s rows ``[..., heads · F]``."""
         heads, out_dim, f = self.weight.shape
@@ -214,22 +234,25 @@ class UncertaintyGAT(nn.Module):
         if not target_only:
             h1 = self.dropout(self.gat1(v, bias))
             return self.out(h1 + self.gat2(h1, bias)) * m
-        h1 = self._target_neighbourhood_rows(v, bias, bias[:, :, 0] == 0)
-        h2 = self.gat2(h1, bias[:, :, :1], 1)
-        return (self.out(h1[:, :, :1] + h2) * m[:, :, :1])[:, :, 0]
-
-    def _target_neighbourhood_rows(self, v: Tensor, bias: Tensor, neighbourhood: Tensor) -> Tensor:
-        """The first layer's output (dropout applied) ``[B, T, N, hidden]`` on the rows the
-        target's second-layer row reads — its neighbourhood ``[B, T, N]`` (itself included) —
-        and 0 elsewhere. The second layer weighs the other rows by exactly 0, so this is the
-        dense output's function at a fraction of its projection cost (about half the rows of a
-        padded highway batch). A graph being exported computes every row (its shapes may not
-        depend on the data)."""
-        agg = self.gat1.aggregate(v, bias)
         if torch.compiler.is_exporting():
-            return self.dropout(self.gat1.project(agg))
-        b, t, n, width = agg.shape
-        rows = neighbourhood.reshape(-1).nonzero().squeeze(1)
-        packed = self.dropout(self.gat1.project(agg.reshape(-1, width).index_select(0, rows)))
-        out = packed.new_zeros(b * t * n, packed.shape[-1]).index_copy(0, rows, packed)
-        return out.view(b, t, n, -1)
+            h1 = self.dropout(self.gat1(v, bias))
+            h2 = self.gat2(h1, bias[:, :, :1], 1)
+            return (self.out(h1[:, :, :1] + h2) * m[:, :, :1])[:, :, 0]
+        return self._target_rows(v, bias) * m[:, :, 0]
+
+    def _target_rows(self, v: Tensor, bias: Tensor) -> Tensor:
+        """The target rows ``[B, T, out_dim]`` of ``attend`` from packed rows: the first layer is
+        projected (and dropped out) on the target's neighbourhood only (itself included; about
+        half the rows of a padded highway batch), and the second layer's target row attends over
+        those packed rows with a segment softmax per step — the rows it would weigh by exactly 0
+        are never formed. The same function as the dense layers; a graph being exported takes
+        the dense path (its shapes may not depend on the data)."""
+        b, t, n, _ = v.shape
+        rows = (bias[:, :, 0] == 0).reshape(-1).nonzero().squeeze(1)
+        groups = torch.div(rows, n, rounding_mode="floor")
+        agg = self.gat1.aggregate(v, bias)
+        h1 = self.dropout(self.gat1.project(agg.reshape(b * t * n, -1).index_select(0, rows)))
+        target = rows % n == 0
+        h1_target = h1.new_zeros(b * t, h1.shape[-1]).index_copy(0, groups[target], h1[target])
+        h2 = self.gat2.project(self.gat2.aggregate_groups(h1, groups, h1_target))
+        return self.out(h1_target + h2).view(b, t, -1)
