@@ -9,6 +9,7 @@ them (ablation D, constant velocity) there is one mode and no logits: one fact, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -16,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from safecast.data.contract import LonManeuver
+from safecast.data.contract import LatManeuver, LonManeuver
 from safecast.gaussian import bivariate_nll
 
 PointForecast = Literal["mode", "mixture_mean"]
@@ -106,6 +107,36 @@ class Forecast:
         Gaussian without maneuver heads). Mask the result with ``fut_mask``."""
         log_p = -bivariate_nll(self.traj, target[:, None])
         return -torch.logsumexp(self.mode_log_probs()[:, :, None] + log_p, 1)
+
+    def mirrored(self) -> Forecast:
+        """This forecast of a mirror-image scene (``augment.mirror``: ``x`` negated in the
+        target frame) expressed in the scene's own frame: ``μx`` and ``ρ`` change sign, and the
+        left and right lane-change modes (logits and trajectories) swap places."""
+        traj = self.traj * self.traj.new_tensor([-1.0, 1.0, 1.0, 1.0, -1.0])
+        if self.lat_logits is None or self.lon_logits is None:
+            return Forecast(traj)
+        swap = [int(LatManeuver.KEEP), int(LatManeuver.RIGHT), int(LatManeuver.LEFT)]
+        b, modes = traj.shape[:2]
+        if modes == len(swap) * self.n_lon:
+            traj = traj.view(b, len(swap), self.n_lon, *traj.shape[2:])[:, swap].flatten(1, 2)
+        return Forecast(traj, self.lat_logits[:, swap], self.lon_logits)
+
+    def averaged(self, other: Forecast) -> Forecast:
+        """The equal-weight average of two forecasts of the same batch with the same modes:
+        every mode's ``μ``, ``σ`` and ``ρ`` averaged step by step, each maneuver head's
+        probabilities averaged (its logits are their log)."""
+        traj = (self.traj + other.traj) / 2
+        if self.lat_logits is None or self.lon_logits is None:
+            return Forecast(traj)
+
+        def mean_logits(a: Tensor, b: Tensor) -> Tensor:
+            return torch.logaddexp(F.log_softmax(a, -1), F.log_softmax(b, -1)) - math.log(2.0)
+
+        return Forecast(
+            traj,
+            mean_logits(self.lat_logits, other.lat_logits),
+            mean_logits(self.lon_logits, other.lon_logits),
+        )
 
     def rows(self, index: slice | Tensor) -> Forecast:
         """The forecast of the batch rows ``index``."""

@@ -21,7 +21,7 @@ from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_war
 from torch import Tensor, nn
 
 from safecast import losses
-from safecast.augment import random_mirror
+from safecast.augment import mirror, random_mirror
 from safecast.baselines import ConstantVelocity
 from safecast.callbacks import CycleWeightAverage, RSSEstimation, WeightEMA
 from safecast.data.contract import NUM_AGENT_TYPES
@@ -94,6 +94,10 @@ class SafeCastModule(L.LightningModule):
         ema_decay: validate, checkpoint and test an exponential moving average of the weights
             with this per-step decay, started after the pre-training epochs
             (``callbacks.WeightEMA``); None = the weights as trained (the paper).
+        test_time_mirror: validation, test and ``predict`` forecast the average
+            (``Forecast.averaged``) of the network's forecast of the scene and of its mirror image
+            (``augment.mirror``, mapped back: ``Forecast.mirrored``), at twice the inference cost;
+            training and the exported network are unchanged. False = the paper's single pass.
         swa_cycles: validate, checkpoint and test the equal-weight average of the weights at
             the ends of the last ``swa_cycles`` cosine cycles (stochastic weight averaging,
             ``callbacks.CycleWeightAverage``); None = the weights as trained (the paper). Not
@@ -125,6 +129,7 @@ class SafeCastModule(L.LightningModule):
         point_forecast: PointForecast = "mode",
         ema_decay: float | None = None,
         swa_cycles: int | None = None,
+        test_time_mirror: bool = False,
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
@@ -256,7 +261,13 @@ class SafeCastModule(L.LightningModule):
             state["net.rss"] = torch.tensor(values, dtype=torch.float64)
 
     def forward(self, batch: dict[str, Tensor]) -> Forecast:
-        return self.net(batch)
+        """The evaluation forecast: the network's, or with ``test_time_mirror`` its average
+        with the mirror image's."""
+        out = self.net(batch)
+        if not self.hparams.test_time_mirror:
+            return out
+        flip = torch.ones(batch["hist"].shape[0], dtype=torch.bool, device=out.traj.device)
+        return out.averaged(self.net(mirror(batch, flip)).mirrored())
 
     def on_train_epoch_start(self) -> None:
         torch.manual_seed(derived_seed(global_seed(), self.current_epoch, self.global_rank))
@@ -314,7 +325,7 @@ class SafeCastModule(L.LightningModule):
 
     def _evaluate(self, batch: dict[str, Tensor], stage: str) -> None:
         params = self.rss or self.config.rss
-        self.scores[stage].update(self.net(batch), batch, params)
+        self.scores[stage].update(self(batch), batch, params)
         if stage == "test":
             for prefix, reference in self.references.items():
                 self.scores[prefix].update(reference(batch), batch, params)
@@ -337,7 +348,7 @@ class SafeCastModule(L.LightningModule):
             self.scores[prefix].reset()
 
     def predict_step(self, batch: dict[str, Tensor], batch_idx: int) -> dict[str, Tensor]:
-        out = self.net(batch)
+        out = self(batch)
         return {
             "traj": out.traj,
             "mode_prob": out.mode_log_probs().exp(),

@@ -51,3 +51,42 @@ def test_random_mirror_probability_bounds() -> None:
     batch = make_batch(b=6)
     assert random_mirror(batch, 0.0) is batch
     torch.testing.assert_close(random_mirror(batch, 1.0)["fut"][..., 0], -batch["fut"][..., 0])
+
+
+def test_mirrored_forecast_scores_the_mirrored_future_alike_and_is_an_involution() -> None:
+    """Mirroring a forecast and the future together keeps the mixture NLL: μx and ρ flip sign
+    with the left/right modes and logits swapped consistently."""
+    from safecast.forecast import Forecast
+
+    g = torch.Generator().manual_seed(0)
+    traj = torch.randn(3, 9, 4, 5, generator=g)
+    traj[..., 2:4] = traj[..., 2:4].abs() + 0.5
+    traj[..., 4] = traj[..., 4].tanh() * 0.9
+    out = Forecast(traj, torch.randn(3, 3, generator=g), torch.randn(3, 3, generator=g))
+    target = torch.randn(3, 4, 2, generator=g)
+    flipped = target * torch.tensor([-1.0, 1.0])
+    torch.testing.assert_close(out.mirrored().nll(flipped), out.nll(target))
+    twice = out.mirrored().mirrored()
+    assert torch.equal(twice.traj, out.traj) and torch.equal(twice.lat_logits, out.lat_logits)
+    left, right = int(LatManeuver.LEFT), int(LatManeuver.RIGHT)
+    assert torch.equal(out.mirrored().lat_logits[:, left], out.lat_logits[:, right])
+    same = out.averaged(out)
+    torch.testing.assert_close(same.mixture_mean(), out.mixture_mean())
+    torch.testing.assert_close(same.mode_log_probs(), out.mode_log_probs())
+
+
+def test_test_time_mirror_forecast_is_mirror_equivariant() -> None:
+    """``model.test_time_mirror``: the forecast of the mirrored scene is the mirror image of the
+    scene's forecast (a single pass of an untrained network is not)."""
+    from safecast.lit import SafeCastModule
+
+    batch = make_batch(b=5)
+    flip = torch.ones(5, dtype=torch.bool)
+    for tta in (True, False):
+        torch.manual_seed(0)
+        module = SafeCastModule(test_time_mirror=tta).eval()
+        with torch.no_grad():
+            out, mirrored = module(batch), module(mirror(batch, flip)).mirrored()
+        close = torch.allclose(mirrored.traj, out.traj, atol=1e-5)
+        close &= torch.allclose(mirrored.lat_logits, out.lat_logits, atol=1e-5)
+        assert close == tta
