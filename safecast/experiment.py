@@ -132,6 +132,8 @@ MATRIX_OPTIONS = {
     "--slurm_partition": "SLURM partition",
     "--gpus_per_node": "GPUs per SLURM job (one DDP rank per GPU)",
     "--folds": "cv only: number of folds of the k-fold by recording (default 5)",
+    "--rescore_from": "another matrix folder: test its cells' selected checkpoints with these "
+    "options instead of training (same methods, seeds and folds)",
 }
 
 
@@ -189,7 +191,9 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         gpus_per_node=int(own.get("gpus_per_node", 0)),
     )
     group = f"{kind}-{root.name}"
-    cells = matrix.run_matrix(rest, root, methods, seeds, launcher, group, folds)
+    cells = matrix.run_matrix(
+        rest, root, methods, seeds, launcher, group, folds, own.get("rescore_from")
+    )
     reference = defaults.reference
     if kind == "ablation":
         path = matrix_report.write_report(root, cells, reference, "ablation")

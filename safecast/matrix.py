@@ -149,17 +149,22 @@ def is_done(root: Path, cell: Cell) -> bool:
     return results is not None and results.get("status") == "done"
 
 
-def run_cell(argv: Sequence[str], root: str, cell: Cell, group: str) -> dict[str, Any]:
+def run_cell(
+    argv: Sequence[str], root: str, cell: Cell, group: str, rescore_from: str | None = None
+) -> dict[str, Any]:
     """Fit (or resume) and test one cell; returns and writes its ``results.json``.
 
     ``argv``: the LightningCLI options shared by every cell (``--config`` files, overrides).
-    Errors are caught, recorded and returned as ``{"status": "failed", ...}``.
+    ``rescore_from``: another matrix folder; instead of fitting, the same cell's selected
+    checkpoint there is tested with ``argv`` (e.g. another evaluation option). Errors are
+    caught, recorded and returned as ``{"status": "failed", ...}``.
     """
     folder = cell.folder(Path(root))
     folder.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     try:
-        results = _fit_and_test_cell(list(argv), folder, cell, group)
+        source = None if rescore_from is None else _selected_checkpoint(Path(rescore_from), cell)
+        results = _fit_and_test_cell(list(argv), folder, cell, group, source)
         record = {"status": "done", **results}
     except Exception as error:
         (folder / "error.txt").write_text(traceback.format_exc())
@@ -169,7 +174,22 @@ def run_cell(argv: Sequence[str], root: str, cell: Cell, group: str) -> dict[str
     return record
 
 
-def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) -> dict[str, Any]:
+def _selected_checkpoint(root: Path, cell: Cell) -> str:
+    """The checkpoint a finished cell of the matrix at ``root`` tested."""
+    results = cell_results(root, cell)
+    if results is None or results.get("status") != "done" or not results.get("best_checkpoint"):
+        raise ConfigError(
+            f"--rescore_from {root}: cell {cell.name} has no finished results.json with a "
+            f"best_checkpoint under {cell.folder(root)}"
+        )
+    return results["best_checkpoint"]
+
+
+def _fit_and_test_cell(
+    argv: list[str], folder: Path, cell: Cell, group: str, checkpoint: str | None = None
+) -> dict[str, Any]:
+    """Fit (resuming ``last.ckpt``) and test the best checkpoint; with ``checkpoint``, only
+    test that one."""
     from safecast.trainer_cli import lightning_cli
 
     cli = lightning_cli(
@@ -183,8 +203,14 @@ def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) ->
     trainer.loggers = _cell_loggers(trainer.loggers, folder, cell, group)
     last = folder / "checkpoints" / "last.ckpt"
     try:
-        trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=last if last.exists() else None)
-        best = trainer.checkpoint_callback.best_model_path or (str(last) if last.exists() else None)
+        if checkpoint is None:
+            resume = last if last.exists() else None
+            trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
+            best = trainer.checkpoint_callback.best_model_path or (
+                str(last) if last.exists() else None
+            )
+        else:
+            best = checkpoint
         metrics = trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
     finally:
         for logger in trainer.loggers:
@@ -197,7 +223,8 @@ def _fit_and_test_cell(argv: list[str], folder: Path, cell: Cell, group: str) ->
         folder / "report.html", f"{group}: {cell.name}", results,
         " ".join([*argv, *cell.options()]), csv_log, notes=[f"tested checkpoint: {best}"],
     )  # fmt: skip
-    return {"best_checkpoint": best, "epochs": trainer.current_epoch, **results}
+    trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
+    return {"best_checkpoint": best, **trained, **results}
 
 
 def _cell_loggers(configured: Sequence[Any], folder: Path, cell: Cell, group: str) -> list[Any]:
@@ -235,16 +262,22 @@ class Launcher:
     gpus_per_node: int = 0
     cpus_per_task: int = 2
 
-    def run(self, argv: Sequence[str], root: Path, cells: Sequence[Cell], group: str) -> None:
+    def run(
+        self, argv: Sequence[str], root: Path, cells: Sequence[Cell], group: str,
+        rescore_from: str | None = None,
+    ) -> None:  # fmt: skip
         if self.kind == "inline":
             for cell in cells:
-                run_cell(argv, str(root), cell, group)
+                run_cell(argv, str(root), cell, group, rescore_from)
         elif self.kind == "submitit":
-            self._submitit(argv, root, cells, group)
+            self._submitit(argv, root, cells, group, rescore_from)
         else:
             raise ConfigError(f"--launcher {self.kind!r}: choose 'inline' or 'submitit'")
 
-    def _submitit(self, argv: Sequence[str], root: Path, cells: Sequence[Cell], group: str):
+    def _submitit(
+        self, argv: Sequence[str], root: Path, cells: Sequence[Cell], group: str,
+        rescore_from: str | None,
+    ) -> None:  # fmt: skip
         import submitit
 
         executor = submitit.AutoExecutor(folder=root / "submitit", cluster=self.cluster)
@@ -255,7 +288,10 @@ class Launcher:
                 tasks_per_node=max(1, self.gpus_per_node), cpus_per_task=self.cpus_per_task,
             )  # fmt: skip
         executor.update_parameters(**{k: v for k, v in params.items() if v is not None})
-        jobs = [executor.submit(run_cell, list(argv), str(root), cell, group) for cell in cells]
+        jobs = [
+            executor.submit(run_cell, list(argv), str(root), cell, group, rescore_from)
+            for cell in cells
+        ]
         for job in jobs:
             job.result()
 
@@ -268,20 +304,19 @@ def run_matrix(
     launcher: Launcher,
     group: str,
     folds: int | None = None,
+    rescore_from: str | None = None,
 ) -> list[Cell]:
-    """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording);
-    returns all cells (finished or not)."""
+    """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording),
+    or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); returns all cells
+    (finished or not)."""
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
     ]
     pending = [cell for cell in cells if not is_done(root, cell)]
     root.mkdir(parents=True, exist_ok=True)
-    (root / "matrix.json").write_text(
-        json.dumps(
-            {"argv": list(argv), "methods": list(methods), "seeds": list(seeds), "folds": folds},
-            indent=2,
-        )
-    )
-    launcher.run(argv, root, pending, group)
+    options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
+    options.update(folds=folds, rescore_from=rescore_from)
+    (root / "matrix.json").write_text(json.dumps(options, indent=2))
+    launcher.run(argv, root, pending, group, rescore_from)
     return cells

@@ -148,3 +148,29 @@ def test_seed_statistics_and_the_paired_verdict() -> None:
     assert "1.100 ± 0.100" in text and "worse in 3/3 seeds, p = 0.0" in text and ": worse |" in text
     assert "worse in 2/3 seeds" in text and ": within seed noise" in text
     assert Cell("G", 2).name == "G-seed2"
+
+
+def test_rescore_tests_the_source_cells_checkpoints_without_training(
+    tmp_path: Path, cache: Path
+) -> None:
+    """``--rescore_from``: the same options give the source's test metrics exactly, from its
+    checkpoint, with no training; another evaluation option changes them; a cell missing from
+    the source is recorded as failed, naming it."""
+    config = write_tiny_config(tmp_path, cache)
+    source = tmp_path / "ablation"
+    common = ["ablation", "--config", str(config), "--methods", "G", "--seeds", "0"]
+    main([*common, "--root", str(source)])
+    same, other = tmp_path / "same", tmp_path / "other"
+    main([*common, "--root", str(same), "--rescore_from", str(source)])
+    rescored = _results(same, "G", 0)
+    assert rescored["model"] == _results(source, "G", 0)["model"]
+    assert rescored["best_checkpoint"] == _results(source, "G", 0)["best_checkpoint"]
+    assert rescored["rescored"] and not (same / "G" / "seed0" / "checkpoints").exists()
+    main([*common, "--root", str(other), "--rescore_from", str(source),
+          "--model.test_time_mirror", "true"])  # fmt: skip
+    assert _results(other, "G", 0)["model"] != rescored["model"]
+    missing = tmp_path / "missing"
+    with pytest.raises(ValueError, match="no finished cell"):
+        main([*common, "--seeds", "1", "--root", str(missing), "--rescore_from", str(source)])
+    failed = _results(missing, "G", 1)
+    assert failed["status"] == "failed" and "G-seed1" in failed["error"]
