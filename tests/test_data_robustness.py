@@ -401,3 +401,19 @@ def test_highd_implausible_frame_rate_is_an_error(tmp_path, rate):
     meta.write_text("\n".join([lines[0], ",".join(fields)]) + "\n")
     with pytest.raises(DataFormatError, match=r"01_recordingMeta\.csv: frameRate .* expected a"):
         read_highd(path)
+
+
+def test_mat_file_that_crashes_scipy_is_an_error_naming_it(tmp_path) -> None:
+    """One flipped bit in the first variable's tag makes ``scipy.io.loadmat`` segfault (scipy
+    1.x) instead of raising: the reader must survive it and name the file."""
+    rng = np.random.default_rng(0)
+    cells = np.empty((1, 3), dtype=object)
+    for k in range(3):
+        cells[0, k] = rng.normal(size=(3, 50))
+    path = tmp_path / "TrainSet.mat"
+    scipy.io.savemat(path, {"traj": rng.normal(size=(40, 47)), "tracks": cells})
+    data = bytearray(path.read_bytes())
+    data[145] ^= 1 << 3
+    path.write_bytes(bytes(data))
+    with pytest.raises(DataFormatError, match=r"TrainSet\.mat"):
+        read_samples(path, WindowConfig(), scale=1.0)

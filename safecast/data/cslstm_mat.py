@@ -25,15 +25,20 @@ counts ``traj`` rows (samples) and ``tracks`` columns (one vehicle at one frame)
   the cell is dropped, counted; a non-integer frame, lane or class → error. Lane ids outside
   0..99 become -1, counted as flagged.
 
-An unreadable file (anything the MATLAB or HDF5 reader rejects), a missing variable, an
-unknown layout, an empty ``traj`` and a file with no usable row left are errors naming the file.
+An unreadable file (anything the MATLAB or HDF5 reader rejects, or crashes on), a missing
+variable, an unknown layout, an empty ``traj`` and a file with no usable row left are errors
+naming the file.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import re
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -78,8 +83,23 @@ def load_mat(path: Path) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
         ) from None
 
 
+def _loadmat_isolated(path: Path) -> dict[str, Any]:
+    """``scipy.io.loadmat(path)`` in a forked child process. scipy's MATLAB-5 reader can crash
+    the interpreter (SIGSEGV in its compiled code) on a damaged file instead of raising — one
+    flipped bit in a variable's tag does it — so it runs where a crash is only a dead child,
+    reported as an error naming the file. The arrays come back pickled."""
+    context = multiprocessing.get_context("fork")
+    try:
+        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+            return pool.submit(scipy.io.loadmat, path).result()
+    except BrokenProcessPool:
+        raise DataFormatError(
+            path, "damaged MATLAB-5 data: scipy.io.loadmat crashed reading it (re-export the file)"
+        ) from None
+
+
 def _load_v5(path: Path) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
-    content = scipy.io.loadmat(path)
+    content = _loadmat_isolated(path)
     for key in ("traj", "tracks"):
         if key not in content:
             raise DataFormatError(path, f"missing variable {key!r}; found {sorted(content)}")
