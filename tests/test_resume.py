@@ -139,6 +139,24 @@ def test_agent_count_batches_partition_each_epoch_and_depend_on_seed_and_epoch_o
     assert heavy != sorted(heavy), "the batches of a pool are visited in random order"
 
 
+def _straight_and_killed_in_epoch_2(tmp_path: Path, options: tuple[str, ...]) -> dict[str, Path]:
+    """Two tiny runs with ``options``: "straight" fitted to the end, "killed" SIGKILLed in the
+    middle of epoch 2 (its last.ckpt is the end of epoch 1); their configs by name."""
+    configs = {}
+    for name in ("straight", "killed"):
+        (tmp_path / name).mkdir()
+        configs[name] = write_tiny_config(tmp_path / name, tmp_path / "cache", max_epochs=EPOCHS)
+    done = _fit(configs["straight"], *options)
+    assert done.returncode == 0, done.stderr[-3000:]
+    step = 2 * BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
+    killed = _fit(
+        configs["killed"], *options, "--trainer.callbacks+=tests.callbacks.KillAtStep",
+        f"--trainer.callbacks.step={step}",
+    )  # fmt: skip
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    return configs
+
+
 def test_weight_ema_resumes_bit_identical_and_tests_the_average(tmp_path: Path) -> None:
     """``model.ema_decay``: the average starts after the pre-training epoch, a fit killed
     after it started and resumed ends with the same raw weights and average as an
@@ -146,18 +164,7 @@ def test_weight_ema_resumes_bit_identical_and_tests_the_average(tmp_path: Path) 
     from safecast.cli import lightning_cli
 
     ema = ("--model.ema_decay", "0.9")
-    configs = {}
-    for name in ("straight", "killed"):
-        (tmp_path / name).mkdir()
-        configs[name] = write_tiny_config(tmp_path / name, tmp_path / "cache", max_epochs=EPOCHS)
-    done = _fit(configs["straight"], *ema)
-    assert done.returncode == 0, done.stderr[-3000:]
-    step = 2 * BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
-    killed = _fit(
-        configs["killed"], *ema, "--trainer.callbacks+=tests.callbacks.KillAtStep",
-        f"--trainer.callbacks.step={step}",
-    )  # fmt: skip
-    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    configs = _straight_and_killed_in_epoch_2(tmp_path, ema)
     assert _last(configs["killed"])["averaging_state"]["n_averaged"] == BATCHES_PER_EPOCH
     resumed = _fit(configs["killed"], *ema, "--ckpt_path", "last")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
@@ -183,18 +190,7 @@ def test_cycle_weight_average_is_the_mean_of_the_cycle_ends_and_resumes(tmp_path
     from safecast.cli import lightning_cli
 
     swa = ("--model.swa_cycles", "2", "--model.restart_epochs", "1")
-    configs = {}
-    for name in ("straight", "killed"):
-        (tmp_path / name).mkdir()
-        configs[name] = write_tiny_config(tmp_path / name, tmp_path / "cache", max_epochs=EPOCHS)
-    done = _fit(configs["straight"], *swa)
-    assert done.returncode == 0, done.stderr[-3000:]
-    step = 2 * BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
-    killed = _fit(
-        configs["killed"], *swa, "--trainer.callbacks+=tests.callbacks.KillAtStep",
-        f"--trainer.callbacks.step={step}",
-    )  # fmt: skip
-    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    configs = _straight_and_killed_in_epoch_2(tmp_path, swa)
     first_end = _last(configs["killed"])
     assert first_end["epoch"] == 1 and int(first_end["averaging_state"]["n_averaged"]) == 1
     resumed = _fit(configs["killed"], *swa, "--ckpt_path", "last")
