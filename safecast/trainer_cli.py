@@ -9,7 +9,8 @@
 - A model option given on the command line that contradicts the checkpoint's hyper-parameters
   (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
   YAML's model section is replaced by the checkpoint's, as Lightning does. Evaluation choices
-  that change no weight (``--model.point_forecast``) may differ from the checkpoint's.
+  that change no weight (``--model.point_forecast``, ``--model.test_time_mirror``) may differ
+  from the checkpoint's.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("Da
 HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
-EVALUATION_CHOICES = ("point_forecast",)
+EVALUATION_CHOICES = ("point_forecast", "test_time_mirror")
 """Model options that change how a checkpoint is scored, not its weights: the command line's
 value wins over the checkpoint's."""
 

@@ -145,6 +145,16 @@ def test_point_forecast_may_differ_from_the_checkpoint(trained: Path) -> None:
     assert scored["mode"] != scored["mixture_mean"]
 
 
+def test_test_time_mirror_may_differ_from_the_checkpoint(trained: Path) -> None:
+    scored = {}
+    argv = ["test", "--config", str(trained), "--ckpt_path", "last", "--trainer.logger", "false"]
+    for mirror in ("false", "true"):
+        cli = lightning_cli([*argv, "--model.test_time_mirror", mirror])
+        assert cli.model.hparams.test_time_mirror == (mirror == "true")
+        scored[mirror] = float(cli.trainer.callback_metrics["test/ade"])
+    assert scored["false"] != scored["true"]
+
+
 def test_time_base_contradicting_the_data_names_both_settings(trained: Path, capsys) -> None:
     argv = ["validate", "--config", str(trained), "--untrained", "true"]
     text = _fails([*argv, "--model.model.t_f", "26"], capsys)
