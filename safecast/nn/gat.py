@@ -137,14 +137,20 @@ class GATLayer(nn.Module):
         without neighbours give meaningless values (mask them)."""
         return self.project(self.aggregate(x, bias, rows))
 
+    def _score_vectors(self) -> tuple[Tensor, Tensor]:
+        """``W^kᵀ a_src`` and ``W^kᵀ a_dst`` as ``[F, heads]``: a row's score terms are its input
+        times these (``aᵀ[W v_i ‖ W v_j] = (W^kᵀ a_src)·v_i + (W^kᵀ a_dst)·v_j``)."""
+        u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
+        u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
+        return u_src, u_dst
+
     def aggregate(self, x: Tensor, bias: Tensor, rows: int | None = None) -> Tensor:
         """The attention-weighted inputs ``Σ_j α^k_ij v_j`` of every head, ``[B, T, R,
         heads · F]`` (arguments as ``forward``)."""
         b, t, n, f = x.shape
         rows = n if rows is None else rows
         heads = self.weight.shape[0]
-        u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
-        u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
+        u_src, u_dst = self._score_vectors()
         s = (x[:, :, :rows] @ u_src).transpose(2, 3).contiguous()[..., None]
         d = (x @ u_dst).transpose(2, 3).contiguous()[..., None, :]
         gamma = (s + d).add_(bias[:, :, None])
@@ -158,8 +164,7 @@ class GATLayer(nn.Module):
         ``queries [G, F]`` the row that attends in each group → ``[G, heads · F]`` (0 for a group
         without rows). The softmax runs over each group's rows (a segment softmax)."""
         heads, f = self.weight.shape[0], x.shape[-1]
-        u_src = torch.einsum("kh,khf->fk", self.att_src, self.weight)
-        u_dst = torch.einsum("kh,khf->fk", self.att_dst, self.weight)
+        u_src, u_dst = self._score_vectors()
         scores = (queries @ u_src).index_select(0, groups) + x @ u_dst
         gamma = F.leaky_relu(scores, self.negative_slope)
         index = groups[:, None].expand_as(gamma)
