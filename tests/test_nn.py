@@ -21,7 +21,7 @@ from safecast.nn import (
     dsg_adjacency,
 )
 from safecast.nn.gat import attention_bias
-from safecast.nn.graphs import proximity_adjacency
+from safecast.nn.graphs import proximity_adjacency, proximity_bias
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -46,6 +46,19 @@ def test_adjacency_radius_mask_no_self_loops() -> None:
     assert not dsg_adjacency(pos, mask, 1e-3).any()
     looped = proximity_adjacency(pos, mask, 25.0, self_loops=True)
     assert torch.equal(looped, adj | (torch.eye(pos.shape[2], dtype=torch.bool) & mask[..., None]))
+
+
+def test_proximity_bias_is_the_bias_of_the_looped_adjacency() -> None:
+    _, pos, mask = _nodes(b=4, t=5, n=9, seed=3)
+    pos[0, 0, 1] = pos[0, 0, 2]  # two agents at one point
+    pos[0, 0, 3] = pos[0, 0, 4] + torch.tensor([25.0, 0.0])  # exactly on the radius
+    mask[0, 0, 1:5] = True
+    mask[1, 2, :] = False  # a step without any valid agent
+    for dtype in (torch.float32, torch.float64):
+        bias = proximity_bias(pos.to(dtype), mask, 25.0, dtype)
+        looped = proximity_adjacency(pos.to(dtype), mask, 25.0, self_loops=True)
+        assert bias.dtype == dtype
+        assert torch.equal(bias, attention_bias(looped, dtype))
 
 
 def test_attention_bias_softmax_is_the_softmax_over_the_neighbours() -> None:

@@ -16,6 +16,7 @@ from safecast.safety import (
     rss_longitudinal,
     rss_node_features,
 )
+from safecast.safety.rss import LANE_WIDTH
 
 P = RSSParams(rho=1.0, a_max=2.0, b_min=4.0, b_max=8.0, alpha_max_lat=0.5, beta_min_lat=1.0, mu=0.5)
 
@@ -172,7 +173,11 @@ def _pairwise_reference(hist, mask, lane, p):
     x, y, vx, vy = hist[..., 0], hist[..., 1], hist[..., 2], hist[..., 3]
     n = hist.shape[2]
     pair = mask[..., :, None] & mask[..., None, :] & ~torch.eye(n, dtype=torch.bool)
-    same, adjacent = lane_relations(x, lane)
+    both_known = (lane[..., :, None] >= 0) & (lane[..., None, :] >= 0)
+    lane_gap = (lane[..., :, None] - lane[..., None, :]).abs().float()
+    offset_gap = (x[..., :, None] - x[..., None, :]).abs() / LANE_WIDTH
+    gap = torch.where(both_known, lane_gap, offset_gap)
+    same, adjacent = gap < 0.5, (gap >= 0.5) & (gap < 1.5)
 
     def role_max(first, second, coord, related):
         i_first = (coord[..., :, None] <= coord[..., None, :]) & related
@@ -186,15 +191,18 @@ def _pairwise_reference(hist, mask, lane, p):
     return torch.stack((lon, lat), -1)
 
 
+@pytest.mark.parametrize("lanes", ["mixed", "known", "unknown"])
 @pytest.mark.parametrize("seed", range(4))
-def test_node_features_equal_the_pairwise_maximum(seed) -> None:
+def test_node_features_equal_the_pairwise_maximum(seed, lanes) -> None:
     g = torch.Generator().manual_seed(seed)
     b, t, n = 3, 4, 9
     hist = torch.randn(b, t, n, 6, generator=g) * torch.tensor([4.0, 30.0, 1.0, 8.0, 1.0, 1.0])
     hist[..., 3] += 10.0
     hist[..., 0, 0] = hist[..., 1, 0]  # a tie in x
     mask = torch.rand(b, t, n, generator=g) > 0.2
-    lane = torch.randint(-1, 4, (b, t, n), generator=g)
+    lane = torch.randint(-1 if lanes == "mixed" else 0, 4, (b, t, n), generator=g)
+    if lanes == "unknown":
+        lane.fill_(-1)
     for p in (P, RSSParams.urban()):
         torch.testing.assert_close(
             rss_node_features(hist * mask[..., None], mask, lane, p),

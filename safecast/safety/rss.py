@@ -86,15 +86,44 @@ def lane_relations(
     Otherwise from the lateral offset: same if ``|Δx| < w/2``, adjacent if
     ``w/2 <= |Δx| < 1.5 w``. Both cases are one "gap in lanes" compared with 0.5 and 1.5.
     """
-    known = lane >= 0
-    lanes, offsets = lane.to(x.dtype), x / lane_width
-    gap = torch.where(
+    gap = _lane_gap(x, lane, torch.ones_like(lane, dtype=torch.bool), lane_width)
+    same = gap < 0.5
+    return same, ~same & (gap < 1.5)
+
+
+def _lane_gap(x: Tensor, lane: Tensor, mask: Tensor, lane_width: float) -> Tensor:
+    """``lane_relations``' gap in lanes ``[..., N, N]``, NaN or infinite for every pair with a
+    masked agent (so no comparison relates it to anybody).
+
+    Masked agents stand at an infinite offset: ``inf - inf`` is NaN and ``|finite - inf|`` is
+    infinite, both false under ``<``. Where every valid agent's lane is known, or none is, the
+    gap is one pairwise difference; only a mix takes the pairwise choice between the two (as
+    does a graph being exported, whose control flow may not depend on the data)."""
+    known = (lane >= 0) & mask
+    offsets = torch.where(mask, x / lane_width, torch.inf)
+    if not torch.compiler.is_exporting():
+        if not known.any():
+            return (offsets[..., :, None] - offsets[..., None, :]).abs_()
+        if torch.equal(known, mask):
+            lanes = torch.where(mask, lane.to(x.dtype), torch.inf)
+            return (lanes[..., :, None] - lanes[..., None, :]).abs_()
+    lanes = lane.to(x.dtype)
+    return torch.where(
         known[..., :, None] & known[..., None, :],
         (lanes[..., :, None] - lanes[..., None, :]).abs(),
         (offsets[..., :, None] - offsets[..., None, :]).abs(),
     )
-    same = gap < 0.5
-    return same, ~same & (gap < 1.5)
+
+
+def _without_self(related: Tensor) -> Tensor:
+    """``related [..., N, N]`` with its diagonal (every agent's relation to itself) cleared: a
+    write of the ``N`` diagonal entries in place, or a mask while exporting (no in-place
+    writes into views there)."""
+    if torch.compiler.is_exporting():
+        n = related.shape[-1]
+        return related & ~torch.eye(n, dtype=torch.bool, device=related.device)
+    related.diagonal(dim1=-2, dim2=-1).fill_(False)
+    return related
 
 
 def _largest_around(
@@ -104,8 +133,8 @@ def _largest_around(
     (``coord_j >= coord_i``) and ``max_j behind_values_j`` over those behind it
     (``coord_j <= coord_i``); ``-NO_PAIR`` where there is none. ``related [..., N, N]`` must
     exclude ``i = j``."""
-    ahead = (coord[..., None, :] >= coord[..., :, None]) & related
-    behind = (coord[..., None, :] <= coord[..., :, None]) & related
+    ahead = (coord[..., None, :] >= coord[..., :, None]).logical_and_(related)
+    behind = (coord[..., None, :] <= coord[..., :, None]).logical_and_(related)
     front = torch.where(ahead, ahead_values[..., None, :], -NO_PAIR).amax(-1)
     rear = torch.where(behind, behind_values[..., None, :], -NO_PAIR).amax(-1)
     return front, rear
@@ -150,14 +179,15 @@ def _rss_node_features(
     every pair's distance evaluated twice.
     """
     x, y, vx, vy = hist[..., 0], hist[..., 1], hist[..., 2], hist[..., 3]
-    eye = torch.eye(hist.shape[2], dtype=torch.bool, device=hist.device)
-    pair = mask[..., :, None] & mask[..., None, :] & ~eye
-    same, adjacent = lane_relations(x, lane, lane_width)
+    gap = _lane_gap(x, lane, mask, lane_width)
+    same = gap < 0.5
+    adjacent = (gap < 1.5).logical_xor_(same)
+    same = _without_self(same)
     rear, front = _rear_term(vy, p), _front_term(vy, p)
-    minus_min_front, max_rear = _largest_around(y, pair & same, -front, rear)
+    minus_min_front, max_rear = _largest_around(y, same, -front, rear)
     lon = torch.maximum(_pos(rear + minus_min_front), _pos(max_rear - front))
     toward_right, toward_left = _lateral_travel(vx, p), _lateral_travel(-vx, p)
-    right, left = _largest_around(x, pair & adjacent, toward_left, toward_right)
+    right, left = _largest_around(x, adjacent, toward_left, toward_right)
     best = torch.maximum(toward_right + right, left + toward_left)
     lat = torch.where(best > -NO_PAIR / 2, p.mu + _pos(best), 0.0)
     return torch.stack((lon, lat), -1) * mask[..., None]
