@@ -131,12 +131,12 @@ def _largest_around(
 ) -> tuple[Tensor, Tensor]:
     """For every agent ``i``: ``max_j ahead_values_j`` over the related ``j`` ahead of it
     (``coord_j >= coord_i``) and ``max_j behind_values_j`` over those behind it
-    (``coord_j <= coord_i``); ``-NO_PAIR`` where there is none. ``related [..., N, N]`` must
-    exclude ``i = j``."""
+    (``coord_j <= coord_i``); ``-NO_PAIR`` where there is none. ``related [..., N, N]`` must be
+    symmetric and exclude ``i = j``: then ``j`` is behind ``i`` exactly where ``i`` is ahead of
+    ``j``, so one pairwise mask serves both maxima (the second reduces its columns)."""
     ahead = (coord[..., None, :] >= coord[..., :, None]).logical_and_(related)
-    behind = (coord[..., None, :] <= coord[..., :, None]).logical_and_(related)
     front = torch.where(ahead, ahead_values[..., None, :], -NO_PAIR).amax(-1)
-    rear = torch.where(behind, behind_values[..., None, :], -NO_PAIR).amax(-1)
+    rear = torch.where(ahead, behind_values[..., :, None], -NO_PAIR).amax(-2)
     return front, rear
 
 
