@@ -4,8 +4,10 @@
 # one). The paths below follow trainer.default_root_dir (omegaconf interpolation, resolved after
 # every config and command-line option is merged: `--trainer.default_root_dir X` moves them all).
 seed_everything: 42
-# The validation metric the best checkpoint is selected by (val/wsade on ApolloScape).
+# The validation metric the best checkpoint is selected by (val/wsade on ApolloScape), and
+# whether smaller is better (`monitor: epoch` with `monitor_mode: max` selects the last epoch).
 monitor: val/rmse_avg
+monitor_mode: min
 trainer:
   max_epochs: 20
   gradient_clip_val: 1.0
@@ -23,7 +25,7 @@ trainer:
       init_args:
         dirpath: "${trainer.default_root_dir}/checkpoints"
         monitor: "${monitor}"
-        mode: min
+        mode: "${monitor_mode}"
         filename: "best-{epoch:02d}"
     # last.ckpt = the state after the latest finished epoch, written every epoch (the resume
     # point of --ckpt_path last); the checkpoint above keeps the best epoch only.

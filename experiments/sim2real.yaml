@@ -3,6 +3,12 @@
 # `make run` runs it after the SUMO job: --model.init_checkpoint outputs/sumo/best.ckpt.
 # The model section must match the checkpoint's network (experiments/sumo.yaml's).
 config: base.yaml
+# The fine-tuned model is the last epoch's (the end of its one cosine cycle), not the best on
+# validation: about 90 validation windows made that choice noise. Re-testing the 5-fold
+# by-vehicle cross-validation's last epochs instead of their best: RMSE AVG 2.882 -> 2.778,
+# 1 s 0.617 -> 0.596 (README, "Sim-to-real").
+monitor: epoch
+monitor_mode: max
 trainer.default_root_dir: outputs/sim2real
 trainer.log_every_n_steps: 5
 model:

@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from jsonargparse import Namespace, set_parsing_settings
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
@@ -62,6 +62,13 @@ class SafeCastCLI(LightningCLI):
             default="val/rmse_avg",
             help="validation metric the best checkpoint is selected by (experiments/base.yaml "
             "interpolates it into its ModelCheckpoint)",
+        )
+        parser.add_argument(
+            "--monitor_mode",
+            type=Literal["min", "max"],
+            default="min",
+            help="whether the best checkpoint has the smallest or the largest --monitor value "
+            "(--monitor epoch --monitor_mode max: the last epoch's)",
         )
         parser.add_argument(
             "--untrained",

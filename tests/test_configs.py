@@ -28,8 +28,10 @@ def test_dataset_config_includes_base_and_moves_every_path(name: str, tmp_path: 
     checkpoints = [cb for cb in trainer.callbacks if isinstance(cb, ModelCheckpoint)]
     assert len(checkpoints) == 2
     assert {Path(cb.dirpath) for cb in checkpoints} == {tmp_path / "checkpoints"}
-    monitor = "val/wsade" if name == "apolloscape" else "val/rmse_avg"
-    assert checkpoints[0].monitor == monitor
+    monitor, mode = {"apolloscape": ("val/wsade", "min"), "sim2real": ("epoch", "max")}.get(
+        name, ("val/rmse_avg", "min")
+    )
+    assert (checkpoints[0].monitor, checkpoints[0].mode) == (monitor, mode)
     assert trainer.gradient_clip_val == 1.0
     # the hand resolver (tools that read only a section) agrees with the CLI's parser
     merged = load_config(config)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from safecast.data.sampling import EpochShuffleSampler
 from tests.tiny_config import REPO, write_tiny_config
@@ -100,6 +101,19 @@ def test_last_checkpoint_written_after_a_non_improving_epoch(tmp_path: Path) -> 
     assert _last(config)["epoch"] == 2
     best = list((tmp_path / "out" / "checkpoints").glob("best-*.ckpt"))
     assert [p.name for p in best] == ["best-epoch=00.ckpt"]
+
+
+def test_monitor_epoch_max_selects_the_last_epoch(tmp_path: Path) -> None:
+    """``monitor: epoch`` + ``monitor_mode: max`` (experiments/sim2real.yaml): the best
+    checkpoint is the last epoch's even when validation gets worse."""
+    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=3)
+    cfg = yaml.safe_load(config.read_text())
+    cfg["trainer"]["callbacks"][0]["init_args"].update(monitor="epoch", mode="max")
+    config.write_text(yaml.safe_dump(cfg))
+    done = _fit(config, "--trainer.callbacks+=tests.callbacks.WorseningMonitor")
+    assert done.returncode == 0, done.stderr[-3000:]
+    best = list((tmp_path / "out" / "checkpoints").glob("best-*.ckpt"))
+    assert [p.name for p in best] == ["best-epoch=02.ckpt"]
 
 
 def test_epoch_sampler_order_depends_on_seed_and_epoch_only() -> None:
