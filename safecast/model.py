@@ -42,8 +42,8 @@ from safecast.data.contract import NUM_AGENT_TYPES, AgentType
 from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
-from safecast.nn.gat import UncertaintyGAT
-from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, proximity_bias
+from safecast.nn.gat import UncertaintyGAT, attention_bias
+from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, proximity_adjacency
 from safecast.nn.temporal import TemporalEncoder
 from safecast.safety.params import RSSParams
 from safecast.safety.rss import LANE_WIDTH, rss_node_features
@@ -267,7 +267,8 @@ class SafeCast(nn.Module):
             rows = []
             for (gat, _, radius), v in zip(encoders, nodes, strict=True):
                 if radius not in biases:
-                    biases[radius] = proximity_bias(pos, mask, radius, v.dtype)
+                    graph = proximity_adjacency(pos, mask, radius, self_loops=True)
+                    biases[radius] = attention_bias(graph, v.dtype)
                 rows.append(gat.attend(v, biases[radius], mask, target_only=True))
             return torch.stack(rows, -1)
 

@@ -21,7 +21,7 @@ from safecast.nn import (
     dsg_adjacency,
 )
 from safecast.nn.gat import attention_bias
-from safecast.nn.graphs import proximity_adjacency, proximity_bias
+from safecast.nn.graphs import proximity_adjacency
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -48,17 +48,22 @@ def test_adjacency_radius_mask_no_self_loops() -> None:
     assert torch.equal(looped, adj | (torch.eye(pos.shape[2], dtype=torch.bool) & mask[..., None]))
 
 
-def test_proximity_bias_is_the_bias_of_the_looped_adjacency() -> None:
+def test_looped_adjacency_edge_cases_and_its_bias() -> None:
     _, pos, mask = _nodes(b=4, t=5, n=9, seed=3)
     pos[0, 0, 1] = pos[0, 0, 2]  # two agents at one point
     pos[0, 0, 3] = pos[0, 0, 4] + torch.tensor([25.0, 0.0])  # exactly on the radius
     mask[0, 0, 1:5] = True
     mask[1, 2, :] = False  # a step without any valid agent
     for dtype in (torch.float32, torch.float64):
-        bias = proximity_bias(pos.to(dtype), mask, 25.0, dtype)
-        looped = proximity_adjacency(pos.to(dtype), mask, 25.0, self_loops=True)
+        p = pos.to(dtype)
+        dist2 = (p[..., :, None, :] - p[..., None, :, :]).square().sum(-1)
+        expected = (dist2 <= 625.0) & mask[..., :, None] & mask[..., None, :]
+        looped = proximity_adjacency(p, mask, 25.0, self_loops=True)
+        assert torch.equal(looped, expected)
+        assert looped[0, 0, 1, 2] and looped[0, 0, 3, 4] and not looped[1, 2].any()
+        bias = attention_bias(looped, dtype)
         assert bias.dtype == dtype
-        assert torch.equal(bias, attention_bias(looped, dtype))
+        assert torch.equal(bias == 0, expected)
 
 
 def test_attention_bias_softmax_is_the_softmax_over_the_neighbours() -> None:

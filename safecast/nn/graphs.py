@@ -11,8 +11,6 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from safecast.nn.gat import NO_EDGE
-
 D_CLOSE = 25.0
 """DIG interaction radius (m). The paper (after GRIP) gives ``d_close = 25`` without a unit; our
 data are SI, so we take 25 m."""
@@ -27,33 +25,18 @@ def proximity_adjacency(
     """``A[b, t, i, j] = valid_i ∧ valid_j ∧ i ≠ j ∧ ||p_i − p_j|| <= radius`` (without the
     ``i ≠ j`` for ``self_loops``).
 
-    ``pos`` ``[B, T, N, 2]`` (m), ``mask`` ``[B, T, N]`` bool.
+    ``pos`` ``[B, T, N, 2]`` (m), ``mask`` ``[B, T, N]`` bool. Masked agents stand at infinity,
+    so every squared distance of theirs is infinite or NaN (``inf - inf``), both false under
+    ``<=``: no mask is combined pair by pair, and a masked agent gets no self-loop.
     """
-    x, y = pos[..., 0], pos[..., 1]
-    dist2 = (x[..., :, None] - x[..., None, :]).square() + (
-        y[..., :, None] - y[..., None, :]
-    ).square()
-    adj = (dist2 <= radius**2) & mask[..., :, None] & mask[..., None, :]
-    if self_loops:
-        return adj
-    return adj & ~torch.eye(pos.shape[2], dtype=torch.bool, device=pos.device)
-
-
-def proximity_bias(
-    pos: Tensor, mask: Tensor, radius: float, dtype: torch.dtype = torch.float32
-) -> Tensor:
-    """``attention_bias(proximity_adjacency(pos, mask, radius, self_loops=True), dtype)`` in
-    fewer passes over the ``[B, T, N, N]`` pairs: 0 on edges, ``NO_EDGE`` elsewhere.
-
-    Masked agents stand at infinity, so every squared distance of theirs is infinite or NaN
-    (``inf - inf``), both false under ``<=``: no mask needs combining pair by pair, and a
-    masked agent gets no self-loop.
-    """
-    far = torch.where(mask[..., None], pos, torch.inf).to(dtype)
+    far = torch.where(mask[..., None], pos, torch.inf)
     x, y = far[..., 0], far[..., 1]
     dist2 = (x[..., :, None] - x[..., None, :]).square_()
     dist2 += (y[..., :, None] - y[..., None, :]).square_()
-    return torch.where(dist2 <= radius**2, 0.0, NO_EDGE).to(dtype)
+    adj = dist2 <= radius**2
+    if self_loops:
+        return adj
+    return adj & ~torch.eye(pos.shape[2], dtype=torch.bool, device=pos.device)
 
 
 def dig_adjacency(pos: Tensor, mask: Tensor, d_close: float = D_CLOSE) -> Tensor:

@@ -103,16 +103,19 @@ def _lane_gap(x: Tensor, lane: Tensor, mask: Tensor, lane_width: float) -> Tenso
     offsets = torch.where(mask, x / lane_width, torch.inf)
     if not torch.compiler.is_exporting():
         if not known.any():
-            return (offsets[..., :, None] - offsets[..., None, :]).abs_()
+            return _pairwise_distance(offsets)
         if torch.equal(known, mask):
-            lanes = torch.where(mask, lane.to(x.dtype), torch.inf)
-            return (lanes[..., :, None] - lanes[..., None, :]).abs_()
-    lanes = lane.to(x.dtype)
+            return _pairwise_distance(torch.where(mask, lane.to(x.dtype), torch.inf))
     return torch.where(
         known[..., :, None] & known[..., None, :],
-        (lanes[..., :, None] - lanes[..., None, :]).abs(),
-        (offsets[..., :, None] - offsets[..., None, :]).abs(),
+        _pairwise_distance(lane.to(x.dtype)),
+        _pairwise_distance(offsets),
     )
+
+
+def _pairwise_distance(values: Tensor) -> Tensor:
+    """``|v_i − v_j|`` ``[..., N, N]`` of per-agent values ``[..., N]``."""
+    return (values[..., :, None] - values[..., None, :]).abs_()
 
 
 def _without_self(related: Tensor) -> Tensor:
