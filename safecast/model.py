@@ -37,13 +37,18 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from safecast.baselines import constant_velocity, mean_velocity
-from safecast.blocking import in_batch_blocks
+from safecast.blocking import in_batch_blocks, samples_per_block
 from safecast.data.contract import NUM_AGENT_TYPES, AgentType
 from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
 from safecast.nn.gat import UncertaintyGAT, attention_bias
-from safecast.nn.graphs import D_CLOSE, DSG_RADIUS, proximity_adjacency
+from safecast.nn.graphs import (
+    D_CLOSE,
+    DSG_RADIUS,
+    proximity_adjacency,
+    target_neighbourhood_first,
+)
 from safecast.nn.temporal import TemporalEncoder
 from safecast.safety.params import RSSParams
 from safecast.safety.rss import LANE_WIDTH, rss_node_features
@@ -259,22 +264,38 @@ class SafeCast(nn.Module):
 
         Norm and noise see the whole batch; the graphs and attention run in cache-sized slices
         of it (``safecast.blocking``), and encoders of the same radius share one graph and its
-        attention bias (the DIG and the DSG by default: same 25 m radius)."""
+        attention bias (the DIG and the DSG by default: same 25 m radius). Each sample's agents
+        are first reordered to put the target's neighbourhood first, and the samples sorted by
+        its size (``nn.graphs.target_neighbourhood_first``; the GATs are equivariant to the
+        order of the other agents): a slice's graphs and first-layer attention then need only
+        the rows of its largest neighbourhood, not all ``N``."""
         prepared = [gat.prepare(x, mask) for gat, x, _ in encoders]
+        radius = max(r for _, _, r in encoders)
+        t, n = mask.shape[1], mask.shape[2]
+        pairs = t * n * n * self.config.gat_heads
+        samples, near = None, mask.new_full((mask.shape[0],), n, dtype=torch.long)
+        if not torch.compiler.is_exporting():
+            agents, near_target = target_neighbourhood_first(pos, mask, radius)
+            sizes, order = near_target.sort(stable=True)
+            if int(sizes[: samples_per_block(pairs)].max()) < n:
+                samples, near, agents = order, sizes, agents.index_select(0, order)
+                pos, mask = _reorder(pos, samples, agents), _reorder(mask, samples, agents)
+                prepared = [_reorder(v, samples, agents) for v in prepared]
 
-        def streams(pos: Tensor, mask: Tensor, *nodes: Tensor) -> Tensor:
+        def streams(pos: Tensor, mask: Tensor, near: Tensor, *nodes: Tensor) -> Tensor:
+            k = n if samples is None else max(1, int(near.max()))
             biases: dict[float, Tensor] = {}
             rows = []
             for (gat, _, radius), v in zip(encoders, nodes, strict=True):
                 if radius not in biases:
-                    graph = proximity_adjacency(pos, mask, radius, self_loops=True)
+                    graph = proximity_adjacency(pos, mask, radius, self_loops=True, rows=k)
                     biases[radius] = attention_bias(graph, v.dtype)
                 rows.append(gat.attend(v, biases[radius], mask, target_only=True))
             return torch.stack(rows, -1)
 
-        t, n = mask.shape[1], mask.shape[2]
-        pairs = t * n * n * self.config.gat_heads
-        rows = in_batch_blocks(streams, pos, mask, *prepared, pairs_per_sample=pairs)
+        rows = in_batch_blocks(streams, pos, mask, near, *prepared, pairs_per_sample=pairs)
+        if samples is not None:
+            rows = rows.index_select(0, samples.argsort())
         return list(rows.unbind(-1))
 
     def _anchor(self, batch: dict[str, Tensor]) -> Tensor | None:
@@ -291,6 +312,20 @@ class SafeCast(nn.Module):
         types = torch.tensor(c.anchor_mean_types, device=last.device, dtype=torch.long)
         smoothed = torch.isin(batch["agent_type"][:, 0].long(), types)
         return torch.where(smoothed[:, None, None], smooth, last)
+
+
+def _reorder(x: Tensor, samples: Tensor, agents: Tensor) -> Tensor:
+    """``x [B, T, N, ...]`` with its samples in the order ``samples [B]`` and each sample's
+    agents in the order ``agents [B, N]`` (``agents[i]`` belongs to sample ``samples[i]``).
+
+    One gather along the flattened agent-and-feature axis: on CPU several times faster than
+    ``take_along_dim`` on the agent axis."""
+    b, t, n = x.shape[:3]
+    f = x[0, 0, 0].numel()
+    within = torch.arange(f, device=x.device)
+    index = (agents[:, :, None] * f + within).view(b, 1, n * f).expand(b, t, n * f)
+    flat = x.index_select(0, samples).reshape(b, t, n * f)
+    return flat.gather(2, index).view(x.shape)
 
 
 def parameter_table(model: nn.Module) -> list[tuple[str, int]]:

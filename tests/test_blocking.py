@@ -6,9 +6,11 @@ import pytest
 import torch
 
 from safecast import blocking
+from safecast import model as model_module
 from safecast.blocking import in_batch_blocks, samples_per_block
 from safecast.model import SafeCast, SafeCastConfig
 from safecast.nn import UncertaintyGAT, dig_adjacency
+from safecast.nn.graphs import target_neighbourhood_first
 from safecast.safety.params import RSSParams
 from safecast.safety.rss import rss_node_features
 
@@ -49,12 +51,15 @@ def test_blocks_are_the_batch_in_order() -> None:
 
 
 def test_rss_features_and_gat_streams_do_not_depend_on_the_blocks(monkeypatch) -> None:
-    """RSS features, and the model's GAT streams with their gradients, sliced one sample each."""
+    """RSS features, and the model's GAT streams with their gradients, sliced one sample each
+    (float64: a slice's first-layer rows depend on its samples, and float32 matrix products of
+    other shapes may round differently)."""
     s = _scene()
+    s["hist"] = s["hist"].double()
     params = RSSParams.highway()
     whole = rss_node_features(s["hist"], s["hist_mask"], s["lane"], params)
     torch.manual_seed(0)
-    model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False))
+    model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False)).double()
 
     def streams_and_grads() -> tuple[torch.Tensor, ...]:
         model.zero_grad()
@@ -93,3 +98,37 @@ def test_model_forecast_does_not_depend_on_the_blocks(monkeypatch) -> None:
         whole = model(batch).traj
         monkeypatch.setattr(blocking, "PAIR_BLOCK", 8 * 9 * 9 * 2)
         torch.testing.assert_close(model(batch).traj, whole)
+
+
+def test_target_neighbourhood_first_slices_are_the_same_function(monkeypatch) -> None:
+    """Reordered agents and samples, with first-layer rows cut to each slice's largest target
+    neighbourhood: forecasts and gradients (float64) equal those of the graphs in data order."""
+    s = _scene(b=8, t=4, n=9, seed=5)
+    s["hist"] = s["hist"].double()
+    s["hist"][..., 1] *= 3.0  # spread the scene out: neighbourhoods of different sizes
+    torch.manual_seed(0)
+    model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False)).double()
+
+    def forecast_and_grads() -> tuple[torch.Tensor, ...]:
+        model.zero_grad()
+        out = model(s).traj
+        out.square().sum().backward()
+        return out.detach(), *(p.grad.clone() for p in model.parameters() if p.grad is not None)
+
+    monkeypatch.setattr(blocking, "PAIR_BLOCK", 2 * 4 * 9 * 9 * 2)
+    reorders = []
+    reorder = model_module._reorder
+    monkeypatch.setattr(model_module, "_reorder", lambda *a: reorders.append(1) or reorder(*a))
+    sizes = target_neighbourhood_first(s["hist"][..., :2], s["hist_mask"], 25.0)[1]
+    assert int(sizes.min()) < 4 and int(sizes.max()) > 4
+    reordered = forecast_and_grads()
+    assert reorders
+    monkeypatch.setattr(
+        model_module,
+        "target_neighbourhood_first",
+        lambda pos, mask, radius: (torch.arange(9).expand(8, 9), torch.full((8,), 9)),
+    )
+    reorders.clear()
+    for got, expected in zip(reordered, forecast_and_grads(), strict=True):
+        torch.testing.assert_close(got, expected)
+    assert not reorders

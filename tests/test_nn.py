@@ -21,7 +21,7 @@ from safecast.nn import (
     dsg_adjacency,
 )
 from safecast.nn.gat import attention_bias
-from safecast.nn.graphs import proximity_adjacency
+from safecast.nn.graphs import proximity_adjacency, target_neighbourhood_first
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -64,6 +64,27 @@ def test_looped_adjacency_edge_cases_and_its_bias() -> None:
         bias = attention_bias(looped, dtype)
         assert bias.dtype == dtype
         assert torch.equal(bias == 0, expected)
+
+
+def test_adjacency_rows_and_the_target_neighbourhood_first_order() -> None:
+    _, pos, mask = _nodes(b=5, t=4, n=9, seed=5)
+    mask[1, :, 0] = False  # a target never observed: no neighbourhood, the order unchanged
+    mask[2, :, 1:] = False  # a target alone
+    looped = proximity_adjacency(pos, mask, 25.0, self_loops=True)
+    assert torch.equal(proximity_adjacency(pos, mask, 25.0, True, rows=3), looped[:, :, :3])
+    unlooped = dig_adjacency(pos, mask, 25.0)
+    assert torch.equal(proximity_adjacency(pos, mask, 25.0, rows=3), unlooped[:, :, :3])
+    order, size = target_neighbourhood_first(pos, mask, 25.0)
+    for b in range(5):
+        ever = looped[b, :, 0].any(0)
+        assert size[b] == ever.sum()
+        expected = torch.cat((ever.nonzero().squeeze(1), (~ever).nonzero().squeeze(1)))
+        assert torch.equal(order[b], expected)
+        steps = looped[b, :, 0][:, order[b]]
+        assert not steps[:, size[b] :].any()
+    assert size[1] == 0 and torch.equal(order[1], torch.arange(9))
+    assert size[2] == 1 and order[2, 0] == 0
+    assert 1 < size[0] < 9 and order[0, 0] == 0
 
 
 def test_attention_bias_softmax_is_the_softmax_over_the_neighbours() -> None:

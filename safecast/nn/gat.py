@@ -250,14 +250,18 @@ class UncertaintyGAT(nn.Module):
         projected (and dropped out) on the target's neighbourhood only (itself included; about
         half the rows of a padded highway batch), and the second layer's target row attends over
         those packed rows with a segment softmax per step — the rows it would weigh by exactly 0
-        are never formed. The same function as the dense layers; a graph being exported takes
-        the dense path (its shapes may not depend on the data)."""
-        b, t, n, _ = v.shape
-        rows = (bias[:, :, 0] == 0).reshape(-1).nonzero().squeeze(1)
-        groups = torch.div(rows, n, rounding_mode="floor")
-        agg = self.gat1.aggregate(v, bias)
-        h1 = self.dropout(self.gat1.project(agg.reshape(b * t * n, -1).index_select(0, rows)))
-        target = rows % n == 0
+        are never formed. ``bias`` may hold the first ``R <= N`` rows only, ``[B, T, R, N]``, when
+        every step's target neighbourhood lies among the first ``R`` agents
+        (``nn.graphs.target_neighbourhood_first``): the first layer then attends from those rows
+        only. The same function as the dense layers; a graph being exported takes the dense
+        path (its shapes may not depend on the data)."""
+        b, t, _, _ = v.shape
+        r = bias.shape[2]
+        rows = (bias[:, :, 0, :r] == 0).reshape(-1).nonzero().squeeze(1)
+        groups = torch.div(rows, r, rounding_mode="floor")
+        agg = self.gat1.aggregate(v, bias, r)
+        h1 = self.dropout(self.gat1.project(agg.reshape(b * t * r, -1).index_select(0, rows)))
+        target = rows % r == 0
         h1_target = h1.new_zeros(b * t, h1.shape[-1]).index_copy(0, groups[target], h1[target])
         h2 = self.gat2.project(self.gat2.aggregate_groups(h1, groups, h1_target))
         return self.out(h1_target + h2).view(b, t, -1)

@@ -20,10 +20,11 @@ DSG_RADIUS = 25.0
 
 
 def proximity_adjacency(
-    pos: Tensor, mask: Tensor, radius: float, self_loops: bool = False
+    pos: Tensor, mask: Tensor, radius: float, self_loops: bool = False, rows: int | None = None
 ) -> Tensor:
     """``A[b, t, i, j] = valid_i ∧ valid_j ∧ i ≠ j ∧ ||p_i − p_j|| <= radius`` (without the
-    ``i ≠ j`` for ``self_loops``).
+    ``i ≠ j`` for ``self_loops``), ``[B, T, N, N]``, or the first ``rows`` agents' rows
+    ``[B, T, rows, N]``.
 
     ``pos`` ``[B, T, N, 2]`` (m), ``mask`` ``[B, T, N]`` bool. Masked agents stand at infinity,
     so every squared distance of theirs is infinite or NaN (``inf - inf``), both false under
@@ -31,12 +32,26 @@ def proximity_adjacency(
     """
     far = torch.where(mask[..., None], pos, torch.inf)
     x, y = far[..., 0], far[..., 1]
-    dist2 = (x[..., :, None] - x[..., None, :]).square_()
-    dist2 += (y[..., :, None] - y[..., None, :]).square_()
+    dist2 = (x[..., :rows, None] - x[..., None, :]).square_()
+    dist2 += (y[..., :rows, None] - y[..., None, :]).square_()
     adj = dist2 <= radius**2
     if self_loops:
         return adj
-    return adj & ~torch.eye(pos.shape[2], dtype=torch.bool, device=pos.device)
+    n = pos.shape[2]
+    return adj & ~torch.eye(n, dtype=torch.bool, device=pos.device)[:rows]
+
+
+def target_neighbourhood_first(pos: Tensor, mask: Tensor, radius: float) -> tuple[Tensor, Tensor]:
+    """An agent order per sample ``[B, N]`` that puts first the agents the target (agent 0) is
+    adjacent to at some step (``proximity_adjacency`` with self-loops: the target itself first,
+    when it is valid at all), the others after them, each group in its original order; and the
+    size of that neighbourhood per sample ``[B]``.
+
+    Reordered so, every step's target neighbourhood lies among a sample's first ``size`` agents,
+    which is what lets the GAT's first layer compute those rows only.
+    """
+    near = proximity_adjacency(pos, mask, radius, self_loops=True, rows=1)[:, :, 0].any(1)
+    return torch.argsort((~near).to(torch.uint8), dim=-1, stable=True), near.sum(-1)
 
 
 def dig_adjacency(pos: Tensor, mask: Tensor, d_close: float = D_CLOSE) -> Tensor:
