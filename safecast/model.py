@@ -29,6 +29,7 @@ A–C apply to the full model only (SafeCast-small merges the encoders and has n
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
@@ -321,7 +322,7 @@ def _reorder(x: Tensor, samples: Tensor, agents: Tensor) -> Tensor:
     One gather along the flattened agent-and-feature axis: on CPU several times faster than
     ``take_along_dim`` on the agent axis."""
     b, t, n = x.shape[:3]
-    f = x[0, 0, 0].numel()
+    f = math.prod(x.shape[3:])
     within = torch.arange(f, device=x.device)
     index = (agents[:, :, None] * f + within).view(b, 1, n * f).expand(b, t, n * f)
     flat = x.index_select(0, samples).reshape(b, t, n * f)
