@@ -266,25 +266,26 @@ class SafeCast(nn.Module):
         Norm and noise see the whole batch; the graphs and attention run in cache-sized slices
         of it (``safecast.blocking``), and encoders of the same radius share one graph and its
         attention bias (the DIG and the DSG by default: same 25 m radius). Each sample's agents
-        are first reordered to put the target's neighbourhood first, and the samples sorted by
-        its size (``nn.graphs.target_neighbourhood_first``; the GATs are equivariant to the
-        order of the other agents): a slice's graphs and first-layer attention then need only
-        the rows of its largest neighbourhood, not all ``N``."""
+        are first reordered to put the target's neighbourhood (at the largest radius) first, and
+        the samples sorted by its size (``nn.graphs.target_neighbourhood_first``; the GATs are
+        equivariant to the order of the other agents): a slice's graphs and first-layer
+        attention then need only the rows of its largest neighbourhood, not all ``N``."""
         prepared = [gat.prepare(x, mask) for gat, x, _ in encoders]
         radius = max(r for _, _, r in encoders)
         t, n = mask.shape[1], mask.shape[2]
         pairs = t * n * n * self.config.gat_heads
-        samples, near = None, mask.new_full((mask.shape[0],), n, dtype=torch.long)
-        if not torch.compiler.is_exporting():
-            agents, near_target = target_neighbourhood_first(pos, mask, radius)
-            sizes, order = near_target.sort(stable=True)
-            if int(sizes[: samples_per_block(pairs)].max()) < n:
-                samples, near, agents = order, sizes, agents.index_select(0, order)
+        samples, sizes = None, []
+        if mask.shape[0] and not torch.compiler.is_exporting():
+            agents, near = target_neighbourhood_first(pos, mask, radius)
+            near, order = near.sort(stable=True)
+            if int(near[: samples_per_block(pairs)].max()) < n:
+                samples, sizes, agents = order, [near], agents.index_select(0, order)
                 pos, mask = _reorder(pos, samples, agents), _reorder(mask, samples, agents)
                 prepared = [_reorder(v, samples, agents) for v in prepared]
 
-        def streams(pos: Tensor, mask: Tensor, near: Tensor, *nodes: Tensor) -> Tensor:
-            k = n if samples is None else max(1, int(near.max()))
+        def streams(pos: Tensor, mask: Tensor, *tensors: Tensor) -> Tensor:
+            nodes, near = tensors[: len(encoders)], tensors[len(encoders) :]
+            k = max(1, int(near[0].max())) if near else None
             biases: dict[float, Tensor] = {}
             rows = []
             for (gat, _, radius), v in zip(encoders, nodes, strict=True):
@@ -294,7 +295,7 @@ class SafeCast(nn.Module):
                 rows.append(gat.attend(v, biases[radius], mask, target_only=True))
             return torch.stack(rows, -1)
 
-        rows = in_batch_blocks(streams, pos, mask, near, *prepared, pairs_per_sample=pairs)
+        rows = in_batch_blocks(streams, pos, mask, *prepared, *sizes, pairs_per_sample=pairs)
         if samples is not None:
             rows = rows.index_select(0, samples.argsort())
         return list(rows.unbind(-1))
@@ -319,8 +320,8 @@ def _reorder(x: Tensor, samples: Tensor, agents: Tensor) -> Tensor:
     """``x [B, T, N, ...]`` with its samples in the order ``samples [B]`` and each sample's
     agents in the order ``agents [B, N]`` (``agents[i]`` belongs to sample ``samples[i]``).
 
-    One gather along the flattened agent-and-feature axis: on CPU several times faster than
-    ``take_along_dim`` on the agent axis."""
+    One gather along the flattened agent-and-feature axis: on the 48-agent benchmark batch
+    0.8 ms against 8.5 ms for ``take_along_dim`` on the agent axis (README, Benchmarks)."""
     b, t, n = x.shape[:3]
     f = math.prod(x.shape[3:])
     within = torch.arange(f, device=x.device)

@@ -106,6 +106,8 @@ def test_target_neighbourhood_first_slices_are_the_same_function(monkeypatch) ->
     s = _scene(b=8, t=4, n=9, seed=5)
     s["hist"] = s["hist"].double()
     s["hist"][..., 1] *= 3.0  # spread the scene out: neighbourhoods of different sizes
+    s["hist_mask"][[0, 4], :, 0] = False  # targets never observed: a slice without neighbours
+    s["hist"] *= s["hist_mask"][..., None]
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False)).double()
 
@@ -120,7 +122,7 @@ def test_target_neighbourhood_first_slices_are_the_same_function(monkeypatch) ->
     reorder = model_module._reorder
     monkeypatch.setattr(model_module, "_reorder", lambda *a: reorders.append(1) or reorder(*a))
     sizes = target_neighbourhood_first(s["hist"][..., :2], s["hist_mask"], 25.0)[1]
-    assert int(sizes.min()) < 4 and int(sizes.max()) > 4
+    assert int(sizes.min()) == 0 and int(sizes.max()) > 4
     reordered = forecast_and_grads()
     assert reorders
     monkeypatch.setattr(

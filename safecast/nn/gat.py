@@ -234,7 +234,8 @@ class UncertaintyGAT(nn.Module):
     def attend(self, v: Tensor, bias: Tensor, mask: Tensor, target_only: bool = False) -> Tensor:
         """The two GAT layers, residual and output on ``prepare``'s nodes ``v``; ``bias``
         ``[B, T, N, N]`` is the ``attention_bias`` of the adjacency with every valid node's
-        self-loop."""
+        self-loop (``target_only`` outside an export also takes its first rows ``[B, T, R, N]``,
+        as ``_target_rows`` says)."""
         m = mask[..., None].to(v.dtype)
         if not target_only:
             h1 = self.dropout(self.gat1(v, bias))
