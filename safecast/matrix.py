@@ -61,6 +61,7 @@ METHODS: dict[str, Method] = {
         "SafeCast (loss weighted to WSADE)",
         (("model.type_weights", "wsade"),),
     ),
+    "type_heads": Method("SafeCast (per-type output layer)", (("model.model.type_heads", "true"),)),
     "mirror": Method("SafeCast (mirroring, p = 0.5)", (("model.mirror_prob", "0.5"),)),
     "ema": Method("SafeCast (weight EMA, decay 0.99)", (("model.ema_decay", "0.99"),)),
     "ema_slow": Method("SafeCast (weight EMA, decay 0.998)", (("model.ema_decay", "0.998"),)),

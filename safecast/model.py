@@ -95,6 +95,9 @@ class SafeCastConfig:
     type is in ``anchor_mean_types`` (pedestrians by default, whose 2 Hz positions jitter
     most) and the last two points for the others.
 
+    ``type_heads`` (not in the paper, off by default): the decoder's output layer gets a
+    residual per target agent type (``ManeuverDecoder``), zero at initialisation.
+
     ``ablation`` switches the named component off (``"G"``: none); it is applied to the
     booleans in ``__post_init__``, which may also be set directly.
 
@@ -126,6 +129,7 @@ class SafeCastConfig:
     cv_anchor: bool = True
     anchor_velocity: Literal["last", "mean", "per_type"] = "last"
     anchor_mean_types: tuple[int, ...] = (int(AgentType.PEDESTRIAN),)
+    type_heads: bool = False
     dropout: float = 0.1
     guf_sigma_init: float = 0.1
     d_close: float = D_CLOSE
@@ -216,7 +220,13 @@ class SafeCast(nn.Module):
         separate_query = c.variant == "full" and c.use_safety_temporal
         self.fusion = FeatureFusion(c.hidden, c.attn_heads, c.fusion_attention, separate_query)
         self.decoder = ManeuverDecoder(
-            c.hidden, c.t_f, c.hidden, c.dec_mlp_hidden, c.multimodal, c.disp_scale
+            c.hidden,
+            c.t_f,
+            c.hidden,
+            c.dec_mlp_hidden,
+            c.multimodal,
+            c.disp_scale,
+            NUM_AGENT_TYPES if c.type_heads else 0,
         )
 
     def set_rss(self, params: RSSParams) -> None:
@@ -240,11 +250,12 @@ class SafeCast(nn.Module):
             rss = hist.new_zeros(*hist.shape[:3], RSS_DIM)
         pos = hist[..., :2]
         target_valid = mask[:, :, 0]
+        types = batch["agent_type"][:, 0].long() if c.type_heads else None
         if c.variant == "small":
             (f_t,) = self._graph_streams(
                 [(self.merged_gat, torch.cat((nodes, rss), -1), c.d_close)], pos, mask
             )
-            return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes)
+            return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes, types)
         encoders = []
         if c.use_intention:
             encoders.append((self.intention_gat, nodes, c.d_close))
@@ -255,7 +266,8 @@ class SafeCast(nn.Module):
         if c.use_safety_temporal:
             target = torch.cat((nodes[:, :, 0], rss[:, :, 0]), -1)
             f_t = self.temporal_encoder(target, target_valid)
-        return self.decoder(self.fusion(f_is, target_valid, f_t), self._anchor(batch), modes)
+        fused = self.fusion(f_is, target_valid, f_t)
+        return self.decoder(fused, self._anchor(batch), modes, types)
 
     def _graph_streams(
         self, encoders: list[tuple[UncertaintyGAT, Tensor, float]], pos: Tensor, mask: Tensor

@@ -155,6 +155,17 @@ def test_every_parameter_gets_a_gradient() -> None:
     assert not missing
 
 
+def test_type_heads_train_the_targets_types_only() -> None:
+    torch.manual_seed(0)
+    net = SafeCast(SafeCastConfig(type_heads=True))
+    batch = make_batch(b=6, n=6)
+    batch["agent_type"][:, 0] = torch.tensor([1, 1, 3, 3, 3, 1])
+    forecast_loss(net(batch), batch)["loss"].backward()
+    grad = net.decoder.type_weight.grad.abs().sum((1, 2))
+    assert (grad > 0).tolist() == [False, True, False, True, False, False]
+    assert "type_weight" not in dict(SafeCast(SafeCastConfig()).decoder.named_parameters())
+
+
 def test_config_ablation_letters_and_round_trip() -> None:
     cfg = SafeCastConfig(ablation="C")
     assert not cfg.use_safety_temporal and cfg.use_intention

@@ -52,6 +52,11 @@ class ManeuverDecoder(nn.Module):
     highway speed) keeps the LSTM in its unsaturated range — predicting O(100 m) positions
     directly, the decoder LSTM saturates early in training and the forecasts collapse to the
     batch mean. ``σ = exp(clamp(log σ))``, ``ρ = RHO_MAX · tanh(ρ̃)``.
+
+    ``n_types > 0`` (not in the paper) adds to the output layer a residual linear layer per
+    target agent type, ``W_k h + b_k`` for a target of type ``k``, zero at initialisation (the
+    model then starts as the shared layer's): each type may scale its displacements and
+    uncertainties apart from the others.
     """
 
     def __init__(
@@ -62,6 +67,7 @@ class ManeuverDecoder(nn.Module):
         mlp_hidden: int = 192,
         multimodal: bool = True,
         disp_scale: float = 4.0,
+        n_types: int = 0,
     ) -> None:
         super().__init__()
         self.t_f = t_f
@@ -76,13 +82,20 @@ class ManeuverDecoder(nn.Module):
         self.mlp_in = mlp(in_dim, mlp_hidden, lstm_hidden)
         self.lstm = nn.LSTM(lstm_hidden, lstm_hidden, batch_first=True)
         self.head = nn.Linear(lstm_hidden, 5)
+        self.type_weight = nn.Parameter(torch.zeros(n_types, 5, lstm_hidden)) if n_types else None
+        self.type_bias = nn.Parameter(torch.zeros(n_types, 5)) if n_types else None
 
     def forward(
-        self, f: Tensor, anchor: Tensor | None = None, modes: Tensor | None = None
+        self,
+        f: Tensor,
+        anchor: Tensor | None = None,
+        modes: Tensor | None = None,
+        types: Tensor | None = None,
     ) -> Forecast:
         """``f [B, C]`` → the forecast (``traj [B, M, T_f, 5]``, logits ``[B, 3]`` each).
 
-        ``anchor [B, T_f, 2]``, when given, is added to every mode's means.
+        ``anchor [B, T_f, 2]``, when given, is added to every mode's means; ``types [B]`` (the
+        targets' agent types) selects the per-type output residual, when there is one.
         """
         b = f.shape[0]
         lat_logits = lon_logits = None
@@ -106,6 +119,10 @@ class ManeuverDecoder(nn.Module):
         e = self.mlp_in(rows)
         h, _ = self.lstm(e[:, None].expand(-1, self.t_f, -1))
         raw = self.head(h)
+        if self.type_weight is not None and types is not None:
+            per_row = types.repeat_interleave(h.shape[0] // b)
+            residual = torch.einsum("rth,roh->rto", h, self.type_weight[per_row])
+            raw = raw + residual + self.type_bias[per_row][:, None]
         mu = (raw[..., :2] * self.disp_scale).cumsum(1)
         if anchor is not None:
             n_modes = mu.shape[0] // b
