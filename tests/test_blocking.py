@@ -33,6 +33,14 @@ def _scene(b: int = 6, t: int = 4, n: int = 7, seed: int = 0) -> dict[str, torch
     }
 
 
+def _forecast_and_grads(model: SafeCast, batch: dict) -> tuple[torch.Tensor, ...]:
+    """The model's forecast means and the gradients of their squared sum, per parameter."""
+    model.zero_grad()
+    out = model(batch).traj
+    out.square().sum().backward()
+    return out.detach(), *(p.grad.clone() for p in model.parameters() if p.grad is not None)
+
+
 def test_blocks_are_the_batch_in_order() -> None:
     calls = []
 
@@ -61,18 +69,12 @@ def test_rss_features_and_gat_streams_do_not_depend_on_the_blocks(monkeypatch) -
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False)).double()
 
-    def streams_and_grads() -> tuple[torch.Tensor, ...]:
-        model.zero_grad()
-        out = model(s).traj
-        out.square().sum().backward()
-        return out.detach(), *(p.grad.clone() for p in model.parameters() if p.grad is not None)
-
-    reference = streams_and_grads()
+    reference = _forecast_and_grads(model, s)
     monkeypatch.setattr(blocking, "PAIR_BLOCK", 1)
     torch.testing.assert_close(
         rss_node_features(s["hist"], s["hist_mask"], s["lane"], params), whole
     )
-    for blocked, expected in zip(streams_and_grads(), reference, strict=True):
+    for blocked, expected in zip(_forecast_and_grads(model, s), reference, strict=True):
         torch.testing.assert_close(blocked, expected)
 
 
@@ -111,19 +113,13 @@ def test_target_neighbourhood_first_slices_are_the_same_function(monkeypatch) ->
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig(t_f=5, dropout=0.0, guf_noise=False)).double()
 
-    def forecast_and_grads() -> tuple[torch.Tensor, ...]:
-        model.zero_grad()
-        out = model(s).traj
-        out.square().sum().backward()
-        return out.detach(), *(p.grad.clone() for p in model.parameters() if p.grad is not None)
-
     monkeypatch.setattr(blocking, "PAIR_BLOCK", 2 * 4 * 9 * 9 * 2)
     reorders = []
     reorder = model_module._reorder
     monkeypatch.setattr(model_module, "_reorder", lambda *a: reorders.append(1) or reorder(*a))
     sizes = target_neighbourhood_first(s["hist"][..., :2], s["hist_mask"], 25.0)[1]
     assert int(sizes.min()) == 0 and int(sizes.max()) > 4
-    reordered = forecast_and_grads()
+    reordered = _forecast_and_grads(model, s)
     assert reorders
     monkeypatch.setattr(
         model_module,
@@ -131,6 +127,6 @@ def test_target_neighbourhood_first_slices_are_the_same_function(monkeypatch) ->
         lambda pos, mask, radius: (torch.arange(9).expand(8, 9), torch.full((8,), 9)),
     )
     reorders.clear()
-    for got, expected in zip(reordered, forecast_and_grads(), strict=True):
+    for got, expected in zip(reordered, _forecast_and_grads(model, s), strict=True):
         torch.testing.assert_close(got, expected)
     assert not reorders
