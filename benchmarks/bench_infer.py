@@ -1,7 +1,8 @@
-"""Inference latency of SafeCast and SafeCast-small (paper Table "infer": 10 batches of 128).
+"""Inference latency of SafeCast, SafeCast-small, the in-framework CS-LSTM and constant
+velocity (paper Table "infer": 10 batches of 128).
 
-Eval mode, no autograd, all 9 modes decoded, ``torch.set_num_threads(2)`` (the full model also
-at 1 thread). Prints the mean and median milliseconds per batch over ``--batches`` batches after
+Eval mode, no autograd, all modes decoded (SafeCast 9, CS-LSTM 6), at ``--threads`` (2) and at
+1 thread. Prints the mean and median milliseconds per batch over ``--batches`` batches after
 ``--warmup`` warm-up batches (target <= 50 ms per 128-batch; printed, not asserted), and the
 full model's p50/p99 latency on 100 single-sample batches (after 10 warm-up calls). The batches
 are the SUMO default's test batches (T_h = 16, agents padded per batch by ``collate``); any other
@@ -21,8 +22,10 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from safecast.baselines import ConstantVelocity
 from safecast.data import SUMODataModule, WindowConfig
-from safecast.model import SafeCast, SafeCastConfig, parameter_table
+from safecast.model import SafeCast, SafeCastConfig
+from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
 
 
 def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
@@ -99,26 +102,32 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     batches = sumo_batches(args.warmup + args.batches, args.batch_size)
     shape = tuple(batches[0]["hist"].shape)
-    print(f"threads: {torch.get_num_threads()}; batch hist {shape}; 9 modes decoded")
-    for variant in ("full", "small"):
+    print(
+        f"threads: {args.threads} and 1; batch hist {shape}; "
+        "all modes decoded (SafeCast 9, CS-LSTM 6)"
+    )
+    models: dict[str, Callable[[], torch.nn.Module]] = {
+        "SafeCast-full": lambda: SafeCast(SafeCastConfig()),
+        "SafeCast-small": lambda: SafeCast(SafeCastConfig(variant="small")),
+        "CS-LSTM": lambda: CSLSTM(CSLSTMConfig()),
+        "CV": lambda: ConstantVelocity(dt=0.2, t_f=25),
+    }
+    for name, build in models.items():
         torch.manual_seed(0)
-        model = SafeCast(SafeCastConfig(variant=variant))
-        ms = benchmark(model, batches, args.warmup)
-        params = parameter_table(model)[-1][1]
-        print(
-            f"SafeCast-{variant:5s} {params / 1e3:7.2f} K params: mean {ms['mean']:6.1f} ms, "
-            f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms per {args.batch_size}-batch "
-            f"(target <= 50 ms)"
-        )
-        if variant == "full":
-            torch.set_num_threads(1)
+        model = build()
+        params = sum(p.numel() for p in model.parameters())
+        for threads in dict.fromkeys((args.threads, 1)):
+            torch.set_num_threads(threads)
             ms = benchmark(model, batches, args.warmup)
-            torch.set_num_threads(args.threads)
+            target = " (target <= 50 ms)" if name.startswith("SafeCast") else ""
             print(
-                f"SafeCast-full  1 thread:      mean {ms['mean']:6.1f} ms, "
-                f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms "
-                f"per {args.batch_size}-batch"
+                f"{name:14s} {params / 1e3:7.2f} K params, {threads} thread(s): "
+                f"mean {ms['mean']:6.1f} ms, median {ms['median']:6.1f} ms, "
+                f"min {ms['min']:6.1f} ms per {args.batch_size}-batch"
+                + (target if threads == args.threads else "")
             )
+        torch.set_num_threads(args.threads)
+        if name == "SafeCast-full":
             singles = [{k: v[i : i + 1] for k, v in batches[0].items()} for i in range(110)]
             model.eval()
             with torch.inference_mode():
