@@ -24,7 +24,7 @@ from torch import Tensor
 
 from safecast.baselines import ConstantVelocity
 from safecast.data import SUMODataModule, WindowConfig
-from safecast.model import SafeCast, SafeCastConfig
+from safecast.model import SafeCast, SafeCastConfig, parameter_table
 from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
 
 
@@ -115,7 +115,7 @@ def main() -> None:
     for name, build in models.items():
         torch.manual_seed(0)
         model = build()
-        params = sum(p.numel() for p in model.parameters())
+        params = parameter_table(model)[-1][1]
         for threads in dict.fromkeys((args.threads, 1)):
             torch.set_num_threads(threads)
             ms = benchmark(model, batches, args.warmup)

@@ -250,7 +250,7 @@ class SafeCast(nn.Module):
             rss = hist.new_zeros(*hist.shape[:3], RSS_DIM)
         pos = hist[..., :2]
         target_valid = mask[:, :, 0]
-        types = batch["agent_type"][:, 0].long() if c.type_heads else None
+        types = batch["agent_type"][:, 0]
         if c.variant == "small":
             (f_t,) = self._graph_streams(
                 [(self.merged_gat, torch.cat((nodes, rss), -1), c.d_close)], pos, mask

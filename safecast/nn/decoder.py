@@ -95,7 +95,8 @@ class ManeuverDecoder(nn.Module):
         """``f [B, C]`` → the forecast (``traj [B, M, T_f, 5]``, logits ``[B, 3]`` each).
 
         ``anchor [B, T_f, 2]``, when given, is added to every mode's means; ``types [B]`` (the
-        targets' agent types) selects the per-type output residual, when there is one.
+        targets' agent types) selects the per-type output residual and is required when the
+        decoder has one (``n_types > 0``).
         """
         b = f.shape[0]
         lat_logits = lon_logits = None
@@ -119,13 +120,15 @@ class ManeuverDecoder(nn.Module):
         e = self.mlp_in(rows)
         h, _ = self.lstm(e[:, None].expand(-1, self.t_f, -1))
         raw = self.head(h)
-        if self.type_weight is not None and types is not None:
-            per_row = types.repeat_interleave(h.shape[0] // b)
+        n_modes = h.shape[0] // b
+        if self.type_weight is not None:
+            if types is None:
+                raise ValueError("a decoder with per-type output layers needs the targets' types")
+            per_row = types.long().repeat_interleave(n_modes)
             residual = torch.einsum("rth,roh->rto", h, self.type_weight[per_row])
             raw = raw + residual + self.type_bias[per_row][:, None]
         mu = (raw[..., :2] * self.disp_scale).cumsum(1)
         if anchor is not None:
-            n_modes = mu.shape[0] // b
             mu = mu + anchor.repeat_interleave(n_modes, 0)
         sigma = raw[..., 2:4].clamp(*LOG_SIGMA_RANGE).exp()
         rho = RHO_MAX * torch.tanh(raw[..., 4:5])
