@@ -249,6 +249,8 @@ def test_decoder_type_residual_starts_at_zero_and_acts_per_type() -> None:
     modes = torch.tensor([0, 4, 8, 2])
     one_mode = typed(f, modes=modes, types=types).traj[:, 0]
     torch.testing.assert_close(one_mode, out[torch.arange(4), modes])
+    with pytest.raises(ValueError, match="types"):
+        typed(f)
 
 
 def test_most_probable_mode() -> None:
