@@ -281,7 +281,8 @@ class SafeCast(nn.Module):
         are first reordered to put the target's neighbourhood (at the largest radius) first, and
         the samples sorted by its size (``nn.graphs.target_neighbourhood_first``; the GATs are
         equivariant to the order of the other agents): a slice's graphs and first-layer
-        attention then need only the rows of its largest neighbourhood, not all ``N``."""
+        attention then need only the rows of its largest neighbourhood, not all ``N`` (no
+        reorder when even the first slice's largest neighbourhood is all ``N``)."""
         prepared = [gat.prepare(x, mask) for gat, x, _ in encoders]
         radius = max(r for _, _, r in encoders)
         t, n = mask.shape[1], mask.shape[2]
