@@ -66,6 +66,9 @@ class SafeCastModule(L.LightningModule):
         pretrain_epochs: epochs trained with the masked MSE of the ground-truth mode's means
             before switching to NLL + maneuver cross-entropy.
         maneuver_weight: weight of the maneuver cross-entropy beside the NLL.
+        mse_weight: after pre-training, weight of the ground-truth mode's masked MSE added to
+            its NLL (the paper combines the two criteria without giving a weight); 0 = the NLL
+            alone.
         restart_epochs: CosineAnnealingWarmRestarts period T_0 in epochs.
         rate_hz: model rate of the future points (5 Hz highway, 2 Hz ApolloScape).
         horizons_s: horizons reported as RMSE (seconds ahead).
@@ -117,6 +120,7 @@ class SafeCastModule(L.LightningModule):
         lr: float = 1e-3,
         pretrain_epochs: int = 1,
         maneuver_weight: float = 1.0,
+        mse_weight: float = 0.0,
         restart_epochs: int = 5,
         rate_hz: float = 5.0,
         horizons_s: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0),
@@ -143,6 +147,7 @@ class SafeCastModule(L.LightningModule):
             point_forecast in ("mode", "mixture_mean"), "model.point_forecast", point_forecast,
             "'mode' or 'mixture_mean'",
         )  # fmt: skip
+        require(mse_weight >= 0, "model.mse_weight", mse_weight, ">= 0")
         require(pretrain_epochs >= 0, "model.pretrain_epochs", pretrain_epochs, "an integer >= 0")
         require(restart_epochs >= 1, "model.restart_epochs", restart_epochs, "an integer >= 1")
         require(rate_hz > 0, "model.rate_hz", rate_hz, "> 0 Hz")
@@ -282,6 +287,7 @@ class SafeCastModule(L.LightningModule):
             nll=not pretraining,
             ce_weight=self.hparams.maneuver_weight,
             type_weights=self.type_weights,
+            mse_weight=self.hparams.mse_weight,
         )
         size = batch["fut"].shape[0]
         if not torch.isfinite(parts["loss"]):

@@ -66,9 +66,11 @@ def forecast_loss(
     nll: bool = True,
     ce_weight: float = 1.0,
     type_weights: Tensor | None = None,
+    mse_weight: float = 0.0,
 ) -> dict[str, Tensor]:
     """Training loss on the ground-truth mode: masked MSE (pre-training, ``nll=False``) or masked
-    NLL, plus ``ce_weight`` × maneuver cross-entropy. ``type_weights [NUM_AGENT_TYPES]`` weighs
+    NLL plus ``mse_weight`` × masked MSE (the paper's "MSE augmented with NLL"; 0 = NLL alone),
+    plus ``ce_weight`` × maneuver cross-entropy. ``type_weights [NUM_AGENT_TYPES]`` weighs
     each sample by its target's agent type. Returns ``{"loss", "traj", "ce"}``."""
     mode = out.maneuver_mode(batch["lat_maneuver"], batch["lon_maneuver"])
     fut, fut_mask = batch["fut"].to(mode.dtype), batch["fut_mask"]
@@ -77,6 +79,8 @@ def forecast_loss(
         weight = type_weights.to(mode.dtype)[batch["agent_type"][:, 0].long()]
     step_weight = None if weight is None else weight[:, None]
     traj = (masked_nll if nll else masked_mse)(mode, fut, fut_mask, step_weight)
+    if nll and mse_weight > 0:
+        traj = traj + mse_weight * masked_mse(mode, fut, fut_mask, step_weight)
     ce = maneuver_ce(out, batch["lat_maneuver"], batch["lon_maneuver"], weight=weight)
     return {"loss": traj + ce_weight * ce, "traj": traj, "ce": ce}
 
