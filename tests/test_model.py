@@ -369,6 +369,20 @@ def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
         SafeCastModule(type_weights=(1.0, 2.0))
 
 
+def test_mse_weight_adds_the_modes_mse_to_its_nll_after_pre_training() -> None:
+    batch = make_batch(b=4)
+    out = model().eval()(batch)
+    nll = forecast_loss(out, batch)
+    mse = forecast_loss(out, batch, nll=False)
+    both = forecast_loss(out, batch, mse_weight=0.5)
+    torch.testing.assert_close(both["traj"], nll["traj"] + 0.5 * mse["traj"])
+    torch.testing.assert_close(both["loss"] - both["traj"], nll["loss"] - nll["traj"])
+    pretraining = forecast_loss(out, batch, nll=False, mse_weight=0.5)
+    torch.testing.assert_close(pretraining["traj"], mse["traj"])
+    with pytest.raises(ValueError, match="mse_weight"):
+        SafeCastModule(mse_weight=-1.0)
+
+
 def test_benchmark_type_weights_weigh_classes_as_wsade() -> None:
     from safecast.losses import benchmark_type_weights
 
