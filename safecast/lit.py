@@ -298,8 +298,8 @@ class SafeCastModule(L.LightningModule):
             rank_zero_warn(f"{message}; batch skipped ({self.skipped_batches} so far)")
             self.log("train/skipped_batches", float(self.skipped_batches), reduce_fx="max")
             return None
-        name = "train/mse" if pretraining else "train/nll"
-        self.log(name, parts["traj"], batch_size=size)
+        phase = "mse" if pretraining else "nll_mse" if self.hparams.mse_weight > 0 else "nll"
+        self.log(f"train/{phase}", parts["traj"], batch_size=size)
         self.log("train/maneuver_ce", parts["ce"], batch_size=size)
         self.log("train/loss", parts["loss"], prog_bar=True, batch_size=size)
         return parts["loss"]
