@@ -119,12 +119,12 @@ def main() -> None:
         for threads in dict.fromkeys((args.threads, 1)):
             torch.set_num_threads(threads)
             ms = benchmark(model, batches, args.warmup)
-            target = " (target <= 50 ms)" if name.startswith("SafeCast") else ""
+            targeted = name.startswith("SafeCast") and threads == args.threads
             print(
                 f"{name:14s} {params / 1e3:7.2f} K params, {threads} thread(s): "
                 f"mean {ms['mean']:6.1f} ms, median {ms['median']:6.1f} ms, "
                 f"min {ms['min']:6.1f} ms per {args.batch_size}-batch"
-                + (target if threads == args.threads else "")
+                + (" (target <= 50 ms)" if targeted else "")
             )
         torch.set_num_threads(args.threads)
         if name == "SafeCast-full":
