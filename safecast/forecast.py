@@ -10,6 +10,7 @@ them (ablation D, constant velocity) there is one mode and no logits: one fact, 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -121,21 +122,26 @@ class Forecast:
             traj = traj.view(b, len(swap), self.n_lon, *traj.shape[2:])[:, swap].flatten(1, 2)
         return Forecast(traj, self.lat_logits[:, swap], self.lon_logits)
 
-    def averaged(self, other: Forecast) -> Forecast:
-        """The equal-weight average of two forecasts of the same batch with the same modes:
-        every mode's ``μ``, ``σ`` and ``ρ`` averaged step by step, each maneuver head's
-        probabilities averaged (its logits are their log)."""
-        traj = (self.traj + other.traj) / 2
-        if self.lat_logits is None or self.lon_logits is None:
+    @staticmethod
+    def average(forecasts: Sequence[Forecast]) -> Forecast:
+        """The equal-weight average of forecasts of the same batch with the same modes (a scene
+        and its mirror image, the members of an ensemble): every mode's ``μ``, ``σ`` and ``ρ``
+        averaged step by step, each maneuver head's probabilities averaged (its logits are
+        their log)."""
+        if not forecasts:
+            raise ValueError("Forecast.average: no forecast to average")
+        traj = torch.stack([f.traj for f in forecasts]).mean(0)
+        if not all(f.multimodal for f in forecasts):
             return Forecast(traj)
 
-        def mean_logits(a: Tensor, b: Tensor) -> Tensor:
-            return torch.logaddexp(F.log_softmax(a, -1), F.log_softmax(b, -1)) - math.log(2.0)
+        def mean_logits(logits: list[Tensor]) -> Tensor:
+            log_p = torch.stack([F.log_softmax(x, -1) for x in logits])
+            return torch.logsumexp(log_p, 0) - math.log(len(logits))
 
         return Forecast(
             traj,
-            mean_logits(self.lat_logits, other.lat_logits),
-            mean_logits(self.lon_logits, other.lon_logits),
+            mean_logits([f.lat_logits for f in forecasts]),
+            mean_logits([f.lon_logits for f in forecasts]),
         )
 
     def rows(self, index: slice | Tensor) -> Forecast:

@@ -98,9 +98,14 @@ class SafeCastModule(L.LightningModule):
             with this per-step decay, started after the pre-training epochs
             (``callbacks.WeightEMA``); None = the weights as trained (the paper).
         test_time_mirror: validation, test and ``predict`` forecast the average
-            (``Forecast.averaged``) of the network's forecast of the scene and of its mirror image
+            (``Forecast.average``) of the network's forecast of the scene and of its mirror image
             (``augment.mirror``, mapped back: ``Forecast.mirrored``), at twice the inference cost;
             training and the exported network are unchanged. False = the paper's single pass.
+        ensemble_members: checkpoints of other runs of the same network (e.g. other seeds)
+            whose forecasts validation, test and ``predict`` average with this module's own
+            (``Forecast.average``, each with ``test_time_mirror`` when set): an ensemble at
+            ``len + 1`` times the inference cost. An evaluation option: ``fit`` refuses it, and
+            ``export`` writes this module's own network only. Empty = the network alone.
         swa_cycles: validate, checkpoint and test the equal-weight average of the weights at
             the ends of the last ``swa_cycles`` cosine cycles (stochastic weight averaging,
             ``callbacks.CycleWeightAverage``); None = the weights as trained (the paper). Not
@@ -134,6 +139,7 @@ class SafeCastModule(L.LightningModule):
         ema_decay: float | None = None,
         swa_cycles: int | None = None,
         test_time_mirror: bool = False,
+        ensemble_members: tuple[str, ...] = (),
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
@@ -175,6 +181,12 @@ class SafeCastModule(L.LightningModule):
             )
         self.config = replace(self.config, dt=1.0 / rate_hz)
         self.net = build_network(network, self.config, cslstm)
+        self.members = nn.ModuleList(
+            self._network_from(
+                path, "model.ensemble_members", build_network(network, self.config, cslstm)
+            )
+            for path in ensemble_members
+        )
         self.initialised = False
         weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
         self.register_buffer("type_weights", weights, persistent=False)
@@ -227,6 +239,11 @@ class SafeCastModule(L.LightningModule):
         return callbacks
 
     def setup(self, stage: str) -> None:
+        if stage == "fit" and len(self.members):
+            raise ConfigError(
+                "model.ensemble_members is an evaluation option (test, predict): train each "
+                "member by a run of its own, then test one with the others as members"
+            )
         if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:
             self.load_initial_weights(self.hparams.init_checkpoint)
         if stage == "fit" and self.hparams.type_weights == "wsade":
@@ -238,41 +255,61 @@ class SafeCastModule(L.LightningModule):
     def load_initial_weights(self, path: str) -> None:
         """Start ``fit`` from the weights and RSS parameters of the checkpoint ``path`` (fine-
         tuning, e.g. a SUMO model on real recordings); optimiser and epochs start afresh."""
-        file = Path(path)
-        if not file.is_file():
-            raise ConfigError(f"model.init_checkpoint: {path} is not a file")
-        checkpoint = torch.load(file, map_location="cpu", weights_only=False)
-        if "state_dict" not in checkpoint:
-            raise ConfigError(f"model.init_checkpoint: {path} is not a Lightning checkpoint")
-        self.on_load_checkpoint(checkpoint)
-        state = {k: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
-        result = self.load_state_dict(state, strict=False)
-        wrong = [k for k in result.missing_keys if k.startswith("net.")] + result.unexpected_keys
-        if wrong:
-            raise ConfigError(
-                f"model.init_checkpoint: {path} holds a different network than model.* "
-                f"configures (mismatched weights: {', '.join(wrong[:5])}); give the same "
-                "model.model/model.network settings as the run that wrote it"
-            )
+        self._network_from(path, "model.init_checkpoint", self.net)
         self.initialised = True
         rank_zero_info(f"initial weights from {path}")
 
+    def _network_from(self, path: str, option: str, net: nn.Module) -> nn.Module:
+        """``net`` with the network weights (RSS parameters included) of the Lightning
+        checkpoint ``path``; a missing file or a different network is a ``ConfigError`` naming
+        ``option`` and the file."""
+        file = Path(path)
+        if not file.is_file():
+            raise ConfigError(f"{option}: {path} is not a file")
+        checkpoint = torch.load(file, map_location="cpu", weights_only=False)
+        if "state_dict" not in checkpoint:
+            raise ConfigError(f"{option}: {path} is not a Lightning checkpoint")
+        self._move_legacy_rss(checkpoint)
+        state = {k[4:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
+        try:
+            result = net.load_state_dict(state, strict=False)
+            wrong = result.missing_keys + result.unexpected_keys
+        except RuntimeError as error:
+            wrong = [str(error).splitlines()[-1].strip()]
+        if wrong:
+            raise ConfigError(
+                f"{option}: {path} holds a different network than model.* configures "
+                f"(mismatched weights: {', '.join(wrong[:5])}); give the same "
+                "model.model/model.network settings as the run that wrote it"
+            )
+        return net
+
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """Checkpoints written before the RSS parameters became the ``net.rss`` buffer kept
-        them beside the state dict (``rss_params``): move them into it."""
+        them beside the state dict (``rss_params``): move them into it. A checkpoint of a single
+        network (every checkpoint ``fit`` writes) keeps the ``ensemble_members`` loaded."""
+        self._move_legacy_rss(checkpoint)
+        state = checkpoint["state_dict"]
+        if not any(key.startswith("members.") for key in state):
+            state.update({f"members.{k}": v for k, v in self.members.state_dict().items()})
+
+    def _move_legacy_rss(self, checkpoint: dict[str, Any]) -> None:
         state = checkpoint["state_dict"]
         if "rss_params" in checkpoint and "net.rss" not in state and self.rss is not None:
             values = RSSParams.from_dict(checkpoint["rss_params"]).to_tuple()
             state["net.rss"] = torch.tensor(values, dtype=torch.float64)
 
     def forward(self, batch: dict[str, Tensor]) -> Forecast:
-        """The evaluation forecast: the network's, or with ``test_time_mirror`` its average
-        with the mirror image's."""
-        out = self.net(batch)
-        if not self.hparams.test_time_mirror:
-            return out
-        flip = torch.ones(batch["hist"].shape[0], dtype=torch.bool, device=out.traj.device)
-        return out.averaged(self.net(mirror(batch, flip)).mirrored())
+        """The evaluation forecast: the network's, or the average of the forecasts of the
+        network and the ``ensemble_members``, each with ``test_time_mirror`` also of the mirror
+        image (mapped back)."""
+        nets = [self.net, *self.members]
+        forecasts = [net(batch) for net in nets]
+        if self.hparams.test_time_mirror:
+            flip = torch.ones(batch["hist"].shape[0], dtype=torch.bool, device=batch["hist"].device)
+            flipped = mirror(batch, flip)
+            forecasts += [net(flipped).mirrored() for net in nets]
+        return forecasts[0] if len(forecasts) == 1 else Forecast.average(forecasts)
 
     def on_train_epoch_start(self) -> None:
         torch.manual_seed(derived_seed(global_seed(), self.current_epoch, self.global_rank))

@@ -9,6 +9,10 @@ constant velocity on the same batches). Re-running a matrix skips finished cells
 an interrupted cell from its ``last.ckpt`` — bit-identical to an uninterrupted run (see
 ``SafeCastModule``). A failing cell writes its error to ``results.json`` and ``error.txt`` and
 does not stop the others; the next run retries it.
+
+An ensemble method (``Method.ensemble``) trains nothing itself: its cell of seed ``s`` tests the
+selected checkpoints of its base method's cells of seeds ``s … s + k − 1`` (same fold) as one
+ensemble (``model.ensemble_members``); those member cells are run first when unfinished.
 """
 
 from __future__ import annotations
@@ -33,10 +37,12 @@ from safecast.model import ABLATIONS
 
 @dataclass(frozen=True)
 class Method:
-    """One row of a matrix: its label in tables and the config options that make it."""
+    """One row of a matrix: its label in tables and the config options that make it, or, for
+    an ensemble, the base method and the number of its seeds averaged."""
 
     label: str
     options: tuple[tuple[str, str], ...] = ()
+    ensemble: tuple[str, int] | None = None
 
 
 METHODS: dict[str, Method] = {
@@ -77,6 +83,7 @@ METHODS: dict[str, Method] = {
         "SafeCast (full-window training targets only)",
         (("data.init_args.train_targets", "full"),),
     ),
+    "ensemble2": Method("SafeCast (ensemble of 2 seeds)", ensemble=("safecast", 2)),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),
@@ -121,6 +128,14 @@ class Cell:
     def folder(self, root: Path) -> Path:
         folder = root / self.method / f"seed{self.seed}"
         return folder if self.fold is None else folder / f"fold{self.fold}"
+
+    def members(self) -> list[Cell]:
+        """The cells an ensemble method's cell averages (none for a trained method)."""
+        ensemble = METHODS[self.method].ensemble
+        if ensemble is None:
+            return []
+        base, size = ensemble
+        return [Cell(base, self.seed + k, self.fold, self.folds) for k in range(size)]
 
     def options(self) -> list[str]:
         """The CLI options that make this cell out of the matrix's shared ones."""
@@ -168,9 +183,16 @@ def run_cell(
     folder.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     try:
-        source = None if rescore_from is None else _selected_checkpoint(Path(rescore_from), cell)
+        source_root = Path(root if rescore_from is None else rescore_from)
+        members = [_selected_checkpoint(source_root, member) for member in cell.members()]
+        source = None if rescore_from is None else _selected_checkpoint(source_root, cell)
+        if members:
+            source = members[0]
+            argv = [*argv, f"--model.ensemble_members={json.dumps(members[1:])}"]
         results = _fit_and_test_cell(list(argv), folder, cell, group, source)
         record = {"status": "done", **results}
+        if members:
+            record["ensemble_members"] = members
     except Exception as error:
         (folder / "error.txt").write_text(traceback.format_exc())
         record = {"status": "failed", "error": f"{type(error).__name__}: {error}"}
@@ -312,16 +334,20 @@ def run_matrix(
     rescore_from: str | None = None,
 ) -> list[Cell]:
     """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording),
-    or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); returns all cells
-    (finished or not)."""
+    or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); the unfinished
+    members of ensemble cells run first. Returns the cells of ``methods × seeds`` (finished or
+    not)."""
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
     ]
-    pending = [cell for cell in cells if not is_done(root, cell)]
+    members = list(dict.fromkeys(m for cell in cells for m in cell.members() if m not in cells))
     root.mkdir(parents=True, exist_ok=True)
     options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
     options.update(folds=folds, rescore_from=rescore_from)
     (root / "matrix.json").write_text(json.dumps(options, indent=2))
-    launcher.run(argv, root, pending, group, rescore_from)
+    trained = [cell for cell in cells if not cell.members()]
+    for stage in (members, trained, [cell for cell in cells if cell.members()]):
+        pending = [cell for cell in stage if not is_done(root, cell)]
+        launcher.run(argv, root, pending, group, rescore_from)
     return cells

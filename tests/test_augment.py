@@ -70,7 +70,7 @@ def test_mirrored_forecast_scores_the_mirrored_future_alike_and_is_an_involution
     assert torch.equal(twice.traj, out.traj) and torch.equal(twice.lat_logits, out.lat_logits)
     left, right = int(LatManeuver.LEFT), int(LatManeuver.RIGHT)
     assert torch.equal(out.mirrored().lat_logits[:, left], out.lat_logits[:, right])
-    same = out.averaged(out)
+    same = Forecast.average([out, out, out])
     torch.testing.assert_close(same.mixture_mean(), out.mixture_mean())
     torch.testing.assert_close(same.mode_log_probs(), out.mode_log_probs())
 

@@ -174,3 +174,22 @@ def test_rescore_tests_the_source_cells_checkpoints_without_training(
         main([*common, "--seeds", "1", "--root", str(missing), "--rescore_from", str(source)])
     failed = _results(missing, "G", 1)
     assert failed["status"] == "failed" and "G-seed1" in failed["error"]
+
+
+def test_ensemble_cell_tests_its_base_seeds_together_without_training(
+    tmp_path: Path, cache: Path
+) -> None:
+    """``ensemble2`` at seed 0: ``safecast`` seeds 0 and 1 are trained first (seed 1 although
+    the matrix lists only seed 0), then tested as one ensemble, which trains nothing."""
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "compare"
+    main(["compare", "--config", str(config), "--methods", "safecast,ensemble2", "--seeds", "0",
+          "--root", str(root)])  # fmt: skip
+    members = [_results(root, "safecast", seed) for seed in (0, 1)]
+    ensemble = _results(root, "ensemble2", 0)
+    assert ensemble["status"] == "done" and ensemble["rescored"]
+    assert ensemble["best_checkpoint"] == members[0]["best_checkpoint"]
+    assert ensemble["ensemble_members"] == [m["best_checkpoint"] for m in members]
+    assert not (root / "ensemble2" / "seed0" / "checkpoints").exists()
+    assert all(ensemble["model"] != m["model"] for m in members)
+    assert "SafeCast (ensemble of 2 seeds)" in (root / "compare.md").read_text()

@@ -1,0 +1,76 @@
+"""Ensembles of independently trained networks (``model.ensemble_members``): the forecast is
+the average of the members', a single-network checkpoint keeps the members, and ``fit`` and
+a different network are refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from safecast.augment import mirror
+from safecast.errors import ConfigError
+from safecast.forecast import Forecast
+from safecast.lit import SafeCastModule
+from safecast.model import SafeCastConfig
+from tests.test_model import make_batch
+
+
+def _saved(tmp_path: Path, seed: int, **options: object) -> tuple[SafeCastModule, Path]:
+    torch.manual_seed(seed)
+    module = SafeCastModule(**options).eval()
+    path = tmp_path / f"seed{seed}.ckpt"
+    torch.save({"state_dict": module.state_dict()}, path)
+    return module, path
+
+
+def _restored(path: Path, **options: object) -> SafeCastModule:
+    """A module restored from ``path`` as ``trainer.test(ckpt_path=...)`` does."""
+    module = SafeCastModule(**options).eval()
+    checkpoint = torch.load(path, weights_only=False)
+    module.on_load_checkpoint(checkpoint)
+    module.load_state_dict(checkpoint["state_dict"])
+    return module
+
+
+def _assert_same(a: Forecast, b: Forecast) -> None:
+    torch.testing.assert_close(a.traj, b.traj)
+    torch.testing.assert_close(a.mode_log_probs(), b.mode_log_probs())
+
+
+def test_ensemble_forecast_is_the_average_of_its_members(tmp_path: Path) -> None:
+    first, first_path = _saved(tmp_path, 0)
+    second, second_path = _saved(tmp_path, 1)
+    batch = make_batch(b=4)
+    ensemble = _restored(first_path, ensemble_members=(str(second_path),))
+    with torch.no_grad():
+        out, a, b = ensemble(batch), first(batch), second(batch)
+        _assert_same(out, Forecast.average([a, b]))
+        assert not torch.allclose(out.traj, a.traj)
+        flipped = mirror(batch, torch.ones(4, dtype=torch.bool))
+        tta = _restored(first_path, ensemble_members=(str(second_path),), test_time_mirror=True)
+        mirrored = [first(flipped).mirrored(), second(flipped).mirrored()]
+        _assert_same(tta(batch), Forecast.average([a, b, *mirrored]))
+        alone = _restored(first_path, ensemble_members=(str(first_path),))
+        _assert_same(alone(batch), a)
+
+
+def test_forecast_average_of_copies_is_the_forecast() -> None:
+    g = torch.Generator().manual_seed(0)
+    traj = torch.randn(2, 9, 3, 5, generator=g)
+    out = Forecast(traj, torch.randn(2, 3, generator=g), torch.randn(2, 3, generator=g))
+    _assert_same(Forecast.average([out, out]), out)
+    with pytest.raises(ValueError, match="no forecast"):
+        Forecast.average([])
+
+
+def test_ensemble_refuses_fit_and_a_different_network(tmp_path: Path) -> None:
+    _, path = _saved(tmp_path, 0)
+    with pytest.raises(ConfigError, match="evaluation option"):
+        SafeCastModule(ensemble_members=(str(path),)).setup("fit")
+    _, small = _saved(tmp_path, 1, model=SafeCastConfig(variant="small"))
+    with pytest.raises(ConfigError, match=rf"ensemble_members: {small}.*different network"):
+        SafeCastModule(ensemble_members=(str(small),))
+    with pytest.raises(ConfigError, match="is not a file"):
+        SafeCastModule(ensemble_members=(str(tmp_path / "missing.ckpt"),))
