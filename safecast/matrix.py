@@ -84,6 +84,7 @@ METHODS: dict[str, Method] = {
         (("data.init_args.train_targets", "full"),),
     ),
     "ensemble2": Method("SafeCast (ensemble of 2 seeds)", ensemble=("safecast", 2)),
+    "ensemble3": Method("SafeCast (ensemble of 3 seeds)", ensemble=("safecast", 3)),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),
