@@ -53,7 +53,8 @@ def ms_per_batch(net: torch.nn.Module, batches: list[dict]) -> float:
 
 def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: str) -> str:
     """RMSE 1–5 s, AVG (WSADE/WSFDE when scored) as mean ± std over seeds, parameters and ms
-    per 128-batch of each method's first seed's best checkpoint, constant velocity last."""
+    per 128-batch of each method's first seed's best checkpoint (an ensemble's: all its
+    members' networks, one pass each), constant velocity last."""
     done = collect(root, cells)
     names, table, cv = summarise(done, reference)
     batches = test_batches(argv)
@@ -61,10 +62,14 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for method, rows in table.items():
         first = done[method][min(done[method])]
-        module = SafeCastModule.load_from_checkpoint(first["best_checkpoint"], map_location="cpu")
-        params = sum(p.numel() for p in module.net.parameters() if p.requires_grad)
+        module = SafeCastModule.load_from_checkpoint(
+            first["best_checkpoint"], map_location="cpu", test_time_mirror=False,
+            ensemble_members=tuple(first.get("ensemble_members", [])[1:]),
+        )  # fmt: skip
+        nets = [module.net, *module.members]
+        params = sum(p.numel() for net in nets for p in net.parameters() if p.requires_grad)
         values = [rows[n].formatted() for n in names]
-        ms = ms_per_batch(module.net, batches)
+        ms = ms_per_batch(module, batches)
         lines.append(
             f"| {METHODS[method].label} | " + " | ".join(values) + f" | {params:,} | {ms:.1f} |"
         )

@@ -294,6 +294,8 @@ class SafeCastModule(L.LightningModule):
             state.update({f"members.{k}": v for k, v in self.members.state_dict().items()})
 
     def _move_legacy_rss(self, checkpoint: dict[str, Any]) -> None:
+        """Move a checkpoint's ``rss_params`` (the layout before the ``net.rss`` buffer) into
+        its state dict."""
         state = checkpoint["state_dict"]
         if "rss_params" in checkpoint and "net.rss" not in state and self.rss is not None:
             values = RSSParams.from_dict(checkpoint["rss_params"]).to_tuple()

@@ -11,8 +11,10 @@ an interrupted cell from its ``last.ckpt`` — bit-identical to an uninterrupted
 does not stop the others; the next run retries it.
 
 An ensemble method (``Method.ensemble``) trains nothing itself: its cell of seed ``s`` tests the
-selected checkpoints of its base method's cells of seeds ``s … s + k − 1`` (same fold) as one
-ensemble (``model.ensemble_members``); those member cells are run first when unfinished.
+selected checkpoints of its base method's cells of seeds ``k·s … k·s + k − 1`` (same fold;
+disjoint groups, so the ensemble cells of different seeds are independent draws) as one
+ensemble (``model.ensemble_members``), with the base method's options; those member cells are
+trained first when unfinished.
 """
 
 from __future__ import annotations
@@ -136,11 +138,14 @@ class Cell:
         if ensemble is None:
             return []
         base, size = ensemble
-        return [Cell(base, self.seed + k, self.fold, self.folds) for k in range(size)]
+        return [Cell(base, self.seed * size + k, self.fold, self.folds) for k in range(size)]
 
     def options(self) -> list[str]:
-        """The CLI options that make this cell out of the matrix's shared ones."""
-        options = [f"--{key}={value}" for key, value in METHODS[self.method].options]
+        """The CLI options that make this cell out of the matrix's shared ones (an ensemble's:
+        its base method's)."""
+        method = METHODS[self.method]
+        made_by = METHODS[method.ensemble[0]] if method.ensemble else method
+        options = [f"--{key}={value}" for key, value in made_by.options]
         options.append(f"--seed_everything={self.seed}")
         if self.fold is not None:
             options += [
@@ -177,8 +182,10 @@ def run_cell(
 
     ``argv``: the LightningCLI options shared by every cell (``--config`` files, overrides).
     ``rescore_from``: another matrix folder; instead of fitting, the same cell's selected
-    checkpoint there is tested with ``argv`` (e.g. another evaluation option). Errors are
-    caught, recorded and returned as ``{"status": "failed", ...}``.
+    checkpoint there is tested with ``argv`` (e.g. another evaluation option). An ensemble
+    cell tests its members' selected checkpoints (in ``rescore_from`` when given, else in
+    ``root``) together. Errors are caught, recorded and returned as
+    ``{"status": "failed", ...}``.
     """
     folder = cell.folder(Path(root))
     folder.mkdir(parents=True, exist_ok=True)
@@ -186,10 +193,11 @@ def run_cell(
     try:
         source_root = Path(root if rescore_from is None else rescore_from)
         members = [_selected_checkpoint(source_root, member) for member in cell.members()]
-        source = None if rescore_from is None else _selected_checkpoint(source_root, cell)
         if members:
-            source = members[0]
+            source: str | None = members[0]
             argv = [*argv, f"--model.ensemble_members={json.dumps(members[1:])}"]
+        else:
+            source = None if rescore_from is None else _selected_checkpoint(source_root, cell)
         results = _fit_and_test_cell(list(argv), folder, cell, group, source)
         record = {"status": "done", **results}
         if members:
@@ -207,7 +215,7 @@ def _selected_checkpoint(root: Path, cell: Cell) -> str:
     results = cell_results(root, cell)
     if results is None or results.get("status") != "done" or not results.get("best_checkpoint"):
         raise ConfigError(
-            f"--rescore_from {root}: cell {cell.name} has no finished results.json with a "
+            f"matrix {root}: cell {cell.name} has no finished results.json with a "
             f"best_checkpoint under {cell.folder(root)}"
         )
     return results["best_checkpoint"]
@@ -335,9 +343,9 @@ def run_matrix(
     rescore_from: str | None = None,
 ) -> list[Cell]:
     """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording),
-    or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); the unfinished
-    members of ensemble cells run first. Returns the cells of ``methods × seeds`` (finished or
-    not)."""
+    or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); the ensemble cells
+    run after every other cell, their members included. Returns the cells of ``methods ×
+    seeds`` (finished or not)."""
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
@@ -347,8 +355,8 @@ def run_matrix(
     options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
     options.update(folds=folds, rescore_from=rescore_from)
     (root / "matrix.json").write_text(json.dumps(options, indent=2))
-    trained = [cell for cell in cells if not cell.members()]
-    for stage in (members, trained, [cell for cell in cells if cell.members()]):
+    trained = members + [cell for cell in cells if not cell.members()]
+    for stage in (trained, [cell for cell in cells if cell.members()]):
         pending = [cell for cell in stage if not is_done(root, cell)]
         launcher.run(argv, root, pending, group, rescore_from)
     return cells

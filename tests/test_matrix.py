@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -180,7 +181,8 @@ def test_ensemble_cell_tests_its_base_seeds_together_without_training(
     tmp_path: Path, cache: Path
 ) -> None:
     """``ensemble2`` at seed 0: ``safecast`` seeds 0 and 1 are trained first (seed 1 although
-    the matrix lists only seed 0), then tested as one ensemble, which trains nothing."""
+    the matrix lists only seed 0), then tested as one ensemble, which trains nothing; its
+    compare row counts both networks; re-testing it needs only the source's member cells."""
     config = write_tiny_config(tmp_path, cache)
     root = tmp_path / "compare"
     main(["compare", "--config", str(config), "--methods", "safecast,ensemble2", "--seeds", "0",
@@ -192,4 +194,15 @@ def test_ensemble_cell_tests_its_base_seeds_together_without_training(
     assert ensemble["ensemble_members"] == [m["best_checkpoint"] for m in members]
     assert not (root / "ensemble2" / "seed0" / "checkpoints").exists()
     assert all(ensemble["model"] != m["model"] for m in members)
-    assert "SafeCast (ensemble of 2 seeds)" in (root / "compare.md").read_text()
+    rows = {
+        line.split(" | ")[0][2:]: line.split(" | ")
+        for line in (root / "compare.md").read_text().splitlines()
+        if line.startswith("| SafeCast")
+    }
+    params = {label: int(cells[-2].replace(",", "")) for label, cells in rows.items()}
+    assert params["SafeCast (ensemble of 2 seeds)"] == 2 * params["SafeCast"]
+    shutil.rmtree(root / "ensemble2")
+    again = tmp_path / "again"
+    main(["compare", "--config", str(config), "--methods", "ensemble2", "--seeds", "0",
+          "--root", str(again), "--rescore_from", str(root)])  # fmt: skip
+    assert _results(again, "ensemble2", 0)["model"] == ensemble["model"]
