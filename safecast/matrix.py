@@ -350,13 +350,15 @@ def run_matrix(
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
     ]
-    members = list(dict.fromkeys(m for cell in cells for m in cell.members() if m not in cells))
+    ensembles = [cell for cell in cells if cell.members()]
+    trained = [cell for cell in cells if cell not in ensembles]
+    members = dict.fromkeys(member for cell in ensembles for member in cell.members())
+    trained += [member for member in members if member not in trained]
     root.mkdir(parents=True, exist_ok=True)
     options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
     options.update(folds=folds, rescore_from=rescore_from)
     (root / "matrix.json").write_text(json.dumps(options, indent=2))
-    trained = members + [cell for cell in cells if not cell.members()]
-    for stage in (trained, [cell for cell in cells if cell.members()]):
+    for stage in (trained, ensembles):
         pending = [cell for cell in stage if not is_done(root, cell)]
         launcher.run(argv, root, pending, group, rescore_from)
     return cells
