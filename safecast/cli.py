@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import sys
 import warnings
@@ -34,6 +35,7 @@ from safecast.experiment import (
     run_experiment,
     run_matrix_command,
 )
+from safecast.io import check_output_file, check_output_folder
 from safecast.model import SafeCast, SafeCastConfig, parameter_table
 from safecast.trainer_cli import lightning_cli
 
@@ -113,7 +115,7 @@ def cv_cmd(argv: list[str]) -> None:
 
 def evaluate_apolloscape_cmd(argv: list[str]) -> None:
     """Score an ApolloScape challenge result file by the challenge's rules."""
-    from safecast.apollo_eval import evaluate, read_object_ids, read_points
+    from safecast.apollo_eval import evaluate, read_considered, read_points
 
     parser = ArgumentParser(
         prog="safecast evaluate-apolloscape", description=evaluate_apolloscape_cmd.__doc__
@@ -122,21 +124,24 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
     parser.add_argument("--result", type=str, required=True, help="result file (5 columns)")
     parser.add_argument(
         "--objects", type=str | None, default=None,
-        help="object ids to score: one per line, or a prediction_test.txt-style file",
+        help="considered_objects.txt: per block (line), the ids scored in it; default: all",
     )  # fmt: skip
     parser.add_argument("--json", type=str | None, default=None, help="also write the scores here")
     args = parser.parse_args(argv)
-    objects = read_object_ids(args.objects) if args.objects else None
-    scores = evaluate(
-        read_points(args.gt), read_points(args.result), objects, names=(args.gt, args.result)
-    )
+    if args.json:
+        check_output_file(args.json, "--json")
+    considered = read_considered(args.objects) if args.objects else None
+    names = (args.gt, args.result, args.objects or "")
+    scores = evaluate(read_points(args.gt), read_points(args.result), considered, names)
     table = Table(title=f"ApolloScape challenge scores of {args.result}")
     for name in scores:
         table.add_column(name, justify="right")
-    table.add_row(*(f"{v:.4f}" if k != "missing_points" else f"{v:.0f}" for k, v in scores.items()))
+    counts = ("missing_points", "scored_points")
+    table.add_row(*(f"{v:.0f}" if k in counts else f"{v:.4f}" for k, v in scores.items()))
     console.print(table)
     if args.json:
-        Path(args.json).write_text(json.dumps(scores, indent=2))
+        finite = {k: (v if math.isfinite(v) else None) for k, v in scores.items()}
+        Path(args.json).write_text(json.dumps(finite, indent=2))
 
 
 def export_cmd(argv: list[str]) -> None:
@@ -197,18 +202,21 @@ def figures_cmd(argv: list[str]) -> None:
     parser.add_argument("--labels", type=list[str], default=["SafeCast", "other"])
     parser.add_argument("--scenes", type=int, default=3)
     parser.add_argument("--pick", type=str, default="error", help=f"{figures.PICKS}")
-    parser.add_argument("--out", type=str | None, default=None,
-                        help="default: figures/ beside the checkpoint's folder")  # fmt: skip
+    parser.add_argument(
+        "--out", type=str | None, default=None,
+        help="default: <checkpoint>.figures/ beside the checkpoint file",
+    )  # fmt: skip
     dm, options = _parse_data(parser, argv)
     module = load_module(options.ckpt_path)
-    out = Path(options.out) if options.out else Path(options.ckpt_path).parent.parent / "figures"
+    default = Path(options.ckpt_path).resolve().with_suffix(".figures")
+    out = check_output_folder(options.out or default, "--out")
     dm.prepare_data()
     dm.setup("test")
     compare = None
     if options.compare_ckpt:
-        compare = (load_module(options.compare_ckpt).net, options.labels)
+        compare = (load_module(options.compare_ckpt), options.labels)
     rows, written = figures.write_figures(
-        module.net, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
+        module, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
         compare,
     )  # fmt: skip
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))

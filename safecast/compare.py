@@ -12,7 +12,7 @@ import torch
 from safecast.baselines import ConstantVelocity
 from safecast.lit import SafeCastModule
 from safecast.matrix import METHODS, Cell
-from safecast.matrix_report import collect, metric_label, summarise
+from safecast.matrix_report import collect, metric_label, safety_markdown, summarise
 
 LATENCY_BATCH = 128
 LATENCY_BATCHES = 10
@@ -85,5 +85,7 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
         f"{LATENCY_BATCHES} test batches of {LATENCY_BATCH} after {WARMUP_CALLS} warm-up calls, "
         "eval mode, "
         f"{threads} CPU thread(s), measured in this run.",
+        "",
+        safety_markdown(done),
     ]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines)

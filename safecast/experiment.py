@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 
 from safecast.errors import ConfigError
+from safecast.io import check_checkpoint
 from safecast.lit import SafeCastModule, test_results
 from safecast.report import rmse_table, write_results
 from safecast.trainer_cli import lightning_cli
@@ -46,9 +47,9 @@ def merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
 
 
 def load_module(path: str) -> SafeCastModule:
-    """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU."""
-    if not Path(path).is_file():
-        raise ConfigError(f"checkpoint {path} is not a file")
+    """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU; a file that
+    is not a Lightning checkpoint is a ``ConfigError``."""
+    check_checkpoint(path, "checkpoint")
     return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
 
 
@@ -80,9 +81,9 @@ def write_run_report(
     from safecast import figures
     from safecast.html_report import write_report
 
-    module = load_module(str(best))
+    module = cli.model.cpu().eval()
     rows, drawn = figures.write_figures(
-        module.net, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
+        module, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
     )
     csv_log = next(
         (

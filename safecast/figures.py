@@ -9,8 +9,11 @@ canvas in the target frame (metres; ``x`` lateral, ``y`` along travel).
   checkpoints side by side (e.g. SafeCast and SafeCast(−RSS));
 - ``rmse_horizon.png`` — RMSE per future step of the model and of constant velocity.
 
-Scenes are chosen reproducibly (:func:`pick_scenes`): evenly spaced test indices, the largest
-errors of the model, or lane changes.
+Every figure draws the forecast the test metrics score (:func:`forecast`: a ``SafeCastModule``'s
+evaluation forecast, with its ``point_forecast``, test-time mirroring and ensemble members), and
+``rmse_horizon.csv`` holds the curve's numbers. Scenes are chosen reproducibly
+(:func:`pick_scenes`): evenly spaced test indices, the largest errors of the model, or lane
+changes.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from safecast.baselines import constant_velocity
 from safecast.data.contract import LatManeuver, collate
 from safecast.data.dataset import TrajectoryDataset
 from safecast.errors import ConfigError
-from safecast.forecast import Forecast
+from safecast.forecast import Forecast, PointForecast
 
 INTENTION_FEATURES = (
     "x",
@@ -44,6 +47,7 @@ INTENTION_FEATURES = (
 )
 SAFETY_FEATURES = ("x", "y", "d_lon_max", "d_lat_max")
 PICKS = ("index", "error", "lane_change")
+POINT_LABELS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -58,32 +62,44 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def forecast(net: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, Forecast]:
-    """The batch of ``samples`` and the network's output on it (eval mode, no gradients)."""
+def point_kind(module: torch.nn.Module) -> PointForecast:
+    """The point forecast ``module`` is scored by (``model.point_forecast``; the most probable
+    mode for a bare network)."""
+    hparams = getattr(module, "hparams", {})
+    return hparams.get("point_forecast", "mode") if hasattr(hparams, "get") else "mode"
+
+
+def forecast(module: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, Forecast]:
+    """The batch of ``samples`` and ``module``'s forecast of it (eval mode, no gradients). For
+    a ``SafeCastModule`` that is its evaluation forecast — test-time mirroring and ensemble
+    members included, as ``test`` and ``predict`` score it."""
     batch = collate(list(samples))
-    net.eval()
+    module.eval()
     with torch.no_grad():
-        return batch, net(batch)
+        return batch, module(batch)
 
 
 def score_samples(
-    net: torch.nn.Module, data: TrajectoryDataset, dt: float, limit: int = 4096
+    module: torch.nn.Module, data: TrajectoryDataset, dt: float, limit: int | None = None
 ) -> dict[str, np.ndarray]:
-    """One pass over the first ``limit`` test samples: per-sample ADE of the most probable mode
-    (``ade [S]``) and RMSE per future step of the model and of constant velocity (``rmse``,
-    ``cv_rmse [T_f]``, metres)."""
-    count = min(limit, len(data))
+    """One pass over the first ``limit`` test samples (all by default): per-sample ADE of the
+    point forecast (``ade [S]``) and RMSE per future step of it and of constant velocity
+    (``rmse``, ``cv_rmse [T_f]``, metres) — the test metrics' forecast and formula
+    (``metrics.HorizonRMSE``), so the curve at the table's horizons is the table's."""
+    count = len(data) if limit is None else min(limit, len(data))
+    kind = point_kind(module)
     ade, sums, cv_sums, steps = [], 0.0, 0.0, 0.0
     for start in range(0, count, 256):
-        batch, out = forecast(net, [data[i] for i in range(start, min(start + 256, count))])
-        mask = batch["fut_mask"].double()
-        err = (out.most_probable()[..., :2] - batch["fut"]).double().norm(dim=-1)
-        cv = constant_velocity(batch, batch["fut"].shape[1], dt) - batch["fut"]
-        ade.append((err * mask).sum(1) / mask.sum(1).clamp(min=1))
-        sums = sums + (err.square() * mask).sum(0)
-        cv_sums = cv_sums + (cv.double().square().sum(-1) * mask).sum(0)
+        batch, out = forecast(module, [data[i] for i in range(start, min(start + 256, count))])
+        mask = batch["fut_mask"].bool()
+        err = (out.point(kind).double() - batch["fut"].double()).square().sum(-1)
+        cv = constant_velocity(batch, batch["fut"].shape[1], dt).double() - batch["fut"].double()
+        dist = torch.where(mask, err.sqrt(), 0.0)
+        ade.append(dist.sum(1) / mask.sum(1).clamp(min=1))
+        sums = sums + torch.where(mask, err, 0.0).sum(0)
+        cv_sums = cv_sums + torch.where(mask, cv.square().sum(-1), 0.0).sum(0)
         steps = steps + mask.sum(0)
-    steps = torch.as_tensor(steps).clamp(min=1)
+    steps = torch.as_tensor(steps, dtype=torch.float64)
     return {
         "ade": torch.cat(ade).numpy(),
         "rmse": (sums / steps).sqrt().numpy(),
@@ -96,26 +112,32 @@ def pick_scenes(
 ) -> list[int]:
     """``count`` test indices: evenly spaced (``index``), the largest per-sample ``ade`` (from
     :func:`score_samples`, over the samples it scored; ``error``), or evenly spaced lane changes
-    among those samples (``lane_change``)."""
+    among those samples (``lane_change``; an error when there are none)."""
     if how not in PICKS:
         raise ConfigError(f"--pick {how!r}: choose one of {PICKS}")
+    if count < 1:
+        raise ConfigError(f"--scenes {count}: expected an integer >= 1")
     if len(data) == 0:
         raise ConfigError("the test split has no samples to draw")
     if how == "index":
-        return np.linspace(0, len(data) - 1, count).round().astype(int).tolist()
+        return np.unique(np.linspace(0, len(data) - 1, count).round().astype(int)).tolist()
     if ade is None:
         raise ValueError(f"--pick {how} needs the per-sample ADE of score_samples")
-    candidates = list(range(len(ade)))
     if how == "error":
         return np.argsort(-ade, kind="stable")[:count].tolist()
-    lat = np.array([int(data[i]["lat_maneuver"]) for i in candidates])
-    changes = [i for i, m in zip(candidates, lat, strict=True) if m != LatManeuver.KEEP]
-    chosen = changes or candidates
-    return [chosen[k] for k in np.linspace(0, len(chosen) - 1, count).round().astype(int)]
+    lat = np.array([int(data[i]["lat_maneuver"]) for i in range(len(ade))])
+    changes = np.nonzero(lat != LatManeuver.KEEP)[0]
+    if not changes.size:
+        raise ConfigError(
+            f"--pick lane_change: none of the {len(ade)} test samples changes lane; "
+            "use --pick error or --pick index"
+        )
+    picks = np.linspace(0, changes.size - 1, min(count, changes.size)).round().astype(int)
+    return changes[np.unique(picks)].tolist()
 
 
 def write_figures(
-    net: torch.nn.Module,
+    module: torch.nn.Module,
     data: TrajectoryDataset,
     dt: float,
     out: Path,
@@ -123,14 +145,19 @@ def write_figures(
     how: str = "error",
     compare: tuple[torch.nn.Module, Sequence[str]] | None = None,
 ) -> tuple[list[int], list[Path]]:
-    """Every figure of the module docstring for ``count`` scenes picked by ``how``; ``compare``
-    = (a second network, the two column labels). Returns the scenes and the files written."""
-    scores = score_samples(net, data, dt)
+    """Every figure of the module docstring for ``count`` scenes picked by ``how``, from
+    ``module``'s evaluation forecast (:func:`forecast`); ``compare`` = (a second module, the two
+    column labels). Also writes ``rmse_horizon.csv`` (the curve's numbers). Returns the scenes
+    and the files written."""
+    scores = score_samples(module, data, dt)
     rows = pick_scenes(data, count, how, scores["ade"])
-    batch, result = forecast(net, [data[i] for i in rows])
+    batch, result = forecast(module, [data[i] for i in rows])
+    kind = point_kind(module)
     written = [
-        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png") for k in range(len(rows))
+        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png", kind)
+        for k in range(len(rows))
     ]
+    net = getattr(module, "net", module)
     if _guf_blocks(net):
         written.append(guf_figure(net, out / "guf_noise.png"))
     if compare is not None:
@@ -138,8 +165,12 @@ def write_figures(
         _, other_result = forecast(other, [data[i] for i in rows])
         scenes = list(range(len(rows)))
         path = out / "comparison.png"
-        written.append(comparison_figure(batch, [result, other_result], labels[:2], scenes, path))
+        kinds = [kind, point_kind(other)]
+        written.append(
+            comparison_figure(batch, [result, other_result], labels[:2], scenes, path, kinds)
+        )
     written.append(horizon_figure(scores["rmse"], scores["cv_rmse"], dt, out / "rmse_horizon.png"))
+    written.append(horizon_table(scores["rmse"], scores["cv_rmse"], dt, out / "rmse_horizon.csv"))
     return rows, written
 
 
@@ -170,8 +201,11 @@ def _scene(ax, batch: dict, row: int) -> None:
                 label="ground truth")  # fmt: skip
 
 
-def multimodal_figure(batch: dict, out: Forecast, row: int, path: Path) -> Path:
-    """Scene ``row`` with the mixture density of all modes (paper Fig. "multimodal")."""
+def multimodal_figure(
+    batch: dict, out: Forecast, row: int, path: Path, kind: PointForecast = "mode"
+) -> Path:
+    """Scene ``row`` with the mixture density of all modes (paper Fig. "multimodal") and the
+    ``kind`` point forecast the metrics score."""
     means = out.traj[row, ..., :2].numpy()
     fut = batch["fut"][row].numpy()
     points = np.concatenate([means.reshape(-1, 2), fut, [[0.0, 0.0]]])
@@ -183,8 +217,8 @@ def multimodal_figure(batch: dict, out: Forecast, row: int, path: Path) -> Path:
     ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
               cmap="magma", aspect="auto")  # fmt: skip
     _scene(ax, batch, row)
-    best = int(out.mode_log_probs()[row].argmax())
-    ax.plot(means[best, :, 0], means[best, :, 1], "-", color="lime", lw=1.5, label="most probable")
+    point = out.rows(slice(row, row + 1)).point(kind)[0].numpy()
+    ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_LABELS[kind])
     ax.set_xlim(xs[0], xs[-1])
     ax.set_ylim(ys[0], ys[-1])
     ax.set_title(
@@ -236,22 +270,25 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
 
 def comparison_figure(
     batch: dict, outs: Sequence[Forecast], labels: Sequence[str], rows: Sequence[int],
-    path: Path,
+    path: Path, kinds: Sequence[PointForecast] | None = None,
 ) -> Path:  # fmt: skip
     """The scenes ``rows`` forecast by each output in ``outs`` side by side (paper Fig.
-    "visualization"): one column per model, most probable mode and its 1σ band."""
+    "visualization"): one column per model, its point forecast (``kinds``, the most probable
+    mode by default) and the most probable mode's 1σ band."""
+    kinds = kinds or ["mode"] * len(outs)
     fig = _figure(3.2 * len(outs), 5.5 * len(rows))
     for r, row in enumerate(rows):
-        for c, (out, label) in enumerate(zip(outs, labels, strict=True)):
+        for c, (out, label, kind) in enumerate(zip(outs, labels, kinds, strict=True)):
             ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
             ax.set_facecolor("0.15")
             _scene(ax, batch, row)
-            best = out.rows(slice(row, row + 1)).most_probable()[0].numpy()
-            ax.plot(best[:, 0], best[:, 1], "-", color="lime", lw=1.5, label="prediction")
+            one = out.rows(slice(row, row + 1))
+            best, point = one.most_probable()[0].numpy(), one.point(kind)[0].numpy()
+            ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_LABELS[kind])
             ax.fill_betweenx(best[:, 1], best[:, 0] - best[:, 2], best[:, 0] + best[:, 2],
                              color="lime", alpha=0.25, lw=0)  # fmt: skip
             fut = batch["fut"][row].numpy()
-            err = np.linalg.norm(best[:, :2] - fut, axis=1)[batch["fut_mask"][row].numpy()]
+            err = np.linalg.norm(point - fut, axis=1)[batch["fut_mask"][row].numpy().astype(bool)]
             ax.set_title(f"{label}\nADE {err.mean():.2f} m", fontsize=8)
             ax.set_aspect("equal", adjustable="datalim")
             ax.tick_params(labelsize=6)
@@ -259,6 +296,16 @@ def comparison_figure(
                 ax.legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def horizon_table(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
+    """The RMSE-vs-horizon curve as CSV: ``step, horizon_s, model_rmse, cv_rmse``."""
+    lines = ["step,horizon_s,model_rmse,cv_rmse"]
+    for k, (m, c) in enumerate(zip(model, cv, strict=True)):
+        lines.append(f"{k + 1},{dt * (k + 1):.6g},{m:.9g},{c:.9g}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:

@@ -86,7 +86,8 @@ def write_report(
     figures: Sequence[Path] = (),
     notes: Sequence[str] = (),
 ) -> Path:
-    """Write the self-contained report to ``path`` and return it."""
+    """Write the self-contained report to ``path`` and return it (of ``figures``, the PNGs are
+    drawn)."""
     parts = [f"<h1>{html.escape(title)}</h1>"]
     parts += [f"<p>{html.escape(note)}</p>" for note in notes]
     parts += ["<h2>Test results</h2>", _results_table(results)]
@@ -96,9 +97,10 @@ def write_report(
             "<h2>Learning curves</h2>",
             f'<img alt="learning curves" src="{_png_uri(curves)}">',
         ]
-    if figures:
+    images = [Path(f) for f in figures if Path(f).suffix == ".png"]
+    if images:
         parts.append("<h2>Figures</h2>")
-        for figure in figures:
+        for figure in images:
             name = html.escape(Path(figure).stem)
             uri = _png_uri(Path(figure).read_bytes())
             parts.append(f'<h3>{name}</h3><img alt="{name}" src="{uri}">')

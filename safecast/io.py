@@ -7,6 +7,9 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+from safecast.errors import ConfigError
 
 PART_SUFFIX = ".part"
 """Suffix of the temporary files of :func:`atomic_path` (a killed writer leaves them behind)."""
@@ -32,6 +35,50 @@ def atomic_write_text(target: Path, text: str) -> Path:
     with atomic_path(target) as tmp:
         tmp.write_text(text)
     return target
+
+
+def check_output_file(path: str | Path, option: str) -> Path:
+    """``path`` as a file to be written, its folder created: a path that is a folder, or whose
+    folder would be under a regular file, is a :class:`ConfigError` naming ``option``."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {path} is a folder; expected a file path")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ConfigError(f"{option} {path}: {parent} is a file, not a folder")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def check_output_folder(path: str | Path, option: str) -> Path:
+    """``path`` as a folder to write into, created: a path that is, or lies under, a regular
+    file is a :class:`ConfigError` naming ``option``."""
+    path = Path(path)
+    for folder in (path, *path.parents):
+        if folder.exists() and not folder.is_dir():
+            raise ConfigError(f"{option} {path}: {folder} is a file, not a folder")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def check_checkpoint(path: str | Path, option: str) -> dict[str, Any]:
+    """The Lightning checkpoint at ``path``, loaded on the CPU: a missing file, or one that is
+    not a Lightning checkpoint, is a :class:`ConfigError` naming ``option`` and the file."""
+    import pickle
+
+    import torch
+
+    file = Path(path)
+    if not file.is_file():
+        raise ConfigError(f"{option} {path}: no such checkpoint file")
+    try:
+        checkpoint = torch.load(file, map_location="cpu", weights_only=False)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as error:
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise ConfigError(f"{option} {path} is not a checkpoint file ({first})") from None
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise ConfigError(f"{option} {path} is not a Lightning checkpoint (no state_dict)")
+    return checkpoint
 
 
 def cache_root() -> Path:

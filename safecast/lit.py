@@ -11,7 +11,6 @@ same batches with the same metrics.
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
@@ -28,11 +27,12 @@ from safecast.data.contract import NUM_AGENT_TYPES
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
 from safecast.forecast import Forecast, PointForecast
+from safecast.io import check_checkpoint
 from safecast.metrics import ForecastMetrics
 from safecast.model import SafeCastConfig
 from safecast.networks import Network, build_network
 from safecast.nn.cslstm import CSLSTMConfig
-from safecast.safety.params import RSSParams
+from safecast.safety.params import RSSParams, estimate_rss_params
 
 REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mean")}
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
@@ -188,6 +188,7 @@ class SafeCastModule(L.LightningModule):
             for path in ensemble_members
         )
         self.initialised = False
+        self.scoring_rss: RSSParams | None = None
         weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
         self.register_buffer("type_weights", weights, persistent=False)
         t_f = self.config.t_f
@@ -239,6 +240,8 @@ class SafeCastModule(L.LightningModule):
         return callbacks
 
     def setup(self, stage: str) -> None:
+        if stage in ("fit", "validate", "test"):
+            self.scoring_rss = self.data_rss()
         if stage == "fit" and len(self.members):
             raise ConfigError(
                 "model.ensemble_members is an evaluation option (test, predict): train each "
@@ -252,6 +255,22 @@ class SafeCastModule(L.LightningModule):
             self.type_weights = torch.tensor(weights, dtype=torch.float32)
             rank_zero_info(f"loss weights per agent type (WSADE): {self.type_weights.tolist()}")
 
+    def data_rss(self) -> RSSParams:
+        """The RSS limits every forecast is scored by — the safety metrics' safe distances:
+        estimated from the training split of the trainer's data (``estimate_rss_params`` over
+        ``model.model.rss``), whatever the network or its own RSS parameters, so that every model
+        tested on the same data is scored alike; ``model.model.rss`` as configured when there is
+        no training split to estimate from."""
+        datamodule = getattr(self.trainer, "datamodule", None) if self._trainer else None
+        base = self.config.rss
+        if datamodule is None or not hasattr(datamodule, "train_accelerations"):
+            return base
+        lon, lat = datamodule.train_accelerations()
+        if not lon.size or not lat.size:
+            rank_zero_info("no training accelerations: safety scored with model.model.rss")
+            return base
+        return estimate_rss_params(lon, lat, base=base)
+
     def load_initial_weights(self, path: str) -> None:
         """Start ``fit`` from the weights and RSS parameters of the checkpoint ``path`` (fine-
         tuning, e.g. a SUMO model on real recordings); optimiser and epochs start afresh."""
@@ -263,12 +282,7 @@ class SafeCastModule(L.LightningModule):
         """``net`` with the network weights (RSS parameters included) of the Lightning
         checkpoint ``path``; a missing file or a different network is a ``ConfigError`` naming
         ``option`` and the file."""
-        file = Path(path)
-        if not file.is_file():
-            raise ConfigError(f"{option}: {path} is not a file")
-        checkpoint = torch.load(file, map_location="cpu", weights_only=False)
-        if "state_dict" not in checkpoint:
-            raise ConfigError(f"{option}: {path} is not a Lightning checkpoint")
+        checkpoint = check_checkpoint(path, option)
         self._move_legacy_rss(checkpoint)
         state = {k[4:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
         try:
@@ -369,7 +383,9 @@ class SafeCastModule(L.LightningModule):
                 self.log("train/grad_norm", total)
 
     def _evaluate(self, batch: dict[str, Tensor], stage: str) -> None:
-        params = self.rss or self.config.rss
+        if self.scoring_rss is None:
+            self.scoring_rss = self.data_rss()
+        params = self.scoring_rss
         self.scores[stage].update(self(batch), batch, params)
         if stage == "test":
             for prefix, reference in self.references.items():

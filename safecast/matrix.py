@@ -260,7 +260,8 @@ def _fit_and_test_cell(
         " ".join([*argv, *cell.options()]), csv_log, notes=[f"tested checkpoint: {best}"],
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
-    return {"best_checkpoint": best, **trained, **results}
+    scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
+    return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
 
 
 def _cell_loggers(configured: Sequence[Any], folder: Path, cell: Cell, group: str) -> list[Any]:

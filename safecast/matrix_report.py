@@ -10,6 +10,7 @@ every other metric here are errors: lower is better, a positive Δ is worse.
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
 from collections.abc import Sequence
@@ -159,6 +160,50 @@ def markdown(
     return "\n".join(lines) + "\n"
 
 
+SAFETY = (
+    ("rss_violation", "RSS violations, forecast (%)"),
+    ("collision", "collisions, forecast (%)"),
+)
+"""The safety columns of a matrix table (fractions of future steps, shown in %)."""
+
+
+def safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
+    """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
+    limits every row was scored with (each cell's ``scoring_rss``: the data's, so the rows are
+    comparable)."""
+    head = ["Model", *(label for _, label in SAFETY)]
+    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * len(SAFETY) + "|"]
+    for method, by_seed in done.items():
+        cells = [METHODS[method].label]
+        for key, _ in SAFETY:
+            summary = Summary(
+                {s: 100 * float(r["model"].get(key, math.nan)) for s, r in by_seed.items()}
+            )
+            cells.append(summary.formatted())
+        lines.append("| " + " | ".join(cells) + " |")
+    first = next(iter(next(iter(done.values())).values()))
+    cv_cells = [
+        f"{100 * float(first['constant_velocity'].get(k, math.nan)):.3f}" for k, _ in SAFETY
+    ]
+    lines.append("| Constant velocity | " + " | ".join(cv_cells) + " |")
+    limits = {
+        json.dumps(r.get("scoring_rss"), sort_keys=True)
+        for by_seed in done.values() for r in by_seed.values()
+    }  # fmt: skip
+    if limits == {"null"}:
+        note = "RSS limits: not recorded by these cells (written before the limits were)."
+    elif len(limits) == 1:
+        values = json.loads(limits.pop())
+        listed = ", ".join(f"{k} {v:g}" for k, v in values.items())
+        note = f"Every row is scored with the same RSS limits, the data's: {listed}."
+    else:
+        note = (
+            "Every row of a fold is scored with that fold's RSS limits, estimated from its "
+            "training split (the same for every method)."
+        )
+    return "\n".join(lines) + "\n\n" + note + "\n"
+
+
 def write_csv(path: Path, table: dict[str, dict[str, Summary]]) -> None:
     """One row per (method, metric): mean, std, seeds, per-seed values, Δ %, paired test."""
     with path.open("w", newline="") as handle:
@@ -207,7 +252,7 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
 def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
     """``<root>/<stem>.md``, ``.csv`` and ``.png`` from the finished cells; returns the .md."""
     names, table, cv = summarise(collect(root, cells), reference)
-    text = markdown(names, table, cv, reference)
+    text = markdown(names, table, cv, reference) + "\n" + safety_markdown(collect(root, cells))
     failed = [
         f"- {c.name}: {r.get('error')}"
         for c in cells

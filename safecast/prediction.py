@@ -7,7 +7,7 @@
 key            shape            meaning
 ============== ================ =========================================================
 meta           [S, 3] int64     recording index, vehicle id, frame id of the last observed step
-recordings     [R] str          recording names (``meta[:, 0]`` indexes them)
+recordings     [R] str          recording names (``meta[:, 0]`` indexes them; unique)
 mode_prob      [S, M] float32   P(mode) = P(lat) P(lon)
 traj_target    [S, M, T_f, 5]   mu_x, mu_y, sigma_x, sigma_y, rho in the target frame (m)
 traj_dataset   [S, M, T_f, 5]   the same Gaussians in the dataset frame (m)
@@ -21,13 +21,16 @@ fut_dataset    [S, T_f, 2]      the true future in the dataset frame (NaN where 
 With ``apolloscape=True`` it also writes, per recording, the ApolloScape challenge's result file
 ``<output_dir>/apolloscape/<recording>_result.txt`` (the point forecast, one line per
 target and future frame; ``safecast.apollo_eval``) and the matching ground truth
-``<recording>_gt.txt``, which ``safecast evaluate-apolloscape`` scores by the challenge's rules.
-Use ``--data.init_args.stride 6`` for the challenge's blocks (one prediction per object and
-frame).
+``<recording>_gt.txt`` with its ``<recording>_considered.txt`` (per block, the targets forecast
+in it), which ``safecast evaluate-apolloscape`` scores by the challenge's rules. Recording names
+are the source files' paths relative to their common folder, so two files of one name in two
+folders stay apart. Use ``--data.init_args.stride 6`` for the challenge's blocks (one prediction
+per object and frame).
 """
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +39,9 @@ import numpy as np
 import torch
 from lightning.pytorch.callbacks import BasePredictionWriter
 
-from safecast.apollo_eval import write_result
+from safecast.apollo_eval import write_considered, write_result
+from safecast.errors import ConfigError
+from safecast.io import check_output_folder
 
 
 def _inverse_rotation(heading: np.ndarray) -> np.ndarray:
@@ -66,13 +71,44 @@ def to_dataset_frame(traj: np.ndarray, origin: np.ndarray, heading: np.ndarray) 
     return np.concatenate([mean, sx2[..., None], sy2[..., None], rho2[..., None]], -1)
 
 
-class PredictionWriter(BasePredictionWriter):
-    """Collects ``predict_step`` outputs and writes the documented ``predictions.npz``."""
+OWN_OUTPUTS = ("predictions.npz", "apolloscape")
+"""What the writer puts in its folder (``overwrite`` replaces exactly these)."""
 
-    def __init__(self, output_dir: str = "outputs/predictions", apolloscape: bool = False) -> None:
+
+class PredictionWriter(BasePredictionWriter):
+    """Collects ``predict_step`` outputs and writes the documented ``predictions.npz``.
+
+    ``output_dir`` must be empty or absent: a folder that holds files is refused (before the
+    predict pass) unless ``overwrite``, which replaces the writer's own outputs there. Under DDP
+    each rank saves its shard and rank 0 joins them into one file.
+    """
+
+    def __init__(
+        self, output_dir: str = "outputs/predictions", apolloscape: bool = False,
+        overwrite: bool = False,
+    ) -> None:  # fmt: skip
         super().__init__(write_interval="epoch")
         self.output_dir = Path(output_dir)
         self.apolloscape = apolloscape
+        self.overwrite = overwrite
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        if stage != "predict" or trainer.global_rank != 0:
+            return
+        folder = check_output_folder(self.output_dir, "PredictionWriter output_dir")
+        held = sorted(p.name for p in folder.iterdir())
+        if held and not self.overwrite:
+            raise ConfigError(
+                f"PredictionWriter output_dir {folder} is not empty ({', '.join(held[:5])}): "
+                "choose another folder, or set --trainer.callbacks.overwrite=true to replace "
+                f"{' and '.join(OWN_OUTPUTS)} there"
+            )
+        for name in OWN_OUTPUTS:
+            path = folder / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
 
     def write_on_epoch_end(
         self,
@@ -85,9 +121,36 @@ class PredictionWriter(BasePredictionWriter):
             predictions[0] if predictions and isinstance(predictions[0], list) else predictions
         )
         joined = {k: torch.cat([b[k] for b in batches]).cpu().numpy() for k in batches[0]}
+        if trainer.world_size > 1:
+            joined = self._gather(trainer, joined)
+            if joined is None:
+                return
+        self._write(trainer, joined)
+
+    def _gather(
+        self, trainer: L.Trainer, joined: dict[str, np.ndarray]
+    ) -> dict[str, np.ndarray] | None:
+        """Every rank's shard joined on rank 0 (ordered by recording, vehicle and frame); None
+        on the other ranks."""
+        shards = self.output_dir / ".shards"
+        shards.mkdir(parents=True, exist_ok=True)
+        np.savez(shards / f"rank{trainer.global_rank}.npz", **joined)
+        trainer.strategy.barrier("prediction_shards")
+        if trainer.global_rank != 0:
+            return None
+        parts = [dict(np.load(shards / f"rank{r}.npz")) for r in range(trainer.world_size)]
+        shutil.rmtree(shards)
+        merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        meta = merged["meta"]
+        _, first = np.unique(meta, axis=0, return_index=True)
+        order = first[np.lexsort(meta[first].T[::-1])]
+        return {k: v[order] for k, v in merged.items()}
+
+    def _write(self, trainer: L.Trainer, joined: dict[str, np.ndarray]) -> None:
         traj = joined["traj"].astype(np.float64)
         dataset_traj = to_dataset_frame(traj, joined["origin"], joined["heading"])
-        sets = getattr(trainer.datamodule, "sets", [])
+        datamodule = trainer.datamodule
+        names = datamodule.recording_names() if hasattr(datamodule, "recording_names") else []
         fut = np.where(joined["fut_mask"][..., None], joined["fut"], np.nan).astype(np.float64)
         fut_dataset = points_to_dataset_frame(fut, joined["origin"], joined["heading"])
         point = joined["point"].astype(np.float64)
@@ -96,7 +159,7 @@ class PredictionWriter(BasePredictionWriter):
         np.savez(
             self.output_dir / "predictions.npz",
             meta=joined["meta"],
-            recordings=np.array([s.dense.name for s in sets]),
+            recordings=np.array(names),
             mode_prob=joined["mode_prob"].astype(np.float32),
             traj_target=traj.astype(np.float32),
             traj_dataset=dataset_traj.astype(np.float32),
@@ -107,17 +170,34 @@ class PredictionWriter(BasePredictionWriter):
             fut_dataset=fut_dataset.astype(np.float32),
         )
         if self.apolloscape:
-            step = trainer.datamodule.window.step
-            names = [s.dense.name for s in sets] or ["predictions"]
-            for k, name in enumerate(names):
+            step = datamodule.window.step
+            folder = self.output_dir / "apolloscape"
+            for k, name in enumerate(names or ["predictions"]):
                 rows = joined["meta"][:, 0] == k
                 if not rows.any():
                     continue
-                folder = self.output_dir / "apolloscape"
                 forecast = _points(joined, point_dataset, rows, step)
                 write_result(folder / f"{name}_result.txt", forecast)
                 truth = _points(joined, fut_dataset, rows, step)
                 write_result(folder / f"{name}_gt.txt", truth[np.isfinite(truth[:, 3])])
+                blocks = _blocks(joined["meta"][rows], step * point.shape[1], name)
+                write_considered(folder / f"{name}_considered.txt", blocks)
+
+
+def _blocks(meta: np.ndarray, span: int, name: str) -> list[list[int]]:
+    """Per challenge block (one last-observed frame, in frame order), the targets forecast in
+    it: the considered objects of that block. Futures of two last-observed frames less than
+    ``span`` frames apart would overlap, which no block layout can hold."""
+    frames = np.unique(meta[:, 2])
+    close = np.nonzero(np.diff(frames) < span)[0]
+    if close.size:
+        a, b = frames[close[0]], frames[close[0] + 1]
+        raise ConfigError(
+            f"{name}: forecasts from frames {a} and {b} overlap, so the challenge's blocks of "
+            f"6 frames cannot hold them; set --data.init_args.stride to {span} (window.fut_len "
+            "× window.step raw frames)"
+        )
+    return [sorted(meta[meta[:, 2] == frame, 1].tolist()) for frame in frames]
 
 
 def _points(

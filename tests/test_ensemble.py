@@ -72,5 +72,5 @@ def test_ensemble_refuses_fit_and_a_different_network(tmp_path: Path) -> None:
     _, small = _saved(tmp_path, 1, model=SafeCastConfig(variant="small"))
     with pytest.raises(ConfigError, match=rf"ensemble_members: {small}.*different network"):
         SafeCastModule(ensemble_members=(str(small),))
-    with pytest.raises(ConfigError, match="is not a file"):
+    with pytest.raises(ConfigError, match="no such checkpoint file"):
         SafeCastModule(ensemble_members=(str(tmp_path / "missing.ckpt"),))

@@ -3,6 +3,8 @@ self-contained report.html (checked in headless Chromium when the system has it)
 
 from __future__ import annotations
 
+import csv
+import json
 import re
 import shutil
 import subprocess
@@ -23,7 +25,9 @@ CHROMIUM = next(
 def run_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("run")
     config = write_tiny_config(root, root / "cache")
-    main(["run", "--config", str(config)])
+    # the evaluation options the report must follow, as apolloscape.yaml sets them
+    evaluation = ["--model.point_forecast", "mixture_mean", "--model.test_time_mirror", "true"]
+    main(["run", "--config", str(config), *evaluation])
     return root / "out"
 
 
@@ -36,6 +40,21 @@ def test_run_writes_results_best_link_and_report(run_root: Path) -> None:
     assert all(len(data) > 1000 for _, data in images)
     assert "Constant velocity" in page and "SafeCast" in page
     assert "http://" not in page and "https://" not in page and "<script" not in page
+
+
+def test_report_curve_is_the_results_table(run_root: Path) -> None:
+    """The RMSE-vs-horizon figure plots the forecast the table scores: at the table's horizons
+    its numbers (``figures/rmse_horizon.csv``) are the table's, model and constant velocity."""
+    results = json.loads((run_root / "results.json").read_text())
+    rows = list(csv.DictReader((run_root / "figures" / "rmse_horizon.csv").open()))
+    by_time = {round(float(r["horizon_s"]), 6): r for r in rows}
+    horizons = [k for k in results["model"] if k.startswith("rmse_") and k.endswith("s")]
+    assert horizons
+    for key in horizons:
+        row = by_time[round(float(key[5:-1]), 6)]
+        assert float(row["model_rmse"]) == pytest.approx(results["model"][key], rel=1e-5)
+        cv = results["constant_velocity"][key]
+        assert float(row["cv_rmse"]) == pytest.approx(cv, rel=1e-5)
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium/Chrome on this machine")

@@ -54,7 +54,7 @@ def test_init_checkpoint_of_another_network_is_a_clear_error(tmp_path: Path) -> 
     path = _checkpoint(tmp_path, SafeCastModule(model=SafeCastConfig(variant="small")))
     with pytest.raises(ConfigError, match="different network"):
         SafeCastModule(init_checkpoint=str(path)).setup("fit")
-    with pytest.raises(ConfigError, match="is not a file"):
+    with pytest.raises(ConfigError, match="no such checkpoint file"):
         SafeCastModule(init_checkpoint=str(tmp_path / "missing.ckpt")).setup("fit")
 
 

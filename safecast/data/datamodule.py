@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import fnmatch
 import glob
+import os
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -136,6 +138,8 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.extras: dict[Path, dict[str, object]] = {}
         """Per source file, what its cache entry keeps beside the samples (drop report,
         plausibility summary)."""
+        self.set_sources: list[Path] = []
+        """The source file of each of ``sets``."""
 
     @property
     def model_rate_hz(self) -> float:
@@ -208,6 +212,7 @@ class TrajectoryDataModule(L.LightningDataModule):
                 )
             for sset in sets:
                 self.sets.append(sset)
+                self.set_sources.append(path)
                 self.split.append(self.split_labels(sset, extra))
         if self.folds is not None:
             self.split = fold_split(
@@ -222,6 +227,22 @@ class TrajectoryDataModule(L.LightningDataModule):
             indices = self._limit(indices, self.max_samples.get(name), code)
             self.datasets[name] = TrajectoryDataset(self.sets, indices)
             log.info("%s: %d samples", name, len(self.datasets[name]))
+
+    def recording_names(self) -> list[str]:
+        """A unique name per sample set: its source file's path relative to the folder common
+        to every source file, without the suffix (``a/x``, ``b/x`` for two ``x.txt``), and
+        ``#<set name>`` after it when one file holds several sets."""
+        self._load()
+        if not self.sets:
+            return []
+        resolved = [p.resolve() for p in self.set_sources]
+        common = Path(os.path.commonpath([p.parent for p in resolved]))
+        per_file = Counter(resolved)
+        return [
+            str(p.relative_to(common).with_suffix(""))
+            + (f"#{s.dense.name}" if per_file[p] > 1 else "")
+            for p, s in zip(resolved, self.sets, strict=True)
+        ]
 
     def _require(self, name: str) -> TrajectoryDataset:
         """The ``name`` split's dataset; an empty one is a :class:`ConfigError` naming it."""
