@@ -2,8 +2,9 @@
 through submitit (SLURM, or its local executor on one machine).
 
 Each cell has its own folder ``<root>/<method>/seed<k>/`` holding its checkpoints (best on the
-config's monitor, ``last.ckpt`` every epoch), CSV/TensorBoard logs and an offline wandb run
-(``group`` = the matrix name, ``name`` = ``<method>-seed<k>``, tags = method and seed), and,
+config's monitor, ``last.ckpt`` every epoch) and the logs of the configured loggers, each with
+its own options but the cell folder as its ``save_dir`` (wandb: ``group`` = the matrix name,
+``name`` = ``<method>-seed<k>``, the method and seed added to its tags), and,
 when it has finished, ``results.json`` (test metrics of the best checkpoint, SafeCast and
 constant velocity on the same batches). Re-running a matrix skips finished cells and resumes
 an interrupted cell from its ``last.ckpt`` — bit-identical to an uninterrupted run (see
@@ -28,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from lightning.pytorch.callbacks import ModelCheckpoint
-from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
+from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
 from safecast.errors import ConfigError
 from safecast.html_report import write_report
@@ -226,17 +227,16 @@ def _fit_and_test_cell(
 ) -> dict[str, Any]:
     """Fit (resuming ``last.ckpt``) and test the best checkpoint; with ``checkpoint``, only
     test that one."""
-    from safecast.trainer_cli import lightning_cli
+    from safecast.trainer_cli import RunLabels, lightning_cli
 
+    labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
     cli = lightning_cli(
-        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"],
-        run=False,
+        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], run=False, labels=labels
     )
     trainer = cli.trainer
     for callback in trainer.checkpoint_callbacks:
         if isinstance(callback, ModelCheckpoint):
             callback.dirpath = str(folder / "checkpoints")
-    trainer.loggers = _cell_loggers(trainer.loggers, folder, cell, group)
     last = folder / "checkpoints" / "last.ckpt"
     try:
         if checkpoint is None:
@@ -262,28 +262,6 @@ def _fit_and_test_cell(
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
     scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
     return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
-
-
-def _cell_loggers(configured: Sequence[Any], folder: Path, cell: Cell, group: str) -> list[Any]:
-    """The configured logger kinds, re-made under the cell folder (wandb grouped by matrix)."""
-    loggers: list[Any] = []
-    for logger in configured:
-        if isinstance(logger, CSVLogger):
-            loggers.append(CSVLogger(folder, name="csv"))
-        elif isinstance(logger, TensorBoardLogger):
-            loggers.append(TensorBoardLogger(folder, name="tensorboard"))
-        elif isinstance(logger, WandbLogger):
-            loggers.append(
-                WandbLogger(
-                    save_dir=str(folder),
-                    project="safecast",
-                    offline=True,
-                    group=group,
-                    name=cell.name,
-                    tags=[cell.method, f"seed{cell.seed}"],
-                )
-            )
-    return loggers or [CSVLogger(folder, name="csv")]
 
 
 @dataclass

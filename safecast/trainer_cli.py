@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -37,11 +38,38 @@ EVALUATION_CHOICES = ("point_forecast", "test_time_mirror")
 value wins over the checkpoint's."""
 
 
-class SafeCastCLI(LightningCLI):
-    """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`."""
+@dataclass(frozen=True)
+class RunLabels:
+    """What a matrix sets on every configured logger of one of its cells, keeping the logger's
+    other options: the folder, and for wandb the run's group, name and added tags."""
 
-    def __init__(self, args: list[str], run: bool = True) -> None:
+    save_dir: str
+    group: str
+    name: str
+    tags: tuple[str, ...] = ()
+
+    def apply(self, trainer: Namespace) -> None:
+        """Set these labels on the logger specs of a parsed ``trainer`` section."""
+        loggers = trainer.get("logger")
+        specs = loggers if isinstance(loggers, list) else [loggers]
+        for spec in specs:
+            if not isinstance(spec, Namespace) or "init_args" not in spec:
+                continue
+            args = spec.init_args
+            if "save_dir" in args:
+                args.save_dir = self.save_dir
+            if str(spec.class_path).endswith("WandbLogger"):
+                args.group, args.name = self.group, self.name
+                args.tags = [*(args.get("tags") or []), *self.tags]
+
+
+class SafeCastCLI(LightningCLI):
+    """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`;
+    ``labels`` relabels the configured loggers (a matrix cell's folder and wandb group)."""
+
+    def __init__(self, args: list[str], run: bool = True, labels: RunLabels | None = None) -> None:
         self._argv = list(args)
+        self._labels = labels
         # The configs' absolute interpolations (${trainer.default_root_dir}) resolve inside the
         # subcommand's section, after every config and command-line option is merged.
         set_parsing_settings(omegaconf_absolute_to_relative_paths=True)
@@ -76,6 +104,12 @@ class SafeCastCLI(LightningCLI):
             default=False,
             help="test/validate/predict without a checkpoint, i.e. with untrained weights",
         )
+
+    def before_instantiate_classes(self) -> None:
+        if self._labels is not None:
+            subcommand = self.config.get("subcommand")
+            section = self.config[subcommand] if subcommand else self.config
+            self._labels.apply(section.trainer)
 
     def instantiate_classes(self) -> None:
         super().instantiate_classes()
@@ -164,6 +198,9 @@ def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> 
             )
 
 
-def lightning_cli(argv: list[str], run: bool = True) -> SafeCastCLI:
-    """The CLI for ``argv`` (omegaconf interpolation in the YAML configs)."""
-    return SafeCastCLI(argv, run=run)
+def lightning_cli(
+    argv: list[str], run: bool = True, labels: RunLabels | None = None
+) -> SafeCastCLI:
+    """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
+    its loggers."""
+    return SafeCastCLI(argv, run=run, labels=labels)

@@ -120,6 +120,11 @@ def test_compare_table(tmp_path: Path, cache: Path) -> None:
         "| Constant velocity",
     ]  # fmt: skip
     assert "| 194,954 |" in lines[4] and "| 194,954 |" in lines[5]
+    text = "\n".join(lines)
+    assert "| Model | RSS violations, forecast (%) | collisions, forecast (%) |" in text
+    assert "Every row is scored with the same RSS limits, the data's: a_max " in text
+    cells = [_results(root, m, 0) for m in ("safecast", "small", "cslstm", "cslstm_cv")]
+    assert all(c["scoring_rss"] == cells[0]["scoring_rss"] for c in cells)
 
 
 def _fake(values: dict[str, list[float]]) -> dict:
@@ -194,9 +199,10 @@ def test_ensemble_cell_tests_its_base_seeds_together_without_training(
     assert ensemble["ensemble_members"] == [m["best_checkpoint"] for m in members]
     assert not (root / "ensemble2" / "seed0" / "checkpoints").exists()
     assert all(ensemble["model"] != m["model"] for m in members)
+    first_table = (root / "compare.md").read_text().split("\n\n")[0].splitlines()
     rows = {
         line.split(" | ")[0][2:]: line.split(" | ")
-        for line in (root / "compare.md").read_text().splitlines()
+        for line in first_table
         if line.startswith("| SafeCast")
     }
     params = {label: int(cells[-2].replace(",", "")) for label, cells in rows.items()}
