@@ -11,8 +11,14 @@ import torch
 
 from safecast.baselines import ConstantVelocity
 from safecast.lit import SafeCastModule
-from safecast.matrix import METHODS, Cell
-from safecast.matrix_report import collect, metric_label, safety_markdown, summarise
+from safecast.matrix import METHODS, Cell, selected_checkpoint
+from safecast.matrix_report import (
+    code_note,
+    collect,
+    metric_label,
+    safety_markdown,
+    summarise,
+)
 
 LATENCY_BATCH = 128
 LATENCY_BATCHES = 10
@@ -63,7 +69,8 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
     for method, rows in table.items():
         first = done[method][min(done[method])]
         module = SafeCastModule.load_from_checkpoint(
-            first["best_checkpoint"], map_location="cpu", test_time_mirror=False,
+            selected_checkpoint(root, Cell(method, min(done[method]))), map_location="cpu",
+            test_time_mirror=False,
             ensemble_members=tuple(first.get("ensemble_members", [])[1:]),
         )  # fmt: skip
         nets = [module.net, *module.members]
@@ -87,5 +94,6 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
         f"{threads} CPU thread(s), measured in this run.",
         "",
         safety_markdown(done),
+        code_note([r for by_seed in done.values() for r in by_seed.values()]),
     ]
     return "\n".join(lines)

@@ -14,7 +14,7 @@ from safecast.errors import ConfigError
 from safecast.io import check_checkpoint
 from safecast.lit import SafeCastModule, test_results
 from safecast.report import rmse_table, write_results
-from safecast.trainer_cli import lightning_cli
+from safecast.trainer_cli import SafeCastCLI, lightning_cli
 
 console = Console()
 
@@ -53,10 +53,14 @@ def load_module(path: str) -> SafeCastModule:
     return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
 
 
-def fit_and_test(cli: LightningCLI) -> tuple[dict[str, dict[str, float]], str | None]:
-    """Fit, then test the best checkpoint (by the ``ModelCheckpoint``'s monitor); returns the
-    results and its path."""
-    cli.trainer.fit(cli.model, datamodule=cli.datamodule)
+def fit_and_test(
+    cli: SafeCastCLI, ckpt_path: str | None = None
+) -> tuple[dict[str, dict[str, float]], str | None]:
+    """Fit (resuming ``ckpt_path``: a file or ``last``; guarded by ``SafeCastCLI.prepare_fit``),
+    then test the best checkpoint (by the ``ModelCheckpoint``'s monitor); returns the results
+    and its path."""
+    resume = cli.prepare_fit(ckpt_path)
+    cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
     checkpoint = cli.trainer.checkpoint_callback
     best = checkpoint.best_model_path if checkpoint and checkpoint.best_model_path else None
     logged = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
@@ -104,10 +108,11 @@ def write_run_report(
 
 
 def run_experiment(argv: list[str]) -> None:
-    """The main job: fit, test the best checkpoint beside constant velocity, print the table,
-    write ``results.{json,md}``, ``best.ckpt`` and ``report.html``."""
+    """The main job: fit (``--ckpt_path last`` resumes an interrupted one), test the best
+    checkpoint beside constant velocity, print the table, write ``results.{json,md}``,
+    ``best.ckpt`` and ``report.html``."""
     cli = lightning_cli(argv, run=False)
-    results, best = fit_and_test(cli)
+    results, best = fit_and_test(cli, cli.config.get("ckpt_path"))
     horizons = cli.model.hparams.horizons_s
     root = Path(cli.trainer.default_root_dir)
     as_json, as_md = write_results(results, horizons, root, cli.model.hparams.point_forecast)
@@ -124,7 +129,7 @@ def run_experiment(argv: list[str]) -> None:
 
 
 MATRIX_OPTIONS = {
-    "--methods": "method keys (ablation: A-G,noRSS; compare: safecast,small,cslstm)",
+    "--methods": "comma-separated method keys (default per command; every key: see below)",
     "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare and cv)",
     "--root": "matrix folder (default <trainer.default_root_dir>/<ablation|compare>)",
     "--launcher": "inline (default) or submitit",
@@ -135,6 +140,8 @@ MATRIX_OPTIONS = {
     "--folds": "cv only: number of folds of the k-fold by recording (default 5)",
     "--rescore_from": "another matrix folder: test its cells' selected checkpoints with these "
     "options instead of training (same methods, seeds and folds)",
+    "--rerun": "true: run again the cells whose recorded options differ from these (default "
+    "false: such cells stop the matrix before anything runs)",
 }
 
 
@@ -160,8 +167,30 @@ def _default_root_dir(argv: list[str]) -> Path:
     for i, arg in enumerate(rest):
         key, eq, value = arg.partition("=")
         if key == "--trainer.default_root_dir":
+            if not eq and i + 1 == len(rest):
+                raise ConfigError("--trainer.default_root_dir: expected a folder after it")
             root = value if eq else rest[i + 1]
     return Path(root)
+
+
+def _integers(text: str, option: str, minimum: int) -> list[int]:
+    """Comma-separated integers >= ``minimum``; anything else is a ``ConfigError``."""
+    tokens = [t.strip() for t in text.split(",") if t.strip()]
+    try:
+        values = [int(t) for t in tokens]
+    except ValueError:
+        values = []
+    if not values or min(values) < minimum:
+        raise ConfigError(
+            f"{option} {text!r}: expected comma-separated integers >= {minimum}, e.g. 0,1,2"
+        )
+    return values
+
+
+def _flag(text: str, option: str) -> bool:
+    if text.lower() not in ("true", "false"):
+        raise ConfigError(f"{option} {text!r}: expected true or false")
+    return text.lower() == "true"
 
 
 def run_matrix_command(argv: list[str], kind: str) -> None:
@@ -172,29 +201,43 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
                       "[LightningCLI options]")  # fmt: skip
         for key, text in MATRIX_OPTIONS.items():
-            console.print(f"  {key:18} {text}")
+            console.print(f"  {key:18} {text}", highlight=False)
+        console.print("methods:", highlight=False)
+        for key, method in matrix.METHODS.items():
+            console.print(f"  {key:18} {method.label}", highlight=False)
         return
     own, rest = _split_matrix_options(argv)
     defaults = matrix.KINDS[kind]
     methods = matrix.parse_methods(own.get("methods", ""), defaults.methods)
-    seeds_text = own.get("seeds", defaults.seeds)
-    folds = int(own.get("folds", 5)) if kind == "cv" else None
-    try:
-        seeds = [int(s) for s in seeds_text.split(",") if s.strip()]
-    except ValueError:
-        raise ConfigError(f"--seeds {seeds_text!r}: expected comma-separated integers") from None
+    seeds = _integers(own.get("seeds", defaults.seeds), "--seeds", 0)
+    folds = None
+    if kind == "cv":
+        folds = _integers(own.get("folds", "5"), "--folds", 2)
+        if len(folds) > 1:
+            raise ConfigError(f"--folds {own['folds']!r}: expected one integer >= 2")
+        folds = folds[0]
     root = Path(own.get("root") or _default_root_dir(rest) / kind)
+    if root.exists() and not root.is_dir():
+        raise ConfigError(f"--root {root} is a file; expected a matrix folder")
+    rerun = _flag(own.get("rerun", "false"), "--rerun")
     launcher = matrix.Launcher(
         kind=own.get("launcher", "inline"),
         cluster=own.get("cluster"),
-        timeout_min=int(own.get("timeout_min", 24 * 60)),
+        timeout_min=_integers(own.get("timeout_min", str(24 * 60)), "--timeout_min", 1)[0],
         slurm_partition=own.get("slurm_partition"),
-        gpus_per_node=int(own.get("gpus_per_node", 0)),
+        gpus_per_node=_integers(own.get("gpus_per_node", "0"), "--gpus_per_node", 0)[0],
     )
+    if folds is not None:
+        matrix.check_folds(rest, folds)
     group = f"{kind}-{root.name}"
     cells = matrix.run_matrix(
-        rest, root, methods, seeds, launcher, group, folds, own.get("rescore_from")
+        rest, root, methods, seeds, launcher, group, folds, own.get("rescore_from"), rerun
     )
+    failed = matrix.failed_cells(root, cells)
+    if len(failed) == len(cells):
+        for line in failed:
+            console.print(line, highlight=False, soft_wrap=True)
+        raise ConfigError(f"every cell of {root} failed (each cell's error.txt has the trace)")
     reference = defaults.reference
     if kind == "ablation":
         path = matrix_report.write_report(root, cells, reference, "ablation")
@@ -214,3 +257,9 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
     )  # fmt: skip
     console.print(path.read_text())
     console.print(f"written: {path}, {page} (and the cells under {root})")
+    if failed:
+        for line in failed:
+            console.print(line, highlight=False, soft_wrap=True)
+        console.print(f"[bold red]{len(failed)} of {len(cells)} cells failed[/bold red]: rerun "
+                      "the command to retry them")  # fmt: skip
+        raise SystemExit(1)

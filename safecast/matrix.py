@@ -21,9 +21,13 @@ trained first when unfinished.
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import socket
 import time
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,8 +36,16 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
 from safecast.errors import ConfigError
+from safecast.fingerprint import (
+    BUDGET,
+    code_version,
+    differences,
+    digest,
+    resumable,
+    stored_fingerprint,
+)
 from safecast.html_report import write_report
-from safecast.io import atomic_write_text
+from safecast.io import atomic_write_text, check_checkpoint
 from safecast.lit import test_results
 from safecast.model import ABLATIONS
 
@@ -171,6 +183,113 @@ def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def cell_options(
+    argv: Sequence[str], root: Path, cell: Cell, rescore_from: str | None = None
+) -> dict[str, Any]:
+    """The fingerprinted options of the cell (``safecast.fingerprint``): its resolved config,
+    and what it tests when it trains nothing (the re-scored matrix, the ensemble's members)."""
+    from safecast.trainer_cli import parsed_options
+
+    folder = cell.folder(root)
+    options = parsed_options([*argv, *cell.options(), f"--trainer.default_root_dir={folder}"])
+    if rescore_from is not None:
+        options["matrix.rescore_from"] = str(Path(rescore_from).resolve())
+    if cell.members():
+        options["matrix.ensemble_members"] = [member.name for member in cell.members()]
+    return options
+
+
+def check_folds(argv: Sequence[str], folds: int) -> None:
+    """Before a k-fold trains anything: build fold 0's data (``data.folds``), which stops with a
+    ``ConfigError`` when the data has fewer recordings (or vehicles) than folds."""
+    from safecast.trainer_cli import lightning_cli
+
+    options = [f"--data.init_args.folds={folds}", "--data.init_args.fold=0"]
+    cli = lightning_cli([*argv, *options, "--trainer.logger=false"], run=False)
+    cli.datamodule.setup("fit")
+
+
+def failed_cells(root: Path, cells: Sequence[Cell]) -> list[str]:
+    """``"<cell>: <error>"`` per failed cell (a cell with no record counts as failed)."""
+    lines = []
+    for cell in cells:
+        record = cell_results(root, cell) or {"status": "failed", "error": "no results.json"}
+        if record.get("status") != "done":
+            lines.append(f"- {cell.name}: {record.get('error')}")
+    return lines
+
+
+def check_cells(
+    argv: Sequence[str], root: Path, cells: Sequence[Cell], rescore_from: str | None, rerun: bool
+) -> None:
+    """Before anything runs: every finished cell must carry the fingerprint of its options now,
+    and every interrupted one a checkpoint it may resume under them; otherwise stop naming the
+    cells and the options that changed, or with ``rerun`` delete those cells to run them again."""
+    changed = []
+    for cell in cells:
+        options = cell_options(argv, root, cell, rescore_from)
+        record = cell_results(root, cell) or {}
+        last = cell.folder(root) / "checkpoints" / "last.ckpt"
+        if record.get("status") == "done":
+            stored = record.get("fingerprint") or {"options": {}}
+            if stored.get("digest") != digest(options):
+                changed.append((cell, differences(options, stored["options"], limit=3)))
+        elif last.exists():
+            stored = stored_fingerprint(check_checkpoint(last, f"cell {cell.name}"))
+            if stored is not None and not resumable(options, stored["options"]):
+                diff = differences(options, stored["options"], limit=3, ignore=BUDGET)
+                changed.append((cell, f"its last.ckpt: {diff}"))
+    if not changed:
+        return
+    if rerun:
+        for cell, _ in changed:
+            shutil.rmtree(cell.folder(root))
+        return
+    listed = "; ".join(f"{cell.name} ({diff})" for cell, diff in changed[:4])
+    more = f" and {len(changed) - 4} more" if len(changed) > 4 else ""
+    raise ConfigError(
+        f"matrix {root}: {len(changed)} cell(s) ran with other options: {listed}{more}; "
+        "run them again with --rerun true, or give another --root"
+    )
+
+
+@contextmanager
+def root_lock(root: Path) -> Iterator[None]:
+    """Hold ``<root>/.lock`` while a matrix runs, so that two matrices never train the same
+    cell at once; a lock whose process has died on this host is taken over."""
+    root.mkdir(parents=True, exist_ok=True)
+    path = root / ".lock"
+    me = f"{os.getpid()} {socket.gethostname()}"
+    for _ in range(2):
+        try:
+            with os.fdopen(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY), "w") as handle:
+                handle.write(me)
+            break
+        except FileExistsError:
+            pid, _, host = path.read_text().partition(" ")
+            if host == socket.gethostname() and pid.isdigit() and not _alive(int(pid)):
+                path.unlink(missing_ok=True)
+                continue
+            raise ConfigError(
+                f"matrix {root} is in use by another matrix (process {pid} on {host}; lock "
+                f"{path}): wait for it to finish, or delete the lock if that process is gone"
+            ) from None
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def is_done(root: Path, cell: Cell) -> bool:
     results = cell_results(root, cell)
     return results is not None and results.get("status") == "done"
@@ -191,14 +310,15 @@ def run_cell(
     folder = cell.folder(Path(root))
     folder.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
+    options = cell_options(argv, Path(root), cell, rescore_from)
     try:
         source_root = Path(root if rescore_from is None else rescore_from)
-        members = [_selected_checkpoint(source_root, member) for member in cell.members()]
+        members = [selected_checkpoint(source_root, member) for member in cell.members()]
         if members:
             source: str | None = members[0]
             argv = [*argv, f"--model.ensemble_members={json.dumps(members[1:])}"]
         else:
-            source = None if rescore_from is None else _selected_checkpoint(source_root, cell)
+            source = None if rescore_from is None else selected_checkpoint(source_root, cell)
         results = _fit_and_test_cell(list(argv), folder, cell, group, source)
         record = {"status": "done", **results}
         if members:
@@ -206,20 +326,26 @@ def run_cell(
     except Exception as error:
         (folder / "error.txt").write_text(traceback.format_exc())
         record = {"status": "failed", "error": f"{type(error).__name__}: {error}"}
-    record.update(method=cell.method, seed=cell.seed, wall_s=time.perf_counter() - started)
+    record.update(
+        method=cell.method, seed=cell.seed, fold=cell.fold, wall_s=time.perf_counter() - started,
+        fingerprint={"digest": digest(options), "options": options}, code=code_version(),
+    )  # fmt: skip
+    if record.get("best_checkpoint"):
+        record["best_checkpoint"] = os.path.relpath(record["best_checkpoint"], folder)
     atomic_write_text(folder / "results.json", json.dumps(record, indent=2, sort_keys=True))
     return record
 
 
-def _selected_checkpoint(root: Path, cell: Cell) -> str:
-    """The checkpoint a finished cell of the matrix at ``root`` tested."""
+def selected_checkpoint(root: Path, cell: Cell) -> str:
+    """The checkpoint a finished cell of the matrix at ``root`` tested, as an absolute path
+    (records hold it relative to the cell's folder)."""
     results = cell_results(root, cell)
     if results is None or results.get("status") != "done" or not results.get("best_checkpoint"):
         raise ConfigError(
             f"matrix {root}: cell {cell.name} has no finished results.json with a "
             f"best_checkpoint under {cell.folder(root)}"
         )
-    return results["best_checkpoint"]
+    return str((cell.folder(root) / results["best_checkpoint"]).resolve())
 
 
 def _fit_and_test_cell(
@@ -240,7 +366,7 @@ def _fit_and_test_cell(
     last = folder / "checkpoints" / "last.ckpt"
     try:
         if checkpoint is None:
-            resume = last if last.exists() else None
+            resume = cli.prepare_fit(str(last) if last.exists() else None)
             trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
             best = trainer.checkpoint_callback.best_model_path or (
                 str(last) if last.exists() else None
@@ -320,11 +446,13 @@ def run_matrix(
     group: str,
     folds: int | None = None,
     rescore_from: str | None = None,
+    rerun: bool = False,
 ) -> list[Cell]:
     """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording),
     or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); the ensemble cells
-    run after every other cell, their members included. Returns the cells of ``methods ×
-    seeds`` (finished or not)."""
+    run after every other cell, their members included. Holds the root's lock; first checks
+    every cell's fingerprint (:func:`check_cells`; ``rerun`` runs changed cells again). Returns
+    the cells of ``methods × seeds`` (finished or not)."""
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
@@ -333,11 +461,12 @@ def run_matrix(
     trained = [cell for cell in cells if cell not in ensembles]
     members = dict.fromkeys(member for cell in ensembles for member in cell.members())
     trained += [member for member in members if member not in trained]
-    root.mkdir(parents=True, exist_ok=True)
-    options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
-    options.update(folds=folds, rescore_from=rescore_from)
-    (root / "matrix.json").write_text(json.dumps(options, indent=2))
-    for stage in (trained, ensembles):
-        pending = [cell for cell in stage if not is_done(root, cell)]
-        launcher.run(argv, root, pending, group, rescore_from)
+    with root_lock(root):
+        check_cells(argv, root, [*trained, *ensembles], rescore_from, rerun)
+        options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
+        options.update(folds=folds, rescore_from=rescore_from, code=code_version())
+        atomic_write_text(root / "matrix.json", json.dumps(options, indent=2))
+        for stage in (trained, ensembles):
+            pending = [cell for cell in stage if not is_done(root, cell)]
+            launcher.run(argv, root, pending, group, rescore_from)
     return cells

@@ -204,6 +204,21 @@ def safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
     return "\n".join(lines) + "\n\n" + note + "\n"
 
 
+def code_note(records: Sequence[dict[str, Any]]) -> str:
+    """A line naming the code versions the records come from when they are more than one (or
+    include a tree with uncommitted changes); empty otherwise."""
+    versions = {
+        (c.get("commit") or f"version {c.get('version')}") + (" (dirty)" if c.get("dirty") else "")
+        for r in records
+        if (c := r.get("code"))
+    }
+    unknown = sum(1 for r in records if not r.get("code"))
+    if len(versions) + bool(unknown) <= 1 and not any("dirty" in v for v in versions):
+        return ""
+    listed = ", ".join(sorted(versions) + ([f"{unknown} cell(s) unrecorded"] if unknown else []))
+    return f"These cells come from more than one code version, or an uncommitted one: {listed}.\n"
+
+
 def write_csv(path: Path, table: dict[str, dict[str, Summary]]) -> None:
     """One row per (method, metric): mean, std, seeds, per-seed values, Δ %, paired test."""
     with path.open("w", newline="") as handle:
@@ -252,7 +267,9 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
 def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
     """``<root>/<stem>.md``, ``.csv`` and ``.png`` from the finished cells; returns the .md."""
     names, table, cv = summarise(collect(root, cells), reference)
-    text = markdown(names, table, cv, reference) + "\n" + safety_markdown(collect(root, cells))
+    done = collect(root, cells)
+    text = markdown(names, table, cv, reference) + "\n" + safety_markdown(done)
+    text += code_note([r for by_seed in done.values() for r in by_seed.values()])
     failed = [
         f"- {c.name}: {r.get('error')}"
         for c in cells
@@ -306,7 +323,7 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
         f"seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + code_note([r for _, r in done])
 
 
 def _kfold_label(name: str) -> str:

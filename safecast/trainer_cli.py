@@ -20,12 +20,22 @@ from pathlib import Path
 from typing import Any, Literal
 
 from jsonargparse import Namespace, set_parsing_settings
+from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
-from lightning.pytorch.utilities import rank_zero_info
+from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 
 from safecast import data
 from safecast.data import TrajectoryDataModule
 from safecast.errors import ConfigError
+from safecast.fingerprint import (
+    BUDGET,
+    RunFingerprint,
+    differences,
+    resumable,
+    run_options,
+    stored_fingerprint,
+)
+from safecast.io import check_checkpoint
 from safecast.lit import SafeCastModule
 
 DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
@@ -33,9 +43,13 @@ DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("Da
 HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
-EVALUATION_CHOICES = ("point_forecast", "test_time_mirror")
+EVALUATION_CHOICES = ("point_forecast", "test_time_mirror", "ensemble_members")
 """Model options that change how a checkpoint is scored, not its weights: the command line's
 value wins over the checkpoint's."""
+
+
+class _Parsed(Exception):
+    """Stops a parse-only CLI before anything is instantiated."""
 
 
 @dataclass(frozen=True)
@@ -67,9 +81,16 @@ class SafeCastCLI(LightningCLI):
     """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`;
     ``labels`` relabels the configured loggers (a matrix cell's folder and wandb group)."""
 
-    def __init__(self, args: list[str], run: bool = True, labels: RunLabels | None = None) -> None:
+    def __init__(
+        self, args: list[str], run: bool = True, labels: RunLabels | None = None,
+        parse_only: bool = False,
+    ) -> None:  # fmt: skip
         self._argv = list(args)
         self._labels = labels
+        self._run = run
+        self._parse_only = parse_only
+        self.options: dict[str, Any] | None = None
+        """The run's fingerprinted options (``safecast.fingerprint``), as configured."""
         # The configs' absolute interpolations (${trainer.default_root_dir}) resolve inside the
         # subcommand's section, after every config and command-line option is merged.
         set_parsing_settings(omegaconf_absolute_to_relative_paths=True)
@@ -104,16 +125,89 @@ class SafeCastCLI(LightningCLI):
             default=False,
             help="test/validate/predict without a checkpoint, i.e. with untrained weights",
         )
+        parser.add_argument(
+            "--overwrite",
+            type=bool,
+            default=False,
+            help="fit/run: delete the checkpoints an earlier run left in the checkpoint folders "
+            "instead of stopping (--ckpt_path last resumes that run instead)",
+        )
+        if not self._run:
+            parser.add_argument(
+                "--ckpt_path",
+                type=str | None,
+                default=None,
+                help="run: resume the interrupted main job ('last' or a checkpoint file)",
+            )
+
+    def _section(self) -> Namespace:
+        subcommand = self.config.get("subcommand")
+        return self.config[subcommand] if subcommand else self.config
 
     def before_instantiate_classes(self) -> None:
+        section = self._section()
         if self._labels is not None:
-            subcommand = self.config.get("subcommand")
-            section = self.config[subcommand] if subcommand else self.config
             self._labels.apply(section.trainer)
+        if self.options is None:
+            self.options = run_options(section)
+        if self._parse_only:
+            raise _Parsed
 
     def instantiate_classes(self) -> None:
         super().instantiate_classes()
         check_time_base(self.datamodule, self.model)
+        if self.subcommand == "fit":
+            ckpt_path = self.prepare_fit(self.config.fit.get("ckpt_path"))
+            self.config.fit.ckpt_path = self.config_init.fit.ckpt_path = ckpt_path
+
+    def checkpoint_folders(self) -> list[Path]:
+        """The folders of the trainer's ``ModelCheckpoint`` callbacks."""
+        folders = {
+            Path(cb.dirpath)
+            for cb in self.trainer.checkpoint_callbacks
+            if isinstance(cb, ModelCheckpoint) and cb.dirpath
+        }
+        return sorted(folders)
+
+    def prepare_fit(self, ckpt_path: str | None) -> str | None:
+        """Guard a ``fit`` and return the checkpoint it resumes (None: a fresh start).
+
+        Resuming (``ckpt_path``: a file, or ``last``, the newest ``last*.ckpt`` of the checkpoint
+        folders) needs the checkpoint's run fingerprint to be this configuration's; a fresh start
+        needs checkpoint folders without another run's checkpoints, unless ``--overwrite true``
+        deletes them. Every checkpoint written from now on carries this run's fingerprint."""
+        options = self.options or {}
+        folders = self.checkpoint_folders()
+        if ckpt_path == "last":
+            found = [p for folder in folders for p in folder.glob("last*.ckpt")]
+            ckpt_path = str(max(found, key=lambda p: p.stat().st_mtime)) if found else None
+            where = ", ".join(map(str, folders)) or "no checkpoint folder"
+            rank_zero_info(f"--ckpt_path last: {ckpt_path or f'none in {where}; starting fresh'}")
+        if ckpt_path is not None and ckpt_path not in NAMED_CHECKPOINTS:
+            stored = stored_fingerprint(check_checkpoint(ckpt_path, "--ckpt_path"))
+            if stored is None:
+                rank_zero_warn(f"{ckpt_path} records no run fingerprint: its options are unchecked")
+            elif not resumable(options, stored["options"]):
+                changed = differences(options, stored["options"], ignore=BUDGET)
+                raise ConfigError(
+                    f"--ckpt_path {ckpt_path} belongs to a run with other options ({changed}): "
+                    "resume it with its own "
+                    "options, or start a new run (another --trainer.default_root_dir, or "
+                    "--overwrite true to replace it)"
+                )
+        elif ckpt_path is None:
+            held = [p for folder in folders for p in sorted(folder.glob("*.ckpt"))]
+            if held and not self._section().get("overwrite"):
+                names = ", ".join(p.name for p in held[:4])
+                raise ConfigError(
+                    f"{held[0].parent} already holds another run's checkpoints ({names}): resume "
+                    "that run with --ckpt_path last, replace it with --overwrite true, or give "
+                    "another --trainer.default_root_dir"
+                )
+            for path in held:
+                path.unlink()
+        self.trainer.callbacks.append(RunFingerprint(options))
+        return ckpt_path
 
     def _parse_ckpt_path(self) -> None:
         subcommand = self.config.get("subcommand")
@@ -134,6 +228,7 @@ class SafeCastCLI(LightningCLI):
                 return
         elif ckpt_path not in NAMED_CHECKPOINTS and not Path(ckpt_path).is_file():
             raise ConfigError(f"--ckpt_path {ckpt_path}: no such checkpoint file")
+        self.options = run_options(section)
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()
         model = self.config[subcommand].model
@@ -204,3 +299,14 @@ def lightning_cli(
     """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
     its loggers."""
     return SafeCastCLI(argv, run=run, labels=labels)
+
+
+def parsed_options(argv: list[str]) -> dict[str, Any]:
+    """The fingerprinted options of the configuration ``argv`` gives (``run=False`` layout),
+    parsed only: nothing is built."""
+    cli = SafeCastCLI.__new__(SafeCastCLI)
+    try:
+        SafeCastCLI.__init__(cli, argv, run=False, parse_only=True)
+    except _Parsed:
+        return cli.options or {}
+    raise RuntimeError("a parse-only CLI went past parsing")

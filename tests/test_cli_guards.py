@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 from safecast import losses
 from safecast.cli import main
@@ -95,8 +96,14 @@ def test_numeric_settings_are_validated(trained: Path, option, value, message, c
     assert message in _fails(["fit", "--config", str(trained), option, value], capsys)
 
 
-def test_empty_training_split_names_the_split(trained: Path, capsys) -> None:
-    argv = ["fit", "--config", str(trained), "--data.init_args.split_fractions", "[0, 0.5, 0.5]"]
+def _fresh(trained: Path, root: Path) -> Path:
+    """The tiny config with its outputs in the empty folder ``root`` (the cache shared)."""
+    return write_tiny_config(root, trained.parent / "cache")
+
+
+def test_empty_training_split_names_the_split(trained: Path, tmp_path: Path, capsys) -> None:
+    config = _fresh(trained, tmp_path)
+    argv = ["fit", "--config", str(config), "--data.init_args.split_fractions", "[0, 0.5, 0.5]"]
     text = _fails(argv, capsys)
     assert "the train split has no samples" in text
 
@@ -111,9 +118,11 @@ def _nan_loss(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(losses, "forecast_loss", poisoned)
 
 
-def test_nonfinite_loss_stops_naming_the_samples(trained: Path, monkeypatch, capsys) -> None:
+def test_nonfinite_loss_stops_naming_the_samples(
+    trained: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
     _nan_loss(monkeypatch)
-    text = _fails(["fit", "--config", str(trained)], capsys)
+    text = _fails(["fit", "--config", str(_fresh(trained, tmp_path))], capsys)
     assert "non-finite training loss at epoch 0, batch 0" in text
     assert "vehicle" in text and "frame" in text and "more" in text
 
@@ -161,3 +170,44 @@ def test_time_base_contradicting_the_data_names_both_settings(trained: Path, cap
     assert "model.model.t_f = 26 contradicts" in text and "data.window.fut_len gives 25" in text
     text = _fails([*argv, "--model.model.dt", "0.5"], capsys)
     assert "model.model.dt = 0.5 s contradicts model.rate_hz = 5" in text
+
+
+def test_a_second_run_into_a_folder_stops_or_overwrites(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    config = _fresh(trained, tmp_path)
+    main(["fit", "--config", str(config)])
+    text = _fails(["fit", "--config", str(config), "--model.model.ablation", "D"], capsys)
+    assert "already holds another run's checkpoints" in text
+    assert "--ckpt_path last" in text and "--overwrite true" in text
+    main(["fit", "--config", str(config), "--model.model.ablation", "D", "--overwrite", "true"])
+    last = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert last["hyper_parameters"]["model"]["ablation"] == "D"
+
+
+def test_resuming_needs_the_runs_own_options(trained: Path, tmp_path: Path, capsys) -> None:
+    config = _fresh(trained, tmp_path)
+    main(["fit", "--config", str(config)])
+    argv = ["fit", "--config", str(config), "--ckpt_path", "last"]
+    edited = yaml.safe_load(config.read_text())
+    edited["model"]["lr"] = 0.05  # the config's value, not an option typed beside it
+    config.write_text(yaml.safe_dump(edited))
+    text = _fails(argv, capsys)
+    assert "belongs to a run with other options (model.lr: 0.001 → 0.05)" in text
+    edited["model"]["lr"] = 0.001
+    config.write_text(yaml.safe_dump(edited))
+    text = _fails([*argv, "--data.init_args.seed", "7"], capsys)
+    assert "data.init_args.seed: 42 → 7" in text
+    main([*argv, "--trainer.max_epochs", "2"])  # a longer budget continues the same run
+
+
+def test_run_resumes_an_interrupted_main_job(trained: Path, tmp_path: Path, capsys) -> None:
+    config = _fresh(trained, tmp_path)
+    main(["fit", "--config", str(config)])  # the job's fit, stopped after its first epoch
+    main(["run", "--config", str(config), "--trainer.max_epochs", "2", "--ckpt_path", "last"])
+    last = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert last["epoch"] == 1
+    assert (tmp_path / "out" / "results.json").is_file()
+    assert "already holds another run's checkpoints" in _fails(
+        ["run", "--config", str(config)], capsys
+    )

@@ -28,6 +28,12 @@ def _results(root: Path, method: str, seed: int) -> dict:
     return json.loads((root / method / f"seed{seed}" / "results.json").read_text())
 
 
+def _checkpoint(root: Path, method: str, seed: int) -> Path:
+    """The checkpoint a cell tested (its record holds it relative to the cell's folder)."""
+    folder = root / method / f"seed{seed}"
+    return (folder / _results(root, method, seed)["best_checkpoint"]).resolve()
+
+
 def test_toy_matrix_writes_the_table(tmp_path: Path, cache: Path) -> None:
     config = write_tiny_config(tmp_path, cache)
     root = tmp_path / "ablation"
@@ -100,8 +106,10 @@ def test_submitit_local_launcher_runs_a_cell(tmp_path: Path, cache: Path) -> Non
 def test_failing_cell_is_recorded_and_others_run(tmp_path: Path, cache: Path) -> None:
     config = write_tiny_config(tmp_path, cache)
     root = tmp_path / "ablation"
-    main(["ablation", "--config", str(config), "--methods", "G,small", "--seeds", "0",
-          "--root", str(root), "--model.model.ablation", "A"])  # fmt: skip
+    with pytest.raises(SystemExit) as stop:
+        main(["ablation", "--config", str(config), "--methods", "G,small", "--seeds", "0",
+              "--root", str(root), "--model.model.ablation", "A"])  # fmt: skip
+    assert stop.value.code == 1  # a scheduler sees the failure
     failed = _results(root, "small", 0)
     assert failed["status"] == "failed" and "full model only" in failed["error"]
     assert (root / "small" / "seed0" / "error.txt").exists()
@@ -170,14 +178,15 @@ def test_rescore_tests_the_source_cells_checkpoints_without_training(
     main([*common, "--root", str(same), "--rescore_from", str(source)])
     rescored = _results(same, "G", 0)
     assert rescored["model"] == _results(source, "G", 0)["model"]
-    assert rescored["best_checkpoint"] == _results(source, "G", 0)["best_checkpoint"]
+    assert _checkpoint(same, "G", 0) == _checkpoint(source, "G", 0)
     assert rescored["rescored"] and not (same / "G" / "seed0" / "checkpoints").exists()
     main([*common, "--root", str(other), "--rescore_from", str(source),
           "--model.test_time_mirror", "true"])  # fmt: skip
     assert _results(other, "G", 0)["model"] != rescored["model"]
     missing = tmp_path / "missing"
-    with pytest.raises(ValueError, match="no finished cell"):
+    with pytest.raises(SystemExit) as stop:
         main([*common, "--seeds", "1", "--root", str(missing), "--rescore_from", str(source)])
+    assert stop.value.code == 2
     failed = _results(missing, "G", 1)
     assert failed["status"] == "failed" and "G-seed1" in failed["error"]
 
@@ -195,8 +204,8 @@ def test_ensemble_cell_tests_its_base_seeds_together_without_training(
     members = [_results(root, "safecast", seed) for seed in (0, 1)]
     ensemble = _results(root, "ensemble2", 0)
     assert ensemble["status"] == "done" and ensemble["rescored"]
-    assert ensemble["best_checkpoint"] == members[0]["best_checkpoint"]
-    assert ensemble["ensemble_members"] == [m["best_checkpoint"] for m in members]
+    assert _checkpoint(root, "ensemble2", 0) == _checkpoint(root, "safecast", 0)
+    assert ensemble["ensemble_members"] == [str(_checkpoint(root, "safecast", s)) for s in (0, 1)]
     assert not (root / "ensemble2" / "seed0" / "checkpoints").exists()
     assert all(ensemble["model"] != m["model"] for m in members)
     first_table = (root / "compare.md").read_text().split("\n\n")[0].splitlines()
@@ -212,3 +221,60 @@ def test_ensemble_cell_tests_its_base_seeds_together_without_training(
     main(["compare", "--config", str(config), "--methods", "ensemble2", "--seeds", "0",
           "--root", str(again), "--rescore_from", str(root)])  # fmt: skip
     assert _results(again, "ensemble2", 0)["model"] == ensemble["model"]
+
+
+def test_changed_options_refuse_finished_and_interrupted_cells(
+    tmp_path: Path, cache: Path, capsys
+) -> None:
+    """A finished cell is reused only under the options it ran with, an interrupted one resumed
+    only under them; otherwise the matrix stops before training anything, naming the cells and
+    the changed options, and ``--rerun true`` runs them again."""
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "ablation"
+    common = ["ablation", "--config", str(config), "--seeds", "0", "--root", str(root)]
+    main([*common, "--methods", "D,G"])
+    first = _results(root, "G", 0)
+    assert first["fingerprint"]["options"]["model.lr"] == 0.001
+    assert not Path(first["best_checkpoint"]).is_absolute()
+    (root / "D" / "seed0" / "results.json").unlink()  # D as if killed after its last epoch
+    stamp = (root / "G" / "seed0" / "checkpoints" / "last.ckpt").stat().st_mtime_ns
+    changed = [*common, "--methods", "D,G", "--model.lr", "0.05", "--trainer.max_epochs", "2"]
+    with pytest.raises(SystemExit):
+        main(changed)
+    text = " ".join(capsys.readouterr().out.split())
+    assert "2 cell(s) ran with other options" in text and "G-seed0" in text
+    assert "model.lr: 0.001 → 0.05" in text and "its last.ckpt" in text
+    assert "--rerun true" in text
+    assert (root / "G" / "seed0" / "checkpoints" / "last.ckpt").stat().st_mtime_ns == stamp
+    assert json.loads((root / "matrix.json").read_text())["argv"][-1] != "2"
+    main([*changed, "--rerun", "true"])
+    again = _results(root, "G", 0)
+    assert again["fingerprint"]["options"]["model.lr"] == 0.05 and again["epochs"] == 2
+    assert _results(root, "D", 0)["status"] == "done"
+
+
+def test_records_are_read_from_another_working_directory(
+    tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = write_tiny_config(tmp_path, cache)
+    source = tmp_path / "source"
+    main(["ablation", "--config", str(config), "--methods", "G", "--seeds", "0",
+          "--root", str(source)])  # fmt: skip
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    main(["ablation", "--config", str(config), "--methods", "G", "--seeds", "0",
+          "--root", "again", "--rescore_from", str(source)])  # fmt: skip
+    assert _results(elsewhere / "again", "G", 0)["model"] == _results(source, "G", 0)["model"]
+
+
+def test_kfold_with_too_few_recordings_stops_before_training(
+    tmp_path: Path, cache: Path, capsys
+) -> None:
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "cv"
+    with pytest.raises(SystemExit):
+        main(["cv", "--config", str(config), "--folds", "5", "--root", str(root)])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "data.folds = 5 needs at least 5 recordings; found 1" in text
+    assert not root.exists()

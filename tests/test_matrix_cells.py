@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import os
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
+import pytest
 import yaml
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 
+from safecast.cli import main
+from safecast.errors import ConfigError
+from safecast.matrix import METHODS, root_lock
 from safecast.trainer_cli import RunLabels, lightning_cli
 from tests.tiny_config import write_tiny_config
 
@@ -34,3 +42,65 @@ def test_cell_loggers_keep_their_options_with_the_cells_folder_and_group(tmp_pat
     assert tensorboard.name == "tb" and tensorboard._default_hp_metric is False
     assert Path(tensorboard.save_dir) == folder
     assert Path(loggers[CSVLogger].save_dir) == folder
+
+
+def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Traceback" not in text
+    return text
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--seeds", ","], "--seeds ',': expected comma-separated integers >= 0"),
+        (["--seeds=-1"], "--seeds '-1': expected comma-separated integers >= 0"),
+        (["--seeds", "a,b"], "--seeds 'a,b': expected comma-separated integers >= 0"),
+        (["--methods", "G,Z"], "--methods: unknown ['Z']"),
+        (["--rerun", "maybe"], "--rerun 'maybe': expected true or false"),
+        (["--trainer.default_root_dir"], "--trainer.default_root_dir: expected a folder"),
+    ],
+)
+def test_matrix_options_are_checked_up_front(options, message, tmp_path: Path, capsys) -> None:
+    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    text = _fails(["ablation", "--config", str(config), *options], capsys)
+    assert message in text
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("folds", ["0", "1", "x"])
+def test_kfold_needs_two_folds(folds: str, tmp_path: Path, capsys) -> None:
+    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    text = _fails(["cv", "--config", str(config), "--folds", folds], capsys)
+    assert f"--folds '{folds}': expected comma-separated integers >= 2" in text
+
+
+def test_root_that_is_a_file_is_refused(tmp_path: Path, capsys) -> None:
+    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    (tmp_path / "file").write_text("")
+    text = _fails(["ablation", "--config", str(config), "--root", str(tmp_path / "file")], capsys)
+    assert "is a file; expected a matrix folder" in text
+
+
+def test_help_lists_every_method(capsys) -> None:
+    main(["ablation", "--help"])
+    text = capsys.readouterr().out
+    assert all(key in text for key in METHODS)
+
+
+def test_a_root_is_locked_while_a_matrix_runs(tmp_path: Path) -> None:
+    with (
+        root_lock(tmp_path),
+        pytest.raises(ConfigError, match="in use by another matrix"),
+        root_lock(tmp_path),
+    ):
+        pass
+    assert not (tmp_path / ".lock").exists()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    (tmp_path / ".lock").write_text(f"{dead} {socket.gethostname()}")
+    with root_lock(tmp_path):  # a dead process's lock is taken over
+        assert (tmp_path / ".lock").read_text().startswith(str(os.getpid()))

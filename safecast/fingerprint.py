@@ -1,0 +1,141 @@
+"""What makes a run the run it is: a fingerprint of its resolved options, and the code version.
+
+A run's fingerprint is a hash of every resolved option that can change its result — the model,
+the data, the seed, the monitor and the trainer's settings — leaving out what only says where or
+how it is shown (loggers, callbacks, folders, progress bars, workers, the cache). Every checkpoint
+``fit`` writes carries it (:class:`RunFingerprint`, a callback state), and matrix cells record it
+in ``results.json``: a finished cell is reused only under the same one, and a run resumes only
+under the same options but for its training budget (:data:`BUDGET`: training longer continues it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+from collections.abc import Mapping
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from jsonargparse import Namespace
+from lightning.pytorch.callbacks import Callback
+
+import safecast
+
+SECTIONS = ("seed_everything", "monitor", "monitor_mode", "model", "data", "trainer")
+"""The top-level options a fingerprint covers."""
+LEFT_OUT = (
+    "trainer.logger",
+    "trainer.callbacks",
+    "trainer.default_root_dir",
+    "trainer.enable_progress_bar",
+    "trainer.enable_model_summary",
+    "trainer.log_every_n_steps",
+    "trainer.accelerator",
+    "data.init_args.num_workers",
+    "data.init_args.cache_dir",
+    "data.init_args.progress",
+    "model.ensemble_members",
+)
+"""Dotted options (and everything under them) that change where or how a run is shown, not what
+it computes; ``model.ensemble_members`` is an evaluation option ``fit`` refuses."""
+
+
+def _flatten(value: Any, prefix: str, out: dict[str, Any]) -> None:
+    if isinstance(value, Namespace):
+        value = value.as_dict()
+    if isinstance(value, Mapping) and value:
+        for key, item in value.items():
+            _flatten(item, f"{prefix}.{key}" if prefix else str(key), out)
+    else:
+        out[prefix] = json.loads(json.dumps(value, default=str))
+
+
+def run_options(section: Namespace | Mapping[str, Any]) -> dict[str, Any]:
+    """The dotted options of a parsed config section that the fingerprint covers."""
+    flat: dict[str, Any] = {}
+    for key in SECTIONS:
+        if key in section:
+            _flatten(section[key], key, flat)
+    return {
+        key: value
+        for key, value in sorted(flat.items())
+        if not any(key == left or key.startswith(f"{left}.") for left in LEFT_OUT)
+    }
+
+
+BUDGET = ("trainer.max_epochs", "trainer.max_steps", "trainer.max_time")
+"""Options a resumed ``fit`` may change: training longer continues the same run."""
+
+
+def resumable(options: Mapping[str, Any], stored: Mapping[str, Any]) -> bool:
+    """Whether a run with ``options`` may resume a checkpoint written under ``stored``: the same
+    options but for the training budget."""
+    return _without(options, BUDGET) == _without(stored, BUDGET)
+
+
+def _without(options: Mapping[str, Any], keys: tuple[str, ...]) -> dict[str, Any]:
+    return {k: v for k, v in options.items() if k not in keys}
+
+
+def digest(options: Mapping[str, Any]) -> str:
+    """A short hash of ``options``."""
+    text = json.dumps(dict(sorted(options.items())), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def differences(
+    ours: Mapping[str, Any], theirs: Mapping[str, Any], limit: int = 5, ignore: tuple[str, ...] = ()
+) -> str:
+    """The first ``limit`` options whose values differ (``ignore`` left out), as
+    ``key: theirs → ours``."""
+    keys = sorted(
+        k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k) and k not in ignore
+    )
+    shown = [f"{k}: {theirs.get(k)!r} → {ours.get(k)!r}" for k in keys[:limit]]
+    more = f" and {len(keys) - limit} more" if len(keys) > limit else ""
+    return "; ".join(shown) + more
+
+
+class RunFingerprint(Callback):
+    """Stores the run's fingerprint and options in every checkpoint it writes."""
+
+    def __init__(self, options: Mapping[str, Any]) -> None:
+        self.options = dict(options)
+        self.digest = digest(self.options)
+
+    @property
+    def state_key(self) -> str:
+        return "RunFingerprint"
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"digest": self.digest, "options": self.options, "code": code_version()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        """Resuming keeps this run's own fingerprint (the CLI checked that they agree)."""
+
+
+def stored_fingerprint(checkpoint: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The :class:`RunFingerprint` state of a loaded checkpoint (None if it has none)."""
+    return (checkpoint.get("callbacks") or {}).get("RunFingerprint")
+
+
+@cache
+def code_version() -> dict[str, Any]:
+    """The package version, and the git commit of the source tree with whether it had
+    uncommitted changes (None where the package is not a git checkout)."""
+    root = Path(safecast.__file__).resolve().parents[1]
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "--short=12", "HEAD")
+    dirty = None if commit is None else bool(git("status", "--porcelain", "--untracked-files=no"))
+    return {"version": safecast.__version__, "commit": commit, "dirty": dirty}
