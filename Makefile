@@ -20,15 +20,17 @@ QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 ## where real NGSIM US-101 recordings are at US101 (the shared ones by default), sim-to-real:
 ## the SUMO model fine-tuned on 70 % of their vehicles and tested on the unseen 20 %
 ## (outputs/sim2real), and the SUMO model alone on the same vehicles (about 3 min more).
+## Rerunning it resumes an interrupted job (--ckpt_path last) and reuses a finished one.
 US101_SHARED := ../shared/data/ngsim_us101
 US101 ?= $(US101_SHARED)
 ADAPT := --config experiments/sim2real.yaml --data.init_args.paths '[$(US101)]'
 run: $(STAMP)
 	$(BIN)/safecast simulate
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml
-	WANDB_MODE=offline $(BIN)/safecast run $(QUICK)
+	WANDB_MODE=offline $(BIN)/safecast run $(QUICK) --ckpt_path last
 	@if [ -d "$(US101)" ]; then \
-		WANDB_MODE=offline $(BIN)/safecast run $(ADAPT) --model.init_checkpoint outputs/sumo/best.ckpt && \
+		WANDB_MODE=offline $(BIN)/safecast run $(ADAPT) --model.init_checkpoint outputs/sumo/best.ckpt \
+			--ckpt_path last && \
 		echo "The SUMO model without fine-tuning, on the same unseen vehicles:" && \
 		$(BIN)/safecast test $(ADAPT) --trainer.logger false --ckpt_path outputs/sumo/best.ckpt; \
 	else echo "no real US-101 recordings at $(US101): sim-to-real fine-tuning skipped"; fi
@@ -84,11 +86,12 @@ data-stats: $(STAMP)
 
 ## Benchmarks (printed, never asserted); `make bench` also writes them, with the date and the
 ## machine, to benchmarks/results.md.
+bench: SHELL := /bin/bash
 bench: $(STAMP)
-	{ echo "# make bench, $$(date -u +%Y-%m-%dT%H:%MZ), $$(nproc) CPU cores, $$(uname -m)"; echo; echo '```'; \
+	set -o pipefail; { echo "# make bench, $$(date -u +%Y-%m-%dT%H:%MZ), $$(nproc) CPU cores, $$(uname -m)"; echo; echo '```'; \
 	  $(BIN)/python benchmarks/bench_data.py && $(BIN)/python benchmarks/bench_infer.py && \
-	  $(BIN)/python -m benchmarks.bench_agents && $(BIN)/python -m benchmarks.bench_train; \
-	  echo '```'; } 2>/dev/null | tee benchmarks/results.md
+	  $(BIN)/python -m benchmarks.bench_agents && $(BIN)/python -m benchmarks.bench_train || exit 1; \
+	  echo '```'; } | tee benchmarks/results.md
 
 bench-agents: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_agents
