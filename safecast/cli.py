@@ -146,19 +146,52 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
 
 def export_cmd(argv: list[str]) -> None:
     """Export a checkpoint's network for deployment (ONNX, dynamic batch/history/agent axes)."""
-    from safecast.export import export_onnx
+    from safecast.export import export_onnx, unrolled_history
 
     parser = ArgumentParser(prog="safecast export", description=export_cmd.__doc__)
     parser.add_argument("--ckpt_path", type=str, required=True)
     parser.add_argument("--format", type=str, default="onnx", help="onnx (the only one)")
     parser.add_argument("--out", type=str | None, default=None, help="default: <ckpt>.onnx")
+    parser.add_argument(
+        "--single_pass", type=bool, default=False,
+        help="export the network's single pass although the checkpoint's evaluation adds "
+        "test-time mirroring or ensemble members (the graph's forecasts then differ from test's)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--history_steps", type=int, default=16,
+        help="CS-LSTM only (its recurrence is unrolled): the graph's fixed number of history "
+        "steps; SafeCast's graph takes any",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.format != "onnx":
         raise ConfigError(f"--format {args.format!r}: only 'onnx' is supported")
+    if args.history_steps < 2:
+        raise ConfigError(f"--history_steps {args.history_steps}: expected an integer >= 2")
+    out = check_output_file(args.out or Path(args.ckpt_path).with_suffix(".onnx"), "--out")
     module = load_module(args.ckpt_path)
-    out = Path(args.out) if args.out else Path(args.ckpt_path).with_suffix(".onnx")
-    outputs = export_onnx(module.net, out)
+    extra = [
+        name
+        for name, on in (
+            ("model.test_time_mirror", module.hparams.test_time_mirror),
+            ("model.ensemble_members", bool(module.hparams.ensemble_members)),
+        )
+        if on
+    ]
+    if extra and not args.single_pass:
+        raise ConfigError(
+            f"{args.ckpt_path} is evaluated with {' and '.join(extra)}, which an ONNX graph of "
+            "the network cannot hold: export its single pass with --single_pass true (its "
+            "forecasts then differ from `safecast test`'s)"
+        )
+    outputs = export_onnx(module.net, out, args.history_steps)
     console.print(f"ONNX model: {out} (outputs: {', '.join(outputs)})")
+    if unrolled_history(module.net):
+        console.print(f"history steps fixed at {args.history_steps} (--history_steps)")
+    console.print(
+        f"point forecast of the checkpoint: {module.hparams.point_forecast} (computed from traj "
+        "and the logits by the caller)" + (f"; left out: {', '.join(extra)}" if extra else ""),
+        highlight=False,
+    )
 
 
 def params_cmd(argv: list[str]) -> None:

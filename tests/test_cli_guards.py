@@ -4,6 +4,7 @@ each as one clear line, with the traceback behind --debug."""
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import pytest
@@ -211,3 +212,28 @@ def test_run_resumes_an_interrupted_main_job(trained: Path, tmp_path: Path, caps
     assert "already holds another run's checkpoints" in _fails(
         ["run", "--config", str(config)], capsys
     )
+
+
+def _test_metrics(argv: list[str], folder: Path) -> dict[str, float]:
+    """``safecast test`` through the CLI, its logged test metrics read from a CSV log."""
+    logger = ["--trainer.logger", "lightning.pytorch.loggers.CSVLogger",
+              "--trainer.logger.save_dir", str(folder)]  # fmt: skip
+    main(["test", *argv, *logger])
+    rows = list(csv.DictReader(next(folder.rglob("metrics.csv")).open()))
+    return {k: float(v) for row in rows for k, v in row.items() if v and k.startswith("test/")}
+
+
+def test_ensemble_members_from_the_command_line(trained: Path, tmp_path: Path) -> None:
+    first = str(trained.parent / "out" / "checkpoints" / "last.ckpt")
+    config = _fresh(trained, tmp_path)
+    main(["fit", "--config", str(config), "--seed_everything", "1"])
+    second = str(tmp_path / "out" / "checkpoints" / "last.ckpt")
+    common = ["--config", str(trained), "--ckpt_path", first]
+    alone = _test_metrics(common, tmp_path / "alone")
+    both = _test_metrics([*common, "--model.ensemble_members", f"[{second}]"], tmp_path / "both")
+    assert set(both) == set(alone) and both["test/rmse_avg"] != alone["test/rmse_avg"]
+    out = tmp_path / "pred"
+    main(["predict", *common, "--model.ensemble_members", f"[{second}]",
+          "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+          f"--trainer.callbacks.output_dir={out}"])  # fmt: skip
+    assert (out / "predictions.npz").is_file()

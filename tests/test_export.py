@@ -54,3 +54,61 @@ def test_export_rejects_unknown_format(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["export", "--ckpt_path", str(tmp_path / "x.ckpt"), "--format", "tflite"])
     assert "only 'onnx'" in capsys.readouterr().out
+
+
+def _checkpoint(path: Path, module: SafeCastModule) -> Path:
+    """``module`` saved as a minimal Lightning checkpoint."""
+    checkpoint = {
+        "state_dict": module.state_dict(),
+        "hyper_parameters": dict(module.hparams),
+        "pytorch-lightning_version": "2.6.0",
+    }
+    torch.save(checkpoint, path)
+    return path
+
+
+def _one_line(argv: list[str], capsys) -> str:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Traceback" not in text
+    return text
+
+
+def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys) -> None:
+    ckpt = _checkpoint(tmp_path / "mirror.ckpt", SafeCastModule(test_time_mirror=True))
+    text = _one_line(["export", "--ckpt_path", str(ckpt)], capsys)
+    assert "model.test_time_mirror" in text and "--single_pass true" in text
+    assert not (tmp_path / "mirror.onnx").exists()
+    main(["export", "--ckpt_path", str(ckpt), "--single_pass", "true"])
+    assert "left out: model.test_time_mirror" in " ".join(capsys.readouterr().out.split())
+    assert (tmp_path / "mirror.onnx").stat().st_size > 10_000
+
+
+def test_cslstm_exports_and_equals_pytorch(tmp_path: Path) -> None:
+    from tests.test_cslstm import random_batch
+
+    torch.manual_seed(0)
+    module = SafeCastModule(network="cslstm").eval()
+    ckpt = _checkpoint(tmp_path / "cslstm.ckpt", module)
+    main(["export", "--ckpt_path", str(ckpt)])
+    session = ort.InferenceSession(str(tmp_path / "cslstm.onnx"))
+    batch = random_batch()
+    feed = {k: batch[k].numpy() for k in ("hist", "hist_mask", "lane", "agent_type")}
+    feed["hist"] = feed["hist"].astype(np.float32)
+    with torch.no_grad():
+        ref = module.net(batch).tensors()
+    for name, value in zip(ref, session.run(None, feed), strict=True):
+        np.testing.assert_allclose(value, ref[name].numpy(), rtol=1e-5, atol=1e-5)
+
+
+def test_export_names_bad_paths(tmp_path: Path, capsys) -> None:
+    (tmp_path / "not.ckpt").write_text("plain text")
+    text = _one_line(["export", "--ckpt_path", str(tmp_path / "not.ckpt")], capsys)
+    assert "is not a checkpoint file" in text
+    (tmp_path / "file").write_text("")
+    ckpt = _checkpoint(tmp_path / "m.ckpt", SafeCastModule())
+    text = _one_line(["export", "--ckpt_path", str(ckpt), "--out", str(tmp_path / "file" / "m")],
+                     capsys)  # fmt: skip
+    assert "is a file, not a folder" in text

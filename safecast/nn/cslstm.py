@@ -140,7 +140,7 @@ def social_grid_cells(
     cell = torch.where(ok, row * GRID_LANES + column, 0)
     n_cells = grid_cells_lon * GRID_LANES
     flat = torch.arange(b, device=hist.device)[:, None] * n_cells + cell
-    dist = torch.where(ok, torch.hypot(x, y), torch.inf)
+    dist = torch.where(ok, x.square() + y.square(), torch.inf)  # squared: the same order
     nearest = dist.new_full((b * n_cells,), torch.inf).scatter_reduce(0, flat[ok], dist[ok], "amin")
     ok = ok & (dist == nearest[flat])
     first = agent.new_full((b * n_cells,), n).scatter_reduce(0, flat[ok], agent[ok], "amin")
