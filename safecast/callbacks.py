@@ -1,13 +1,20 @@
-"""Lightning callbacks the framework adds itself (``SafeCastModule.configure_callbacks``)."""
+"""Lightning callbacks the framework adds itself (``SafeCastModule.configure_callbacks``; the
+CLI adds :class:`InterruptReport` to every ``fit``)."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import lightning as L
-from lightning.pytorch.callbacks import Callback, EMAWeightAveraging, WeightAveraging
+from lightning.pytorch.callbacks import (
+    Callback,
+    EMAWeightAveraging,
+    ModelCheckpoint,
+    WeightAveraging,
+)
 from lightning.pytorch.trainer.states import TrainerFn
-from lightning.pytorch.utilities import rank_zero_info
+from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from safecast.errors import ConfigError
 from safecast.safety.params import estimate_rss_params
@@ -35,6 +42,32 @@ class RSSEstimation(Callback):
             return
         pl_module.save_hyperparameters({"model": pl_module.net.config.to_dict()})
         rank_zero_info(f"RSS parameters of the network: {pl_module.rss.to_dict()}")
+
+
+class InterruptReport(Callback):
+    """Says what a SIGTERM (a scheduler's pre-emption, ``kill``) cost a ``fit``: Lightning stops
+    after the current batch without saving it, so the epoch in progress is lost and the last
+    finished epoch's ``last.ckpt`` is where ``--ckpt_path last`` resumes."""
+
+    def on_exception(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException
+    ) -> None:
+        if not isinstance(exception, SIGTERMException) or trainer.state.fn != TrainerFn.FITTING:
+            return
+        saved = [
+            cb.last_model_path or cb.best_model_path
+            for cb in trainer.checkpoint_callbacks
+            if isinstance(cb, ModelCheckpoint) and (cb.last_model_path or cb.best_model_path)
+        ]
+        where = (
+            f"{saved[0]} holds the last finished epoch; resume with --ckpt_path last"
+            if saved
+            else "no checkpoint was written yet: the run starts over"
+        )
+        rank_zero_warn(
+            f"SIGTERM at epoch {trainer.current_epoch}, step {trainer.global_step}: that epoch's "
+            f"progress is lost; {where}"
+        )
 
 
 class _StartedAveraging(WeightAveraging):

@@ -13,6 +13,7 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
 import warnings
 from dataclasses import replace
@@ -20,6 +21,7 @@ from pathlib import Path
 
 from jsonargparse import ArgumentParser, Namespace, lazy_instance
 from lightning.fabric.utilities.exceptions import MisconfigurationException
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import OmegaConf
 from rich.logging import RichHandler
 from rich.table import Table
@@ -288,13 +290,21 @@ USER_ERRORS = (
 traceback."""
 
 
+SIGTERM_STATUS = 128 + int(signal.SIGTERM)
+"""Exit status of a command stopped by SIGTERM (143, as the shell reports a killed process)."""
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: runs the command; a user error prints one line and exits with status 2."""
+    """Entry point: runs the command; a user error prints one line and exits with status 2, a
+    SIGTERM stops it with status 143 (after ``fit`` said what it lost)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv or os.environ.get("SAFECAST_DEBUG", "") not in ("", "0")
     argv = [a for a in argv if a != "--debug"]
     try:
         dispatch(argv)
+    except SIGTERMException:
+        console.print("[bold red]stopped by SIGTERM[/bold red]", highlight=False)
+        raise SystemExit(SIGTERM_STATUS) from None
     except Exception as error:
         cause = user_error(error)
         if debug or cause is None:

@@ -25,6 +25,7 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 
 from safecast import data
+from safecast.callbacks import InterruptReport
 from safecast.data import TrajectoryDataModule
 from safecast.errors import ConfigError
 from safecast.fingerprint import (
@@ -206,7 +207,7 @@ class SafeCastCLI(LightningCLI):
                 )
             for path in held:
                 path.unlink()
-        self.trainer.callbacks.append(RunFingerprint(options))
+        self.trainer.callbacks += [RunFingerprint(options), InterruptReport()]
         return ckpt_path
 
     def _parse_ckpt_path(self) -> None:

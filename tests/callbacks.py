@@ -22,6 +22,19 @@ class KillAtStep(L.Callback):
             os.kill(os.getpid(), signal.SIGKILL)
 
 
+class SignalAtStep(L.Callback):
+    """Send this process ``signal`` (default SIGTERM, as a scheduler does) before training step
+    ``step``, once."""
+
+    def __init__(self, step: int, signal: int = int(signal.SIGTERM)) -> None:
+        self.step = step
+        self.signal = signal
+
+    def on_train_batch_start(self, trainer: L.Trainer, *args: object) -> None:
+        if trainer.global_step == self.step:
+            os.kill(os.getpid(), self.signal)
+
+
 class WorseningMonitor(L.Callback):
     """Overwrite ``monitor`` with the epoch number after every validation, so no epoch after
     the first improves (runs before the ``ModelCheckpoint``s, which Lightning calls last)."""

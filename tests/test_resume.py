@@ -235,3 +235,20 @@ def test_cycle_weight_average_needs_whole_cycles_after_pretraining() -> None:
     assert average.first_end == 19
     with pytest.raises(ConfigError, match=r"model.swa_cycles = 3.*max_epochs = 12 holds 2 whole"):
         average.on_train_start(SimpleNamespace(max_epochs=12), None)
+
+
+def test_sigterm_exits_143_saying_what_was_lost(tmp_path: Path) -> None:
+    """A scheduler's SIGTERM mid-epoch: the run stops with status 143 (never 0), says that the
+    epoch in progress is lost and where it resumes, and ``--ckpt_path last`` finishes it."""
+    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=2)
+    mid_epoch = BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
+    stopped = _fit(config, "--trainer.callbacks+=tests.callbacks.SignalAtStep",
+                   f"--trainer.callbacks.step={mid_epoch}")  # fmt: skip
+    assert stopped.returncode == 143, stopped.stderr[-3000:]
+    said = " ".join((stopped.stdout + stopped.stderr).split())
+    assert "SIGTERM at epoch 1" in said and "progress is lost" in said
+    assert "resume with --ckpt_path last" in said and "stopped by SIGTERM" in said
+    assert _last(config)["epoch"] == 0
+    resumed = _fit(config, "--ckpt_path", "last")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert _last(config)["epoch"] == 1
