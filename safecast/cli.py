@@ -18,49 +18,26 @@ import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
+from typing import Literal
 
-from jsonargparse import ArgumentParser, Namespace, lazy_instance
+from jsonargparse import ArgumentParser
 from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.utilities.exceptions import SIGTERMException
-from omegaconf import OmegaConf
 from rich.logging import RichHandler
 from rich.table import Table
 
-from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
 from safecast.errors import ConfigError, TrainingError
 from safecast.experiment import (
     console,
     load_module,
-    merged_configs,
     run_experiment,
     run_matrix_command,
 )
 from safecast.io import check_output_file, check_output_folder
 from safecast.model import SafeCast, SafeCastConfig, parameter_table
-from safecast.trainer_cli import lightning_cli
-
-
-def _data_parser(prog: str, description: str) -> ArgumentParser:
-    parser = ArgumentParser(prog=prog, description=description)
-    parser.add_argument(
-        "--config", type=str, default=None,
-        help="experiment YAML; only its 'data' section is used here",
-    )  # fmt: skip
-    parser.add_subclass_arguments(
-        TrajectoryDataModule, "data", default=lazy_instance(SUMODataModule),
-        help="DataModule (default: the SUMO-simulated default dataset)",
-    )  # fmt: skip
-    return parser
-
-
-def _parse_data(parser: ArgumentParser, argv: list[str]) -> tuple[TrajectoryDataModule, Namespace]:
-    """Parse ``--data`` options, taking the merged ``data`` sections of every ``--config``."""
-    merged, rest = merged_configs(argv)
-    data = OmegaConf.to_container(merged["data"]) if "data" in merged else None
-    cfg = parser.parse_args((["--data", json.dumps(data)] if data else []) + rest)
-    return parser.instantiate(cfg).data, cfg
+from safecast.trainer_cli import lightning_cli, tool_cli
 
 
 def simulate_cmd(argv: list[str]) -> None:
@@ -87,7 +64,7 @@ def simulate_cmd(argv: list[str]) -> None:
 
 def data_stats_cmd(argv: list[str]) -> None:
     """Preprocess a dataset (cached) and print its statistics."""
-    dm, _ = _parse_data(_data_parser("safecast data-stats", data_stats_cmd.__doc__), argv)
+    dm = tool_cli(argv, lambda parser: None).datamodule
     dm.prepare_data()
     print_stats(dataset_stats(dm), console)
 
@@ -215,13 +192,15 @@ def plot_sample_cmd(argv: list[str]) -> None:
     """Draw one sample (target red, neighbours blue, history solid, future dashed) to PNG."""
     from safecast.data.plot import plot_from_datamodule
 
-    parser = _data_parser("safecast plot-sample", plot_sample_cmd.__doc__)
-    parser.add_argument("--split", type=str, default="test", help="train, val or test")
-    parser.add_argument("--index", type=int, default=0, help="sample index in that split")
-    parser.add_argument("--out", type=str, default="sample.png")
-    dm, options = _parse_data(parser, argv)
-    dm.prepare_data()
-    path = plot_from_datamodule(dm, options.split, options.index, Path(options.out))
+    def arguments(parser: ArgumentParser) -> None:
+        parser.add_argument("--split", type=Literal["train", "val", "test"], default="test")
+        parser.add_argument("--index", type=int, default=0, help="sample index in that split")
+        parser.add_argument("--out", type=str, default="sample.png")
+
+    cli = tool_cli(argv, arguments)
+    out = check_output_file(cli.config.out, "--out")
+    cli.datamodule.prepare_data()
+    path = plot_from_datamodule(cli.datamodule, cli.config.split, cli.config.index, out)
     console.print(f"wrote {path}")
 
 
@@ -230,18 +209,24 @@ def figures_cmd(argv: list[str]) -> None:
     by side, RMSE vs horizon (PNGs in --out)."""
     from safecast import figures
 
-    parser = _data_parser("safecast figures", figures_cmd.__doc__)
-    parser.add_argument("--ckpt_path", type=str, required=True)
-    parser.add_argument("--compare_ckpt", type=str | None, default=None,
-                        help="a second checkpoint to draw beside the first")  # fmt: skip
-    parser.add_argument("--labels", type=list[str], default=["SafeCast", "other"])
-    parser.add_argument("--scenes", type=int, default=3)
-    parser.add_argument("--pick", type=str, default="error", help=f"{figures.PICKS}")
-    parser.add_argument(
-        "--out", type=str | None, default=None,
-        help="default: <checkpoint>.figures/ beside the checkpoint file",
-    )  # fmt: skip
-    dm, options = _parse_data(parser, argv)
+    def arguments(parser: ArgumentParser) -> None:
+        parser.add_argument("--ckpt_path", type=str, required=True)
+        parser.add_argument(
+            "--compare_ckpt", type=str | None, default=None,
+            help="a second checkpoint to draw beside the first",
+        )  # fmt: skip
+        parser.add_argument("--labels", type=list[str], default=["SafeCast", "other"])
+        parser.add_argument("--scenes", type=int, default=3)
+        parser.add_argument("--pick", type=str, default="error", help=f"one of {figures.PICKS}")
+        parser.add_argument(
+            "--out", type=str | None, default=None,
+            help="default: <checkpoint>.figures/ beside the checkpoint file",
+        )  # fmt: skip
+
+    cli = tool_cli(argv, arguments)
+    options, dm = cli.config, cli.datamodule
+    if options.scenes < 1:
+        raise ConfigError(f"--scenes {options.scenes}: expected an integer >= 1")
     module = load_module(options.ckpt_path)
     default = Path(options.ckpt_path).resolve().with_suffix(".figures")
     out = check_output_folder(options.out or default, "--out")

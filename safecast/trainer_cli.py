@@ -15,18 +15,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from jsonargparse import Namespace, set_parsing_settings
+from jsonargparse import Namespace, lazy_instance, set_parsing_settings
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 
 from safecast import data
 from safecast.callbacks import InterruptReport
-from safecast.data import TrajectoryDataModule
+from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.errors import ConfigError
 from safecast.fingerprint import (
     BUDGET,
@@ -84,11 +85,12 @@ class SafeCastCLI(LightningCLI):
 
     def __init__(
         self, args: list[str], run: bool = True, labels: RunLabels | None = None,
-        parse_only: bool = False,
+        parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
     ) -> None:  # fmt: skip
         self._argv = list(args)
         self._labels = labels
         self._run = run
+        self._tool = tool
         self._parse_only = parse_only
         self.options: dict[str, Any] | None = None
         """The run's fingerprinted options (``safecast.fingerprint``), as configured."""
@@ -133,7 +135,10 @@ class SafeCastCLI(LightningCLI):
             help="fit/run: delete the checkpoints an earlier run left in the checkpoint folders "
             "instead of stopping (--ckpt_path last resumes that run instead)",
         )
-        if not self._run:
+        if self._tool is not None:
+            parser.set_defaults(data=lazy_instance(SUMODataModule))
+            self._tool(parser)
+        elif not self._run:
             parser.add_argument(
                 "--ckpt_path",
                 type=str | None,
@@ -156,7 +161,8 @@ class SafeCastCLI(LightningCLI):
 
     def instantiate_classes(self) -> None:
         super().instantiate_classes()
-        check_time_base(self.datamodule, self.model)
+        if self._tool is None:
+            check_time_base(self.datamodule, self.model)
         if self.subcommand == "fit":
             ckpt_path = self.prepare_fit(self.config.fit.get("ckpt_path"))
             self.config.fit.ckpt_path = self.config_init.fit.ckpt_path = ckpt_path
@@ -300,6 +306,14 @@ def lightning_cli(
     """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
     its loggers."""
     return SafeCastCLI(argv, run=run, labels=labels)
+
+
+def tool_cli(argv: list[str], arguments: Callable[[LightningArgumentParser], None]) -> SafeCastCLI:
+    """The command line of a data or model tool (``data-stats``, ``plot-sample``, ``figures``):
+    the experiment's own options, configs read exactly as ``fit`` reads them (the SUMO default
+    dataset when none names a DataModule), plus the tool's (``arguments`` adds them), in one
+    parser; the model's and data's time bases are not checked against each other."""
+    return SafeCastCLI(argv, run=False, tool=arguments)
 
 
 def parsed_options(argv: list[str]) -> dict[str, Any]:

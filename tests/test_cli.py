@@ -147,6 +147,53 @@ def test_plot_sample_and_data_stats_commands(tmp_path: Path, capsys) -> None:
     assert "Dataset statistics" in text and "vehicles" in text
 
 
+def _ngsim_config(tmp_path: Path) -> Path:
+    """A config whose data is one small NGSIM file (no SUMO)."""
+    from tests.ngsim_factory import scene, write_raw
+
+    write_raw(tmp_path / "rec.txt", scene(n_vehicles=12))
+    config = {
+        "data": {
+            "class_path": "safecast.data.NGSIMDataModule",
+            "init_args": {"paths": [str(tmp_path / "rec.txt")], "cache_dir": str(tmp_path / "c")},
+        }
+    }
+    path = tmp_path / "ngsim.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+@pytest.mark.parametrize("form", ["separate", "equals"])
+def test_tools_read_the_config_as_fit_does(form: str, tmp_path: Path, capsys) -> None:
+    config = _ngsim_config(tmp_path)
+    option = ["--config", str(config)] if form == "separate" else [f"--config={config}"]
+    main(["data-stats", *option])
+    text = capsys.readouterr().out
+    assert "rec" in text and "Dataset statistics" in text  # the NGSIM file, not SUMO
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("- a\n- b\n", "Unexpected config"),
+        ("config: self.yaml\n", "loop detected"),
+        ("data: [unclosed\n", "Problems parsing config"),
+        ("dta:\n  class_path: x\n", "'dta.class_path'"),
+        ("", "Unexpected config"),
+    ],
+    ids=["list", "loop", "malformed", "typo", "empty"],
+)
+def test_bad_configs_stop_with_one_error(content: str, message: str, tmp_path: Path, capsys):
+    (tmp_path / "self.yaml").write_text(content)
+    for command in ("data-stats", "plot-sample", "fit"):
+        with pytest.raises(SystemExit) as stop:
+            main([command, "--config", str(tmp_path / "self.yaml")])
+        assert stop.value.code == 2
+        captured = capsys.readouterr()
+        text = captured.out + captured.err
+        assert message in text and "Traceback" not in text, command
+
+
 def test_help_lists_every_command_with_its_purpose(capsys) -> None:
     from safecast.cli import COMMANDS, LIGHTNING_COMMANDS
 

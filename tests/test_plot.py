@@ -10,6 +10,7 @@ from safecast.data.dataset import make_sample
 from safecast.data.highd import highd_window, read_highd
 from safecast.data.plot import plot_from_datamodule, plot_sample
 from safecast.data.samples import build_samples
+from safecast.errors import ConfigError
 from tests.test_apolloscape import moving, write
 from tests.test_highd import cruise, vehicle, write_recording
 
@@ -42,7 +43,9 @@ def test_plot_from_datamodule_picks_split_and_index(tmp_path):
     dm = ApolloScapeDataModule(paths=[str(data)], cache_dir=str(tmp_path / "cache"))
     path = plot_from_datamodule(dm, "train", 3, tmp_path / "apollo.png")
     assert path.read_bytes().startswith(PNG)
-    with pytest.raises(IndexError, match="out of range"):
+    with pytest.raises(ConfigError, match=r"--index 10000: the train split has \d+ samples"):
         plot_from_datamodule(dm, "train", 10_000, tmp_path / "x.png")
-    with pytest.raises(ValueError, match="unknown split"):
+    with pytest.raises(ConfigError, match="--index -1"):
+        plot_from_datamodule(dm, "train", -1, tmp_path / "x.png")
+    with pytest.raises(ConfigError, match="--split 'dev': choose one of"):
         plot_from_datamodule(dm, "dev", 0, tmp_path / "x.png")

@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 
 from safecast.data.contract import AgentType
 from safecast.data.datamodule import TrajectoryDataModule
+from safecast.errors import ConfigError
 
 DEFAULT_LANE_WIDTH_M = 3.7
 
@@ -77,10 +78,13 @@ def plot_from_datamodule(dm: TrajectoryDataModule, split: str, index: int, path:
     """Plot sample ``index`` of ``split`` ("train", "val" or "test") of a TrajectoryDataModule."""
     dm.setup()
     if split not in dm.datasets:
-        raise ValueError(f"unknown split {split!r}; choose one of {sorted(dm.datasets)}")
+        raise ConfigError(f"--split {split!r}: choose one of {sorted(dm.datasets)}")
     dataset = dm.datasets[split]
     if not 0 <= index < len(dataset):
-        raise IndexError(f"{split} has {len(dataset)} samples; index {index} is out of range")
+        raise ConfigError(
+            f"--index {index}: the {split} split has {len(dataset)} samples (0 to "
+            f"{len(dataset) - 1})"
+        )
     sample = dataset[index]
     rec, vehicle, frame = (int(v) for v in sample["meta"])
     name = dm.sets[rec].dense.name
