@@ -40,6 +40,7 @@ from torch import Tensor, nn
 from safecast.baselines import constant_velocity, mean_velocity
 from safecast.blocking import in_batch_blocks, samples_per_block
 from safecast.data.contract import NUM_AGENT_TYPES, AgentType
+from safecast.errors import ConfigError
 from safecast.forecast import Forecast
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
@@ -98,8 +99,9 @@ class SafeCastConfig:
     ``type_heads`` (not in the paper, off by default): the decoder's output layer gets a
     residual per target agent type (``ManeuverDecoder``), zero at initialisation.
 
-    ``ablation`` switches the named component off (``"G"``: none); it is applied to the
-    booleans in ``__post_init__``, which may also be set directly.
+    ``ablation`` switches the named component off (``"G"``: none): the components' booleans
+    left unset (None) are resolved from it in ``__post_init__``; a boolean may also be set
+    directly, but setting true the one the ablation switches off is an error.
 
     ``use_rss`` off is the paper's SafeCast(−RSS) of its visualisation figure: the RSS node
     features ``d_lon_max, d_lat_max`` are replaced by zeros wherever they enter (the safety
@@ -110,12 +112,12 @@ class SafeCastConfig:
     variant: Literal["full", "small"] = "full"
     t_f: int = 25
     ablation: Literal["A", "B", "C", "D", "E", "F", "G"] = "G"
-    use_intention: bool = True
-    use_safety_spatial: bool = True
-    use_safety_temporal: bool = True
-    multimodal: bool = True
-    fusion_attention: bool = True
-    guf_noise: bool = True
+    use_intention: bool | None = None
+    use_safety_spatial: bool | None = None
+    use_safety_temporal: bool | None = None
+    multimodal: bool | None = None
+    fusion_attention: bool | None = None
+    guf_noise: bool | None = None
     use_rss: bool = True
     hidden: int = 64
     gat_hidden: int = 128
@@ -139,28 +141,37 @@ class SafeCastConfig:
 
     def __post_init__(self) -> None:
         if self.ablation not in ABLATIONS:
-            raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}")
-        if ABLATIONS[self.ablation] is not None:
-            setattr(self, ABLATIONS[self.ablation], False)
+            raise ConfigError(
+                f"model.model.ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}"
+            )
+        off = ABLATIONS[self.ablation]
+        if off is not None and getattr(self, off) is True:
+            raise ConfigError(
+                f"model.model.ablation {self.ablation} switches {off} off, but model.model.{off} "
+                "is set true: drop one of the two"
+            )
+        for name in filter(None, ABLATIONS.values()):
+            if getattr(self, name) is None:
+                setattr(self, name, name != off)
         if self.anchor_velocity not in ("last", "mean", "per_type"):
-            raise ValueError(
+            raise ConfigError(
                 "anchor_velocity must be 'last', 'mean' or 'per_type', "
                 f"got {self.anchor_velocity!r}"
             )
         self.anchor_mean_types = tuple(int(t) for t in self.anchor_mean_types)
         if not all(0 < t < NUM_AGENT_TYPES for t in self.anchor_mean_types):
-            raise ValueError(
+            raise ConfigError(
                 f"anchor_mean_types must be AgentType codes 1-{NUM_AGENT_TYPES - 1}, "
                 f"got {self.anchor_mean_types}"
             )
         if self.variant not in ("full", "small"):
-            raise ValueError(f"variant must be 'full' or 'small', got {self.variant!r}")
+            raise ConfigError(f"variant must be 'full' or 'small', got {self.variant!r}")
         if self.variant == "small" and not (
             self.use_intention and self.use_safety_spatial and self.use_safety_temporal
         ):
-            raise ValueError("ablations A-C are defined for the full model only")
+            raise ConfigError("ablations A-C are defined for the full model only")
         if not (self.use_intention or self.use_safety_spatial):
-            raise ValueError("at least one of the intention and safety spatial encoders is needed")
+            raise ConfigError("at least one of the intention and safety spatial encoders is needed")
         if isinstance(self.rss, dict):
             self.rss = RSSParams.from_dict(self.rss)
 

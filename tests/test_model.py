@@ -175,6 +175,10 @@ def test_config_ablation_letters_and_round_trip() -> None:
         SafeCastConfig(ablation="Z")
     with pytest.raises(ValueError):
         SafeCastConfig(variant="small", ablation="A")
+    with pytest.raises(ValueError, match="ablation D switches multimodal off"):
+        SafeCastConfig(ablation="D", multimodal=True)  # typed beside it: not silently dropped
+    assert SafeCastConfig(ablation="D").multimodal is False
+    assert SafeCastConfig(multimodal=False).multimodal is False  # a switch set directly
 
 
 def _count(net: SafeCast) -> int:
