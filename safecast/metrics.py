@@ -251,7 +251,8 @@ class MixtureCoverage(_PerStepMean):
     density is at least the ``(1 − mass)`` quantile of theirs. To keep a test pass cheap only
     the first ``per_batch`` samples of every batch are scored (test batches are not shuffled,
     so this is a fixed, evenly spread subset). Draws come from the metric's own generator
-    (seeded by ``seed``), so a test run is reproducible; under DDP every rank draws its own
+    (seeded by ``seed``, again at every ``reset``), so a test run is reproducible, also the
+    second one in a process; under DDP every rank draws its own
     points for its own batches, so the result agrees with a single process's only within the
     Monte Carlo noise (all other metrics here are exact). ``compute()`` returns
     ``{"mixture_cover1sigma", "mixture_cover1sigma_1s", ..., "mixture_cover2sigma", ...}``.
@@ -265,9 +266,15 @@ class MixtureCoverage(_PerStepMean):
         super().__init__(rate_hz, **kwargs)
         self.draws = draws
         self.per_batch = per_batch
+        self.seed = seed
         self.generator = torch.Generator().manual_seed(seed)
         zeros = torch.zeros(self.num_steps, dtype=torch.float64)
         self.add_state("wide_sum", default=zeros.clone(), dist_reduce_fx="sum")
+
+    def reset(self) -> None:
+        """Clear the sums and reseed the draws, so every test pass draws the same points."""
+        super().reset()
+        self.generator.manual_seed(self.seed)
 
     def update(self, traj: Tensor, log_w: Tensor, fut: Tensor, fut_mask: Tensor) -> None:
         """Accumulate ``traj [B, M, T_f, 5]`` with mode log-weights ``log_w [B, M]`` against

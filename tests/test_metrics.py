@@ -401,6 +401,27 @@ def test_mixture_coverage_is_nominal_for_points_drawn_from_the_mixture(sigmas) -
     )
 
 
+def test_mixture_coverage_draws_the_same_points_after_a_reset() -> None:
+    """A second test pass in the same process (``reset`` in between) scores exactly alike."""
+    from safecast.metrics import MixtureCoverage
+
+    g = torch.Generator().manual_seed(1)
+    b, t_f = 64, 3
+    traj = torch.randn(b, 2, t_f, 5, generator=g)
+    traj[..., 2:4] = traj[..., 2:4].abs() + 0.5
+    traj[..., 4] = 0.0
+    log_w = torch.randn(b, 2, generator=g).log_softmax(-1)
+    fut = torch.randn(b, t_f, 2, generator=g)
+    mask = torch.ones(b, t_f, dtype=torch.bool)
+    metric = MixtureCoverage(RATE, draws=16, per_batch=b, horizons_s=(0.2,), num_steps=t_f)
+    passes = []
+    for _ in range(2):
+        metric.update(traj, log_w, fut, mask)
+        passes.append({k: float(v) for k, v in metric.compute().items()})
+        metric.reset()
+    assert passes[0] == passes[1]
+
+
 def test_oriented_boxes_overlap_by_the_separating_axis_test() -> None:
     from safecast.safety.collisions import boxes_overlap
 
