@@ -112,6 +112,7 @@ def run_experiment(argv: list[str]) -> None:
     checkpoint beside constant velocity, print the table, write ``results.{json,md}``,
     ``best.ckpt`` and ``report.html``."""
     cli = lightning_cli(argv, run=False)
+    cli.datamodule.setup("test")  # an empty test split stops the job before it trains
     results, best = fit_and_test(cli, cli.config.get("ckpt_path"))
     horizons = cli.model.hparams.horizons_s
     root = Path(cli.trainer.default_root_dir)

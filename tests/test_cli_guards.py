@@ -237,3 +237,12 @@ def test_ensemble_members_from_the_command_line(trained: Path, tmp_path: Path) -
           "--trainer.callbacks+=safecast.prediction.PredictionWriter",
           f"--trainer.callbacks.output_dir={out}"])  # fmt: skip
     assert (out / "predictions.npz").is_file()
+
+
+def test_run_with_an_empty_test_split_stops_before_training(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    config = _fresh(trained, tmp_path)
+    argv = ["run", "--config", str(config), "--data.init_args.split_fractions", "[0.8, 0.2, 0]"]
+    assert "the test split has no samples" in _fails(argv, capsys)
+    assert not (tmp_path / "out" / "checkpoints").exists()

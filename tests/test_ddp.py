@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from safecast.cli import main
@@ -46,3 +47,28 @@ def test_two_process_ddp_test_equals_single_process(tmp_path: Path) -> None:
             assert ddp[name] == pytest.approx(value, abs=0.05), name
             continue
         assert ddp[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
+
+
+def test_two_process_predict_writes_every_sample_once(tmp_path: Path) -> None:
+    """Under DDP each rank forecasts its share; rank 0 joins them into one predictions.npz
+    holding every sample once, equal to the single-process file."""
+    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    main(["fit", "--config", str(config)])
+    ckpt = str(next((tmp_path / "out" / "checkpoints").glob("last*.ckpt")))
+    writer = ["--trainer.callbacks+=safecast.prediction.PredictionWriter"]
+    main(["predict", "--config", str(config), "--ckpt_path", ckpt, *writer,
+          f"--trainer.callbacks.output_dir={tmp_path / 'single'}"])  # fmt: skip
+    command = [
+        sys.executable, "-m", "safecast.cli", "predict", "--config", str(config), "--ckpt_path",
+        ckpt, "--trainer.strategy", "ddp", "--trainer.devices", "2", "--trainer.accelerator",
+        "cpu", "--trainer.logger", "false", *writer,
+        f"--trainer.callbacks.output_dir={tmp_path / 'ddp'}",
+    ]  # fmt: skip
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    single = np.load(tmp_path / "single" / "predictions.npz")
+    ddp = np.load(tmp_path / "ddp" / "predictions.npz")
+    order = np.lexsort(single["meta"].T[::-1])
+    assert np.array_equal(ddp["meta"], single["meta"][order])
+    np.testing.assert_allclose(ddp["traj_target"], single["traj_target"][order], atol=1e-5)
+    assert not (tmp_path / "ddp" / ".shards").exists()

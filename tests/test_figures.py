@@ -5,9 +5,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 
 from safecast.cli import main
+from safecast.data.contract import LatManeuver
+from safecast.errors import ConfigError
+from safecast.figures import pick_scenes
 from tests.tiny_config import write_tiny_config
 
 
@@ -28,6 +33,7 @@ def test_figures_are_written(trained, tmp_path: Path, capsys) -> None:
     names = {p.name for p in out.glob("*.png")}
     expected = {"multimodal_0.png", "multimodal_1.png", "guf_noise.png", "comparison.png",
                 "rmse_horizon.png"}  # fmt: skip
+    assert (out / "rmse_horizon.csv").read_text().startswith("step,horizon_s,model_rmse")
     assert names == expected
     assert all((out / n).stat().st_size > 5000 for n in names)
     first = capsys.readouterr().out
@@ -40,3 +46,19 @@ def test_unknown_pick_is_an_error(trained, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["figures", "--config", str(config), "--ckpt_path", str(ckpt), "--pick", "best"])
     assert "--pick 'best'" in capsys.readouterr().out
+
+
+def test_default_folder_is_the_checkpoints_own(trained) -> None:
+    config, ckpt = trained
+    main(["figures", "--config", str(config), "--ckpt_path", str(ckpt), "--scenes", "1"])
+    assert (ckpt.with_suffix(".figures") / "rmse_horizon.png").is_file()
+
+
+def test_pick_lane_change_without_lane_changes_is_an_error() -> None:
+    data = [{"lat_maneuver": torch.tensor(int(LatManeuver.KEEP))} for _ in range(5)]
+    with pytest.raises(ConfigError, match="none of the 5 test samples changes lane"):
+        pick_scenes(data, 2, "lane_change", np.zeros(5))
+    data[3]["lat_maneuver"] = torch.tensor(int(LatManeuver.LEFT))
+    assert pick_scenes(data, 2, "lane_change", np.zeros(5)) == [3]
+    with pytest.raises(ConfigError, match="--scenes 0"):
+        pick_scenes(data, 0, "index")
