@@ -233,8 +233,8 @@ class SafeCastCLI(LightningCLI):
             section.ckpt_path = ckpt_path = self._find_last(section, subcommand)
             if ckpt_path is None:
                 return
-        elif ckpt_path not in NAMED_CHECKPOINTS and not Path(ckpt_path).is_file():
-            raise ConfigError(f"--ckpt_path {ckpt_path}: no such checkpoint file")
+        elif ckpt_path not in NAMED_CHECKPOINTS:
+            check_checkpoint(ckpt_path, "--ckpt_path")
         self.options = run_options(section)
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()

@@ -103,6 +103,15 @@ def test_an_absent_class_is_null_in_the_json(tmp_path: Path) -> None:
     assert loaded["ade_vehicle"] == pytest.approx(1.5)
 
 
+def test_json_path_under_a_file_is_named(tmp_path: Path, capsys) -> None:
+    gt_path, result_path, _ = _fixture(tmp_path)
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit):
+        main(["evaluate-apolloscape", "--gt", str(gt_path), "--result", str(result_path),
+              "--json", str(tmp_path / "file" / "scores.json")])  # fmt: skip
+    assert "is a file, not a folder" in " ".join(capsys.readouterr().out.split())
+
+
 def test_frame_blocks_follow_file_order_not_frame_ids() -> None:
     frames = np.array([30, 30, 31, 10, 10, 11, 12])
     assert frame_positions(frames).tolist() == [0, 0, 1, 2, 2, 3, 4]

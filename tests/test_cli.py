@@ -203,3 +203,39 @@ def test_help_lists_every_command_with_its_purpose(capsys) -> None:
     printed = " ".join(capsys.readouterr().out.split())
     for name in (*LIGHTNING_COMMANDS, *COMMANDS):
         assert name in printed
+
+
+def test_predict_keeps_same_named_recordings_apart_and_never_overwrites(
+    tmp_path: Path, capsys
+) -> None:
+    from tests.ngsim_factory import scene, write_raw
+
+    for folder, seed in (("a", 0), ("b", 1)):
+        (tmp_path / folder).mkdir()
+        write_raw(tmp_path / folder / "rec.txt", scene(n_vehicles=12, seed=seed))
+    paths = f"[{tmp_path / 'a' / 'rec.txt'}, {tmp_path / 'b' / 'rec.txt'}]"
+    data = ["--data", "NGSIMDataModule", "--data.cache_dir", str(tmp_path / "cache"),
+            "--data.paths", paths]  # fmt: skip
+    out = tmp_path / "pred"
+    predict = ["predict", *data, "--untrained", "true", "--trainer.logger", "false",
+               "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+               f"--trainer.callbacks.output_dir={out}"]  # fmt: skip
+    main(predict)
+    saved = dict(np.load(out / "predictions.npz"))
+    assert saved["recordings"].tolist() == ["a/rec", "b/rec"]
+    assert set(saved["meta"][:, 0].tolist()) == {0, 1}
+    with pytest.raises(SystemExit) as stop:
+        main(predict)
+    assert stop.value.code == 2
+    text = " ".join(capsys.readouterr().out.split())
+    assert "is not empty (predictions.npz)" in text and "overwrite=true" in text
+    (out / "predictions.npz").write_bytes(b"stale")
+    main([*predict, "--trainer.callbacks.overwrite=true"])
+    assert np.load(out / "predictions.npz")["meta"].shape == saved["meta"].shape
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit):
+        main([*predict[:-1], f"--trainer.callbacks.output_dir={tmp_path / 'file' / 'p'}"])
+    assert "is a file, not a folder" in " ".join(capsys.readouterr().out.split())
+    with pytest.raises(SystemExit):
+        main(["plot-sample", *data, "--out", str(tmp_path / "file" / "x.png")])
+    assert "is a file, not a folder" in " ".join(capsys.readouterr().out.split())

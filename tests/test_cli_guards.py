@@ -246,3 +246,10 @@ def test_run_with_an_empty_test_split_stops_before_training(
     argv = ["run", "--config", str(config), "--data.init_args.split_fractions", "[0.8, 0.2, 0]"]
     assert "the test split has no samples" in _fails(argv, capsys)
     assert not (tmp_path / "out" / "checkpoints").exists()
+
+
+def test_a_file_that_is_no_checkpoint_is_named(trained: Path, tmp_path: Path, capsys) -> None:
+    (tmp_path / "notes.ckpt").write_text("not a checkpoint")
+    for command in ("test", "fit"):
+        argv = [command, "--config", str(trained), "--ckpt_path", str(tmp_path / "notes.ckpt")]
+        assert "notes.ckpt is not a checkpoint file" in _fails(argv, capsys)

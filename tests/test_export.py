@@ -82,7 +82,9 @@ def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys
     assert "model.test_time_mirror" in text and "--single_pass true" in text
     assert not (tmp_path / "mirror.onnx").exists()
     main(["export", "--ckpt_path", str(ckpt), "--single_pass", "true"])
-    assert "left out: model.test_time_mirror" in " ".join(capsys.readouterr().out.split())
+    captured = capsys.readouterr()
+    assert "left out: model.test_time_mirror" in " ".join(captured.out.split())
+    assert len(captured.out) + len(captured.err) < 5000  # no pages of exporter warnings
     assert (tmp_path / "mirror.onnx").stat().st_size > 10_000
 
 

@@ -1,0 +1,26 @@
+"""The Makefile's recipes report failure: a failing benchmark fails ``make bench``."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from tests.tiny_config import REPO
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make on this machine")
+def test_a_failing_benchmark_fails_make_bench(tmp_path: Path) -> None:
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "python").write_text("#!/bin/sh\necho benchmark output\nexit 3\n")
+    (fake / "python").chmod(0o755)
+    (tmp_path / "benchmarks").mkdir()
+    done = subprocess.run(
+        ["make", "-f", str(REPO / "Makefile"), "bench", f"BIN={fake}", "STAMP="],
+        cwd=tmp_path, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode != 0, done.stdout
+    assert "benchmark output" in (tmp_path / "benchmarks" / "results.md").read_text()
