@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
+.PHONY: run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
 	bench-train bench-compare
 
 $(STAMP): pyproject.toml
@@ -71,8 +71,14 @@ sim2real: $(STAMP)
 	done
 
 ## The test suite.
+## The fast tier (about a minute): every test not marked slow.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	WANDB_MODE=offline $(BIN)/python -m pytest -q -m "not slow"
+
+## Both tiers (what CI runs, several minutes): training, subprocesses, SUMO, ONNX, the browser;
+## the property tests at 100 examples; the 15 slowest tests printed.
+test-all: $(STAMP)
+	WANDB_MODE=offline $(BIN)/python -m pytest -q --hypothesis-profile=thorough --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -155,6 +155,7 @@ def _joined(paths: list[Path]) -> np.ndarray:
     return np.vstack(parts)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not APOLLO.is_dir(), reason=f"shared ApolloScape files not found at {APOLLO}")
 def test_official_scores_equal_the_framework_wsade(tmp_path: Path) -> None:
     from safecast.trainer_cli import lightning_cli

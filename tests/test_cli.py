@@ -20,9 +20,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def config(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def config(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
     root = tmp_path_factory.mktemp("cli")
-    return write_tiny_config(root, root / "cache")
+    return write_tiny_config(root, sumo_cache)
 
 
 def _metrics_csv(config: Path) -> list[dict[str, str]]:
@@ -37,6 +37,7 @@ def _metrics_csv(config: Path) -> list[dict[str, str]]:
     return rows
 
 
+@pytest.mark.slow
 def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     main(["fit", "--config", str(config)])
     out = Path(yaml.safe_load(config.read_text())["trainer"]["default_root_dir"])
@@ -205,6 +206,7 @@ def test_help_lists_every_command_with_its_purpose(capsys) -> None:
         assert name in printed
 
 
+@pytest.mark.slow
 def test_predict_keeps_same_named_recordings_apart_and_never_overwrites(
     tmp_path: Path, capsys
 ) -> None:

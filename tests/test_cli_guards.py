@@ -19,10 +19,10 @@ from tests.tiny_config import write_tiny_config
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def trained(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
     """A tiny config with one fitted epoch (last.ckpt exists)."""
     root = tmp_path_factory.mktemp("guards")
-    config = write_tiny_config(root, root / "cache")
+    config = write_tiny_config(root, sumo_cache)
     main(["fit", "--config", str(config)])
     return config
 
@@ -41,11 +41,28 @@ def test_test_and_predict_need_a_checkpoint(trained: Path, capsys) -> None:
 
 
 def test_untrained_weights_only_on_request(trained: Path) -> None:
-    main(["validate", "--config", str(trained), "--untrained", "true"])
+    argv = [
+        "validate",
+        "--config",
+        str(trained),
+        "--untrained",
+        "true",
+        "--trainer.logger",
+        "false",
+    ]
+    cli = lightning_cli(argv)
+    assert torch.isfinite(cli.trainer.callback_metrics["val/rmse_avg"])
+    fitted = torch.load(trained.parent / "out" / "checkpoints" / "last.ckpt", weights_only=False)
+    own = cli.model.state_dict()
+    assert any(
+        not torch.equal(own[k], v) for k, v in fitted["state_dict"].items() if v.is_floating_point()
+    )
 
 
-def test_ckpt_path_last_without_checkpoint_is_an_error(tmp_path: Path, capsys) -> None:
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+def test_ckpt_path_last_without_checkpoint_is_an_error(
+    tmp_path: Path, sumo_cache: Path, capsys
+) -> None:
+    config = write_tiny_config(tmp_path, sumo_cache)
     text = _fails(["test", "--config", str(config), "--ckpt_path", "last"], capsys)
     assert "no last*.ckpt in" in text and str(tmp_path / "out" / "checkpoints") in text
 
@@ -63,12 +80,16 @@ def test_model_option_contradicting_the_checkpoint_is_an_error(trained: Path, ca
     assert "model.model.ablation = 'G'" in text
 
 
+@pytest.mark.slow
 def test_ckpt_path_last_rebuilds_the_checkpoint_model(trained: Path, tmp_path: Path) -> None:
     """A D checkpoint tested under a G config is rebuilt as D (its hyper-parameters win)."""
-    config = write_tiny_config(tmp_path, trained.parent / "cache")
+    config = write_tiny_config(tmp_path, _cache(trained))
     main(["fit", "--config", str(config), "--model.model.ablation", "D"])
-    main(["test", "--config", str(config), "--ckpt_path", "last"])
-    main(["test", "--config", str(config), "--ckpt_path", "last", "--model.model.ablation", "D"])
+    test = ["test", "--config", str(config), "--ckpt_path", "last", "--trainer.logger", "false"]
+    for extra in ([], ["--model.model.ablation", "D"]):
+        cli = lightning_cli([*test, *extra])
+        assert cli.model.net.config.ablation == "D" and not cli.model.net.config.multimodal
+        assert cli.model.net(next(iter(cli.datamodule.test_dataloader()))).traj.shape[1] == 1
 
 
 def test_user_errors_print_one_line_and_debug_shows_the_traceback(capsys) -> None:
@@ -97,9 +118,14 @@ def test_numeric_settings_are_validated(trained: Path, option, value, message, c
     assert message in _fails(["fit", "--config", str(trained), option, value], capsys)
 
 
+def _cache(config: Path) -> Path:
+    """The cache folder of a tiny config (shared, so nothing is simulated twice)."""
+    return Path(yaml.safe_load(config.read_text())["data"]["init_args"]["cache_dir"])
+
+
 def _fresh(trained: Path, root: Path) -> Path:
     """The tiny config with its outputs in the empty folder ``root`` (the cache shared)."""
-    return write_tiny_config(root, trained.parent / "cache")
+    return write_tiny_config(root, _cache(trained))
 
 
 def test_empty_training_split_names_the_split(trained: Path, tmp_path: Path, capsys) -> None:
@@ -130,7 +156,7 @@ def test_nonfinite_loss_stops_naming_the_samples(
 
 def test_nonfinite_loss_skip_counts_the_batches(trained: Path, tmp_path: Path, monkeypatch):
     _nan_loss(monkeypatch)
-    config = write_tiny_config(tmp_path, trained.parent / "cache")
+    config = write_tiny_config(tmp_path, _cache(trained))
     main(["fit", "--config", str(config), "--model.nonfinite_loss", "skip"])
     last = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["optimizer_states"][0]["state"] == {}  # every batch skipped: Adam never stepped
@@ -143,6 +169,7 @@ def test_gradient_norm_is_logged(trained: Path) -> None:
     assert "train/grad_norm" in header.splitlines()[0]
 
 
+@pytest.mark.slow
 def test_point_forecast_may_differ_from_the_checkpoint(trained: Path) -> None:
     """An evaluation choice, not a weight: the command line's point forecast wins, and scores
     a different trajectory than the checkpoint's most probable mode."""
@@ -155,6 +182,7 @@ def test_point_forecast_may_differ_from_the_checkpoint(trained: Path) -> None:
     assert scored["mode"] != scored["mixture_mean"]
 
 
+@pytest.mark.slow
 def test_test_time_mirror_may_differ_from_the_checkpoint(trained: Path) -> None:
     scored = {}
     argv = ["test", "--config", str(trained), "--ckpt_path", "last", "--trainer.logger", "false"]
@@ -173,6 +201,7 @@ def test_time_base_contradicting_the_data_names_both_settings(trained: Path, cap
     assert "model.model.dt = 0.5 s contradicts model.rate_hz = 5" in text
 
 
+@pytest.mark.slow
 def test_a_second_run_into_a_folder_stops_or_overwrites(
     trained: Path, tmp_path: Path, capsys
 ) -> None:
@@ -186,6 +215,7 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     assert last["hyper_parameters"]["model"]["ablation"] == "D"
 
 
+@pytest.mark.slow
 def test_resuming_needs_the_runs_own_options(trained: Path, tmp_path: Path, capsys) -> None:
     config = _fresh(trained, tmp_path)
     main(["fit", "--config", str(config)])
@@ -202,6 +232,7 @@ def test_resuming_needs_the_runs_own_options(trained: Path, tmp_path: Path, caps
     main([*argv, "--trainer.max_epochs", "2"])  # a longer budget continues the same run
 
 
+@pytest.mark.slow
 def test_run_resumes_an_interrupted_main_job(trained: Path, tmp_path: Path, capsys) -> None:
     config = _fresh(trained, tmp_path)
     main(["fit", "--config", str(config)])  # the job's fit, stopped after its first epoch
@@ -223,6 +254,7 @@ def _test_metrics(argv: list[str], folder: Path) -> dict[str, float]:
     return {k: float(v) for row in rows for k, v in row.items() if v and k.startswith("test/")}
 
 
+@pytest.mark.slow
 def test_ensemble_members_from_the_command_line(trained: Path, tmp_path: Path) -> None:
     first = str(trained.parent / "out" / "checkpoints" / "last.ckpt")
     config = _fresh(trained, tmp_path)

@@ -4,8 +4,11 @@ Damage: random truncation, bit flips, a column dropped or duplicated, NaN/±inf,
 fractional values in any cell, frame gaps of any size. Whatever the damage, a reader either
 raises :class:`DataFormatError` or returns samples that are all finite, with every row either
 in the tracks or counted in the drop report; a NaN/inf in a used column is a counted drop (or
-an error), one in an unused column changes nothing. Each test prints how many examples ran
-(shown by ``pytest -rA``).
+an error), one in an unused column changes nothing. The undamaged file is always one example
+and must parse; each test asserts that at least a tenth of its examples parsed (so a reader
+that rejects everything fails) and prints the counts (shown by ``pytest -rA``). The number of
+examples is the Hypothesis profile's (``tests/conftest.py``: 25 in ``make test``, 100 in
+``make test-all``).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.io
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from safecast.data.apolloscape import USED as APOLLO_USED
@@ -42,13 +45,14 @@ from tests.test_apolloscape import moving
 from tests.test_highd import cruise, write_recording
 
 PROPERTY = settings(
-    max_examples=100,
     deadline=None,
     database=None,
     print_blob=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 W = WindowConfig()
+MIN_EXAMPLES = 10
+UNDAMAGED = {"damage": [], "byte_damage": []}
 VALUES = st.sampled_from([np.nan, np.inf, -np.inf, 1e12, -1e12, 1e300, 2.0**40, -1.0, 0.0, 0.5])
 FRACTION = st.floats(0.0, 1.0, exclude_max=True)
 GAPS = st.sampled_from([1, 7, 80, 700, 10**6, 10**9])
@@ -57,7 +61,9 @@ CELL = st.tuples(st.just("cell"), FRACTION, FRACTION, VALUES)
 COLUMN = st.tuples(st.sampled_from(["drop", "duplicate"]), FRACTION)
 GAP = st.tuples(st.just("gap"), FRACTION, GAPS)
 TABLE_DAMAGE = st.lists(st.one_of(CELL, CELL, COLUMN, GAP), max_size=3)
-BYTE_DAMAGE = st.one_of(
+BYTE_DAMAGE = st.one_of(  # 3 in 4 files undamaged bytewise: most byte damage is an error
+    st.just([]),
+    st.just([]),
     st.just([]),
     st.lists(
         st.one_of(
@@ -79,12 +85,16 @@ def count_examples(record_property, request, caplog):
     caplog.set_level(logging.ERROR, logger="safecast.data")
     counter = {"examples": 0, "errors": 0}
     yield counter
+    parsed = counter["examples"] - counter["errors"]
     record_property("hypothesis_examples", counter["examples"])
     print(
-        f"{request.node.name}: {counter['examples']} hypothesis examples "
+        f"{request.node.name}: {counter['examples']} hypothesis examples, {parsed} parsed "
         f"({counter['errors']} DataFormatError)"
     )
-    assert counter["examples"] > 0
+    assert counter["examples"] >= MIN_EXAMPLES, counter
+    assert parsed >= max(2, counter["examples"] // 10), (
+        f"only {parsed} of {counter['examples']} parsed"
+    )
 
 
 # --- damage -----------------------------------------------------------------------------
@@ -138,14 +148,20 @@ def assert_finite(sets) -> None:
                 assert np.isfinite(s[key]).all(), (key, sset.dense.name, i)
 
 
-def outcome(read: Callable[[], tuple], counter: dict) -> tuple | None:
-    """The reader's result, or None for a DataFormatError (any other exception fails)."""
+def outcome(read: Callable[[], tuple], counter: dict, undamaged: bool) -> tuple | None:
+    """The reader's result, or None for a DataFormatError (any other exception fails); the
+    undamaged file must parse into samples."""
     counter["examples"] += 1
     try:
-        return read()
+        result = read()
     except DataFormatError:
+        if undamaged:
+            raise
         counter["errors"] += 1
         return None
+    if undamaged:
+        assert sum(map(len, result[0])) > 0, "the undamaged file gave no samples"
+    return result
 
 
 def check_value_policy(report, single: tuple[str, float] | None, used: tuple[str, ...]) -> None:
@@ -181,11 +197,14 @@ def test_ngsim_raw_reader_errs_or_gives_finite_counted_samples(tmp_path, count_e
     path = tmp_path / "rec.txt"
 
     @PROPERTY
+    @example(**UNDAMAGED)
     @given(damage=TABLE_DAMAGE, byte_damage=BYTE_DAMAGE)
     def run(damage, byte_damage):
         write_table(path, damage_table(NGSIM_ROWS, damage, "Vehicle_ID", "Frame_ID"))
         damage_bytes(path, byte_damage)
-        result = outcome(lambda: read_ngsim_samples(path), count_examples)
+        result = outcome(
+            lambda: read_ngsim_samples(path), count_examples, not damage and not byte_damage
+        )
         if result is not None:
             assert_finite(result[0])
             single = single_value(damage, byte_damage, list(RAW_COLUMNS))
@@ -199,11 +218,14 @@ def test_ngsim_csv_reader_errs_or_gives_finite_counted_samples(tmp_path, count_e
     base = pd.read_csv(write_csv(tmp_path / "base.csv", NGSIM_ROWS)).astype(np.float64)
 
     @PROPERTY
+    @example(**UNDAMAGED)
     @given(damage=TABLE_DAMAGE, byte_damage=BYTE_DAMAGE)
     def run(damage, byte_damage):
         damage_table(base, damage, "Vehicle_ID", "Frame_ID").to_csv(path, index=False)
         damage_bytes(path, byte_damage)
-        result = outcome(lambda: read_ngsim_samples(path), count_examples)
+        result = outcome(
+            lambda: read_ngsim_samples(path), count_examples, not damage and not byte_damage
+        )
         if result is not None:
             assert_finite(result[0])
             single = single_value(damage, byte_damage, list(base.columns))
@@ -228,6 +250,7 @@ def test_highd_reader_errs_or_gives_finite_counted_samples(tmp_path, count_examp
         return [build_samples(t, highd_window(rate)) for t in tracks], report
 
     @PROPERTY
+    @example(**UNDAMAGED, target="tracks")
     @given(
         damage=TABLE_DAMAGE,
         byte_damage=BYTE_DAMAGE,
@@ -238,7 +261,7 @@ def test_highd_reader_errs_or_gives_finite_counted_samples(tmp_path, count_examp
             (tmp_path / f"01_{name}.csv").write_bytes(data)
         damage_table(base, damage, "id", "frame").to_csv(path, index=False, float_format="%.10g")
         damage_bytes(tmp_path / f"01_{target}.csv", byte_damage)
-        result = outcome(read, count_examples)
+        result = outcome(read, count_examples, not damage and not byte_damage)
         if result is not None:
             assert_finite(result[0])
             single = single_value(damage, byte_damage, list(base.columns))
@@ -268,6 +291,7 @@ def test_apolloscape_reader_errs_or_gives_finite_counted_samples(tmp_path, count
         return [build_apollo_samples(tracks, apollo_window())], report
 
     @PROPERTY
+    @example(**UNDAMAGED)
     @given(damage=TABLE_DAMAGE, byte_damage=BYTE_DAMAGE)
     def run(damage, byte_damage):
         rows = damage_table(APOLLO_ROWS, damage, "object_id", "frame_id")
@@ -275,7 +299,7 @@ def test_apolloscape_reader_errs_or_gives_finite_counted_samples(tmp_path, count
             rows = rows.sort_values("frame_id", kind="stable")
         write_table(path, rows)
         damage_bytes(path, byte_damage)
-        result = outcome(read, count_examples)
+        result = outcome(read, count_examples, not damage and not byte_damage)
         if result is not None:
             assert_finite(result[0])
             single = single_value(damage, byte_damage, list(APOLLO_ROWS.columns))
@@ -331,12 +355,15 @@ def test_mat_reader_errs_or_gives_finite_counted_samples(tmp_path, count_example
     path = tmp_path / "TrainSet.mat"
 
     @PROPERTY
+    @example(**UNDAMAGED)
     @given(damage=MAT_DAMAGE, byte_damage=BYTE_DAMAGE)
     def run(damage, byte_damage):
         content = damage_mat(base, damage)
         scipy.io.savemat(path, content)
         damage_bytes(path, byte_damage)
-        result = outcome(lambda: read_samples(path, W, scale=1.0), count_examples)
+        result = outcome(
+            lambda: read_samples(path, W, scale=1.0), count_examples, not damage and not byte_damage
+        )
         if result is None:
             return
         sets, extra = result

@@ -16,6 +16,8 @@ from safecast.cli import main
 from safecast.trainer_cli import lightning_cli
 from tests.tiny_config import REPO, write_tiny_config
 
+pytestmark = pytest.mark.slow
+
 
 def _csv_metrics(folder: Path) -> dict[str, float]:
     rows = list(csv.DictReader(next(folder.rglob("metrics.csv")).open()))
@@ -24,8 +26,8 @@ def _csv_metrics(folder: Path) -> dict[str, float]:
     }
 
 
-def test_two_process_ddp_test_equals_single_process(tmp_path: Path) -> None:
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+def test_two_process_ddp_test_equals_single_process(tmp_path: Path, sumo_cache: Path) -> None:
+    config = write_tiny_config(tmp_path, sumo_cache)
     main(["fit", "--config", str(config)])
     ckpt = str(next((tmp_path / "out" / "checkpoints").glob("last*.ckpt")))
     cli = lightning_cli(["--config", str(config), "--trainer.logger", "false"], run=False)
@@ -49,10 +51,10 @@ def test_two_process_ddp_test_equals_single_process(tmp_path: Path) -> None:
         assert ddp[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
 
 
-def test_two_process_predict_writes_every_sample_once(tmp_path: Path) -> None:
+def test_two_process_predict_writes_every_sample_once(tmp_path: Path, sumo_cache: Path) -> None:
     """Under DDP each rank forecasts its share; rank 0 joins them into one predictions.npz
     holding every sample once, equal to the single-process file."""
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+    config = write_tiny_config(tmp_path, sumo_cache)
     main(["fit", "--config", str(config)])
     ckpt = str(next((tmp_path / "out" / "checkpoints").glob("last*.ckpt")))
     writer = ["--trainer.callbacks+=safecast.prediction.PredictionWriter"]

@@ -16,6 +16,7 @@ from safecast.safety import RSSParams
 from tests.tiny_config import APOLLO
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not APOLLO.is_dir(), reason=f"shared ApolloScape files not found at {APOLLO}")
 def test_onnx_equals_pytorch_on_real_batches(tmp_path: Path) -> None:
     from safecast.data.apolloscape import ApolloScapeDataModule
@@ -76,6 +77,7 @@ def _one_line(argv: list[str], capsys) -> str:
     return text
 
 
+@pytest.mark.slow
 def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys) -> None:
     ckpt = _checkpoint(tmp_path / "mirror.ckpt", SafeCastModule(test_time_mirror=True))
     text = _one_line(["export", "--ckpt_path", str(ckpt)], capsys)
@@ -88,6 +90,7 @@ def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys
     assert (tmp_path / "mirror.onnx").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_cslstm_exports_and_equals_pytorch(tmp_path: Path) -> None:
     from tests.test_cslstm import random_batch
 

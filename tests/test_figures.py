@@ -15,11 +15,13 @@ from safecast.errors import ConfigError
 from safecast.figures import pick_scenes
 from tests.tiny_config import write_tiny_config
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> tuple[Path, Path]:
+def trained(tmp_path_factory, sumo_cache) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("figures")
-    config = write_tiny_config(root, root / "cache")
+    config = write_tiny_config(root, sumo_cache)
     main(["fit", "--config", str(config)])
     return config, next((root / "out" / "checkpoints").glob("last*.ckpt"))
 

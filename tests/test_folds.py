@@ -52,6 +52,7 @@ def test_apolloscape_folds_test_every_file_once(tmp_path: Path) -> None:
     assert sum(len(t) for t in tested) == len(set().union(*tested))  # each file tested once
 
 
+@pytest.mark.slow
 @needs_apollo
 def test_kfold_table_on_a_tiny_two_fold_run(tmp_path: Path) -> None:
     config = write_tiny_apollo_config(tmp_path, tmp_path / "cache")

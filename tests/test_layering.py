@@ -10,6 +10,8 @@ import pytest
 
 from tests.tiny_config import REPO
 
+pytestmark = pytest.mark.slow
+
 HEAVY = ("lightning", "pandas", "h5py", "libsumo", "sumolib", "safecast.sim")
 
 

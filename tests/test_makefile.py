@@ -10,6 +10,8 @@ import pytest
 
 from tests.tiny_config import REPO
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.skipif(shutil.which("make") is None, reason="no make on this machine")
 def test_a_failing_benchmark_fails_make_bench(tmp_path: Path) -> None:

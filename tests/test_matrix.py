@@ -18,10 +18,12 @@ from safecast.matrix import Cell
 from safecast.matrix_report import markdown, summarise
 from tests.tiny_config import REPO, write_tiny_config
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("matrix-cache")
+def cache(sumo_cache: Path) -> Path:
+    return sumo_cache
 
 
 def _results(root: Path, method: str, seed: int) -> dict:

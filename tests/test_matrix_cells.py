@@ -19,8 +19,10 @@ from safecast.trainer_cli import RunLabels, lightning_cli
 from tests.tiny_config import write_tiny_config
 
 
-def test_cell_loggers_keep_their_options_with_the_cells_folder_and_group(tmp_path: Path) -> None:
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+def test_cell_loggers_keep_their_options_with_the_cells_folder_and_group(
+    tmp_path: Path, sumo_cache: Path
+) -> None:
+    config = write_tiny_config(tmp_path, sumo_cache)
     cfg = yaml.safe_load(config.read_text())
     for logger in cfg["trainer"]["logger"]:
         if logger["class_path"].endswith("WandbLogger"):
@@ -64,22 +66,24 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["--trainer.default_root_dir"], "--trainer.default_root_dir: expected a folder"),
     ],
 )
-def test_matrix_options_are_checked_up_front(options, message, tmp_path: Path, capsys) -> None:
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+def test_matrix_options_are_checked_up_front(
+    options, message, tmp_path, sumo_cache, capsys
+) -> None:
+    config = write_tiny_config(tmp_path, sumo_cache)
     text = _fails(["ablation", "--config", str(config), *options], capsys)
     assert message in text
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("folds", ["0", "1", "x"])
-def test_kfold_needs_two_folds(folds: str, tmp_path: Path, capsys) -> None:
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+def test_kfold_needs_two_folds(folds: str, tmp_path: Path, sumo_cache: Path, capsys) -> None:
+    config = write_tiny_config(tmp_path, sumo_cache)
     text = _fails(["cv", "--config", str(config), "--folds", folds], capsys)
     assert f"--folds '{folds}': expected comma-separated integers >= 2" in text
 
 
-def test_root_that_is_a_file_is_refused(tmp_path: Path, capsys) -> None:
-    config = write_tiny_config(tmp_path, tmp_path / "cache")
+def test_root_that_is_a_file_is_refused(tmp_path: Path, sumo_cache: Path, capsys) -> None:
+    config = write_tiny_config(tmp_path, sumo_cache)
     (tmp_path / "file").write_text("")
     text = _fails(["ablation", "--config", str(config), "--root", str(tmp_path / "file")], capsys)
     assert "is a file; expected a matrix folder" in text

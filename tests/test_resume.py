@@ -17,6 +17,8 @@ import yaml
 from safecast.data.sampling import EpochShuffleSampler
 from tests.tiny_config import REPO, write_tiny_config
 
+pytestmark = pytest.mark.slow
+
 EPOCHS = 3
 BATCHES_PER_EPOCH = 4  # 128 training samples, batch 32
 
@@ -47,10 +49,9 @@ def _assert_identical(a: dict, b: dict) -> None:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    cache = tmp_path_factory.mktemp("resume-cache")
+def runs(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> dict[str, Path]:
     configs = {
-        name: write_tiny_config(tmp_path_factory.mktemp(name), cache, max_epochs=EPOCHS)
+        name: write_tiny_config(tmp_path_factory.mktemp(name), sumo_cache, max_epochs=EPOCHS)
         for name in ("straight", "killed")
     }
     done = _fit(configs["straight"])
@@ -93,9 +94,11 @@ def test_last_checkpoint_is_the_latest_epoch_every_epoch(runs: dict[str, Path]) 
     assert last["global_step"] == EPOCHS * BATCHES_PER_EPOCH
 
 
-def test_last_checkpoint_written_after_a_non_improving_epoch(tmp_path: Path) -> None:
+def test_last_checkpoint_written_after_a_non_improving_epoch(
+    tmp_path: Path, sumo_cache: Path
+) -> None:
     """Validation gets worse after epoch 0: best stays at epoch 0, last.ckpt moves on."""
-    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=3)
+    config = write_tiny_config(tmp_path, sumo_cache, max_epochs=3)
     done = _fit(config, "--trainer.callbacks+=tests.callbacks.WorseningMonitor")
     assert done.returncode == 0, done.stderr[-3000:]
     assert _last(config)["epoch"] == 2
@@ -103,10 +106,10 @@ def test_last_checkpoint_written_after_a_non_improving_epoch(tmp_path: Path) -> 
     assert [p.name for p in best] == ["best-epoch=00.ckpt"]
 
 
-def test_monitor_epoch_max_selects_the_last_epoch(tmp_path: Path) -> None:
+def test_monitor_epoch_max_selects_the_last_epoch(tmp_path: Path, sumo_cache: Path) -> None:
     """``monitor: epoch`` + ``monitor_mode: max`` (experiments/sim2real.yaml): the best
     checkpoint is the last epoch's even when validation gets worse."""
-    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=3)
+    config = write_tiny_config(tmp_path, sumo_cache, max_epochs=3)
     cfg = yaml.safe_load(config.read_text())
     cfg["trainer"]["callbacks"][0]["init_args"].update(monitor="epoch", mode="max")
     config.write_text(yaml.safe_dump(cfg))
@@ -153,13 +156,15 @@ def test_agent_count_batches_partition_each_epoch_and_depend_on_seed_and_epoch_o
     assert heavy != sorted(heavy), "the batches of a pool are visited in random order"
 
 
-def _straight_and_killed_in_epoch_2(tmp_path: Path, options: tuple[str, ...]) -> dict[str, Path]:
+def _straight_and_killed_in_epoch_2(
+    tmp_path: Path, sumo_cache: Path, options: tuple[str, ...]
+) -> dict[str, Path]:
     """Two tiny runs with ``options``: "straight" fitted to the end, "killed" SIGKILLed in the
     middle of epoch 2 (its last.ckpt is the end of epoch 1); their configs by name."""
     configs = {}
     for name in ("straight", "killed"):
         (tmp_path / name).mkdir()
-        configs[name] = write_tiny_config(tmp_path / name, tmp_path / "cache", max_epochs=EPOCHS)
+        configs[name] = write_tiny_config(tmp_path / name, sumo_cache, max_epochs=EPOCHS)
     done = _fit(configs["straight"], *options)
     assert done.returncode == 0, done.stderr[-3000:]
     step = 2 * BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
@@ -171,14 +176,16 @@ def _straight_and_killed_in_epoch_2(tmp_path: Path, options: tuple[str, ...]) ->
     return configs
 
 
-def test_weight_ema_resumes_bit_identical_and_tests_the_average(tmp_path: Path) -> None:
+def test_weight_ema_resumes_bit_identical_and_tests_the_average(
+    tmp_path: Path, sumo_cache: Path
+) -> None:
     """``model.ema_decay``: the average starts after the pre-training epoch, a fit killed
     after it started and resumed ends with the same raw weights and average as an
     uninterrupted one, and testing a checkpoint scores its average, not the raw weights."""
     from safecast.cli import lightning_cli
 
     ema = ("--model.ema_decay", "0.9")
-    configs = _straight_and_killed_in_epoch_2(tmp_path, ema)
+    configs = _straight_and_killed_in_epoch_2(tmp_path, sumo_cache, ema)
     assert _last(configs["killed"])["averaging_state"]["n_averaged"] == BATCHES_PER_EPOCH
     resumed = _fit(configs["killed"], *ema, "--ckpt_path", "last")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
@@ -197,14 +204,16 @@ def test_weight_ema_resumes_bit_identical_and_tests_the_average(tmp_path: Path) 
     assert torch.equal(cli.model.state_dict()[weight], straight["state_dict"][weight])
 
 
-def test_cycle_weight_average_is_the_mean_of_the_cycle_ends_and_resumes(tmp_path: Path) -> None:
+def test_cycle_weight_average_is_the_mean_of_the_cycle_ends_and_resumes(
+    tmp_path: Path, sumo_cache: Path
+) -> None:
     """``model.swa_cycles``: the checkpointed weights are the mean of the raw weights at the
     ends of the last two 1-epoch cycles (epochs 1 and 2), a fit killed between them resumes to
     the same average, and testing a checkpoint scores the average."""
     from safecast.cli import lightning_cli
 
     swa = ("--model.swa_cycles", "2", "--model.restart_epochs", "1")
-    configs = _straight_and_killed_in_epoch_2(tmp_path, swa)
+    configs = _straight_and_killed_in_epoch_2(tmp_path, sumo_cache, swa)
     first_end = _last(configs["killed"])
     assert first_end["epoch"] == 1 and int(first_end["averaging_state"]["n_averaged"]) == 1
     resumed = _fit(configs["killed"], *swa, "--ckpt_path", "last")
@@ -237,10 +246,10 @@ def test_cycle_weight_average_needs_whole_cycles_after_pretraining() -> None:
         average.on_train_start(SimpleNamespace(max_epochs=12), None)
 
 
-def test_sigterm_exits_143_saying_what_was_lost(tmp_path: Path) -> None:
+def test_sigterm_exits_143_saying_what_was_lost(tmp_path: Path, sumo_cache: Path) -> None:
     """A scheduler's SIGTERM mid-epoch: the run stops with status 143 (never 0), says that the
     epoch in progress is lost and where it resumes, and ``--ckpt_path last`` finishes it."""
-    config = write_tiny_config(tmp_path, tmp_path / "cache", max_epochs=2)
+    config = write_tiny_config(tmp_path, sumo_cache, max_epochs=2)
     mid_epoch = BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
     stopped = _fit(config, "--trainer.callbacks+=tests.callbacks.SignalAtStep",
                    f"--trainer.callbacks.step={mid_epoch}")  # fmt: skip

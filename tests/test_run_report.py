@@ -15,6 +15,8 @@ import pytest
 from safecast.cli import main
 from tests.tiny_config import write_tiny_config
 
+pytestmark = pytest.mark.slow
+
 CHROMIUM = next(
     (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
     None,
@@ -22,9 +24,9 @@ CHROMIUM = next(
 
 
 @pytest.fixture(scope="module")
-def run_root(tmp_path_factory) -> Path:
+def run_root(tmp_path_factory, sumo_cache) -> Path:
     root = tmp_path_factory.mktemp("run")
-    config = write_tiny_config(root, root / "cache")
+    config = write_tiny_config(root, sumo_cache)
     # the evaluation options the report must follow, as apolloscape.yaml sets them
     evaluation = ["--model.point_forecast", "mixture_mean", "--model.test_time_mirror", "true"]
     main(["run", "--config", str(config), *evaluation])

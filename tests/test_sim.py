@@ -11,6 +11,8 @@ import pytest
 from safecast.sim import CONGESTED, FREE_FLOW, scenario_dir, simulate
 from safecast.sim.ngsim_writer import Recording, to_frame
 
+pytestmark = pytest.mark.slow
+
 SHORT = dataclasses.replace(CONGESTED, warmup_s=60.0, duration_s=60.0, seeds=(1, 2))
 
 
