@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
+.PHONY: help run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
 	bench-train bench-compare
 
 $(STAMP): pyproject.toml
@@ -12,6 +12,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
+
+.DEFAULT_GOAL := help
+## This list: every target with the first line of its comment.
+help:
+	@awk '/^## /{if (!doc) doc = substr($$0, 4); next} /^$$/{doc = ""; next} \
+		/^[a-z][a-z0-9-]*:/{if (doc) printf "  make %-14s %s\n", substr($$1, 1, length($$1) - 1), doc; \
+		doc = ""}' $(firstword $(MAKEFILE_LIST))
 
 QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 
@@ -70,7 +77,6 @@ sim2real: $(STAMP)
 			--ckpt_path $$ckpt || exit 1; \
 	done
 
-## The test suite.
 ## The fast tier (about a minute): every test not marked slow.
 test: $(STAMP)
 	WANDB_MODE=offline $(BIN)/python -m pytest -q -m "not slow"
@@ -80,13 +86,16 @@ test: $(STAMP)
 test-all: $(STAMP)
 	WANDB_MODE=offline $(BIN)/python -m pytest -q --hypothesis-profile=thorough --durations=15
 
+## ruff check and ruff format --check (CI runs it before the tests).
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+## Simulate the SUMO default recordings into the cache (the first step of make run).
 simulate: $(STAMP)
 	$(BIN)/safecast simulate
 
+## The SUMO default's statistics: recordings, samples per split, maneuvers, speeds.
 data-stats: $(STAMP)
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml
 
@@ -99,20 +108,24 @@ bench: $(STAMP)
 	  $(BIN)/python -m benchmarks.bench_agents && $(BIN)/python -m benchmarks.bench_train || exit 1; \
 	  echo '```'; } | tee benchmarks/results.md
 
+## The forward at 8 against 48 agents on dense synthetic scenes.
 bench-agents: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_agents
 
+## Training steps per second on the SUMO quick profile.
 bench-train: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_train
 
+## Inference ms per 128-batch, SafeCast, SafeCast-small and CS-LSTM, 2 and 1 threads.
 bench-infer: $(STAMP)
 	$(BIN)/python benchmarks/bench_infer.py
 
+## Preprocessing rows per second and peak memory per file.
 bench-data: $(STAMP)
 	$(BIN)/python benchmarks/bench_data.py
 
 ## Before/after: the SUMO training step and the 8- vs 48-agent forward of git revisions REVS,
 ## interleaved over REPS (default 3) repetitions in one run.
-REVS ?= fbc77c3 HEAD
+REVS ?= e7b8f91 HEAD
 bench-compare: $(STAMP)
 	benchmarks/compare_revisions.sh $(REVS)

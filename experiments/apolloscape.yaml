@@ -4,7 +4,7 @@ config: base.yaml
 monitor: val/wsade
 trainer.default_root_dir: outputs/apolloscape
 # 6 cosine cycles of 5 epochs: 5-fold CV WSADE 0.971, -4.3 % against 12 epochs (5/5 folds) and
-# -12.4 % against the 4-epoch ablation budget, the best checkpoint still in the last cycle (README).
+# -12.4 % against the 4-epoch ablation budget, the best checkpoint still in the last cycle (docs/experiments/apolloscape.md).
 trainer.max_epochs: 30
 model:
   model:

@@ -1,4 +1,4 @@
-# Quick profile for the README's main job (`make run`): the SUMO default with a subset of the
+# Quick profile for the main job (`make run`): the SUMO default with a subset of the
 # training samples and 5 epochs, sized to finish in about 10 minutes on 2 CPU cores.
 # Use on top of experiments/sumo.yaml: --config experiments/sumo.yaml --config experiments/quick.yaml
 trainer:

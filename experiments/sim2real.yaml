@@ -6,7 +6,7 @@ config: base.yaml
 # The fine-tuned model is the last epoch's (the end of its one cosine cycle), not the best on
 # validation: about 90 validation windows made that choice noise. Re-testing the 5-fold
 # by-vehicle cross-validation's last epochs instead of their best: RMSE AVG 2.882 -> 2.778,
-# 1 s 0.617 -> 0.596 (README, "Sim-to-real").
+# 1 s 0.617 -> 0.596 (docs/experiments/sim2real.md).
 monitor: epoch
 monitor_mode: max
 trainer.default_root_dir: outputs/sim2real

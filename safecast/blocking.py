@@ -4,7 +4,7 @@ The pairwise tensors of a scene (``[b, T, N, N]`` agent pairs) pass through chai
 elementwise operations, each of which streams its whole input through memory. On slices of the
 batch of about two million pairs the same chains run faster on CPU: the 48-agent forward pass
 1.45x at 2 threads and 1.6x at 1 on this project's 2-core machine (slices of 2^17 to 2^23 pairs
-tried, 2^20-2^21 best; the README's Benchmarks). Whether the gain comes from cache reuse or from
+tried, 2^20-2^21 best; benchmarks/history.md). Whether the gain comes from cache reuse or from
 the allocator reusing its pages instead of mapping fresh ones was not separated. The result is
 the same function: the slices are independent samples, concatenated back in order."""
 

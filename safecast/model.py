@@ -345,7 +345,7 @@ def _reorder(x: Tensor, samples: Tensor, agents: Tensor) -> Tensor:
     agents in the order ``agents [B, N]`` (``agents[i]`` belongs to sample ``samples[i]``).
 
     One gather along the flattened agent-and-feature axis: on the 48-agent benchmark batch
-    0.8 ms against 8.5 ms for ``take_along_dim`` on the agent axis (README, Benchmarks)."""
+    0.8 ms against 8.5 ms for ``take_along_dim`` on the agent axis (benchmarks/history.md)."""
     b, t, n = x.shape[:3]
     f = math.prod(x.shape[3:])
     within = torch.arange(f, device=x.device)
