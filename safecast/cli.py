@@ -9,6 +9,7 @@ are data/model tools.
 
 from __future__ import annotations
 
+import difflib
 import json
 import logging
 import math
@@ -24,8 +25,10 @@ from jsonargparse import ArgumentParser
 from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from rich.logging import RichHandler
+from rich.markup import escape
 from rich.table import Table
 
+import safecast
 from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
 from safecast.errors import ConfigError, TrainingError
@@ -64,7 +67,7 @@ def simulate_cmd(argv: list[str]) -> None:
 
 def data_stats_cmd(argv: list[str]) -> None:
     """Preprocess a dataset (cached) and print its statistics."""
-    dm = tool_cli(argv, lambda parser: None).datamodule
+    dm = tool_cli(argv, lambda parser: None, "safecast data-stats").datamodule
     dm.prepare_data()
     print_stats(dataset_stats(dm), console)
 
@@ -197,7 +200,7 @@ def plot_sample_cmd(argv: list[str]) -> None:
         parser.add_argument("--index", type=int, default=0, help="sample index in that split")
         parser.add_argument("--out", type=str, default="sample.png")
 
-    cli = tool_cli(argv, arguments)
+    cli = tool_cli(argv, arguments, "safecast plot-sample")
     out = check_output_file(cli.config.out, "--out")
     cli.datamodule.prepare_data()
     path = plot_from_datamodule(cli.datamodule, cli.config.split, cli.config.index, out)
@@ -223,7 +226,7 @@ def figures_cmd(argv: list[str]) -> None:
             help="default: <checkpoint>.figures/ beside the checkpoint file",
         )  # fmt: skip
 
-    cli = tool_cli(argv, arguments)
+    cli = tool_cli(argv, arguments, "safecast figures")
     options, dm = cli.config, cli.datamodule
     if options.scenes < 1:
         raise ConfigError(f"--scenes {options.scenes}: expected an integer >= 1")
@@ -313,13 +316,26 @@ def user_error(error: BaseException) -> BaseException | None:
 
 def print_usage() -> None:
     """``safecast --help``: every command with its one-line purpose."""
-    table = Table(title="usage: safecast <command> [--help] [options]", show_header=False)
-    purposes = dict(LIGHTNING_COMMANDS)
-    for name, command in COMMANDS.items():
-        purposes[name] = " ".join((command.__doc__ or "").split("\n\n")[0].split())
-    for name, purpose in purposes.items():
+    title = escape("usage: safecast <command> [--help] [options]   (safecast --version)")
+    table = Table(title=title, show_header=False)
+    for name, purpose in purposes().items():
         table.add_row(name, purpose)
     console.print(table)
+
+
+def purposes() -> dict[str, str]:
+    """Every command and the first sentence of its docstring."""
+    found = dict(LIGHTNING_COMMANDS)
+    for name, command in COMMANDS.items():
+        found[name] = " ".join((command.__doc__ or "").split("\n\n")[0].split())
+    return found
+
+
+def unknown_command(name: str) -> str:
+    """The line for a command that does not exist, with the nearest one when there is one."""
+    near = difflib.get_close_matches(name, list(purposes()), n=1, cutoff=0.6)
+    hint = f" (did you mean {near[0]}?)" if near else ""
+    return f"unknown command {name!r}{hint}; safecast --help lists them"
 
 
 def dispatch(argv: list[str]) -> None:
@@ -328,12 +344,17 @@ def dispatch(argv: list[str]) -> None:
     logging.basicConfig(
         level=logging.INFO, format="%(message)s", handlers=[RichHandler(console=console)]
     )
+    if argv and argv[0] == "--version":
+        console.print(f"safecast {safecast.__version__}", highlight=False)
+        return
     if argv and argv[0] in LIGHTNING_COMMANDS:
         lightning_cli(argv)
         return
-    if not argv or argv[0] not in COMMANDS:
+    if not argv or argv[0] in ("-h", "--help"):
         print_usage()
-        raise SystemExit(0 if argv and argv[0] in ("-h", "--help") else 2)
+        raise SystemExit(0 if argv else 2)
+    if argv[0] not in COMMANDS:
+        raise ConfigError(unknown_command(argv[0]))
     COMMANDS[argv[0]](argv[1:])
 
 

@@ -111,7 +111,7 @@ def run_experiment(argv: list[str]) -> None:
     """The main job: fit (``--ckpt_path last`` resumes an interrupted one), test the best
     checkpoint beside constant velocity, print the table, write ``results.{json,md}``,
     ``best.ckpt`` and ``report.html``."""
-    cli = lightning_cli(argv, run=False)
+    cli = lightning_cli(argv, run=False, prog="safecast run")
     cli.datamodule.setup("test")  # an empty test split stops the job before it trains
     results, best = fit_and_test(cli, cli.config.get("ckpt_path"))
     horizons = cli.model.hparams.horizons_s

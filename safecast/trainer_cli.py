@@ -86,6 +86,7 @@ class SafeCastCLI(LightningCLI):
     def __init__(
         self, args: list[str], run: bool = True, labels: RunLabels | None = None,
         parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
+        prog: str = "safecast",
     ) -> None:  # fmt: skip
         self._argv = list(args)
         self._labels = labels
@@ -104,7 +105,7 @@ class SafeCastCLI(LightningCLI):
             args=args,
             run=run,
             save_config_kwargs={"overwrite": True},
-            parser_kwargs={"parser_mode": "omegaconf+"},
+            parser_kwargs={"parser_mode": "omegaconf+", "prog": prog},
         )
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
@@ -301,19 +302,21 @@ def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> 
 
 
 def lightning_cli(
-    argv: list[str], run: bool = True, labels: RunLabels | None = None
+    argv: list[str], run: bool = True, labels: RunLabels | None = None, prog: str = "safecast"
 ) -> SafeCastCLI:
     """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
-    its loggers."""
-    return SafeCastCLI(argv, run=run, labels=labels)
+    its loggers; ``prog`` names the command in its usage text."""
+    return SafeCastCLI(argv, run=run, labels=labels, prog=prog)
 
 
-def tool_cli(argv: list[str], arguments: Callable[[LightningArgumentParser], None]) -> SafeCastCLI:
+def tool_cli(
+    argv: list[str], arguments: Callable[[LightningArgumentParser], None], prog: str
+) -> SafeCastCLI:
     """The command line of a data or model tool (``data-stats``, ``plot-sample``, ``figures``):
     the experiment's own options, configs read exactly as ``fit`` reads them (the SUMO default
     dataset when none names a DataModule), plus the tool's (``arguments`` adds them), in one
     parser; the model's and data's time bases are not checked against each other."""
-    return SafeCastCLI(argv, run=False, tool=arguments)
+    return SafeCastCLI(argv, run=False, tool=arguments, prog=prog)
 
 
 def parsed_options(argv: list[str]) -> dict[str, Any]:

@@ -204,6 +204,30 @@ def test_help_lists_every_command_with_its_purpose(capsys) -> None:
     printed = " ".join(capsys.readouterr().out.split())
     for name in (*LIGHTNING_COMMANDS, *COMMANDS):
         assert name in printed
+    assert "usage: safecast <command> [--help] [options]" in printed
+
+
+def test_version_and_an_unknown_command(capsys) -> None:
+    import safecast
+
+    main(["--version"])
+    assert capsys.readouterr().out.strip() == f"safecast {safecast.__version__}"
+    assert safecast.__version__ not in ("", "unknown")
+    with pytest.raises(SystemExit) as stop:
+        main(["fitt"])
+    assert stop.value.code == 2
+    text = " ".join(capsys.readouterr().out.split())
+    assert text == "error: unknown command 'fitt' (did you mean fit?); safecast --help lists them"
+    with pytest.raises(SystemExit):
+        main(["xyzzy"])
+    assert "did you mean" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", ["run", "data-stats", "figures", "plot-sample"])
+def test_usage_names_the_command(command: str, capsys) -> None:
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    assert capsys.readouterr().out.startswith(f"usage: safecast {command} ")
 
 
 @pytest.mark.slow

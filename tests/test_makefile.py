@@ -1,4 +1,4 @@
-"""The Makefile's recipes report failure: a failing benchmark fails ``make bench``."""
+"""The Makefile: a failing benchmark fails ``make bench``; ``make`` alone lists the targets."""
 
 from __future__ import annotations
 
@@ -26,3 +26,13 @@ def test_a_failing_benchmark_fails_make_bench(tmp_path: Path) -> None:
     )  # fmt: skip
     assert done.returncode != 0, done.stdout
     assert "benchmark output" in (tmp_path / "benchmarks" / "results.md").read_text()
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make on this machine")
+def test_make_help_lists_every_documented_target(tmp_path: Path) -> None:
+    done = subprocess.run(["make", "-f", str(REPO / "Makefile")], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    listed = [line.split()[1] for line in done.stdout.splitlines()]
+    assert {"run", "test", "test-all", "lint", "bench", "sim2real", "help"} <= set(listed)
+    assert not (tmp_path / ".venv").exists()  # help installs nothing

@@ -1,0 +1,59 @@
+"""Every ``safecast`` command shown in the README's and the docs' shell blocks still parses:
+the LightningCLI-based ones with ``--print_config`` (nothing is built or run), the others with
+``--help``, each of whose options must be one the command offers."""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from safecast.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
+PRINT_CONFIG = {"fit", "validate", "test", "predict", "run", "data-stats", "plot-sample", "figures"}
+"""Commands whose parser is LightningCLI's: ``--print_config`` parses every option and stops."""
+
+
+def shell_commands(path: Path) -> list[str]:
+    """The ``safecast …`` lines of ``path``'s bash blocks, continuations joined, comments cut."""
+    found = []
+    for block in re.findall(r"```bash\n(.*?)```", path.read_text(), flags=re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.split(" #")[0].strip()
+            if line.startswith("safecast ") and "<" not in line:
+                found.extend(part.strip() for part in line.split(";"))
+    return found
+
+
+COMMANDS = sorted({(p.relative_to(REPO).as_posix(), c) for p in DOCS for c in shell_commands(p)})
+
+
+def test_the_docs_show_commands() -> None:
+    assert len(COMMANDS) >= 15
+    assert {c.split()[1] for _, c in COMMANDS} >= {"fit", "test", "run", "cv", "export"}
+
+
+@pytest.mark.parametrize(("doc", "command"), COMMANDS, ids=[c for _, c in COMMANDS])
+def test_documented_command_parses(doc: str, command: str, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(REPO)
+    argv = shlex.split(command)[1:]
+    if argv == ["--version"]:
+        main(argv)
+        assert capsys.readouterr().out.startswith("safecast ")
+        return
+    check = "--print_config" if argv[0] in PRINT_CONFIG else "--help"
+    try:
+        main([*argv, check])
+        code = 0
+    except SystemExit as stop:
+        code = stop.code
+    out = capsys.readouterr().out
+    assert code in (0, None), f"{doc}: {command}\n{out[-2000:]}"
+    if check == "--help":
+        offered = set(re.findall(r"--[\w.]+", out))
+        typed = {a.split("=")[0] for a in argv if a.startswith("--")}
+        assert typed <= offered | {"--config"}, f"{doc}: {command}: {typed - offered}"
