@@ -77,14 +77,15 @@ sim2real: $(STAMP)
 			--ckpt_path $$ckpt || exit 1; \
 	done
 
-## The fast tier (about a minute): every test not marked slow.
+## The fast tier (about a minute): every test not marked slow, on 2 pytest workers.
 test: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -q -m "not slow"
+	WANDB_MODE=offline $(BIN)/python -m pytest -q -m "not slow" -n 2 --dist loadfile
 
 ## Both tiers (what CI runs, several minutes): training, subprocesses, SUMO, ONNX, the browser;
 ## the property tests at 100 examples; the 15 slowest tests printed.
 test-all: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -q --hypothesis-profile=thorough --durations=15
+	WANDB_MODE=offline $(BIN)/python -m pytest -q --hypothesis-profile=thorough --durations=15 \
+		-n 2 --dist loadfile
 
 ## ruff check and ruff format --check (CI runs it before the tests).
 lint: $(STAMP)

@@ -10,7 +10,7 @@ trainer:
   callbacks:
   - class_path: safecast.prediction.PredictionWriter
     init_args:
-      output_dir: /tmp/pytest-of-root/pytest-7/test_predict_keeps_same_named_0/pred
+      output_dir: /tmp/pytest-of-root/pytest-12/popen-gw0/test_predict_keeps_same_named_0/pred
       apolloscape: false
       overwrite: true
   fast_dev_run: false
@@ -78,8 +78,8 @@ data:
   class_path: safecast.data.NGSIMDataModule
   init_args:
     paths:
-    - /tmp/pytest-of-root/pytest-7/test_predict_keeps_same_named_0/a/rec.txt
-    - /tmp/pytest-of-root/pytest-7/test_predict_keeps_same_named_0/b/rec.txt
+    - /tmp/pytest-of-root/pytest-12/popen-gw0/test_predict_keeps_same_named_0/a/rec.txt
+    - /tmp/pytest-of-root/pytest-12/popen-gw0/test_predict_keeps_same_named_0/b/rec.txt
     window: null
     batch_size: 128
     num_workers: 0
@@ -89,7 +89,7 @@ data:
     - 0.1
     - 0.2
     max_samples: null
-    cache_dir: /tmp/pytest-of-root/pytest-7/test_predict_keeps_same_named_0/cache
+    cache_dir: /tmp/pytest-of-root/pytest-12/popen-gw0/test_predict_keeps_same_named_0/cache
     folds: null
     fold: 0
     val_fraction: 0.1

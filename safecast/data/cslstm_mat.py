@@ -32,6 +32,7 @@ naming the file.
 
 from __future__ import annotations
 
+import faulthandler
 import multiprocessing
 import re
 from concurrent.futures import ProcessPoolExecutor
@@ -87,10 +88,13 @@ def _loadmat_isolated(path: Path) -> dict[str, Any]:
     """``scipy.io.loadmat(path)`` in a forked child process. scipy's MATLAB-5 reader can crash
     the interpreter (SIGSEGV in its compiled code) on a damaged file instead of raising — one
     flipped bit in a variable's tag does it — so it runs where a crash is only a dead child,
-    reported as an error naming the file. The arrays come back pickled."""
+    reported as an error naming the file (its fault handler is off: the crash is expected and
+    reported, not a traceback to print). The arrays come back pickled."""
     context = multiprocessing.get_context("fork")
     try:
-        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        with ProcessPoolExecutor(
+            max_workers=1, mp_context=context, initializer=faulthandler.disable
+        ) as pool:
             return pool.submit(scipy.io.loadmat, path).result()
     except BrokenProcessPool:
         raise DataFormatError(
