@@ -35,12 +35,3 @@ def mirror(batch: dict[str, Tensor], flip: Tensor) -> dict[str, Tensor]:
     )  # fmt: skip
     out["lat_maneuver"] = torch.where(flip, swapped, lat)
     return out
-
-
-def random_mirror(batch: dict[str, Tensor], probability: float) -> dict[str, Tensor]:
-    """Mirror each sample with ``probability`` (draws from the global torch RNG, which the
-    training loop reseeds every epoch)."""
-    if probability <= 0:
-        return batch
-    flip = torch.rand(batch["hist"].shape[0], device=batch["hist"].device) < probability
-    return mirror(batch, flip)

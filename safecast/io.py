@@ -78,7 +78,22 @@ def check_checkpoint(path: str | Path, option: str) -> dict[str, Any]:
         raise ConfigError(f"{option} {path} is not a checkpoint file ({first})") from None
     if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
         raise ConfigError(f"{option} {path} is not a Lightning checkpoint (no state_dict)")
+    hparams = checkpoint.get("hyper_parameters") or {}
+    nested = hparams.get("model") if isinstance(hparams.get("model"), dict) else {}
+    removed = [f"model.{k}" for k in REMOVED_OPTIONS if k in hparams]
+    removed += [f"model.model.{k}" for k in REMOVED_MODEL_OPTIONS if k in nested]
+    if removed:
+        raise ConfigError(
+            f"{option} {path} was written by safecast 0.1 with options removed in 0.2.0 "
+            f"({', '.join(removed)}; see CHANGELOG.md): retrain it with this version"
+        )
     return checkpoint
+
+
+REMOVED_OPTIONS = ("mse_weight", "type_weights", "mirror_prob", "ema_decay", "swa_cycles")
+"""``SafeCastModule`` options removed in 0.2.0 (measured, not adopted: docs/options.md)."""
+REMOVED_MODEL_OPTIONS = ("type_heads",)
+"""``SafeCastConfig`` options removed in 0.2.0."""
 
 
 def cache_root() -> Path:

@@ -20,10 +20,9 @@ from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_war
 from torch import Tensor, nn
 
 from safecast import losses
-from safecast.augment import mirror, random_mirror
+from safecast.augment import mirror
 from safecast.baselines import ConstantVelocity
-from safecast.callbacks import CycleWeightAverage, RSSEstimation, WeightEMA
-from safecast.data.contract import NUM_AGENT_TYPES
+from safecast.callbacks import RSSEstimation
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.errors import ConfigError, TrainingError, require
 from safecast.forecast import Forecast, PointForecast
@@ -66,9 +65,6 @@ class SafeCastModule(L.LightningModule):
         pretrain_epochs: epochs trained with the masked MSE of the ground-truth mode's means
             before switching to NLL + maneuver cross-entropy.
         maneuver_weight: weight of the maneuver cross-entropy beside the NLL.
-        mse_weight: after pre-training, weight of the ground-truth mode's masked MSE added to
-            its NLL (the paper combines the two criteria without giving a weight); 0 = the NLL
-            alone.
         restart_epochs: CosineAnnealingWarmRestarts period T_0 in epochs.
         rate_hz: model rate of the future points (5 Hz highway, 2 Hz ApolloScape).
         horizons_s: horizons reported as RMSE (seconds ahead).
@@ -79,13 +75,6 @@ class SafeCastModule(L.LightningModule):
             :class:`TrainingError` naming the batch's recordings, vehicles and frames;
             ``"skip"`` skips that batch's update, counts it (``train/skipped_batches``) and
             warns. (Skipping is for single-process runs: under DDP every rank must step.)
-        type_weights: per-sample training-loss weight by the target's agent type, one per
-            ``AgentType`` code (PAD, small vehicle, big vehicle, pedestrian, bicycle, other);
-            None = every sample alike; ``"wsade"`` = ApolloScape's WSADE class weights over the
-            training split's class frequencies (``losses.benchmark_type_weights``), so the loss
-            weighs the classes as the benchmark's metric does.
-        mirror_prob: probability that a training sample is mirrored about the target's
-            direction of travel (``safecast.augment``; 0 = no augmentation).
         point_forecast: the trajectory that validation/test RMSE, ADE and FDE score and
             ``predict``'s challenge file submits: ``"mode"`` (the most probable mode, the paper's
             protocol; default) or ``"mixture_mean"`` (Σ_m P(m) μ_m; ``apolloscape.yaml``'s
@@ -94,9 +83,6 @@ class SafeCastModule(L.LightningModule):
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
-        ema_decay: validate, checkpoint and test an exponential moving average of the weights
-            with this per-step decay, started after the pre-training epochs
-            (``callbacks.WeightEMA``); None = the weights as trained (the paper).
         test_time_mirror: validation, test and ``predict`` forecast the average
             (``Forecast.average``) of the network's forecast of the scene and of its mirror image
             (``augment.mirror``, mapped back: ``Forecast.mirrored``), at twice the inference cost;
@@ -106,10 +92,6 @@ class SafeCastModule(L.LightningModule):
             (``Forecast.average``, each with ``test_time_mirror`` when set): an ensemble at
             ``len + 1`` times the inference cost. An evaluation option: ``fit`` refuses it, and
             ``export`` writes this module's own network only. Empty = the network alone.
-        swa_cycles: validate, checkpoint and test the equal-weight average of the weights at
-            the ends of the last ``swa_cycles`` cosine cycles (stochastic weight averaging,
-            ``callbacks.CycleWeightAverage``); None = the weights as trained (the paper). Not
-            with ``ema_decay``.
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
@@ -125,7 +107,6 @@ class SafeCastModule(L.LightningModule):
         lr: float = 1e-3,
         pretrain_epochs: int = 1,
         maneuver_weight: float = 1.0,
-        mse_weight: float = 0.0,
         restart_epochs: int = 5,
         rate_hz: float = 5.0,
         horizons_s: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0),
@@ -133,27 +114,16 @@ class SafeCastModule(L.LightningModule):
         per_type_metrics: bool = False,
         nonfinite_loss: Literal["raise", "skip"] = "raise",
         init_checkpoint: str | None = None,
-        type_weights: tuple[float, ...] | Literal["wsade"] | None = None,
-        mirror_prob: float = 0.0,
         point_forecast: PointForecast = "mode",
-        ema_decay: float | None = None,
-        swa_cycles: int | None = None,
         test_time_mirror: bool = False,
         ensemble_members: tuple[str, ...] = (),
     ) -> None:
         super().__init__()
         require(lr > 0, "model.lr", lr, "> 0")
-        require(0 <= mirror_prob <= 1, "model.mirror_prob", mirror_prob, "in [0, 1]")
-        if ema_decay is not None:
-            require(0 < ema_decay < 1, "model.ema_decay", ema_decay, "in (0, 1) or null")
-        if swa_cycles is not None:
-            require(swa_cycles >= 1, "model.swa_cycles", swa_cycles, "an integer >= 1 or null")
-            require(ema_decay is None, "model.swa_cycles", swa_cycles, "null with an ema_decay")
         require(
             point_forecast in ("mode", "mixture_mean"), "model.point_forecast", point_forecast,
             "'mode' or 'mixture_mean'",
         )  # fmt: skip
-        require(mse_weight >= 0, "model.mse_weight", mse_weight, ">= 0")
         require(pretrain_epochs >= 0, "model.pretrain_epochs", pretrain_epochs, "an integer >= 0")
         require(restart_epochs >= 1, "model.restart_epochs", restart_epochs, "an integer >= 1")
         require(rate_hz > 0, "model.rate_hz", rate_hz, "> 0 Hz")
@@ -161,13 +131,6 @@ class SafeCastModule(L.LightningModule):
             nonfinite_loss in ("raise", "skip"), "model.nonfinite_loss", nonfinite_loss,
             "'raise' or 'skip'",
         )  # fmt: skip
-        fixed = type_weights is not None and type_weights != "wsade"
-        if fixed:
-            require(
-                len(type_weights) == NUM_AGENT_TYPES and min(type_weights) >= 0,
-                "model.type_weights", type_weights,
-                f"{NUM_AGENT_TYPES} weights >= 0, one per AgentType code (PAD first)",
-            )  # fmt: skip
         self.save_hyperparameters()
         self.skipped_batches = 0
         config = SafeCastConfig.from_dict(model) if isinstance(model, dict) else model
@@ -189,8 +152,6 @@ class SafeCastModule(L.LightningModule):
         )
         self.initialised = False
         self.scoring_rss: RSSParams | None = None
-        weights = torch.tensor(type_weights, dtype=torch.float32) if fixed else None
-        self.register_buffer("type_weights", weights, persistent=False)
         t_f = self.config.t_f
         self.references = nn.ModuleDict(
             {
@@ -222,22 +183,12 @@ class SafeCastModule(L.LightningModule):
         return getattr(self.net.config, "rss", None)
 
     def configure_callbacks(self) -> list[Callback]:
-        """``RSSEstimation`` when the RSS accelerations are estimated from the training split,
-        then ``WeightEMA`` or ``CycleWeightAverage`` when ``ema_decay`` or ``swa_cycles`` is set
-        (after, so it averages the estimate)."""
-        callbacks: list[Callback] = []
+        """``RSSEstimation`` when the RSS accelerations are estimated from the training split.
+        (Weight averaging is Lightning's own: add ``EMAWeightAveraging`` or
+        ``StochasticWeightAveraging`` to ``trainer.callbacks``.)"""
         if self.hparams.estimate_rss and self.rss is not None:
-            callbacks.append(RSSEstimation())
-        if self.hparams.ema_decay is not None:
-            callbacks.append(WeightEMA(self.hparams.ema_decay, self.hparams.pretrain_epochs))
-        if self.hparams.swa_cycles is not None:
-            callbacks.append(
-                CycleWeightAverage(
-                    self.hparams.restart_epochs, self.hparams.swa_cycles,
-                    self.hparams.pretrain_epochs,
-                )
-            )  # fmt: skip
-        return callbacks
+            return [RSSEstimation()]
+        return []
 
     def setup(self, stage: str) -> None:
         if stage in ("fit", "validate", "test"):
@@ -249,11 +200,6 @@ class SafeCastModule(L.LightningModule):
             )
         if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:
             self.load_initial_weights(self.hparams.init_checkpoint)
-        if stage == "fit" and self.hparams.type_weights == "wsade":
-            types = self.trainer.datamodule.train_target_types()
-            weights = losses.benchmark_type_weights(types)
-            self.type_weights = torch.tensor(weights, dtype=torch.float32)
-            rank_zero_info(f"loss weights per agent type (WSADE): {self.type_weights.tolist()}")
 
     def data_rss(self) -> RSSParams:
         """The RSS limits every forecast is scored by — the safety metrics' safe distances:
@@ -332,15 +278,12 @@ class SafeCastModule(L.LightningModule):
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor | None:
         pretraining = self.current_epoch < self.hparams.pretrain_epochs
-        batch = random_mirror(batch, self.hparams.mirror_prob)
         out = self.net(batch, (batch["lat_maneuver"], batch["lon_maneuver"]))
         parts = losses.forecast_loss(
             out,
             batch,
             nll=not pretraining,
             ce_weight=self.hparams.maneuver_weight,
-            type_weights=self.type_weights,
-            mse_weight=self.hparams.mse_weight,
         )
         size = batch["fut"].shape[0]
         if not torch.isfinite(parts["loss"]):
@@ -351,7 +294,7 @@ class SafeCastModule(L.LightningModule):
             rank_zero_warn(f"{message}; batch skipped ({self.skipped_batches} so far)")
             self.log("train/skipped_batches", float(self.skipped_batches), reduce_fx="max")
             return None
-        phase = "mse" if pretraining else "nll_mse" if self.hparams.mse_weight > 0 else "nll"
+        phase = "mse" if pretraining else "nll"
         self.log(f"train/{phase}", parts["traj"], batch_size=size)
         self.log("train/maneuver_ce", parts["ce"], batch_size=size)
         self.log("train/loss", parts["loss"], prog_bar=True, batch_size=size)

@@ -78,18 +78,6 @@ METHODS: dict[str, Method] = {
         "SafeCast (mean-velocity anchor for pedestrians)",
         (("model.model.anchor_velocity", "per_type"),),
     ),
-    "wsade_weights": Method(
-        "SafeCast (loss weighted to WSADE)",
-        (("model.type_weights", "wsade"),),
-    ),
-    "type_heads": Method("SafeCast (per-type output layer)", (("model.model.type_heads", "true"),)),
-    "mse_nll": Method("SafeCast (NLL + MSE after pre-training)", (("model.mse_weight", "1.0"),)),
-    "mse_nll_01": Method(
-        "SafeCast (NLL + 0.1 MSE after pre-training)", (("model.mse_weight", "0.1"),)
-    ),
-    "mirror": Method("SafeCast (mirroring, p = 0.5)", (("model.mirror_prob", "0.5"),)),
-    "ema": Method("SafeCast (weight EMA, decay 0.99)", (("model.ema_decay", "0.99"),)),
-    "ema_slow": Method("SafeCast (weight EMA, decay 0.998)", (("model.ema_decay", "0.998"),)),
     "partial_targets": Method(
         "SafeCast (+ partial-window training targets)",
         (("data.init_args.train_targets", "partial"),),

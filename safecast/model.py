@@ -96,9 +96,6 @@ class SafeCastConfig:
     type is in ``anchor_mean_types`` (pedestrians by default, whose 2 Hz positions jitter
     most) and the last two points for the others.
 
-    ``type_heads`` (not in the paper, off by default): the decoder's output layer gets a
-    residual per target agent type (``ManeuverDecoder``), zero at initialisation.
-
     ``ablation`` switches the named component off (``"G"``: none): the components' booleans
     left unset (None) are resolved from it in ``__post_init__``; a boolean may also be set
     directly, but setting true the one the ablation switches off is an error.
@@ -131,7 +128,6 @@ class SafeCastConfig:
     cv_anchor: bool = True
     anchor_velocity: Literal["last", "mean", "per_type"] = "last"
     anchor_mean_types: tuple[int, ...] = (int(AgentType.PEDESTRIAN),)
-    type_heads: bool = False
     dropout: float = 0.1
     guf_sigma_init: float = 0.1
     d_close: float = D_CLOSE
@@ -237,7 +233,6 @@ class SafeCast(nn.Module):
             c.dec_mlp_hidden,
             c.multimodal,
             c.disp_scale,
-            NUM_AGENT_TYPES if c.type_heads else 0,
         )
 
     def set_rss(self, params: RSSParams) -> None:
@@ -261,12 +256,11 @@ class SafeCast(nn.Module):
             rss = hist.new_zeros(*hist.shape[:3], RSS_DIM)
         pos = hist[..., :2]
         target_valid = mask[:, :, 0]
-        types = batch["agent_type"][:, 0]
         if c.variant == "small":
             (f_t,) = self._graph_streams(
                 [(self.merged_gat, torch.cat((nodes, rss), -1), c.d_close)], pos, mask
             )
-            return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes, types)
+            return self.decoder(self.fusion(f_t, target_valid), self._anchor(batch), modes)
         encoders = []
         if c.use_intention:
             encoders.append((self.intention_gat, nodes, c.d_close))
@@ -278,7 +272,7 @@ class SafeCast(nn.Module):
             target = torch.cat((nodes[:, :, 0], rss[:, :, 0]), -1)
             f_t = self.temporal_encoder(target, target_valid)
         fused = self.fusion(f_is, target_valid, f_t)
-        return self.decoder(fused, self._anchor(batch), modes, types)
+        return self.decoder(fused, self._anchor(batch), modes)
 
     def _graph_streams(
         self, encoders: list[tuple[UncertaintyGAT, Tensor, float]], pos: Tensor, mask: Tensor

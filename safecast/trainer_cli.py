@@ -234,7 +234,7 @@ class SafeCastCLI(LightningCLI):
             section.ckpt_path = ckpt_path = self._find_last(section, subcommand)
             if ckpt_path is None:
                 return
-        elif ckpt_path not in NAMED_CHECKPOINTS:
+        if ckpt_path not in NAMED_CHECKPOINTS:
             check_checkpoint(ckpt_path, "--ckpt_path")
         self.options = run_options(section)
         given = self._command_line_model_options(section)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from safecast.augment import mirror, random_mirror
+from safecast.augment import mirror
 from safecast.data.contract import LatManeuver
 from safecast.safety import RSSParams
 from safecast.safety.rss import rss_node_features
@@ -45,12 +45,6 @@ def test_mirror_keeps_the_rss_features() -> None:
         rss_node_features(flipped["hist"], mask, no_lanes, params),
         rss_node_features(batch["hist"], mask, no_lanes, params),
     )
-
-
-def test_random_mirror_probability_bounds() -> None:
-    batch = make_batch(b=6)
-    assert random_mirror(batch, 0.0) is batch
-    torch.testing.assert_close(random_mirror(batch, 1.0)["fut"][..., 0], -batch["fut"][..., 0])
 
 
 def test_mirrored_forecast_scores_the_mirrored_future_alike_and_is_an_involution() -> None:

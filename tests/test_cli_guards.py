@@ -14,6 +14,7 @@ import yaml
 from safecast import losses
 from safecast.cli import main
 from safecast.errors import ConfigError
+from safecast.lit import SafeCastModule
 from safecast.trainer_cli import lightning_cli
 from tests.tiny_config import write_tiny_config
 
@@ -285,3 +286,12 @@ def test_a_file_that_is_no_checkpoint_is_named(trained: Path, tmp_path: Path, ca
     for command in ("test", "fit"):
         argv = [command, "--config", str(trained), "--ckpt_path", str(tmp_path / "notes.ckpt")]
         assert "notes.ckpt is not a checkpoint file" in _fails(argv, capsys)
+
+
+def test_a_checkpoint_with_options_removed_since_is_named(tmp_path: Path, capsys) -> None:
+    module = SafeCastModule()
+    hparams = {**dict(module.hparams), "ema_decay": 0.99}
+    old = tmp_path / "old.ckpt"
+    torch.save({"state_dict": module.state_dict(), "hyper_parameters": hparams}, old)
+    text = _fails(["test", "--config", "experiments/sumo.yaml", "--ckpt_path", str(old)], capsys)
+    assert "removed in 0.2.0 (model.ema_decay" in text and "retrain" in text

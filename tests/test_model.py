@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 import torch
 from torch.distributions import MultivariateNormal
 
 from safecast.forecast import Forecast
-from safecast.lit import SafeCastModule
 from safecast.losses import (
     bivariate_nll,
     forecast_loss,
@@ -153,17 +151,6 @@ def test_every_parameter_gets_a_gradient() -> None:
     loss.backward()
     missing = [n for n, p in net.named_parameters() if p.grad is None or not p.grad.abs().sum()]
     assert not missing
-
-
-def test_type_heads_train_the_targets_types_only() -> None:
-    torch.manual_seed(0)
-    net = SafeCast(SafeCastConfig(type_heads=True))
-    batch = make_batch(b=6, n=6)
-    batch["agent_type"][:, 0] = torch.tensor([1, 1, 3, 3, 3, 1])
-    forecast_loss(net(batch), batch)["loss"].backward()
-    grad = net.decoder.type_weight.grad.abs().sum((1, 2))
-    assert (grad > 0).tolist() == [False, True, False, True, False, False]
-    assert "type_weight" not in dict(SafeCast(SafeCastConfig()).decoder.named_parameters())
 
 
 def test_config_ablation_letters_and_round_trip() -> None:
@@ -345,62 +332,6 @@ def test_per_type_anchor_smooths_only_the_chosen_types() -> None:
     torch.testing.assert_close(bikes_too[2], mean[2])
     with pytest.raises(ValueError, match="anchor_mean_types"):
         SafeCastConfig(anchor_velocity="per_type", anchor_mean_types=(0,))
-
-
-def test_type_weights_weigh_each_sample_by_its_target_type() -> None:
-    from safecast.losses import forecast_loss
-
-    batch = make_batch(b=4)
-    batch["agent_type"][:, 0] = torch.tensor([1, 3, 3, 4])
-    out = model(multimodal=False).eval()(batch)
-    per_sample = [
-        forecast_loss(
-            out.rows(slice(i, i + 1)),
-            {k: v[i : i + 1] for k, v in batch.items()},
-            nll=False,
-        )["traj"]
-        for i in range(4)
-    ]
-    weights = torch.tensor([0.0, 0.5, 0.0, 2.0, 1.0, 0.0])
-    weighted = forecast_loss(out, batch, nll=False, type_weights=weights)["traj"]
-    valid = batch["fut_mask"].sum(1).float()
-    w = weights[batch["agent_type"][:, 0]] * valid
-    expected = sum(w[i] * per_sample[i] for i in range(4)) / w.sum()
-    torch.testing.assert_close(weighted, expected)
-    ones = forecast_loss(out, batch, nll=False, type_weights=torch.ones(6))["traj"]
-    torch.testing.assert_close(ones, forecast_loss(out, batch, nll=False)["traj"])
-    with pytest.raises(ValueError, match="type_weights"):
-        SafeCastModule(type_weights=(1.0, 2.0))
-
-
-def test_mse_weight_adds_the_modes_mse_to_its_nll_after_pre_training() -> None:
-    batch = make_batch(b=4)
-    out = model().eval()(batch)
-    nll = forecast_loss(out, batch)
-    mse = forecast_loss(out, batch, nll=False)
-    both = forecast_loss(out, batch, mse_weight=0.5)
-    torch.testing.assert_close(both["traj"], nll["traj"] + 0.5 * mse["traj"])
-    torch.testing.assert_close(both["loss"] - both["traj"], nll["loss"] - nll["traj"])
-    pretraining = forecast_loss(out, batch, nll=False, mse_weight=0.5)
-    torch.testing.assert_close(pretraining["traj"], mse["traj"])
-    with pytest.raises(ValueError, match="mse_weight"):
-        SafeCastModule(mse_weight=-1.0)
-
-
-def test_benchmark_type_weights_weigh_classes_as_wsade() -> None:
-    from safecast.losses import benchmark_type_weights
-
-    types = np.array([1, 1, 1, 2, 3, 4, 4, 5])
-    weights = np.array(benchmark_type_weights(types))
-    per_sample = weights[types]
-    scored = types != 5
-    share = {
-        name: per_sample[np.isin(types, codes)].sum() / scored.sum()
-        for name, codes in {"vehicle": (1, 2), "pedestrian": (3,), "bicycle": (4,)}.items()
-    }
-    assert share == pytest.approx({"vehicle": 0.20, "pedestrian": 0.58, "bicycle": 0.22})
-    assert weights[0] == 0 and weights[5] == 0 and weights[1] == weights[2]
-    assert benchmark_type_weights(np.array([1, 2]))[3] == 0.0  # no pedestrians: weight 0
 
 
 @pytest.mark.parametrize("network", ["safecast", "small", "cslstm"])

@@ -231,28 +231,6 @@ def test_decoder_modes_follow_their_maneuver_condition() -> None:
     assert torch.equal(lat_oh.argmax(1) * 3 + lon_oh.argmax(1), torch.arange(9))
 
 
-def test_decoder_type_residual_starts_at_zero_and_acts_per_type() -> None:
-    torch.manual_seed(0)
-    shared = ManeuverDecoder(16, t_f=3)
-    typed = ManeuverDecoder(16, t_f=3, n_types=6)
-    assert typed.load_state_dict(shared.state_dict(), strict=False).missing_keys == [
-        "type_weight",
-        "type_bias",
-    ]
-    f, types = torch.randn(4, 16), torch.tensor([1, 3, 3, 4])
-    torch.testing.assert_close(typed(f, types=types).traj, shared(f).traj)
-    with torch.no_grad():
-        typed.type_weight[3, 1] = 0.5
-        typed.type_bias[3, 0] = 1.0
-    out, ref = typed(f, types=types).traj, shared(f).traj
-    assert ((out - ref).abs().sum((1, 2, 3)) > 0).tolist() == [False, True, True, False]
-    modes = torch.tensor([0, 4, 8, 2])
-    one_mode = typed(f, modes=modes, types=types).traj[:, 0]
-    torch.testing.assert_close(one_mode, out[torch.arange(4), modes])
-    with pytest.raises(ValueError, match="types"):
-        typed(f)
-
-
 def test_most_probable_mode() -> None:
     traj = torch.arange(2 * 9, dtype=torch.float32).view(2, 9, 1, 1).expand(2, 9, 4, 5)
     out = Forecast(

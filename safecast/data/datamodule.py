@@ -309,15 +309,6 @@ class TrajectoryDataModule(L.LightningDataModule):
     def predict_dataloader(self) -> DataLoader:
         return self._loader("test", shuffle=False)
 
-    def train_target_types(self) -> np.ndarray:
-        """``AgentType`` code of every training sample's target (after ``max_samples``)."""
-        self._load()
-        train = self.datasets["train"]
-        types = [s.dense.vehicle_type[s.target] for s in self.sets]
-        return np.array(
-            [types[k][i] for k, i in zip(train.recording, train.local, strict=True)], np.int64
-        )
-
     def train_accelerations(self, min_speed: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
         """Longitudinal and lateral accelerations (m/s²) of the training split's targets.
 

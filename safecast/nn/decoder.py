@@ -52,11 +52,6 @@ class ManeuverDecoder(nn.Module):
     highway speed) keeps the LSTM in its unsaturated range — predicting O(100 m) positions
     directly, the decoder LSTM saturates early in training and the forecasts collapse to the
     batch mean. ``σ = exp(clamp(log σ))``, ``ρ = RHO_MAX · tanh(ρ̃)``.
-
-    ``n_types > 0`` (not in the paper) adds to the output layer a residual linear layer per
-    target agent type, ``W_k h + b_k`` for a target of type ``k``, zero at initialisation (the
-    model then starts as the shared layer's): each type may scale its displacements and
-    uncertainties apart from the others.
     """
 
     def __init__(
@@ -67,7 +62,6 @@ class ManeuverDecoder(nn.Module):
         mlp_hidden: int = 192,
         multimodal: bool = True,
         disp_scale: float = 4.0,
-        n_types: int = 0,
     ) -> None:
         super().__init__()
         self.t_f = t_f
@@ -82,21 +76,16 @@ class ManeuverDecoder(nn.Module):
         self.mlp_in = mlp(in_dim, mlp_hidden, lstm_hidden)
         self.lstm = nn.LSTM(lstm_hidden, lstm_hidden, batch_first=True)
         self.head = nn.Linear(lstm_hidden, 5)
-        self.type_weight = nn.Parameter(torch.zeros(n_types, 5, lstm_hidden)) if n_types else None
-        self.type_bias = nn.Parameter(torch.zeros(n_types, 5)) if n_types else None
 
     def forward(
         self,
         f: Tensor,
         anchor: Tensor | None = None,
         modes: Tensor | None = None,
-        types: Tensor | None = None,
     ) -> Forecast:
         """``f [B, C]`` → the forecast (``traj [B, M, T_f, 5]``, logits ``[B, 3]`` each).
 
-        ``anchor [B, T_f, 2]``, when given, is added to every mode's means; ``types [B]`` (the
-        targets' agent types) selects the per-type output residual and is required when the
-        decoder has one (``n_types > 0``).
+        ``anchor [B, T_f, 2]``, when given, is added to every mode's means.
         """
         b = f.shape[0]
         lat_logits = lon_logits = None
@@ -121,12 +110,6 @@ class ManeuverDecoder(nn.Module):
         h, _ = self.lstm(e[:, None].expand(-1, self.t_f, -1))
         raw = self.head(h)
         n_modes = h.shape[0] // b
-        if self.type_weight is not None:
-            if types is None:
-                raise ValueError("a decoder with per-type output layers needs the targets' types")
-            per_row = types.long().repeat_interleave(n_modes)
-            residual = torch.einsum("rth,roh->rto", h, self.type_weight[per_row])
-            raw = raw + residual + self.type_bias[per_row][:, None]
         mu = (raw[..., :2] * self.disp_scale).cumsum(1)
         if anchor is not None:
             mu = mu + anchor.repeat_interleave(n_modes, 0)
