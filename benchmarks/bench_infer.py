@@ -7,7 +7,7 @@ Eval mode, no autograd, all modes decoded (SafeCast 9, CS-LSTM 6), at ``--thread
 full model's p50/p99 latency on 100 single-sample batches (after 10 warm-up calls). The batches
 are the SUMO default's test batches (T_h = 16, agents padded per batch by ``collate``); any other
 source of contract batches can be timed with ``benchmark(model, batches)``. The full model is
-also exported to ONNX (``safecast.export``) and timed in onnxruntime on the same batches and
+also exported to ONNX (``safecast.runs.export``) and timed in onnxruntime on the same batches and
 threads.
 """
 
@@ -22,10 +22,10 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from safecast.baselines import ConstantVelocity
 from safecast.data import SUMODataModule, WindowConfig
-from safecast.model import SafeCast, SafeCastConfig, parameter_table
-from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
+from safecast.models.baselines import ConstantVelocity
+from safecast.models.cslstm import CSLSTM, CSLSTMConfig
+from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 
 
 def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
@@ -78,7 +78,7 @@ def benchmark_onnx(
 
     import onnxruntime as ort
 
-    from safecast.export import INPUTS, export_onnx
+    from safecast.runs.export import INPUTS, export_onnx
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "model.onnx"

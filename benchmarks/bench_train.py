@@ -18,8 +18,8 @@ from torch import Tensor
 
 from benchmarks.bench_infer import time_calls
 from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
-from safecast.lit import SafeCastModule
-from safecast.model import SafeCastConfig
+from safecast.models.safecast import SafeCastConfig
+from safecast.training.module import SafeCastModule
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 APOLLO = SHARED / "apolloscape" / "prediction_train"

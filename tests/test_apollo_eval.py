@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safecast.apollo_eval import evaluate, frame_positions, read_considered, read_points
 from safecast.cli import main
 from safecast.data.errors import DataFormatError
+from safecast.evaluation.apolloscape import evaluate, frame_positions, read_considered, read_points
 from tests.tiny_config import APOLLO, write_tiny_apollo_config
 
 
@@ -158,7 +158,7 @@ def _joined(paths: list[Path]) -> np.ndarray:
 @pytest.mark.slow
 @pytest.mark.skipif(not APOLLO.is_dir(), reason=f"shared ApolloScape files not found at {APOLLO}")
 def test_official_scores_equal_the_framework_wsade(tmp_path: Path) -> None:
-    from safecast.trainer_cli import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     config = write_tiny_apollo_config(tmp_path, tmp_path / "cache")
     main(["fit", "--config", str(config)])
@@ -167,7 +167,7 @@ def test_official_scores_equal_the_framework_wsade(tmp_path: Path) -> None:
     out = tmp_path / "pred"
     main([
         "predict", *data, "--ckpt_path", ckpt,
-        "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+        "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
         f"--trainer.callbacks.output_dir={out}", "--trainer.callbacks.apolloscape=true",
     ])  # fmt: skip
     cli = lightning_cli(data, run=False)
@@ -204,7 +204,7 @@ def _history_only_input_gives_a_result_for_every_considered_object(
     main([
         "predict", "--config", str(config), "--ckpt_path", ckpt,
         f"--data.init_args.paths=[{test_file.parent}]", "--data.init_args.history_only=true",
-        "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+        "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
         f"--trainer.callbacks.output_dir={out}", "--trainer.callbacks.apolloscape=true",
     ])  # fmt: skip
     result = read_points(out / "apolloscape" / "prediction_test_result.txt")

@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 import torch
 
+from safecast.core.contract import AgentType, LatManeuver, LonManeuver, collate
 from safecast.data.apolloscape import (
     COLUMNS,
     ApolloScapeDataModule,
@@ -17,12 +18,11 @@ from safecast.data.apolloscape import (
     full_windows,
     read_apolloscape,
 )
-from safecast.data.contract import AgentType, LatManeuver, LonManeuver, collate
 from safecast.data.dataset import make_sample
 from safecast.data.errors import DataFormatError
 from safecast.data.samples import file_splits
-from safecast.losses import forecast_loss
-from safecast.model import SafeCast, SafeCastConfig
+from safecast.models.safecast import SafeCast, SafeCastConfig
+from safecast.training.losses import forecast_loss
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "apolloscape" / "prediction_train"
 W = apollo_window()

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import torch
 
-from safecast.augment import mirror
-from safecast.data.contract import LatManeuver
+from safecast.core.augment import mirror
+from safecast.core.contract import LatManeuver
 from safecast.safety import RSSParams
 from safecast.safety.rss import rss_node_features
 from tests.test_model import make_batch
@@ -50,7 +50,7 @@ def test_mirror_keeps_the_rss_features() -> None:
 def test_mirrored_forecast_scores_the_mirrored_future_alike_and_is_an_involution() -> None:
     """Mirroring a forecast and the future together keeps the mixture NLL: μx and ρ flip sign
     with the left/right modes and logits swapped consistently."""
-    from safecast.forecast import Forecast
+    from safecast.core.forecast import Forecast
 
     g = torch.Generator().manual_seed(0)
     traj = torch.randn(3, 9, 4, 5, generator=g)
@@ -72,7 +72,7 @@ def test_mirrored_forecast_scores_the_mirrored_future_alike_and_is_an_involution
 def test_test_time_mirror_forecast_is_mirror_equivariant() -> None:
     """``model.test_time_mirror``: the forecast of the mirrored scene is the mirror image of the
     scene's forecast (a single pass of an untrained network is not)."""
-    from safecast.lit import SafeCastModule
+    from safecast.training.module import SafeCastModule
 
     batch = make_batch(b=5)
     flip = torch.ones(5, dtype=torch.bool)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from safecast import blocking
-from safecast import model as model_module
-from safecast.blocking import in_batch_blocks, samples_per_block
-from safecast.model import SafeCast, SafeCastConfig
+from safecast.core import blocking
+from safecast.core.blocking import in_batch_blocks, samples_per_block
+from safecast.models import safecast as model_module
+from safecast.models.safecast import SafeCast, SafeCastConfig
 from safecast.nn import UncertaintyGAT, dig_adjacency
 from safecast.nn.graphs import target_neighbourhood_first
 from safecast.safety.params import RSSParams

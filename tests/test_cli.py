@@ -11,9 +11,9 @@ import torch
 import yaml
 
 from safecast.cli import main
-from safecast.metrics import HorizonRMSE
-from safecast.prediction import to_dataset_frame
+from safecast.evaluation.metrics import HorizonRMSE
 from safecast.safety.params import RSSParams
+from safecast.training.prediction import to_dataset_frame
 from tests.tiny_config import write_tiny_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -64,7 +64,7 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     pred_dir = tmp_path / "pred"
     main([
         "predict", "--config", str(config), "--ckpt_path", str(last),
-        "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+        "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
         f"--trainer.callbacks.output_dir={pred_dir}",
     ])  # fmt: skip
     saved = np.load(pred_dir / "predictions.npz")
@@ -76,7 +76,7 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     assert np.allclose(back, saved["traj_dataset"], atol=1e-3)
 
     # The logged test RMSE equals a recomputation from the saved predictions.
-    from safecast.cli import lightning_cli
+    from safecast.cli.main import lightning_cli
 
     cli = lightning_cli(["--config", str(config)], run=False)
     cli.datamodule.setup("test")
@@ -104,7 +104,7 @@ def test_params_prints_both_variants(capsys: pytest.CaptureFixture[str]) -> None
 
 
 def test_results_files(tmp_path: Path) -> None:
-    from safecast.report import write_results
+    from safecast.reporting.tables import write_results
 
     values = {f"rmse_{h}s": float(h) for h in range(1, 6)} | {"rmse_avg": 3.0}
     as_json, as_md = write_results(
@@ -121,7 +121,7 @@ def test_results_files(tmp_path: Path) -> None:
     ids="+".join,
 )  # fmt: skip
 def test_every_experiment_config_parses(configs: list[str]) -> None:
-    from safecast.cli import lightning_cli
+    from safecast.cli.main import lightning_cli
 
     argv = [a for c in configs for a in ("--config", str(REPO / "experiments" / f"{c}.yaml"))]
     cli = lightning_cli(argv, run=False)
@@ -196,7 +196,7 @@ def test_bad_configs_stop_with_one_error(content: str, message: str, tmp_path: P
 
 
 def test_help_lists_every_command_with_its_purpose(capsys) -> None:
-    from safecast.cli import COMMANDS, LIGHTNING_COMMANDS
+    from safecast.cli.main import COMMANDS, LIGHTNING_COMMANDS
 
     with pytest.raises(SystemExit) as exit_info:
         main(["--help"])
@@ -244,7 +244,8 @@ def test_predict_keeps_same_named_recordings_apart_and_never_overwrites(
             "--data.paths", paths]  # fmt: skip
     out = tmp_path / "pred"
     predict = ["predict", *data, "--untrained", "true", "--trainer.logger", "false",
-               "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+               "--trainer.default_root_dir", str(tmp_path / "run"),
+               "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
                f"--trainer.callbacks.output_dir={out}"]  # fmt: skip
     main(predict)
     saved = dict(np.load(out / "predictions.npz"))

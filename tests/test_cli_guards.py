@@ -11,11 +11,11 @@ import pytest
 import torch
 import yaml
 
-from safecast import losses
 from safecast.cli import main
-from safecast.errors import ConfigError
-from safecast.lit import SafeCastModule
-from safecast.trainer_cli import lightning_cli
+from safecast.core.errors import ConfigError
+from safecast.training import losses
+from safecast.training.cli import lightning_cli
+from safecast.training.module import SafeCastModule
 from tests.tiny_config import write_tiny_config
 
 
@@ -267,7 +267,7 @@ def test_ensemble_members_from_the_command_line(trained: Path, tmp_path: Path) -
     assert set(both) == set(alone) and both["test/rmse_avg"] != alone["test/rmse_avg"]
     out = tmp_path / "pred"
     main(["predict", *common, "--model.ensemble_members", f"[{second}]",
-          "--trainer.callbacks+=safecast.prediction.PredictionWriter",
+          "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
           f"--trainer.callbacks.output_dir={out}"])  # fmt: skip
     assert (out / "predictions.npz").is_file()
 

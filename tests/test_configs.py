@@ -9,7 +9,7 @@ import pytest
 from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import OmegaConf
 
-from safecast.experiment import load_config, merged_configs
+from safecast.runs.experiment import load_config, merged_configs
 from tests.tiny_config import REPO
 
 DATASETS = ("sumo", "ngsim", "highd", "mocad", "apolloscape", "sim2real")
@@ -17,7 +17,7 @@ DATASETS = ("sumo", "ngsim", "highd", "mocad", "apolloscape", "sim2real")
 
 @pytest.mark.parametrize("name", DATASETS)
 def test_dataset_config_includes_base_and_moves_every_path(name: str, tmp_path: Path) -> None:
-    from safecast.trainer_cli import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     config = REPO / "experiments" / f"{name}.yaml"
     assert OmegaConf.load(config)["config"] == "base.yaml"

@@ -9,17 +9,17 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from safecast.baselines import constant_velocity
-from safecast.data.contract import LonManeuver
-from safecast.forecast import Forecast, lon_labels_for
-from safecast.losses import (
+from safecast.core.contract import LonManeuver
+from safecast.core.forecast import Forecast, lon_labels_for
+from safecast.evaluation.metrics import ManeuverAccuracy
+from safecast.models.baselines import constant_velocity
+from safecast.models.cslstm import CSLSTM, FOOT, CSLSTMConfig, social_grid_cells
+from safecast.models.safecast import parameter_table
+from safecast.training.losses import (
     bivariate_nll,
     forecast_loss,
     maneuver_ce,
 )
-from safecast.metrics import ManeuverAccuracy
-from safecast.model import parameter_table
-from safecast.nn.cslstm import CSLSTM, FOOT, CSLSTMConfig, social_grid_cells
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

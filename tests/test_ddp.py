@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from safecast.cli import main
-from safecast.trainer_cli import lightning_cli
+from safecast.training.cli import lightning_cli
 from tests.tiny_config import REPO, write_tiny_config
 
 pytestmark = pytest.mark.slow
@@ -57,7 +57,7 @@ def test_two_process_predict_writes_every_sample_once(tmp_path: Path, sumo_cache
     config = write_tiny_config(tmp_path, sumo_cache)
     main(["fit", "--config", str(config)])
     ckpt = str(next((tmp_path / "out" / "checkpoints").glob("last*.ckpt")))
-    writer = ["--trainer.callbacks+=safecast.prediction.PredictionWriter"]
+    writer = ["--trainer.callbacks+=safecast.training.prediction.PredictionWriter"]
     main(["predict", "--config", str(config), "--ckpt_path", ckpt, *writer,
           f"--trainer.callbacks.output_dir={tmp_path / 'single'}"])  # fmt: skip
     command = [

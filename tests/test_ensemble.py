@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from safecast.augment import mirror
-from safecast.errors import ConfigError
-from safecast.forecast import Forecast
-from safecast.lit import SafeCastModule
-from safecast.model import SafeCastConfig
+from safecast.core.augment import mirror
+from safecast.core.errors import ConfigError
+from safecast.core.forecast import Forecast
+from safecast.models.safecast import SafeCastConfig
+from safecast.training.module import SafeCastModule
 from tests.test_model import make_batch
 
 

@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from safecast.cli import main
-from safecast.data.contract import collate
-from safecast.lit import SafeCastModule
+from safecast.core.contract import collate
 from safecast.safety import RSSParams
+from safecast.training.module import SafeCastModule
 from tests.tiny_config import APOLLO
 
 

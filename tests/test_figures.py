@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from safecast.cli import main
-from safecast.data.contract import LatManeuver
-from safecast.errors import ConfigError
-from safecast.figures import pick_scenes
+from safecast.core.contract import LatManeuver
+from safecast.core.errors import ConfigError
+from safecast.reporting.figures import pick_scenes
 from tests.tiny_config import write_tiny_config
 
 pytestmark = pytest.mark.slow

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from safecast.baselines import mean_velocity
 from safecast.cli import main
+from safecast.core.errors import ConfigError
 from safecast.data.apolloscape import ApolloScapeDataModule
 from safecast.data.folds import recording_folds
-from safecast.errors import ConfigError
+from safecast.models.baselines import mean_velocity
 from tests.tiny_config import APOLLO, write_tiny_apollo_config
 
 needs_apollo = pytest.mark.skipif(

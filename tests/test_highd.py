@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safecast.data.contract import AgentType, LatManeuver, collate
+from safecast.core.contract import AgentType, LatManeuver, collate
 from safecast.data.dataset import make_sample
 from safecast.data.errors import DataFormatError
 from safecast.data.highd import HighDDataModule, highd_window, read_highd

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from safecast.cli import main
-from safecast.matrix import Cell
-from safecast.matrix_report import markdown, summarise
+from safecast.reporting.matrix import markdown, summarise
+from safecast.reporting.records import Cell
 from tests.tiny_config import REPO, write_tiny_config
 
 pytestmark = pytest.mark.slow

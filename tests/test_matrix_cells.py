@@ -13,9 +13,10 @@ import yaml
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 
 from safecast.cli import main
-from safecast.errors import ConfigError
-from safecast.matrix import METHODS, root_lock
-from safecast.trainer_cli import RunLabels, lightning_cli
+from safecast.core.errors import ConfigError
+from safecast.reporting.records import METHODS
+from safecast.runs.matrix import root_lock
+from safecast.training.cli import RunLabels, lightning_cli
 from tests.tiny_config import write_tiny_config
 
 

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from safecast.baselines import ConstantVelocity, constant_velocity
-from safecast.data.contract import collate
-from safecast.metrics import (
+from safecast.core.contract import collate
+from safecast.evaluation.metrics import (
     ADEFDE,
     APOLLO_WEIGHTS,
     CollisionRate,
@@ -18,6 +17,7 @@ from safecast.metrics import (
     PerTypeADEFDE,
     horizon_index,
 )
+from safecast.models.baselines import ConstantVelocity, constant_velocity
 
 T_F = 25
 RATE = 5.0
@@ -280,7 +280,7 @@ def test_constant_velocity_straight_line_and_masked_previous_point() -> None:
 def test_ellipse_coverage_is_nominal_for_samples_of_the_predicted_gaussians() -> None:
     from torch.distributions import MultivariateNormal
 
-    from safecast.metrics import ELLIPSE_NOMINAL, EllipseCoverage
+    from safecast.evaluation.metrics import ELLIPSE_NOMINAL, EllipseCoverage
 
     g = torch.Generator().manual_seed(0)
     b, t_f = 4000, 10
@@ -328,7 +328,7 @@ def _scene(others_xy: list[tuple[float, float]], speed: float = 10.0, t_f: int =
 
 
 def test_rss_violation_rate_hand_made_scenes() -> None:
-    from safecast.metrics import RSSViolationRate
+    from safecast.evaluation.metrics import RSSViolationRate
     from safecast.safety.params import RSSParams
     from safecast.safety.rss import rss_lateral, rss_longitudinal
 
@@ -370,7 +370,7 @@ def test_rss_violation_rate_hand_made_scenes() -> None:
 def test_mixture_coverage_is_nominal_for_points_drawn_from_the_mixture(sigmas) -> None:
     """Two well-separated modes (weights 0.3/0.7) and a single Gaussian: true points drawn from
     the forecast itself fall inside its 39.3 % / 86.5 % highest-density region at that rate."""
-    from safecast.metrics import ELLIPSE_NOMINAL, EllipseCoverage, MixtureCoverage
+    from safecast.evaluation.metrics import ELLIPSE_NOMINAL, EllipseCoverage, MixtureCoverage
 
     g = torch.Generator().manual_seed(0)
     b, t_f = 3000, 2
@@ -403,7 +403,7 @@ def test_mixture_coverage_is_nominal_for_points_drawn_from_the_mixture(sigmas) -
 
 def test_mixture_coverage_draws_the_same_points_after_a_reset() -> None:
     """A second test pass in the same process (``reset`` in between) scores exactly alike."""
-    from safecast.metrics import MixtureCoverage
+    from safecast.evaluation.metrics import MixtureCoverage
 
     g = torch.Generator().manual_seed(1)
     b, t_f = 64, 3

@@ -8,16 +8,16 @@ import pytest
 import torch
 from torch.distributions import MultivariateNormal
 
-from safecast.forecast import Forecast
-from safecast.losses import (
+from safecast.core.forecast import Forecast
+from safecast.models.safecast import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
+from safecast.safety import RSSParams
+from safecast.training.losses import (
     bivariate_nll,
     forecast_loss,
     maneuver_ce,
     masked_mse,
     masked_nll,
 )
-from safecast.model import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
-from safecast.safety import RSSParams
 
 PAPER_PARAMS = {"full": 234_550, "small": 135_830}
 
@@ -307,7 +307,7 @@ def test_no_rss_switch_changes_the_output_not_the_blocks(variant: str) -> None:
 
 
 def test_mean_velocity_anchor() -> None:
-    from safecast.baselines import constant_velocity, mean_velocity
+    from safecast.models.baselines import constant_velocity, mean_velocity
 
     batch = make_batch()
     last, mean = model(), model(anchor_velocity="mean")
@@ -318,7 +318,7 @@ def test_mean_velocity_anchor() -> None:
 
 
 def test_per_type_anchor_smooths_only_the_chosen_types() -> None:
-    from safecast.baselines import constant_velocity, mean_velocity
+    from safecast.models.baselines import constant_velocity, mean_velocity
 
     batch = make_batch(b=4)
     batch["agent_type"][:, 0] = torch.tensor([1, 3, 4, 3])
@@ -338,7 +338,7 @@ def test_per_type_anchor_smooths_only_the_chosen_types() -> None:
 def test_decoding_the_ground_truth_maneuvers_only_gives_their_mode_of_the_full_pass(network):
     """Training decodes the ground-truth mode only (``maneuvers=``): the same trajectory as that
     mode of the 9-mode (CS-LSTM: 6-mode) pass, and the same maneuver logits."""
-    from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
+    from safecast.models.cslstm import CSLSTM, CSLSTMConfig
 
     torch.manual_seed(0)
     if network == "cslstm":

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 import scipy.io
 
-from safecast.data.contract import LatManeuver, LonManeuver, collate
+from safecast.core.contract import LatManeuver, LonManeuver, collate
 from safecast.data.cslstm_mat import CSLSTM, HLTP, read_samples, write_mat
 from safecast.data.dataset import make_sample
 from safecast.data.errors import DataFormatError

@@ -6,7 +6,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from safecast.forecast import Forecast
+from safecast.core.forecast import Forecast
 from safecast.nn import (
     N_MODES,
     FeatureFusion,

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from safecast.core.errors import ConfigError
 from safecast.data.apolloscape import ApolloScapeDataModule
 from safecast.data.dataset import make_sample
 from safecast.data.highd import highd_window, read_highd
 from safecast.data.plot import plot_from_datamodule, plot_sample
 from safecast.data.samples import build_samples
-from safecast.errors import ConfigError
 from tests.test_apolloscape import moving, write
 from tests.test_highd import cruise, vehicle, write_recording
 

@@ -11,9 +11,9 @@ import pandas as pd
 import pytest
 
 from safecast.data import NGSIMDataModule
-from safecast.lit import SafeCastModule
-from safecast.model import SafeCastConfig
+from safecast.models.safecast import SafeCastConfig
 from safecast.safety.params import estimate_rss_params
+from safecast.training.module import SafeCastModule
 from tests.ngsim_factory import vehicle, write_raw
 
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 
+from safecast.core.errors import ConfigError
 from safecast.data import NGSIMDataModule
 from safecast.data.folds import vehicle_folds
-from safecast.errors import ConfigError
-from safecast.lit import SafeCastModule
-from safecast.model import SafeCastConfig
+from safecast.models.safecast import SafeCastConfig
 from safecast.safety.params import RSSParams
+from safecast.training.module import SafeCastModule
 from tests.tiny_config import US101
 
 

@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 from omegaconf import OmegaConf
 
-from safecast.experiment import load_config
+from safecast.runs.experiment import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 APOLLO = REPO.parent / "shared" / "data" / "apolloscape" / "prediction_train"

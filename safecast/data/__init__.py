@@ -1,7 +1,7 @@
 """Dataset readers, the shared sample contract and LightningDataModules.
 
 The DataModules are imported on first use (``from safecast.data import NGSIMDataModule``), so
-importing a light module of this package (``safecast.data.contract``, as the network does)
+importing a light module of this package (``safecast.core.contract``, as the network does)
 loads neither Lightning, pandas, h5py nor the simulator.
 """
 

@@ -52,8 +52,9 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from safecast.core.contract import AgentType
+from safecast.core.errors import require
 from safecast.data.checks import finite_rows, integer_ids
-from safecast.data.contract import AgentType
 from safecast.data.datamodule import TrajectoryDataModule
 from safecast.data.errors import DropReport, log
 from safecast.data.parsing import TextSource, read_table
@@ -72,7 +73,6 @@ from safecast.data.world_samples import (
     radius_neighbours,
     travel_heading,
 )
-from safecast.errors import require
 
 APOLLO_RATE_HZ = 2.0
 COLUMNS = (

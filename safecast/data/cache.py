@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
+from safecast.core.io import PART_SUFFIX, atomic_path, cache_root
 from safecast.data.errors import DropReport, log
 from safecast.data.plausibility import summarise
 from safecast.data.samples import SampleSet, WindowConfig
 from safecast.data.tracks import DenseTracks
-from safecast.io import PART_SUFFIX, atomic_path, cache_root
 
 CACHE_VERSION = 5
 STALE_PART_S = 3600.0

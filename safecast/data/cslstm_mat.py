@@ -45,12 +45,12 @@ import h5py
 import numpy as np
 import scipy.io
 
+from safecast.core.contract import AgentType
+from safecast.core.ngsim_format import CLASS_TO_TYPE, FEET
 from safecast.data.checks import finite_rows, integer_ids, plausible_lanes
-from safecast.data.contract import AgentType
 from safecast.data.errors import DataFormatError, DropReport
 from safecast.data.samples import SampleSet, WindowConfig, longitudinal_from_speed
 from safecast.data.tracks import Tracks, densify
-from safecast.ngsim_format import CLASS_TO_TYPE, FEET
 
 GRID_CELLS = 39
 TRACK_ROWS_HLTP = ("frame", "x", "y", "v", "a", "lane", "class")

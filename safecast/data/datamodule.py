@@ -16,14 +16,14 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from safecast.core.contract import collate
+from safecast.core.errors import ConfigError, require
 from safecast.data import cache
-from safecast.data.contract import collate
 from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
 from safecast.data.samples import SampleSet, WindowConfig, target_split
 from safecast.data.sampling import AgentCountBatchSampler, EpochShuffleSampler, global_seed
-from safecast.errors import ConfigError, require
 
 SPLITS = ("train", "val", "test")
 STAGE_SPLITS = {

@@ -1,4 +1,4 @@
-"""Torch dataset that cuts contract samples (``safecast.data.contract``) out of sample sets."""
+"""Torch dataset that cuts contract samples (``safecast.core.contract``) out of sample sets."""
 
 from __future__ import annotations
 

@@ -16,8 +16,8 @@ from typing import Literal
 
 import numpy as np
 
+from safecast.core.errors import ConfigError
 from safecast.data.samples import SampleSet, target_split
-from safecast.errors import ConfigError
 
 
 def recording_folds(names: Sequence[str], folds: int, seed: int) -> dict[str, int]:

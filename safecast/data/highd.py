@@ -51,9 +51,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from safecast.core.contract import AgentType
 from safecast.data import cache
 from safecast.data.checks import finite_rows, integer_ids
-from safecast.data.contract import AgentType
 from safecast.data.datamodule import TrajectoryDataModule
 from safecast.data.errors import DataFormatError, DropReport, log
 from safecast.data.parsing import TextSource, numeric_columns, read_csv_table

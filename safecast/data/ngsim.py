@@ -39,15 +39,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from safecast.core.contract import AgentType
+from safecast.core.ngsim_format import CLASS_TO_TYPE, FEET, NGSIM_RATE_HZ, RAW_COLUMNS
 from safecast.data import cslstm_mat
 from safecast.data.checks import finite_rows, integer_ids, plausible_lanes
-from safecast.data.contract import AgentType
 from safecast.data.datamodule import TrajectoryDataModule
 from safecast.data.errors import DropReport, log
 from safecast.data.parsing import TextSource, numeric_columns, read_csv_table, read_table
 from safecast.data.samples import SampleSet, build_samples
 from safecast.data.tracks import Tracks
-from safecast.ngsim_format import CLASS_TO_TYPE, FEET, NGSIM_RATE_HZ, RAW_COLUMNS
 
 REQUIRED = ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_Class", "v_Vel", "v_Acc", "Lane_ID")
 ID_COLUMNS = ("Vehicle_ID", "Frame_ID", "v_Class", "Lane_ID")

@@ -1,4 +1,4 @@
-"""Draw one contract sample (``safecast.data.contract``) to a PNG, in metres, target frame.
+"""Draw one contract sample (``safecast.core.contract``) to a PNG, in metres, target frame.
 
 Target red, neighbours blue; history solid with a dot at ``t``, the target's ground-truth future
 dashed. Where lane ids are known, lane boundaries are drawn as light lines from a fit
@@ -14,9 +14,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from safecast.data.contract import AgentType
+from safecast.core.contract import AgentType
+from safecast.core.errors import ConfigError
 from safecast.data.datamodule import TrajectoryDataModule
-from safecast.errors import ConfigError
 
 DEFAULT_LANE_WIDTH_M = 3.7
 

@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from safecast.data.contract import LatManeuver, LonManeuver
+from safecast.core.contract import LatManeuver, LonManeuver
+from safecast.core.errors import require
 from safecast.data.tracks import DenseTracks, TrackLimits, Tracks, densify
-from safecast.errors import require
 
 NGSIM_NEIGHBOUR_RANGE_M = 90 * 0.3048
 

@@ -11,7 +11,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from safecast.data.contract import AgentType, LatManeuver, LonManeuver
+from safecast.core.contract import AgentType, LatManeuver, LonManeuver
 from safecast.data.datamodule import SPLITS, TrajectoryDataModule
 
 

@@ -7,9 +7,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from safecast.core.errors import ConfigError
 from safecast.data.ngsim import NGSIMDataModule
 from safecast.data.samples import WindowConfig
-from safecast.errors import ConfigError
 
 
 class SUMODataModule(NGSIMDataModule):

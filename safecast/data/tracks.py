@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safecast.data.contract import AgentType
+from safecast.core.contract import AgentType
 from safecast.data.errors import DataFormatError
 
 MAX_ABS_VALUE = 1e6

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safecast.data.contract import LatManeuver, LonManeuver
+from safecast.core.contract import LatManeuver, LonManeuver
 from safecast.data.samples import WindowConfig, gather_ranges
 from safecast.data.tracks import DenseTracks
 

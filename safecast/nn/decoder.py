@@ -1,6 +1,6 @@
 """Multimodal maneuver decoder (paper Eqs. M, P(Y|X), ε = f_dec, Eq. decoder).
 
-It returns a :class:`~safecast.forecast.Forecast`: ``traj [B, M, T_f, 5]`` =
+It returns a :class:`~safecast.core.forecast.Forecast`: ``traj [B, M, T_f, 5]`` =
 ``(μx, μy, σx, σy, ρ)`` in metres, target frame; mode ``m = lat * 3 + lon``
 (``LatManeuver``/``LonManeuver`` order), ``M = 9``, or ``M = 1`` without the maneuver heads
 (ablation D: no logits).
@@ -11,8 +11,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from safecast.data.contract import LatManeuver, LonManeuver
-from safecast.forecast import Forecast
+from safecast.core.contract import LatManeuver, LonManeuver
+from safecast.core.forecast import Forecast
 from safecast.nn.temporal import mlp
 
 N_LAT = len(LatManeuver)

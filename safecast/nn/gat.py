@@ -194,7 +194,7 @@ class UncertaintyGAT(nn.Module):
     ``[B, T, out_dim]``, computing the second layer for node 0 only and the first layer's
     projection for node 0's neighbourhood only; otherwise ``[B, T, N, out]``. ``prepare`` (norm
     and noise, batch statistics) and ``attend`` (the layers, sample by sample) are separate so
-    that ``attend`` may run in cache-sized slices of the batch (``safecast.blocking``).
+    that ``attend`` may run in cache-sized slices of the batch (``safecast.core.blocking``).
     """
 
     def __init__(

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from safecast.blocking import in_batch_blocks
+from safecast.core.blocking import in_batch_blocks
 from safecast.safety.params import RSSParams
 
 ArrayT = TypeVar("ArrayT", Tensor, np.ndarray, float)
@@ -151,7 +151,7 @@ def rss_node_features(
     lane_width: float = LANE_WIDTH,
 ) -> Tensor:
     """DSG node features ``[d_lon_max, d_lat_max]`` of ``_rss_node_features``, computed in
-    cache-sized slices of the batch (``safecast.blocking``)."""
+    cache-sized slices of the batch (``safecast.core.blocking``)."""
     t, n = hist.shape[1], hist.shape[2]
     return in_batch_blocks(
         lambda h, m, ln: _rss_node_features(h, m, ln, p, lane_width),

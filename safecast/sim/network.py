@@ -18,7 +18,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import sumo
 
-from safecast.io import atomic_path, atomic_write_text
+from safecast.core.io import atomic_path, atomic_write_text
 from safecast.sim.scenario import Scenario, VehicleType
 
 RAMP_ANGLE_DEG = 8.0

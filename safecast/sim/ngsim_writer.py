@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from safecast.io import atomic_path
-from safecast.ngsim_format import FEET, RAW_COLUMNS
+from safecast.core.io import atomic_path
+from safecast.core.ngsim_format import FEET, RAW_COLUMNS
 
 FT_PER_M = 1.0 / FEET
 NO_HEADWAY = 9999.99
@@ -96,7 +96,7 @@ def to_frame(r: Recording, time_origin_ms: int) -> pd.DataFrame:
 
 
 def write(r: Recording, path: Path, time_origin_ms: int) -> Path:
-    """Write ``r`` to ``path`` atomically (``safecast.io.atomic_path``)."""
+    """Write ``r`` to ``path`` atomically (``safecast.core.io.atomic_path``)."""
     with atomic_path(path) as tmp:
         frame = to_frame(r, time_origin_ms)
         frame.to_csv(tmp, sep=" ", header=False, index=False, lineterminator="\n")

@@ -16,7 +16,7 @@ import libsumo
 import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from safecast.io import cache_root
+from safecast.core.io import cache_root
 from safecast.sim import network
 from safecast.sim.ngsim_writer import Recording, write
 from safecast.sim.scenario import CONGESTED, Scenario
@@ -32,7 +32,7 @@ _POS, _SPEED, _ACC, _ROAD = (
 
 
 def default_cache_dir() -> Path:
-    """The simulations' folder in the cache: ``safecast.io.cache_root() / "sumo"``."""
+    """The simulations' folder in the cache: ``safecast.core.io.cache_root() / "sumo"``."""
     return cache_root() / "sumo"
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from safecast.errors import require
+from safecast.core.errors import require
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from safecast.forecast import Forecast, lon_labels_for
-from safecast.gaussian import bivariate_nll
+from safecast.core.forecast import Forecast, lon_labels_for
+from safecast.core.gaussian import bivariate_nll
 
 
 def masked_mean(values: Tensor, mask: Tensor) -> Tensor:

@@ -19,19 +19,19 @@ from lightning.pytorch.callbacks import Callback
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
 
-from safecast import losses
-from safecast.augment import mirror
-from safecast.baselines import ConstantVelocity
-from safecast.callbacks import RSSEstimation
+from safecast.core.augment import mirror
+from safecast.core.errors import ConfigError, TrainingError, require
+from safecast.core.forecast import Forecast, PointForecast
+from safecast.core.io import check_checkpoint
 from safecast.data.sampling import derived_seed, global_seed
-from safecast.errors import ConfigError, TrainingError, require
-from safecast.forecast import Forecast, PointForecast
-from safecast.io import check_checkpoint
-from safecast.metrics import ForecastMetrics
-from safecast.model import SafeCastConfig
-from safecast.networks import Network, build_network
-from safecast.nn.cslstm import CSLSTMConfig
+from safecast.evaluation.metrics import ForecastMetrics
+from safecast.models.baselines import ConstantVelocity
+from safecast.models.cslstm import CSLSTMConfig
+from safecast.models.registry import Network, build_network
+from safecast.models.safecast import SafeCastConfig
 from safecast.safety.params import RSSParams, estimate_rss_params
+from safecast.training import losses
+from safecast.training.callbacks import RSSEstimation
 
 REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mean")}
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
@@ -58,8 +58,8 @@ class SafeCastModule(L.LightningModule):
         model: SafeCast's configuration (variant, ablation switches, widths, RSS parameters;
             or its ``to_dict()``, as saved hyper-parameters hold it); its ``t_f``/``dt`` are the
             time base of every network.
-        network: ``"safecast"`` (default) or the ``"cslstm"`` baseline (``safecast.networks``),
-            trained and scored by the same losses and metrics.
+        network: ``"safecast"`` (default) or the ``"cslstm"`` baseline
+            (``safecast.models.registry``), trained and scored by the same losses and metrics.
         cslstm: CS-LSTM's sizes (published ones by default); used when ``network="cslstm"``.
         lr: Adam learning rate (paper: 1e-3).
         pretrain_epochs: epochs trained with the masked MSE of the ground-truth mode's means

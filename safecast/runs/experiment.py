@@ -10,11 +10,11 @@ from lightning.pytorch.cli import LightningCLI
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 
-from safecast.errors import ConfigError
-from safecast.io import check_checkpoint
-from safecast.lit import SafeCastModule, test_results
-from safecast.report import rmse_table, write_results
-from safecast.trainer_cli import SafeCastCLI, lightning_cli
+from safecast.core.errors import ConfigError
+from safecast.core.io import check_checkpoint
+from safecast.reporting.tables import rmse_table, write_results
+from safecast.training.cli import SafeCastCLI, lightning_cli
+from safecast.training.module import SafeCastModule, test_results
 
 console = Console()
 
@@ -82,8 +82,8 @@ def write_run_report(
     of the best checkpoint (two largest-error test scenes, GUF noise, RMSE vs horizon)."""
     from lightning.pytorch.loggers import CSVLogger
 
-    from safecast import figures
-    from safecast.html_report import write_report
+    from safecast.reporting import figures
+    from safecast.reporting.html import write_report
 
     module = cli.model.cpu().eval()
     rows, drawn = figures.write_figures(
@@ -196,7 +196,9 @@ def _flag(text: str, option: str) -> bool:
 
 def run_matrix_command(argv: list[str], kind: str) -> None:
     """``safecast ablation|compare|cv``: the matrix of ``kind`` over ``argv``, its report."""
-    from safecast import matrix, matrix_report
+    from safecast.reporting import matrix as matrix_report
+    from safecast.reporting import records
+    from safecast.runs import matrix
 
     if "-h" in argv or "--help" in argv:
         console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
@@ -204,12 +206,12 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         for key, text in MATRIX_OPTIONS.items():
             console.print(f"  {key:18} {text}", highlight=False)
         console.print("methods:", highlight=False)
-        for key, method in matrix.METHODS.items():
+        for key, method in records.METHODS.items():
             console.print(f"  {key:18} {method.label}", highlight=False)
         return
     own, rest = _split_matrix_options(argv)
     defaults = matrix.KINDS[kind]
-    methods = matrix.parse_methods(own.get("methods", ""), defaults.methods)
+    methods = records.parse_methods(own.get("methods", ""), defaults.methods)
     seeds = _integers(own.get("seeds", defaults.seeds), "--seeds", 0)
     folds = None
     if kind == "cv":
@@ -246,11 +248,11 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         path = root / "cv.md"
         path.write_text(matrix_report.kfold_markdown(root, cells))
     else:
-        from safecast.compare import markdown
+        from safecast.runs.compare import markdown
 
         path = root / "compare.md"
         path.write_text(markdown(rest, root, cells, reference))
-    from safecast.html_report import write_matrix_report
+    from safecast.reporting.html import write_matrix_report
 
     page = write_matrix_report(
         path.with_suffix(".html"), f"safecast {kind}: {root}", path.read_text(),

@@ -3,7 +3,7 @@
 ``fit | validate | test | predict`` are LightningCLI subcommands over :class:`SafeCastModule`
 and any :class:`TrajectoryDataModule` (``--config experiments/<name>.yaml``, command-line
 overrides as ``--model.lr 3e-4``); ``run`` is the main job (fit, test on the best checkpoint,
-report; orchestrated in ``safecast.experiment``); ``simulate``, ``data-stats`` and ``params``
+report; orchestrated in ``safecast.runs.experiment``); ``simulate``, ``data-stats`` and ``params``
 are data/model tools.
 """
 
@@ -29,18 +29,18 @@ from rich.markup import escape
 from rich.table import Table
 
 import safecast
+from safecast.core.errors import ConfigError, TrainingError
+from safecast.core.io import check_output_file, check_output_folder
 from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
-from safecast.errors import ConfigError, TrainingError
-from safecast.experiment import (
+from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
+from safecast.runs.experiment import (
     console,
     load_module,
     run_experiment,
     run_matrix_command,
 )
-from safecast.io import check_output_file, check_output_folder
-from safecast.model import SafeCast, SafeCastConfig, parameter_table
-from safecast.trainer_cli import lightning_cli, tool_cli
+from safecast.training.cli import lightning_cli, tool_cli
 
 
 def simulate_cmd(argv: list[str]) -> None:
@@ -97,7 +97,7 @@ def cv_cmd(argv: list[str]) -> None:
 
 def evaluate_apolloscape_cmd(argv: list[str]) -> None:
     """Score an ApolloScape challenge result file by the challenge's rules."""
-    from safecast.apollo_eval import evaluate, read_considered, read_points
+    from safecast.evaluation.apolloscape import evaluate, read_considered, read_points
 
     parser = ArgumentParser(
         prog="safecast evaluate-apolloscape", description=evaluate_apolloscape_cmd.__doc__
@@ -128,7 +128,7 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
 
 def export_cmd(argv: list[str]) -> None:
     """Export a checkpoint's network for deployment (ONNX, dynamic batch/history/agent axes)."""
-    from safecast.export import export_onnx, unrolled_history
+    from safecast.runs.export import export_onnx, unrolled_history
 
     parser = ArgumentParser(prog="safecast export", description=export_cmd.__doc__)
     parser.add_argument("--ckpt_path", type=str, required=True)
@@ -210,7 +210,7 @@ def plot_sample_cmd(argv: list[str]) -> None:
 def figures_cmd(argv: list[str]) -> None:
     """The paper's figures from a checkpoint: mixture heat maps, GUF noise, two checkpoints side
     by side, RMSE vs horizon (PNGs in --out)."""
-    from safecast import figures
+    from safecast.reporting import figures
 
     def arguments(parser: ArgumentParser) -> None:
         parser.add_argument("--ckpt_path", type=str, required=True)

@@ -26,10 +26,11 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 
 from safecast import data
-from safecast.callbacks import InterruptReport
+from safecast.core.errors import ConfigError
+from safecast.core.io import check_checkpoint
 from safecast.data import SUMODataModule, TrajectoryDataModule
-from safecast.errors import ConfigError
-from safecast.fingerprint import (
+from safecast.training.callbacks import InterruptReport
+from safecast.training.fingerprint import (
     BUDGET,
     RunFingerprint,
     differences,
@@ -37,8 +38,7 @@ from safecast.fingerprint import (
     run_options,
     stored_fingerprint,
 )
-from safecast.io import check_checkpoint
-from safecast.lit import SafeCastModule
+from safecast.training.module import SafeCastModule
 
 DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
 """Every DataModule, imported so that jsonargparse resolves short names (``--data
@@ -94,7 +94,7 @@ class SafeCastCLI(LightningCLI):
         self._tool = tool
         self._parse_only = parse_only
         self.options: dict[str, Any] | None = None
-        """The run's fingerprinted options (``safecast.fingerprint``), as configured."""
+        """The run's fingerprinted options (``safecast.training.fingerprint``), as configured."""
         # The configs' absolute interpolations (${trainer.default_root_dir}) resolve inside the
         # subcommand's section, after every config and command-line option is merged.
         set_parsing_settings(omegaconf_absolute_to_relative_paths=True)

@@ -20,7 +20,7 @@ fut_dataset    [S, T_f, 2]      the true future in the dataset frame (NaN where 
 
 With ``apolloscape=True`` it also writes, per recording, the ApolloScape challenge's result file
 ``<output_dir>/apolloscape/<recording>_result.txt`` (the point forecast, one line per
-target and future frame; ``safecast.apollo_eval``) and the matching ground truth
+target and future frame; ``safecast.evaluation.apolloscape``) and the matching ground truth
 ``<recording>_gt.txt`` with its ``<recording>_considered.txt`` (per block, the targets forecast
 in it), which ``safecast evaluate-apolloscape`` scores by the challenge's rules. Recording names
 are the source files' paths relative to their common folder, so two files of one name in two
@@ -39,9 +39,9 @@ import numpy as np
 import torch
 from lightning.pytorch.callbacks import BasePredictionWriter
 
-from safecast.apollo_eval import write_considered, write_result
-from safecast.errors import ConfigError
-from safecast.io import check_output_folder
+from safecast.core.errors import ConfigError
+from safecast.core.io import check_output_folder
+from safecast.evaluation.apolloscape import write_considered, write_result
 
 
 def _inverse_rotation(heading: np.ndarray) -> np.ndarray:

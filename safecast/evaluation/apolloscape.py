@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from safecast.data.errors import DataFormatError, log
-from safecast.metrics import APOLLO_TYPE_GROUPS, APOLLO_WEIGHTS
+from safecast.evaluation.metrics import APOLLO_TYPE_GROUPS, APOLLO_WEIGHTS
 
 BLOCK = 6
 """Frames per challenge block (observed and predicted alike)."""

@@ -26,11 +26,11 @@ import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from safecast.baselines import constant_velocity
-from safecast.data.contract import LatManeuver, collate
+from safecast.core.contract import LatManeuver, collate
+from safecast.core.errors import ConfigError
+from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
-from safecast.errors import ConfigError
-from safecast.forecast import Forecast, PointForecast
+from safecast.models.baselines import constant_velocity
 
 INTENTION_FEATURES = (
     "x",

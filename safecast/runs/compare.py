@@ -9,16 +9,16 @@ from pathlib import Path
 
 import torch
 
-from safecast.baselines import ConstantVelocity
-from safecast.lit import SafeCastModule
-from safecast.matrix import METHODS, Cell, selected_checkpoint
-from safecast.matrix_report import (
+from safecast.models.baselines import ConstantVelocity
+from safecast.reporting.matrix import (
     code_note,
     collect,
     metric_label,
     safety_markdown,
     summarise,
 )
+from safecast.reporting.records import METHODS, Cell, selected_checkpoint
+from safecast.training.module import SafeCastModule
 
 LATENCY_BATCH = 128
 LATENCY_BATCHES = 10
@@ -27,7 +27,7 @@ WARMUP_CALLS = 3
 
 def test_batches(argv: Sequence[str], count: int = LATENCY_BATCHES + 1) -> list[dict]:
     """``count`` test batches of 128 samples from the matrix's data config."""
-    from safecast.trainer_cli import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     cli = lightning_cli([*argv, f"--data.init_args.batch_size={LATENCY_BATCH}"], run=False)
     datamodule = cli.datamodule

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 import torch
 from torch import Tensor, nn
 
-from safecast.forecast import Forecast
+from safecast.core.forecast import Forecast
 
 
 def constant_velocity(batch: Mapping[str, Tensor], t_f: int, dt: float) -> Tensor:

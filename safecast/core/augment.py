@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from safecast.data.contract import LatManeuver
+from safecast.core.contract import LatManeuver
 
 LATERAL_FEATURES = (0, 2, 4)
 """Indices of ``x, vx, ax`` in the history features."""

@@ -27,9 +27,9 @@ from torchmetrics import Metric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy
 from torchmetrics.wrappers import MultitaskWrapper
 
-from safecast.data.contract import AgentType, LatManeuver, LonManeuver
-from safecast.forecast import Forecast, PointForecast, lon_labels_for
-from safecast.gaussian import bivariate_nll
+from safecast.core.contract import AgentType, LatManeuver, LonManeuver
+from safecast.core.forecast import Forecast, PointForecast, lon_labels_for
+from safecast.core.gaussian import bivariate_nll
 from safecast.safety.collisions import colliding_steps
 from safecast.safety.params import RSSParams
 from safecast.safety.violations import violated_steps

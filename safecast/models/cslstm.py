@@ -19,7 +19,7 @@ Per batch (paper Sec. 4 "Model"; sizes from its Sec. 4.4 "Implementation details
    every future step to an LSTM(128) whose ``Linear(128, 5)`` output gives the bivariate
    Gaussian ``(μx, μy, σx, σy, ρ)`` of that step (Sec. 3, "Problem formulation").
 
-Output: a ``safecast.forecast.Forecast``, ``traj [B, 6, T_f, 5]`` with mode
+Output: a ``safecast.core.forecast.Forecast``, ``traj [B, 6, T_f, 5]`` with mode
 ``m = lat * 2 + lon``, ``lat_logits [B, 3]``, ``lon_logits [B, 2]``; the framework's 3-class
 longitudinal labels meet these logits through ``forecast.lon_labels_for``. All 6 modes are
 always decoded (the paper's training decodes only the true maneuver; selecting that mode in the
@@ -40,9 +40,9 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from safecast.baselines import constant_velocity
-from safecast.data.contract import LatManeuver
-from safecast.forecast import Forecast, lon_labels_for
+from safecast.core.contract import LatManeuver
+from safecast.core.forecast import Forecast, lon_labels_for
+from safecast.models.baselines import constant_velocity
 from safecast.nn.decoder import LOG_SIGMA_RANGE, RHO_MAX
 from safecast.safety.rss import LANE_WIDTH
 
@@ -66,7 +66,7 @@ class CSLSTMConfig:
     ``grid_cells_lon`` (13) cells of ``cell_length_m`` (15 ft) along the road per lane.
     ``lane_width`` (ours): places neighbours by lateral offset where a lane id is unknown.
     ``cv_anchor`` (ours, off: the paper's plain output): decoded means are offsets from the
-    target's constant-velocity extrapolation (``safecast.baselines.constant_velocity``).
+    target's constant-velocity extrapolation (``safecast.models.baselines.constant_velocity``).
     """
 
     t_f: int = 25

@@ -2,7 +2,7 @@
 ``data:`` URIs; no script, no server, no network) that opens with a double click.
 
 It holds the results table beside the constant-velocity references, the learning curves from
-the CSV log, the figures passed in (``safecast.figures``) and the run's configuration.
+the CSV log, the figures passed in (``safecast.reporting.figures``) and the run's configuration.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from safecast.report import ROW_NAMES
+from safecast.reporting.tables import ROW_NAMES
 
 CURVES = ("loss", "mse", "nll", "rmse_avg", "wsade", "ade")
 """Series of the CSV log drawn as learning curves (under ``train/`` and ``val/``)."""

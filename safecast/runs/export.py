@@ -56,7 +56,7 @@ def example_batch(batch: int = 3, steps: int = 6, agents: int = 4) -> dict[str, 
 def unrolled_history(net: nn.Module) -> bool:
     """Whether ``net`` loops over the history steps in Python (CS-LSTM's masked recurrence), so
     that its graph holds a fixed number of them."""
-    from safecast.nn.cslstm import CSLSTM
+    from safecast.models.cslstm import CSLSTM
 
     return isinstance(net, CSLSTM)
 

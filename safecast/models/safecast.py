@@ -37,11 +37,11 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from safecast.baselines import constant_velocity, mean_velocity
-from safecast.blocking import in_batch_blocks, samples_per_block
-from safecast.data.contract import NUM_AGENT_TYPES, AgentType
-from safecast.errors import ConfigError
-from safecast.forecast import Forecast
+from safecast.core.blocking import in_batch_blocks, samples_per_block
+from safecast.core.contract import NUM_AGENT_TYPES, AgentType
+from safecast.core.errors import ConfigError
+from safecast.core.forecast import Forecast
+from safecast.models.baselines import constant_velocity, mean_velocity
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
 from safecast.nn.gat import UncertaintyGAT, attention_bias
@@ -87,11 +87,11 @@ class SafeCastConfig:
 
     ``cv_anchor`` (not in the paper, on by default): the decoded means are offsets from the
     constant-velocity extrapolation of the target's last observed velocity
-    (``safecast.baselines.constant_velocity``), so the network learns the departure from
+    (``safecast.models.baselines.constant_velocity``), so the network learns the departure from
     kinematics instead of re-learning kinematics itself; set it False for the paper's plain
     ``f_dec`` output. The anchor uses only the observed history. ``anchor_velocity``:
     ``"last"`` (default) extrapolates the velocity of the last two history points, ``"mean"``
-    the mean observed velocity (``safecast.baselines.mean_velocity``), which smooths the
+    the mean observed velocity (``safecast.models.baselines.mean_velocity``), which smooths the
     frame-timing jitter of low-rate data; ``"per_type"`` uses the mean for targets whose agent
     type is in ``anchor_mean_types`` (pedestrians by default, whose 2 Hz positions jitter
     most) and the last two points for the others.
@@ -281,7 +281,7 @@ class SafeCast(nn.Module):
         ``d_close`` or the DSG's ``dsg_radius``, both proximity graphs (``nn.graphs``).
 
         Norm and noise see the whole batch; the graphs and attention run in cache-sized slices
-        of it (``safecast.blocking``), and encoders of the same radius share one graph and its
+        of it (``safecast.core.blocking``), and encoders of the same radius share one graph and its
         attention bias (the DIG and the DSG by default: same 25 m radius). Each sample's agents
         are first reordered to put the target's neighbourhood (at the largest radius) first, and
         the samples sorted by its size (``nn.graphs.target_neighbourhood_first``; the GATs are

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from safecast.matrix import METHODS, Cell, cell_results
+from safecast.reporting.records import METHODS, Cell, cell_results
 
 ALPHA = 0.05
 _RMSE = re.compile(r"^rmse_(\d+(?:\.\d+)?)s$")

@@ -4,7 +4,7 @@ frame, feet and feet/s on disk, 10 Hz frames."""
 
 from __future__ import annotations
 
-from safecast.data.contract import AgentType
+from safecast.core.contract import AgentType
 
 FEET = 0.3048
 """Metres per foot (NGSIM's length unit)."""

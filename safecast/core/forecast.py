@@ -18,8 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from safecast.data.contract import LatManeuver, LonManeuver
-from safecast.gaussian import bivariate_nll
+from safecast.core.contract import LatManeuver, LonManeuver
+from safecast.core.gaussian import bivariate_nll
 
 PointForecast = Literal["mode", "mixture_mean"]
 """Which trajectory RMSE/ADE/FDE score and ``predict`` submits: the most probable mode's means

@@ -35,8 +35,12 @@ from typing import Any
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
-from safecast.errors import ConfigError
-from safecast.fingerprint import (
+from safecast.core.errors import ConfigError
+from safecast.core.io import atomic_write_text, check_checkpoint
+from safecast.models.safecast import ABLATIONS
+from safecast.reporting.html import write_report
+from safecast.reporting.records import Cell, cell_results, selected_checkpoint
+from safecast.training.fingerprint import (
     BUDGET,
     code_version,
     differences,
@@ -44,59 +48,7 @@ from safecast.fingerprint import (
     resumable,
     stored_fingerprint,
 )
-from safecast.html_report import write_report
-from safecast.io import atomic_write_text, check_checkpoint
-from safecast.lit import test_results
-from safecast.model import ABLATIONS
-
-
-@dataclass(frozen=True)
-class Method:
-    """One row of a matrix: its label in tables and the config options that make it, or, for
-    an ensemble, the base method and the number of its seeds averaged."""
-
-    label: str
-    options: tuple[tuple[str, str], ...] = ()
-    ensemble: tuple[str, int] | None = None
-
-
-METHODS: dict[str, Method] = {
-    **{
-        letter: Method(f"Method {letter}", (("model.model.ablation", letter),))
-        for letter in ABLATIONS
-    },
-    "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
-    "fixed_rss": Method(
-        "SafeCast (config's RSS accelerations, not estimated)", (("model.estimate_rss", "false"),)
-    ),
-    "safecast": Method("SafeCast"),
-    "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
-    "mean_anchor": Method(
-        "SafeCast (mean-velocity anchor)", (("model.model.anchor_velocity", "mean"),)
-    ),
-    "type_anchor": Method(
-        "SafeCast (mean-velocity anchor for pedestrians)",
-        (("model.model.anchor_velocity", "per_type"),),
-    ),
-    "partial_targets": Method(
-        "SafeCast (+ partial-window training targets)",
-        (("data.init_args.train_targets", "partial"),),
-    ),
-    "full_targets": Method(
-        "SafeCast (full-window training targets only)",
-        (("data.init_args.train_targets", "full"),),
-    ),
-    "ensemble2": Method("SafeCast (ensemble of 2 seeds)", ensemble=("safecast", 2)),
-    "ensemble3": Method("SafeCast (ensemble of 3 seeds)", ensemble=("safecast", 3)),
-    "zero_shot": Method(
-        "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
-    ),
-    "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
-    "cslstm_cv": Method(
-        "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
-    ),
-}
-"""Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
+from safecast.training.module import test_results
 
 
 @dataclass(frozen=True)
@@ -115,68 +67,13 @@ KINDS = {
 }
 
 
-@dataclass(frozen=True)
-class Cell:
-    """One (method, seed[, fold of a k-fold]) run of a matrix over fixed configs."""
-
-    method: str
-    seed: int
-    fold: int | None = None
-    folds: int | None = None
-
-    @property
-    def name(self) -> str:
-        fold = "" if self.fold is None else f"-fold{self.fold}"
-        return f"{self.method}-seed{self.seed}{fold}"
-
-    def folder(self, root: Path) -> Path:
-        folder = root / self.method / f"seed{self.seed}"
-        return folder if self.fold is None else folder / f"fold{self.fold}"
-
-    def members(self) -> list[Cell]:
-        """The cells an ensemble method's cell averages (none for a trained method)."""
-        ensemble = METHODS[self.method].ensemble
-        if ensemble is None:
-            return []
-        base, size = ensemble
-        return [Cell(base, self.seed * size + k, self.fold, self.folds) for k in range(size)]
-
-    def options(self) -> list[str]:
-        """The CLI options that make this cell out of the matrix's shared ones (an ensemble's:
-        its base method's)."""
-        method = METHODS[self.method]
-        made_by = METHODS[method.ensemble[0]] if method.ensemble else method
-        options = [f"--{key}={value}" for key, value in made_by.options]
-        options.append(f"--seed_everything={self.seed}")
-        if self.fold is not None:
-            options += [
-                f"--data.init_args.folds={self.folds}",
-                f"--data.init_args.fold={self.fold}",
-            ]
-        return options
-
-
-def parse_methods(text: str, default: Sequence[str]) -> list[str]:
-    """Comma-separated method keys (``A,D,G,noRSS``); empty → ``default``."""
-    methods = [m.strip() for m in text.split(",") if m.strip()] if text else list(default)
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        raise ConfigError(f"--methods: unknown {unknown}; choose from {list(METHODS)}")
-    return methods
-
-
-def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
-    """The cell's ``results.json`` (None if it never finished writing one)."""
-    path = cell.folder(root) / "results.json"
-    return json.loads(path.read_text()) if path.exists() else None
-
-
 def cell_options(
     argv: Sequence[str], root: Path, cell: Cell, rescore_from: str | None = None
 ) -> dict[str, Any]:
-    """The fingerprinted options of the cell (``safecast.fingerprint``): its resolved config,
-    and what it tests when it trains nothing (the re-scored matrix, the ensemble's members)."""
-    from safecast.trainer_cli import parsed_options
+    """The fingerprinted options of the cell (``safecast.training.fingerprint``): its resolved
+    config, and what it tests when it trains nothing (the re-scored matrix, the ensemble's
+    members)."""
+    from safecast.training.cli import parsed_options
 
     folder = cell.folder(root)
     options = parsed_options([*argv, *cell.options(), f"--trainer.default_root_dir={folder}"])
@@ -190,7 +87,7 @@ def cell_options(
 def check_folds(argv: Sequence[str], folds: int) -> None:
     """Before a k-fold trains anything: build fold 0's data (``data.folds``), which stops with a
     ``ConfigError`` when the data has fewer recordings (or vehicles) than folds."""
-    from safecast.trainer_cli import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     options = [f"--data.init_args.folds={folds}", "--data.init_args.fold=0"]
     cli = lightning_cli([*argv, *options, "--trainer.logger=false"], run=False)
@@ -324,24 +221,12 @@ def run_cell(
     return record
 
 
-def selected_checkpoint(root: Path, cell: Cell) -> str:
-    """The checkpoint a finished cell of the matrix at ``root`` tested, as an absolute path
-    (records hold it relative to the cell's folder)."""
-    results = cell_results(root, cell)
-    if results is None or results.get("status") != "done" or not results.get("best_checkpoint"):
-        raise ConfigError(
-            f"matrix {root}: cell {cell.name} has no finished results.json with a "
-            f"best_checkpoint under {cell.folder(root)}"
-        )
-    return str((cell.folder(root) / results["best_checkpoint"]).resolve())
-
-
 def _fit_and_test_cell(
     argv: list[str], folder: Path, cell: Cell, group: str, checkpoint: str | None = None
 ) -> dict[str, Any]:
     """Fit (resuming ``last.ckpt``) and test the best checkpoint; with ``checkpoint``, only
     test that one."""
-    from safecast.trainer_cli import RunLabels, lightning_cli
+    from safecast.training.cli import RunLabels, lightning_cli
 
     labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
     cli = lightning_cli(

@@ -1,5 +1,5 @@
 """The networks the LightningModule can train, by name: SafeCast (and SafeCast-small, its
-``variant``) and the CS-LSTM baseline. Each takes a batch (``safecast.data.contract``) and
+``variant``) and the CS-LSTM baseline. Each takes a batch (``safecast.core.contract``) and
 returns the decoder's output layout (``safecast.nn.decoder``)."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from typing import Literal, get_args
 
 from torch import nn
 
-from safecast.errors import ConfigError
-from safecast.model import SafeCast, SafeCastConfig
-from safecast.nn.cslstm import CSLSTM, CSLSTMConfig
+from safecast.core.errors import ConfigError
+from safecast.models.cslstm import CSLSTM, CSLSTMConfig
+from safecast.models.safecast import SafeCast, SafeCastConfig
 
 Network = Literal["safecast", "cslstm"]
 NETWORKS: tuple[str, ...] = get_args(Network)

@@ -9,7 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from safecast.errors import ConfigError
+from safecast.core.errors import ConfigError
 
 PART_SUFFIX = ".part"
 """Suffix of the temporary files of :func:`atomic_path` (a killed writer leaves them behind)."""

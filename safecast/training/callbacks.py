@@ -63,4 +63,3 @@ class InterruptReport(Callback):
             f"SIGTERM at epoch {trainer.current_epoch}, step {trainer.global_step}: that epoch's "
             f"progress is lost; {where}"
         )
-

@@ -1,0 +1,1 @@
+"""Scoring: the torchmetrics metrics and the ApolloScape challenge's own scorer."""

@@ -1,0 +1,2 @@
+"""The networks: SafeCast and SafeCast-small, CS-LSTM, constant velocity, the registry by
+name."""

@@ -1,0 +1,131 @@
+"""Matrix cells and their records: the methods a matrix can run, each cell's identity and
+folder, and the ``results.json`` it leaves — written by the runner (``safecast.runs.matrix``),
+read by the reports."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from safecast.core.errors import ConfigError
+from safecast.models.safecast import ABLATIONS
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of a matrix: its label in tables and the config options that make it, or, for
+    an ensemble, the base method and the number of its seeds averaged."""
+
+    label: str
+    options: tuple[tuple[str, str], ...] = ()
+    ensemble: tuple[str, int] | None = None
+
+
+METHODS: dict[str, Method] = {
+    **{
+        letter: Method(f"Method {letter}", (("model.model.ablation", letter),))
+        for letter in ABLATIONS
+    },
+    "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
+    "fixed_rss": Method(
+        "SafeCast (config's RSS accelerations, not estimated)", (("model.estimate_rss", "false"),)
+    ),
+    "safecast": Method("SafeCast"),
+    "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
+    "mean_anchor": Method(
+        "SafeCast (mean-velocity anchor)", (("model.model.anchor_velocity", "mean"),)
+    ),
+    "type_anchor": Method(
+        "SafeCast (mean-velocity anchor for pedestrians)",
+        (("model.model.anchor_velocity", "per_type"),),
+    ),
+    "partial_targets": Method(
+        "SafeCast (+ partial-window training targets)",
+        (("data.init_args.train_targets", "partial"),),
+    ),
+    "full_targets": Method(
+        "SafeCast (full-window training targets only)",
+        (("data.init_args.train_targets", "full"),),
+    ),
+    "ensemble2": Method("SafeCast (ensemble of 2 seeds)", ensemble=("safecast", 2)),
+    "ensemble3": Method("SafeCast (ensemble of 3 seeds)", ensemble=("safecast", 3)),
+    "zero_shot": Method(
+        "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
+    ),
+    "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
+    "cslstm_cv": Method(
+        "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
+    ),
+}
+"""Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (method, seed[, fold of a k-fold]) run of a matrix over fixed configs."""
+
+    method: str
+    seed: int
+    fold: int | None = None
+    folds: int | None = None
+
+    @property
+    def name(self) -> str:
+        fold = "" if self.fold is None else f"-fold{self.fold}"
+        return f"{self.method}-seed{self.seed}{fold}"
+
+    def folder(self, root: Path) -> Path:
+        folder = root / self.method / f"seed{self.seed}"
+        return folder if self.fold is None else folder / f"fold{self.fold}"
+
+    def members(self) -> list[Cell]:
+        """The cells an ensemble method's cell averages (none for a trained method)."""
+        ensemble = METHODS[self.method].ensemble
+        if ensemble is None:
+            return []
+        base, size = ensemble
+        return [Cell(base, self.seed * size + k, self.fold, self.folds) for k in range(size)]
+
+    def options(self) -> list[str]:
+        """The CLI options that make this cell out of the matrix's shared ones (an ensemble's:
+        its base method's)."""
+        method = METHODS[self.method]
+        made_by = METHODS[method.ensemble[0]] if method.ensemble else method
+        options = [f"--{key}={value}" for key, value in made_by.options]
+        options.append(f"--seed_everything={self.seed}")
+        if self.fold is not None:
+            options += [
+                f"--data.init_args.folds={self.folds}",
+                f"--data.init_args.fold={self.fold}",
+            ]
+        return options
+
+
+def parse_methods(text: str, default: Sequence[str]) -> list[str]:
+    """Comma-separated method keys (``A,D,G,noRSS``); empty → ``default``."""
+    methods = [m.strip() for m in text.split(",") if m.strip()] if text else list(default)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ConfigError(f"--methods: unknown {unknown}; choose from {list(METHODS)}")
+    return methods
+
+
+def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
+    """The cell's ``results.json`` (None if it never finished writing one)."""
+    path = cell.folder(root) / "results.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def selected_checkpoint(root: Path, cell: Cell) -> str:
+    """The checkpoint a finished cell of the matrix at ``root`` tested, as an absolute path
+    (records hold it relative to the cell's folder)."""
+    results = cell_results(root, cell)
+    if results is None or results.get("status") != "done" or not results.get("best_checkpoint"):
+        raise ConfigError(
+            f"matrix {root}: cell {cell.name} has no finished results.json with a "
+            f"best_checkpoint under {cell.folder(root)}"
+        )
+    return str((cell.folder(root) / results["best_checkpoint"]).resolve())

@@ -1,0 +1,1 @@
+"""Experiments: the main job, matrices (ablation, compare, k-fold), the launcher and export."""
