@@ -42,6 +42,11 @@ def test_run_writes_results_best_link_and_report(run_root: Path) -> None:
     assert all(len(data) > 1000 for _, data in images)
     assert "Constant velocity" in page and "SafeCast" in page
     assert "http://" not in page and "https://" not in page and "<script" not in page
+    facts = json.loads((run_root / "run.json").read_text())
+    assert facts["command"].startswith("safecast run --config")
+    assert facts["code"]["version"] and facts["machine"]["cores"] >= 1
+    assert float(facts["wall time"].split()[0]) > 0
+    assert page.index(facts["command"]) < page.index("<table")
 
 
 def test_report_curve_is_the_results_table(run_root: Path) -> None:
@@ -76,3 +81,5 @@ def test_report_renders_in_headless_chromium(run_root: Path, tmp_path: Path) -> 
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert dom.stdout.count("<img") >= 3
+    first = re.search(r"<table>(.*?)</table>", dom.stdout, flags=re.S).group(1)
+    assert "AVG" in first and "1 s" in first  # the horizon table comes first

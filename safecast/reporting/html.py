@@ -1,8 +1,11 @@
 """A run's static report: ``<run>/report.html``, one self-contained file (inline CSS, images as
 ``data:`` URIs; no script, no server, no network) that opens with a double click.
 
-It holds the results table beside the constant-velocity references, the learning curves from
-the CSV log, the figures passed in (``safecast.reporting.figures``) and the run's configuration.
+It opens with what the run was (command, data, commit, budget, wall time, machine) and the
+paper-layout table (RMSE per horizon and AVG, the constant-velocity references beside), then
+safety and calibration with readable column names, the learning curves from the CSV log and the
+figures passed in (``safecast.reporting.figures``); every raw metric and the resolved
+configuration come last, folded.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from safecast.reporting.tables import ROW_NAMES
+from safecast.reporting.tables import ROW_NAMES, SAFETY_COLUMNS
 
 CURVES = ("loss", "mse", "nll", "rmse_avg", "wsade", "ade")
 """Series of the CSV log drawn as learning curves (under ``train/`` and ``val/``)."""
@@ -28,6 +31,10 @@ th, td { border: 1px solid #ccc; padding: 4px 10px; text-align: right; }
 th:first-child, td:first-child { text-align: left; }
 img { max-width: 100%; border: 1px solid #eee; margin: 0.5em 0; }
 pre { background: #f6f6f6; padding: 1em; overflow-x: auto; font-size: 12px; }
+.wide { max-width: 100%; overflow-x: auto; }
+details { margin: 1em 0; }
+dl.run { display: grid; grid-template-columns: max-content 1fr; gap: 2px 1em; }
+dl.run dt { font-weight: 600; } dl.run dd { margin: 0; overflow-wrap: anywhere; }
 """
 
 
@@ -67,30 +74,66 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
     return buffer.getvalue()
 
 
-def _results_table(results: Mapping[str, Mapping[str, float]]) -> str:
+def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """An HTML table (escaped) inside a box that scrolls rather than overflows the page."""
+    header = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in row) + "</tr>" for row in rows
+    )
+    return f'<div class="wide"><table><tr>{header}</tr>{body}</table></div>'
+
+
+def _value(values: Mapping[str, float], key: str, scale: float = 1.0, digits: int = 2) -> str:
+    return f"{values[key] * scale:.{digits}f}" if key in values else "—"
+
+
+def horizon_table(results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float]) -> str:
+    """The paper's layout: one row per model, RMSE (m) at each horizon and their average."""
+    keys = [(f"{h:g} s", f"rmse_{h:g}s") for h in horizons_s] + [("AVG", "rmse_avg")]
+    rows = [
+        [ROW_NAMES.get(name, name), *(_value(values, key) for _, key in keys)]
+        for name, values in results.items()
+    ]
+    return _table(["Model", *(label for label, _ in keys)], rows)
+
+
+def safety_table(results: Mapping[str, Mapping[str, float]]) -> str:
+    """Safety and calibration in %, with the column names of ``results.md``."""
+    rows = [
+        [ROW_NAMES.get(name, name), *(_value(values, key, 100, 1) for _, key in SAFETY_COLUMNS)]
+        for name, values in results.items()
+    ]
+    return _table(["Model", *(label for label, _ in SAFETY_COLUMNS)], rows)
+
+
+def raw_table(results: Mapping[str, Mapping[str, float]]) -> str:
+    """Every metric key of every row (the contents of ``results.json``)."""
     keys = sorted({k for values in results.values() for k in values})
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-    rows = []
-    for name, values in results.items():
-        cells = "".join(f"<td>{values[k]:.3f}</td>" if k in values else "<td></td>" for k in keys)
-        rows.append(f"<tr><td>{html.escape(ROW_NAMES.get(name, name))}</td>{cells}</tr>")
-    return f"<table><tr><th>model</th>{head}</tr>{''.join(rows)}</table>"
+    rows = [
+        [ROW_NAMES.get(name, name), *(_value(values, k, digits=3) for k in keys)]
+        for name, values in results.items()
+    ]
+    return _table(["Model", *keys], rows)
 
 
 def write_report(
     path: Path,
     title: str,
     results: Mapping[str, Mapping[str, float]],
+    horizons_s: Sequence[float],
+    facts: Mapping[str, str],
     config_text: str,
     metrics_csv: Path | None = None,
     figures: Sequence[Path] = (),
-    notes: Sequence[str] = (),
 ) -> Path:
-    """Write the self-contained report to ``path`` and return it (of ``figures``, the PNGs are
-    drawn)."""
-    parts = [f"<h1>{html.escape(title)}</h1>"]
-    parts += [f"<p>{html.escape(note)}</p>" for note in notes]
-    parts += ["<h2>Test results</h2>", _results_table(results)]
+    """Write the self-contained report to ``path`` and return it. ``facts``: what the run was,
+    one line each (shown first); of ``figures``, the PNGs are drawn."""
+    listed = "".join(
+        f"<dt>{html.escape(str(k))}</dt><dd>{html.escape(str(v))}</dd>" for k, v in facts.items()
+    )
+    parts = [f"<h1>{html.escape(title)}</h1>", f'<dl class="run">{listed}</dl>']
+    parts += ["<h2>RMSE (m) on the test split</h2>", horizon_table(results, horizons_s)]
+    parts += ["<h2>Safety and calibration (%)</h2>", safety_table(results)]
     curves = learning_curves(metrics_csv) if metrics_csv else None
     if curves:
         parts += [
@@ -104,7 +147,12 @@ def write_report(
             name = html.escape(Path(figure).stem)
             uri = _png_uri(Path(figure).read_bytes())
             parts.append(f'<h3>{name}</h3><img alt="{name}" src="{uri}">')
-    parts += ["<h2>Configuration</h2>", f"<pre>{html.escape(config_text)}</pre>"]
+    parts += [
+        "<details><summary>Every metric (results.json)</summary>", raw_table(results),
+        "</details>",
+        "<details><summary>Configuration</summary>",
+        f"<pre>{html.escape(config_text)}</pre></details>",
+    ]  # fmt: skip
     return _write_page(path, title, parts)
 
 

@@ -3,17 +3,22 @@ checkpoint, results, report) and the matrices (``ablation``, ``compare``, ``cv``
 
 from __future__ import annotations
 
+import json
 import os
+import shlex
+import time
 from pathlib import Path
+from typing import Any
 
 from lightning.pytorch.cli import LightningCLI
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 
 from safecast.core.errors import ConfigError
-from safecast.core.io import check_checkpoint
+from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.reporting.tables import rmse_table, write_results
 from safecast.training.cli import SafeCastCLI, lightning_cli
+from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule, test_results
 
 console = Console()
@@ -76,10 +81,11 @@ def link_best(best: Path, link: Path) -> None:
 
 
 def write_run_report(
-    cli: LightningCLI, results: dict[str, dict[str, float]], best: Path, root: Path
+    cli: LightningCLI, results: dict[str, dict[str, float]], facts: dict[str, str], root: Path
 ) -> Path:
-    """``<root>/report.html`` of a finished run: results beside CV, learning curves, figures
-    of the best checkpoint (two largest-error test scenes, GUF noise, RMSE vs horizon)."""
+    """``<root>/report.html`` of a finished run: what it was (``facts``), the results beside
+    CV, learning curves, figures of the tested checkpoint (two largest-error test scenes, GUF
+    noise, RMSE vs horizon)."""
     from lightning.pytorch.loggers import CSVLogger
 
     from safecast.reporting import figures
@@ -98,13 +104,31 @@ def write_run_report(
         None,
     )
     config = root / "config.yaml"
-    sizes = ", ".join(f"{name} {len(ds)}" for name, ds in cli.datamodule.datasets.items())
+    facts = {**facts, "figures": f"test scenes {rows} (largest ADE)"}
     return write_report(
-        root / "report.html", f"SafeCast run: {root}", results,
+        root / "report.html", f"SafeCast run: {root}", results, module.hparams.horizons_s, facts,
         config.read_text() if config.is_file() else "", csv_log, drawn,
-        notes=[f"samples per split: {sizes}", f"tested checkpoint: {best}",
-               f"figures: test scenes {rows} (largest ADE)"],
     )  # fmt: skip
+
+
+def run_facts(cli: SafeCastCLI, argv: list[str], best: str | None, wall_s: float) -> dict[str, Any]:
+    """What a run was, for ``run.json`` and the top of its report: the command, its data and
+    samples per split, seed, budget, the forecast scored, the tested checkpoint, the code
+    version, the wall time and the machine."""
+    data = cli.datamodule
+    return {
+        "command": shlex.join(["safecast", "run", *argv]),
+        "data": f"{type(data).__name__}: " + ", ".join(map(str, getattr(data, "paths", []) or [])),
+        "samples": ", ".join(f"{name} {len(ds)}" for name, ds in data.datasets.items()),
+        "seed": cli.config.get("seed_everything"),
+        "budget": f"max_epochs {cli.trainer.max_epochs}, {cli.trainer.global_step} steps",
+        "point forecast": cli.model.hparams.point_forecast
+        + (", test-time mirror" if cli.model.hparams.test_time_mirror else ""),
+        "tested checkpoint": best,
+        "code": code_version(),
+        "wall time": f"{wall_s:.0f} s",
+        "machine": machine(),
+    }
 
 
 def run_experiment(argv: list[str]) -> None:
@@ -113,13 +137,17 @@ def run_experiment(argv: list[str]) -> None:
     ``best.ckpt`` and ``report.html``."""
     cli = lightning_cli(argv, run=False, prog="safecast run")
     cli.datamodule.setup("test")  # an empty test split stops the job before it trains
+    start = time.perf_counter()
     results, best = fit_and_test(cli, cli.config.get("ckpt_path"))
     horizons = cli.model.hparams.horizons_s
     root = Path(cli.trainer.default_root_dir)
     as_json, as_md = write_results(results, horizons, root, cli.model.hparams.point_forecast)
+    facts = run_facts(cli, argv, best, time.perf_counter() - start)
+    atomic_write_text(root / "run.json", json.dumps(facts, indent=2, default=str))
     if best:
         link_best(Path(best), root / "best.ckpt")
-        report = write_run_report(cli, results, Path(best), root)
+        shown = {k: v if isinstance(v, str) else json.dumps(v) for k, v in facts.items()}
+        report = write_run_report(cli, results, shown, root)
         console.print(f"report: {report}")
     console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
     console.print(f"results: {as_md} and {as_json}")

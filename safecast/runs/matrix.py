@@ -254,9 +254,14 @@ def _fit_and_test_cell(
     results = test_results(metrics)
     csv_log = next((Path(lg.log_dir) / "metrics.csv" for lg in trainer.loggers
                     if isinstance(lg, CSVLogger)), None)  # fmt: skip
+    facts = {
+        "matrix": group, "cell": cell.name, "tested checkpoint": str(best),
+        "budget": f"max_epochs {trainer.max_epochs}, {trainer.global_step} steps",
+        "code": json.dumps(code_version()),
+    }  # fmt: skip
     write_report(
-        folder / "report.html", f"{group}: {cell.name}", results,
-        " ".join([*argv, *cell.options()]), csv_log, notes=[f"tested checkpoint: {best}"],
+        folder / "report.html", f"{group}: {cell.name}", results, cli.model.hparams.horizons_s,
+        facts, " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
     scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 from collections.abc import Mapping
 from functools import cache
@@ -139,3 +140,22 @@ def code_version() -> dict[str, Any]:
     commit = git("rev-parse", "--short=12", "HEAD")
     dirty = None if commit is None else bool(git("status", "--porcelain", "--untracked-files=no"))
     return {"version": safecast.__version__, "commit": commit, "dirty": dirty}
+
+
+def machine() -> dict[str, Any]:
+    """Where a number was measured: CPU, cores and torch threads, the GPU if one is used, and
+    the versions of the libraries that change results."""
+    import platform
+    from importlib.metadata import version
+
+    import torch
+
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    return {
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "gpu": gpu,
+        "python": platform.python_version(),
+        **{name: version(name) for name in ("torch", "lightning", "numpy")},
+    }
