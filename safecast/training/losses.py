@@ -2,8 +2,8 @@
 
 Every loss takes a boolean mask and ignores masked entries exactly (they are selected out with
 ``torch.where``, not multiplied by a weight, so even non-finite values there do not reach the
-result). Ground-truth maneuvers
-select the decoded mode here, inside the loss: they never enter ``SafeCast.forward``.
+result). Ground-truth maneuvers select the mode the loss reads (``Forecast.maneuver_mode``);
+in training the network is also given them so it decodes only that mode.
 """
 
 from __future__ import annotations

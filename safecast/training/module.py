@@ -1,7 +1,8 @@
 """LightningModule: SafeCast training (MSE pre-training, then NLL + maneuver CE) and evaluation.
 
-Ground-truth maneuvers select the mode the loss trains (the decoder always decodes all 9
-maneuver combinations, so the labels never enter the network); validation and test score the
+Ground-truth maneuvers select the mode the loss trains: in training they are passed to the
+network's ``forward(batch, maneuvers)``, which then decodes that mode only (the one the loss
+reads; no other output depends on them). Validation and test never pass them and score the
 point forecast (``point_forecast``: the most probable mode by default, or the mixture mean) and
 never look at the labels except to compute maneuver accuracy. Every test also evaluates two
 constant-velocity references (last two points, ``cv/``; mean observed velocity, ``cvm/``) on the
