@@ -25,12 +25,15 @@ QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 ## The main job on the built-in default dataset (SUMO): simulate -> statistics -> fit -> test
 ## -> RMSE table beside constant velocity (quick profile, about 10 min on 2 CPU cores); then,
 ## where real NGSIM US-101 recordings are at US101 (the shared ones by default), sim-to-real:
-## the SUMO model fine-tuned on 70 % of their vehicles and tested on the unseen 20 %
+## the SUMO model fine-tuned on 70 % of their scenario groups (meta/scenario_groups.csv; by
+## vehicle where there is no such table) and tested on the unseen groups
 ## (outputs/sim2real), and the SUMO model alone on the same vehicles (about 3 min more).
 ## Rerunning it resumes an interrupted job (--ckpt_path last) and reuses a finished one.
 US101_SHARED := ../shared/data/ngsim_us101
 US101 ?= $(US101_SHARED)
-ADAPT := --config experiments/sim2real.yaml --data.init_args.paths '[$(US101)]'
+GROUPS = $(wildcard $(US101)/meta/scenario_groups.csv)
+ADAPT = --config experiments/sim2real.yaml --data.init_args.paths '[$(US101)]' \
+	--data.init_args.groups $(if $(GROUPS),$(GROUPS),null)
 run: $(STAMP)
 	$(BIN)/safecast simulate
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml

@@ -1,5 +1,6 @@
 # Sim-to-real: fine-tune a SUMO checkpoint on real NGSIM US-101 recordings (the shared ones by
-# default), split by vehicle 70/10/20; the test split is vehicles the model never saw.
+# default), split 70/10/20 by scenario group (data.groups): the test split is scenes and
+# vehicles the model never saw (docs/experiments/sim2real.md).
 # `make run` runs it after the SUMO job: --model.init_checkpoint outputs/sumo/best.ckpt.
 # The model section must match the checkpoint's network (experiments/sumo.yaml's).
 config: base.yaml
@@ -23,6 +24,7 @@ data:
   class_path: safecast.data.NGSIMDataModule
   init_args:
     paths: [../shared/data/ngsim_us101]
+    groups: ../shared/data/ngsim_us101/meta/scenario_groups.csv
     batch_size: 64
     seed: 42
     window:

@@ -22,6 +22,7 @@ from safecast.data import cache
 from safecast.data.dataset import TrajectoryDataset
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
+from safecast.data.groups import group_folds, group_of, group_splits, read_groups
 from safecast.data.samples import SampleSet, WindowConfig, target_split
 from safecast.data.sampling import AgentCountBatchSampler, EpochShuffleSampler, global_seed
 
@@ -64,7 +65,14 @@ class TrajectoryDataModule(L.LightningDataModule):
     ``folds``/``fold`` replace that split by fold ``fold`` of a k-fold cross-validation by
     recording (``safecast.data.folds``): its recordings are the test split, and
     ``val_fraction`` of the other recordings' vehicles the validation split. ``fold_by:
-    vehicle`` folds by target vehicle inside each recording instead (one or two recordings).
+    vehicle`` folds by target vehicle inside each recording instead (one or two recordings);
+    it leaks, since a recording's vehicles share its traffic (and a recording cut into
+    overlapping scenarios holds some vehicles twice).
+
+    ``groups`` (a group table, ``safecast.data.groups``) splits by scenario group instead of by
+    vehicle: the ``split_fractions`` split, and with ``fold_by: group`` the k-fold and the
+    validation inside each fold, assign whole groups, so no scene and no physical vehicle is on
+    both sides.
 
     ``bucket_by_agents`` (default off): training batches group samples of similar agent counts
     (:class:`~safecast.data.sampling.AgentCountBatchSampler`), which cuts the padding of the
@@ -95,8 +103,9 @@ class TrajectoryDataModule(L.LightningDataModule):
         folds: int | None = None,
         fold: int = 0,
         val_fraction: float = 0.1,
-        fold_by: Literal["recording", "vehicle"] = "recording",
+        fold_by: Literal["recording", "vehicle", "group"] = "recording",
         bucket_by_agents: bool = False,
+        groups: str | None = None,
     ) -> None:
         super().__init__()
         if folds is not None:
@@ -104,8 +113,12 @@ class TrajectoryDataModule(L.LightningDataModule):
             require(0 <= fold < folds, "data.fold", fold, f"0 <= fold < data.folds = {folds}")
             require(0 < val_fraction < 1, "data.val_fraction", val_fraction, "in (0, 1)")
         require(
-            fold_by in ("recording", "vehicle"), "data.fold_by", fold_by,
-            "'recording' or 'vehicle'",
+            fold_by in ("recording", "vehicle", "group"), "data.fold_by", fold_by,
+            "'recording', 'vehicle' or 'group'",
+        )  # fmt: skip
+        require(
+            fold_by != "group" or groups is not None, "data.fold_by", fold_by,
+            "'group' only with data.groups (a group table)",
         )  # fmt: skip
         require(batch_size >= 1, "data.batch_size", batch_size, "an integer >= 1")
         require(num_workers >= 0, "data.num_workers", num_workers, "an integer >= 0")
@@ -132,6 +145,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         self.val_fraction = val_fraction
         self.fold_by = fold_by
         self.bucket_by_agents = bucket_by_agents
+        self.groups = groups
         self.sets: list[SampleSet] = []
         self.split: list[np.ndarray] = []
         self.datasets: dict[str, TrajectoryDataset] = {}
@@ -174,6 +188,30 @@ class TrajectoryDataModule(L.LightningDataModule):
             return np.full(len(sset), int(extra["split"]), np.int8)
         return target_split(sset, self.seed, self.split_fractions)
 
+    def _group_split(self) -> list[np.ndarray]:
+        """Split codes by scenario group (``groups``): ``split_fractions`` of the windows in
+        whole groups, or with ``folds`` fold ``fold``'s groups as the test split and
+        ``val_fraction`` of the other groups' windows as validation (groups without a window
+        are in no split)."""
+        table = read_groups(self.groups)
+        per_track = [group_of(s.dense.vehicle_id, table, s.dense.name) for s in self.sets]
+        sizes: dict[int, int] = {}  # windows per group: the splits are balanced by them
+        for sset, track_groups in zip(self.sets, per_track, strict=True):
+            found, counts = np.unique(track_groups[sset.target], return_counts=True)
+            for group, count in zip(found.tolist(), counts.tolist(), strict=True):
+                sizes[group] = sizes.get(group, 0) + count
+        if self.folds is None:
+            code = group_splits(sizes, self.seed, self.split_fractions)
+        else:
+            fold_of = group_folds(sizes, self.folds, self.seed)
+            rest = {g: n for g, n in sizes.items() if fold_of[g] != self.fold}
+            code = group_splits(rest, self.seed, (1 - self.val_fraction, self.val_fraction, 0))
+            code.update({g: 2 for g in sizes if fold_of[g] == self.fold})
+        return [
+            np.array([code[int(g)] for g in track_groups[sset.target]], np.int8)
+            for sset, track_groups in zip(self.sets, per_track, strict=True)
+        ]
+
     def scored(self, sset: SampleSet) -> np.ndarray | None:
         """Which samples may be validated and tested on (``None``: all); the others, training
         targets only, are left out of the validation and test splits."""
@@ -214,7 +252,9 @@ class TrajectoryDataModule(L.LightningDataModule):
                 self.sets.append(sset)
                 self.set_sources.append(path)
                 self.split.append(self.split_labels(sset, extra))
-        if self.folds is not None:
+        if self.groups is not None and (self.folds is None or self.fold_by == "group"):
+            self.split = self._group_split()
+        elif self.folds is not None:
             self.split = fold_split(
                 self.sets, self.folds, self.fold, self.val_fraction, self.seed, self.fold_by
             )
