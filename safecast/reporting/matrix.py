@@ -319,7 +319,8 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     seeds = sorted({c.seed for c, _ in done})
     lines += [
         "",
-        f"Mean ± std over folds (k-fold by recording, or by vehicle with data.fold_by vehicle; "
+        "Mean ± std over folds (k-fold by recording, by vehicle with data.fold_by vehicle, or "
+        f"by scenario group with data.fold_by group; "
         f"seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
