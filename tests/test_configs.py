@@ -9,7 +9,7 @@ import pytest
 from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import OmegaConf
 
-from safecast.runs.experiment import load_config, merged_configs
+from safecast.training.cli import parsed_config
 from tests.tiny_config import REPO
 
 DATASETS = ("sumo", "ngsim", "highd", "mocad", "apolloscape", "sim2real")
@@ -33,17 +33,13 @@ def test_dataset_config_includes_base_and_moves_every_path(name: str, tmp_path: 
     )
     assert (checkpoints[0].monitor, checkpoints[0].mode) == (monitor, mode)
     assert trainer.gradient_clip_val == 1.0
-    # the hand resolver (tools that read only a section) agrees with the CLI's parser
-    merged = load_config(config)
-    assert merged.trainer.max_epochs == trainer.max_epochs
-    assert OmegaConf.select(merged, "trainer.callbacks.0.init_args.monitor") == monitor
 
 
 def test_overlay_configs_merge_over_the_dataset_config() -> None:
-    merged, rest = merged_configs([
+    merged = parsed_config([
         "--config", str(REPO / "experiments" / "sumo.yaml"),
-        "--config", str(REPO / "experiments" / "quick.yaml"), "--seed", "3",
+        "--config", str(REPO / "experiments" / "quick.yaml"), "--seed_everything", "3",
     ])  # fmt: skip
-    assert rest == ["--seed", "3"]
+    assert merged.seed_everything == 3
     assert merged.trainer.max_epochs == 5 and merged.trainer.gradient_clip_val == 1.0
     assert merged.trainer.logger[0].init_args.save_dir == "outputs/sumo"

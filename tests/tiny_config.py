@@ -1,5 +1,6 @@
 """Experiment configs shrunk for tests: one 60 s SUMO recording, or the shared ApolloScape
-files, with a few hundred samples and 1 epoch; outputs under the test's folder."""
+files, with a few hundred samples and 1 epoch; outputs under the test's folder. Each is the
+experiment config as the CLI's own parser resolves it, then shrunk."""
 
 from __future__ import annotations
 
@@ -7,9 +8,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from omegaconf import OmegaConf
 
-from safecast.runs.experiment import load_config
+from safecast.training.cli import parsed_config
 
 REPO = Path(__file__).resolve().parents[1]
 APOLLO = REPO.parent / "shared" / "data" / "apolloscape" / "prediction_train"
@@ -19,8 +19,8 @@ US101 = REPO.parent / "shared" / "data" / "ngsim_us101"
 def _shrunk(name: str, root: Path, trainer: dict[str, Any]) -> dict[str, Any]:
     """``experiments/<name>.yaml`` with outputs in ``root/out`` (its loggers included),
     its checkpoint callbacks only, 1 epoch unless ``trainer`` says otherwise."""
-    loaded = load_config(REPO / "experiments" / f"{name}.yaml")
-    cfg = OmegaConf.to_container(loaded, resolve=True)
+    cfg = parsed_config(["--config", str(REPO / "experiments" / f"{name}.yaml")]).as_dict()
+    cfg.pop("config", None)
     out = str(root / "out")
     cfg["trainer"].update(
         max_epochs=1, default_root_dir=out, log_every_n_steps=1, enable_model_summary=False

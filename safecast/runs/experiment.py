@@ -11,44 +11,16 @@ from pathlib import Path
 from typing import Any
 
 from lightning.pytorch.cli import LightningCLI
-from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.reporting.tables import rmse_table, write_results
-from safecast.training.cli import SafeCastCLI, lightning_cli
+from safecast.training.cli import SafeCastCLI, lightning_cli, parsed_config
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule, test_results
 
 console = Console()
-
-
-def load_config(path: str | Path) -> DictConfig:
-    """The YAML config ``path`` with the files its ``config`` key includes (relative to it)
-    merged under its own keys, dotted ones (``trainer.max_epochs: 30``) setting one option —
-    what the CLI's parser reads for configs that, like ours, override an included group by
-    dotted keys (a nested block merges deeply here; the parser would replace the group)."""
-    path = Path(path)
-    loaded = OmegaConf.load(path)
-    included = loaded.pop("config", None)
-    own = OmegaConf.create({})
-    for key, value in loaded.items():  # dotted keys (trainer.max_epochs: 30) set one option
-        OmegaConf.update(own, str(key), value, merge=True)
-    if included is None:
-        return own
-    names = [included] if isinstance(included, str) else list(included)
-    return OmegaConf.merge(*(load_config(path.parent / name) for name in names), own)
-
-
-def merged_configs(argv: list[str]) -> tuple[DictConfig, list[str]]:
-    """The ``--config`` files of ``argv`` (with their includes) merged in order, and the
-    options left over; interpolations resolve on access."""
-    configs = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--config"]
-    rest = [
-        a for i, a in enumerate(argv) if a != "--config" and (i == 0 or argv[i - 1] != "--config")
-    ]
-    return OmegaConf.merge({}, *(load_config(c) for c in configs)), rest
 
 
 def load_module(path: str) -> SafeCastModule:
@@ -189,17 +161,8 @@ def _split_matrix_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
 
 
 def _default_root_dir(argv: list[str]) -> Path:
-    """``trainer.default_root_dir`` of the configs, or as given on the command line, read
-    without building the experiment."""
-    merged, rest = merged_configs(argv)
-    root = OmegaConf.select(merged, "trainer.default_root_dir", default=".")
-    for i, arg in enumerate(rest):
-        key, eq, value = arg.partition("=")
-        if key == "--trainer.default_root_dir":
-            if not eq and i + 1 == len(rest):
-                raise ConfigError("--trainer.default_root_dir: expected a folder after it")
-            root = value if eq else rest[i + 1]
-    return Path(root)
+    """``trainer.default_root_dir`` of the configuration ``argv`` gives (parsed only)."""
+    return Path(parsed_config(argv).trainer.default_root_dir or ".")
 
 
 def _integers(text: str, option: str, minimum: int) -> list[int]:

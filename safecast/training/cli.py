@@ -319,12 +319,22 @@ def tool_cli(
     return SafeCastCLI(argv, run=False, tool=arguments, prog=prog)
 
 
-def parsed_options(argv: list[str]) -> dict[str, Any]:
-    """The fingerprinted options of the configuration ``argv`` gives (``run=False`` layout),
-    parsed only: nothing is built."""
+def _parsed(argv: list[str]) -> SafeCastCLI:
+    """A ``run=False`` CLI for ``argv`` stopped after parsing: nothing is built."""
     cli = SafeCastCLI.__new__(SafeCastCLI)
     try:
         SafeCastCLI.__init__(cli, argv, run=False, parse_only=True)
     except _Parsed:
-        return cli.options or {}
+        return cli
     raise RuntimeError("a parse-only CLI went past parsing")
+
+
+def parsed_options(argv: list[str]) -> dict[str, Any]:
+    """The fingerprinted options of the configuration ``argv`` gives, parsed only."""
+    return _parsed(argv).options or {}
+
+
+def parsed_config(argv: list[str]) -> Namespace:
+    """The resolved configuration ``argv`` gives (configs, includes, interpolations and
+    options merged by the CLI's own parser), parsed only."""
+    return _parsed(argv).config
