@@ -51,7 +51,8 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     with pytest.raises(SystemExit) as stop:
         main(argv)
     assert stop.value.code == 2
-    text = " ".join(capsys.readouterr().out.split())
+    captured = capsys.readouterr()
+    text = " ".join((captured.out + captured.err).split())
     assert "Traceback" not in text
     return text
 
@@ -64,7 +65,7 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["--seeds", "a,b"], "--seeds 'a,b': expected comma-separated integers >= 0"),
         (["--methods", "G,Z"], "--methods: unknown ['Z']"),
         (["--rerun", "maybe"], "--rerun 'maybe': expected true or false"),
-        (["--trainer.default_root_dir"], "--trainer.default_root_dir: expected one argument"),
+        (["--trainer.default_root_dir"], "argument --trainer.default_root_dir: expected one argument"),
     ],
 )
 def test_matrix_options_are_checked_up_front(
