@@ -65,7 +65,10 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["--seeds", "a,b"], "--seeds 'a,b': expected comma-separated integers >= 0"),
         (["--methods", "G,Z"], "--methods: unknown ['Z']"),
         (["--rerun", "maybe"], "--rerun 'maybe': expected true or false"),
-        (["--trainer.default_root_dir"], "argument --trainer.default_root_dir: expected one argument"),
+        (
+            ["--trainer.default_root_dir"],
+            "argument --trainer.default_root_dir: expected one argument",
+        ),
     ],
 )
 def test_matrix_options_are_checked_up_front(

@@ -107,5 +107,6 @@ class FeatureFusion(nn.Module):
         valid = torch.cat((valid[:, :-1], valid.new_ones(valid.shape[0], 1)), 1)
         h = self.mixer(query, keyval, valid)
         seq = self.norm(query + F.glu(self.glu(h), -1))
-        score = self.pool(seq).squeeze(-1).masked_fill(~valid, torch.finfo(seq.dtype).min)
+        score = self.pool(seq).squeeze(-1)
+        score = score.masked_fill(~valid, torch.finfo(score.dtype).min)  # bf16 under autocast
         return (torch.softmax(score, -1)[..., None] * seq).sum(1)
