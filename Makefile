@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: help run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
-	bench-train bench-compare
+	bench-train bench-compare gpu-check
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -108,7 +108,7 @@ data-stats: $(STAMP)
 bench: SHELL := /bin/bash
 bench: $(STAMP)
 	set -o pipefail; { echo "# make bench, $$(date -u +%Y-%m-%dT%H:%MZ), $$(nproc) CPU cores, $$(uname -m)"; echo; echo '```'; \
-	  $(BIN)/python benchmarks/bench_data.py && $(BIN)/python benchmarks/bench_infer.py && \
+	  $(BIN)/python benchmarks/bench_data.py && $(BIN)/python benchmarks/bench_infer.py --device $(DEVICE) && \
 	  $(BIN)/python -m benchmarks.bench_agents && $(BIN)/python -m benchmarks.bench_train || exit 1; \
 	  echo '```'; } | tee benchmarks/results.md
 
@@ -120,9 +120,14 @@ bench-agents: $(STAMP)
 bench-train: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_train
 
-## Inference ms per 128-batch, SafeCast, SafeCast-small and CS-LSTM, 2 and 1 threads.
+## Inference ms per 128-batch, SafeCast, SafeCast-small and CS-LSTM, 2 and 1 threads (DEVICE=cuda).
+DEVICE ?= cpu
 bench-infer: $(STAMP)
-	$(BIN)/python benchmarks/bench_infer.py
+	$(BIN)/python benchmarks/bench_infer.py --device $(DEVICE)
+
+## The prepared GPU check: a 300-step bf16 fit, its test and bench-infer on CUDA (gpu_check.md).
+gpu-check: $(STAMP)
+	benchmarks/gpu_check.sh
 
 ## Preprocessing rows per second and peak memory per file.
 bench-data: $(STAMP)

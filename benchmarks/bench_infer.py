@@ -37,6 +37,12 @@ def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
     return [next(loader) for _ in range(count)]
 
 
+def _synchronize() -> None:
+    """Wait for queued GPU work, so that a timing covers it (nothing on the CPU)."""
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        torch.cuda.synchronize()
+
+
 def time_calls(
     call: Callable[[Any], Any], inputs: Iterable[Any], warmup: int, keep: bool = False
 ) -> dict[str, Any]:
@@ -44,8 +50,10 @@ def time_calls(
     ``"times"``); the first ``warmup`` calls are run but not timed."""
     times = []
     for i, item in enumerate(inputs):
+        _synchronize()
         start = time.perf_counter()
         call(item)
+        _synchronize()
         if i >= warmup:
             times.append((time.perf_counter() - start) * 1e3)
     if not times:
@@ -98,14 +106,18 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--device", default="cpu", help="cpu, or cuda where a GPU is present")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    batches = sumo_batches(args.warmup + args.batches, args.batch_size)
+    device = torch.device(args.device)
+    cpu_batches = sumo_batches(args.warmup + args.batches, args.batch_size)
+    batches = [{k: v.to(device) for k, v in b.items()} for b in cpu_batches]
     shape = tuple(batches[0]["hist"].shape)
     print(
-        f"threads: {args.threads} and 1; batch hist {shape}; "
+        f"device {device}; threads: {args.threads} and 1; batch hist {shape}; "
         "all modes decoded (SafeCast 9, CS-LSTM 6)"
     )
+    means: dict[tuple[str, int], float] = {}
     models: dict[str, Callable[[], torch.nn.Module]] = {
         "SafeCast-full": lambda: SafeCast(SafeCastConfig()),
         "SafeCast-small": lambda: SafeCast(SafeCastConfig(variant="small")),
@@ -116,9 +128,11 @@ def main() -> None:
         torch.manual_seed(0)
         model = build()
         params = parameter_table(model)[-1][1]
+        model.to(device)
         for threads in dict.fromkeys((args.threads, 1)):
             torch.set_num_threads(threads)
             ms = benchmark(model, batches, args.warmup)
+            means[name, threads] = ms["mean"]
             targeted = name.startswith("SafeCast") and threads == args.threads
             print(
                 f"{name:14s} {params / 1e3:7.2f} K params, {threads} thread(s): "
@@ -134,12 +148,19 @@ def main() -> None:
                 times = time_calls(model, singles, 10, keep=True)["times"]
             cuts = statistics.quantiles(times, n=100)
             print(f"SafeCast-full  batch of 1:     p50 {cuts[49]:6.2f} ms, p99 {cuts[98]:6.2f} ms")
-            ms = benchmark_onnx(model, batches, args.warmup, args.threads)
-            print(
-                f"SafeCast-full  onnxruntime:   mean {ms['mean']:6.1f} ms, "
-                f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms "
-                f"per {args.batch_size}-batch"
-            )
+            if device.type == "cpu":
+                ms = benchmark_onnx(model.cpu(), cpu_batches, args.warmup, args.threads)
+                print(
+                    f"SafeCast-full  onnxruntime:   mean {ms['mean']:6.1f} ms, "
+                    f"median {ms['median']:6.1f} ms, min {ms['min']:6.1f} ms "
+                    f"per {args.batch_size}-batch"
+                )
+    for threads in dict.fromkeys((args.threads, 1)):
+        ratios = ", ".join(
+            f"{name} {means[name, threads] / means['CS-LSTM', threads]:.2f}x"
+            for name in ("SafeCast-full", "SafeCast-small")
+        )
+        print(f"against CS-LSTM, {threads} thread(s): {ratios} (paper: 0.54x full)")
 
 
 if __name__ == "__main__":
