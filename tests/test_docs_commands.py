@@ -14,7 +14,10 @@ from safecast.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
-PRINT_CONFIG = {"fit", "validate", "test", "predict", "run", "data-stats", "plot-sample", "figures"}
+PRINT_CONFIG = {
+    *("fit", "validate", "test", "predict", "run", "data-stats", "plot-sample", "figures"),
+    *("ablation", "compare", "cv"),
+}
 """Commands whose parser is LightningCLI's: ``--print_config`` parses every option and stops."""
 
 

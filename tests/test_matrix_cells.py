@@ -60,11 +60,12 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        (["--seeds", ","], "--seeds ',': expected comma-separated integers >= 0"),
-        (["--seeds=-1"], "--seeds '-1': expected comma-separated integers >= 0"),
-        (["--seeds", "a,b"], "--seeds 'a,b': expected comma-separated integers >= 0"),
+        (["--seeds", ","], '"seeds": Does not validate'),
+        (["--seeds", ","], "',': expected comma-separated integers >= 0"),
+        (["--seeds=-1"], "'-1': expected comma-separated integers >= 0"),
+        (["--seeds", "a,b"], "'a,b': expected comma-separated integers >= 0"),
         (["--methods", "G,Z"], "--methods: unknown ['Z']"),
-        (["--rerun", "maybe"], "--rerun 'maybe': expected true or false"),
+        (["--rerun", "maybe"], "Parser key \"rerun\": Expected a <class 'bool'>. Got value: maybe"),
         (
             ["--trainer.default_root_dir"],
             "argument --trainer.default_root_dir: expected one argument",
@@ -80,11 +81,18 @@ def test_matrix_options_are_checked_up_front(
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("folds", ["0", "1", "x"])
-def test_kfold_needs_two_folds(folds: str, tmp_path: Path, sumo_cache: Path, capsys) -> None:
+@pytest.mark.parametrize(
+    ("folds", "message"),
+    [
+        ("0", "--folds 0: expected one integer >= 2"),
+        ("1", "--folds 1: expected one integer >= 2"),
+        ("x", "Parser key \"folds\": Expected a <class 'int'>. Got value: x"),
+    ],
+)
+def test_kfold_needs_two_folds(folds, message, tmp_path: Path, sumo_cache: Path, capsys) -> None:
     config = write_tiny_config(tmp_path, sumo_cache)
     text = _fails(["cv", "--config", str(config), "--folds", folds], capsys)
-    assert f"--folds '{folds}': expected comma-separated integers >= 2" in text
+    assert message in text
 
 
 def test_root_that_is_a_file_is_refused(tmp_path: Path, sumo_cache: Path, capsys) -> None:

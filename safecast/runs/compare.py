@@ -29,7 +29,9 @@ def test_batches(argv: Sequence[str], count: int = LATENCY_BATCHES + 1) -> list[
     """``count`` test batches of 128 samples from the matrix's data config."""
     from safecast.training.cli import lightning_cli
 
-    cli = lightning_cli([*argv, f"--data.init_args.batch_size={LATENCY_BATCH}"], run=False)
+    cli = lightning_cli(
+        [*argv, f"--data.init_args.batch_size={LATENCY_BATCH}"], run=False, matrix=True
+    )
     datamodule = cli.datamodule
     datamodule.setup("test")
     batches = []

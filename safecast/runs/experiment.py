@@ -16,7 +16,7 @@ from rich.console import Console
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.reporting.tables import rmse_table, write_results
-from safecast.training.cli import SafeCastCLI, lightning_cli, parsed_config
+from safecast.training.cli import MATRIX_OPTIONS, SafeCastCLI, lightning_cli, parsed_config
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule, test_results
 
@@ -129,62 +129,6 @@ def run_experiment(argv: list[str]) -> None:
         console.print(f"dashboard ({type(logger).__name__}): {logger.save_dir}")
 
 
-MATRIX_OPTIONS = {
-    "--methods": "comma-separated method keys (default per command; every key: see below)",
-    "--seeds": "comma-separated seeds (default 0,1,2 for ablation, 0 for compare and cv)",
-    "--root": "matrix folder (default <trainer.default_root_dir>/<ablation|compare>)",
-    "--launcher": "inline (default) or submitit",
-    "--cluster": "submitit cluster: local, slurm or debug (default: SLURM when available)",
-    "--timeout_min": "submitit job time limit in minutes",
-    "--slurm_partition": "SLURM partition",
-    "--gpus_per_node": "GPUs per SLURM job (one DDP rank per GPU)",
-    "--folds": "cv only: number of folds of the k-fold by recording (default 5)",
-    "--rescore_from": "another matrix folder: test its cells' selected checkpoints with these "
-    "options instead of training (same methods, seeds and folds)",
-    "--rerun": "true: run again the cells whose recorded options differ from these (default "
-    "false: such cells stop the matrix before anything runs)",
-}
-
-
-def _split_matrix_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
-    """The matrix's own ``--option value`` pairs, and the LightningCLI options left over."""
-    own: dict[str, str] = {}
-    rest: list[str] = []
-    args = iter(argv)
-    for arg in args:
-        key, eq, value = arg.partition("=")
-        if key in MATRIX_OPTIONS:
-            own[key[2:]] = value if eq else next(args, "")
-        else:
-            rest.append(arg)
-    return own, rest
-
-
-def _default_root_dir(argv: list[str]) -> Path:
-    """``trainer.default_root_dir`` of the configuration ``argv`` gives (parsed only)."""
-    return Path(parsed_config(argv).trainer.default_root_dir or ".")
-
-
-def _integers(text: str, option: str, minimum: int) -> list[int]:
-    """Comma-separated integers >= ``minimum``; anything else is a ``ConfigError``."""
-    tokens = [t.strip() for t in text.split(",") if t.strip()]
-    try:
-        values = [int(t) for t in tokens]
-    except ValueError:
-        values = []
-    if not values or min(values) < minimum:
-        raise ConfigError(
-            f"{option} {text!r}: expected comma-separated integers >= {minimum}, e.g. 0,1,2"
-        )
-    return values
-
-
-def _flag(text: str, option: str) -> bool:
-    if text.lower() not in ("true", "false"):
-        raise ConfigError(f"{option} {text!r}: expected true or false")
-    return text.lower() == "true"
-
-
 def run_matrix_command(argv: list[str], kind: str) -> None:
     """``safecast ablation|compare|cv``: the matrix of ``kind`` over ``argv``, its report."""
     from safecast.reporting import matrix as matrix_report
@@ -194,38 +138,34 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
     if "-h" in argv or "--help" in argv:
         console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
                       "[LightningCLI options]")  # fmt: skip
-        for key, text in MATRIX_OPTIONS.items():
-            console.print(f"  {key:18} {text}", highlight=False)
+        for key, (_, _, text) in MATRIX_OPTIONS.items():
+            console.print(f"  --{key:16} {text}", highlight=False)
         console.print("methods:", highlight=False)
         for key, method in records.METHODS.items():
             console.print(f"  {key:18} {method.label}", highlight=False)
         return
-    own, rest = _split_matrix_options(argv)
+    config = parsed_config(argv, matrix=True, prog=f"safecast {kind}")
     defaults = matrix.KINDS[kind]
-    methods = records.parse_methods(own.get("methods", ""), defaults.methods)
-    seeds = _integers(own.get("seeds", defaults.seeds), "--seeds", 0)
+    methods = records.parse_methods(",".join(config.methods or ()), defaults.methods)
+    seeds = list(config.seeds or (int(s) for s in defaults.seeds.split(",")))
     folds = None
     if kind == "cv":
-        folds = _integers(own.get("folds", "5"), "--folds", 2)
-        if len(folds) > 1:
-            raise ConfigError(f"--folds {own['folds']!r}: expected one integer >= 2")
-        folds = folds[0]
-    root = Path(own.get("root") or _default_root_dir(rest) / kind)
+        if config.folds < 2:
+            raise ConfigError(f"--folds {config.folds}: expected one integer >= 2")
+        folds = config.folds
+    root = Path(config.root or Path(config.trainer.default_root_dir or ".") / kind)
     if root.exists() and not root.is_dir():
         raise ConfigError(f"--root {root} is a file; expected a matrix folder")
-    rerun = _flag(own.get("rerun", "false"), "--rerun")
     launcher = matrix.Launcher(
-        kind=own.get("launcher", "inline"),
-        cluster=own.get("cluster"),
-        timeout_min=_integers(own.get("timeout_min", str(24 * 60)), "--timeout_min", 1)[0],
-        slurm_partition=own.get("slurm_partition"),
-        gpus_per_node=_integers(own.get("gpus_per_node", "0"), "--gpus_per_node", 0)[0],
-    )
+        kind=config.launcher, cluster=config.cluster, timeout_min=config.timeout_min,
+        slurm_partition=config.slurm_partition, gpus_per_node=config.gpus_per_node,
+    )  # fmt: skip
+    rest = list(argv)
     if folds is not None:
         matrix.check_folds(rest, folds)
     group = f"{kind}-{root.name}"
     cells = matrix.run_matrix(
-        rest, root, methods, seeds, launcher, group, folds, own.get("rescore_from"), rerun
+        rest, root, methods, seeds, launcher, group, folds, config.rescore_from, config.rerun
     )
     failed = matrix.failed_cells(root, cells)
     if len(failed) == len(cells):

@@ -76,7 +76,9 @@ def cell_options(
     from safecast.training.cli import parsed_options
 
     folder = cell.folder(root)
-    options = parsed_options([*argv, *cell.options(), f"--trainer.default_root_dir={folder}"])
+    options = parsed_options(
+        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], matrix=True
+    )
     if rescore_from is not None:
         options["matrix.rescore_from"] = str(Path(rescore_from).resolve())
     if cell.members():
@@ -90,7 +92,7 @@ def check_folds(argv: Sequence[str], folds: int) -> None:
     from safecast.training.cli import lightning_cli
 
     options = [f"--data.init_args.folds={folds}", "--data.init_args.fold=0"]
-    cli = lightning_cli([*argv, *options, "--trainer.logger=false"], run=False)
+    cli = lightning_cli([*argv, *options, "--trainer.logger=false"], run=False, matrix=True)
     cli.datamodule.setup("fit")
 
 
@@ -230,8 +232,9 @@ def _fit_and_test_cell(
 
     labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
     cli = lightning_cli(
-        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], run=False, labels=labels
-    )
+        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], run=False,
+        labels=labels, matrix=True,
+    )  # fmt: skip
     trainer = cli.trainer
     for callback in trainer.checkpoint_callbacks:
         if isinstance(callback, ModelCheckpoint):

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from jsonargparse import Namespace, lazy_instance, set_parsing_settings
+from jsonargparse.typing import NonNegativeInt, PositiveInt, register_type
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
@@ -79,6 +80,53 @@ class RunLabels:
                 args.tags = [*(args.get("tags") or []), *self.tags]
 
 
+class CommaInts(tuple):
+    """Comma-separated integers >= 0 on the command line (``--seeds 0,1,2``)."""
+
+
+class CommaNames(tuple):
+    """Comma-separated names on the command line (``--methods A,D,G``)."""
+
+
+def _comma_ints(value: Any) -> CommaInts:
+    text = ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
+    try:
+        values = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 0:
+        raise ValueError(f"{text!r}: expected comma-separated integers >= 0, e.g. 0,1,2")
+    return CommaInts(values)
+
+
+def _comma_names(value: Any) -> CommaNames:
+    text = ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
+    return CommaNames(t.strip() for t in text.split(",") if t.strip())
+
+
+register_type(CommaInts, serializer=lambda v: ",".join(map(str, v)), deserializer=_comma_ints)
+register_type(CommaNames, serializer=",".join, deserializer=_comma_names)
+
+MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
+    "methods": (CommaNames | None, None, "comma-separated method keys (default per command)"),
+    "seeds": (CommaInts | None, None, "comma-separated seeds (default 0,1,2 for ablation, 0 for "
+              "compare and cv)"),
+    "root": (str | None, None, "matrix folder (default <trainer.default_root_dir>/<command>)"),
+    "launcher": (Literal["inline", "submitit"], "inline", "how cells run"),
+    "cluster": (str | None, None, "submitit cluster: local, slurm or debug (default: SLURM when "
+                "available)"),
+    "timeout_min": (PositiveInt, 24 * 60, "submitit job time limit in minutes"),
+    "slurm_partition": (str | None, None, "SLURM partition"),
+    "gpus_per_node": (NonNegativeInt, 0, "GPUs per SLURM job (one DDP rank per GPU)"),
+    "folds": (int, 5, "cv only: number of folds of the k-fold (>= 2)"),
+    "rescore_from": (str | None, None, "another matrix folder: test its cells' selected "
+                     "checkpoints with these options instead of training"),
+    "rerun": (bool, False, "run again the cells whose recorded options differ from these "
+              "(false: such cells stop the matrix before anything runs)"),
+}  # fmt: skip
+"""The matrix commands' own options (``ablation``, ``compare``, ``cv``): type, default, help."""
+
+
 class SafeCastCLI(LightningCLI):
     """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`;
     ``labels`` relabels the configured loggers (a matrix cell's folder and wandb group)."""
@@ -86,9 +134,10 @@ class SafeCastCLI(LightningCLI):
     def __init__(
         self, args: list[str], run: bool = True, labels: RunLabels | None = None,
         parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
-        prog: str = "safecast",
+        prog: str = "safecast", matrix: bool = False,
     ) -> None:  # fmt: skip
         self._argv = list(args)
+        self._matrix = matrix
         self._labels = labels
         self._run = run
         self._tool = tool
@@ -136,6 +185,9 @@ class SafeCastCLI(LightningCLI):
             help="fit/run: delete the checkpoints an earlier run left in the checkpoint folders "
             "instead of stopping (--ckpt_path last resumes that run instead)",
         )
+        if self._matrix:
+            for name, (kind, default, text) in MATRIX_OPTIONS.items():
+                parser.add_argument(f"--{name}", type=kind, default=default, help=text)
         if self._tool is not None:
             parser.set_defaults(data=lazy_instance(SUMODataModule))
             self._tool(parser)
@@ -302,11 +354,13 @@ def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> 
 
 
 def lightning_cli(
-    argv: list[str], run: bool = True, labels: RunLabels | None = None, prog: str = "safecast"
-) -> SafeCastCLI:
+    argv: list[str], run: bool = True, labels: RunLabels | None = None, prog: str = "safecast",
+    matrix: bool = False,
+) -> SafeCastCLI:  # fmt: skip
     """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
-    its loggers; ``prog`` names the command in its usage text."""
-    return SafeCastCLI(argv, run=run, labels=labels, prog=prog)
+    its loggers; ``prog`` names the command in its usage text; ``matrix``: ``argv`` may hold
+    the matrix commands' options (:data:`MATRIX_OPTIONS`), which the run itself ignores."""
+    return SafeCastCLI(argv, run=run, labels=labels, prog=prog, matrix=matrix)
 
 
 def tool_cli(
@@ -319,22 +373,22 @@ def tool_cli(
     return SafeCastCLI(argv, run=False, tool=arguments, prog=prog)
 
 
-def _parsed(argv: list[str]) -> SafeCastCLI:
+def _parsed(argv: list[str], matrix: bool = False, prog: str = "safecast") -> SafeCastCLI:
     """A ``run=False`` CLI for ``argv`` stopped after parsing: nothing is built."""
     cli = SafeCastCLI.__new__(SafeCastCLI)
     try:
-        SafeCastCLI.__init__(cli, argv, run=False, parse_only=True)
+        SafeCastCLI.__init__(cli, argv, run=False, parse_only=True, matrix=matrix, prog=prog)
     except _Parsed:
         return cli
     raise RuntimeError("a parse-only CLI went past parsing")
 
 
-def parsed_options(argv: list[str]) -> dict[str, Any]:
+def parsed_options(argv: list[str], matrix: bool = False) -> dict[str, Any]:
     """The fingerprinted options of the configuration ``argv`` gives, parsed only."""
-    return _parsed(argv).options or {}
+    return _parsed(argv, matrix).options or {}
 
 
-def parsed_config(argv: list[str]) -> Namespace:
+def parsed_config(argv: list[str], matrix: bool = False, prog: str = "safecast") -> Namespace:
     """The resolved configuration ``argv`` gives (configs, includes, interpolations and
     options merged by the CLI's own parser), parsed only."""
-    return _parsed(argv).config
+    return _parsed(argv, matrix, prog).config
