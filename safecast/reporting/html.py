@@ -14,8 +14,10 @@ import base64
 import csv
 import html
 import io
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -83,6 +85,11 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return f'<div class="wide"><table><tr>{header}</tr>{body}</table></div>'
 
 
+def _fact(value: Any) -> str:
+    """One fact of the run as text: strings as they are, records (code, machine) as JSON."""
+    return value if isinstance(value, str) else json.dumps(value, default=str)
+
+
 def _value(values: Mapping[str, float], key: str, scale: float = 1.0, digits: int = 2) -> str:
     return f"{values[key] * scale:.{digits}f}" if key in values else "—"
 
@@ -121,7 +128,7 @@ def write_report(
     title: str,
     results: Mapping[str, Mapping[str, float]],
     horizons_s: Sequence[float],
-    facts: Mapping[str, str],
+    facts: Mapping[str, Any],
     config_text: str,
     metrics_csv: Path | None = None,
     figures: Sequence[Path] = (),
@@ -129,7 +136,7 @@ def write_report(
     """Write the self-contained report to ``path`` and return it. ``facts``: what the run was,
     one line each (shown first); of ``figures``, the PNGs are drawn."""
     listed = "".join(
-        f"<dt>{html.escape(str(k))}</dt><dd>{html.escape(str(v))}</dd>" for k, v in facts.items()
+        f"<dt>{html.escape(str(k))}</dt><dd>{html.escape(_fact(v))}</dd>" for k, v in facts.items()
     )
     parts = [f"<h1>{html.escape(title)}</h1>", f'<dl class="run">{listed}</dl>']
     parts += ["<h2>RMSE (m) on the test split</h2>", horizon_table(results, horizons_s)]

@@ -104,9 +104,10 @@ class Cell:
         return options
 
 
-def parse_methods(text: str, default: Sequence[str]) -> list[str]:
-    """Comma-separated method keys (``A,D,G,noRSS``); empty → ``default``."""
-    methods = [m.strip() for m in text.split(",") if m.strip()] if text else list(default)
+def check_methods(methods: Sequence[str]) -> list[str]:
+    """``methods`` (keys of :data:`METHODS`, e.g. ``A, D, G, noRSS``); an unknown key is a
+    ``ConfigError`` listing the keys."""
+    methods = list(methods)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ConfigError(f"--methods: unknown {unknown}; choose from {list(METHODS)}")

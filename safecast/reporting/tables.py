@@ -81,28 +81,6 @@ def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
     return "\n".join([head, rule, *rows]) + "\n"
 
 
-def ablation_markdown(
-    results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float], reference: str
-) -> str:
-    """Paper layout of Table "ablation": horizons as rows, methods as columns, each cell the
-    RMSE and its change relative to ``reference`` (positive = worse)."""
-    names = list(results)
-    head = "| Horizon (s) | " + " | ".join(ROW_NAMES.get(n, n) for n in names) + " |"
-    rule = "|---|" + "---:|" * len(names)
-    lines = [head, rule]
-    for label, key in _columns(horizons_s):
-        base = results[reference][key] if reference in results else None
-        cells = []
-        for name in names:
-            value = results[name][key]
-            change = (
-                "" if base is None or name == reference else f" ({(value / base - 1) * 100:+.1f} %)"
-            )
-            cells.append(f"{value:.2f}{change}")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
 def write_results(
     results: Mapping[str, Mapping[str, float]],
     horizons_s: Sequence[float],

@@ -53,7 +53,7 @@ def link_best(best: Path, link: Path) -> None:
 
 
 def write_run_report(
-    cli: LightningCLI, results: dict[str, dict[str, float]], facts: dict[str, str], root: Path
+    cli: LightningCLI, results: dict[str, dict[str, float]], facts: dict[str, Any], root: Path
 ) -> Path:
     """``<root>/report.html`` of a finished run: what it was (``facts``), the results beside
     CV, learning curves, figures of the tested checkpoint (two largest-error test scenes, GUF
@@ -118,8 +118,7 @@ def run_experiment(argv: list[str]) -> None:
     atomic_write_text(root / "run.json", json.dumps(facts, indent=2, default=str))
     if best:
         link_best(Path(best), root / "best.ckpt")
-        shown = {k: v if isinstance(v, str) else json.dumps(v) for k, v in facts.items()}
-        report = write_run_report(cli, results, shown, root)
+        report = write_run_report(cli, results, facts, root)
         console.print(f"report: {report}")
     console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
     console.print(f"results: {as_md} and {as_json}")
@@ -146,8 +145,8 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         return
     config = parsed_config(argv, matrix=True, prog=f"safecast {kind}")
     defaults = matrix.KINDS[kind]
-    methods = records.parse_methods(",".join(config.methods or ()), defaults.methods)
-    seeds = list(config.seeds or (int(s) for s in defaults.seeds.split(",")))
+    methods = records.check_methods(config.methods or defaults.methods)
+    seeds = list(config.seeds or defaults.seeds)
     folds = None
     if kind == "cv":
         if config.folds < 2:

@@ -56,14 +56,14 @@ class MatrixKind:
     """Defaults of one matrix command: its methods, seeds and the reference of its Δ."""
 
     methods: tuple[str, ...]
-    seeds: str
+    seeds: tuple[int, ...]
     reference: str
 
 
 KINDS = {
-    "ablation": MatrixKind((*ABLATIONS, "noRSS"), "0,1,2", "G"),
-    "compare": MatrixKind(("safecast", "small", "cslstm", "cslstm_cv"), "0", "safecast"),
-    "cv": MatrixKind(("safecast", "small"), "0", "safecast"),
+    "ablation": MatrixKind((*ABLATIONS, "noRSS"), (0, 1, 2), "G"),
+    "compare": MatrixKind(("safecast", "small", "cslstm", "cslstm_cv"), (0,), "safecast"),
+    "cv": MatrixKind(("safecast", "small"), (0,), "safecast"),
 }
 
 
@@ -260,7 +260,7 @@ def _fit_and_test_cell(
     facts = {
         "matrix": group, "cell": cell.name, "tested checkpoint": str(best),
         "budget": f"max_epochs {trainer.max_epochs}, {trainer.global_step} steps",
-        "code": json.dumps(code_version()),
+        "code": code_version(),
     }  # fmt: skip
     write_report(
         folder / "report.html", f"{group}: {cell.name}", results, cli.model.hparams.horizons_s,

@@ -15,7 +15,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -88,8 +88,13 @@ class CommaNames(tuple):
     """Comma-separated names on the command line (``--methods A,D,G``)."""
 
 
+def _comma_text(value: Any) -> str:
+    """The command line's ``a,b,c`` (or a YAML list, from a config file) as one string."""
+    return ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
+
+
 def _comma_ints(value: Any) -> CommaInts:
-    text = ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
+    text = _comma_text(value)
     try:
         values = [int(t) for t in text.split(",") if t.strip()]
     except ValueError:
@@ -100,8 +105,7 @@ def _comma_ints(value: Any) -> CommaInts:
 
 
 def _comma_names(value: Any) -> CommaNames:
-    text = ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
-    return CommaNames(t.strip() for t in text.split(",") if t.strip())
+    return CommaNames(t.strip() for t in _comma_text(value).split(",") if t.strip())
 
 
 register_type(CommaInts, serializer=lambda v: ",".join(map(str, v)), deserializer=_comma_ints)
@@ -125,6 +129,12 @@ MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
               "(false: such cells stop the matrix before anything runs)"),
 }  # fmt: skip
 """The matrix commands' own options (``ablation``, ``compare``, ``cv``): type, default, help."""
+
+
+def newest_last(folders: Iterable[Path]) -> Path | None:
+    """The newest ``last*.ckpt`` in ``folders`` (what ``--ckpt_path last`` names), or None."""
+    found = [p for folder in folders for p in folder.glob("last*.ckpt")]
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
 
 
 class SafeCastCLI(LightningCLI):
@@ -239,8 +249,8 @@ class SafeCastCLI(LightningCLI):
         options = self.options or {}
         folders = self.checkpoint_folders()
         if ckpt_path == "last":
-            found = [p for folder in folders for p in folder.glob("last*.ckpt")]
-            ckpt_path = str(max(found, key=lambda p: p.stat().st_mtime)) if found else None
+            newest = newest_last(folders)
+            ckpt_path = str(newest) if newest else None
             where = ", ".join(map(str, folders)) or "no checkpoint folder"
             rank_zero_info(f"--ckpt_path last: {ckpt_path or f'none in {where}; starting fresh'}")
         if ckpt_path is not None and ckpt_path not in NAMED_CHECKPOINTS:
@@ -306,9 +316,8 @@ class SafeCastCLI(LightningCLI):
             and str(cb.get("class_path", "")).endswith("ModelCheckpoint")
             and cb.init_args.get("dirpath")
         }
-        found = [p for folder in folders for p in folder.glob("last*.ckpt")]
-        if found:
-            newest = max(found, key=lambda p: p.stat().st_mtime)
+        newest = newest_last(folders)
+        if newest:
             rank_zero_info(f"--ckpt_path last: {newest}")
             return str(newest)
         where = ", ".join(map(str, sorted(folders))) or "no ModelCheckpoint folder configured"
