@@ -18,6 +18,7 @@ from torch import Tensor
 
 from benchmarks.bench_infer import time_calls
 from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
+from safecast.evaluation.protocol import Evaluation
 from safecast.models.safecast import SafeCastConfig
 from safecast.training.module import SafeCastModule
 
@@ -48,8 +49,9 @@ def train_step_ms(
     torch.manual_seed(0)
     horizons = tuple(float(h) for h in range(1, int(config.t_f * config.dt) + 1))
     module = SafeCastModule(
-        model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt, horizons_s=horizons
-    )
+        model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt,
+        evaluation=Evaluation(horizons_s=horizons),
+    )  # fmt: skip
     module.log = lambda *args, **kwargs: None
     module.train()
     optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)

@@ -14,15 +14,11 @@ model:
   lr: 0.001
   pretrain_epochs: 2
   rate_hz: 2.0
-  horizons_s: [1.0, 2.0, 3.0]
-  per_type_metrics: true
-  # Score (and select checkpoints, write the challenge file by) the mixture mean, not the most
-  # probable mode: 5-fold CV WSADE -2.0 % (4/5 folds), -1.7 %/-2.0 % re-scoring the same models.
-  point_forecast: mixture_mean
-  # Validate, test and predict with the average of the scene's forecast and its mirror image's
-  # (an evaluation procedure; training and the network are the paper's): re-scoring the 30-epoch
-  # 5-fold models, WSADE -1.25 % and WSFDE -1.1 %, better in 5/5 folds and for every class.
-  test_time_mirror: true
+  evaluation:
+    horizons_s: [1.0, 2.0, 3.0]
+    per_type_metrics: true
+    point_forecast: mixture_mean   # 5-fold WSADE -2.0 % (docs/experiments/apolloscape.md)
+    test_time_mirror: true         # 5-fold WSADE -1.25 %, 5/5 folds (docs/experiments/apolloscape.md)
 data:
   class_path: safecast.data.apolloscape.ApolloScapeDataModule
   init_args:

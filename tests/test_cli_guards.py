@@ -32,7 +32,8 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     with pytest.raises(SystemExit) as stop:
         main(argv)
     assert stop.value.code == 2
-    return " ".join(capsys.readouterr().out.split())
+    captured = capsys.readouterr()
+    return " ".join((captured.out + captured.err).split())
 
 
 def test_test_and_predict_need_a_checkpoint(trained: Path, capsys) -> None:
@@ -110,8 +111,8 @@ def test_unknown_scenario_names_the_choices(capsys) -> None:
     [
         ("--data.init_args.batch_size", "0", "data.batch_size = 0 is not allowed"),
         ("--data.init_args.num_workers", "-1", "data.num_workers = -1 is not allowed"),
-        ("--model.lr", "-0.1", "model.lr = -0.1 is not allowed"),
-        ("--model.restart_epochs", "0", "model.restart_epochs = 0 is not allowed"),
+        ("--model.lr", "-0.1", 'key "model.lr": Not of type PositiveFloat: -0.1 does not'),
+        ("--model.restart_epochs", "0", 'key "model.restart_epochs": Not of type PositiveInt'),
         ("--trainer.max_epochs", "-5", "`max_epochs` must be a non-negative integer or -1"),
     ],
 )
@@ -177,8 +178,10 @@ def test_point_forecast_may_differ_from_the_checkpoint(trained: Path) -> None:
     scored = {}
     for kind in ("mode", "mixture_mean"):
         argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
-        cli = lightning_cli([*argv, "--model.point_forecast", kind, "--trainer.logger", "false"])
-        assert cli.model.hparams.point_forecast == kind
+        cli = lightning_cli(
+            [*argv, "--model.evaluation.point_forecast", kind, "--trainer.logger", "false"]
+        )
+        assert cli.model.evaluation.point_forecast == kind
         scored[kind] = float(cli.trainer.callback_metrics["test/ade"])
     assert scored["mode"] != scored["mixture_mean"]
 
@@ -188,8 +191,8 @@ def test_test_time_mirror_may_differ_from_the_checkpoint(trained: Path) -> None:
     scored = {}
     argv = ["test", "--config", str(trained), "--ckpt_path", "last", "--trainer.logger", "false"]
     for mirror in ("false", "true"):
-        cli = lightning_cli([*argv, "--model.test_time_mirror", mirror])
-        assert cli.model.hparams.test_time_mirror == (mirror == "true")
+        cli = lightning_cli([*argv, "--model.evaluation.test_time_mirror", mirror])
+        assert cli.model.evaluation.test_time_mirror == (mirror == "true")
         scored[mirror] = float(cli.trainer.callback_metrics["test/ade"])
     assert scored["false"] != scored["true"]
 
@@ -263,10 +266,12 @@ def test_ensemble_members_from_the_command_line(trained: Path, tmp_path: Path) -
     second = str(tmp_path / "out" / "checkpoints" / "last.ckpt")
     common = ["--config", str(trained), "--ckpt_path", first]
     alone = _test_metrics(common, tmp_path / "alone")
-    both = _test_metrics([*common, "--model.ensemble_members", f"[{second}]"], tmp_path / "both")
+    both = _test_metrics(
+        [*common, "--model.evaluation.ensemble_members", f"[{second}]"], tmp_path / "both"
+    )
     assert set(both) == set(alone) and both["test/rmse_avg"] != alone["test/rmse_avg"]
     out = tmp_path / "pred"
-    main(["predict", *common, "--model.ensemble_members", f"[{second}]",
+    main(["predict", *common, "--model.evaluation.ensemble_members", f"[{second}]",
           "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
           f"--trainer.callbacks.output_dir={out}"])  # fmt: skip
     assert (out / "predictions.npz").is_file()

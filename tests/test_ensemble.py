@@ -1,6 +1,6 @@
-"""Ensembles of independently trained networks (``model.ensemble_members``): the forecast is
-the average of the members', a single-network checkpoint keeps the members, and ``fit`` and
-a different network are refused."""
+"""Ensembles of independently trained networks (``model.evaluation.ensemble_members``): the
+forecast is the average of the members', a single-network checkpoint keeps the members, and
+``fit`` and a different network are refused."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import torch
 from safecast.core.augment import mirror
 from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast
+from safecast.evaluation.protocol import Evaluation
 from safecast.models.safecast import SafeCastConfig
 from safecast.training.module import SafeCastModule
 from tests.test_model import make_batch
@@ -43,16 +44,19 @@ def test_ensemble_forecast_is_the_average_of_its_members(tmp_path: Path) -> None
     first, first_path = _saved(tmp_path, 0)
     second, second_path = _saved(tmp_path, 1)
     batch = make_batch(b=4)
-    ensemble = _restored(first_path, ensemble_members=(str(second_path),))
+    ensemble = _restored(first_path, evaluation=Evaluation(ensemble_members=(str(second_path),)))
     with torch.no_grad():
         out, a, b = ensemble(batch), first(batch), second(batch)
         _assert_same(out, Forecast.average([a, b]))
         assert not torch.allclose(out.traj, a.traj)
         flipped = mirror(batch, torch.ones(4, dtype=torch.bool))
-        tta = _restored(first_path, ensemble_members=(str(second_path),), test_time_mirror=True)
+        tta = _restored(
+            first_path,
+            evaluation=Evaluation(ensemble_members=(str(second_path),), test_time_mirror=True),
+        )
         mirrored = [first(flipped).mirrored(), second(flipped).mirrored()]
         _assert_same(tta(batch), Forecast.average([a, b, *mirrored]))
-        alone = _restored(first_path, ensemble_members=(str(first_path),))
+        alone = _restored(first_path, evaluation=Evaluation(ensemble_members=(str(first_path),)))
         _assert_same(alone(batch), a)
 
 
@@ -68,9 +72,9 @@ def test_forecast_average_of_copies_is_the_forecast() -> None:
 def test_ensemble_refuses_fit_and_a_different_network(tmp_path: Path) -> None:
     _, path = _saved(tmp_path, 0)
     with pytest.raises(ConfigError, match="evaluation option"):
-        SafeCastModule(ensemble_members=(str(path),)).setup("fit")
+        SafeCastModule(evaluation=Evaluation(ensemble_members=(str(path),))).setup("fit")
     _, small = _saved(tmp_path, 1, model=SafeCastConfig(variant="small"))
     with pytest.raises(ConfigError, match=rf"ensemble_members: {small}.*different network"):
-        SafeCastModule(ensemble_members=(str(small),))
+        SafeCastModule(evaluation=Evaluation(ensemble_members=(str(small),)))
     with pytest.raises(ConfigError, match="no such checkpoint file"):
-        SafeCastModule(ensemble_members=(str(tmp_path / "missing.ckpt"),))
+        SafeCastModule(evaluation=Evaluation(ensemble_members=(str(tmp_path / "missing.ckpt"),)))

@@ -11,6 +11,7 @@ import torch
 
 from safecast.cli import main
 from safecast.core.contract import collate
+from safecast.evaluation.protocol import Evaluation
 from safecast.safety import RSSParams
 from safecast.training.module import SafeCastModule
 from tests.tiny_config import APOLLO
@@ -79,13 +80,15 @@ def _one_line(argv: list[str], capsys) -> str:
 
 @pytest.mark.slow
 def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys) -> None:
-    ckpt = _checkpoint(tmp_path / "mirror.ckpt", SafeCastModule(test_time_mirror=True))
+    ckpt = _checkpoint(
+        tmp_path / "mirror.ckpt", SafeCastModule(evaluation=Evaluation(test_time_mirror=True))
+    )
     text = _one_line(["export", "--ckpt_path", str(ckpt)], capsys)
-    assert "model.test_time_mirror" in text and "--single_pass true" in text
+    assert "model.evaluation.test_time_mirror" in text and "--single_pass true" in text
     assert not (tmp_path / "mirror.onnx").exists()
     main(["export", "--ckpt_path", str(ckpt), "--single_pass", "true"])
     captured = capsys.readouterr()
-    assert "left out: model.test_time_mirror" in " ".join(captured.out.split())
+    assert "left out: model.evaluation.test_time_mirror" in " ".join(captured.out.split())
     assert len(captured.out) + len(captured.err) < 5000  # no pages of exporter warnings
     assert (tmp_path / "mirror.onnx").stat().st_size > 10_000
 

@@ -183,7 +183,7 @@ def test_rescore_tests_the_source_cells_checkpoints_without_training(
     assert _checkpoint(same, "G", 0) == _checkpoint(source, "G", 0)
     assert rescored["rescored"] and not (same / "G" / "seed0" / "checkpoints").exists()
     main([*common, "--root", str(other), "--rescore_from", str(source),
-          "--model.test_time_mirror", "true"])  # fmt: skip
+          "--model.evaluation.test_time_mirror", "true"])  # fmt: skip
     assert _results(other, "G", 0)["model"] != rescored["model"]
     missing = tmp_path / "missing"
     with pytest.raises(SystemExit) as stop:

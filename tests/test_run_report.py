@@ -28,7 +28,12 @@ def run_root(tmp_path_factory, sumo_cache) -> Path:
     root = tmp_path_factory.mktemp("run")
     config = write_tiny_config(root, sumo_cache)
     # the evaluation options the report must follow, as apolloscape.yaml sets them
-    evaluation = ["--model.point_forecast", "mixture_mean", "--model.test_time_mirror", "true"]
+    evaluation = [
+        "--model.evaluation.point_forecast",
+        "mixture_mean",
+        "--model.evaluation.test_time_mirror",
+        "true",
+    ]
     main(["run", "--config", str(config), *evaluation])
     return root / "out"
 

@@ -4,6 +4,7 @@ experiment config as the CLI's own parser resolves it, then shrunk."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,8 @@ def _shrunk(name: str, root: Path, trainer: dict[str, Any]) -> dict[str, Any]:
 
 
 def _write(cfg: dict[str, Any], path: Path) -> Path:
-    path.write_text(yaml.safe_dump(cfg))
+    # through JSON: the constrained types (PositiveFloat, ...) become plain numbers
+    path.write_text(yaml.safe_dump(json.loads(json.dumps(cfg))))
     return path
 
 

@@ -154,8 +154,8 @@ def export_cmd(argv: list[str]) -> None:
     extra = [
         name
         for name, on in (
-            ("model.test_time_mirror", module.hparams.test_time_mirror),
-            ("model.ensemble_members", bool(module.hparams.ensemble_members)),
+            ("model.evaluation.test_time_mirror", module.evaluation.test_time_mirror),
+            ("model.evaluation.ensemble_members", bool(module.evaluation.ensemble_members)),
         )
         if on
     ]
@@ -170,7 +170,7 @@ def export_cmd(argv: list[str]) -> None:
     if unrolled_history(module.net):
         console.print(f"history steps fixed at {args.history_steps} (--history_steps)")
     console.print(
-        f"point forecast of the checkpoint: {module.hparams.point_forecast} (computed from traj "
+        f"point forecast of the checkpoint: {module.evaluation.point_forecast} (computed from traj "
         "and the logits by the caller)" + (f"; left out: {', '.join(extra)}" if extra else ""),
         highlight=False,
     )

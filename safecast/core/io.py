@@ -82,6 +82,13 @@ def check_checkpoint(path: str | Path, option: str) -> dict[str, Any]:
     nested = hparams.get("model") if isinstance(hparams.get("model"), dict) else {}
     removed = [f"model.{k}" for k in REMOVED_OPTIONS if k in hparams]
     removed += [f"model.model.{k}" for k in REMOVED_MODEL_OPTIONS if k in nested]
+    moved = [f"model.{k}" for k in MOVED_OPTIONS if k in hparams]
+    if moved:
+        raise ConfigError(
+            f"{option} {path} was written by safecast 0.2, whose evaluation options "
+            f"({', '.join(moved)}) moved under model.evaluation in 0.3.0 (see CHANGELOG.md): "
+            "retrain it with this version"
+        )
     if removed:
         raise ConfigError(
             f"{option} {path} was written by safecast 0.1 with options removed in 0.2.0 "
@@ -92,6 +99,10 @@ def check_checkpoint(path: str | Path, option: str) -> dict[str, Any]:
 
 REMOVED_OPTIONS = ("mse_weight", "type_weights", "mirror_prob", "ema_decay", "swa_cycles")
 """``SafeCastModule`` options removed in 0.2.0 (measured, not adopted: docs/options.md)."""
+MOVED_OPTIONS = (
+    "horizons_s", "per_type_metrics", "point_forecast", "test_time_mirror", "ensemble_members",
+)  # fmt: skip
+"""``SafeCastModule`` options that moved under ``model.evaluation`` in 0.3.0."""
 REMOVED_MODEL_OPTIONS = ("type_heads",)
 """``SafeCastConfig`` options removed in 0.2.0."""
 

@@ -63,10 +63,10 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def point_kind(module: torch.nn.Module) -> PointForecast:
-    """The point forecast ``module`` is scored by (``model.point_forecast``; the most probable
-    mode for a bare network)."""
-    hparams = getattr(module, "hparams", {})
-    return hparams.get("point_forecast", "mode") if hasattr(hparams, "get") else "mode"
+    """The point forecast ``module`` is scored by (``model.evaluation.point_forecast``; the most
+    probable mode for a bare network)."""
+    evaluation = getattr(module, "evaluation", None)
+    return evaluation.point_forecast if evaluation is not None else "mode"
 
 
 def forecast(module: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, Forecast]:

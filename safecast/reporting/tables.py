@@ -47,7 +47,7 @@ def rmse_markdown(results: Mapping[str, Mapping[str, float]], horizons_s: Sequen
 
 
 POINT_FORECASTS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
-"""How ``results.md`` names ``model.point_forecast``."""
+"""How ``results.md`` names ``model.evaluation.point_forecast``."""
 
 SAFETY_COLUMNS = (
     ("RSS violations, forecast", "rss_violation"),

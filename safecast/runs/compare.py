@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import torch
 
+from safecast.core.io import check_checkpoint
+from safecast.evaluation.protocol import Evaluation
 from safecast.models.baselines import ConstantVelocity
 from safecast.reporting.matrix import (
     code_note,
@@ -70,11 +73,13 @@ def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: 
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for method, rows in table.items():
         first = done[method][min(done[method])]
-        module = SafeCastModule.load_from_checkpoint(
-            selected_checkpoint(root, Cell(method, min(done[method]))), map_location="cpu",
-            test_time_mirror=False,
+        path = selected_checkpoint(root, Cell(method, min(done[method])))
+        stored = check_checkpoint(path, "compare")["hyper_parameters"].get("evaluation")
+        single = replace(
+            Evaluation.of(stored), test_time_mirror=False,
             ensemble_members=tuple(first.get("ensemble_members", [])[1:]),
         )  # fmt: skip
+        module = SafeCastModule.load_from_checkpoint(path, map_location="cpu", evaluation=single)
         nets = [module.net, *module.members]
         params = sum(p.numel() for net in nets for p in net.parameters() if p.requires_grad)
         values = [rows[n].formatted() for n in names]

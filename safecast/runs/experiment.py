@@ -78,7 +78,7 @@ def write_run_report(
     config = root / "config.yaml"
     facts = {**facts, "figures": f"test scenes {rows} (largest ADE)"}
     return write_report(
-        root / "report.html", f"SafeCast run: {root}", results, module.hparams.horizons_s, facts,
+        root / "report.html", f"SafeCast run: {root}", results, module.evaluation.horizons_s, facts,
         config.read_text() if config.is_file() else "", csv_log, drawn,
     )  # fmt: skip
 
@@ -94,8 +94,8 @@ def run_facts(cli: SafeCastCLI, argv: list[str], best: str | None, wall_s: float
         "samples": ", ".join(f"{name} {len(ds)}" for name, ds in data.datasets.items()),
         "seed": cli.config.get("seed_everything"),
         "budget": f"max_epochs {cli.trainer.max_epochs}, {cli.trainer.global_step} steps",
-        "point forecast": cli.model.hparams.point_forecast
-        + (", test-time mirror" if cli.model.hparams.test_time_mirror else ""),
+        "point forecast": cli.model.evaluation.point_forecast
+        + (", test-time mirror" if cli.model.evaluation.test_time_mirror else ""),
         "tested checkpoint": best,
         "code": code_version(),
         "wall time": f"{wall_s:.0f} s",
@@ -111,9 +111,9 @@ def run_experiment(argv: list[str]) -> None:
     cli.datamodule.setup("test")  # an empty test split stops the job before it trains
     start = time.perf_counter()
     results, best = fit_and_test(cli, cli.config.get("ckpt_path"))
-    horizons = cli.model.hparams.horizons_s
+    horizons = cli.model.evaluation.horizons_s
     root = Path(cli.trainer.default_root_dir)
-    as_json, as_md = write_results(results, horizons, root, cli.model.hparams.point_forecast)
+    as_json, as_md = write_results(results, horizons, root, cli.model.evaluation.point_forecast)
     facts = run_facts(cli, argv, best, time.perf_counter() - start)
     atomic_write_text(root / "run.json", json.dumps(facts, indent=2, default=str))
     if best:

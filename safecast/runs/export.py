@@ -8,8 +8,8 @@ network's outputs by name (``traj`` and, for the multimodal models, ``lat_logits
 network runs in eval mode (no GUF noise, no dropout). The graph is the network's single pass:
 evaluation options that post-process it (test-time mirroring, ensemble members) are not in it,
 so ``safecast export`` refuses a checkpoint that sets them unless told to drop them; the point
-forecast (``model.point_forecast``) is computed from the outputs by the caller. The exporter's
-progress lines and warnings are silenced (errors still surface).
+forecast (``model.evaluation.point_forecast``) is computed from the outputs by the caller. The
+exporter's progress lines and warnings are silenced (errors still surface).
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ does not stop the others; the next run retries it.
 An ensemble method (``Method.ensemble``) trains nothing itself: its cell of seed ``s`` tests the
 selected checkpoints of its base method's cells of seeds ``k·s … k·s + k − 1`` (same fold;
 disjoint groups, so the ensemble cells of different seeds are independent draws) as one
-ensemble (``model.ensemble_members``), with the base method's options; those member cells are
-trained first when unfinished.
+ensemble (``model.evaluation.ensemble_members``), with the base method's options; those member
+cells are trained first when unfinished.
 """
 
 from __future__ import annotations
@@ -203,7 +203,7 @@ def run_cell(
         members = [selected_checkpoint(source_root, member) for member in cell.members()]
         if members:
             source: str | None = members[0]
-            argv = [*argv, f"--model.ensemble_members={json.dumps(members[1:])}"]
+            argv = [*argv, f"--model.evaluation.ensemble_members={json.dumps(members[1:])}"]
         else:
             source = None if rescore_from is None else selected_checkpoint(source_root, cell)
         results = _fit_and_test_cell(list(argv), folder, cell, group, source)
@@ -263,7 +263,7 @@ def _fit_and_test_cell(
         "code": code_version(),
     }  # fmt: skip
     write_report(
-        folder / "report.html", f"{group}: {cell.name}", results, cli.model.hparams.horizons_s,
+        folder / "report.html", f"{group}: {cell.name}", results, cli.model.evaluation.horizons_s,
         facts, " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}

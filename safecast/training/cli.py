@@ -9,8 +9,8 @@
 - A model option given on the command line that contradicts the checkpoint's hyper-parameters
   (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
   YAML's model section is replaced by the checkpoint's, as Lightning does. Evaluation choices
-  that change no weight (``--model.point_forecast``, ``--model.test_time_mirror``) may differ
-  from the checkpoint's.
+  that change no weight (everything under ``--model.evaluation``: the point forecast, test-time
+  mirroring, ensemble members, horizons) may differ from the checkpoint's.
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("Da
 HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
-EVALUATION_CHOICES = ("point_forecast", "test_time_mirror", "ensemble_members")
-"""Model options that change how a checkpoint is scored, not its weights: the command line's
-value wins over the checkpoint's."""
+EVALUATION = "evaluation"
+"""The model section that changes how a checkpoint is scored, not its weights
+(``model.evaluation``): the command line's values win over the checkpoint's."""
 
 
 class _Parsed(Exception):
@@ -302,9 +302,8 @@ class SafeCastCLI(LightningCLI):
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()
         model = self.config[subcommand].model
-        for key in EVALUATION_CHOICES:
-            if key in given:
-                model[key] = given.pop(key)
+        for key in [key for key in given if key.split(".")[0] == EVALUATION]:
+            model[key] = given.pop(key)
         self._check_contradictions(given, self.config[subcommand], ckpt_path)
 
     def _find_last(self, section: Namespace, subcommand: str) -> str | None:

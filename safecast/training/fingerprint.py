@@ -37,10 +37,10 @@ LEFT_OUT = (
     "data.init_args.num_workers",
     "data.init_args.cache_dir",
     "data.init_args.progress",
-    "model.ensemble_members",
+    "model.evaluation.ensemble_members",
 )
 """Dotted options (and everything under them) that change where or how a run is shown, not what
-it computes; ``model.ensemble_members`` is an evaluation option ``fit`` refuses."""
+it computes; ``model.evaluation.ensemble_members`` is an evaluation option ``fit`` refuses."""
 
 
 def _flatten(value: Any, prefix: str, out: dict[str, Any]) -> None:

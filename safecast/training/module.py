@@ -3,10 +3,10 @@
 Ground-truth maneuvers select the mode the loss trains: in training they are passed to the
 network's ``forward(batch, maneuvers)``, which then decodes that mode only (the one the loss
 reads; no other output depends on them). Validation and test never pass them and score the
-point forecast (``point_forecast``: the most probable mode by default, or the mixture mean) and
-never look at the labels except to compute maneuver accuracy. Every test also evaluates two
-constant-velocity references (last two points, ``cv/``; mean observed velocity, ``cvm/``) on the
-same batches with the same metrics.
+point forecast (``model.evaluation.point_forecast``: the most probable mode by default, or the
+mixture mean) and never look at the labels except to compute maneuver accuracy. Every test also
+evaluates two constant-velocity references (last two points, ``cv/``; mean observed velocity,
+``cvm/``) on the same batches with the same metrics.
 """
 
 from __future__ import annotations
@@ -16,16 +16,17 @@ from typing import Any, Literal
 
 import lightning as L
 import torch
+from jsonargparse.typing import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 from lightning.pytorch.callbacks import Callback
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
 
-from safecast.core.augment import mirror
-from safecast.core.errors import ConfigError, TrainingError, require
-from safecast.core.forecast import Forecast, PointForecast
+from safecast.core.errors import ConfigError, TrainingError
+from safecast.core.forecast import Forecast
 from safecast.core.io import check_checkpoint
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.evaluation.metrics import ForecastMetrics
+from safecast.evaluation.protocol import Evaluation, evaluation_forecast
 from safecast.models.baselines import ConstantVelocity
 from safecast.models.cslstm import CSLSTMConfig
 from safecast.models.registry import Network, build_network
@@ -68,31 +69,19 @@ class SafeCastModule(L.LightningModule):
         maneuver_weight: weight of the maneuver cross-entropy beside the NLL.
         restart_epochs: CosineAnnealingWarmRestarts period T_0 in epochs.
         rate_hz: model rate of the future points (5 Hz highway, 2 Hz ApolloScape).
-        horizons_s: horizons reported as RMSE (seconds ahead).
         estimate_rss: estimate the RSS accelerations from the training split at the start of
             fitting (docs/design.md, "RSS"); the values are printed and stored in the checkpoint.
-        per_type_metrics: also report ADE/FDE per agent type and WSADE/WSFDE (ApolloScape).
         nonfinite_loss: what a non-finite training loss does: ``"raise"`` stops the run with a
             :class:`TrainingError` naming the batch's recordings, vehicles and frames;
             ``"skip"`` skips that batch's update, counts it (``train/skipped_batches``) and
             warns. (Skipping is for single-process runs: under DDP every rank must step.)
-        point_forecast: the trajectory that validation/test RMSE, ADE and FDE score and
-            ``predict``'s challenge file submits: ``"mode"`` (the most probable mode, the paper's
-            protocol; default) or ``"mixture_mean"`` (Σ_m P(m) μ_m; ``apolloscape.yaml``'s
-            choice, docs/design.md "Evaluation protocol"). An evaluation choice, not a weight:
-            ``test``/``predict`` may set it against a checkpoint trained with the other.
         init_checkpoint: fine-tuning: a checkpoint whose network weights and RSS parameters
             ``fit`` starts from (the RSS parameters are kept, not re-estimated); optimiser,
             schedule and epochs start afresh. A resumed run (``--ckpt_path``) overrides it.
-        test_time_mirror: validation, test and ``predict`` forecast the average
-            (``Forecast.average``) of the network's forecast of the scene and of its mirror image
-            (``augment.mirror``, mapped back: ``Forecast.mirrored``), at twice the inference cost;
-            training and the exported network are unchanged. False = the paper's single pass.
-        ensemble_members: checkpoints of other runs of the same network (e.g. other seeds)
-            whose forecasts validation, test and ``predict`` average with this module's own
-            (``Forecast.average``, each with ``test_time_mirror`` when set): an ensemble at
-            ``len + 1`` times the inference cost. An evaluation option: ``fit`` refuses it, and
-            ``export`` writes this module's own network only. Empty = the network alone.
+        evaluation: how validation, test and ``predict`` forecast and score (horizons, per-type
+            metrics, the point forecast, test-time mirroring, ensemble members:
+            :class:`~safecast.evaluation.protocol.Evaluation`); ``test``/``predict`` may set it
+            against a checkpoint trained with another.
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
@@ -105,33 +94,20 @@ class SafeCastModule(L.LightningModule):
         model: SafeCastConfig | None = None,
         network: Network = "safecast",
         cslstm: CSLSTMConfig | None = None,
-        lr: float = 1e-3,
-        pretrain_epochs: int = 1,
-        maneuver_weight: float = 1.0,
-        restart_epochs: int = 5,
-        rate_hz: float = 5.0,
-        horizons_s: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0),
+        lr: PositiveFloat = 1e-3,
+        pretrain_epochs: NonNegativeInt = 1,
+        maneuver_weight: NonNegativeFloat = 1.0,
+        restart_epochs: PositiveInt = 5,
+        rate_hz: PositiveFloat = 5.0,
         estimate_rss: bool = True,
-        per_type_metrics: bool = False,
         nonfinite_loss: Literal["raise", "skip"] = "raise",
         init_checkpoint: str | None = None,
-        point_forecast: PointForecast = "mode",
-        test_time_mirror: bool = False,
-        ensemble_members: tuple[str, ...] = (),
+        evaluation: Evaluation | None = None,
     ) -> None:
         super().__init__()
-        require(lr > 0, "model.lr", lr, "> 0")
-        require(
-            point_forecast in ("mode", "mixture_mean"), "model.point_forecast", point_forecast,
-            "'mode' or 'mixture_mean'",
-        )  # fmt: skip
-        require(pretrain_epochs >= 0, "model.pretrain_epochs", pretrain_epochs, "an integer >= 0")
-        require(restart_epochs >= 1, "model.restart_epochs", restart_epochs, "an integer >= 1")
-        require(rate_hz > 0, "model.rate_hz", rate_hz, "> 0 Hz")
-        require(
-            nonfinite_loss in ("raise", "skip"), "model.nonfinite_loss", nonfinite_loss,
-            "'raise' or 'skip'",
-        )  # fmt: skip
+        # plain numbers in hparams.yaml (the constrained types are float/int subclasses)
+        lr, maneuver_weight, rate_hz = float(lr), float(maneuver_weight), float(rate_hz)
+        pretrain_epochs, restart_epochs = int(pretrain_epochs), int(restart_epochs)
         self.save_hyperparameters()
         self.skipped_batches = 0
         config = SafeCastConfig.from_dict(model) if isinstance(model, dict) else model
@@ -145,12 +121,13 @@ class SafeCastModule(L.LightningModule):
             )
         self.config = replace(self.config, dt=1.0 / rate_hz)
         self.net = build_network(network, self.config, cslstm)
+        self.evaluation = Evaluation.of(evaluation)
+        self.save_hyperparameters({"evaluation": self.evaluation.to_dict()})
         self.members = nn.ModuleList(
-            self._network_from(
-                path, "model.ensemble_members", build_network(network, self.config, cslstm)
-            )
-            for path in ensemble_members
-        )
+            load_network(path, "model.evaluation.ensemble_members",
+                         build_network(network, self.config, cslstm))
+            for path in self.evaluation.ensemble_members
+        )  # fmt: skip
         self.initialised = False
         self.scoring_rss: RSSParams | None = None
         t_f = self.config.t_f
@@ -165,12 +142,12 @@ class SafeCastModule(L.LightningModule):
             {
                 prefix: ForecastMetrics(
                     rate_hz,
-                    horizons_s,
+                    self.evaluation.horizons_s,
                     t_f,
-                    per_type_metrics,
+                    self.evaluation.per_type_metrics,
                     distribution=own,
                     mixture=prefix == "test",
-                    point=point_forecast,
+                    point=self.evaluation.point_forecast,
                     prefix=f"{prefix}/",
                 )
                 for prefix, own in scored.items()
@@ -196,8 +173,8 @@ class SafeCastModule(L.LightningModule):
             self.scoring_rss = self.data_rss()
         if stage == "fit" and len(self.members):
             raise ConfigError(
-                "model.ensemble_members is an evaluation option (test, predict): train each "
-                "member by a run of its own, then test one with the others as members"
+                "model.evaluation.ensemble_members is an evaluation option (test, predict): "
+                "train each member by a run of its own, then test one with the others as members"
             )
         if stage == "fit" and self.hparams.init_checkpoint and not self.initialised:
             self.load_initial_weights(self.hparams.init_checkpoint)
@@ -221,58 +198,25 @@ class SafeCastModule(L.LightningModule):
     def load_initial_weights(self, path: str) -> None:
         """Start ``fit`` from the weights and RSS parameters of the checkpoint ``path`` (fine-
         tuning, e.g. a SUMO model on real recordings); optimiser and epochs start afresh."""
-        self._network_from(path, "model.init_checkpoint", self.net)
+        load_network(path, "model.init_checkpoint", self.net)
         self.initialised = True
         rank_zero_info(f"initial weights from {path}")
 
-    def _network_from(self, path: str, option: str, net: nn.Module) -> nn.Module:
-        """``net`` with the network weights (RSS parameters included) of the Lightning
-        checkpoint ``path``; a missing file or a different network is a ``ConfigError`` naming
-        ``option`` and the file."""
-        checkpoint = check_checkpoint(path, option)
-        self._move_legacy_rss(checkpoint)
-        state = {k[4:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
-        try:
-            result = net.load_state_dict(state, strict=False)
-            wrong = result.missing_keys + result.unexpected_keys
-        except RuntimeError as error:
-            wrong = [str(error).splitlines()[-1].strip()]
-        if wrong:
-            raise ConfigError(
-                f"{option}: {path} holds a different network than model.* configures "
-                f"(mismatched weights: {', '.join(wrong[:5])}); give the same "
-                "model.model/model.network settings as the run that wrote it"
-            )
-        return net
-
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        """Checkpoints written before the RSS parameters became the ``net.rss`` buffer kept
-        them beside the state dict (``rss_params``): move them into it. A checkpoint of a single
-        network (every checkpoint ``fit`` writes) keeps the ``ensemble_members`` loaded."""
-        self._move_legacy_rss(checkpoint)
+        """Move a legacy checkpoint's RSS parameters into its state dict (``move_legacy_rss``);
+        a checkpoint of a single network (every checkpoint ``fit`` writes) keeps the ensemble
+        members loaded."""
+        move_legacy_rss(checkpoint, self.net)
         state = checkpoint["state_dict"]
         if not any(key.startswith("members.") for key in state):
             state.update({f"members.{k}": v for k, v in self.members.state_dict().items()})
 
-    def _move_legacy_rss(self, checkpoint: dict[str, Any]) -> None:
-        """Move a checkpoint's ``rss_params`` (the layout before the ``net.rss`` buffer) into
-        its state dict."""
-        state = checkpoint["state_dict"]
-        if "rss_params" in checkpoint and "net.rss" not in state and self.rss is not None:
-            values = RSSParams.from_dict(checkpoint["rss_params"]).to_tuple()
-            state["net.rss"] = torch.tensor(values, dtype=torch.float64)
-
     def forward(self, batch: dict[str, Tensor]) -> Forecast:
-        """The evaluation forecast: the network's, or the average of the forecasts of the
-        network and the ``ensemble_members``, each with ``test_time_mirror`` also of the mirror
-        image (mapped back)."""
+        """The evaluation forecast (``evaluation_forecast``): the network's, or the average of
+        the forecasts of the network and the ensemble members, each with test-time mirroring
+        also of the mirror image (mapped back)."""
         nets = [self.net, *self.members]
-        forecasts = [net(batch) for net in nets]
-        if self.hparams.test_time_mirror:
-            flip = torch.ones(batch["hist"].shape[0], dtype=torch.bool, device=batch["hist"].device)
-            flipped = mirror(batch, flip)
-            forecasts += [net(flipped).mirrored() for net in nets]
-        return forecasts[0] if len(forecasts) == 1 else Forecast.average(forecasts)
+        return evaluation_forecast(nets, batch, self.evaluation.test_time_mirror)
 
     def on_train_epoch_start(self) -> None:
         torch.manual_seed(derived_seed(global_seed(), self.current_epoch, self.global_rank))
@@ -357,7 +301,7 @@ class SafeCastModule(L.LightningModule):
         return {
             "traj": out.traj,
             "mode_prob": out.mode_log_probs().exp(),
-            "point": out.point(self.hparams.point_forecast),
+            "point": out.point(self.evaluation.point_forecast),
             "origin": batch["origin"],
             "heading": batch["heading"],
             "meta": batch["meta"],
@@ -375,3 +319,31 @@ class SafeCastModule(L.LightningModule):
             "optimizer": optimizer,
             "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"},
         }
+
+
+def move_legacy_rss(checkpoint: dict[str, Any], net: nn.Module) -> None:
+    """Checkpoints written before the RSS parameters became the ``net.rss`` buffer kept them
+    beside the state dict (``rss_params``): move them into it (for a ``net`` with RSS)."""
+    state = checkpoint["state_dict"]
+    if "rss_params" in checkpoint and "net.rss" not in state and hasattr(net, "rss"):
+        values = RSSParams.from_dict(checkpoint["rss_params"]).to_tuple()
+        state["net.rss"] = torch.tensor(values, dtype=torch.float64)
+
+
+def load_network(path: str, option: str, net: nn.Module) -> nn.Module:
+    """Load into ``net`` the network weights (RSS parameters included) of the Lightning
+    checkpoint ``path`` — the one place a network is read from another run's checkpoint
+    (fine-tuning, ensemble members): a strict state dict, so a missing file or a different
+    network is a ``ConfigError`` naming ``option`` and the file."""
+    checkpoint = check_checkpoint(path, option)
+    move_legacy_rss(checkpoint, net)
+    state = {k[4:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
+    try:
+        net.load_state_dict(state, strict=True)
+    except RuntimeError as error:
+        wrong = "; ".join(line.strip() for line in str(error).splitlines()[1:3])
+        raise ConfigError(
+            f"{option}: {path} holds a different network than model.* configures ({wrong}); "
+            "give the same model.model/model.network settings as the run that wrote it"
+        ) from None
+    return net

@@ -11,7 +11,7 @@ recordings     [R] str          recording names (``meta[:, 0]`` indexes them; un
 mode_prob      [S, M] float32   P(mode) = P(lat) P(lon)
 traj_target    [S, M, T_f, 5]   mu_x, mu_y, sigma_x, sigma_y, rho in the target frame (m)
 traj_dataset   [S, M, T_f, 5]   the same Gaussians in the dataset frame (m)
-point_dataset  [S, T_f, 2]      the point forecast (``model.point_forecast``) in the dataset frame
+point_dataset  [S, T_f, 2]      the point forecast (``model.evaluation.point_forecast``)
 origin         [S, 2] float64   target position at t in the dataset frame
 heading        [S] float64      rotation a with p_target = R(a) (p_dataset - origin)
 agent_type     [S] int64        the target's AgentType code
