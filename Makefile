@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: help run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
-	bench-train bench-compare gpu-check
+	bench-train bench-compare gpu-check tables
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -79,6 +79,12 @@ sim2real: $(STAMP)
 		WANDB_MODE=offline $(BIN)/safecast test $(ADAPT) $(UNSEEN) --trainer.logger false \
 			--ckpt_path $$ckpt || exit 1; \
 	done
+
+## Rewrite every results table of README.md and docs/ from the records in docs/results/
+## (`make tables CHECK=true` only lists the stale ones; the test suite fails on any).
+CHECK ?= false
+tables: $(STAMP)
+	$(BIN)/safecast tables --check $(CHECK)
 
 ## The fast tier (about a minute): every test not marked slow, on 2 pytest workers.
 test: $(STAMP)

@@ -84,9 +84,9 @@ def test_matrix_options_are_checked_up_front(
 @pytest.mark.parametrize(
     ("folds", "message"),
     [
-        ("0", "--folds 0: expected one integer >= 2"),
-        ("1", "--folds 1: expected one integer >= 2"),
-        ("x", "Parser key \"folds\": Expected a <class 'int'>. Got value: x"),
+        ("0", "--folds 0: expected an integer >= 2"),
+        ("1", "--folds 1: expected an integer >= 2"),
+        ("x", 'Parser key "folds": Does not validate against any of the Union subtypes'),
     ],
 )
 def test_kfold_needs_two_folds(folds, message, tmp_path: Path, sumo_cache: Path, capsys) -> None:

@@ -245,6 +245,34 @@ def figures_cmd(argv: list[str]) -> None:
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
 
 
+def tables_cmd(argv: list[str]) -> None:
+    """Regenerate the results tables of the README and docs/ from the committed records."""
+    from safecast.reporting import published
+
+    parser = ArgumentParser(prog="safecast tables", description=tables_cmd.__doc__)
+    parser.add_argument("--repo", type=Path, default=Path("."), help="repository root")
+    parser.add_argument(
+        "--check", type=bool, default=False,
+        help="write nothing; exit 1 listing the tables that differ from their records",
+    )  # fmt: skip
+    parser.add_argument(
+        "--collect", type=Path | None, default=None,
+        help="first copy the records of this matrix or run folder (no checkpoints) to --to",
+    )  # fmt: skip
+    parser.add_argument("--to", type=Path | None, default=None, help="record folder to fill")
+    args = parser.parse_args(argv)
+    if args.collect is not None:
+        if args.to is None:
+            raise ConfigError("--collect needs --to (e.g. docs/results/<name>)")
+        written = published.collect(args.collect, args.to)
+        console.print(f"{len(written)} record file(s) in {args.to}", highlight=False)
+    stale = published.refresh(args.repo, check=args.check)
+    for name in stale:
+        console.print(f"{'stale' if args.check else 'rewritten'}: {name}", highlight=False)
+    if args.check and stale:
+        raise SystemExit(1)
+
+
 LIGHTNING_COMMANDS = {
     "fit": "train a model (--config experiments/<name>.yaml; --ckpt_path last resumes)",
     "validate": "score a checkpoint on the validation split",
@@ -263,6 +291,7 @@ COMMANDS = {
     "evaluate-apolloscape": evaluate_apolloscape_cmd,
     "export": export_cmd,
     "figures": figures_cmd,
+    "tables": tables_cmd,
 }
 
 

@@ -308,7 +308,9 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     labels = {**{m: METHODS[m].label for m in METHODS}, **KFOLD_REFERENCES}
     head = ["Model", *(_kfold_label(n) for n in names), "folds"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
-    for key, folds in per_fold.items():
+    order = [k for k in per_fold if k not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
+    for key in order:
+        folds = per_fold[key]
         row = [labels[key]]
         for name in names:
             values = [np.mean([r[name] for r in runs]) for runs in folds.values()]
@@ -335,3 +337,40 @@ def _kfold_label(name: str) -> str:
     if _RMSE.match(name):
         return f"RMSE {metric_label(name)} s"
     return metric_label(name)
+
+
+def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
+    """The paired verdict of each method of a k-fold matrix against ``reference`` on WSADE (or
+    RMSE AVG): Δ of the mean over (fold, seed) pairs, how many pairs are worse, the paired
+    t-test's p; a difference holds as in :class:`Summary` (every pair the same way, p < 0.05)."""
+    done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
+    if not done or reference not in {c.method for c, _ in done}:
+        return ""
+    key = "wsade" if "wsade" in done[0][1]["model"] else "rmse_avg"
+    by_method: dict[str, Summary] = {}
+    for cell, results in done:
+        pair = (cell.fold or 0) * 1000 + cell.seed
+        summary = by_method.setdefault(cell.method, Summary({}))
+        summary.values[pair] = float(results["model"][key])
+    ref = by_method[reference]
+    lines = [
+        "",
+        f"Paired against {METHODS[reference].label} ({metric_label(key)}, per fold and seed):",
+        "",
+        "| Method | mean | Δ | worse pairs | p | verdict |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for method, summary in by_method.items():
+        if method == reference:
+            lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | reference |")
+            continue
+        _compare(summary, ref)
+        p = "n/a" if summary.p_value is None else f"{summary.p_value:.3f}"
+        better = summary.delta_pct is not None and summary.delta_pct < 0
+        word = ("better" if better else "worse") if summary.holds else "within noise"
+        delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
+        lines.append(
+            f"| {METHODS[method].label} | {summary.mean:.3f} | {delta} | "
+            f"{summary.worse_seeds}/{summary.paired_seeds} | {p} | {word} |"
+        )
+    return "\n".join(lines) + "\n"

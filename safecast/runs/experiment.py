@@ -147,11 +147,9 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
     defaults = matrix.KINDS[kind]
     methods = records.check_methods(config.methods or defaults.methods)
     seeds = list(config.seeds or defaults.seeds)
-    folds = None
-    if kind == "cv":
-        if config.folds < 2:
-            raise ConfigError(f"--folds {config.folds}: expected one integer >= 2")
-        folds = config.folds
+    folds = config.folds if config.folds is not None or kind != "cv" else 5
+    if folds is not None and (kind == "compare" or folds < 2):
+        raise ConfigError(f"--folds {folds}: expected an integer >= 2, for cv or ablation")
     root = Path(config.root or Path(config.trainer.default_root_dir or ".") / kind)
     if root.exists() and not root.is_dir():
         raise ConfigError(f"--root {root} is a file; expected a matrix folder")
@@ -172,11 +170,12 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
             console.print(line, highlight=False, soft_wrap=True)
         raise ConfigError(f"every cell of {root} failed (each cell's error.txt has the trace)")
     reference = defaults.reference
-    if kind == "ablation":
+    if kind == "ablation" and folds is None:
         path = matrix_report.write_report(root, cells, reference, "ablation")
-    elif kind == "cv":
-        path = root / "cv.md"
-        path.write_text(matrix_report.kfold_markdown(root, cells))
+    elif folds is not None:
+        path = root / f"{kind}.md"
+        verdicts = matrix_report.kfold_verdicts(root, cells, reference) if kind != "cv" else ""
+        path.write_text(matrix_report.kfold_markdown(root, cells) + verdicts)
     else:
         from safecast.runs.compare import markdown
 

@@ -45,6 +45,7 @@ from safecast.training.fingerprint import (
     code_version,
     differences,
     digest,
+    machine,
     resumable,
     stored_fingerprint,
 )
@@ -216,6 +217,7 @@ def run_cell(
     record.update(
         method=cell.method, seed=cell.seed, fold=cell.fold, wall_s=time.perf_counter() - started,
         fingerprint={"digest": digest(options), "options": options}, code=code_version(),
+        machine=machine(),
     )  # fmt: skip
     if record.get("best_checkpoint"):
         record["best_checkpoint"] = os.path.relpath(record["best_checkpoint"], folder)

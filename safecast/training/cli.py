@@ -122,7 +122,8 @@ MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
     "timeout_min": (PositiveInt, 24 * 60, "submitit job time limit in minutes"),
     "slurm_partition": (str | None, None, "SLURM partition"),
     "gpus_per_node": (NonNegativeInt, 0, "GPUs per SLURM job (one DDP rank per GPU)"),
-    "folds": (int, 5, "cv only: number of folds of the k-fold (>= 2)"),
+    "folds": (int | None, None, "the number of folds of a k-fold by recording (>= 2; cv: "
+              "default 5; ablation: none unless given)"),
     "rescore_from": (str | None, None, "another matrix folder: test its cells' selected "
                      "checkpoints with these options instead of training"),
     "rerun": (bool, False, "run again the cells whose recorded options differ from these "

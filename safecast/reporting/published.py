@@ -1,0 +1,178 @@
+"""The results tables of the README and ``docs/``, regenerated from committed records.
+
+A table in a Markdown file sits between two markers naming how it is made and from which
+record folder (relative to the repository root)::
+
+    <!-- table kfold docs/results/sim2real_group reference=safecast -->
+    ... generated ...
+    <!-- /table -->
+
+Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=`` the paired
+verdict of every method against it), ``ablation`` (a matrix over seeds, the paper's layout)
+and ``run`` (one ``safecast run``: the model beside constant velocity). A record folder holds
+what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
+``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
+(:func:`collect` copies them). Each table ends with a line naming its records and the code
+commits they come from. ``safecast tables`` rewrites every table; ``--check`` only lists the
+tables that differ from their records (the test suite fails on any).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from safecast.core.errors import ConfigError
+from safecast.reporting.matrix import (
+    collect as collect_cells,
+)
+from safecast.reporting.matrix import (
+    kfold_markdown,
+    kfold_verdicts,
+    markdown,
+    summarise,
+)
+from safecast.reporting.records import Cell, cell_results
+from safecast.reporting.tables import rmse_markdown
+
+MARKER = re.compile(
+    r"<!-- table (?P<kind>[a-z]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
+    r"(?P<body>.*?)<!-- /table -->",
+    re.S,
+)
+KINDS = ("kfold", "ablation", "run")
+
+
+def documents(repo: Path) -> list[Path]:
+    """The README and every Markdown file under ``docs/``."""
+    return [repo / "README.md", *sorted((repo / "docs").rglob("*.md"))]
+
+
+def matrix_cells(folder: Path) -> list[Cell]:
+    """The cells of the matrix whose records are in ``folder`` (its ``matrix.json``)."""
+    spec = _json(folder / "matrix.json")
+    folds = spec.get("folds")
+    fold_ids: list[int | None] = list(range(folds)) if folds else [None]
+    return [
+        Cell(method, seed, fold, folds)
+        for method in spec["methods"]
+        for seed in spec["seeds"]
+        for fold in fold_ids
+    ]
+
+
+def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
+    """The Markdown of the table ``kind`` made from the records at ``repo/source``."""
+    folder = repo / source
+    if kind not in KINDS:
+        raise ConfigError(f"table kind {kind!r} ({source}): expected one of {list(KINDS)}")
+    if not folder.is_dir():
+        raise ConfigError(f"table {kind} {source}: no record folder {folder}")
+    if kind == "run":
+        results = _json(folder / "results.json")
+        facts = _json(folder / "run.json")
+        horizons = sorted(
+            float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
+        )
+        return rmse_markdown(results, horizons) + "\n" + _run_note(source, facts)
+    cells = matrix_cells(folder)
+    records = [r for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
+    if kind == "kfold":
+        text = kfold_markdown(folder, cells)
+        if "reference" in options:
+            text += kfold_verdicts(folder, cells, options["reference"])
+    else:
+        done = collect_cells(folder, cells)
+        names, table, cv = summarise(done, options.get("reference", "G"))
+        text = markdown(names, table, cv, options.get("reference", "G"))
+    return text + "\n" + _records_note(source, records, len(cells))
+
+
+def _run_note(source: str, facts: dict[str, Any]) -> str:
+    code = facts.get("code") or {}
+    commit = (code.get("commit") or "?") + (" (uncommitted changes)" if code.get("dirty") else "")
+    return (
+        f"Records: `{source}` (`{facts.get('command', '?')}`, code {commit}, "
+        f"{facts.get('wall time', '?')}).\n"
+    )
+
+
+def _records_note(source: str, records: Sequence[dict[str, Any]], cells: int) -> str:
+    commits = sorted(
+        {
+            (c.get("commit") or "?") + (" (uncommitted changes)" if c.get("dirty") else "")
+            for r in records
+            if (c := r.get("code"))
+        }
+    )
+    machines = sorted(
+        {f"{m.get('cpu')} ({m.get('torch_threads')} threads, torch {m.get('torch')})"
+         for r in records if (m := r.get("machine"))}
+    )  # fmt: skip
+    wall = sum(float(r.get("wall_s", 0.0)) for r in records)
+    return (
+        f"Records: `{source}`, {len(records)} of {cells} cells finished, code "
+        f"{', '.join(commits) or 'unrecorded'}, {wall / 60:.0f} min of cell wall time"
+        + (f" on {'; '.join(machines)}" if machines else "")
+        + ".\n"
+    )
+
+
+def refresh(repo: Path, check: bool = False) -> list[str]:
+    """Regenerate every marked table of ``repo``'s documents from its records (``check``: write
+    nothing); returns the names of the tables that differed."""
+    stale = []
+    for path in documents(repo):
+        if not path.is_file():
+            continue
+        text = path.read_text()
+        parts, end = [], 0
+        for match in MARKER.finditer(text):
+            options = dict(item.split("=", 1) for item in match["options"].split())
+            body = render(repo, match["kind"], match["source"], options)
+            if body != match["body"]:
+                stale.append(f"{path.relative_to(repo)}: {match['kind']} {match['source']}")
+            head = match.group(0).split("\n", 1)[0]
+            parts += [text[end : match.start()], f"{head}\n{body}<!-- /table -->"]
+            end = match.end()
+        updated = "".join([*parts, text[end:]])
+        if updated != text and not check:
+            path.write_text(updated)
+    return stale
+
+
+def collect(source: Path, target: Path) -> list[Path]:
+    """Copy the records of the matrix or run folder ``source`` (no checkpoints, no logs) into
+    ``target``, replacing what was there; returns the files written."""
+    if (source / "matrix.json").is_file():
+        names = ["matrix.json", *(
+            str(c.folder(Path(".")) / "results.json") for c in matrix_cells(source)
+        )]  # fmt: skip
+    elif (source / "results.json").is_file() and (source / "run.json").is_file():
+        names = ["results.json", "run.json"]
+    else:
+        raise ConfigError(
+            f"--collect {source}: expected a matrix folder (matrix.json) or a run folder "
+            "(results.json and run.json)"
+        )
+    if target.exists():
+        shutil.rmtree(target)
+    written = []
+    for name in names:
+        if (source / name).is_file():
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            written.append(Path(shutil.copy2(source / name, target / name)))
+    return written
+
+
+def _json(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"record {path} is missing") from None
+    except json.JSONDecodeError as error:
+        raise ConfigError(f"record {path}, line {error.lineno}: not JSON ({error.msg})") from None

@@ -1,0 +1,92 @@
+"""Results tables regenerated from committed records (``safecast tables``): the repository's
+tables agree with their records, and a changed record makes its table stale."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from safecast.cli import main
+from safecast.core.errors import ConfigError
+from safecast.reporting import published
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _cell(folder: Path, model: dict[str, float], cv: dict[str, float], commit: str) -> None:
+    folder.mkdir(parents=True)
+    record = {
+        "status": "done", "model": model, "constant_velocity": cv, "mean_velocity": cv,
+        "wall_s": 60.0, "code": {"commit": commit, "dirty": False, "version": "0"},
+    }  # fmt: skip
+    (folder / "results.json").write_text(json.dumps(record))
+
+
+def _kfold_repo(root: Path) -> Path:
+    """A repository with one document holding one k-fold table of 2 methods × 2 folds."""
+    records = root / "docs" / "results" / "toy"
+    records.mkdir(parents=True)
+    spec = {"methods": ["G", "D"], "seeds": [0], "folds": 2}
+    (records / "matrix.json").write_text(json.dumps(spec))
+    for fold, (g, d) in enumerate([(1.0, 1.2), (2.0, 2.5)]):
+        cv = {"rmse_1s": 3.0, "rmse_avg": 3.0, "ade": 3.0, "fde": 3.0}
+        for method, value in (("G", g), ("D", d)):
+            model = {"rmse_1s": value, "rmse_avg": value, "ade": value, "fde": value}
+            _cell(records / method / "seed0" / f"fold{fold}", model, cv, f"c0ffee{fold}")
+    (root / "README.md").write_text(
+        "# toy\n\n<!-- table kfold docs/results/toy reference=G -->\nold\n<!-- /table -->\nend\n"
+    )
+    return root
+
+
+def test_the_repository_tables_match_their_records() -> None:
+    assert published.refresh(REPO, check=True) == []
+
+
+def test_refresh_writes_the_table_and_then_it_is_current(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    assert published.refresh(repo, check=True) == ["README.md: kfold docs/results/toy"]
+    assert "old" in (repo / "README.md").read_text()
+    published.refresh(repo)
+    text = (repo / "README.md").read_text()
+    assert text.startswith("# toy\n\n<!-- table kfold") and text.endswith("<!-- /table -->\nend\n")
+    assert "| Method G | 1.500 ± 0.707 |" in text  # G's mean ± std over its 2 folds
+    assert "| Method D | 1.850 | +23.3 % | 2/2 |" in text  # 3.7 / 3 − 1, worse in both folds
+    assert text.index("Method D") < text.index("CV (last two points)")
+    assert "c0ffee0, c0ffee1" in text  # the commits the records mix
+    assert published.refresh(repo, check=True) == []
+
+
+def test_a_changed_record_makes_its_table_stale(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    published.refresh(repo)
+    path = repo / "docs" / "results" / "toy" / "D" / "seed0" / "fold1" / "results.json"
+    record = json.loads(path.read_text())
+    record["model"]["rmse_avg"] = 2.4
+    path.write_text(json.dumps(record))
+    assert published.refresh(repo, check=True) == ["README.md: kfold docs/results/toy"]
+    with pytest.raises(SystemExit) as stop:
+        main(["tables", "--repo", str(repo), "--check", "true"])
+    assert stop.value.code == 1
+
+
+def test_collect_copies_records_only(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path / "repo")
+    matrix = tmp_path / "matrix"
+    shutil.copytree(repo / "docs" / "results" / "toy", matrix)
+    (matrix / "G" / "seed0" / "fold0" / "checkpoints").mkdir()
+    (matrix / "G" / "seed0" / "fold0" / "checkpoints" / "last.ckpt").write_bytes(b"x")
+    written = published.collect(matrix, tmp_path / "copy")
+    assert len(written) == 5 and not list((tmp_path / "copy").rglob("*.ckpt"))
+    with pytest.raises(ConfigError, match="expected a matrix folder"):
+        published.collect(tmp_path / "copy" / "G", tmp_path / "other")
+
+
+def test_a_broken_record_is_named(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    (repo / "docs" / "results" / "toy" / "matrix.json").write_text("{\n  nope")
+    with pytest.raises(ConfigError, match=r"matrix.json, line 2: not JSON"):
+        published.refresh(repo, check=True)
