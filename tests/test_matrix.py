@@ -280,3 +280,25 @@ def test_kfold_with_too_few_recordings_stops_before_training(
     text = " ".join(capsys.readouterr().out.split())
     assert "data.folds = 5 needs at least 5 recordings; found 1" in text
     assert not root.exists()
+
+
+def test_kfold_ablation_runs_a_fold_subset_and_gives_paired_verdicts(
+    tmp_path: Path, cache: Path
+) -> None:
+    config = write_tiny_config(tmp_path, cache)
+    root = tmp_path / "ablation"
+    subset = ["--folds", "3", "--fold_subset", "1,2", "--data.init_args.fold_by", "vehicle"]
+    main(["ablation", "--config", str(config), "--methods", "D,G", "--seeds", "0", *subset,
+          "--root", str(root)])  # fmt: skip
+    for method in "DG":
+        assert not (root / method / "seed0" / "fold0").exists()
+        for fold in (1, 2):
+            record = json.loads(
+                (root / method / "seed0" / f"fold{fold}" / "results.json").read_text()
+            )
+            assert record["status"] == "done" and record["fold"] == fold
+            assert record["machine"]["torch"] and record["code"]["version"]
+    table = (root / "ablation.md").read_text()
+    assert "| Method D |" in table and "| Method G |" in table
+    verdict = [line for line in table.splitlines() if line.startswith("| Method D | ")][-1]
+    assert verdict.count("|") == 7 and "/2 |" in verdict  # paired over the 2 folds run

@@ -162,10 +162,13 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         matrix.check_folds(rest, folds)
     group = f"{kind}-{root.name}"
     cells = matrix.run_matrix(
-        rest, root, methods, seeds, launcher, group, folds, config.rescore_from, config.rerun
-    )
-    failed = matrix.failed_cells(root, cells)
-    if len(failed) == len(cells):
+        rest, root, methods, seeds, launcher, group, folds, config.rescore_from, config.rerun,
+        config.fold_subset,
+    )  # fmt: skip
+    subset = config.fold_subset
+    ran = [c for c in cells if subset is None or c.fold in subset]
+    failed = matrix.failed_cells(root, ran)
+    if len(failed) == len(ran):
         for line in failed:
             console.print(line, highlight=False, soft_wrap=True)
         raise ConfigError(f"every cell of {root} failed (each cell's error.txt has the trace)")
@@ -192,6 +195,6 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
     if failed:
         for line in failed:
             console.print(line, highlight=False, soft_wrap=True)
-        console.print(f"[bold red]{len(failed)} of {len(cells)} cells failed[/bold red]: rerun "
+        console.print(f"[bold red]{len(failed)} of {len(ran)} cells failed[/bold red]: rerun "
                       "the command to retry them")  # fmt: skip
         raise SystemExit(1)

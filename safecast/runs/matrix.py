@@ -330,18 +330,23 @@ def run_matrix(
     folds: int | None = None,
     rescore_from: str | None = None,
     rerun: bool = False,
+    fold_subset: Sequence[int] | None = None,
 ) -> list[Cell]:
     """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording),
     or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); the ensemble cells
-    run after every other cell, their members included. Holds the root's lock; first checks
+    run after every other cell, their members included; ``fold_subset`` runs only those folds
+    (the matrix's other cells are listed, and left pending). Holds the root's lock; first checks
     every cell's fingerprint (:func:`check_cells`; ``rerun`` runs changed cells again). Returns
     the cells of ``methods × seeds`` (finished or not)."""
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
+    if fold_subset is not None and (not folds or not set(fold_subset) <= set(range(folds))):
+        raise ConfigError(f"--fold_subset {list(fold_subset)}: expected folds of 0…{folds}")
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
     ]
-    ensembles = [cell for cell in cells if cell.members()]
-    trained = [cell for cell in cells if cell not in ensembles]
+    runnable = [c for c in cells if fold_subset is None or c.fold in fold_subset]
+    ensembles = [cell for cell in runnable if cell.members()]
+    trained = [cell for cell in runnable if cell not in ensembles]
     members = dict.fromkeys(member for cell in ensembles for member in cell.members())
     trained += [member for member in members if member not in trained]
     with root_lock(root):

@@ -124,6 +124,8 @@ MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
     "gpus_per_node": (NonNegativeInt, 0, "GPUs per SLURM job (one DDP rank per GPU)"),
     "folds": (int | None, None, "the number of folds of a k-fold by recording (>= 2; cv: "
               "default 5; ablation: none unless given)"),
+    "fold_subset": (CommaInts | None, None, "k-fold: run only these folds now (e.g. 0,1; the "
+                    "others stay pending for a later run or another machine)"),
     "rescore_from": (str | None, None, "another matrix folder: test its cells' selected "
                      "checkpoints with these options instead of training"),
     "rerun": (bool, False, "run again the cells whose recorded options differ from these "
