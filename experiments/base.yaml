@@ -1,11 +1,7 @@
-# What every experiment shares: seed, trainer, loggers and callbacks. A dataset config includes
-# it (`config: base.yaml`) and holds only what differs, setting single trainer options by their
-# dotted names (`trainer.max_epochs: 30`: a `trainer:` block there would replace this whole
-# one). The paths below follow trainer.default_root_dir (omegaconf interpolation, resolved after
-# every config and command-line option is merged: `--trainer.default_root_dir X` moves them all).
+# What every experiment shares; a dataset config includes it and sets trainer options by dotted
+# names (a `trainer:` block would replace this one). See docs/usage.md, "Configs".
 seed_everything: 42
-# The validation metric the best checkpoint is selected by (val/wsade on ApolloScape), and
-# whether smaller is better (`monitor: epoch` with `monitor_mode: max` selects the last epoch).
+# The metric the best checkpoint is selected by (`monitor: epoch`, `max`: the last epoch).
 monitor: val/rmse_avg
 monitor_mode: min
 trainer:
@@ -27,8 +23,7 @@ trainer:
         monitor: "${monitor}"
         mode: "${monitor_mode}"
         filename: "best-{epoch:02d}"
-    # last.ckpt = the state after the latest finished epoch, written every epoch (the resume
-    # point of --ckpt_path last); the checkpoint above keeps the best epoch only.
+    # last.ckpt: every epoch, the resume point of --ckpt_path last
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
         dirpath: "${trainer.default_root_dir}/checkpoints"

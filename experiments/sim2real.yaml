@@ -1,14 +1,7 @@
-# Sim-to-real: fine-tune a SUMO checkpoint on real NGSIM US-101 recordings (the shared ones by
-# default), split 70/10/20 by scenario group (data.groups): the test split is scenes and
-# vehicles the model never saw (docs/experiments/sim2real.md).
-# `make run` runs it after the SUMO job: --model.init_checkpoint outputs/sumo/best.ckpt.
-# The model section must match the checkpoint's network (experiments/sumo.yaml's).
+# Sim-to-real: fine-tune a SUMO checkpoint (--model.init_checkpoint) on real NGSIM US-101, split
+# by scenario group; the model section must match the checkpoint's. docs/experiments/sim2real.md
 config: base.yaml
-# The fine-tuned model is the last epoch's (the end of its one cosine cycle), not the best on
-# validation: about 90 validation windows made that choice noise. Re-testing the 5-fold
-# by-vehicle cross-validation's last epochs instead of their best: RMSE AVG 2.882 -> 2.778,
-# 1 s 0.617 -> 0.596 (docs/experiments/sim2real.md).
-monitor: epoch
+monitor: epoch        # the last epoch, not the best on validation
 monitor_mode: max
 trainer.default_root_dir: outputs/sim2real
 trainer.log_every_n_steps: 5
