@@ -30,6 +30,7 @@ trainer:
         filename: last
         save_top_k: 1
         enable_version_counter: false
+    - class_path: safecast.training.callbacks.GUFNoiseLog   # σ of the GUF noise per epoch
     - class_path: lightning.pytorch.callbacks.LearningRateMonitor
       init_args: {logging_interval: step}
     - class_path: lightning.pytorch.callbacks.RichProgressBar

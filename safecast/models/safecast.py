@@ -44,7 +44,7 @@ from safecast.core.forecast import Forecast
 from safecast.models.baselines import constant_velocity, mean_velocity
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
-from safecast.nn.gat import UncertaintyGAT, attention_bias
+from safecast.nn.gat import GraphUncertaintyFeature, UncertaintyGAT, attention_bias
 from safecast.nn.graphs import (
     D_CLOSE,
     DSG_RADIUS,
@@ -355,3 +355,25 @@ def parameter_table(model: nn.Module) -> list[tuple[str, int]]:
         for name, child in model.named_children()
     ]
     return [*rows, ("total", sum(p.numel() for p in model.parameters() if p.requires_grad))]
+
+
+INTENTION_FEATURES = ("x", "y", "vx", "vy", "ax", "ay", "small veh", "big veh", "ped", "bike",
+                      "other")  # fmt: skip
+"""The intention GAT's node features, in order (``NODE_DIM``)."""
+SAFETY_FEATURES = ("x", "y", "d_lon_max", "d_lat_max")
+"""The safety GAT's node features, in order (position and the RSS distances)."""
+
+
+def guf_blocks(net: nn.Module) -> list[tuple[str, GraphUncertaintyFeature, tuple[str, ...]]]:
+    """(name, GUF module, input feature names) of every GAT of ``net`` with GUF noise (paper Eq.
+    GUF): the intention and safety GATs, or SafeCast-small's merged one; none for ablation F
+    or CS-LSTM."""
+    return [
+        (name, getattr(net, attr).guf, features)
+        for name, attr, features in (
+            ("intention GAT", "intention_gat", INTENTION_FEATURES),
+            ("safety GAT", "safety_gat", SAFETY_FEATURES),
+            ("merged GAT (small)", "merged_gat", (*INTENTION_FEATURES, *SAFETY_FEATURES[2:])),
+        )
+        if getattr(net, attr, None) is not None and getattr(net, attr).guf is not None
+    ]

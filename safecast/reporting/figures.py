@@ -31,21 +31,8 @@ from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
 from safecast.models.baselines import constant_velocity
+from safecast.models.safecast import guf_blocks
 
-INTENTION_FEATURES = (
-    "x",
-    "y",
-    "vx",
-    "vy",
-    "ax",
-    "ay",
-    "small veh",
-    "big veh",
-    "ped",
-    "bike",
-    "other",
-)
-SAFETY_FEATURES = ("x", "y", "d_lon_max", "d_lat_max")
 PICKS = ("index", "error", "lane_change")
 POINT_LABELS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
 
@@ -158,7 +145,7 @@ def write_figures(
         for k in range(len(rows))
     ]
     net = getattr(module, "net", module)
-    if _guf_blocks(net):
+    if guf_blocks(net):
         written.append(guf_figure(net, out / "guf_noise.png"))
     if compare is not None:
         other, labels = compare
@@ -230,22 +217,9 @@ def multimodal_figure(
     return _save(fig, path)
 
 
-def _guf_blocks(net: torch.nn.Module) -> list[tuple[str, torch.nn.Module, tuple[str, ...]]]:
-    """(name, GUF module, input feature names) of every GAT of ``net`` that has GUF noise."""
-    return [
-        (name, getattr(net, attr).guf, features)
-        for name, attr, features in (
-            ("intention GAT", "intention_gat", INTENTION_FEATURES),
-            ("safety GAT", "safety_gat", SAFETY_FEATURES),
-            ("merged GAT (small)", "merged_gat", (*INTENTION_FEATURES, *SAFETY_FEATURES[2:])),
-        )
-        if getattr(net, attr, None) is not None and getattr(net, attr).guf is not None
-    ]
-
-
 def guf_figure(net: torch.nn.Module, path: Path) -> Path:
     """The learned GUF noise of the intention and safety GATs (paper Fig. "distribution")."""
-    blocks = _guf_blocks(net)
+    blocks = guf_blocks(net)
     if not blocks:
         raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
     fig = _figure(11, 3.6 * len(blocks))

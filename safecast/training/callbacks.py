@@ -12,6 +12,7 @@ from lightning.pytorch.trainer.states import TrainerFn
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from safecast.models.safecast import guf_blocks
 from safecast.safety.params import estimate_rss_params
 
 
@@ -63,3 +64,19 @@ class InterruptReport(Callback):
             f"SIGTERM at epoch {trainer.current_epoch}, step {trainer.global_step}: that epoch's "
             f"progress is lost; {where}"
         )
+
+
+class GUFNoiseLog(Callback):
+    """Logs the learned GUF noise (paper Eq. GUF) at the end of every training epoch:
+    ``guf/<module>/sigma_<feature>`` per input feature and ``guf/<module>/mu``, for every GAT
+    with noise (none for ablation F or CS-LSTM) — so the loggers' curves show how σ moves."""
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        values = {}
+        for name, guf, features in guf_blocks(pl_module.net):
+            block = name.split()[0]
+            values[f"guf/{block}/mu"] = float(guf.mu.detach())
+            for feature, sigma in zip(features, guf.sigma.detach().tolist(), strict=True):
+                values[f"guf/{block}/sigma_{feature.replace(' ', '_')}"] = sigma
+        if values:
+            pl_module.log_dict(values)
