@@ -13,8 +13,11 @@ import torch
 
 from benchmarks.bench_infer import benchmark
 from benchmarks.bench_train import APOLLO, apollo_module
-from safecast.core.contract import collate
-from safecast.models.safecast import SafeCast, SafeCastConfig
+from benchmarks.compat import find
+
+collate = find("collate")
+SafeCast = find("SafeCast")
+SafeCastConfig = find("SafeCastConfig")
 
 
 def synthetic_batch(n: int, batch: int = 128, steps: int = 16, seed: int = 0) -> dict:

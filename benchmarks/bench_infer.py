@@ -22,10 +22,13 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from benchmarks.compat import find
 from safecast.data import SUMODataModule, WindowConfig
-from safecast.models.baselines import ConstantVelocity
-from safecast.models.cslstm import CSLSTM, CSLSTMConfig
-from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
+
+ConstantVelocity = find("ConstantVelocity")
+CSLSTM, CSLSTMConfig = find("CSLSTM"), find("CSLSTMConfig")
+SafeCast, SafeCastConfig = find("SafeCast"), find("SafeCastConfig")
+parameter_table = find("parameter_table")
 
 
 def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:

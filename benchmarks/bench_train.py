@@ -17,11 +17,10 @@ import torch
 from torch import Tensor
 
 from benchmarks.bench_infer import time_calls
+from benchmarks.compat import find, training_module
 from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
-from safecast.evaluation.protocol import Evaluation
-from safecast.models.safecast import SafeCastConfig
-from safecast.training.module import SafeCastModule
 
+SafeCastConfig = find("SafeCastConfig")
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 APOLLO = SHARED / "apolloscape" / "prediction_train"
 
@@ -48,10 +47,7 @@ def train_step_ms(
     """Milliseconds per training step of a fresh module (NLL phase, no pre-training)."""
     torch.manual_seed(0)
     horizons = tuple(float(h) for h in range(1, int(config.t_f * config.dt) + 1))
-    module = SafeCastModule(
-        model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt,
-        evaluation=Evaluation(horizons_s=horizons),
-    )  # fmt: skip
+    module = training_module(horizons, model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt)
     module.log = lambda *args, **kwargs: None
     module.train()
     optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)
