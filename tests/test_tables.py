@@ -90,3 +90,25 @@ def test_a_broken_record_is_named(tmp_path: Path) -> None:
     (repo / "docs" / "results" / "toy" / "matrix.json").write_text("{\n  nope")
     with pytest.raises(ConfigError, match=r"matrix.json, line 2: not JSON"):
         published.refresh(repo, check=True)
+
+
+def test_headline_rows_come_from_their_records(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    run = repo / "docs" / "results" / "run"
+    run.mkdir()
+    (run / "results.json").write_text(json.dumps({
+        "model": {"rmse_avg": 1.25}, "constant_velocity": {"rmse_avg": 3.5}}))  # fmt: skip
+    (run / "run.json").write_text(json.dumps({"code": {"commit": "abc123"}}))
+    rows = [
+        {"what": "toy run", "records": "docs/results/run", "metric": "rmse_avg", "details": "d"},
+        {"what": "toy k-fold", "records": "docs/results/toy", "method": "D", "metric": "rmse_avg",
+         "details": "d"},
+    ]  # fmt: skip
+    (repo / "docs" / "results" / "headline.json").write_text(json.dumps(rows))
+    (repo / "docs" / "index.md").write_text(
+        "<!-- table headline docs/results/headline.json -->\n<!-- /table -->\n"
+    )
+    published.refresh(repo)
+    text = (repo / "docs" / "index.md").read_text()
+    assert "| toy run | 1.250 | 3.500 | `docs/results/run` (abc123) | d |" in text
+    assert "| toy k-fold | 1.850 ± 0.919 (2 folds) | 3.000 ± 0.000 (2 folds) |" in text

@@ -8,8 +8,10 @@ record folder (relative to the repository root)::
     <!-- /table -->
 
 Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=`` the paired
-verdict of every method against it), ``ablation`` (a matrix over seeds, the paper's layout)
-and ``run`` (one ``safecast run``: the model beside constant velocity). A record folder holds
+verdict of every method against it), ``ablation`` (a matrix over seeds, the paper's layout),
+``run`` (one ``safecast run``: the model beside constant velocity) and ``headline`` (one line
+per result, each from another record folder; its source is a JSON list of rows, see
+:func:`headline`). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
 ``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
 (:func:`collect` copies them). Each table ends with a line naming its records and the code
@@ -22,6 +24,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import statistics
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -44,7 +47,7 @@ MARKER = re.compile(
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
-KINDS = ("kfold", "ablation", "run")
+KINDS = ("kfold", "ablation", "run", "headline")
 
 
 def documents(repo: Path) -> list[Path]:
@@ -70,6 +73,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     folder = repo / source
     if kind not in KINDS:
         raise ConfigError(f"table kind {kind!r} ({source}): expected one of {list(KINDS)}")
+    if kind == "headline":
+        return headline(repo, source)
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
@@ -90,6 +95,50 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         names, table, cv = summarise(done, options.get("reference", "G"))
         text = markdown(names, table, cv, options.get("reference", "G"))
     return text + "\n" + _records_note(source, records, len(cells))
+
+
+def headline(repo: Path, source: str) -> str:
+    """One line per result: ``source`` is a JSON list of rows ``{"what", "records", "metric",
+    "method" (k-fold records only), "details"}``; a run's value is its test metric, a k-fold's the
+    method's mean ± std over the folds it finished (a fold's value: the mean over its seeds),
+    constant velocity beside it, and the records' commits."""
+    rows = _json(repo / source)
+    lines = [
+        "| what | SafeCast | constant velocity | records (commit) | details |",
+        "|---|---:|---:|---|---|",
+    ]
+    for row in rows:
+        folder = repo / row["records"]
+        metric = row["metric"]
+        if (folder / "matrix.json").is_file():
+            cells = [c for c in matrix_cells(folder) if c.method == row["method"]]
+            done = [
+                (c, r) for c in cells if (r := cell_results(folder, c)) and r["status"] == "done"
+            ]
+            ours, cv = (_over_folds(done, key, metric) for key in ("model", "constant_velocity"))
+            commits = {r["code"]["commit"] for _, r in done if r.get("code")}
+        else:
+            record = _json(folder / "results.json")
+            ours = f"{record['model'][metric]:.3f}"
+            cv = f"{record['constant_velocity'][metric]:.3f}"
+            commits = {(_json(folder / "run.json").get("code") or {}).get("commit")}
+        commit = ", ".join(sorted(c for c in commits if c)) or "?"
+        lines.append(
+            f"| {row['what']} | {ours} | {cv} | `{row['records']}` ({commit}) | {row['details']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], key: str, metric: str) -> str:
+    """Mean ± std over folds of ``metric`` of the records' ``key`` row (seeds averaged)."""
+    by_fold: dict[int | None, list[float]] = {}
+    for cell, record in done:
+        by_fold.setdefault(cell.fold, []).append(float(record[key][metric]))
+    values = [statistics.mean(v) for v in by_fold.values()]
+    if not values:
+        return "—"
+    std = statistics.stdev(values) if len(values) > 1 else 0.0
+    return f"{statistics.mean(values):.3f} ± {std:.3f} ({len(values)} folds)"
 
 
 def _run_note(source: str, facts: dict[str, Any]) -> str:
