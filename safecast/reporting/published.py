@@ -40,7 +40,7 @@ from safecast.reporting.matrix import (
     summarise,
 )
 from safecast.reporting.records import Cell, cell_results
-from safecast.reporting.tables import rmse_markdown
+from safecast.reporting.tables import rmse_markdown, safety_markdown
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
@@ -83,7 +83,10 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         horizons = sorted(
             float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
         )
-        return rmse_markdown(results, horizons) + "\n" + _run_note(source, facts)
+        return (
+            rmse_markdown(results, horizons) + "\nSafety and calibration (%):\n\n"
+            + safety_markdown(results) + "\n" + _run_note(source, facts)
+        )  # fmt: skip
     cells = matrix_cells(folder)
     records = [r for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
     if kind == "kfold":
