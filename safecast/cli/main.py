@@ -245,6 +245,25 @@ def figures_cmd(argv: list[str]) -> None:
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
 
 
+def guf_gradient_cmd(argv: list[str]) -> None:
+    """Measure what drives a checkpoint's GUF noise: the training loss's gradient per log σ."""
+    from itertools import islice
+
+    from safecast.runs.guf import gradient_markdown, guf_gradients
+    from safecast.training.module import load_network
+
+    def arguments(parser: ArgumentParser) -> None:
+        parser.add_argument("--ckpt_path", type=str, required=True)
+        parser.add_argument("--batches", type=int, default=20, help="training batches to average")
+
+    cli = tool_cli(argv, arguments, "safecast guf-gradient")
+    load_network(cli.config.ckpt_path, "--ckpt_path", cli.model.net)
+    cli.datamodule.prepare_data()
+    cli.datamodule.setup("fit")
+    batches = list(islice(iter(cli.datamodule.train_dataloader()), cli.config.batches))
+    console.print(gradient_markdown(guf_gradients(cli.model, batches), len(batches)))
+
+
 def tables_cmd(argv: list[str]) -> None:
     """Regenerate the results tables of the README and docs/ from the committed records."""
     from safecast.reporting import published
@@ -292,6 +311,7 @@ COMMANDS = {
     "export": export_cmd,
     "figures": figures_cmd,
     "tables": tables_cmd,
+    "guf-gradient": guf_gradient_cmd,
 }
 
 

@@ -1,0 +1,79 @@
+"""What drives the learned GUF noise (paper Eq. GUF): the training loss's gradient with respect
+to each ``log σ_i``, measured on training batches.
+
+For noise ``σ ε`` added to the inputs, a second-order expansion gives
+``E_ε L(v + σ ε) ≈ L(v) + ½ Σ_i σ_i² ∂²L/∂v_i²``: near a minimum the expected loss only grows with
+``σ``, so gradient descent shrinks every σ at a rate ``∝ σ_i² × curvature``, and nothing in the
+objective (no prior or entropy term) pulls σ up. A positive mean ``∂L/∂log σ_i`` is that push
+down; its size ranks the features by how much their noise costs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from safecast.models.safecast import guf_blocks
+from safecast.training import losses
+from safecast.training.module import SafeCastModule
+
+
+@dataclass(frozen=True)
+class NoiseGradient:
+    """One feature's σ and the mean and standard error of ``∂L/∂log σ`` over batches."""
+
+    block: str
+    feature: str
+    sigma: float
+    mean: float
+    sem: float
+
+
+def guf_gradients(
+    module: SafeCastModule, batches: Iterable[dict[str, Tensor]], seed: int = 0
+) -> list[NoiseGradient]:
+    """``∂L/∂log σ_i`` of the NLL + maneuver loss (the training objective after pre-training)
+    on ``batches``, in training mode (noise and dropout on; ``seed`` fixes their draws)."""
+    blocks = guf_blocks(module.net)
+    if not blocks:
+        raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
+    torch.manual_seed(seed)
+    module.train()
+    grads: list[list[np.ndarray]] = [[] for _ in blocks]
+    for batch in batches:
+        module.zero_grad(set_to_none=True)
+        out = module.net(batch, (batch["lat_maneuver"], batch["lon_maneuver"]))
+        parts = losses.forecast_loss(out, batch, nll=True, ce_weight=module.hparams.maneuver_weight)
+        parts["loss"].backward()
+        for k, (_, guf, _) in enumerate(blocks):
+            grads[k].append(guf.log_sigma.grad.detach().numpy().copy())
+    rows = []
+    for (name, guf, features), values in zip(blocks, grads, strict=True):
+        stacked = np.stack(values)
+        means = stacked.mean(0)
+        sem = stacked.std(0, ddof=1) / np.sqrt(len(stacked)) if len(stacked) > 1 else 0 * means
+        sigma = guf.sigma.detach().tolist()
+        rows += [
+            NoiseGradient(name, feature, sigma[i], float(means[i]), float(sem[i]))
+            for i, feature in enumerate(features)
+        ]
+    return rows
+
+
+def gradient_markdown(rows: list[NoiseGradient], batches: int) -> str:
+    """The gradients as a table (positive: gradient descent shrinks that σ)."""
+    lines = [
+        "| module | feature | σ | mean ∂L/∂log σ | ± s.e. |",
+        "|---|---|---:|---:|---:|",
+        *(
+            f"| {r.block} | {r.feature} | {r.sigma:.4f} | {r.mean:+.2e} | {r.sem:.1e} |"
+            for r in rows
+        ),
+        "",
+        f"Over {batches} training batches, noise and dropout on; positive = σ shrinks.",
+    ]
+    return "\n".join(lines) + "\n"

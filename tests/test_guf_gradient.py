@@ -1,0 +1,34 @@
+"""The GUF noise gradient (``safecast.runs.guf``): the sign of ∂L/∂log σ on training batches."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from safecast.models.safecast import SafeCastConfig
+from safecast.runs.guf import gradient_markdown, guf_gradients
+from safecast.training.module import SafeCastModule
+from tests.test_model import make_batch
+
+
+def _batch() -> dict:
+    batch = make_batch(b=8)
+    batch["lat_maneuver"] = torch.zeros(8, dtype=torch.long)
+    batch["lon_maneuver"] = torch.zeros(8, dtype=torch.long)
+    return batch
+
+
+def test_every_noisy_feature_gets_a_gradient() -> None:
+    module = SafeCastModule(model=SafeCastConfig())
+    rows = guf_gradients(module, [_batch(), _batch()])
+    assert [r.block for r in rows].count("intention GAT") == 11
+    assert [r.block for r in rows].count("safety GAT") == 4
+    assert all(r.sigma == pytest.approx(0.1) and r.sem >= 0 for r in rows)
+    assert any(r.mean != 0 for r in rows)
+    text = gradient_markdown(rows, 2)
+    assert text.startswith("| module | feature |") and "Over 2 training batches" in text
+
+
+def test_a_network_without_noise_is_refused() -> None:
+    with pytest.raises(ValueError, match="no GUF noise"):
+        guf_gradients(SafeCastModule(model=SafeCastConfig(ablation="F")), [_batch()])
