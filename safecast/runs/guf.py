@@ -1,11 +1,8 @@
-"""What drives the learned GUF noise (paper Eq. GUF): the training loss's gradient with respect
-to each ``log σ_i``, measured on training batches.
-
-For noise ``σ ε`` added to the inputs, a second-order expansion gives
-``E_ε L(v + σ ε) ≈ L(v) + ½ Σ_i σ_i² ∂²L/∂v_i²``: near a minimum the expected loss only grows with
-``σ``, so gradient descent shrinks every σ at a rate ``∝ σ_i² × curvature``, and nothing in the
-objective (no prior or entropy term) pulls σ up. A positive mean ``∂L/∂log σ_i`` is that push
-down; its size ranks the features by how much their noise costs.
+"""What drives the learned GUF noise (paper Eq. GUF): the gradient of the training objective
+(NLL + maneuver cross-entropy) with respect to each ``log σ_i``, measured on training batches
+with noise and dropout on. A positive mean pushes that σ down under gradient descent, a
+negative one up; nothing in the objective but the loss itself acts on σ (no prior or entropy
+term), so this gradient is the whole story of where σ goes.
 """
 
 from __future__ import annotations
