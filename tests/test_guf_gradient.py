@@ -26,7 +26,9 @@ def test_every_noisy_feature_gets_a_gradient() -> None:
     assert all(r.sigma == pytest.approx(0.1) and r.sem >= 0 for r in rows)
     assert any(r.mean != 0 for r in rows)
     text = gradient_markdown(rows, 2)
-    assert text.startswith("| module | feature |") and "Over 2 training batches" in text
+    assert text.startswith("| module | feature |") and "over 2 training batches" in text
+    mse = guf_gradients(module, [_batch()], nll=False)
+    assert [r.mean for r in mse] != [r.mean for r in rows]
 
 
 def test_a_network_without_noise_is_refused() -> None:

@@ -255,13 +255,18 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     def arguments(parser: ArgumentParser) -> None:
         parser.add_argument("--ckpt_path", type=str, required=True)
         parser.add_argument("--batches", type=int, default=20, help="training batches to average")
+        parser.add_argument(
+            "--mse", type=bool, default=False,
+            help="the pre-training objective (MSE of the ground-truth mode) instead of the NLL",
+        )  # fmt: skip
 
     cli = tool_cli(argv, arguments, "safecast guf-gradient")
     load_network(cli.config.ckpt_path, "--ckpt_path", cli.model.net)
     cli.datamodule.prepare_data()
     cli.datamodule.setup("fit")
     batches = list(islice(iter(cli.datamodule.train_dataloader()), cli.config.batches))
-    console.print(gradient_markdown(guf_gradients(cli.model, batches), len(batches)))
+    rows = guf_gradients(cli.model, batches, nll=not cli.config.mse)
+    console.print(gradient_markdown(rows, len(batches), "MSE" if cli.config.mse else "NLL"))
 
 
 def tables_cmd(argv: list[str]) -> None:

@@ -31,10 +31,11 @@ class NoiseGradient:
 
 
 def guf_gradients(
-    module: SafeCastModule, batches: Iterable[dict[str, Tensor]], seed: int = 0
+    module: SafeCastModule, batches: Iterable[dict[str, Tensor]], seed: int = 0, nll: bool = True
 ) -> list[NoiseGradient]:
-    """``∂L/∂log σ_i`` of the NLL + maneuver loss (the training objective after pre-training)
-    on ``batches``, in training mode (noise and dropout on; ``seed`` fixes their draws)."""
+    """``∂L/∂log σ_i`` of the training objective on ``batches`` — NLL + maneuver loss, or with
+    ``nll=False`` the MSE of pre-training (``model.pretrain_epochs``) — in training mode (noise
+    and dropout on; ``seed`` fixes their draws)."""
     blocks = guf_blocks(module.net)
     if not blocks:
         raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
@@ -44,7 +45,7 @@ def guf_gradients(
     for batch in batches:
         module.zero_grad(set_to_none=True)
         out = module.net(batch, (batch["lat_maneuver"], batch["lon_maneuver"]))
-        parts = losses.forecast_loss(out, batch, nll=True, ce_weight=module.hparams.maneuver_weight)
+        parts = losses.forecast_loss(out, batch, nll=nll, ce_weight=module.hparams.maneuver_weight)
         parts["loss"].backward()
         for k, (_, guf, _) in enumerate(blocks):
             grads[k].append(guf.log_sigma.grad.detach().numpy().copy())
@@ -61,7 +62,7 @@ def guf_gradients(
     return rows
 
 
-def gradient_markdown(rows: list[NoiseGradient], batches: int) -> str:
+def gradient_markdown(rows: list[NoiseGradient], batches: int, objective: str = "NLL") -> str:
     """The gradients as a table (positive: gradient descent shrinks that σ)."""
     lines = [
         "| module | feature | σ | mean ∂L/∂log σ | ± s.e. |",
@@ -71,6 +72,7 @@ def gradient_markdown(rows: list[NoiseGradient], batches: int) -> str:
             for r in rows
         ),
         "",
-        f"Over {batches} training batches, noise and dropout on; positive = σ shrinks.",
+        f"{objective} objective, over {batches} training batches, noise and dropout on; "
+        "positive = σ shrinks.",
     ]
     return "\n".join(lines) + "\n"
