@@ -51,6 +51,7 @@ def test_run_writes_results_best_link_and_report(run_root: Path) -> None:
     assert facts["command"].startswith("safecast run --config")
     assert facts["code"]["version"] and facts["machine"]["cores"] >= 1
     assert float(facts["wall time"].split()[0]) > 0
+    assert facts["options"]["model.evaluation.point_forecast"] == "mixture_mean"  # resolved
     assert page.index(facts["command"]) < page.index("<table")
 
 

@@ -106,7 +106,8 @@ def run_facts(cli: SafeCastCLI, argv: list[str], best: str | None, wall_s: float
 def run_experiment(argv: list[str]) -> None:
     """The main job: fit (``--ckpt_path last`` resumes an interrupted one), test the best
     checkpoint beside constant velocity, print the table, write ``results.{json,md}``,
-    ``best.ckpt`` and ``report.html``."""
+    ``run.json`` (what the run was, and its resolved options), ``best.ckpt`` and
+    ``report.html``."""
     cli = lightning_cli(argv, run=False, prog="safecast run")
     cli.datamodule.setup("test")  # an empty test split stops the job before it trains
     start = time.perf_counter()
@@ -115,7 +116,8 @@ def run_experiment(argv: list[str]) -> None:
     root = Path(cli.trainer.default_root_dir)
     as_json, as_md = write_results(results, horizons, root, cli.model.evaluation.point_forecast)
     facts = run_facts(cli, argv, best, time.perf_counter() - start)
-    atomic_write_text(root / "run.json", json.dumps(facts, indent=2, default=str))
+    record = {**facts, "options": cli.options}  # the resolved, fingerprinted config
+    atomic_write_text(root / "run.json", json.dumps(record, indent=2, default=str))
     if best:
         link_best(Path(best), root / "best.ckpt")
         report = write_run_report(cli, results, facts, root)
