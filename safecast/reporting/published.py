@@ -78,7 +78,9 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
-        results = _json(folder / "results.json")
+        stored = _json(folder / "results.json")
+        rows = ("model", "constant_velocity", "mean_velocity")
+        results = {k: stored[k] for k in (*rows, *sorted(set(stored) - set(rows))) if k in stored}
         facts = _json(folder / "run.json")
         horizons = sorted(
             float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
