@@ -16,6 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 PRINT_CONFIG = {
     *("fit", "validate", "test", "predict", "run", "data-stats", "plot-sample", "figures"),
+    "guf-gradient",
     *("ablation", "compare", "cv"),
 }
 """Commands whose parser is LightningCLI's: ``--print_config`` parses every option and stops."""
