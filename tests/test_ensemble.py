@@ -78,3 +78,34 @@ def test_ensemble_refuses_fit_and_a_different_network(tmp_path: Path) -> None:
         SafeCastModule(evaluation=Evaluation(ensemble_members=(str(small),)))
     with pytest.raises(ConfigError, match="no such checkpoint file"):
         SafeCastModule(evaluation=Evaluation(ensemble_members=(str(tmp_path / "missing.ckpt"),)))
+
+
+def _lightning_checkpoint(tmp_path: Path, seed: int) -> tuple[SafeCastModule, Path]:
+    """A module and its checkpoint as ``fit`` writes them (weights and hyper-parameters)."""
+    import lightning
+
+    torch.manual_seed(seed)
+    module = SafeCastModule().eval()
+    path = tmp_path / f"run{seed}.ckpt"
+    torch.save({"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams),
+                "pytorch-lightning_version": lightning.__version__}, path)  # fmt: skip
+    return module, path
+
+
+def test_an_ensemble_checkpoint_tests_as_its_members_average(tmp_path: Path) -> None:
+    from safecast.runs.ensemble import write_ensemble
+
+    (a, first), (b, second), (c, third) = (_lightning_checkpoint(tmp_path, s) for s in (0, 1, 2))
+    out = write_ensemble(str(first), [str(second), str(third)], tmp_path / "ensemble.ckpt")
+    ensemble = SafeCastModule.load_from_checkpoint(out, map_location="cpu").eval()
+    assert ensemble.evaluation.ensemble_members == (str(second), str(third))
+    batch = make_batch(b=3)
+    with torch.no_grad():
+        _assert_same(ensemble(batch), Forecast.average([a(batch), b(batch), c(batch)]))
+    torch.manual_seed(4)
+    other = SafeCastModule(model=SafeCastConfig(variant="small"))
+    wrong = tmp_path / "small.ckpt"
+    torch.save({"state_dict": other.state_dict(), "hyper_parameters": dict(other.hparams)}, wrong)
+    with pytest.raises(ConfigError, match=rf"ensemble_members: {wrong}.*different network"):
+        write_ensemble(str(first), [str(wrong)], tmp_path / "bad.ckpt")
+    assert not (tmp_path / "bad.ckpt").exists()

@@ -269,6 +269,19 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     console.print(gradient_markdown(rows, len(batches), "MSE" if cli.config.mse else "NLL"))
 
 
+def ensemble_cmd(argv: list[str]) -> None:
+    """Write one checkpoint that tests as the ensemble of several runs of the same network."""
+    from safecast.runs.ensemble import write_ensemble
+
+    parser = ArgumentParser(prog="safecast ensemble", description=ensemble_cmd.__doc__)
+    parser.add_argument("--ckpt_path", type=str, required=True, help="the first run's checkpoint")
+    parser.add_argument("--members", type=list[str], required=True, help="the other runs'")
+    parser.add_argument("--out", type=str, required=True, help="the ensemble checkpoint")
+    args = parser.parse_args(argv)
+    out = write_ensemble(args.ckpt_path, args.members, check_output_file(args.out, "--out"))
+    console.print(f"ensemble of {1 + len(args.members)} networks: {out}", highlight=False)
+
+
 def tables_cmd(argv: list[str]) -> None:
     """Regenerate the results tables of the README and docs/ from the committed records."""
     from safecast.reporting import published
@@ -317,6 +330,7 @@ COMMANDS = {
     "figures": figures_cmd,
     "tables": tables_cmd,
     "guf-gradient": guf_gradient_cmd,
+    "ensemble": ensemble_cmd,
 }
 
 
