@@ -26,21 +26,32 @@ QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 ## -> RMSE table beside constant velocity (quick profile, about 10 min on 2 CPU cores); then,
 ## where real NGSIM US-101 recordings are at US101 (the shared ones by default), sim-to-real:
 ## the SUMO model fine-tuned on 70 % of their scenario groups (meta/scenario_groups.csv; by
-## vehicle where there is no such table) and tested on the unseen groups
-## (outputs/sim2real), and the SUMO model alone on the same vehicles (about 3 min more).
+## vehicle where there is no such table) with seed 42 and MEMBER_SEEDS (default 1 2), the
+## fine-tuned runs joined into one ensemble checkpoint (outputs/sim2real/best.ckpt) and tested
+## on the unseen groups, and the SUMO model alone on the same vehicles (about 5 min more).
 ## Rerunning it resumes an interrupted job (--ckpt_path last) and reuses a finished one.
 US101_SHARED := ../shared/data/ngsim_us101
 US101 ?= $(US101_SHARED)
 GROUPS = $(wildcard $(US101)/meta/scenario_groups.csv)
 ADAPT = --config experiments/sim2real.yaml --data.init_args.paths '[$(US101)]' \
 	--data.init_args.groups $(if $(GROUPS),$(GROUPS),null)
+FINETUNE = $(ADAPT) --model.init_checkpoint outputs/sumo/best.ckpt --ckpt_path last
+MEMBER_SEEDS ?= 1 2
+MEMBERS = [$(subst $(space),$(comma),$(foreach s,$(MEMBER_SEEDS),outputs/sim2real/seed$(s)/checkpoints/last.ckpt))]
+space := $(subst ,, )
+comma := ,
 run: $(STAMP)
 	$(BIN)/safecast simulate
 	$(BIN)/safecast data-stats --config experiments/sumo.yaml
 	WANDB_MODE=offline $(BIN)/safecast run $(QUICK) --ckpt_path last
 	@if [ -d "$(US101)" ]; then \
-		WANDB_MODE=offline $(BIN)/safecast run $(ADAPT) --model.init_checkpoint outputs/sumo/best.ckpt \
-			--ckpt_path last && \
+		WANDB_MODE=offline $(BIN)/safecast run $(FINETUNE) && \
+		for s in $(MEMBER_SEEDS); do WANDB_MODE=offline $(BIN)/safecast fit $(FINETUNE) --seed_everything $$s \
+			--trainer.default_root_dir outputs/sim2real/seed$$s || exit 1; done && \
+		$(BIN)/safecast ensemble --ckpt_path outputs/sim2real/checkpoints/last.ckpt --members '$(MEMBERS)' \
+			--out outputs/sim2real/best.ckpt && \
+		echo "The ensemble of the fine-tuned seeds (outputs/sim2real/best.ckpt), on the same unseen vehicles:" && \
+		$(BIN)/safecast test $(ADAPT) --trainer.logger false --ckpt_path outputs/sim2real/best.ckpt && \
 		echo "The SUMO model without fine-tuning, on the same unseen vehicles:" && \
 		$(BIN)/safecast test $(ADAPT) --trainer.logger false --ckpt_path outputs/sumo/best.ckpt; \
 	else echo "no real US-101 recordings at $(US101): sim-to-real fine-tuning skipped"; fi

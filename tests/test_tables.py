@@ -112,3 +112,17 @@ def test_headline_rows_come_from_their_records(tmp_path: Path) -> None:
     text = (repo / "docs" / "index.md").read_text()
     assert "| toy run | 1.250 | 3.500 | `docs/results/run` (abc123) | d |" in text
     assert "| toy k-fold | 1.850 ± 0.919 (2 folds) | 3.000 ± 0.000 (2 folds) |" in text
+
+
+def test_cells_another_command_left_in_the_root_are_read(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    records = repo / "docs" / "results" / "toy"
+    cv = {"rmse_1s": 3.0, "rmse_avg": 3.0, "ade": 3.0, "fde": 3.0}
+    for fold, value in enumerate((0.9, 1.9)):
+        model = {"rmse_1s": value, "rmse_avg": value, "ade": value, "fde": value}
+        _cell(records / "G" / "seed1" / f"fold{fold}", model, cv, "c0ffee2")
+    names = [c.name for c in published.matrix_cells(records)]
+    assert names[:4] == ["G-seed0-fold0", "G-seed0-fold1", "D-seed0-fold0", "D-seed0-fold1"]
+    assert set(names[4:]) == {"G-seed1-fold0", "G-seed1-fold1"}
+    published.refresh(repo)
+    assert "| Method G | 1.450 ± 0.707 |" in (repo / "README.md").read_text()  # seeds averaged
