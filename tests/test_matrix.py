@@ -301,4 +301,4 @@ def test_kfold_ablation_runs_a_fold_subset_and_gives_paired_verdicts(
     table = (root / "ablation.md").read_text()
     assert "| Method D |" in table and "| Method G |" in table
     verdict = [line for line in table.splitlines() if line.startswith("| Method D | ")][-1]
-    assert verdict.count("|") == 7 and "/2 |" in verdict  # paired over the 2 folds run
+    assert verdict.count("|") == 8 and "/2 |" in verdict  # paired over the 2 folds run

@@ -341,28 +341,30 @@ def _kfold_label(name: str) -> str:
 
 def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     """The paired verdict of each method of a k-fold matrix against ``reference`` on WSADE (or
-    RMSE AVG): Δ of the mean over (fold, seed) pairs, how many pairs are worse, the paired
-    t-test's p; a difference holds as in :class:`Summary` (every pair the same way, p < 0.05)."""
+    RMSE AVG): Δ of the mean, how many pairs are worse, the paired t-test's p. Pairs are (fold,
+    seed) where both ran the same seeds, else folds (each side's mean over its seeds: e.g. an
+    ensemble's one cell against its members' seeds); a difference holds as in
+    :class:`Summary` (every pair the same way, p < 0.05)."""
     done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
     if not done or reference not in {c.method for c, _ in done}:
         return ""
     key = "wsade" if "wsade" in done[0][1]["model"] else "rmse_avg"
-    by_method: dict[str, Summary] = {}
+    values: dict[str, dict[int, dict[int, float]]] = {}
     for cell, results in done:
-        pair = (cell.fold or 0) * 1000 + cell.seed
-        summary = by_method.setdefault(cell.method, Summary({}))
-        summary.values[pair] = float(results["model"][key])
-    ref = by_method[reference]
+        by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
+        by_fold[cell.seed] = float(results["model"][key])
     lines = [
         "",
-        f"Paired against {METHODS[reference].label} ({metric_label(key)}, per fold and seed):",
+        f"Paired against {METHODS[reference].label} ({metric_label(key)}):",
         "",
-        "| Method | mean | Δ | worse pairs | p | verdict |",
-        "|---|---:|---:|---:|---:|---|",
+        "| Method | mean | Δ | worse pairs | p | pairs | verdict |",
+        "|---|---:|---:|---:|---:|---|---|",
     ]
-    for method, summary in by_method.items():
+    for method, folds in values.items():
+        ours, theirs, by = _pairs(folds, values[reference])
+        summary, ref = Summary(ours), Summary(theirs)
         if method == reference:
-            lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | reference |")
+            lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
             continue
         _compare(summary, ref)
         p = "n/a" if summary.p_value is None else f"{summary.p_value:.3f}"
@@ -371,6 +373,21 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
         delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
         lines.append(
             f"| {METHODS[method].label} | {summary.mean:.3f} | {delta} | "
-            f"{summary.worse_seeds}/{summary.paired_seeds} | {p} | {word} |"
+            f"{summary.worse_seeds}/{summary.paired_seeds} | {p} | {by} | {word} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _pairs(
+    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]
+) -> tuple[dict[int, float], dict[int, float], str]:
+    """Paired values keyed alike: by (fold, seed) when both sides ran the same seeds in every
+    common fold, else by fold with each side's mean over its seeds."""
+    folds = sorted(set(ours) & set(theirs))
+    if all(set(ours[f]) == set(theirs[f]) for f in folds):
+        keys = [(f, s) for f in folds for s in sorted(ours[f])]
+        return ({f * 1000 + s: ours[f][s] for f, s in keys},
+                {f * 1000 + s: theirs[f][s] for f, s in keys}, "fold × seed")  # fmt: skip
+    return ({f: float(np.mean(list(ours[f].values()))) for f in folds},
+            {f: float(np.mean(list(theirs[f].values()))) for f in folds},
+            "fold (seeds averaged)")  # fmt: skip
