@@ -126,3 +126,23 @@ def test_cells_another_command_left_in_the_root_are_read(tmp_path: Path) -> None
     assert set(names[4:]) == {"G-seed1-fold0", "G-seed1-fold1"}
     published.refresh(repo)
     assert "| Method G | 1.450 ± 0.707 |" in (repo / "README.md").read_text()  # seeds averaged
+
+
+def test_a_method_with_other_seeds_is_paired_by_fold(tmp_path: Path) -> None:
+    """An ensemble's one cell per fold against its members' seeds: paired by fold, each side
+    averaged over its seeds."""
+    repo = _kfold_repo(tmp_path)
+    records = repo / "docs" / "results" / "toy"
+    cv = {"rmse_1s": 3.0, "rmse_avg": 3.0, "ade": 3.0, "fde": 3.0}
+    for fold, (g1, ens) in enumerate([(1.4, 1.1), (2.4, 2.1)]):
+        for method, seed, value in (("G", 1, g1), ("ensemble2", 0, ens)):
+            model = {"rmse_1s": value, "rmse_avg": value, "ade": value, "fde": value}
+            _cell(records / method / f"seed{seed}" / f"fold{fold}", model, cv, "c0ffee3")
+    published.refresh(repo)
+    text = (repo / "README.md").read_text()
+    # G per fold: (1.0 + 1.4) / 2 = 1.2 and (2.0 + 2.4) / 2 = 2.2, mean 1.7; the ensemble 1.1
+    # and 2.1, mean 1.6: 1.6 / 1.7 − 1 = −5.9 %, better in both folds
+    row = (
+        "| SafeCast (ensemble of 2 seeds) | 1.600 | -5.9 % | 0/2 | 0.000 | fold (seeds averaged) |"
+    )
+    assert row in text
