@@ -20,6 +20,7 @@ from safecast.nn import (
     dig_adjacency,
     dsg_adjacency,
 )
+from safecast.nn.decoder import repeated_input_lstm
 from safecast.nn.gat import attention_bias
 from safecast.nn.graphs import proximity_adjacency, target_neighbourhood_first
 
@@ -220,6 +221,20 @@ def test_decoder_layout_and_constraints() -> None:
     assert (out.traj[..., 2:4] > 0).all() and (out.traj[..., 4].abs() < 1).all()
     single = ManeuverDecoder(64, t_f=7, multimodal=False)(torch.randn(4, 64))
     assert single.traj.shape == (4, 1, 7, 5) and single.lat_logits is None
+
+
+def test_repeated_input_lstm_is_the_lstm_on_the_repeated_input() -> None:
+    torch.manual_seed(0)
+    lstm = torch.nn.LSTM(12, 16, batch_first=True)
+    x = torch.randn(5, 12, requires_grad=True)
+    want = lstm(x[:, None].expand(-1, 7, -1))[0]
+    got = repeated_input_lstm(lstm, x, 7)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
+    grads = torch.autograd.grad(want.sum(), (x, *lstm.parameters()))
+    for g_got, g_want in zip(
+        torch.autograd.grad(got.sum(), (x, *lstm.parameters())), grads, strict=True
+    ):
+        torch.testing.assert_close(g_got, g_want, rtol=1e-4, atol=1e-5)
 
 
 def test_decoder_modes_follow_their_maneuver_condition() -> None:
