@@ -150,8 +150,8 @@ gpu-check: $(STAMP)
 bench-data: $(STAMP)
 	$(BIN)/python benchmarks/bench_data.py
 
-## Before/after: the SUMO training step and the 8- vs 48-agent forward of git revisions REVS,
-## interleaved over REPS (default 3) repetitions in one run.
+## Before/after: the SUMO and ApolloScape training steps and the 8- vs 48-agent forward of git
+## revisions REVS, interleaved over REPS (default 3) repetitions in one run.
 REVS ?= e7b8f91 HEAD
 bench-compare: $(STAMP)
 	benchmarks/compare_revisions.sh $(REVS)

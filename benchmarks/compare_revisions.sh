@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Training step (SUMO) and 8- vs 48-agent forward (synthetic) of several git revisions, measured
-# by this tree's benchmark scripts against each revision's package, interleaved over REPS
-# repetitions in one run so that every figure shares the machine's state:
+# Training step (SUMO and, where the shared files exist, ApolloScape) and 8- vs 48-agent forward
+# (synthetic) of several git revisions, measured by this tree's benchmark scripts against each
+# revision's package, interleaved over REPS repetitions in one run so that every figure shares
+# the machine's state:
 #   benchmarks/compare_revisions.sh fbc77c3 HEAD     (or: make bench-compare REVS="fbc77c3 HEAD")
 # Each revision is checked out into a temporary git worktree, removed at the end.
 set -euo pipefail
@@ -21,7 +22,7 @@ for rep in $(seq "$reps"); do
   for rev in "${revs[@]}"; do
     echo "== $rev ($(git -C "$tmp/$rev" rev-parse --short HEAD)), repetition $rep"
     cd "$tmp/suite"
-    PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_train --sumo-only 2>/dev/null | grep SUMO
+    PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_train 2>/dev/null | grep -E "^(SUMO|ApolloScape)"
     PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_agents --agents 8 48 \
       --synthetic-only 2>/dev/null | grep "N ="
   done
