@@ -125,7 +125,7 @@ data-stats: $(STAMP)
 bench: SHELL := /bin/bash
 bench: $(STAMP)
 	set -o pipefail; { echo "# make bench, $$(date -u +%Y-%m-%dT%H:%MZ), $$(nproc) CPU cores, $$(uname -m)"; echo; echo '```'; \
-	  $(BIN)/python benchmarks/bench_data.py && $(BIN)/python benchmarks/bench_infer.py --device $(DEVICE) && \
+	  $(BIN)/python -m benchmarks.bench_data && $(BIN)/python -m benchmarks.bench_infer --device $(DEVICE) && \
 	  $(BIN)/python -m benchmarks.bench_agents && $(BIN)/python -m benchmarks.bench_train || exit 1; \
 	  echo '```'; } | tee benchmarks/results.md
 
@@ -140,7 +140,7 @@ bench-train: $(STAMP)
 ## Inference ms per 128-batch, SafeCast, SafeCast-small and CS-LSTM, 2 and 1 threads (DEVICE=cuda).
 DEVICE ?= cpu
 bench-infer: $(STAMP)
-	$(BIN)/python benchmarks/bench_infer.py --device $(DEVICE)
+	$(BIN)/python -m benchmarks.bench_infer --device $(DEVICE)
 
 ## The prepared GPU check: a 300-step bf16 fit, its test and bench-infer on CUDA (gpu_check.md).
 gpu-check: $(STAMP)
@@ -148,7 +148,7 @@ gpu-check: $(STAMP)
 
 ## Preprocessing rows per second and peak memory per file.
 bench-data: $(STAMP)
-	$(BIN)/python benchmarks/bench_data.py
+	$(BIN)/python -m benchmarks.bench_data
 
 ## Before/after: the SUMO and ApolloScape training steps and the 8- vs 48-agent forward of git
 ## revisions REVS, interleaved over REPS (default 3) repetitions in one run.

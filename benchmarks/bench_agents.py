@@ -40,7 +40,7 @@ def synthetic_batch(n: int, batch: int = 128, steps: int = 16, seed: int = 0) ->
 def apollo_bins(agents: list[int], batch: int = 128) -> dict[int, dict]:
     """One real ApolloScape batch per bin ``(previous N, N]`` of agent counts that has
     ``batch`` training windows."""
-    dm = apollo_module(batch)
+    dm = apollo_module(APOLLO, batch)
     dm.prepare_data()
     dm.setup("fit")
     train = dm.datasets["train"]

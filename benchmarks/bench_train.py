@@ -33,11 +33,11 @@ def first_batches(dm: TrajectoryDataModule, count: int) -> list[dict[str, Tensor
     return [next(loader) for _ in range(count)]
 
 
-def apollo_module(batch_size: int) -> TrajectoryDataModule:
+def apollo_module(folder: Path, batch_size: int) -> TrajectoryDataModule:
     from safecast.data.apolloscape import ApolloScapeDataModule
 
     return ApolloScapeDataModule(
-        paths=[str(APOLLO)], batch_size=batch_size, val_split="vehicles", bucket_by_agents=True
+        paths=[str(folder)], batch_size=batch_size, val_split="vehicles", bucket_by_agents=True
     )
 
 
@@ -67,16 +67,20 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--sumo-only", action="store_true", help="skip the ApolloScape batches")
+    parser.add_argument(
+        "--apollo", type=Path, default=APOLLO, help="folder of ApolloScape trajectory files"
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     count = args.warmup + args.batches
     sumo = SUMODataModule(window=WindowConfig(stride=5), batch_size=args.batch_size)
     sources = {"SUMO": (first_batches(sumo, count), SafeCastConfig())}
-    if APOLLO.is_dir() and not args.sumo_only:
+    if args.apollo.is_dir() and not args.sumo_only:
         apollo = SafeCastConfig(t_f=6, dt=0.5)
-        sources["ApolloScape"] = (first_batches(apollo_module(args.batch_size), count), apollo)
+        batches = first_batches(apollo_module(args.apollo, args.batch_size), count)
+        sources["ApolloScape"] = (batches, apollo)
     elif not args.sumo_only:
-        print(f"ApolloScape skipped: no shared files at {APOLLO}")
+        print(f"ApolloScape skipped: no shared files at {args.apollo}")
     print(f"threads: {torch.get_num_threads()}; training step = forward + loss + backward + Adam")
     for name, (batches, config) in sources.items():
         ms = train_step_ms(config, batches, args.warmup)

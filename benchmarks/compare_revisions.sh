@@ -22,7 +22,8 @@ for rep in $(seq "$reps"); do
   for rev in "${revs[@]}"; do
     echo "== $rev ($(git -C "$tmp/$rev" rev-parse --short HEAD)), repetition $rep"
     cd "$tmp/suite"
-    PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_train 2>/dev/null | grep -E "^(SUMO|ApolloScape)"
+    PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_train \
+      --apollo "$root/../shared/data/apolloscape/prediction_train" 2>/dev/null | grep -E "^(SUMO|ApolloScape)"
     PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_agents --agents 8 48 \
       --synthetic-only 2>/dev/null | grep "N ="
   done

@@ -24,6 +24,6 @@ run=(--config experiments/sumo.yaml --config experiments/quick.yaml
   echo "fit, 300 steps bf16: $(( $(date +%s) - start )) s"
   "$bin/safecast" test "${run[@]}" --ckpt_path last --trainer.logger false 2>&1 \
     | grep -E "test/rmse_avg|cv/rmse_avg|test/ade " || true
-  "$bin/python" benchmarks/bench_infer.py --device cuda
+  "$bin/python" -m benchmarks.bench_infer --device cuda
   echo '```'
 } | tee "$report"
