@@ -8,7 +8,9 @@ full model's p50/p99 latency on 100 single-sample batches (after 10 warm-up call
 are the SUMO default's test batches (T_h = 16, agents padded per batch by ``collate``); any other
 source of contract batches can be timed with ``benchmark(model, batches)``. The full model is
 also exported to ONNX (``safecast.runs.export``) and timed in onnxruntime on the same batches and
-threads.
+threads. The ratios to CS-LSTM are printed twice: from the means above (each model timed in
+its own stretch of time), and interleaved (``interleaved_ratio``: the two models alternate batch
+by batch), which is the one to read on a machine whose speed drifts.
 """
 
 from __future__ import annotations
@@ -78,6 +80,30 @@ def benchmark(
         return time_calls(model, batches, warmup)
 
 
+def interleaved_ratio(
+    model: torch.nn.Module,
+    baseline: torch.nn.Module,
+    batches: list[dict[str, Tensor]],
+    warmup: int,
+    rounds: int = 5,
+) -> tuple[float, float, float]:
+    """``model``'s time over ``baseline``'s on the same batches, the two alternating batch by
+    batch over ``rounds`` rounds so that both see the same machine state: the median of the
+    per-round ratios of total times, and the lowest and highest round."""
+    timed = batches[warmup:]
+    for m in (model, baseline):
+        benchmark(m, batches[:warmup] + batches[:1], warmup)
+    ratios = []
+    with torch.inference_mode():
+        for _ in range(rounds):
+            totals = [0.0, 0.0]
+            for batch in timed:
+                for i, m in enumerate((model, baseline)):
+                    totals[i] += time_calls(m, [batch], 0)["mean"]
+            ratios.append(totals[0] / totals[1])
+    return statistics.median(ratios), min(ratios), max(ratios)
+
+
 def benchmark_onnx(
     model: torch.nn.Module, batches: list[dict[str, Tensor]], warmup: int, threads: int
 ) -> dict[str, float]:
@@ -110,6 +136,7 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--device", default="cpu", help="cpu, or cuda where a GPU is present")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of the interleaved ratio")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -121,6 +148,7 @@ def main() -> None:
         "all modes decoded (SafeCast 9, CS-LSTM 6)"
     )
     means: dict[tuple[str, int], float] = {}
+    built: dict[str, torch.nn.Module] = {}
     models: dict[str, Callable[[], torch.nn.Module]] = {
         "SafeCast-full": lambda: SafeCast(SafeCastConfig()),
         "SafeCast-small": lambda: SafeCast(SafeCastConfig(variant="small")),
@@ -129,7 +157,7 @@ def main() -> None:
     }
     for name, build in models.items():
         torch.manual_seed(0)
-        model = build()
+        model = built[name] = build()
         params = parameter_table(model)[-1][1]
         model.to(device)
         for threads in dict.fromkeys((args.threads, 1)):
@@ -164,6 +192,18 @@ def main() -> None:
             for name in ("SafeCast-full", "SafeCast-small")
         )
         print(f"against CS-LSTM, {threads} thread(s): {ratios} (paper: 0.54x full)")
+    for threads in dict.fromkeys((args.threads, 1)):
+        torch.set_num_threads(threads)
+        cells = []
+        for name in ("SafeCast-full", "SafeCast-small"):
+            mid, low, high = interleaved_ratio(
+                built[name], built["CS-LSTM"], batches, args.warmup, args.rounds
+            )
+            cells.append(f"{name} {mid:.2f}x ({low:.2f}-{high:.2f})")
+        print(
+            f"against CS-LSTM interleaved, {threads} thread(s), median of {args.rounds} rounds "
+            f"(range): {', '.join(cells)}"
+        )
 
 
 if __name__ == "__main__":
