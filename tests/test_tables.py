@@ -146,3 +146,29 @@ def test_a_method_with_other_seeds_is_paired_by_fold(tmp_path: Path) -> None:
         "| SafeCast (ensemble of 2 seeds) | 1.600 | -5.9 % | 0/2 | 0.000 | fold (seeds averaged) |"
     )
     assert row in text
+
+
+def test_budget_table_pairs_the_cells_both_budgets_finished(tmp_path: Path) -> None:
+    for name, epochs, values in (("short", 10, (1.0, 1.2)), ("long", 30, (0.8, 1.1))):
+        records = tmp_path / "docs" / "results" / name
+        records.mkdir(parents=True)
+        methods = ["G", "D"] if name == "short" else ["G", "D", "F"]
+        (records / "matrix.json").write_text(
+            json.dumps({"methods": methods, "seeds": [0], "folds": 5})
+        )
+        cv = {"rmse_avg": 3.0}
+        for method, value in zip(("G", "D"), values, strict=True):
+            _cell(records / method / "seed0" / "fold0", {"rmse_avg": value}, cv, name)
+            path = records / method / "seed0" / "fold0" / "results.json"
+            path.write_text(json.dumps({**json.loads(path.read_text()), "epochs": epochs}))
+    (tmp_path / "README.md").write_text(
+        "<!-- table budget docs/results/short,docs/results/long -->\n<!-- /table -->\n"
+    )
+    published.refresh(tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    assert "| Method | fold | AVG, 10 epochs | AVG, 30 epochs | change |" in text
+    assert "| Method G | 0 | 1.000 | 0.800 | -20.0 % |" in text
+    assert "| Method D | 0 | 1.200 | 1.100 | -8.3 % |" in text
+    assert "10 epochs: G 1.000 < D 1.200; 30 epochs: G 0.800 < D 1.100" in text
+    assert "2 of 10 cells finished" in text and "2 of 15 cells finished" in text
+    assert published.refresh(tmp_path, check=True) == []

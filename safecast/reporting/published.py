@@ -9,9 +9,10 @@ record folder (relative to the repository root)::
 
 Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=`` the paired
 verdict of every method against it), ``ablation`` (a matrix over seeds, the paper's layout),
-``run`` (one ``safecast run``: the model beside constant velocity) and ``headline`` (one line
+``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
 per result, each from another record folder; its source is a JSON list of rows, see
-:func:`headline`). A record folder holds
+:func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
+comma-separated list of record folders, see :func:`budget`). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
 ``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
 (:func:`collect` copies them). Each table ends with a line naming its records and the code
@@ -47,7 +48,7 @@ MARKER = re.compile(
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
-KINDS = ("kfold", "ablation", "run", "headline")
+KINDS = ("kfold", "ablation", "run", "headline", "budget")
 
 
 def documents(repo: Path) -> list[Path]:
@@ -84,6 +85,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         raise ConfigError(f"table kind {kind!r} ({source}): expected one of {list(KINDS)}")
     if kind == "headline":
         return headline(repo, source)
+    if kind == "budget":
+        return budget(repo, source)
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
@@ -141,6 +144,65 @@ def headline(repo: Path, source: str) -> str:
             f"| {row['what']} | {ours} | {cv} | `{row['records']}` ({commit}) | {row['details']} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def budget(repo: Path, source: str) -> str:
+    """The same cells at several budgets: ``source`` names record folders (comma-separated), one
+    matrix each (e.g. one ablation at 10 and at 30 epochs). For every method and fold finished in
+    all of them, the primary metric (WSADE, or RMSE AVG) at each budget (seeds averaged) and its
+    change from the first to the last; then each budget's methods ranked by their mean over those
+    folds — the ranking a longer budget would have to keep."""
+    folders = source.split(",")
+    values: list[dict[tuple[str, int | None], float]] = []
+    labels, notes = [], []
+    for name in folders:
+        folder = repo / name
+        if not folder.is_dir():
+            raise ConfigError(f"table budget {source}: no record folder {folder}")
+        cells = matrix_cells(folder)
+        done = [(c, r) for c in cells if (r := cell_results(folder, c)) and r["status"] == "done"]
+        key = "wsade" if done and "wsade" in done[0][1]["model"] else "rmse_avg"
+        runs: dict[tuple[str, int | None], list[float]] = {}
+        for cell, record in done:
+            runs.setdefault((cell.method, cell.fold), []).append(float(record["model"][key]))
+        values.append({k: statistics.mean(v) for k, v in runs.items()})
+        epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
+        labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
+        notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
+    order = list(dict.fromkeys(c.method for c in matrix_cells(repo / folders[0])))
+    common = sorted(
+        set.intersection(*(set(v) for v in values)), key=lambda k: (order.index(k[0]), k[1] or 0)
+    )
+    if not common:
+        return f"No method and fold is finished at every budget yet ({source}).\n"
+    metric = "WSADE" if key == "wsade" else "AVG"
+    lines = [
+        f"| Method | fold | {' | '.join(f'{metric}, {label}' for label in labels)} | change |",
+        "|---|---:|" + "---:|" * len(labels) + "---:|",
+    ]
+    for method, fold in common:
+        row = [v[method, fold] for v in values]
+        change = f"{row[-1] / row[0] - 1:+.1%}".replace("%", " %")
+        cells_text = " | ".join(f"{x:.3f}" for x in row)
+        lines.append(f"| Method {method} | {fold} | {cells_text} | {change} |")
+    folds = sorted({f for _, f in common}, key=lambda f: f or 0)
+    ranks = []
+    for label, v in zip(labels, values, strict=True):
+        means = {
+            m: statistics.mean(v[m, f] for f in folds)
+            for m in dict.fromkeys(m for m, _ in common)
+            if all((m, f) in v for f in folds)
+        }
+        ranked = sorted(means, key=means.get)
+        ranks.append(f"{label}: " + " < ".join(f"{m} {means[m]:.3f}" for m in ranked))
+    return (
+        "\n".join(lines)
+        + f"\n\nRanked by the mean over fold(s) {', '.join(map(str, folds))}: "
+        + "; ".join(ranks)
+        + ".\n\nRecords: "
+        + "; ".join(n.removeprefix("Records: ") for n in notes)
+        + ".\n"
+    )
 
 
 def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], key: str, metric: str) -> str:
