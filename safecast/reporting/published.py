@@ -150,8 +150,8 @@ def budget(repo: Path, source: str) -> str:
     """The same cells at several budgets: ``source`` names record folders (comma-separated), one
     matrix each (e.g. one ablation at 10 and at 30 epochs). For every method and fold finished in
     all of them, the primary metric (WSADE, or RMSE AVG) at each budget (seeds averaged) and its
-    change from the first to the last; then each budget's methods ranked by their mean over those
-    folds — the ranking a longer budget would have to keep."""
+    change from the first to the last; then each budget's methods ranked by their mean over the
+    folds that every one of them finished — the ranking a longer budget would have to keep."""
     folders = source.split(",")
     values: list[dict[tuple[str, int | None], float]] = []
     labels, notes = [], []
@@ -185,12 +185,16 @@ def budget(repo: Path, source: str) -> str:
         change = f"{row[-1] / row[0] - 1:+.1%}".replace("%", " %")
         cells_text = " | ".join(f"{x:.3f}" for x in row)
         lines.append(f"| Method {method} | {fold} | {cells_text} | {change} |")
-    folds = sorted({f for _, f in common}, key=lambda f: f or 0)
+    methods = list(dict.fromkeys(m for m, _ in common))
+    every = [
+        f for f in dict.fromkeys(f for _, f in common) if all((m, f) in common for m in methods)
+    ]
+    folds = sorted(every or {f for _, f in common}, key=lambda f: f or 0)
     ranks = []
     for label, v in zip(labels, values, strict=True):
         means = {
             m: statistics.mean(v[m, f] for f in folds)
-            for m in dict.fromkeys(m for m, _ in common)
+            for m in methods
             if all((m, f) in v for f in folds)
         }
         ranked = sorted(means, key=means.get)
