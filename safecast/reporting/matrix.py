@@ -13,7 +13,7 @@ import csv
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,6 +109,12 @@ def _compare(summary: Summary, reference: Summary) -> None:
         summary.p_value = p if math.isfinite(p) else None
 
 
+def primary_metric(metrics: Collection[str]) -> str:
+    """The metric a matrix is judged by: WSADE where it was scored (ApolloScape), else RMSE
+    AVG."""
+    return "wsade" if "wsade" in metrics else "rmse_avg"
+
+
 def metric_label(name: str) -> str:
     """Table heading of a metric: the horizon in seconds, AVG, WSADE or WSFDE."""
     match = _RMSE.match(name)
@@ -137,7 +143,7 @@ def markdown(
         cells.append(f"{cv[name]:.3f}{cv_delta}")
         lines.append("| " + " | ".join(cells) + " |")
     verdict = [f"vs {ref_label} (AVG, paired)"]
-    key = "wsade" if "wsade" in names else "rmse_avg"
+    key = primary_metric(names)
     for method in methods:
         s = table[method][key]
         if s.p_value is None and s.delta_pct is None:
@@ -348,7 +354,7 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
     if not done or reference not in {c.method for c, _ in done}:
         return ""
-    key = "wsade" if "wsade" in done[0][1]["model"] else "rmse_avg"
+    key = primary_metric(done[0][1]["model"])
     values: dict[str, dict[int, dict[int, float]]] = {}
     for cell, results in done:
         by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})

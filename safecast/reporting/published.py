@@ -38,6 +38,7 @@ from safecast.reporting.matrix import (
     kfold_markdown,
     kfold_verdicts,
     markdown,
+    primary_metric,
     summarise,
 )
 from safecast.reporting.records import Cell, cell_results
@@ -154,14 +155,16 @@ def budget(repo: Path, source: str) -> str:
     folds that every one of them finished — the ranking a longer budget would have to keep."""
     folders = source.split(",")
     values: list[dict[tuple[str, int | None], float]] = []
-    labels, notes = [], []
+    labels, notes, order, keys = [], [], [], set()
     for name in folders:
         folder = repo / name
         if not folder.is_dir():
             raise ConfigError(f"table budget {source}: no record folder {folder}")
         cells = matrix_cells(folder)
         done = [(c, r) for c in cells if (r := cell_results(folder, c)) and r["status"] == "done"]
-        key = "wsade" if done and "wsade" in done[0][1]["model"] else "rmse_avg"
+        key = primary_metric(done[0][1]["model"] if done else {})
+        keys.add(key)
+        order = order or list(dict.fromkeys(c.method for c in cells))
         runs: dict[tuple[str, int | None], list[float]] = {}
         for cell, record in done:
             runs.setdefault((cell.method, cell.fold), []).append(float(record["model"][key]))
@@ -169,7 +172,8 @@ def budget(repo: Path, source: str) -> str:
         epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
         labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
         notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
-    order = list(dict.fromkeys(c.method for c in matrix_cells(repo / folders[0])))
+    if len(keys) > 1:
+        raise ConfigError(f"table budget {source}: the record folders score different metrics")
     common = sorted(
         set.intersection(*(set(v) for v in values)), key=lambda k: (order.index(k[0]), k[1] or 0)
     )
