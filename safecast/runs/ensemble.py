@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from safecast.core.io import atomic_path, check_checkpoint
+from safecast.evaluation.protocol import Evaluation
 from safecast.training.module import SafeCastModule
 
 
@@ -20,7 +21,7 @@ def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
     again when the checkpoint is loaded, so they stay where they are). Each member must hold
     the same network (a ``ConfigError`` names the one that does not)."""
     checkpoint = check_checkpoint(first, "--ckpt_path")
-    stored = SafeCastModule.load_from_checkpoint(first, map_location="cpu").evaluation
+    stored = Evaluation.of(checkpoint["hyper_parameters"].get("evaluation"))
     evaluation = replace(stored, ensemble_members=tuple(str(m) for m in members))
     module = SafeCastModule.load_from_checkpoint(first, map_location="cpu", evaluation=evaluation)
     checkpoint["state_dict"] = module.state_dict()
