@@ -90,15 +90,16 @@ def interleaved_ratio(
     """``model``'s time over ``baseline``'s on the same batches, the two alternating batch by
     batch over ``rounds`` rounds so that both see the same machine state: the median of the
     per-round ratios of total times, and the lowest and highest round."""
-    timed = batches[warmup:]
-    for m in (model, baseline):
-        benchmark(m, batches[:warmup] + batches[:1], warmup)
+    pair = (model.eval(), baseline.eval())
     ratios = []
     with torch.inference_mode():
+        for m in pair:
+            for batch in batches[:warmup]:
+                m(batch)
         for _ in range(rounds):
             totals = [0.0, 0.0]
-            for batch in timed:
-                for i, m in enumerate((model, baseline)):
+            for batch in batches[warmup:]:
+                for i, m in enumerate(pair):
                     totals[i] += time_calls(m, [batch], 0)["mean"]
             ratios.append(totals[0] / totals[1])
     return statistics.median(ratios), min(ratios), max(ratios)
