@@ -40,8 +40,8 @@ def repeated_input_lstm(lstm: nn.LSTM, x: Tensor, steps: int) -> Tensor:
     Written out because ``nn.LSTM`` projects the input anew at every step: here ``W_ih x + b``
     is computed once, which halves the recurrence's multiply-adds; and the four gates take one
     sigmoid, ``tanh(g) = 2 σ(2g) − 1`` with the cell-gate rows of the weights doubled. The same
-    function within float32 rounding (``tests/test_nn.py``); about 30 % faster than the
-    ``nn.LSTM`` call on the decoder's all-modes batch, and in training too.
+    function within float32 rounding (``tests/test_nn.py``); SafeCast's whole forward is 14 %
+    faster with it than with the ``nn.LSTM`` call (``python -m benchmarks.bench_decoder``).
     """
     hidden = lstm.hidden_size
     scale = torch.ones(4 * hidden, dtype=x.dtype, device=x.device)
