@@ -23,6 +23,7 @@ from safecast.nn import (
 from safecast.nn.decoder import repeated_input_lstm
 from safecast.nn.gat import attention_bias
 from safecast.nn.graphs import proximity_adjacency, target_neighbourhood_first
+from safecast.nn.pointwise import elu
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -235,6 +236,19 @@ def test_repeated_input_lstm_is_the_lstm_on_the_repeated_input() -> None:
         torch.autograd.grad(got.sum(), (x, *lstm.parameters())), grads, strict=True
     ):
         torch.testing.assert_close(g_got, g_want, rtol=1e-4, atol=1e-5)
+
+
+def test_elu_is_aten_elu_forward_and_backward() -> None:
+    x = torch.cat((torch.linspace(-30, 30, 4001), torch.tensor([0.0, -1e-8, 1e-8, -1e-3])))
+    x = x.requires_grad_()
+    ref = x.detach().clone().requires_grad_()
+    grad = torch.linspace(-1, 1, x.numel())
+    elu(x).backward(grad)
+    F.elu(ref).backward(grad)
+    torch.testing.assert_close(elu(x), F.elu(ref), rtol=0, atol=1.5e-7)
+    torch.testing.assert_close(x.grad, ref.grad, rtol=0, atol=3e-7)
+    special = torch.tensor([torch.inf, -torch.inf, torch.nan])
+    torch.testing.assert_close(elu(special), F.elu(special), equal_nan=True)
 
 
 def test_decoder_modes_follow_their_maneuver_condition() -> None:

@@ -10,6 +10,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from safecast.nn.pointwise import Dropout, elu
+
 NO_EDGE = -1e4
 """Attention score offset of a non-edge: ``exp`` of it underflows to exactly 0 in float32."""
 
@@ -60,32 +62,6 @@ class MaskedBatchNorm(nn.Module):
         else:
             mean, var = self.running_mean, self.running_var
         return ((x - mean) * torch.rsqrt(var + self.eps) * self.weight + self.bias) * m
-
-
-class Dropout(nn.Module):
-    """Inverted dropout whose mask comes from 16-bit random integers.
-
-    Same function as ``nn.Dropout`` (zero with probability ``p``, scale the rest by
-    ``1 / (1 - p)``), with ``p`` rounded to a multiple of ``2⁻¹⁶``. Written out for speed: on CPU,
-    ``nn.Dropout``'s Bernoulli draw costs about 15 ns per element, the largest single cost of a
-    SafeCast training step on highway batches; one 64-bit draw here masks four elements, which
-    makes the whole dropout about 3x cheaper.
-    """
-
-    def __init__(self, p: float = 0.1) -> None:
-        super().__init__()
-        if not 0 <= p < 1:
-            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
-        self.p = p
-        self.threshold = round(p * 65536) - 32768
-
-    def forward(self, x: Tensor) -> Tensor:
-        if not self.training or self.p == 0:
-            return x
-        words = torch.empty((x.numel() + 3) // 4, dtype=torch.int64, device=x.device)
-        bits = words.random_(-(2**63), 2**63 - 1).view(torch.int16)[: x.numel()]
-        keep = (bits >= self.threshold).view(x.shape)
-        return torch.where(keep, x * (1.0 / (1.0 - self.p)), 0.0)
 
 
 class GraphUncertaintyFeature(nn.Module):
@@ -181,7 +157,7 @@ class GATLayer(nn.Module):
         """``ELU(mean_k W^k agg^k)`` of ``aggregate``'s rows ``[..., heads · F]``."""
         heads, out_dim, f = self.weight.shape
         w = (self.weight / heads).permute(0, 2, 1).reshape(heads * f, out_dim)
-        return F.elu(agg @ w, inplace=True)
+        return elu(agg @ w)
 
 
 class UncertaintyGAT(nn.Module):

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from safecast.nn.gat import MaskedBatchNorm
+from safecast.nn.pointwise import ELU, elu
 
 
 def mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
     """The paper's ``φ_MLP``: Linear → ELU → Linear."""
-    return nn.Sequential(nn.Linear(in_dim, hidden), nn.ELU(), nn.Linear(hidden, out_dim))
+    return nn.Sequential(nn.Linear(in_dim, hidden), ELU(), nn.Linear(hidden, out_dim))
 
 
 class TemporalEncoder(nn.Module):
@@ -30,4 +30,4 @@ class TemporalEncoder(nn.Module):
 
     def forward(self, x: Tensor, mask: Tensor) -> Tensor:
         """``x [B, T, in_dim]``, ``mask [B, T]`` → ``F_T [B, T, hidden]``."""
-        return self.lstm(F.elu(self.mlp(self.norm(x, mask))))[0]
+        return self.lstm(elu(self.mlp(self.norm(x, mask))))[0]

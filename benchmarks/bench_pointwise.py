@@ -1,0 +1,95 @@
+"""``nn.pointwise.elu`` against ``F.elu``: the op alone (forward, and forward with backward) on
+the shapes SafeCast gives it, then SafeCast's eval forward (every mode decoded) and training
+step (``bench_train``) on SUMO test batches of 128 with each, alternating over ``--rounds``
+rounds, at 2 threads and 1 (printed, not asserted)."""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from contextlib import contextmanager, nullcontext
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+import safecast.nn.gat as gat
+import safecast.nn.pointwise as pointwise
+import safecast.nn.temporal as temporal
+from benchmarks.bench_infer import sumo_batches
+from benchmarks.bench_train import train_step_ms
+from safecast.models.safecast import SafeCast, SafeCastConfig
+
+SHAPES = {"GAT layer 1 rows": (9710, 128), "GAT layer 2 rows": (2048, 128), "MLP": (1152, 192)}
+"""Rows and width of the ELU inputs of one SUMO test batch of 128 (GATs, decoder MLP)."""
+WRITTEN_OUT = pointwise.elu
+
+
+@contextmanager
+def aten_elu() -> Any:
+    """SafeCast's ELUs through ``F.elu`` while the block runs."""
+    for module in (gat, temporal, pointwise):
+        module.elu = F.elu
+    try:
+        yield
+    finally:
+        for module in (gat, temporal, pointwise):
+            module.elu = WRITTEN_OUT
+
+
+def ms(call: Callable[[], Any], repeats: int) -> float:
+    call()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        call()
+    return (time.perf_counter() - start) * 1e3 / repeats
+
+
+def op_times(repeats: int) -> None:
+    for name, shape in SHAPES.items():
+        x = torch.randn(*shape, requires_grad=True)
+        grad = torch.randn(*shape)
+        cells = []
+        for label, fn in (("F.elu", F.elu), ("elu", WRITTEN_OUT)):
+            with torch.no_grad():
+                forward = ms(lambda fn=fn, x=x: fn(x), repeats)
+            both = ms(lambda fn=fn, x=x, g=grad: fn(x).backward(g), repeats)
+            cells.append(f"{label} {forward:5.2f} / {both:5.2f} ms")
+        print(f"  {name:17s} {tuple(shape)}: forward / with backward: {', '.join(cells)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--batches", type=int, default=10)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=50, help="calls per op timing")
+    args = parser.parse_args()
+    batches = sumo_batches(args.batches + 1, 128)
+    torch.manual_seed(0)
+    model = SafeCast(SafeCastConfig()).eval()
+    for threads in dict.fromkeys((args.threads, 1)):
+        torch.set_num_threads(threads)
+        print(f"{threads} thread(s):")
+        op_times(args.repeats)
+        infer: dict[str, list[float]] = {"F.elu": [], "elu": []}
+        train: dict[str, list[float]] = {"F.elu": [], "elu": []}
+        for _ in range(args.rounds):
+            for name in infer:
+                with aten_elu() if name == "F.elu" else nullcontext():
+                    with torch.inference_mode():
+                        forward = ms(lambda: [model(b) for b in batches[1:]], 1)
+                    infer[name].append(forward / args.batches)
+                    train[name].append(train_step_ms(SafeCastConfig(), batches, 1)["mean"])
+        for label, times in (("eval forward", infer), ("training step", train)):
+            before, after = (statistics.median(t) for t in times.values())
+            print(
+                f"  SafeCast {label:13s} median of {args.rounds} rounds per 128-batch: "
+                f"F.elu {before:6.1f} ms, elu {after:6.1f} ms ({after / before - 1:+.0%})"
+            )
+
+
+if __name__ == "__main__":
+    main()
