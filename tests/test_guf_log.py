@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from safecast.models.safecast import SafeCast, SafeCastConfig, guf_blocks
+from safecast.reporting.figures import guf_history, guf_history_figure, run_csv_logs
 from safecast.training.cli import lightning_cli
 from tests.tiny_config import write_tiny_config
 
@@ -33,3 +34,36 @@ def test_sigma_of_every_feature_is_logged_each_epoch(tmp_path: Path, sumo_cache:
     assert {"guf/safety/sigma_d_lon_max", "guf/intention/mu"} <= set(rows[0])
     first, last = (float(r["guf/intention/sigma_vx"]) for r in (logged[0], logged[-1]))
     assert first != last and 0.0 < last < 1.0  # σ is trained (from 0.1)
+
+
+def _log(path: Path, rows: list[dict[str, str]]) -> Path:
+    path.parent.mkdir(parents=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, ["epoch", "step", "train/loss", *GUF_COLUMNS])
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+GUF_COLUMNS = ("guf/intention/mu", "guf/intention/sigma_vx", "guf/safety/sigma_d_lon_max")
+
+
+def test_guf_history_of_a_resumed_run_and_its_figure(tmp_path: Path) -> None:
+    def row(epoch: int, sigma: float) -> dict[str, str]:
+        values = dict.fromkeys(GUF_COLUMNS, str(sigma))
+        return {"epoch": str(epoch), "step": str(10 * epoch), **values}
+
+    loss_only = {"epoch": "0", "step": "3", "train/loss": "1.5"}
+    _log(tmp_path / "csv/version_0/metrics.csv", [loss_only, row(0, 0.1), row(1, 0.09)])
+    _log(tmp_path / "csv/version_10/metrics.csv", [row(1, 0.08), row(2, 0.07)])
+    _log(tmp_path / "csv/version_2/metrics.csv", [row(1, 0.085)])
+    logs = run_csv_logs(tmp_path)
+    assert [log.parent.name for log in logs] == ["version_0", "version_2", "version_10"]
+    history = guf_history(logs)
+    assert history["intention"]["sigma_vx"] == {0: 0.1, 1: 0.08, 2: 0.07}  # the last start wins
+    assert set(history) == {"intention", "safety"} and "mu" in history["intention"]
+    path = guf_history_figure(logs, tmp_path / "guf_history.png")
+    assert path is not None and path.stat().st_size > 5000
+    no_guf = _log(tmp_path / "other/csv/version_0/metrics.csv", [loss_only])
+    assert guf_history_figure([no_guf], tmp_path / "none.png") is None
+    assert not (tmp_path / "none.png").exists()

@@ -34,7 +34,8 @@ def run_root(tmp_path_factory, sumo_cache) -> Path:
         "--model.evaluation.test_time_mirror",
         "true",
     ]
-    main(["run", "--config", str(config), *evaluation])
+    guf_log = ["--trainer.callbacks+=safecast.training.callbacks.GUFNoiseLog"]
+    main(["run", "--config", str(config), *evaluation, *guf_log])
     return root / "out"
 
 
@@ -43,7 +44,8 @@ def test_run_writes_results_best_link_and_report(run_root: Path) -> None:
     assert (run_root / "best.ckpt").is_symlink() and (run_root / "best.ckpt").resolve().is_file()
     page = (run_root / "report.html").read_text()
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', page)
-    assert {name for name, _ in images} >= {"learning curves", "multimodal_0", "rmse_horizon"}
+    drawn = {"learning curves", "multimodal_0", "rmse_horizon", "guf_noise", "guf_history"}
+    assert {name for name, _ in images} >= drawn
     assert all(len(data) > 1000 for _, data in images)
     assert "Constant velocity" in page and "SafeCast" in page
     assert "http://" not in page and "https://" not in page and "<script" not in page

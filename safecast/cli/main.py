@@ -208,8 +208,9 @@ def plot_sample_cmd(argv: list[str]) -> None:
 
 
 def figures_cmd(argv: list[str]) -> None:
-    """The paper's figures from a checkpoint: mixture heat maps, GUF noise, two checkpoints side
-    by side, RMSE vs horizon (PNGs in --out)."""
+    """The paper's figures from a checkpoint: mixture heat maps, GUF noise (and its σ over
+    training, from the CSV logs of the checkpoint's run), two checkpoints side by side, RMSE vs
+    horizon (PNGs in --out)."""
     from safecast.reporting import figures
 
     def arguments(parser: ArgumentParser) -> None:
@@ -242,6 +243,9 @@ def figures_cmd(argv: list[str]) -> None:
         module, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
         compare,
     )  # fmt: skip
+    run = Path(options.ckpt_path).resolve().parent.parent
+    history = figures.guf_history_figure(figures.run_csv_logs(run), out / "guf_history.png")
+    written += [history] if history is not None else []
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
 
 

@@ -5,6 +5,8 @@ canvas in the target frame (metres; ``x`` lateral, ``y`` along travel).
   mixture's density (all modes, summed over the future steps; brighter = more probable);
 - ``guf_noise.png`` — paper Fig. "distribution": the learned GUF noise ``N(μ, σ_i²)`` per input
   feature of the intention and the safety GAT, σ per feature beside it;
+- ``guf_history.png`` — σ_i of every GUF feature per training epoch, from the run's CSV logs
+  (``GUFNoiseLog``) found beside the checkpoint;
 - ``comparison_<k>.png`` — paper Fig. "visualization": the same scenes forecast by two
   checkpoints side by side (e.g. SafeCast and SafeCast(−RSS));
 - ``rmse_horizon.png`` — RMSE per future step of the model and of constant velocity.
@@ -18,6 +20,7 @@ changes.
 
 from __future__ import annotations
 
+import csv
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -238,6 +241,58 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
         bars.set_xticks(range(len(sigma)), features, rotation=45, fontsize=7)
         bars.set_ylabel("σ_i")
         bars.set_title(f"{name}: learned σ per input feature", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def run_csv_logs(run: Path) -> list[Path]:
+    """A run folder's Lightning CSV logs, ``csv/version_<n>/metrics.csv``, in version order (a
+    resumed run writes one per start)."""
+    logs = (run / "csv").glob("version_*/metrics.csv")
+    return sorted(logs, key=lambda log: int(log.parent.name.removeprefix("version_")))
+
+
+def guf_history(logs: Sequence[Path]) -> dict[str, dict[str, dict[int, float]]]:
+    """``module -> series -> {epoch: value}`` of the ``guf/<module>/<series>`` columns that
+    ``GUFNoiseLog`` writes, read from ``logs`` in order: a later log's value for an epoch replaces
+    an earlier's (a resumed run logs again the epoch it was stopped in)."""
+    history: dict[str, dict[str, dict[int, float]]] = {}
+    for log in logs:
+        with log.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                if not row.get("epoch"):
+                    continue
+                epoch = int(float(row["epoch"]))
+                for key, value in row.items():
+                    if key.startswith("guf/") and value:
+                        _, block, series = key.split("/", 2)
+                        history.setdefault(block, {}).setdefault(series, {})[epoch] = float(value)
+    return history
+
+
+def guf_history_figure(logs: Sequence[Path], path: Path) -> Path | None:
+    """σ_i per training epoch of every GUF feature, one panel per GAT, from ``logs``
+    (:func:`guf_history`), ``μ``'s first and last value in each panel's title; None when the
+    logs hold no GUF series (ablation F, CS-LSTM, or no ``GUFNoiseLog``)."""
+    history = guf_history(logs)
+    if not history:
+        return None
+    fig = _figure(6 * len(history), 4.2)
+    for k, (block, series) in enumerate(sorted(history.items())):
+        ax = fig.add_subplot(1, len(history), k + 1)
+        for name, values in sorted(series.items()):
+            if name.startswith("sigma_"):
+                epochs = sorted(values)
+                ax.plot(epochs, [values[e] for e in epochs], lw=1.2, label=name[len("sigma_") :])
+        mu = series.get("mu", {})
+        title = f"{block} GAT: σ_i per epoch"
+        if mu:
+            title += f" (μ {mu[min(mu)]:+.3f} → {mu[max(mu)]:+.3f})"
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("σ_i (normalised feature)")
+        ax.grid(True, color="0.9")
+        ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
     return _save(fig, path)
 

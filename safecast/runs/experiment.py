@@ -57,7 +57,7 @@ def write_run_report(
 ) -> Path:
     """``<root>/report.html`` of a finished run: what it was (``facts``), the results beside
     CV, learning curves, figures of the tested checkpoint (two largest-error test scenes, GUF
-    noise, RMSE vs horizon)."""
+    noise and its σ over the run's epochs, RMSE vs horizon)."""
     from lightning.pytorch.loggers import CSVLogger
 
     from safecast.reporting import figures
@@ -67,6 +67,10 @@ def write_run_report(
     rows, drawn = figures.write_figures(
         module, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
     )
+    history = figures.guf_history_figure(
+        figures.run_csv_logs(root), root / "figures" / "guf_history.png"
+    )
+    drawn += [history] if history is not None else []
     csv_log = next(
         (
             Path(lg.log_dir) / "metrics.csv"
