@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -280,6 +281,7 @@ def guf_history_figure(logs: Sequence[Path], path: Path) -> Path | None:
     fig = _figure(6 * len(history), 4.2)
     for k, (block, series) in enumerate(sorted(history.items())):
         ax = fig.add_subplot(1, len(history), k + 1)
+        ax.set_prop_cycle(color=[colormaps["tab20"](i) for i in range(20)])
         for name, values in sorted(series.items()):
             if name.startswith("sigma_"):
                 epochs = sorted(values)

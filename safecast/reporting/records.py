@@ -30,6 +30,9 @@ METHODS: dict[str, Method] = {
         for letter in ABLATIONS
     },
     "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
+    "guf_wide": Method(
+        "SafeCast (GUF σ from 0.3, not 0.1)", (("model.model.guf_sigma_init", "0.3"),)
+    ),
     "fixed_rss": Method(
         "SafeCast (config's RSS accelerations, not estimated)", (("model.estimate_rss", "false"),)
     ),
