@@ -3,7 +3,8 @@ step, as ``SafeCastModule.training_step`` runs it) on the first training batches
 the training loader deals them (its sampler's batching included), on the SUMO default
 (T_h = 16, T_f = 25) and, where the shared files exist, real ApolloScape (T_h = T_f = 6,
 batched by agent count as ``experiments/apolloscape.yaml`` does), plus the process's peak
-resident memory. Printed, not asserted.
+resident memory. The optimiser is the module's own (``configure_optimizers``). Printed, not
+asserted.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import torch
 from torch import Tensor
 
 from benchmarks.bench_infer import time_calls
-from benchmarks.compat import find, training_module
+from benchmarks.compat import find, module_optimiser, training_module
 from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
 
 SafeCastConfig = find("SafeCastConfig")
@@ -50,7 +51,7 @@ def train_step_ms(
     module = training_module(horizons, model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt)
     module.log = lambda *args, **kwargs: None
     module.train()
-    optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)
+    optimiser = module_optimiser(module)
 
     def step(batch: dict[str, Tensor]) -> None:
         optimiser.zero_grad(set_to_none=True)

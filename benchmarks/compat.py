@@ -47,3 +47,10 @@ def training_module(horizons: tuple[float, ...], **options: Any) -> Any:
     from safecast.evaluation.protocol import Evaluation
 
     return module(evaluation=Evaluation(horizons_s=horizons), **options)
+
+
+def module_optimiser(module: Any) -> Any:
+    """The optimiser ``module.configure_optimizers()`` gives (alone or in its dict), so that a
+    benchmark steps the one training steps."""
+    configured = module.configure_optimizers()
+    return configured["optimizer"] if isinstance(configured, dict) else configured
