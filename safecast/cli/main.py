@@ -241,11 +241,8 @@ def figures_cmd(argv: list[str]) -> None:
         compare = (load_module(options.compare_ckpt), options.labels)
     rows, written = figures.write_figures(
         module, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
-        compare,
+        compare, run=Path(options.ckpt_path).resolve().parent.parent,
     )  # fmt: skip
-    run = Path(options.ckpt_path).resolve().parent.parent
-    history = figures.guf_history_figure(figures.run_csv_logs(run), out / "guf_history.png")
-    written += [history] if history is not None else []
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
 
 

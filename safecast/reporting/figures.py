@@ -135,11 +135,13 @@ def write_figures(
     count: int = 2,
     how: str = "error",
     compare: tuple[torch.nn.Module, Sequence[str]] | None = None,
+    run: Path | None = None,
 ) -> tuple[list[int], list[Path]]:
     """Every figure of the module docstring for ``count`` scenes picked by ``how``, from
     ``module``'s evaluation forecast (:func:`forecast`); ``compare`` = (a second module, the two
-    column labels). Also writes ``rmse_horizon.csv`` (the curve's numbers). Returns the scenes
-    and the files written."""
+    column labels); ``run``: the run folder whose CSV logs give ``guf_history.png``. Also
+    writes ``rmse_horizon.csv`` (the curve's numbers). Returns the scenes and the files
+    written."""
     scores = score_samples(module, data, dt)
     rows = pick_scenes(data, count, how, scores["ade"])
     batch, result = forecast(module, [data[i] for i in rows])
@@ -151,6 +153,8 @@ def write_figures(
     net = getattr(module, "net", module)
     if guf_blocks(net):
         written.append(guf_figure(net, out / "guf_noise.png"))
+    history = guf_history_figure(run_csv_logs(run), out / "guf_history.png") if run else None
+    written += [history] if history is not None else []
     if compare is not None:
         other, labels = compare
         _, other_result = forecast(other, [data[i] for i in rows])

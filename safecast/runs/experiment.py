@@ -65,12 +65,8 @@ def write_run_report(
 
     module = cli.model.cpu().eval()
     rows, drawn = figures.write_figures(
-        module, cli.datamodule.datasets["test"], module.config.dt, root / "figures"
+        module, cli.datamodule.datasets["test"], module.config.dt, root / "figures", run=root
     )
-    history = figures.guf_history_figure(
-        figures.run_csv_logs(root), root / "figures" / "guf_history.png"
-    )
-    drawn += [history] if history is not None else []
     csv_log = next(
         (
             Path(lg.log_dir) / "metrics.csv"
