@@ -7,16 +7,14 @@ asserted)."""
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
+from contextlib import nullcontext
 
 import torch
 
 import safecast.nn.decoder as decoder
-from benchmarks.bench_infer import sumo_batches
+from benchmarks.alternate import alternating_medians, patched
+from benchmarks.bench_infer import sumo_batches, time_calls
 from safecast.models.safecast import SafeCast, SafeCastConfig
-
-WRITTEN_OUT = decoder.repeated_input_lstm
 
 
 def lstm_call(lstm: torch.nn.LSTM, x: torch.Tensor, steps: int) -> torch.Tensor:
@@ -32,22 +30,20 @@ def main() -> None:
     batches = sumo_batches(args.batches + 1, 128)
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig()).eval()
-    variants = {"nn.LSTM call": lstm_call, "written out": WRITTEN_OUT}
+    variants = {
+        "nn.LSTM call": lambda: patched([decoder], "repeated_input_lstm", lstm_call),
+        "written out": nullcontext,
+    }
+
+    def forward_ms() -> float:
+        return time_calls(model, batches, 1)["mean"]
+
     for threads in dict.fromkeys((args.threads, 1)):
         torch.set_num_threads(threads)
-        times: dict[str, list[float]] = {name: [] for name in variants}
         with torch.inference_mode():
-            model(batches[0])
-            for _ in range(args.rounds):
-                for name, recurrence in variants.items():
-                    decoder.repeated_input_lstm = recurrence
-                    start = time.perf_counter()
-                    for batch in batches[1:]:
-                        model(batch)
-                    times[name].append((time.perf_counter() - start) * 1e3 / args.batches)
-        decoder.repeated_input_lstm = WRITTEN_OUT
-        cells = ", ".join(f"{n} {statistics.median(t):6.1f} ms" for n, t in times.items())
-        before, after = (statistics.median(t) for t in times.values())
+            medians = alternating_medians(variants, forward_ms, args.rounds)
+        cells = ", ".join(f"{n} {t:6.1f} ms" for n, t in medians.items())
+        before, after = medians.values()
         print(
             f"SafeCast forward, {threads} thread(s), median of {args.rounds} rounds per "
             f"128-batch: {cells} ({after / before - 1:+.0%})"

@@ -6,11 +6,7 @@ rounds, at 2 threads and 1 (printed, not asserted)."""
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable
-from contextlib import contextmanager, nullcontext
-from typing import Any
+from contextlib import nullcontext
 
 import torch
 import torch.nn.functional as F
@@ -18,33 +14,18 @@ import torch.nn.functional as F
 import safecast.nn.gat as gat
 import safecast.nn.pointwise as pointwise
 import safecast.nn.temporal as temporal
-from benchmarks.bench_infer import sumo_batches
+from benchmarks.alternate import alternating_medians, patched
+from benchmarks.bench_infer import sumo_batches, time_calls
 from benchmarks.bench_train import train_step_ms
 from safecast.models.safecast import SafeCast, SafeCastConfig
 
 SHAPES = {"GAT layer 1 rows": (9710, 128), "GAT layer 2 rows": (2048, 128), "MLP": (1152, 192)}
 """Rows and width of the ELU inputs of one SUMO test batch of 128 (GATs, decoder MLP)."""
-WRITTEN_OUT = pointwise.elu
-
-
-@contextmanager
-def aten_elu() -> Any:
-    """SafeCast's ELUs through ``F.elu`` while the block runs."""
-    for module in (gat, temporal, pointwise):
-        module.elu = F.elu
-    try:
-        yield
-    finally:
-        for module in (gat, temporal, pointwise):
-            module.elu = WRITTEN_OUT
-
-
-def ms(call: Callable[[], Any], repeats: int) -> float:
-    call()
-    start = time.perf_counter()
-    for _ in range(repeats):
-        call()
-    return (time.perf_counter() - start) * 1e3 / repeats
+VARIANTS = {
+    "F.elu": lambda: patched([gat, temporal, pointwise], "elu", F.elu),
+    "elu": nullcontext,
+}
+"""SafeCast's ELUs through ATen's ``F.elu``, and as shipped (``nn.pointwise.elu``)."""
 
 
 def op_times(repeats: int) -> None:
@@ -52,10 +33,12 @@ def op_times(repeats: int) -> None:
         x = torch.randn(*shape, requires_grad=True)
         grad = torch.randn(*shape)
         cells = []
-        for label, fn in (("F.elu", F.elu), ("elu", WRITTEN_OUT)):
+        for label, fn in (("F.elu", F.elu), ("elu", pointwise.elu)):
             with torch.no_grad():
-                forward = ms(lambda fn=fn, x=x: fn(x), repeats)
-            both = ms(lambda fn=fn, x=x, g=grad: fn(x).backward(g), repeats)
+                forward = time_calls(lambda _, fn=fn, x=x: fn(x), range(repeats + 1), 1)["mean"]
+            both = time_calls(
+                lambda _, fn=fn, x=x, g=grad: fn(x).backward(g), range(repeats + 1), 1
+            )["mean"]
             cells.append(f"{label} {forward:5.2f} / {both:5.2f} ms")
         print(f"  {name:17s} {tuple(shape)}: forward / with backward: {', '.join(cells)}")
 
@@ -70,21 +53,20 @@ def main() -> None:
     batches = sumo_batches(args.batches + 1, 128)
     torch.manual_seed(0)
     model = SafeCast(SafeCastConfig()).eval()
+
+    def forward_ms() -> float:
+        with torch.inference_mode():
+            return time_calls(model, batches, 1)["mean"]
+
+    def train_ms() -> float:
+        return train_step_ms(SafeCastConfig(), batches, 1)["mean"]
+
     for threads in dict.fromkeys((args.threads, 1)):
         torch.set_num_threads(threads)
         print(f"{threads} thread(s):")
         op_times(args.repeats)
-        infer: dict[str, list[float]] = {"F.elu": [], "elu": []}
-        train: dict[str, list[float]] = {"F.elu": [], "elu": []}
-        for _ in range(args.rounds):
-            for name in infer:
-                with aten_elu() if name == "F.elu" else nullcontext():
-                    with torch.inference_mode():
-                        forward = ms(lambda: [model(b) for b in batches[1:]], 1)
-                    infer[name].append(forward / args.batches)
-                    train[name].append(train_step_ms(SafeCastConfig(), batches, 1)["mean"])
-        for label, times in (("eval forward", infer), ("training step", train)):
-            before, after = (statistics.median(t) for t in times.values())
+        for label, measure in (("eval forward", forward_ms), ("training step", train_ms)):
+            before, after = alternating_medians(VARIANTS, measure, args.rounds).values()
             print(
                 f"  SafeCast {label:13s} median of {args.rounds} rounds per 128-batch: "
                 f"F.elu {before:6.1f} ms, elu {after:6.1f} ms ({after / before - 1:+.0%})"

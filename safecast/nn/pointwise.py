@@ -29,9 +29,9 @@ def elu(x: Tensor) -> Tensor:
     maximum of ``x`` and ``e^{min(x, 0)} - 1`` is ``x`` above 0 and ``e^x - 1`` below.
 
     ATen's ELU evaluates ``expm1``, whose vectorised form costs about 4x ``exp`` on CPU: on the
-    GAT's projected rows this is 1.6-2x faster forward and 1.4-1.6x forward and backward
-    (``python -m benchmarks.bench_pointwise``). ``e^x - 1`` differs from ``expm1`` by at most
-    6e-8 absolute. A graph being exported takes ``F.elu`` (one ONNX operator)."""
+    GAT's projected rows this is 1.8-2.7x faster forward and 1.7-1.9x with the backward at 2
+    threads (``python -m benchmarks.bench_pointwise``). ``e^x - 1`` differs from ``expm1`` by
+    at most 6e-8 absolute. A graph being exported takes ``F.elu`` (one ONNX operator)."""
     if torch.compiler.is_exporting() or x.device.type != "cpu":
         return F.elu(x)
     return _ELU.apply(x)
