@@ -59,7 +59,7 @@ def main() -> None:
             return time_calls(model, batches, 1)["mean"]
 
     def train_ms() -> float:
-        return train_step_ms(SafeCastConfig(), batches, 1)["mean"]
+        return train_step_ms(SafeCastConfig(), batches, len(batches), 1)[0]["mean"]
 
     for threads in dict.fromkeys((args.threads, 1)):
         torch.set_num_threads(threads)

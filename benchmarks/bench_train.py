@@ -1,6 +1,7 @@
-"""Training throughput: samples/s of SafeCast's training step (forward, loss, backward and Adam
-step, as ``SafeCastModule.training_step`` runs it) on the first training batches of an epoch as
-the training loader deals them (its sampler's batching included), on the SUMO default
+"""Training throughput: samples/s of SafeCast's training step (the training loader dealing the
+batch — sampling, building and padding it —, then forward, loss, backward and Adam step, as
+``SafeCastModule.training_step`` runs it) on the first training batches of an epoch, on the
+SUMO default
 (T_h = 16, T_f = 25) and, where the shared files exist, real ApolloScape (T_h = T_f = 6,
 batched by agent count as ``experiments/apolloscape.yaml`` does), plus the process's peak
 resident memory. The optimiser is the module's own (``configure_optimizers``). Printed, not
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import resource
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import torch
@@ -26,12 +28,11 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 APOLLO = SHARED / "apolloscape" / "prediction_train"
 
 
-def first_batches(dm: TrajectoryDataModule, count: int) -> list[dict[str, Tensor]]:
-    """The first ``count`` batches of epoch 0 of ``dm``'s training loader."""
+def training_loader(dm: TrajectoryDataModule) -> Iterator[dict[str, Tensor]]:
+    """Epoch 0 of ``dm``'s training loader (files preprocessed and loaded first)."""
     dm.prepare_data()
     dm.setup("fit")
-    loader = iter(dm.train_dataloader())
-    return [next(loader) for _ in range(count)]
+    return iter(dm.train_dataloader())
 
 
 def apollo_module(folder: Path, batch_size: int) -> TrajectoryDataModule:
@@ -43,9 +44,12 @@ def apollo_module(folder: Path, batch_size: int) -> TrajectoryDataModule:
 
 
 def train_step_ms(
-    config: SafeCastConfig, batches: list[dict[str, Tensor]], warmup: int
-) -> dict[str, float]:
-    """Milliseconds per training step of a fresh module (NLL phase, no pre-training)."""
+    config: SafeCastConfig, batches: Iterable[dict[str, Tensor]], count: int, warmup: int
+) -> tuple[dict[str, float], list[int]]:
+    """Milliseconds per training step of a fresh module (NLL phase, no pre-training) over the
+    first ``count`` of ``batches`` (a loader's iterator: fetching each batch is timed too), and
+    the padded agent count of each timed batch."""
+    loader = iter(batches)
     torch.manual_seed(0)
     horizons = tuple(float(h) for h in range(1, int(config.t_f * config.dt) + 1))
     module = training_module(horizons, model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt)
@@ -53,12 +57,17 @@ def train_step_ms(
     module.train()
     optimiser = module_optimiser(module)
 
-    def step(batch: dict[str, Tensor]) -> None:
+    agents = []
+
+    def step(index: int) -> None:
+        batch = next(loader)
         optimiser.zero_grad(set_to_none=True)
         module.training_step(batch, 0).backward()
         optimiser.step()
+        if index >= warmup:
+            agents.append(batch["hist"].shape[2])
 
-    return time_calls(step, batches, warmup)
+    return time_calls(step, range(count), warmup), agents
 
 
 def main() -> None:
@@ -75,17 +84,18 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     count = args.warmup + args.batches
     sumo = SUMODataModule(window=WindowConfig(stride=5), batch_size=args.batch_size)
-    sources = {"SUMO": (first_batches(sumo, count), SafeCastConfig())}
+    sources = {"SUMO": (sumo, SafeCastConfig())}
     if args.apollo.is_dir() and not args.sumo_only:
         apollo = SafeCastConfig(t_f=6, dt=0.5)
-        batches = first_batches(apollo_module(args.apollo, args.batch_size), count)
-        sources["ApolloScape"] = (batches, apollo)
+        sources["ApolloScape"] = (apollo_module(args.apollo, args.batch_size), apollo)
     elif not args.sumo_only:
         print(f"ApolloScape skipped: no shared files at {args.apollo}")
-    print(f"threads: {torch.get_num_threads()}; training step = forward + loss + backward + Adam")
-    for name, (batches, config) in sources.items():
-        ms = train_step_ms(config, batches, args.warmup)
-        agents = [b["hist"].shape[2] for b in batches[args.warmup :]]
+    print(
+        f"threads: {torch.get_num_threads()}; training step = loader's batch + forward + loss + "
+        "backward + Adam"
+    )
+    for name, (dm, config) in sources.items():
+        ms, agents = train_step_ms(config, training_loader(dm), count, args.warmup)
         print(
             f"{name:11s} mean {ms['mean']:6.1f} ms per {args.batch_size}-batch step "
             f"({args.batch_size / ms['mean'] * 1e3:4.0f} training samples/s; padded agents per "

@@ -16,10 +16,9 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from safecast.core.contract import collate
 from safecast.core.errors import ConfigError, require
 from safecast.data import cache
-from safecast.data.dataset import TrajectoryDataset
+from safecast.data.dataset import TrajectoryDataset, merge_sets, passthrough
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
 from safecast.data.groups import group_folds, group_of, group_splits, read_groups
@@ -262,10 +261,11 @@ class TrajectoryDataModule(L.LightningDataModule):
             scored = self.scored(sset)
             if scored is not None:
                 labels[(labels != 0) & ~scored] = -1
+        merged = merge_sets(self.sets) if self.sets else None
         for code, name in enumerate(SPLITS):
             indices = [np.nonzero(s == code)[0] for s in self.split]
             indices = self._limit(indices, self.max_samples.get(name), code)
-            self.datasets[name] = TrajectoryDataset(self.sets, indices)
+            self.datasets[name] = TrajectoryDataset(self.sets, indices, merged)
             log.info("%s: %d samples", name, len(self.datasets[name]))
 
     def recording_names(self) -> list[str]:
@@ -326,7 +326,7 @@ class TrajectoryDataModule(L.LightningDataModule):
             # the training noise would depend on when the loader was (re)built.
             generator=torch.Generator().manual_seed(self.seed),
             num_workers=self.num_workers,
-            collate_fn=collate,
+            collate_fn=passthrough,
             persistent_workers=self.num_workers > 0,
         )
 
