@@ -85,3 +85,15 @@ def test_real_apolloscape_training_batches_equal_collated_samples(tmp_path):
     dm = ApolloScapeDataModule(paths=[str(f) for f in files], cache_dir=str(tmp_path / "c"))
     dm.setup("fit")
     assert_same_batches(dm.datasets["train"], seed=2, rounds=5)
+
+
+def test_a_data_module_keeps_one_copy_of_the_rows(tmp_path):
+    for name in ("a", "b", "c"):
+        write(tmp_path / f"{name}.txt", moving(1, 2, (3.0, 4.0)), moving(2, 1, (1.0, 1.0)))
+    dm = ApolloScapeDataModule(paths=[str(tmp_path)], cache_dir=str(tmp_path / "c"))
+    dm.setup()
+    merged = dm.datasets["train"].merged
+    assert merged is dm.datasets["test"].merged
+    for sset in dm.sets:
+        assert np.shares_memory(sset.dense.kin, merged.dense.kin)
+        assert np.shares_memory(sset.dense.pos, merged.dense.pos)

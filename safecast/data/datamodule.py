@@ -18,7 +18,7 @@ from torch.utils.data import DataLoader
 
 from safecast.core.errors import ConfigError, require
 from safecast.data import cache
-from safecast.data.dataset import TrajectoryDataset, merge_sets, passthrough
+from safecast.data.dataset import TrajectoryDataset, merge_sets, passthrough, share_rows
 from safecast.data.errors import log
 from safecast.data.folds import fold_split
 from safecast.data.groups import group_folds, group_of, group_splits, read_groups
@@ -262,6 +262,8 @@ class TrajectoryDataModule(L.LightningDataModule):
             if scored is not None:
                 labels[(labels != 0) & ~scored] = -1
         merged = merge_sets(self.sets) if self.sets else None
+        if merged is not None:
+            self.sets = share_rows(merged, self.sets)
         for code, name in enumerate(SPLITS):
             indices = [np.nonzero(s == code)[0] for s in self.split]
             indices = self._limit(indices, self.max_samples.get(name), code)

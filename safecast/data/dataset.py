@@ -134,6 +134,21 @@ def passthrough(batch: dict[str, Tensor]) -> dict[str, Tensor]:
     return batch
 
 
+def share_rows(merged: SampleSet, sets: Sequence[SampleSet]) -> list[SampleSet]:
+    """``sets`` with their per-row arrays (``valid``, ``pos``, ``kin``, ``lane``) replaced by
+    views into ``merged = merge_sets(sets)``, so that the two hold one copy of the rows."""
+    bounds = np.cumsum([0] + [s.dense.valid.size for s in sets])
+    shared = []
+    for sset, lo, hi in zip(sets, bounds[:-1], bounds[1:], strict=True):
+        rows = {name: getattr(merged.dense, name)[lo:hi] for name in ROW_ARRAYS}
+        shared.append(replace(sset, dense=replace(sset.dense, **rows)))
+    return shared
+
+
+ROW_ARRAYS = ("valid", "pos", "kin", "lane")
+"""The per-dense-row arrays of ``DenseTracks``."""
+
+
 def merge_sets(sets: Sequence[SampleSet]) -> SampleSet:
     """One sample set holding every sample of ``sets`` in order (vehicle, dense-row and
     neighbour indices offset), so that ``make_batch`` builds a batch drawn from many recordings
