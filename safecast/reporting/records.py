@@ -29,6 +29,13 @@ METHODS: dict[str, Method] = {
         letter: Method(f"Method {letter}", (("model.model.ablation", letter),))
         for letter in ABLATIONS
     },
+    **{
+        f"{letter}_no_anchor": Method(
+            f"Method {letter}, no CV anchor",
+            (("model.model.ablation", letter), ("model.model.cv_anchor", "false")),
+        )
+        for letter in ABLATIONS
+    },
     "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
     "guf_wide": Method(
         "SafeCast (GUF σ from 0.3, not 0.1)", (("model.model.guf_sigma_init", "0.3"),)
@@ -63,7 +70,9 @@ METHODS: dict[str, Method] = {
         "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
     ),
 }
-"""Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``)."""
+"""Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``;
+``<letter>_no_anchor`` is the same method decoding displacements from the last position instead
+of from the constant-velocity forecast, to measure how much the anchor shrinks each ablation)."""
 
 
 @dataclass(frozen=True)
