@@ -18,13 +18,16 @@ cleanup() {
 trap cleanup EXIT
 mkdir "$tmp/suite" && cp -r "$root/benchmarks" "$tmp/suite/"
 for rev in "${revs[@]}"; do git -C "$root" worktree add --quiet --detach "$tmp/$rev" "$rev"; done
-for rep in $(seq "$reps"); do
-  for rev in "${revs[@]}"; do
-    echo "== $rev ($(git -C "$tmp/$rev" rev-parse --short HEAD)), repetition $rep"
-    cd "$tmp/suite"
-    PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_train \
-      --apollo "$root/../shared/data/apolloscape/prediction_train" 2>/dev/null | grep -E "^(SUMO|ApolloScape)"
-    PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_agents --agents 8 48 \
-      --synthetic-only 2>/dev/null | grep "N ="
+{
+  for rep in $(seq "$reps"); do
+    for rev in "${revs[@]}"; do
+      echo "== $rev ($(git -C "$tmp/$rev" rev-parse --short HEAD)), repetition $rep"
+      cd "$tmp/suite"
+      PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_train \
+        --apollo "$root/../shared/data/apolloscape/prediction_train" 2>/dev/null | grep -E "^(SUMO|ApolloScape)"
+      PYTHONPATH="$tmp/$rev:$tmp/suite" "$python" -m benchmarks.bench_agents --agents 8 48 \
+        --synthetic-only 2>/dev/null | grep "N ="
+    done
   done
-done
+} | tee "$tmp/log"
+cd "$tmp/suite" && "$python" -m benchmarks.compare_summary < "$tmp/log"
