@@ -4,7 +4,9 @@
 # revision's package, interleaved over REPS repetitions in one run so that every figure shares
 # the machine's state:
 #   benchmarks/compare_revisions.sh fbc77c3 HEAD     (or: make bench-compare REVS="fbc77c3 HEAD")
-# Each revision is checked out into a temporary git worktree, removed at the end.
+# Each revision is checked out into a temporary git worktree, removed at the end. The last lines
+# summarise the log (benchmarks/compare_summary.py): each revision's median over the repetitions
+# and the per-repetition speed-ups with their median.
 set -euo pipefail
 root=$(git rev-parse --show-toplevel)
 python=${PYTHON:-$root/.venv/bin/python}
