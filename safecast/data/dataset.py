@@ -90,7 +90,8 @@ def make_batch(
     rows, ok = dense.rows(agents[:, None, :], hist_frames[:, :, None])
     ok &= present[:, None]
     origin = dense.pos[dense.rows(veh, t)[0]]
-    angle = np.zeros(len(samples)) if sset.heading is None else sset.heading[samples] + 0.0
+    angle = np.zeros(len(samples)) if sset.heading is None else sset.heading[samples]
+    angle = angle.astype(np.float64)
     kin = dense.kin[rows].reshape(*rows.shape, 3, 2)
     kin[..., 0, :] -= origin.astype(np.float32)[:, None, None]
     cos, sin = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
@@ -123,7 +124,7 @@ def make_batch(
         "lat_maneuver": sset.lat[samples].astype(np.int64),
         "lon_maneuver": sset.lon[samples].astype(np.int64),
         "origin": origin.astype(np.float64),
-        "heading": angle.astype(np.float64),
+        "heading": angle,
         "meta": np.stack((recording, dense.vehicle_id[veh], t), 1).astype(np.int64),
     }
 
