@@ -5,7 +5,7 @@ Eval mode, no autograd, all modes decoded (SafeCast 9, CS-LSTM 6), at ``--thread
 1 thread. Prints the mean and median milliseconds per batch over ``--batches`` batches after
 ``--warmup`` warm-up batches (target <= 50 ms per 128-batch; printed, not asserted), and the
 full model's p50/p99 latency on 100 single-sample batches (after 10 warm-up calls). The batches
-are the SUMO default's test batches (T_h = 16, agents padded per batch by ``collate``); any other
+are the SUMO default's test batches (T_h = 16, agents padded per batch by the loader); any other
 source of contract batches can be timed with ``benchmark(model, batches)``. The full model is
 also exported to ONNX (``safecast.runs.export``) and timed in onnxruntime on the same batches and
 threads. The ratios to CS-LSTM are printed twice: from the means above (each model timed in

@@ -97,3 +97,26 @@ def test_a_data_module_keeps_one_copy_of_the_rows(tmp_path):
     for sset in dm.sets:
         assert np.shares_memory(sset.dense.kin, merged.dense.kin)
         assert np.shares_memory(sset.dense.pos, merged.dense.pos)
+
+
+def test_the_training_loader_deals_the_collated_samples_of_its_batch_sampler(tmp_path):
+    for name in ("a", "b", "c", "d", "e"):
+        write(
+            tmp_path / f"{name}.txt",
+            moving(1, 2, (3.0, 4.0), frames=range(30)),
+            moving(2, 1, (1.0, -1.0), start=(102.0, 49.0), frames=range(4, 30)),
+            moving(3, 3, (-0.5, 0.5), start=(99.0, 51.0), frames=range(30)),
+        )
+    dm = ApolloScapeDataModule(
+        paths=[str(tmp_path)], cache_dir=str(tmp_path / "c"), batch_size=8, bucket_by_agents=True
+    )
+    dm.setup()
+    loader = dm.train_dataloader()
+    dataset = dm.datasets["train"]
+    batches = list(loader)
+    indices = list(loader.batch_sampler)
+    assert len(batches) == len(indices) > 1
+    for batch, index in zip(batches, indices, strict=True):
+        expected = collate([dataset[i] for i in index])
+        for key, value in expected.items():
+            torch.testing.assert_close(batch[key], value, rtol=0, atol=0, msg=key)

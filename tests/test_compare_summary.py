@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from benchmarks.compare_summary import parse, summary
+from benchmarks.compare_summary import parse, revisions_of, summary
 
 LOG = """\
 == old (aaaaaaa), repetition 1
@@ -26,10 +26,17 @@ SUMO        mean  300.0 ms per 128-batch step
 def test_speed_up_is_the_median_of_the_per_repetition_ratios() -> None:
     times = parse(LOG.splitlines())
     assert times["SUMO training step"]["old"] == {1: 300.0, 2: 400.0, 3: 330.0}
-    lines = summary(times)
+    assert revisions_of(LOG.splitlines()) == ["old", "new"]
+    lines = summary(times, ["old", "new"])
     sumo = next(line for line in lines if line.startswith("SUMO"))
     assert "old  330.0 ms" in sumo and "new  200.0 ms" in sumo
     assert "1.50 4.00 1.10 -> median 1.50x" in sumo
     forward = next(line for line in lines if line.startswith("forward, synthetic 8"))
     assert "1.25 -> median 1.25x" in forward
     assert not any(line.startswith("ApolloScape") for line in lines)
+
+
+def test_a_measurement_the_base_lacks_is_named_not_divided() -> None:
+    log = [*LOG.splitlines(), "== new (bbbbbbb), repetition 1", "ApolloScape mean  100.0 ms"]
+    lines = summary(parse(log), revisions_of(log))
+    assert any("ApolloScape" in line and "not measured for old" in line for line in lines)

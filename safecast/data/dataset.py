@@ -76,6 +76,9 @@ def make_batch(
     cfg, dense = sset.config, sset.dense
     veh, t = sset.target[samples].astype(np.int64), sset.frame[samples].astype(np.int64)
     start, count = sset.nbr_ptr[samples], sset.nbr_ptr[samples + 1] - sset.nbr_ptr[samples]
+    if count.size and int(count.max()) >= n_agents:
+        most = int(count.max())
+        raise ValueError(f"n_agents={n_agents} cannot hold a sample with {most} neighbours")
     slot = np.arange(n_agents - 1)
     present = np.concatenate((np.ones((len(samples), 1), bool), slot < count[:, None]), 1)
     nbr = (
@@ -130,9 +133,17 @@ def make_batch(
 
 
 def passthrough(batch: dict[str, Tensor]) -> dict[str, Tensor]:
-    """The loaders' ``collate_fn`` for ``TrajectoryDataset``: its ``__getitems__`` already
-    returns the padded batch."""
+    """The ``collate_fn`` of every batching DataLoader over a ``TrajectoryDataset``: its
+    ``__getitems__`` already returns the padded batch (a mapping, not the list of samples that
+    ``contract.collate`` takes)."""
+    if not isinstance(batch, dict):
+        kind = type(batch).__name__
+        raise TypeError(f"passthrough takes TrajectoryDataset.__getitems__'s batch, got a {kind}")
     return batch
+
+
+ROW_ARRAYS = ("valid", "pos", "kin", "lane")
+"""The per-dense-row arrays of ``DenseTracks``."""
 
 
 def share_rows(merged: SampleSet, sets: Sequence[SampleSet]) -> list[SampleSet]:
@@ -144,10 +155,6 @@ def share_rows(merged: SampleSet, sets: Sequence[SampleSet]) -> list[SampleSet]:
         rows = {name: getattr(merged.dense, name)[lo:hi] for name in ROW_ARRAYS}
         shared.append(replace(sset, dense=replace(sset.dense, **rows)))
     return shared
-
-
-ROW_ARRAYS = ("valid", "pos", "kin", "lane")
-"""The per-dense-row arrays of ``DenseTracks``."""
 
 
 def merge_sets(sets: Sequence[SampleSet]) -> SampleSet:
@@ -169,6 +176,7 @@ def merge_sets(sets: Sequence[SampleSet]) -> SampleSet:
         nbr.append(sset.nbr[p[0] : p[-1]].astype(np.int64) + base)
         edges += int(p[-1] - p[0])
     ptr.append(np.array([edges]))
+    index = np.int32 if vehicles[-1] < np.iinfo(np.int32).max else np.int64
 
     def joined(get: Callable[[DenseTracks], np.ndarray]) -> np.ndarray:
         return np.concatenate([get(d) for d in denses])
@@ -196,15 +204,16 @@ def merge_sets(sets: Sequence[SampleSet]) -> SampleSet:
         lat=np.concatenate([s.lat for s in sets]),
         lon=np.concatenate([s.lon for s in sets]),
         nbr_ptr=np.concatenate(ptr).astype(np.int64),
-        nbr=np.concatenate(nbr),
+        nbr=np.concatenate(nbr).astype(index),
         heading=None if all(s.heading is None for s in sets) else np.concatenate(headings),
     )
 
 
 class TrajectoryDataset(Dataset):
-    """The samples of several recordings selected by per-recording index arrays. ``merged``
-    is ``merge_sets(sets)`` (built here when not given; a data module shares one between its
-    splits), from which ``__getitems__`` builds batches."""
+    """The samples of several recordings selected by per-recording index arrays, held as one
+    merged sample set: ``merged`` is ``merge_sets(sets)`` (built here when not given; a data
+    module merges once for all its splits), so that a pickled dataset (a spawned loader
+    worker's) carries one copy of the rows. Batching loaders take ``collate_fn=passthrough``."""
 
     def __init__(
         self,
@@ -214,9 +223,12 @@ class TrajectoryDataset(Dataset):
     ) -> None:
         if len(sets) != len(indices):
             raise ValueError("one index array per sample set is required")
-        self.sets = list(sets)
-        self.merged = merged if merged is not None or not sets else merge_sets(sets)
-        self.offset = np.cumsum([0] + [len(s) for s in self.sets]).astype(np.int64)
+        self.offset = np.cumsum([0] + [len(s) for s in sets]).astype(np.int64)
+        if merged is None and sets:
+            merged = merge_sets(sets)
+        if merged is not None and len(merged) != self.offset[-1]:
+            raise ValueError(f"merged holds {len(merged)} samples, the sets {self.offset[-1]}")
+        self.merged = merged
         self.recording = np.concatenate(
             [np.full(len(ix), k, np.int64) for k, ix in enumerate(indices)] or [np.zeros(0, int)]
         )
@@ -224,6 +236,11 @@ class TrajectoryDataset(Dataset):
 
     def __len__(self) -> int:
         return int(self.local.size)
+
+    def _merged(self) -> SampleSet:
+        if self.merged is None:
+            raise IndexError("the dataset has no samples")
+        return self.merged
 
     def agent_counts(self) -> np.ndarray:
         """Agents (target + neighbours) of every sample, without building the samples."""
@@ -233,14 +250,15 @@ class TrajectoryDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict[str, np.ndarray]:
         k = int(self.recording[i])
-        return make_sample(self.sets[k], int(self.local[i]), k)
+        return make_sample(self._merged(), int(self.offset[k] + self.local[i]), k)
 
     def __getitems__(self, indices: Sequence[int]) -> dict[str, Tensor]:
         """The batch ``contract.collate([self[i] for i in indices])``, built by ``make_batch``
-        from the merged sets (the DataLoader calls this for a list of indices)."""
+        (the DataLoader calls this for a list of indices)."""
+        merged = self._merged()
         index = np.asarray(indices, np.int64)
         recording = self.recording[index]
         samples = self.offset[recording] + self.local[index]
-        n_agents = int(1 + np.diff(self.merged.nbr_ptr)[samples].max())
-        batch = make_batch(self.merged, samples, recording, n_agents)
+        n_agents = int(1 + np.diff(merged.nbr_ptr)[samples].max())
+        batch = make_batch(merged, samples, recording, n_agents)
         return {key: torch.from_numpy(value) for key, value in batch.items()}

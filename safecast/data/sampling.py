@@ -38,7 +38,7 @@ class EpochShuffleSampler(Sampler[int]):
 class AgentCountBatchSampler(BatchSampler):
     """Batches of samples with similar agent counts, in random order.
 
-    Every batch is padded to its largest scene (``contract.collate``), and all per-agent
+    Every batch is padded to its largest scene (as ``contract.collate`` pads), and all per-agent
     tensors are ``[B, T, N, ...]``, so a batch that mixes a 3-agent and a 40-agent scene spends
     most of its work on padding. Here the ``sampler``'s order (shuffled per epoch) is cut into
     pools of ``pool`` batches; each pool is sorted by agent count (stable) and cut into

@@ -70,7 +70,8 @@ METHODS: dict[str, Method] = {
         "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
     ),
 }
-"""Every method a matrix can run, by key (the ablation letters come from ``model.ABLATIONS``;
+"""Every method a matrix can run, by key (the ablation letters come from
+``models.safecast.ABLATIONS``;
 ``<letter>_no_anchor`` is the same method decoding displacements from the last position instead
 of from the constant-velocity forecast, to measure how much the anchor shrinks each ablation)."""
 
