@@ -26,53 +26,19 @@ def turn(points: np.ndarray, cos: np.ndarray | float, sin: np.ndarray | float) -
 
 
 def make_sample(sset: SampleSet, i: int, recording: int) -> dict[str, np.ndarray]:
-    """One sample in the target frame at its time t (contract.py layout)."""
-    cfg, dense = sset.config, sset.dense
-    veh, t = int(sset.target[i]), int(sset.frame[i])
-    agents = np.concatenate(([veh], sset.neighbours(i)))
-    hist_frames = t + cfg.step * np.arange(1 - cfg.hist_len, 1)
-    fut_frames = t + cfg.step * np.arange(1, cfg.fut_len + 1)
-
-    rows, ok = dense.rows(agents[None, :], hist_frames[:, None])
-    origin = dense.pos[dense.rows(np.array(veh), np.array(t))[0]]
-    angle = 0.0 if sset.heading is None else float(sset.heading[i])
-    cos, sin = np.cos(angle), np.sin(angle)
-    kin = dense.kin[rows].reshape(*rows.shape, 3, 2)
-    kin[..., 0, :] -= origin.astype(np.float32)
-    if angle:
-        kin = turn(kin, np.float32(cos), np.float32(sin))
-    hist = kin.reshape(*rows.shape, 6)
-    hist[~ok] = 0.0
-
-    a_rows, a_ok = dense.rows(agents[None, :], fut_frames[:, None])
-    agents_fut = turn(dense.pos[a_rows] - origin, cos, sin)
-    agents_fut[~a_ok] = 0.0
-    fut, f_ok = agents_fut[:, 0].copy(), a_ok[:, 0].copy()
-    return {
-        "hist": hist.astype(np.float32),
-        "hist_mask": ok,
-        "lane": np.where(ok, dense.lane[rows], -1).astype(np.int64),
-        "agent_type": dense.vehicle_type[agents],
-        "agent_size": dense.vehicle_size[agents],
-        "fut": fut.astype(np.float32),
-        "fut_mask": f_ok,
-        "agents_fut": agents_fut.astype(np.float32),
-        "agents_fut_mask": a_ok,
-        "lat_maneuver": np.int64(sset.lat[i]),
-        "lon_maneuver": np.int64(sset.lon[i]),
-        "origin": origin.astype(np.float64),
-        "heading": np.float64(angle),
-        "meta": np.array([recording, dense.vehicle_id[veh], t], np.int64),
-    }
+    """One sample in the target frame at its time t (contract.py layout): ``make_batch`` of
+    the one sample, with its own agent count and without the batch axis."""
+    agents = 1 + int(sset.nbr_ptr[i + 1] - sset.nbr_ptr[i])
+    batch = make_batch(sset, np.array([i]), np.array([recording]), agents)
+    return {key: value[0] for key, value in batch.items()}
 
 
 def make_batch(
     sset: SampleSet, samples: np.ndarray, recording: np.ndarray, n_agents: int
 ) -> dict[str, np.ndarray]:
-    """``make_sample`` of each of ``samples`` (indices into ``sset``; ``recording`` their
-    ``meta`` recording codes), stacked and padded to ``n_agents`` agents as ``contract.collate``
-    pads them, with one array operation per field instead of one per sample: the same values
-    bit for bit, at a small fraction of the Python overhead that dominates ``make_sample``."""
+    """The samples ``samples`` (indices into ``sset``; ``recording`` their ``meta`` recording
+    codes) in their target frames, stacked and padded to ``n_agents`` agents as
+    ``contract.collate`` pads them, with one array operation per field for the whole batch."""
     cfg, dense = sset.config, sset.dense
     veh, t = sset.target[samples].astype(np.int64), sset.frame[samples].astype(np.int64)
     start, count = sset.nbr_ptr[samples], sset.nbr_ptr[samples + 1] - sset.nbr_ptr[samples]
@@ -246,7 +212,12 @@ class TrajectoryDataset(Dataset):
         """Agents (target + neighbours) of every sample, without building the samples."""
         if self.merged is None:
             return np.zeros(0, np.int64)
-        return 1 + np.diff(self.merged.nbr_ptr)[self.offset[self.recording] + self.local]
+        return self._agents(self.offset[self.recording] + self.local)
+
+    def _agents(self, samples: np.ndarray) -> np.ndarray:
+        """Agents of the merged set's ``samples``."""
+        ptr = self._merged().nbr_ptr
+        return 1 + ptr[samples + 1] - ptr[samples]
 
     def __getitem__(self, i: int) -> dict[str, np.ndarray]:
         k = int(self.recording[i])
@@ -259,6 +230,6 @@ class TrajectoryDataset(Dataset):
         index = np.asarray(indices, np.int64)
         recording = self.recording[index]
         samples = self.offset[recording] + self.local[index]
-        n_agents = int(1 + np.diff(merged.nbr_ptr)[samples].max())
+        n_agents = int(self._agents(samples).max())
         batch = make_batch(merged, samples, recording, n_agents)
         return {key: torch.from_numpy(value) for key, value in batch.items()}
