@@ -7,11 +7,13 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from safecast.cli import main
 from safecast.core.errors import ConfigError
-from safecast.reporting import published
+from safecast.reporting import claims, published
+from safecast.reporting.matrix import Summary, compare
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -172,3 +174,60 @@ def test_budget_table_pairs_the_cells_both_budgets_finished(tmp_path: Path) -> N
     assert "10 epochs: G 1.000 < D 1.200; 30 epochs: G 0.800 < D 1.100" in text
     assert "2 of 10 cells finished" in text and "2 of 15 cells finished" in text
     assert published.refresh(tmp_path, check=True) == []
+
+
+def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    spec = {
+        "records": "docs/results/toy", "reference": "G",
+        "paper": {"horizons_s": [1, 5], "rmse": {"G": [1.0, 3.0], "D": [1.1, 3.9]}},
+        "claims": [{"method": "D", "claim": "worse"}, {"method": "F", "claim": "worse too"}],
+    }  # fmt: skip
+    (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
+    (repo / "docs" / "ablation.md").write_text(
+        "<!-- table claims docs/results/claims.json -->\n<!-- /table -->\n"
+        "<!-- table folds docs/results/toy reference=G -->\n<!-- /table -->\n"
+    )
+    published.refresh(repo)
+    text = (repo / "docs" / "ablation.md").read_text()
+    # the paper: 1.1 / 1.0 and 3.9 / 3.0, and 5.0 / 4.0 on the mean; here 3.7 / 3.0 on the
+    # mean of the folds, both worse, two pairs: an interval too wide to tell
+    assert "| Method D | worse | +10.0 %, +30.0 % | +25.0 % | +23.3 % |" in text
+    assert "| 2/2 | 0.258 | cannot be told |" in text
+    assert "| Method F | worse too | — | — | — | — | 0/0 | — | not run yet |" in text
+    assert "| Method D | 1.200 (+20.0 %) | 2.500 (+25.0 %) | 1.850 |" in text
+    assert "| Method G | 1.000 | 2.000 | 1.500 |" in text
+    assert published.refresh(repo, check=True) == []
+
+
+def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n = int(rng.integers(2, 8))
+        theirs = dict(enumerate(rng.uniform(1.0, 2.0, n)))
+        ours = {k: v + rng.normal(0.05, 0.1) for k, v in theirs.items()}
+        summary = Summary(ours)
+        compare(summary, Summary(theirs))
+        low, high = claims.interval(ours, theirs)
+        assert low < summary.delta_pct < high
+        assert (low > 0 or high < 0) == (summary.p_value < 0.05)
+
+
+@pytest.mark.parametrize(
+    ("diffs", "paper", "expected"),
+    [
+        ((0.10, 0.11, 0.12, 0.10, 0.09), 10.0, "holds, at the paper's size"),
+        ((0.10, 0.11, 0.12, 0.10, 0.09), 40.0, "holds, smaller than the paper's"),
+        ((0.10, 0.11, 0.12, 0.10, 0.09), None, "holds"),
+        ((-0.10, -0.11, -0.12, -0.10, -0.09), 10.0, "does not hold: better"),
+        ((0.01, -0.01, 0.02, -0.02, 0.0), 10.0, "not at the paper's size"),
+        ((0.30, -0.20, 0.40, -0.10, 0.25), 10.0, "cannot be told"),
+        ((0.10,), 10.0, "cannot be told (one pair)"),
+    ],
+)
+def test_claim_verdicts(diffs: tuple[float, ...], paper: float | None, expected: str) -> None:
+    theirs = {k: 1.0 + 0.01 * k for k in range(len(diffs))}
+    ours = {k: theirs[k] + d for k, d in enumerate(diffs)}
+    summary = Summary(ours)
+    compare(summary, Summary(theirs))
+    assert claims.verdict(summary, claims.interval(ours, theirs), paper) == expected

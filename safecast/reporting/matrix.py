@@ -91,12 +91,14 @@ def summarise(
         for method, rows in table.items():
             if method != reference:
                 for name, summary in rows.items():
-                    _compare(summary, table[reference][name])
+                    compare(summary, table[reference][name])
     cv = {name: float(first["constant_velocity"][name]) for name in names}
     return names, table, cv
 
 
-def _compare(summary: Summary, reference: Summary) -> None:
+def compare(summary: Summary, reference: Summary) -> None:
+    """Fill ``summary``'s change against ``reference``: Δ of the means, how many of the shared
+    keys (seeds, or folds) are worse, and the paired t-test's p."""
     seeds = sorted(set(summary.values) & set(reference.values))
     ours = np.array([summary.values[s] for s in seeds])
     theirs = np.array([reference.values[s] for s in seeds])
@@ -351,14 +353,9 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     seed) where both ran the same seeds, else folds (each side's mean over its seeds: e.g. an
     ensemble's one cell against its members' seeds); a difference holds as in
     :class:`Summary` (every pair the same way, p < 0.05)."""
-    done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
-    if not done or reference not in {c.method for c, _ in done}:
+    key, values = fold_seed_values(root, cells)
+    if reference not in values:
         return ""
-    key = primary_metric(done[0][1]["model"])
-    values: dict[str, dict[int, dict[int, float]]] = {}
-    for cell, results in done:
-        by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
-        by_fold[cell.seed] = float(results["model"][key])
     lines = [
         "",
         f"Paired against {METHODS[reference].label} ({metric_label(key)}):",
@@ -367,12 +364,12 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
         "|---|---:|---:|---:|---:|---|---|",
     ]
     for method, folds in values.items():
-        ours, theirs, by = _pairs(folds, values[reference])
+        ours, theirs, by = paired(folds, values[reference])
         summary, ref = Summary(ours), Summary(theirs)
         if method == reference:
             lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
             continue
-        _compare(summary, ref)
+        compare(summary, ref)
         p = "n/a" if summary.p_value is None else f"{summary.p_value:.3f}"
         better = summary.delta_pct is not None and summary.delta_pct < 0
         word = ("better" if better else "worse") if summary.holds else "within noise"
@@ -384,7 +381,21 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _pairs(
+def fold_seed_values(
+    root: Path, cells: Sequence[Cell]
+) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
+    """The primary metric (:func:`primary_metric`) and its value in every finished cell of a
+    k-fold matrix, ``{method: {fold: {seed: value}}}`` (empty when none finished)."""
+    done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
+    key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
+    values: dict[str, dict[int, dict[int, float]]] = {}
+    for cell, results in done:
+        by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
+        by_fold[cell.seed] = float(results["model"][key])
+    return key, values
+
+
+def paired(
     ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]
 ) -> tuple[dict[int, float], dict[int, float], str]:
     """Paired values keyed alike: by (fold, seed) when both sides ran the same seeds in every

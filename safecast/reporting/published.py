@@ -8,7 +8,10 @@ record folder (relative to the repository root)::
     <!-- /table -->
 
 Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=`` the paired
-verdict of every method against it), ``ablation`` (a matrix over seeds, the paper's layout),
+verdict of every method against it), ``folds`` (a k-fold matrix fold by fold, each method's
+change against ``reference=`` in every fold), ``claims`` (the paper's claims judged from a
+k-fold matrix; its source is a JSON file naming the records and the paper's table, see
+:mod:`safecast.reporting.claims`), ``ablation`` (a matrix over seeds, the paper's layout),
 ``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
 per result, each from another record folder; its source is a JSON list of rows, see
 :func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
@@ -31,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from safecast.core.errors import ConfigError
+from safecast.reporting.claims import claims_markdown, folds_markdown
 from safecast.reporting.matrix import (
     collect as collect_cells,
 )
@@ -49,7 +53,7 @@ MARKER = re.compile(
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
-KINDS = ("kfold", "ablation", "run", "headline", "budget")
+KINDS = ("kfold", "folds", "claims", "ablation", "run", "headline", "budget")
 
 
 def documents(repo: Path) -> list[Path]:
@@ -88,6 +92,15 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         return headline(repo, source)
     if kind == "budget":
         return budget(repo, source)
+    if kind == "claims":
+        spec = _json(folder)
+        records = repo / spec["records"]
+        cells = matrix_cells(records)
+        return (
+            claims_markdown(spec, records, cells)
+            + "\n"
+            + _records_note(spec["records"], _finished(records, cells), len(cells))
+        )
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
@@ -103,8 +116,10 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
             + safety_markdown(results) + "\n" + _run_note(source, facts)
         )  # fmt: skip
     cells = matrix_cells(folder)
-    records = [r for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
-    if kind == "kfold":
+    records = _finished(folder, cells)
+    if kind == "folds":
+        text = folds_markdown(folder, cells, options.get("reference", "G"))
+    elif kind == "kfold":
         text = kfold_markdown(folder, cells)
         if "reference" in options:
             text += kfold_verdicts(folder, cells, options["reference"])
@@ -300,6 +315,10 @@ def collect(source: Path, target: Path) -> list[Path]:
             (target / name).parent.mkdir(parents=True, exist_ok=True)
             written.append(Path(shutil.copy2(source / name, target / name)))
     return written
+
+
+def _finished(folder: Path, cells: Sequence[Cell]) -> list[dict[str, Any]]:
+    return [r for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
 
 
 def _json(path: Path) -> dict[str, Any]:

@@ -1,0 +1,179 @@
+"""A k-fold matrix fold by fold, and the paper's claims judged from it.
+
+``folds_markdown`` lays out the primary metric (WSADE, or RMSE AVG) of every method in every
+fold, with its change against the reference in the same fold. ``claims_markdown`` sets each
+claim of the paper (a method worse than the full model by the paper's table) beside the paired
+change measured here and its 95 % confidence interval over the pairs (Student's t over the
+paired differences, the interval of the same test as the verdicts' p), and words the verdict:
+
+- *holds* — the difference holds as the verdicts define it (every pair worse, p < 0.05); the
+  interval then says whether it is at the paper's size, smaller or larger;
+- *does not hold: better* — every pair better, p < 0.05;
+- *not at the paper's size* — no significant change, and the interval's upper end lies below
+  the paper's change: whatever the effect is here, it is smaller than the paper's;
+- *cannot be told* — the interval holds both no change and the paper's size (or there is one
+  pair, or none).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from scipy import stats
+
+from safecast.reporting.matrix import (
+    KFOLD_REFERENCES,
+    Summary,
+    compare,
+    fold_seed_values,
+    metric_label,
+    paired,
+)
+from safecast.reporting.records import METHODS, Cell, cell_results
+
+CONFIDENCE = 0.95
+
+
+def _pct(value: float) -> str:
+    return f"{value:+.1f} %"
+
+
+def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
+    """One row per method (and per kinematic reference): the primary metric in each fold (mean
+    over its seeds), in brackets its change against ``reference`` in that fold; the last column
+    is the mean over the folds it finished."""
+    key, values = fold_seed_values(root, cells)
+    if not values:
+        raise ValueError("no finished fold to lay out")
+    folds = list(range(max((c.folds or 1) for c in cells)))
+    means = {m: {f: statistics.mean(s.values()) for f, s in v.items()} for m, v in values.items()}
+    for name in KFOLD_REFERENCES:
+        means[name] = {}
+        for cell in cells:
+            record = cell_results(root, cell)
+            if record and record["status"] == "done" and name in record:
+                means[name].setdefault(cell.fold or 0, float(record[name][key]))
+    labels = {**{m: METHODS[m].label for m in METHODS}, **KFOLD_REFERENCES}
+    lines = [
+        f"| {metric_label(key)} | " + " | ".join(f"fold {f}" for f in folds) + " | mean |",
+        "|---|" + "---:|" * (len(folds) + 1),
+    ]
+    base = means.get(reference, {})
+    for method, by_fold in means.items():
+        row = []
+        for fold in folds:
+            if fold not in by_fold:
+                row.append("—")
+                continue
+            value = by_fold[fold]
+            change = (
+                f" ({_pct(100 * (value / base[fold] - 1))})"
+                if method != reference and fold in base and method not in KFOLD_REFERENCES
+                else ""
+            )
+            row.append(f"{value:.3f}{change}")
+        mean = statistics.mean(by_fold.values()) if by_fold else math.nan
+        lines.append(f"| {labels[method]} | " + " | ".join(row) + f" | {mean:.3f} |")
+    return "\n".join(lines) + (
+        f"\n\nIn brackets: the change against {METHODS[reference].label} in the same fold "
+        "(positive = worse); — : not run yet.\n"
+    )
+
+
+def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
+    """The paper's change of ``method`` against ``reference`` in per cent, on the mean of its
+    tabled RMSEs over the horizons."""
+    return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
+
+
+def interval(ours: dict[int, float], theirs: dict[int, float]) -> tuple[float, float] | None:
+    """The :data:`CONFIDENCE` interval of the paired change (ours − theirs), in per cent of
+    ``theirs``' mean; None under two pairs."""
+    keys = sorted(set(ours) & set(theirs))
+    if len(keys) < 2:
+        return None
+    differences = [ours[k] - theirs[k] for k in keys]
+    mean = statistics.mean(differences)
+    half = stats.t.ppf(0.5 + CONFIDENCE / 2, len(keys) - 1) * statistics.stdev(differences)
+    half /= math.sqrt(len(keys))
+    scale = 100 / statistics.mean(theirs[k] for k in keys)
+    return (mean - half) * scale, (mean + half) * scale
+
+
+def verdict(summary: Summary, bounds: tuple[float, float] | None, paper: float | None) -> str:
+    """The words of the module docstring for one claim (``summary`` compared already)."""
+    if summary.paired_seeds == 0:
+        return "not run yet"
+    if bounds is None:
+        return "cannot be told (one pair)"
+    low, high = bounds
+    worse = summary.delta_pct is not None and summary.delta_pct > 0
+    if summary.holds and not worse:
+        return "does not hold: better"
+    if summary.holds:
+        if paper is None or low <= paper <= high:
+            return "holds" + ("" if paper is None else ", at the paper's size")
+        return "holds, " + (
+            "smaller than the paper's" if high < paper else "larger than the paper's"
+        )
+    if paper is not None and high < paper:
+        return "not at the paper's size"
+    return "cannot be told"
+
+
+def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> str:
+    """The claims table of ``spec``: ``reference`` (the full model's method key), ``paper``
+    (``{"horizons_s": [...], "rmse": {method: [RMSE per horizon]}}``, the paper's table) and
+    ``claims`` (``[{"method", "claim"}]``, a method the paper's table lacks has no number)."""
+    reference = spec["reference"]
+    rmse = spec["paper"]["rmse"]
+    horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
+    key, values = fold_seed_values(root, cells)
+    folds = max((c.folds or 1) for c in cells)
+    lines = [
+        f"| Method | the paper's claim | paper: Δ at {horizons} s | paper: Δ of the mean | "
+        f"here: Δ {metric_label(key)} | {CONFIDENCE:.0%} interval | worse pairs | p | verdict |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for claim in spec["claims"]:
+        method = claim["method"]
+        if method in rmse:
+            paper: float | None = paper_change(rmse, method, reference)
+            steps = ", ".join(
+                _pct(100 * (ours / theirs - 1))
+                for ours, theirs in zip(rmse[method], rmse[reference], strict=True)
+            )
+        else:
+            paper, steps = None, "—"
+        summary, bounds = Summary({}), None
+        if method in values and reference in values:
+            ours, theirs, _ = paired(values[method], values[reference])
+            summary = Summary(ours)
+            compare(summary, Summary(theirs))
+            bounds = interval(ours, theirs)
+        words = verdict(summary, bounds, paper)
+        if 0 < summary.paired_seeds < folds:
+            words += f" ({summary.paired_seeds} of {folds} folds)"
+        lines.append(
+            f"| {METHODS[method].label} | {claim['claim']} | {steps} | "
+            + ("—" if paper is None else _pct(paper))
+            + " | "
+            + ("—" if summary.delta_pct is None else _pct(summary.delta_pct))
+            + " | "
+            + ("—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %")
+            + f" | {summary.worse_seeds}/{summary.paired_seeds} | "
+            + ("—" if summary.p_value is None else f"{summary.p_value:.3f}")
+            + f" | {words} |"
+        )
+    return "\n".join(lines) + (
+        f"\n\nΔ: change against {METHODS[reference].label} (positive = worse). The paper's: its "
+        "table's RMSE per horizon and of their mean; here: the paired change of the means over "
+        f"the folds both finished, with its {CONFIDENCE:.0%} interval (Student's t over the "
+        "paired differences). Verdict: holds = worse in every pair with p < 0.05; not at the "
+        "paper's size = no significant change and the interval's upper end below the paper's "
+        "change; cannot be told = the interval holds both no change and the paper's size.\n"
+    )
