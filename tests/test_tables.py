@@ -200,6 +200,34 @@ def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
     assert published.refresh(repo, check=True) == []
 
 
+def test_the_paper_table_and_claims_on_other_records(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    spec = {
+        "records": "docs/results/none", "reference": "G",
+        "paper": {"table": "Ablation (toy)", "horizons_s": [1, 5],
+                  "rmse": {"G": [1.0, 3.0], "D": [1.1, 3.9]}},
+        "claims": [{"method": "D", "claim": "worse"}],
+    }  # fmt: skip
+    (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
+    (repo / "docs" / "ablation.md").write_text(
+        "<!-- table paper docs/results/claims.json -->\n<!-- /table -->\n"
+        "<!-- table claims docs/results/claims.json records=docs/results/toy -->\n<!-- /table -->\n"
+    )
+    published.refresh(repo)
+    text = (repo / "docs" / "ablation.md").read_text()
+    assert (
+        "| Horizon (s) | G | D |\n|---|---:|---:|\n| 1 | 1.00 | 1.10 |\n| 5 | 3.00 | 3.90 |" in text
+    )
+    assert "The paper's table: Ablation (toy)." in text
+    assert "| 2/2 | 0.258 | cannot be told |" in text  # the toy records, not the spec's
+    assert "Records: `docs/results/toy`" in text
+    (repo / "docs" / "ablation.md").write_text(
+        "<!-- table claims docs/results/claims.json -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match=r"no record folder .*docs/results/none"):
+        published.refresh(repo)
+
+
 def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> None:
     rng = np.random.default_rng(0)
     for _ in range(200):

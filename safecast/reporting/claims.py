@@ -84,6 +84,21 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     )
 
 
+def paper_markdown(spec: dict[str, Any]) -> str:
+    """The paper's table of ``spec`` (``paper``: its caption, horizons and RMSE per method) as
+    it prints it: one row per horizon, one column per method."""
+    paper = spec["paper"]
+    methods = list(paper["rmse"])
+    lines = [
+        "| Horizon (s) | " + " | ".join(methods) + " |",
+        "|---|" + "---:|" * len(methods),
+    ]
+    for i, horizon in enumerate(paper["horizons_s"]):
+        row = " | ".join(f"{paper['rmse'][m][i]:.2f}" for m in methods)
+        lines.append(f"| {horizon:g} | {row} |")
+    return "\n".join(lines) + f"\n\nThe paper's table: {paper['table']}.\n"
+
+
 def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
     """The paper's change of ``method`` against ``reference`` in per cent, on the mean of its
     tabled RMSEs over the horizons."""

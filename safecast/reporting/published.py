@@ -11,7 +11,8 @@ Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=
 verdict of every method against it), ``folds`` (a k-fold matrix fold by fold, each method's
 change against ``reference=`` in every fold), ``claims`` (the paper's claims judged from a
 k-fold matrix; its source is a JSON file naming the records and the paper's table, see
-:mod:`safecast.reporting.claims`), ``ablation`` (a matrix over seeds, the paper's layout),
+:mod:`safecast.reporting.claims`; ``records=`` judges another matrix), ``paper`` (the paper's
+own table from the same JSON file), ``ablation`` (a matrix over seeds, the paper's layout),
 ``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
 per result, each from another record folder; its source is a JSON list of rows, see
 :func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
@@ -34,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from safecast.core.errors import ConfigError
-from safecast.reporting.claims import claims_markdown, folds_markdown
+from safecast.reporting.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.matrix import (
     collect as collect_cells,
 )
@@ -53,7 +54,7 @@ MARKER = re.compile(
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
-KINDS = ("kfold", "folds", "claims", "ablation", "run", "headline", "budget")
+KINDS = ("kfold", "folds", "claims", "paper", "ablation", "run", "headline", "budget")
 
 
 def documents(repo: Path) -> list[Path]:
@@ -92,14 +93,19 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         return headline(repo, source)
     if kind == "budget":
         return budget(repo, source)
+    if kind == "paper":
+        return paper_markdown(_json(folder))
     if kind == "claims":
         spec = _json(folder)
-        records = repo / spec["records"]
+        name = options.get("records", spec["records"])
+        records = repo / name
+        if not records.is_dir():
+            raise ConfigError(f"table claims {source}: no record folder {records}")
         cells = matrix_cells(records)
         return (
             claims_markdown(spec, records, cells)
             + "\n"
-            + _records_note(spec["records"], _finished(records, cells), len(cells))
+            + _records_note(name, _finished(records, cells), len(cells))
         )
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
