@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import pytest
+import torch
 
-from safecast.models.safecast import SafeCast, SafeCastConfig, guf_blocks
+from safecast.models.safecast import INTENTION_FEATURES, SafeCast, SafeCastConfig, guf_blocks
 from safecast.reporting.figures import guf_history, guf_history_figure, run_csv_logs
+from safecast.runs.guf import guf_record
 from safecast.training.cli import lightning_cli
 from tests.tiny_config import write_tiny_config
 
@@ -67,3 +70,25 @@ def test_guf_history_of_a_resumed_run_and_its_figure(tmp_path: Path) -> None:
     no_guf = _log(tmp_path / "other/csv/version_0/metrics.csv", [loss_only])
     assert guf_history_figure([no_guf], tmp_path / "none.png") is None
     assert not (tmp_path / "none.png").exists()
+
+
+def test_the_record_holds_the_tested_sigma_and_its_history(tmp_path: Path) -> None:
+    net = SafeCast(SafeCastConfig(guf_sigma_init=0.2))
+    with torch.no_grad():
+        net.intention_gat.guf.log_sigma[2] = math.log(0.05)  # vx
+    rows = [
+        {"epoch": str(e), "step": str(e), **dict.fromkeys(GUF_COLUMNS, str(0.2 - 0.01 * e))}
+        for e in (1, 0, 2)
+    ]
+    record = guf_record(net, [_log(tmp_path / "csv/version_0/metrics.csv", rows)])
+    assert set(record) == {"intention", "safety"}
+    intention = record["intention"]
+    assert intention["sigma_init"] == 0.2 and intention["mu"] == 0.0
+    assert list(intention["sigma"]) == list(INTENTION_FEATURES)
+    assert intention["sigma"]["vx"] == pytest.approx(0.05) and intention["sigma"]["x"] == (
+        pytest.approx(0.2)
+    )
+    assert intention["sigma_per_epoch"]["vx"] == pytest.approx([0.2, 0.19, 0.18])  # by epoch
+    assert intention["sigma_per_epoch"]["x"] == []  # not in the log
+    assert record["safety"]["sigma_per_epoch"]["d_lon_max"] == pytest.approx([0.2, 0.19, 0.18])
+    assert guf_record(SafeCast(SafeCastConfig(ablation="F")), []) == {}

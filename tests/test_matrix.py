@@ -58,6 +58,8 @@ def test_toy_matrix_writes_the_table(tmp_path: Path, cache: Path) -> None:
             assert (cell / "checkpoints" / "last.ckpt").exists()
             assert list((cell / "csv").glob("version_*/metrics.csv"))
             assert _results(root, method, seed)["status"] == "done"
+            guf = _results(root, method, seed)["guf"]  # the tested weights' noise
+            assert set(guf) == {"intention", "safety"} and len(guf["safety"]["sigma"]) == 4
     assert _results(root, "G", 0)["model"] != _results(root, "G", 1)["model"]
     page = (root / "ablation.html").read_text()
     assert "Method D" in page and "data:image/png;base64," in page

@@ -52,6 +52,8 @@ def test_run_writes_results_best_link_and_report(run_root: Path) -> None:
     facts = json.loads((run_root / "run.json").read_text())
     assert facts["command"].startswith("safecast run --config")
     assert facts["code"]["version"] and facts["machine"]["cores"] >= 1
+    vx = facts["guf"]["intention"]["sigma_per_epoch"]["vx"]  # 1 epoch logged by GUFNoiseLog
+    assert len(vx) == 1 and 0 < facts["guf"]["intention"]["sigma"]["vx"] < 1
     assert float(facts["wall time"].split()[0]) > 0
     assert facts["options"]["model.evaluation.point_forecast"] == "mixture_mean"  # resolved
     assert page.index(facts["command"]) < page.index("<table")

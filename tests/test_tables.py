@@ -259,3 +259,44 @@ def test_claim_verdicts(diffs: tuple[float, ...], paper: float | None, expected:
     summary = Summary(ours)
     compare(summary, Summary(theirs))
     assert claims.verdict(summary, claims.interval(ours, theirs), paper) == expected
+
+
+def _guf(sigma_vx: float, mu: float) -> dict:
+    entry = {"sigma_init": 0.1, "mu": mu, "sigma": {"x": 0.08, "vx": sigma_vx}}
+    return {"intention": {**entry, "sigma_per_epoch": {"x": [0.09], "vx": [sigma_vx]}}}
+
+
+def test_the_guf_table_lays_out_sigma_fold_by_fold(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    records = repo / "docs" / "results" / "toy"
+    for fold, (vx, mu) in enumerate([(0.06, 0.01), (0.05, -0.03)]):
+        path = records / "G" / "seed0" / f"fold{fold}" / "results.json"
+        record = json.loads(path.read_text())
+        path.write_text(json.dumps({**record, "guf": _guf(vx, mu)}))
+    (repo / "docs" / "guf.md").write_text(
+        "<!-- table guf docs/results/toy method=G -->\n<!-- /table -->\n"
+    )
+    published.refresh(repo)
+    text = (repo / "docs" / "guf.md").read_text()
+    assert "| module | feature | σ at the start | fold 0 | fold 1 | mean | change |" in text
+    assert "| intention | vx | 0.1 | 0.060 | 0.050 | 0.055 | -45 % |" in text
+    assert "| intention | x | 0.1 | 0.080 | 0.080 | 0.080 | -20 % |" in text
+    assert "| intention | μ | 0 | +0.010 | -0.030 | -0.010 | |" in text
+    (repo / "docs" / "guf.md").write_text(
+        "<!-- table guf docs/results/toy method=D -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match="no finished cell of method D recorded its GUF"):
+        published.refresh(repo)
+
+
+def test_the_guf_table_of_a_run(tmp_path: Path) -> None:
+    run = tmp_path / "docs" / "results" / "run"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"command": "safecast run", "guf": _guf(0.07, 0.0)}))
+    (tmp_path / "README.md").write_text("<!-- table guf docs/results/run -->\n<!-- /table -->\n")
+    published.refresh(tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    assert "| intention | vx | 0.1 | 0.070 | 0.070 | -30 % |" in text and "`safecast run`" in text
+    (run / "run.json").write_text(json.dumps({"command": "safecast run"}))
+    with pytest.raises(ConfigError, match="the run recorded no GUF noise"):
+        published.refresh(tmp_path)

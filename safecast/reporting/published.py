@@ -12,7 +12,8 @@ verdict of every method against it), ``folds`` (a k-fold matrix fold by fold, ea
 change against ``reference=`` in every fold), ``claims`` (the paper's claims judged from a
 k-fold matrix; its source is a JSON file naming the records and the paper's table, see
 :mod:`safecast.reporting.claims`; ``records=`` judges another matrix), ``paper`` (the paper's
-own table from the same JSON file), ``ablation`` (a matrix over seeds, the paper's layout),
+own table from the same JSON file), ``guf`` (the learned GUF σ of a run, or of ``method=``'s
+cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the paper's layout),
 ``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
 per result, each from another record folder; its source is a JSON list of rows, see
 :func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
@@ -47,14 +48,14 @@ from safecast.reporting.matrix import (
     summarise,
 )
 from safecast.reporting.records import Cell, cell_results
-from safecast.reporting.tables import rmse_markdown, safety_markdown
+from safecast.reporting.tables import guf_markdown, rmse_markdown, safety_markdown
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
-KINDS = ("kfold", "folds", "claims", "paper", "ablation", "run", "headline", "budget")
+KINDS = ("kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget")
 
 
 def documents(repo: Path) -> list[Path]:
@@ -121,6 +122,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
             rmse_markdown(results, horizons) + "\nSafety and calibration (%):\n\n"
             + safety_markdown(results) + "\n" + _run_note(source, facts)
         )  # fmt: skip
+    if kind == "guf":
+        return guf_table(folder, source, options.get("method", "G"))
     cells = matrix_cells(folder)
     records = _finished(folder, cells)
     if kind == "folds":
@@ -134,6 +137,41 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         names, table, cv = summarise(done, options.get("reference", "G"))
         text = markdown(names, table, cv, options.get("reference", "G"))
     return text + "\n" + _records_note(source, records, len(cells))
+
+
+def guf_table(folder: Path, source: str, method: str) -> str:
+    """The learned GUF σ of a run (its ``run.json``) or of ``method``'s finished cells of a
+    matrix, one column per fold (seeds averaged) or per seed."""
+    if not (folder / "matrix.json").is_file():
+        facts = _json(folder / "run.json")
+        if not facts.get("guf"):
+            raise ConfigError(f"table guf {source}: the run recorded no GUF noise")
+        return guf_markdown({"tested": facts["guf"]}) + "\n" + _run_note(source, facts)
+    cells = [c for c in matrix_cells(folder) if c.method == method]
+    done = [(c, r) for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
+    noisy = [(c, r) for c, r in done if r.get("guf")]
+    if not noisy:
+        raise ConfigError(
+            f"table guf {source}: no finished cell of method {method} recorded its GUF noise"
+        )
+    columns: dict[str, list[dict[str, Any]]] = {}
+    for cell, record in noisy:
+        label = f"fold {cell.fold}" if cell.fold is not None else f"seed {cell.seed}"
+        columns.setdefault(label, []).append(record["guf"])
+    runs = {label: _mean_guf(gufs) for label, gufs in columns.items()}
+    return guf_markdown(runs) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
+
+
+def _mean_guf(gufs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One ``guf`` record whose μ and σ are the means of ``gufs``' (a fold's seeds)."""
+    mean = json.loads(json.dumps(gufs[0]))
+    for block, entry in mean.items():
+        entry["mu"] = statistics.mean(float(g[block]["mu"]) for g in gufs)
+        for feature in entry["sigma"]:
+            entry["sigma"][feature] = statistics.mean(
+                float(g[block]["sigma"][feature]) for g in gufs
+            )
+    return mean
 
 
 def headline(repo: Path, source: str) -> str:

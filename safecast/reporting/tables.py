@@ -1,10 +1,13 @@
-"""Results tables in the paper's layout (RMSE in metres at 1–5 s and their average)."""
+"""Results tables in the paper's layout (RMSE in metres at 1–5 s and their average), and the
+learned GUF noise of finished runs."""
 
 from __future__ import annotations
 
 import json
+import statistics
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from rich.table import Table
 
@@ -79,6 +82,36 @@ def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
         for name, values in results.items()
     ]
     return "\n".join([head, rule, *rows]) + "\n"
+
+
+def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
+    """The learned GUF σ per module and input feature (paper Eq. GUF): ``runs`` maps a column
+    label (a fold, a run) to a record's ``guf`` entry (``runs.guf.guf_record``); the columns are
+    the initial σ, each run's σ at its tested weights, their mean and its change from the
+    start, and the μ of each module in a row of its own."""
+    first = next(iter(runs.values()))
+    labels = list(runs)
+    lines = [
+        "| module | feature | σ at the start | " + " | ".join(labels) + " | mean | change |",
+        "|---|---|---:|" + "---:|" * (len(labels) + 2),
+    ]
+    for block, entry in first.items():
+        start = entry.get("sigma_init")
+        for feature in entry["sigma"]:
+            values = [float(run[block]["sigma"][feature]) for run in runs.values()]
+            mean = statistics.mean(values)
+            change = f"{100 * (mean / start - 1):+.0f} %" if start else "—"
+            lines.append(
+                f"| {block} | {feature} | {start if start is not None else '—'} | "
+                + " | ".join(f"{v:.3f}" for v in values)
+                + f" | {mean:.3f} | {change} |"
+            )
+        mus = [float(run[block]["mu"]) for run in runs.values()]
+        lines.append(
+            f"| {block} | μ | 0 | " + " | ".join(f"{v:+.3f}" for v in mus)
+            + f" | {statistics.mean(mus):+.3f} | |"
+        )  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 def write_results(

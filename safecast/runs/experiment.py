@@ -106,8 +106,12 @@ def run_facts(cli: SafeCastCLI, argv: list[str], best: str | None, wall_s: float
 def run_experiment(argv: list[str]) -> None:
     """The main job: fit (``--ckpt_path last`` resumes an interrupted one), test the best
     checkpoint beside constant velocity, print the table, write ``results.{json,md}``,
-    ``run.json`` (what the run was, and its resolved options), ``best.ckpt`` and
+    ``run.json`` (what the run was, its resolved options and what its GUF noise learned),
+    ``best.ckpt`` and
     ``report.html``."""
+    from safecast.reporting.figures import run_csv_logs
+    from safecast.runs.guf import guf_record
+
     cli = lightning_cli(argv, run=False, prog="safecast run")
     cli.datamodule.setup("test")  # an empty test split stops the job before it trains
     start = time.perf_counter()
@@ -117,6 +121,8 @@ def run_experiment(argv: list[str]) -> None:
     as_json, as_md = write_results(results, horizons, root, cli.model.evaluation.point_forecast)
     facts = run_facts(cli, argv, best, time.perf_counter() - start)
     record = {**facts, "options": cli.options}  # the resolved, fingerprinted config
+    if guf := guf_record(cli.model.net, run_csv_logs(root)):
+        record["guf"] = guf
     atomic_write_text(root / "run.json", json.dumps(record, indent=2, default=str))
     if best:
         link_best(Path(best), root / "best.ckpt")

@@ -7,14 +7,17 @@ term), so this gradient is the whole story of where σ goes.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from safecast.models.safecast import guf_blocks
+from safecast.reporting.figures import guf_history
 from safecast.training import losses
 from safecast.training.module import SafeCastModule
 
@@ -76,3 +79,27 @@ def gradient_markdown(rows: list[NoiseGradient], batches: int, objective: str = 
         "positive = σ shrinks.",
     ]
     return "\n".join(lines) + "\n"
+
+
+def guf_record(net: torch.nn.Module, logs: Sequence[Path]) -> dict[str, Any]:
+    """What the GUF noise learned, for a run's ``results.json``: per GAT with noise (``intention``,
+    ``safety``, ``merged``), the initial σ, the tested weights' ``mu`` and ``sigma`` per input
+    feature, and ``sigma_per_epoch`` per feature from the run's CSV ``logs`` (``GUFNoiseLog``;
+    a list indexed by epoch). Empty without GUF (ablation F, CS-LSTM)."""
+    history = guf_history(logs)
+    sigma_init = getattr(getattr(net, "config", None), "guf_sigma_init", None)
+    record: dict[str, Any] = {}
+    for name, guf, features in guf_blocks(net):
+        block = name.split()[0]
+        series = history.get(block, {})
+        per_epoch = {}
+        for feature in features:
+            values = series.get(f"sigma_{feature.replace(' ', '_')}", {})
+            per_epoch[feature] = [values[e] for e in sorted(values)]
+        record[block] = {
+            "sigma_init": sigma_init,
+            "mu": float(guf.mu.detach()),
+            "sigma": dict(zip(features, guf.sigma.detach().tolist(), strict=True)),
+            "sigma_per_epoch": per_epoch,
+        }
+    return record

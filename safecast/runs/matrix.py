@@ -4,12 +4,12 @@ through submitit (SLURM, or its local executor on one machine).
 Each cell has its own folder ``<root>/<method>/seed<k>/`` holding its checkpoints (best on the
 config's monitor, ``last.ckpt`` every epoch) and the logs of the configured loggers, each with
 its own options but the cell folder as its ``save_dir`` (wandb: ``group`` = the matrix name,
-``name`` = ``<method>-seed<k>``, the method and seed added to its tags), and,
-when it has finished, ``results.json`` (test metrics of the best checkpoint, SafeCast and
-constant velocity on the same batches). Re-running a matrix skips finished cells and resumes
-an interrupted cell from its ``last.ckpt`` — bit-identical to an uninterrupted run (see
-``SafeCastModule``). A failing cell writes its error to ``results.json`` and ``error.txt`` and
-does not stop the others; the next run retries it.
+``name`` = ``<method>-seed<k>``, the method and seed added to its tags), and, when it has finished,
+``results.json`` (test metrics of the best checkpoint, SafeCast and constant velocity on the same
+batches, and what its GUF noise learned: ``runs.guf.guf_record``). Re-running a matrix skips
+finished cells and resumes an interrupted cell from its ``last.ckpt`` — bit-identical to an
+uninterrupted run (see ``SafeCastModule``). A failing cell writes its error to ``results.json`` and
+``error.txt`` and does not stop the others; the next run retries it.
 
 An ensemble method (``Method.ensemble``) trains nothing itself: its cell of seed ``s`` tests the
 selected checkpoints of its base method's cells of seeds ``k·s … k·s + k − 1`` (same fold;
@@ -38,8 +38,10 @@ from lightning.pytorch.loggers import CSVLogger, WandbLogger
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.models.safecast import ABLATIONS
+from safecast.reporting.figures import run_csv_logs
 from safecast.reporting.html import write_report
 from safecast.reporting.records import Cell, cell_results, selected_checkpoint
+from safecast.runs.guf import guf_record
 from safecast.training.fingerprint import (
     BUDGET,
     code_version,
@@ -269,6 +271,8 @@ def _fit_and_test_cell(
         facts, " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
+    if checkpoint is None and (guf := guf_record(cli.model.net, run_csv_logs(folder))):
+        trained["guf"] = guf
     scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
     return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
 
