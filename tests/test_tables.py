@@ -176,6 +176,25 @@ def test_budget_table_pairs_the_cells_both_budgets_finished(tmp_path: Path) -> N
     assert published.refresh(tmp_path, check=True) == []
 
 
+def test_budget_table_tells_reruns_at_one_budget_by_their_code(tmp_path: Path) -> None:
+    for name, value in (("first", 1.0), ("rerun", 1.01)):
+        records = tmp_path / "docs" / "results" / name
+        records.mkdir(parents=True)
+        spec = {"methods": ["G"], "seeds": [0], "folds": 5}
+        (records / "matrix.json").write_text(json.dumps(spec))
+        cell = records / "G" / "seed0" / "fold0"
+        _cell(cell, {"rmse_avg": value}, {"rmse_avg": 3.0}, f"c0de{name}")
+        path = cell / "results.json"
+        path.write_text(json.dumps({**json.loads(path.read_text()), "epochs": 30}))
+    (tmp_path / "README.md").write_text(
+        "<!-- table budget docs/results/first,docs/results/rerun -->\n<!-- /table -->\n"
+    )
+    published.refresh(tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    header = "| Method | fold | AVG, 30 epochs, code c0defirst | AVG, 30 epochs, code c0dererun |"
+    assert header in text and "| Method G | 0 | 1.000 | 1.010 | +1.0 % |" in text
+
+
 def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)
     spec = {

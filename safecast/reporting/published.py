@@ -211,10 +211,13 @@ def budget(repo: Path, source: str) -> str:
     matrix each (e.g. one ablation at 10 and at 30 epochs). For every method and fold finished in
     all of them, the primary metric (WSADE, or RMSE AVG) at each budget (seeds averaged) and its
     change from the first to the last; then each budget's methods ranked by their mean over the
-    folds that every one of them finished — the ranking a longer budget would have to keep."""
+    folds that every one of them finished — the ranking a longer budget would have to keep. Two
+    folders at the same budget (e.g. the same cells rerun on newer code) are told apart by the
+    commits of their common cells."""
     folders = source.split(",")
     values: list[dict[tuple[str, int | None], float]] = []
     labels, notes, order, keys = [], [], [], set()
+    commits: dict[str, dict[tuple[str, int | None], set[str]]] = {}
     for name in folders:
         folder = repo / name
         if not folder.is_dir():
@@ -227,6 +230,8 @@ def budget(repo: Path, source: str) -> str:
         runs: dict[tuple[str, int | None], list[float]] = {}
         for cell, record in done:
             runs.setdefault((cell.method, cell.fold), []).append(float(record["model"][key]))
+            code = (record.get("code") or {}).get("commit") or "?"
+            commits.setdefault(name, {}).setdefault((cell.method, cell.fold), set()).add(code)
         values.append({k: statistics.mean(v) for k, v in runs.items()})
         epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
         labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
@@ -238,6 +243,11 @@ def budget(repo: Path, source: str) -> str:
     )
     if not common:
         return f"No method and fold is finished at every budget yet ({source}).\n"
+    if len(set(labels)) < len(labels):  # the same budget: tell the folders by their code
+        labels = [
+            f"{label}, code " + ", ".join(sorted(set().union(*(commits[name][k] for k in common))))
+            for label, name in zip(labels, folders, strict=True)
+        ]
     metric = "WSADE" if key == "wsade" else "AVG"
     lines = [
         f"| Method | fold | {' | '.join(f'{metric}, {label}' for label in labels)} | change |",
