@@ -281,7 +281,7 @@ def test_claim_verdicts(diffs: tuple[float, ...], paper: float | None, expected:
 
 
 def _guf(sigma_vx: float, mu: float) -> dict:
-    entry = {"sigma_init": 0.1, "mu": mu, "sigma": {"x": 0.08, "vx": sigma_vx}}
+    entry = {"sigma_init": 0.1, "mu": mu, "sigma": {"vx": sigma_vx, "x": 0.08}}  # sorted by name
     return {"intention": {**entry, "sigma_per_epoch": {"x": [0.09], "vx": [sigma_vx]}}}
 
 
@@ -301,6 +301,7 @@ def test_the_guf_table_lays_out_sigma_fold_by_fold(tmp_path: Path) -> None:
     assert "| intention | vx | 0.1 | 0.060 | 0.050 | 0.055 | -45 % |" in text
     assert "| intention | x | 0.1 | 0.080 | 0.080 | 0.080 | -20 % |" in text
     assert "| intention | μ | 0 | +0.010 | -0.030 | -0.010 | |" in text
+    assert text.index("| intention | x |") < text.index("| intention | vx |")  # the GAT's order
     (repo / "docs" / "guf.md").write_text(
         "<!-- table guf docs/results/toy method=D -->\n<!-- /table -->\n"
     )

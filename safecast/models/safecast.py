@@ -364,16 +364,24 @@ SAFETY_FEATURES = ("x", "y", "d_lon_max", "d_lat_max")
 """The safety GAT's node features, in order (position and the RSS distances)."""
 
 
+GUF_FEATURES = {
+    "intention": INTENTION_FEATURES,
+    "safety": SAFETY_FEATURES,
+    "merged": (*INTENTION_FEATURES, *SAFETY_FEATURES[2:]),
+}
+"""The input features of each GAT with GUF noise, in order, by the first word of its name."""
+
+
 def guf_blocks(net: nn.Module) -> list[tuple[str, GraphUncertaintyFeature, tuple[str, ...]]]:
     """(name, GUF module, input feature names) of every GAT of ``net`` with GUF noise (paper Eq.
     GUF): the intention and safety GATs, or SafeCast-small's merged one; none for ablation F
     or CS-LSTM."""
     return [
-        (name, getattr(net, attr).guf, features)
-        for name, attr, features in (
-            ("intention GAT", "intention_gat", INTENTION_FEATURES),
-            ("safety GAT", "safety_gat", SAFETY_FEATURES),
-            ("merged GAT (small)", "merged_gat", (*INTENTION_FEATURES, *SAFETY_FEATURES[2:])),
+        (name, getattr(net, attr).guf, GUF_FEATURES[name.split()[0]])
+        for name, attr in (
+            ("intention GAT", "intention_gat"),
+            ("safety GAT", "safety_gat"),
+            ("merged GAT (small)", "merged_gat"),
         )
         if getattr(net, attr, None) is not None and getattr(net, attr).guf is not None
     ]

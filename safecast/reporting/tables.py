@@ -11,6 +11,8 @@ from typing import Any
 
 from rich.table import Table
 
+from safecast.models.safecast import GUF_FEATURES
+
 ROW_NAMES = {
     "model": "SafeCast",
     "constant_velocity": "Constant velocity",
@@ -88,7 +90,8 @@ def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
     """The learned GUF σ per module and input feature (paper Eq. GUF): ``runs`` maps a column
     label (a fold, a run) to a record's ``guf`` entry (``runs.guf.guf_record``); the columns are
     the initial σ, each run's σ at its tested weights, their mean and its change from the
-    start, and the μ of each module in a row of its own."""
+    start, and the μ of each module in a row of its own. Features in the GAT's input order
+    (records store them sorted by name)."""
     first = next(iter(runs.values()))
     labels = list(runs)
     lines = [
@@ -97,7 +100,8 @@ def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
     ]
     for block, entry in first.items():
         start = entry.get("sigma_init")
-        for feature in entry["sigma"]:
+        known = GUF_FEATURES.get(block, ())
+        for feature in sorted(entry["sigma"], key=lambda f: known.index(f) if f in known else 99):
             values = [float(run[block]["sigma"][feature]) for run in runs.values()]
             mean = statistics.mean(values)
             change = f"{100 * (mean / start - 1):+.0f} %" if start else "—"
