@@ -27,6 +27,14 @@ def _cell(folder: Path, model: dict[str, float], cv: dict[str, float], commit: s
     (folder / "results.json").write_text(json.dumps(record))
 
 
+def _rendered(repo: Path, document: str, *markers: str) -> str:
+    """``document`` (under ``repo``) holding an empty table per marker, refreshed and read."""
+    path = repo / document
+    path.write_text("".join(f"<!-- table {m} -->\n<!-- /table -->\n" for m in markers))
+    published.refresh(repo)
+    return path.read_text()
+
+
 def _kfold_repo(root: Path) -> Path:
     """A repository with one document holding one k-fold table of 2 methods × 2 folds."""
     records = root / "docs" / "results" / "toy"
@@ -203,12 +211,12 @@ def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
         "claims": [{"method": "D", "claim": "worse"}, {"method": "F", "claim": "worse too"}],
     }  # fmt: skip
     (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
-    (repo / "docs" / "ablation.md").write_text(
-        "<!-- table claims docs/results/claims.json -->\n<!-- /table -->\n"
-        "<!-- table folds docs/results/toy reference=G -->\n<!-- /table -->\n"
+    text = _rendered(
+        repo,
+        "docs/ablation.md",
+        "claims docs/results/claims.json",
+        "folds docs/results/toy reference=G",
     )
-    published.refresh(repo)
-    text = (repo / "docs" / "ablation.md").read_text()
     # the paper: 1.1 / 1.0 and 3.9 / 3.0, and 5.0 / 4.0 on the mean; here 3.7 / 3.0 on the
     # mean of the folds, both worse, two pairs: an interval too wide to tell
     assert "| Method D | worse | +10.0 %, +30.0 % | +25.0 % | +23.3 % |" in text
@@ -228,12 +236,10 @@ def test_the_paper_table_and_claims_on_other_records(tmp_path: Path) -> None:
         "claims": [{"method": "D", "claim": "worse"}],
     }  # fmt: skip
     (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
-    (repo / "docs" / "ablation.md").write_text(
-        "<!-- table paper docs/results/claims.json -->\n<!-- /table -->\n"
-        "<!-- table claims docs/results/claims.json records=docs/results/toy -->\n<!-- /table -->\n"
-    )
-    published.refresh(repo)
-    text = (repo / "docs" / "ablation.md").read_text()
+    text = _rendered(
+        repo, "docs/ablation.md", "paper docs/results/claims.json",
+        "claims docs/results/claims.json records=docs/results/toy",
+    )  # fmt: skip
     assert (
         "| Horizon (s) | G | D |\n|---|---:|---:|\n| 1 | 1.00 | 1.10 |\n| 5 | 3.00 | 3.90 |" in text
     )
@@ -292,11 +298,7 @@ def test_the_guf_table_lays_out_sigma_fold_by_fold(tmp_path: Path) -> None:
         path = records / "G" / "seed0" / f"fold{fold}" / "results.json"
         record = json.loads(path.read_text())
         path.write_text(json.dumps({**record, "guf": _guf(vx, mu)}))
-    (repo / "docs" / "guf.md").write_text(
-        "<!-- table guf docs/results/toy method=G -->\n<!-- /table -->\n"
-    )
-    published.refresh(repo)
-    text = (repo / "docs" / "guf.md").read_text()
+    text = _rendered(repo, "docs/guf.md", "guf docs/results/toy method=G")
     assert "| module | feature | σ at the start | fold 0 | fold 1 | mean | change |" in text
     assert "| intention | vx | 0.1 | 0.060 | 0.050 | 0.055 | -45 % |" in text
     assert "| intention | x | 0.1 | 0.080 | 0.080 | 0.080 | -20 % |" in text
@@ -313,9 +315,7 @@ def test_the_guf_table_of_a_run(tmp_path: Path) -> None:
     run = tmp_path / "docs" / "results" / "run"
     run.mkdir(parents=True)
     (run / "run.json").write_text(json.dumps({"command": "safecast run", "guf": _guf(0.07, 0.0)}))
-    (tmp_path / "README.md").write_text("<!-- table guf docs/results/run -->\n<!-- /table -->\n")
-    published.refresh(tmp_path)
-    text = (tmp_path / "README.md").read_text()
+    text = _rendered(tmp_path, "README.md", "guf docs/results/run")
     assert "| intention | vx | 0.1 | 0.070 | 0.070 | -30 % |" in text and "`safecast run`" in text
     (run / "run.json").write_text(json.dumps({"command": "safecast run"}))
     with pytest.raises(ConfigError, match="the run recorded no GUF noise"):
