@@ -32,8 +32,9 @@ from safecast.reporting.matrix import (
     fold_seed_values,
     metric_label,
     paired,
+    primary_metric,
 )
-from safecast.reporting.records import METHODS, Cell, cell_results
+from safecast.reporting.records import METHODS, Cell, finished_cells
 
 CONFIDENCE = 0.95
 
@@ -46,17 +47,23 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     """One row per method (and per kinematic reference): the primary metric in each fold (mean
     over its seeds), in brackets its change against ``reference`` in that fold; the last column
     is the mean over the folds it finished."""
-    key, values = fold_seed_values(root, cells)
-    if not values:
+    done = finished_cells(root, cells)
+    if not done:
         raise ValueError("no finished fold to lay out")
+    key = primary_metric(done[0][1]["model"])
+    runs: dict[str, dict[int, list[float]]] = {}
+    references: dict[str, dict[int, list[float]]] = {name: {} for name in KFOLD_REFERENCES}
+    for cell, record in done:
+        fold = cell.fold or 0
+        runs.setdefault(cell.method, {}).setdefault(fold, []).append(float(record["model"][key]))
+        for name in KFOLD_REFERENCES:
+            if name in record:
+                references[name].setdefault(fold, [float(record[name][key])])
     folds = list(range(max((c.folds or 1) for c in cells)))
-    means = {m: {f: statistics.mean(s.values()) for f, s in v.items()} for m, v in values.items()}
-    for name in KFOLD_REFERENCES:
-        means[name] = {}
-        for cell in cells:
-            record = cell_results(root, cell)
-            if record and record["status"] == "done" and name in record:
-                means[name].setdefault(cell.fold or 0, float(record[name][key]))
+    means = {
+        m: {f: statistics.mean(v) for f, v in by_fold.items()}
+        for m, by_fold in {**runs, **references}.items()
+    }
     labels = {**{m: METHODS[m].label for m in METHODS}, **KFOLD_REFERENCES}
     lines = [
         f"| {metric_label(key)} | " + " | ".join(f"fold {f}" for f in folds) + " | mean |",

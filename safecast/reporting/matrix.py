@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from safecast.reporting.records import METHODS, Cell, cell_results
+from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
 ALPHA = 0.05
 _RMSE = re.compile(r"^rmse_(\d+(?:\.\d+)?)s$")
@@ -66,10 +66,8 @@ def metric_names(results: dict[str, float]) -> list[str]:
 def collect(root: Path, cells: Sequence[Cell]) -> dict[str, dict[int, dict[str, Any]]]:
     """``{method: {seed: results.json}}`` of the finished cells."""
     done: dict[str, dict[int, dict[str, Any]]] = {}
-    for cell in cells:
-        results = cell_results(root, cell)
-        if results is not None and results.get("status") == "done":
-            done.setdefault(cell.method, {})[cell.seed] = results
+    for cell, results in finished_cells(root, cells):
+        done.setdefault(cell.method, {})[cell.seed] = results
     return done
 
 
@@ -303,7 +301,7 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     """k-fold table: one row per method and per kinematic reference, each metric as mean ± std
     over folds (a fold's value is the mean over its seeds). ApolloScape-style results get
     WSADE, WSFDE and the per-class ADE/FDE; others RMSE per horizon, AVG, ADE and FDE."""
-    done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
+    done = finished_cells(root, cells)
     if not done:
         raise ValueError("no finished fold to summarise")
     sample = done[0][1]["model"]
@@ -386,7 +384,7 @@ def fold_seed_values(
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
     """The primary metric (:func:`primary_metric`) and its value in every finished cell of a
     k-fold matrix, ``{method: {fold: {seed: value}}}`` (empty when none finished)."""
-    done = [(c, r) for c in cells if (r := cell_results(root, c)) and r["status"] == "done"]
+    done = finished_cells(root, cells)
     key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
     values: dict[str, dict[int, dict[int, float]]] = {}
     for cell, results in done:

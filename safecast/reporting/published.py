@@ -47,7 +47,7 @@ from safecast.reporting.matrix import (
     primary_metric,
     summarise,
 )
-from safecast.reporting.records import Cell, cell_results
+from safecast.reporting.records import Cell, finished_cells
 from safecast.reporting.tables import guf_markdown, rmse_markdown, safety_markdown
 
 MARKER = re.compile(
@@ -148,8 +148,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
             raise ConfigError(f"table guf {source}: the run recorded no GUF noise")
         return guf_markdown({"tested": facts["guf"]}) + "\n" + _run_note(source, facts)
     cells = [c for c in matrix_cells(folder) if c.method == method]
-    done = [(c, r) for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
-    noisy = [(c, r) for c, r in done if r.get("guf")]
+    noisy = [(c, r) for c, r in finished_cells(folder, cells) if r.get("guf")]
     if not noisy:
         raise ConfigError(
             f"table guf {source}: no finished cell of method {method} recorded its GUF noise"
@@ -189,9 +188,7 @@ def headline(repo: Path, source: str) -> str:
         metric = row["metric"]
         if (folder / "matrix.json").is_file():
             cells = [c for c in matrix_cells(folder) if c.method == row["method"]]
-            done = [
-                (c, r) for c in cells if (r := cell_results(folder, c)) and r["status"] == "done"
-            ]
+            done = finished_cells(folder, cells)
             ours, cv = (_over_folds(done, key, metric) for key in ("model", "constant_velocity"))
             commits = {r["code"]["commit"] for _, r in done if r.get("code")}
         else:
@@ -223,7 +220,7 @@ def budget(repo: Path, source: str) -> str:
         if not folder.is_dir():
             raise ConfigError(f"table budget {source}: no record folder {folder}")
         cells = matrix_cells(folder)
-        done = [(c, r) for c in cells if (r := cell_results(folder, c)) and r["status"] == "done"]
+        done = finished_cells(folder, cells)
         key = primary_metric(done[0][1]["model"] if done else {})
         keys.add(key)
         order = order or list(dict.fromkeys(c.method for c in cells))
@@ -372,7 +369,7 @@ def collect(source: Path, target: Path) -> list[Path]:
 
 
 def _finished(folder: Path, cells: Sequence[Cell]) -> list[dict[str, Any]]:
-    return [r for c in cells if (r := cell_results(folder, c)) and r.get("status") == "done"]
+    return [r for _, r in finished_cells(folder, cells)]
 
 
 def _json(path: Path) -> dict[str, Any]:

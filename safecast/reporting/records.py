@@ -133,6 +133,11 @@ def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def finished_cells(root: Path, cells: Sequence[Cell]) -> list[tuple[Cell, dict[str, Any]]]:
+    """The cells of ``cells`` whose record says they finished, each with its record."""
+    return [(c, r) for c in cells if (r := cell_results(root, c)) and r.get("status") == "done"]
+
+
 def selected_checkpoint(root: Path, cell: Cell) -> str:
     """The checkpoint a finished cell of the matrix at ``root`` tested, as an absolute path
     (records hold it relative to the cell's folder)."""
