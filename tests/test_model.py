@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
 import torch
@@ -18,8 +19,14 @@ from safecast.training.losses import (
     masked_mse,
     masked_nll,
 )
+from tests.tiny_config import REPO
 
-PAPER_PARAMS = {"full": 234_550, "small": 135_830}
+PAPER_PARAMS = {
+    variant: 1000 * k
+    for variant, k in json.loads((REPO / "docs/results/paper_parameters.json").read_text())[
+        "parameters_k"
+    ].items()
+}
 
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -12,8 +12,10 @@ import pytest
 
 from safecast.cli import main
 from safecast.core.errors import ConfigError
+from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import claims, published
 from safecast.reporting.matrix import Summary, compare
+from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -320,3 +322,24 @@ def test_the_guf_table_of_a_run(tmp_path: Path) -> None:
     (run / "run.json").write_text(json.dumps({"command": "safecast run"}))
     with pytest.raises(ConfigError, match="the run recorded no GUF noise"):
         published.refresh(tmp_path)
+
+
+def test_the_parameter_table_counts_the_code(tmp_path: Path) -> None:
+    """Every block's count and the totals come from the network; the paper's totals from the
+    JSON file, so another paper count changes the stated difference."""
+    paper = {"full": 200, "small": 100}
+    (tmp_path / "paper.json").write_text(json.dumps({"parameters_k": paper}))
+    text = _rendered(tmp_path, "README.md", "params paper.json")
+    rows = {
+        cells[1].strip(): [c.strip() for c in cells[2:4]]
+        for line in text.splitlines()
+        if line.startswith("| ") and len(cells := line.split("|")) == 5
+    }
+    for column, variant in enumerate(("full", "small")):
+        table = parameter_table(SafeCast(SafeCastConfig(variant=variant)))
+        for block, count in table[:-1]:
+            assert rows[BLOCK_LABELS[block]][column] == f"{count:,}"
+        change = f"{table[-1][1] / (1000 * paper[variant]) - 1:+.1%}".replace("%", " %")
+        assert rows["**total**"][column] == (
+            f"**{table[-1][1]:,}** (paper {paper[variant]} K, {change.replace('-', '−')})"
+        )

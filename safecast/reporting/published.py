@@ -17,7 +17,9 @@ cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the paper's 
 ``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
 per result, each from another record folder; its source is a JSON list of rows, see
 :func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
-comma-separated list of record folders, see :func:`budget`). A record folder holds
+comma-separated list of record folders, see :func:`budget`) and ``params`` (parameters per
+block counted from the code, the totals beside the paper's; its source is a JSON file of the
+paper's counts). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
 ``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
 (:func:`collect` copies them). Each table ends with a line naming its records and the code
@@ -48,14 +50,21 @@ from safecast.reporting.matrix import (
     summarise,
 )
 from safecast.reporting.records import Cell, finished_cells
-from safecast.reporting.tables import guf_markdown, rmse_markdown, safety_markdown
+from safecast.reporting.tables import (
+    guf_markdown,
+    parameters_markdown,
+    rmse_markdown,
+    safety_markdown,
+)
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
-KINDS = ("kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget")
+KINDS = (
+    "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params"
+)  # fmt: skip
 
 
 def documents(repo: Path) -> list[Path]:
@@ -96,6 +105,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         return budget(repo, source)
     if kind == "paper":
         return paper_markdown(_json(folder))
+    if kind == "params":
+        return parameters_markdown(_json(folder)["parameters_k"])
     if kind == "claims":
         spec = _json(folder)
         name = options.get("records", spec["records"])

@@ -11,7 +11,7 @@ from typing import Any
 
 from rich.table import Table
 
-from safecast.models.safecast import GUF_FEATURES
+from safecast.models.safecast import GUF_FEATURES, SafeCast, SafeCastConfig, parameter_table
 
 ROW_NAMES = {
     "model": "SafeCast",
@@ -84,6 +84,43 @@ def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
         for name, values in results.items()
     ]
     return "\n".join([head, rule, *rows]) + "\n"
+
+
+BLOCK_LABELS = {
+    "intention_gat": "intention-aware GAT (DIG)",
+    "safety_gat": "safety spatial GAT (DSG)",
+    "merged_gat": "merged GAT",
+    "spatial_merge": "spatial merge (Conv2D + MLP → F_IS)",
+    "temporal_encoder": "temporal encoder (MLP-ELU-LSTM → F_T)",
+    "fusion": "fusion (4-head attention, GLU, LayerNorm, pooling)",
+    "decoder": "maneuver GMM decoder",
+}
+"""How the parameter table names each top-level block of :class:`SafeCast`."""
+
+
+def parameters_markdown(paper_k: Mapping[str, float]) -> str:
+    """Trainable parameters per block of SafeCast and SafeCast-small at the default
+    configuration, counted from the code, the totals beside the paper's (``paper_k``: thousands
+    per variant)."""
+    counts = {
+        variant: dict(parameter_table(SafeCast(SafeCastConfig(variant=variant))))
+        for variant in ("full", "small")
+    }
+    order = list(BLOCK_LABELS)
+    blocks = sorted(
+        {b for c in counts.values() for b in c if b != "total"},
+        key=lambda b: (order.index(b) if b in order else len(order), b),
+    )
+    lines = ["| block | SafeCast | SafeCast (small) |", "|---|---:|---:|"]
+    for block in blocks:
+        row = " | ".join(f"{c[block]:,}" if block in c else "—" for c in counts.values())
+        lines.append(f"| {BLOCK_LABELS.get(block, block)} | {row} |")
+    totals = [
+        f"**{c['total']:,}** (paper {paper_k[v]:g} K, "
+        f"{c['total'] / (1000 * paper_k[v]) - 1:+.1%})".replace("%", " %").replace("-", "−")
+        for v, c in counts.items()
+    ]
+    return "\n".join([*lines, f"| **total** | {' | '.join(totals)} |"]) + "\n"
 
 
 def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
