@@ -56,6 +56,19 @@ def _kfold_repo(root: Path) -> Path:
 
 def test_the_repository_tables_match_their_records() -> None:
     assert published.refresh(REPO, check=True) == []
+    assert published.undeclared_tables(REPO)[0] == []
+
+
+def test_a_table_of_numbers_no_record_makes_must_be_declared(tmp_path: Path) -> None:
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "README.md").write_text("# toy\n\n| a | b |\n|---|---|\n| x | 1.5 |\n")
+    (tmp_path / "docs" / "log.md").write_text(
+        "text\n<!-- hand-copied: an old log -->\n| a |\n|---|\n| 3 % |\n\n"
+        "| file | what |\n|---|---|\n| x | y |\n"
+    )
+    assert published.undeclared_tables(tmp_path) == (["README.md:3"], 1)
+    with pytest.raises(SystemExit):
+        main(["tables", "--repo", str(tmp_path), "--check", "true"])
 
 
 def test_refresh_writes_the_table_and_then_it_is_current(tmp_path: Path) -> None:

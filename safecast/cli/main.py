@@ -307,7 +307,18 @@ def tables_cmd(argv: list[str]) -> None:
     stale = published.refresh(args.repo, check=args.check)
     for name in stale:
         console.print(f"{'stale' if args.check else 'rewritten'}: {name}", highlight=False)
-    if args.check and stale:
+    undeclared, declared = published.undeclared_tables(args.repo)
+    console.print(
+        f"{declared} table(s) hand-copied from runs that kept no records (declared)",
+        highlight=False,
+    )
+    for place in undeclared:
+        console.print(
+            f"{place}: a table of numbers that no record makes; generate it or declare it "
+            f"with {published.HAND_COPIED} why -->",
+            highlight=False,
+        )
+    if args.check and (stale or undeclared):
         raise SystemExit(1)
 
 

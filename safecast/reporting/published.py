@@ -24,7 +24,10 @@ what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell'
 ``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
 (:func:`collect` copies them). Each table ends with a line naming its records and the code
 commits they come from. ``safecast tables`` rewrites every table; ``--check`` only lists the
-tables that differ from their records (the test suite fails on any).
+tables that differ from their records (the test suite fails on any). A table of numbers outside
+the markers (an older log whose run kept no records) must say so on the line above it with a
+``<!-- hand-copied: why -->`` comment; ``safecast tables`` counts them, and an undeclared one
+fails ``--check`` (:func:`undeclared_tables`).
 """
 
 from __future__ import annotations
@@ -62,6 +65,10 @@ MARKER = re.compile(
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
+HAND_COPIED = "<!-- hand-copied:"
+"""The comment above a table of numbers whose run left no record (an older log), saying so."""
+NUMBER = re.compile(r"\d\.\d|\d ?%")
+"""What makes a table one of results: a decimal or a percentage in it."""
 KINDS = (
     "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params"
 )  # fmt: skip
@@ -353,6 +360,30 @@ def refresh(repo: Path, check: bool = False) -> list[str]:
         if updated != text and not check:
             path.write_text(updated)
     return stale
+
+
+def undeclared_tables(repo: Path) -> tuple[list[str], int]:
+    """Tables of numbers in ``repo``'s documents that no record makes: those not declared by a
+    :data:`HAND_COPIED` comment on the line above (``path:line`` each), and how many are
+    declared."""
+    undeclared, declared = [], 0
+    for path in documents(repo):
+        if not path.is_file():
+            continue
+        lines = MARKER.sub(lambda m: "\n" * m.group(0).count("\n"), path.read_text()).split("\n")
+        start = None
+        for number, line in enumerate([*lines, ""], 1):
+            if line.startswith("|"):
+                start = number if start is None else start
+                continue
+            if start is not None and any(NUMBER.search(t) for t in lines[start - 1 : number - 1]):
+                above = lines[start - 2].strip() if start > 1 else ""
+                if above.startswith(HAND_COPIED):
+                    declared += 1
+                else:
+                    undeclared.append(f"{path.relative_to(repo)}:{start}")
+            start = None
+    return undeclared, declared
 
 
 def collect(source: Path, target: Path) -> list[Path]:
