@@ -43,6 +43,13 @@ def _pct(value: float) -> str:
     return f"{value:+.1f} %"
 
 
+def _p(value: float | None) -> str:
+    """A p-value as tabled: three decimals, or "< 0.001" (— when there is none)."""
+    if value is None:
+        return "—"
+    return "< 0.001" if value < 0.001 else f"{value:.3f}"
+
+
 def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     """One row per method (and per kinematic reference): the primary metric in each fold (mean
     over its seeds), in brackets its change against ``reference`` in that fold; the last column
@@ -188,7 +195,7 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
             + " | "
             + ("—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %")
             + f" | {summary.worse_seeds}/{summary.paired_seeds} | "
-            + ("—" if summary.p_value is None else f"{summary.p_value:.3f}")
+            + _p(summary.p_value)
             + f" | {words} |"
         )
     return "\n".join(lines) + (
