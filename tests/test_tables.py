@@ -233,10 +233,11 @@ def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
         "folds docs/results/toy reference=G",
     )
     # the paper: 1.1 / 1.0 and 3.9 / 3.0, and 5.0 / 4.0 on the mean; here 3.7 / 3.0 on the
-    # mean of the folds, both worse, two pairs: an interval too wide to tell
-    assert "| Method D | worse | +10.0 %, +30.0 % | +25.0 % | +23.3 % |" in text
+    # mean of the folds (the 1 s RMSE alike), both worse, two pairs: too wide to tell
+    assert "| here: Δ RMSE at 1 s | here: Δ AVG |" in text
+    assert "| Method D | worse | +10.0 %, +30.0 % | +25.0 % | +23.3 % | +23.3 % |" in text
     assert "| 2/2 | 0.258 | cannot be told |" in text
-    assert "| Method F | worse too | — | — | — | — | 0/0 | — | not run yet |" in text
+    assert "| Method F | worse too | — | — | — | — | — | 0/0 | — | not run yet |" in text
     assert "| Method D | 1.200 (+20.0 %) | 2.500 (+25.0 %) | 1.850 |" in text
     assert "| Method G | 1.000 | 2.000 | 1.500 |" in text
     assert published.refresh(repo, check=True) == []
@@ -356,3 +357,24 @@ def test_the_parameter_table_counts_the_code(tmp_path: Path) -> None:
         assert rows["**total**"][column] == (
             f"**{table[-1][1]:,}** (paper {paper[variant]} K, {change.replace('-', '−')})"
         )
+
+
+def test_horizon_changes_are_ratios_of_the_fold_means(tmp_path: Path) -> None:
+    records = tmp_path / "toy"
+    records.mkdir()
+    (records / "matrix.json").write_text(
+        json.dumps({"methods": ["G", "C"], "seeds": [0], "folds": 2})
+    )
+    rmse = {
+        "G": [(1.0, 2.0), (3.0, 4.0)],
+        "C": [(1.2, 2.0), (3.2, 5.0)],
+    }
+    for method, folds in rmse.items():
+        for fold, (one, two) in enumerate(folds):
+            model = {"rmse_1s": one, "rmse_2s": two, "rmse_avg": (one + two) / 2}
+            _cell(records / method / "seed0" / f"fold{fold}", model, model, "c0ffee")
+    changes = claims.horizon_changes(records, published.matrix_cells(records), "C", "G")
+    assert list(changes) == ["1", "2"]
+    assert changes["1"] == pytest.approx(100 * (4.4 / 4.0 - 1))
+    assert changes["2"] == pytest.approx(100 * (7.0 / 6.0 - 1))
+    assert claims.horizon_changes(records, published.matrix_cells(records), "D", "G") == {}

@@ -18,6 +18,7 @@ paired differences, the interval of the same test as the verdicts' p), and words
 from __future__ import annotations
 
 import math
+import re
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,6 +38,7 @@ from safecast.reporting.matrix import (
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
 CONFIDENCE = 0.95
+_HORIZON = re.compile(r"rmse_([0-9.]+)s")
 
 
 def _pct(value: float) -> str:
@@ -154,6 +156,32 @@ def verdict(summary: Summary, bounds: tuple[float, float] | None, paper: float |
     return "cannot be told"
 
 
+def horizon_changes(
+    root: Path, cells: Sequence[Cell], method: str, reference: str
+) -> dict[str, float]:
+    """The change in per cent of ``method``'s RMSE at each recorded horizon against
+    ``reference``'s (``{"1": …, "2": …}`` in seconds): the ratio of their means over the folds
+    both finished (seeds averaged), as the paired change of the primary metric is taken."""
+    runs: dict[str, dict[int, dict[str, list[float]]]] = {}
+    for cell, record in finished_cells(root, cells):
+        by_fold = runs.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
+        for name, value in record["model"].items():
+            if (match := _HORIZON.fullmatch(name)) is not None:
+                by_fold.setdefault(match.group(1), []).append(float(value))
+    ours, theirs = runs.get(method, {}), runs.get(reference, {})
+    folds = sorted(set(ours) & set(theirs))
+    if not folds:
+        return {}
+    steps = sorted(set.intersection(*(set(ours[f]) & set(theirs[f]) for f in folds)), key=float)
+    return {
+        step: 100 * (
+            statistics.mean(statistics.mean(ours[f][step]) for f in folds)
+            / statistics.mean(statistics.mean(theirs[f][step]) for f in folds) - 1
+        )
+        for step in steps
+    }  # fmt: skip
+
+
 def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> str:
     """The claims table of ``spec``: ``reference`` (the full model's method key), ``paper``
     (``{"horizons_s": [...], "rmse": {method: [RMSE per horizon]}}``, the paper's table) and
@@ -163,10 +191,15 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
     key, values = fold_seed_values(root, cells)
     folds = max((c.folds or 1) for c in cells)
+    changes = {
+        c["method"]: horizon_changes(root, cells, c["method"], reference) for c in spec["claims"]
+    }
+    ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
     lines = [
         f"| Method | the paper's claim | paper: Δ at {horizons} s | paper: Δ of the mean | "
+        f"here: Δ RMSE at {ours_at or '—'} s | "
         f"here: Δ {metric_label(key)} | {CONFIDENCE:.0%} interval | worse pairs | p | verdict |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---|",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for claim in spec["claims"]:
         method = claim["method"]
@@ -191,6 +224,8 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
             f"| {METHODS[method].label} | {claim['claim']} | {steps} | "
             + ("—" if paper is None else _pct(paper))
             + " | "
+            + (", ".join(_pct(v) for v in changes[method].values()) or "—")
+            + " | "
             + ("—" if summary.delta_pct is None else _pct(summary.delta_pct))
             + " | "
             + ("—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %")
@@ -200,8 +235,9 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
         )
     return "\n".join(lines) + (
         f"\n\nΔ: change against {METHODS[reference].label} (positive = worse). The paper's: its "
-        "table's RMSE per horizon and of their mean; here: the paired change of the means over "
-        f"the folds both finished, with its {CONFIDENCE:.0%} interval (Student's t over the "
+        "table's RMSE per horizon and of their mean; here: the change of the mean RMSE per "
+        "horizon, and the paired change of the means over the folds both finished, with its "
+        f"{CONFIDENCE:.0%} interval (Student's t over the "
         "paired differences). Verdict: holds = worse in every pair with p < 0.05; not at the "
         "paper's size = no significant change and the interval's upper end below the paper's "
         "change; cannot be told = the interval holds both no change and the paper's size.\n"
