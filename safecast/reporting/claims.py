@@ -32,6 +32,7 @@ from safecast.reporting.matrix import (
     compare,
     fold_seed_values,
     metric_label,
+    p_text,
     paired,
     primary_metric,
 )
@@ -43,13 +44,6 @@ _HORIZON = re.compile(r"rmse_([0-9.]+)s")
 
 def _pct(value: float) -> str:
     return f"{value:+.1f} %"
-
-
-def _p(value: float | None) -> str:
-    """A p-value as tabled: three decimals, or "< 0.001" (— when there is none)."""
-    if value is None:
-        return "—"
-    return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
 def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
@@ -230,7 +224,7 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
             + " | "
             + ("—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %")
             + f" | {summary.worse_seeds}/{summary.paired_seeds} | "
-            + _p(summary.p_value)
+            + p_text(summary.p_value, "—")
             + f" | {words} |"
         )
     return "\n".join(lines) + (

@@ -109,6 +109,13 @@ def compare(summary: Summary, reference: Summary) -> None:
         summary.p_value = p if math.isfinite(p) else None
 
 
+def p_text(value: float | None, missing: str = "n/a") -> str:
+    """A p-value as tabled: three decimals, or "< 0.001" (``missing`` when there is none)."""
+    if value is None:
+        return missing
+    return "< 0.001" if value < 0.001 else f"{value:.3f}"
+
+
 def primary_metric(metrics: Collection[str]) -> str:
     """The metric a matrix is judged by: WSADE where it was scored (ApolloScape), else RMSE
     AVG."""
@@ -149,7 +156,7 @@ def markdown(
         if s.p_value is None and s.delta_pct is None:
             verdict.append("reference")
         else:
-            p = "n/a" if s.p_value is None else f"{s.p_value:.3f}"
+            p = p_text(s.p_value)
             better = s.delta_pct is not None and s.delta_pct < 0
             word = ("better" if better else "worse") if s.holds else "within seed noise"
             verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p = {p}: {word}")
@@ -368,7 +375,7 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
             lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
             continue
         compare(summary, ref)
-        p = "n/a" if summary.p_value is None else f"{summary.p_value:.3f}"
+        p = p_text(summary.p_value)
         better = summary.delta_pct is not None and summary.delta_pct < 0
         word = ("better" if better else "worse") if summary.holds else "within noise"
         delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
