@@ -168,7 +168,8 @@ def test_a_method_with_other_seeds_is_paired_by_fold(tmp_path: Path) -> None:
     # G per fold: (1.0 + 1.4) / 2 = 1.2 and (2.0 + 2.4) / 2 = 2.2, mean 1.7; the ensemble 1.1
     # and 2.1, mean 1.6: 1.6 / 1.7 − 1 = −5.9 %, better in both folds
     row = (
-        "| SafeCast (ensemble of 2 seeds) | 1.600 | -5.9 % | 0/2 | < 0.001 | fold (seeds averaged) |"
+        "| SafeCast (ensemble of 2 seeds) | 1.600 | -5.9 % | 0/2 | < 0.001 "
+        "| fold (seeds averaged) |"
     )
     assert row in text
 
