@@ -47,7 +47,7 @@ def test_toy_matrix_writes_the_table(tmp_path: Path, cache: Path) -> None:
     assert [r.split(" | ")[0] for r in rows] == ["| 1", "| 2", "| 3", "| 4", "| 5"]
     assert " ± " in rows[0] and " %)" in rows[0]
     assert any(line.startswith("| AVG |") for line in table)
-    assert "seeds, p = " in table[table.index(next(t for t in table if "paired" in t))]
+    assert "seeds, p " in table[table.index(next(t for t in table if "paired" in t))]
     csv = (root / "ablation.csv").read_text().splitlines()
     assert csv[0].startswith("method,label,metric,mean,std,n_seeds")
     assert len(csv) == 1 + 2 * 6
@@ -163,7 +163,9 @@ def test_seed_statistics_and_the_paired_verdict() -> None:
     assert steady.worse_seeds == 3 and steady.holds
     assert noisy.worse_seeds == 2 and not noisy.holds
     text = markdown(names, table, cv, "G")
-    assert "1.100 ± 0.100" in text and "worse in 3/3 seeds, p = 0.0" in text and ": worse |" in text
+    assert (
+        "1.100 ± 0.100" in text and "worse in 3/3 seeds, p < 0.001" in text and ": worse |" in text
+    )
     assert "worse in 2/3 seeds" in text and ": within seed noise" in text
     assert Cell("G", 2).name == "G-seed2"
 

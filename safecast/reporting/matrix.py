@@ -159,7 +159,8 @@ def markdown(
             p = p_text(s.p_value)
             better = s.delta_pct is not None and s.delta_pct < 0
             word = ("better" if better else "worse") if s.holds else "within seed noise"
-            verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p = {p}: {word}")
+            p = p if p.startswith("<") else f"= {p}"
+            verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p {p}: {word}")
     verdict.append("")
     lines.append("| " + " | ".join(verdict) + " |")
     seeds = sorted({seed for rows in table.values() for seed in rows[key].values})
