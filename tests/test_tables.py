@@ -15,6 +15,7 @@ from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import claims, published
 from safecast.reporting.matrix import Summary, compare
+from safecast.reporting.records import finished_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -374,8 +375,9 @@ def test_horizon_changes_are_ratios_of_the_fold_means(tmp_path: Path) -> None:
         for fold, (one, two) in enumerate(folds):
             model = {"rmse_1s": one, "rmse_2s": two, "rmse_avg": (one + two) / 2}
             _cell(records / method / "seed0" / f"fold{fold}", model, model, "c0ffee")
-    changes = claims.horizon_changes(records, published.matrix_cells(records), "C", "G")
+    done = finished_cells(records, published.matrix_cells(records))
+    changes = claims.horizon_changes(done, "C", "G")
     assert list(changes) == ["1", "2"]
     assert changes["1"] == pytest.approx(100 * (4.4 / 4.0 - 1))
     assert changes["2"] == pytest.approx(100 * (7.0 / 6.0 - 1))
-    assert claims.horizon_changes(records, published.matrix_cells(records), "D", "G") == {}
+    assert claims.horizon_changes(done, "D", "G") == {}

@@ -18,7 +18,6 @@ paired differences, the interval of the same test as the verdicts' p), and words
 from __future__ import annotations
 
 import math
-import re
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,6 +27,7 @@ from scipy import stats
 
 from safecast.reporting.matrix import (
     KFOLD_REFERENCES,
+    RMSE_HORIZON,
     Summary,
     compare,
     fold_seed_values,
@@ -39,7 +39,6 @@ from safecast.reporting.matrix import (
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
 CONFIDENCE = 0.95
-_HORIZON = re.compile(r"rmse_([0-9.]+)s")
 
 
 def _pct(value: float) -> str:
@@ -151,16 +150,17 @@ def verdict(summary: Summary, bounds: tuple[float, float] | None, paper: float |
 
 
 def horizon_changes(
-    root: Path, cells: Sequence[Cell], method: str, reference: str
+    done: Sequence[tuple[Cell, dict[str, Any]]], method: str, reference: str
 ) -> dict[str, float]:
     """The change in per cent of ``method``'s RMSE at each recorded horizon against
-    ``reference``'s (``{"1": …, "2": …}`` in seconds): the ratio of their means over the folds
-    both finished (seeds averaged), as the paired change of the primary metric is taken."""
+    ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done``
+    (``records.finished_cells``): the ratio of their means over the folds both finished (seeds
+    averaged), as the paired change of the primary metric is taken."""
     runs: dict[str, dict[int, dict[str, list[float]]]] = {}
-    for cell, record in finished_cells(root, cells):
+    for cell, record in done:
         by_fold = runs.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
         for name, value in record["model"].items():
-            if (match := _HORIZON.fullmatch(name)) is not None:
+            if (match := RMSE_HORIZON.match(name)) is not None:
                 by_fold.setdefault(match.group(1), []).append(float(value))
     ours, theirs = runs.get(method, {}), runs.get(reference, {})
     folds = sorted(set(ours) & set(theirs))
@@ -185,9 +185,8 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
     key, values = fold_seed_values(root, cells)
     folds = max((c.folds or 1) for c in cells)
-    changes = {
-        c["method"]: horizon_changes(root, cells, c["method"], reference) for c in spec["claims"]
-    }
+    done = finished_cells(root, cells)
+    changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
     lines = [
         f"| Method | the paper's claim | paper: Δ at {horizons} s | paper: Δ of the mean | "

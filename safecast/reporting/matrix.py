@@ -24,7 +24,8 @@ from scipy import stats
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
 ALPHA = 0.05
-_RMSE = re.compile(r"^rmse_(\d+(?:\.\d+)?)s$")
+RMSE_HORIZON = re.compile(r"^rmse_(\d+(?:\.\d+)?)s$")
+"""A metric name of the RMSE at one horizon; its group is the horizon in seconds."""
 
 
 @dataclass
@@ -58,7 +59,7 @@ class Summary:
 
 def metric_names(results: dict[str, float]) -> list[str]:
     """RMSE per horizon (in order), ``rmse_avg``, then WSADE/WSFDE when present."""
-    horizons = sorted((float(m.group(1)), k) for k in results if (m := _RMSE.match(k)))
+    horizons = sorted((float(m.group(1)), k) for k in results if (m := RMSE_HORIZON.match(k)))
     names = [k for _, k in horizons] + ["rmse_avg"]
     return names + [k for k in ("wsade", "wsfde") if k in results]
 
@@ -124,7 +125,7 @@ def primary_metric(metrics: Collection[str]) -> str:
 
 def metric_label(name: str) -> str:
     """Table heading of a metric: the horizon in seconds, AVG, WSADE or WSFDE."""
-    match = _RMSE.match(name)
+    match = RMSE_HORIZON.match(name)
     if match:
         return f"{float(match.group(1)):g}"
     return {"rmse_avg": "AVG", "wsade": "WSADE", "wsfde": "WSFDE"}[name]
@@ -157,10 +158,10 @@ def markdown(
             verdict.append("reference")
         else:
             p = p_text(s.p_value)
+            relation = p if p.startswith("<") else f"= {p}"
             better = s.delta_pct is not None and s.delta_pct < 0
             word = ("better" if better else "worse") if s.holds else "within seed noise"
-            p = p if p.startswith("<") else f"= {p}"
-            verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p {p}: {word}")
+            verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p {relation}: {word}")
     verdict.append("")
     lines.append("| " + " | ".join(verdict) + " |")
     seeds = sorted({seed for rows in table.values() for seed in rows[key].values})
@@ -260,7 +261,7 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    horizons = [n for n in names if _RMSE.match(n)]
+    horizons = [n for n in names if RMSE_HORIZON.match(n)]
     x = [float(metric_label(n)) for n in horizons]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
     for method, rows in table.items():
@@ -348,7 +349,7 @@ def _kfold_label(name: str) -> str:
         return name.upper()
     if name.startswith(("ade_", "fde_")):
         return f"{name[:3].upper()} {name[4:]}"
-    if _RMSE.match(name):
+    if RMSE_HORIZON.match(name):
         return f"RMSE {metric_label(name)} s"
     return metric_label(name)
 

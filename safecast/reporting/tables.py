@@ -115,9 +115,11 @@ def parameters_markdown(paper_k: Mapping[str, float]) -> str:
     for block in blocks:
         row = " | ".join(f"{c[block]:,}" if block in c else "—" for c in counts.values())
         lines.append(f"| {BLOCK_LABELS.get(block, block)} | {row} |")
+    changes = {v: f"{c['total'] / (1000 * paper_k[v]) - 1:+.1%}" for v, c in counts.items()}
     totals = [
         f"**{c['total']:,}** (paper {paper_k[v]:g} K, "
-        f"{c['total'] / (1000 * paper_k[v]) - 1:+.1%})".replace("%", " %").replace("-", "−")
+        + changes[v].replace("%", " %").replace("-", "−")
+        + ")"
         for v, c in counts.items()
     ]
     return "\n".join([*lines, f"| **total** | {' | '.join(totals)} |"]) + "\n"
