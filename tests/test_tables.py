@@ -381,3 +381,35 @@ def test_horizon_changes_are_ratios_of_the_fold_means(tmp_path: Path) -> None:
     assert changes["1"] == pytest.approx(100 * (4.4 / 4.0 - 1))
     assert changes["2"] == pytest.approx(100 * (7.0 / 6.0 - 1))
     assert claims.horizon_changes(done, "D", "G") == {}
+
+
+def test_the_variant_table_sets_each_verdict_beside_the_other_matrix(tmp_path: Path) -> None:
+    """D is worse than G on every fold with the option and level without it: its verdict changes;
+    G without the option is judged against G on the folds both finished."""
+    values = {
+        "with": {"G": (1.0, 2.0, 3.0), "D": (1.2, 2.3, 3.4), "F": (1.0, 2.0, 3.0)},
+        "without": {"G_no_anchor": (1.1, 2.2, 3.3), "D_no_anchor": (1.1, 2.3, 3.1)},
+    }
+    for name, methods in values.items():
+        records = tmp_path / "docs" / "results" / name
+        records.mkdir(parents=True)
+        spec = {"methods": list(methods), "seeds": [0], "folds": 3}
+        (records / "matrix.json").write_text(json.dumps(spec))
+        for method, by_fold in methods.items():
+            for fold, value in enumerate(by_fold):
+                model = {"wsade": value, "wsfde": value}
+                cell = records / method / "seed0" / f"fold{fold}"
+                _cell(cell, model, {"wsade": 5.0, "wsfde": 5.0}, name)
+    marker = "variant docs/results/with,docs/results/without reference=G suffix=_no_anchor"
+    text = _rendered(tmp_path, "README.md", marker)
+    d_row = next(line for line in text.splitlines() if line.startswith("| Method D |"))
+    columns = d_row.strip("| ").split(" | ")
+    assert columns[1:4] == ["0, 1, 2", "+15.0 %", "3/3"] and columns[5] == "worse"
+    assert columns[6:8] == ["-1.5 %", "1/3"] and columns[9:] == ["within noise", "yes"]
+    assert "| Method F |" not in text  # no F_no_anchor to set beside it
+    assert "Method G, no CV anchor against Method G on fold(s) 0, 1, 2: +10.0 %" in text
+    assert "(per fold +10.0 %, +10.0 %, +10.0 %), worse on 3/3" in text
+    assert "`docs/results/with`, 9 of 9 cells" in text and "`docs/results/without`, 6 of 6" in text
+    assert published.refresh(tmp_path, check=True) == []
+    with pytest.raises(ConfigError, match="suffix="):
+        published.render(tmp_path, "variant", "docs/results/with,docs/results/without", {})

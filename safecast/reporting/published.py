@@ -17,9 +17,11 @@ cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the paper's 
 ``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
 per result, each from another record folder; its source is a JSON list of rows, see
 :func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
-comma-separated list of record folders, see :func:`budget`) and ``params`` (parameters per
+comma-separated list of record folders, see :func:`budget`), ``params`` (parameters per
 block counted from the code, the totals beside the paper's; its source is a JSON file of the
-paper's counts). A record folder holds
+paper's counts) and ``variant`` (two matrices that differ by one option, each method's verdict
+against ``reference=`` in both; the second's methods are named with ``suffix=``, see
+:mod:`safecast.reporting.variants`). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
 ``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
 (:func:`collect` copies them). Each table ends with a line naming its records and the code
@@ -59,6 +61,7 @@ from safecast.reporting.tables import (
     rmse_markdown,
     safety_markdown,
 )
+from safecast.reporting.variants import variant_markdown
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
@@ -70,7 +73,8 @@ HAND_COPIED = "<!-- hand-copied:"
 NUMBER = re.compile(r"\d\.\d|\d ?%")
 """What makes a table one of results: a decimal or a percentage in it."""
 KINDS = (
-    "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params"
+    "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params",
+    "variant",
 )  # fmt: skip
 
 
@@ -110,6 +114,12 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         return headline(repo, source)
     if kind == "budget":
         return budget(repo, source)
+    if kind == "variant":
+        if "suffix" not in options:
+            raise ConfigError(
+                f"table variant {source}: expected suffix=<the variant's method suffix>"
+            )
+        return variant(repo, source, options.get("reference", "G"), options["suffix"])
     if kind == "paper":
         return paper_markdown(_json(folder))
     if kind == "params":
@@ -295,6 +305,25 @@ def budget(repo: Path, source: str) -> str:
         + "; ".join(n.removeprefix("Records: ") for n in notes)
         + ".\n"
     )
+
+
+def variant(repo: Path, source: str, reference: str, suffix: str) -> str:
+    """Two matrices that differ by one option (``source``: their record folders, comma-separated;
+    the second's methods carry ``suffix``), each method's verdict against ``reference`` in both
+    (:func:`variants.variant_markdown`), and both folders' records."""
+    names = source.split(",")
+    if len(names) != 2:
+        raise ConfigError(f"table variant {source}: expected two record folders, comma-separated")
+    matrices, notes = [], []
+    for name in names:
+        folder = repo / name
+        if not folder.is_dir():
+            raise ConfigError(f"table variant {source}: no record folder {folder}")
+        cells = matrix_cells(folder)
+        matrices.append((folder, cells))
+        notes.append(_records_note(name, _finished(folder, cells), len(cells)).rstrip(".\n"))
+    text = variant_markdown(matrices[0], matrices[1], reference, suffix)
+    return text + "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
 
 
 def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], key: str, metric: str) -> str:

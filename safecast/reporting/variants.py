@@ -1,0 +1,105 @@
+"""Whether one option changes an ablation's verdicts: the paired verdicts of a matrix beside
+those of a second matrix that differs from it by that option alone, its methods named with a
+suffix (e.g. ``D`` and ``G`` beside ``D_no_anchor`` and ``G_no_anchor``).
+
+Each method is judged against the reference inside its own matrix, on the folds where all four
+cells (the method and the reference, in both matrices) finished, as :func:`matrix.kfold_verdicts`
+judges them: Δ of the means, worse pairs, the paired t-test's p, and "worse", "better" or
+"within noise" (:class:`matrix.Summary`). The verdict changes when those words differ.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from safecast.reporting.matrix import (
+    Summary,
+    compare,
+    fold_seed_values,
+    metric_label,
+    p_text,
+    paired,
+)
+from safecast.reporting.records import METHODS, Cell
+
+Values = dict[str, dict[int, dict[int, float]]]
+"""``{method: {fold: {seed: value}}}`` of a matrix's primary metric (``fold_seed_values``)."""
+
+
+def _judged(ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]) -> Summary:
+    """``ours`` compared with ``theirs`` over their paired (fold, seed) values."""
+    mine, reference, _ = paired(ours, theirs)
+    summary = Summary(mine)
+    compare(summary, Summary(reference))
+    return summary
+
+
+def _word(summary: Summary) -> str:
+    better = summary.delta_pct is not None and summary.delta_pct < 0
+    return ("better" if better else "worse") if summary.holds else "within noise"
+
+
+def _columns(summary: Summary) -> list[str]:
+    delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
+    pairs = f"{summary.worse_seeds}/{summary.paired_seeds}"
+    return [delta, pairs, p_text(summary.p_value), _word(summary)]
+
+
+def _on(folds: Sequence[int], values: dict[int, dict[int, float]]) -> dict[int, dict[int, float]]:
+    return {f: values[f] for f in folds}
+
+
+def variant_markdown(
+    base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
+    reference: str, suffix: str,
+) -> str:  # fmt: skip
+    """The table of the module docstring for the matrices ``base`` and ``variant`` (each its
+    root and cells), every method of ``base`` with a ``<method><suffix>`` in ``variant``; then
+    the variant's reference against the base's on the folds both finished."""
+    key, ours = fold_seed_values(*base)
+    _, theirs = fold_seed_values(*variant)
+    twin = reference + suffix
+    if reference not in ours or twin not in theirs:
+        return f"No fold has both {reference} and {twin} finished yet.\n"
+    label, twin_label = METHODS[reference].label, METHODS[twin].label
+    metric = metric_label(key)
+    lines = [
+        f"| Method | folds | Δ vs {label} | worse | p | verdict "
+        f"| Δ vs {twin_label} | worse | p | verdict | verdict changes |",
+        "|---|---|---:|---:|---:|---|---:|---:|---:|---|---|",
+    ]
+    for method in ours:
+        if method == reference or method + suffix not in theirs:
+            continue
+        folds = sorted(
+            set(ours[method]) & set(ours[reference])
+            & set(theirs[method + suffix]) & set(theirs[twin])
+        )  # fmt: skip
+        if not folds:
+            continue
+        with_option = _judged(_on(folds, ours[method]), _on(folds, ours[reference]))
+        without = _judged(_on(folds, theirs[method + suffix]), _on(folds, theirs[twin]))
+        changes = "yes" if _word(with_option) != _word(without) else "no"
+        lines.append(
+            f"| {METHODS[method].label} | {', '.join(map(str, folds))} | "
+            + " | ".join([*_columns(with_option), *_columns(without), changes])
+            + " |"
+        )
+    folds = sorted(set(ours[reference]) & set(theirs[twin]))
+    note = f"\n\nPaired {metric} changes; each verdict inside its own matrix, on the folds listed."
+    if not folds:
+        return "\n".join(lines) + note + "\n"
+    own = _judged(_on(folds, theirs[twin]), _on(folds, ours[reference]))
+    per_fold = ", ".join(
+        f"{100 * (theirs[twin][f][s] / ours[reference][f][s] - 1):+.1f} %"
+        for f in folds
+        for s in sorted(set(theirs[twin][f]) & set(ours[reference][f]))
+    )
+    delta, pairs, p, word = _columns(own)
+    return (
+        "\n".join(lines)
+        + note
+        + f" {twin_label} against {label} on fold(s) {', '.join(map(str, folds))}: {delta}"
+        + f" (per fold {per_fold}), worse on {pairs}, p {p}: {word}.\n"
+    )
