@@ -411,5 +411,23 @@ def test_the_variant_table_sets_each_verdict_beside_the_other_matrix(tmp_path: P
     assert "(per fold +10.0 %, +10.0 %, +10.0 %), worse on 3/3" in text
     assert "`docs/results/with`, 9 of 9 cells" in text and "`docs/results/without`, 6 of 6" in text
     assert published.refresh(tmp_path, check=True) == []
-    with pytest.raises(ConfigError, match="suffix="):
-        published.render(tmp_path, "variant", "docs/results/with,docs/results/without", {})
+
+
+def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> None:
+    """Methods named alike in both matrices: the second's column is named by the options of its
+    command that the first's lacks, the cell-choosing ones left out."""
+    base = ["--config", "x.yaml", "--methods", "G,D", "--root", "a"]
+    variant = ["--config", "x.yaml", "--fold_subset", "0", "--model.model.cv_anchor", "false"]
+    for name, argv, d in (("a", base, (1.2, 2.3)), ("b", [*variant, "--methods", "G,D"], (1, 2))):
+        records = tmp_path / "docs" / "results" / name
+        records.mkdir(parents=True)
+        spec = {"argv": argv, "methods": ["G", "D"], "seeds": [0], "folds": 2}
+        (records / "matrix.json").write_text(json.dumps(spec))
+        for method, values in (("G", (1.0, 2.0)), ("D", d)):
+            for fold, value in enumerate(values):
+                cell = records / method / "seed0" / f"fold{fold}"
+                _cell(cell, {"wsade": value}, {"wsade": 5.0}, name)
+    text = _rendered(tmp_path, "README.md", "variant docs/results/a,docs/results/b")
+    assert "| Δ vs Method G with `--model.model.cv_anchor false` |" in text
+    assert "| Method D | 0, 1 | +16.7 % | 2/2 |" in text and "| +0.0 % | 0/2 | n/a |" in text
+    assert "Method G with `--model.model.cv_anchor false` against Method G" in text

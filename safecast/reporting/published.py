@@ -20,8 +20,8 @@ per result, each from another record folder; its source is a JSON list of rows, 
 comma-separated list of record folders, see :func:`budget`), ``params`` (parameters per
 block counted from the code, the totals beside the paper's; its source is a JSON file of the
 paper's counts) and ``variant`` (two matrices that differ by one option, each method's verdict
-against ``reference=`` in both; the second's methods are named with ``suffix=``, see
-:mod:`safecast.reporting.variants`). A record folder holds
+against ``reference=`` in both; the second differs by options on its command, or its methods
+are named with ``suffix=``, see :mod:`safecast.reporting.variants`). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
 ``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
 (:func:`collect` copies them). Each table ends with a line naming its records and the code
@@ -115,11 +115,7 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     if kind == "budget":
         return budget(repo, source)
     if kind == "variant":
-        if "suffix" not in options:
-            raise ConfigError(
-                f"table variant {source}: expected suffix=<the variant's method suffix>"
-            )
-        return variant(repo, source, options.get("reference", "G"), options["suffix"])
+        return variant(repo, source, options.get("reference", "G"), options.get("suffix", ""))
     if kind == "paper":
         return paper_markdown(_json(folder))
     if kind == "params":

@@ -1,6 +1,8 @@
 """Whether one option changes an ablation's verdicts: the paired verdicts of a matrix beside
-those of a second matrix that differs from it by that option alone, its methods named with a
-suffix (e.g. ``D`` and ``G`` beside ``D_no_anchor`` and ``G_no_anchor``).
+those of a second matrix that differs from it by that option alone: given on its command (e.g.
+``--model.model.cv_anchor false``; the table names the options of the second matrix's
+``matrix.json`` that the first's lacks), or in its methods, named with a suffix (``D`` and
+``G`` beside ``D_no_anchor`` and ``G_no_anchor``).
 
 Each method is judged against the reference inside its own matrix, on the folds where all four
 cells (the method and the reference, in both matrices) finished, as :func:`matrix.kfold_verdicts`
@@ -10,6 +12,7 @@ judges them: Δ of the means, worse pairs, the paired t-test's p, and "worse", "
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -46,13 +49,36 @@ def _columns(summary: Summary) -> list[str]:
     return [delta, pairs, p_text(summary.p_value), _word(summary)]
 
 
+MATRIX_ONLY = ("--root", "--methods", "--seeds", "--fold_subset", "--folds", "--rerun")
+"""Options of a matrix's command that choose its cells, not how each cell trains."""
+
+
+def _options(root: Path) -> dict[str, str]:
+    """``--option value`` pairs of the command in ``root/matrix.json`` (a flag alone: "")."""
+    path = root / "matrix.json"
+    argv = json.loads(path.read_text()).get("argv", []) if path.is_file() else []
+    options: dict[str, str] = {}
+    for i, token in enumerate(argv):
+        if token.startswith("--"):
+            following = argv[i + 1] if i + 1 < len(argv) else ""
+            options[token] = "" if following.startswith("--") else following
+    return {k: v for k, v in options.items() if k not in MATRIX_ONLY}
+
+
+def option_difference(base: Path, variant: Path) -> str:
+    """The options of ``variant``'s command that ``base``'s lacks or sets otherwise, as typed
+    (``--model.model.cv_anchor false``); empty when they train alike."""
+    ours, theirs = _options(base), _options(variant)
+    return " ".join(f"{k} {v}".strip() for k, v in theirs.items() if k not in ours or ours[k] != v)
+
+
 def _on(folds: Sequence[int], values: dict[int, dict[int, float]]) -> dict[int, dict[int, float]]:
     return {f: values[f] for f in folds}
 
 
 def variant_markdown(
     base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
-    reference: str, suffix: str,
+    reference: str, suffix: str = "",
 ) -> str:  # fmt: skip
     """The table of the module docstring for the matrices ``base`` and ``variant`` (each its
     root and cells), every method of ``base`` with a ``<method><suffix>`` in ``variant``; then
@@ -63,6 +89,9 @@ def variant_markdown(
     if reference not in ours or twin not in theirs:
         return f"No fold has both {reference} and {twin} finished yet.\n"
     label, twin_label = METHODS[reference].label, METHODS[twin].label
+    difference = option_difference(base[0], variant[0])
+    if difference:
+        twin_label += f" with `{difference}`"
     metric = metric_label(key)
     lines = [
         f"| Method | folds | Δ vs {label} | worse | p | verdict "
