@@ -56,6 +56,12 @@ class Summary:
         steady = self.worse_seeds in (0, self.paired_seeds) and self.paired_seeds > 1
         return steady and self.p_value is not None and self.p_value < ALPHA
 
+    def verdict(self, noise: str = "within noise") -> str:
+        """ "better" or "worse" where the change :attr:`holds`, else ``noise``."""
+        if not self.holds:
+            return noise
+        return "better" if self.delta_pct is not None and self.delta_pct < 0 else "worse"
+
 
 def metric_names(results: dict[str, float]) -> list[str]:
     """RMSE per horizon (in order), ``rmse_avg``, then WSADE/WSFDE when present."""
@@ -159,8 +165,7 @@ def markdown(
         else:
             p = p_text(s.p_value)
             relation = p if p.startswith("<") else f"= {p}"
-            better = s.delta_pct is not None and s.delta_pct < 0
-            word = ("better" if better else "worse") if s.holds else "within seed noise"
+            word = s.verdict("within seed noise")
             verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p {relation}: {word}")
     verdict.append("")
     lines.append("| " + " | ".join(verdict) + " |")
@@ -378,12 +383,10 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
             continue
         compare(summary, ref)
         p = p_text(summary.p_value)
-        better = summary.delta_pct is not None and summary.delta_pct < 0
-        word = ("better" if better else "worse") if summary.holds else "within noise"
         delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
         lines.append(
             f"| {METHODS[method].label} | {summary.mean:.3f} | {delta} | "
-            f"{summary.worse_seeds}/{summary.paired_seeds} | {p} | {by} | {word} |"
+            f"{summary.worse_seeds}/{summary.paired_seeds} | {p} | {by} | {summary.verdict()} |"
         )
     return "\n".join(lines) + "\n"
 

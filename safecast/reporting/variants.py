@@ -7,7 +7,7 @@ those of a second matrix that differs from it by that option alone: given on its
 Each method is judged against the reference inside its own matrix, on the folds where all four
 cells (the method and the reference, in both matrices) finished, as :func:`matrix.kfold_verdicts`
 judges them: Δ of the means, worse pairs, the paired t-test's p, and "worse", "better" or
-"within noise" (:class:`matrix.Summary`). The verdict changes when those words differ.
+"within noise" (:meth:`matrix.Summary.verdict`). The verdict changes when those words differ.
 """
 
 from __future__ import annotations
@@ -38,15 +38,10 @@ def _judged(ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float
     return summary
 
 
-def _word(summary: Summary) -> str:
-    better = summary.delta_pct is not None and summary.delta_pct < 0
-    return ("better" if better else "worse") if summary.holds else "within noise"
-
-
 def _columns(summary: Summary) -> list[str]:
     delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
     pairs = f"{summary.worse_seeds}/{summary.paired_seeds}"
-    return [delta, pairs, p_text(summary.p_value), _word(summary)]
+    return [delta, pairs, p_text(summary.p_value), summary.verdict()]
 
 
 MATRIX_ONLY = ("--root", "--methods", "--seeds", "--fold_subset", "--folds", "--rerun")
@@ -109,7 +104,7 @@ def variant_markdown(
             continue
         with_option = _judged(_on(folds, ours[method]), _on(folds, ours[reference]))
         without = _judged(_on(folds, theirs[method + suffix]), _on(folds, theirs[twin]))
-        changes = "yes" if _word(with_option) != _word(without) else "no"
+        changes = "yes" if with_option.verdict() != without.verdict() else "no"
         lines.append(
             f"| {METHODS[method].label} | {', '.join(map(str, folds))} | "
             + " | ".join([*_columns(with_option), *_columns(without), changes])
