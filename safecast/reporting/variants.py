@@ -110,6 +110,8 @@ def variant_markdown(
             + " | ".join([*_columns(with_option), *_columns(without), changes])
             + " |"
         )
+    if len(lines) == 2:
+        lines = [f"No method has its four cells finished on one fold yet (with {reference})."]
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     note = f"\n\nPaired {metric} changes; each verdict inside its own matrix, on the folds listed."
     if not folds:
