@@ -431,7 +431,14 @@ def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> 
     assert "| Δ vs Method G with `--model.model.cv_anchor false` |" in text
     assert "| Method D | 0, 1 | +16.7 % | 2/2 |" in text and "| +0.0 % | 0/2 | n/a |" in text
     assert "Method G with `--model.model.cv_anchor false` against Method G" in text
-    shutil.rmtree(tmp_path / "docs" / "results" / "b" / "D")
+    shutil.rmtree(tmp_path / "docs" / "results" / "a" / "D" / "seed0" / "fold0")
+    shutil.rmtree(tmp_path / "docs" / "results" / "b" / "D" / "seed0" / "fold1")
     text = _rendered(tmp_path, "README.md", "variant docs/results/a,docs/results/b")
     assert "No method has its four cells finished on one fold yet (with G)." in text
     assert "| Method |" not in text and "against Method G on fold(s) 0, 1: +0.0 %" in text
+    shutil.rmtree(tmp_path / "docs" / "results" / "b" / "D")
+    (tmp_path / "docs" / "results" / "b" / "matrix.json").write_text(
+        json.dumps({"argv": variant, "methods": ["G"], "seeds": [0], "folds": 2})
+    )
+    text = _rendered(tmp_path, "README.md", "variant docs/results/a,docs/results/b")
+    assert "No method" not in text and "Paired WSADE change. Method G with `--model" in text

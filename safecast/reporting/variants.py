@@ -93,9 +93,8 @@ def variant_markdown(
         f"| Δ vs {twin_label} | worse | p | verdict | verdict changes |",
         "|---|---|---:|---:|---:|---|---:|---:|---:|---|---|",
     ]
-    for method in ours:
-        if method == reference or method + suffix not in theirs:
-            continue
+    methods = [m for m in ours if m != reference and m + suffix in theirs]
+    for method in methods:
         folds = sorted(
             set(ours[method]) & set(ours[reference])
             & set(theirs[method + suffix]) & set(theirs[twin])
@@ -110,10 +109,12 @@ def variant_markdown(
             + " | ".join([*_columns(with_option), *_columns(without), changes])
             + " |"
         )
-    if len(lines) == 2:
+    note = f"\n\nPaired {metric} changes; each verdict inside its own matrix, on the folds listed."
+    if not methods:  # the variant ran the reference alone
+        lines, note = [], f"Paired {metric} change."
+    elif len(lines) == 2:
         lines = [f"No method has its four cells finished on one fold yet (with {reference})."]
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
-    note = f"\n\nPaired {metric} changes; each verdict inside its own matrix, on the folds listed."
     if not folds:
         return "\n".join(lines) + note + "\n"
     own = _judged(_on(folds, theirs[twin]), _on(folds, ours[reference]))
