@@ -29,11 +29,10 @@ from safecast.reporting.matrix import (
     KFOLD_REFERENCES,
     RMSE_HORIZON,
     Summary,
-    compare,
     fold_seed_values,
     metric_label,
     p_text,
-    paired,
+    paired_summary,
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
@@ -206,10 +205,8 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
             paper, steps = None, "—"
         summary, bounds = Summary({}), None
         if method in values and reference in values:
-            ours, theirs, _ = paired(values[method], values[reference])
-            summary = Summary(ours)
-            compare(summary, Summary(theirs))
-            bounds = interval(ours, theirs)
+            summary, against, _ = paired_summary(values[method], values[reference])
+            bounds = interval(summary.values, against.values)
         words = verdict(summary, bounds, paper)
         if 0 < summary.paired_seeds < folds:
             words += f" ({summary.paired_seeds} of {folds} folds)"

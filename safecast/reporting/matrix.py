@@ -376,12 +376,11 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
         "|---|---:|---:|---:|---:|---|---|",
     ]
     for method, folds in values.items():
-        ours, theirs, by = paired(folds, values[reference])
-        summary, ref = Summary(ours), Summary(theirs)
         if method == reference:
-            lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
+            mean = Summary(paired(folds, folds)[0]).mean
+            lines.append(f"| {METHODS[method].label} | {mean:.3f} | | | | | reference |")
             continue
-        compare(summary, ref)
+        summary, _, by = paired_summary(folds, values[reference])
         p = p_text(summary.p_value)
         delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
         lines.append(
@@ -403,6 +402,18 @@ def fold_seed_values(
         by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
         by_fold[cell.seed] = float(results["model"][key])
     return key, values
+
+
+def paired_summary(
+    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]
+) -> tuple[Summary, Summary, str]:
+    """``ours`` compared with ``theirs`` (``{fold: {seed: value}}`` each) over their pairs
+    (:func:`paired`): our :class:`Summary` with its change filled in, theirs, and how they
+    pair."""
+    mine, reference, by = paired(ours, theirs)
+    summary, against = Summary(mine), Summary(reference)
+    compare(summary, against)
+    return summary, against, by
 
 
 def paired(

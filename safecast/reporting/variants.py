@@ -18,24 +18,12 @@ from pathlib import Path
 
 from safecast.reporting.matrix import (
     Summary,
-    compare,
     fold_seed_values,
     metric_label,
     p_text,
-    paired,
+    paired_summary,
 )
 from safecast.reporting.records import METHODS, Cell
-
-Values = dict[str, dict[int, dict[int, float]]]
-"""``{method: {fold: {seed: value}}}`` of a matrix's primary metric (``fold_seed_values``)."""
-
-
-def _judged(ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]) -> Summary:
-    """``ours`` compared with ``theirs`` over their paired (fold, seed) values."""
-    mine, reference, _ = paired(ours, theirs)
-    summary = Summary(mine)
-    compare(summary, Summary(reference))
-    return summary
 
 
 def _columns(summary: Summary) -> list[str]:
@@ -67,8 +55,11 @@ def option_difference(base: Path, variant: Path) -> str:
     return " ".join(f"{k} {v}".strip() for k, v in theirs.items() if k not in ours or ours[k] != v)
 
 
-def _on(folds: Sequence[int], values: dict[int, dict[int, float]]) -> dict[int, dict[int, float]]:
-    return {f: values[f] for f in folds}
+def _judged(
+    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], folds: Sequence[int]
+) -> Summary:
+    """``ours`` against ``theirs`` (``{fold: {seed: value}}``) on ``folds`` only."""
+    return paired_summary({f: ours[f] for f in folds}, {f: theirs[f] for f in folds})[0]
 
 
 def variant_markdown(
@@ -101,8 +92,8 @@ def variant_markdown(
         )  # fmt: skip
         if not folds:
             continue
-        with_option = _judged(_on(folds, ours[method]), _on(folds, ours[reference]))
-        without = _judged(_on(folds, theirs[method + suffix]), _on(folds, theirs[twin]))
+        with_option = _judged(ours[method], ours[reference], folds)
+        without = _judged(theirs[method + suffix], theirs[twin], folds)
         changes = "yes" if with_option.verdict() != without.verdict() else "no"
         lines.append(
             f"| {METHODS[method].label} | {', '.join(map(str, folds))} | "
@@ -117,7 +108,7 @@ def variant_markdown(
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     if not folds:
         return "\n".join(lines) + note + "\n"
-    own = _judged(_on(folds, theirs[twin]), _on(folds, ours[reference]))
+    own = _judged(theirs[twin], ours[reference], folds)
     per_fold = ", ".join(
         f"{100 * (theirs[twin][f][s] / ours[reference][f][s] - 1):+.1f} %"
         for f in folds
