@@ -414,8 +414,8 @@ def test_the_variant_table_sets_each_verdict_beside_the_other_matrix(tmp_path: P
 
 
 def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> None:
-    """Methods named alike in both matrices: the second's column is named by the options of its
-    command that the first's lacks, the cell-choosing ones left out."""
+    """Methods named alike in both matrices: the second's column is named by the options whose
+    recorded values differ between the two matrices' reference cells on one fold."""
     base = ["--config", "x.yaml", "--methods", "G,D", "--root", "a"]
     variant = ["--config", "x.yaml", "--fold_subset", "0", "--model.model.cv_anchor", "false"]
     for name, argv, d in (("a", base, (1.2, 2.3)), ("b", [*variant, "--methods", "G,D"], (1, 2))):
@@ -427,6 +427,10 @@ def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> 
             for fold, value in enumerate(values):
                 cell = records / method / "seed0" / f"fold{fold}"
                 _cell(cell, {"wsade": value}, {"wsade": 5.0}, name)
+                record = json.loads((cell / "results.json").read_text())
+                options = {"data.fold": fold, "model.model.cv_anchor": name == "a"}
+                record["fingerprint"] = {"options": options}
+                (cell / "results.json").write_text(json.dumps(record))
     text = _rendered(tmp_path, "README.md", "variant docs/results/a,docs/results/b")
     assert "| Δ vs Method G with `--model.model.cv_anchor false` |" in text
     assert "| Method D | 0, 1 | +16.7 % | 2/2 |" in text and "| +0.0 % | 0/2 | n/a |" in text

@@ -1,7 +1,7 @@
 """Whether one option changes an ablation's verdicts: the paired verdicts of a matrix beside
 those of a second matrix that differs from it by that option alone: given on its command (e.g.
-``--model.model.cv_anchor false``; the table names the options of the second matrix's
-``matrix.json`` that the first's lacks), or in its methods, named with a suffix (``D`` and
+``--model.model.cv_anchor false``; the table names the options whose recorded values differ
+between the two matrices' reference cells), or in its methods, named with a suffix (``D`` and
 ``G`` beside ``D_no_anchor`` and ``G_no_anchor``).
 
 Each method is judged against the reference inside its own matrix, on the folds where all four
@@ -23,7 +23,7 @@ from safecast.reporting.matrix import (
     p_text,
     paired_summary,
 )
-from safecast.reporting.records import METHODS, Cell
+from safecast.reporting.records import METHODS, Cell, finished_cells
 
 
 def _columns(summary: Summary) -> list[str]:
@@ -32,27 +32,25 @@ def _columns(summary: Summary) -> list[str]:
     return [delta, pairs, p_text(summary.p_value), summary.verdict()]
 
 
-MATRIX_ONLY = ("--root", "--methods", "--seeds", "--fold_subset", "--folds", "--rerun")
-"""Options of a matrix's command that choose its cells, not how each cell trains."""
+def _value(value: object) -> str:
+    return json.dumps(value) if not isinstance(value, str) else value
 
 
-def _options(root: Path) -> dict[str, str]:
-    """``--option value`` pairs of the command in ``root/matrix.json`` (a flag alone: "")."""
-    path = root / "matrix.json"
-    argv = json.loads(path.read_text()).get("argv", []) if path.is_file() else []
-    options: dict[str, str] = {}
-    for i, token in enumerate(argv):
-        if token.startswith("--"):
-            following = argv[i + 1] if i + 1 < len(argv) else ""
-            options[token] = "" if following.startswith("--") else following
-    return {k: v for k, v in options.items() if k not in MATRIX_ONLY}
-
-
-def option_difference(base: Path, variant: Path) -> str:
-    """The options of ``variant``'s command that ``base``'s lacks or sets otherwise, as typed
-    (``--model.model.cv_anchor false``); empty when they train alike."""
-    ours, theirs = _options(base), _options(variant)
-    return " ".join(f"{k} {v}".strip() for k, v in theirs.items() if k not in ours or ours[k] != v)
+def option_difference(base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
+                      reference: str, twin: str) -> str:  # fmt: skip
+    """The options whose recorded value (``fingerprint`` of ``results.json``) differs between
+    the reference's cells of ``base`` and ``variant`` on the first fold and seed both finished,
+    as typed (``--model.model.cv_anchor false``); empty when none differs or none is recorded."""
+    ours = {
+        (c.fold, c.seed): r for c, r in finished_cells(base[0], base[1]) if c.method == reference
+    }
+    theirs = {(c.fold, c.seed): r for c, r in finished_cells(*variant) if c.method == twin}
+    common = sorted(set(ours) & set(theirs), key=lambda k: (k[0] or 0, k[1]))
+    if not common:
+        return ""
+    mine = (ours[common[0]].get("fingerprint") or {}).get("options", {})
+    other = (theirs[common[0]].get("fingerprint") or {}).get("options", {})
+    return " ".join(f"--{k} {_value(v)}" for k, v in other.items() if k not in mine or mine[k] != v)
 
 
 def _judged(
@@ -75,7 +73,7 @@ def variant_markdown(
     if reference not in ours or twin not in theirs:
         return f"No fold has both {reference} and {twin} finished yet.\n"
     label, twin_label = METHODS[reference].label, METHODS[twin].label
-    difference = option_difference(base[0], variant[0])
+    difference = option_difference(base, variant, reference, twin)
     if difference:
         twin_label += f" with `{difference}`"
     metric = metric_label(key)
