@@ -37,27 +37,33 @@ def repeated_input_lstm(lstm: nn.LSTM, x: Tensor, steps: int) -> Tensor:
     """``lstm(x[:, None].expand(-1, steps, -1))[0]``, ``[B, steps, H]``, for an input ``x [B, F]``
     that is the same at every step (``f_dec``'s), with ``lstm``'s own parameters.
 
-    Written out because ``nn.LSTM`` projects the input anew at every step: here ``W_ih x + b``
-    is computed once, which halves the recurrence's multiply-adds; and the four gates take one
-    sigmoid, ``tanh(g) = 2 σ(2g) − 1`` with the cell-gate rows of the weights doubled. The same
-    function within float32 rounding (``tests/test_nn.py``); SafeCast's whole forward is 14 %
-    faster with it than with the ``nn.LSTM`` call (``python -m benchmarks.bench_decoder``).
+    Written out for CPU speed (``python -m benchmarks.bench_decoder`` times SafeCast's forward
+    with it against the ``nn.LSTM`` call); the same function within float32 rounding
+    (``tests/test_nn.py``):
+
+    - ``nn.LSTM`` projects the input anew at every step; here ``W_ih x + b`` is computed once,
+      which halves the recurrence's multiply-adds.
+    - No ``tanh``: ATen's vectorised ``tanh`` costs about 4x its sigmoid per element.
+      ``tanh(z) = 2 σ(2z) − 1``, so the four gates take one sigmoid with the cell-gate rows of
+      the weights doubled; the cell state is carried doubled, ``c2 = 2c = f c2 + i (4 σ_g − 2)``,
+      so that ``tanh(c) = 2 σ(c2) − 1``; and the hidden state is carried negated,
+      ``−h = o − 2 o σ(c2)`` (one ``addcmul``), with the recurrent weights negated to match.
+    - The steps are stacked time-major (a plain copy) and negated back once.
     """
     hidden = lstm.hidden_size
     scale = torch.ones(4 * hidden, dtype=x.dtype, device=x.device)
     scale[2 * hidden : 3 * hidden] = 2.0
     inputs = F.linear(x, lstm.weight_ih_l0, lstm.bias_ih_l0 + lstm.bias_hh_l0) * scale
-    recurrent = (lstm.weight_hh_l0 * scale[:, None]).t()
-    h = c = None
+    recurrent = (lstm.weight_hh_l0 * -scale[:, None]).t()
+    minus_h = c2 = None
     outputs = []
     for _ in range(steps):
-        gates = inputs if h is None else torch.addmm(inputs, h, recurrent)
+        gates = inputs if minus_h is None else torch.addmm(inputs, minus_h, recurrent)
         i, f, g, o = gates.sigmoid().chunk(4, 1)
-        g = 2 * g - 1
-        c = i * g if c is None else torch.addcmul(f * c, i, g)
-        h = o * c.tanh()
-        outputs.append(h)
-    return torch.stack(outputs, 1)
+        c2 = (i * -2 if c2 is None else (f * c2).sub_(i, alpha=2)).addcmul_(i, g, value=4)
+        minus_h = torch.addcmul(o, o, c2.sigmoid(), value=-2)
+        outputs.append(minus_h)
+    return torch.stack(outputs).neg_().transpose(0, 1)
 
 
 class ManeuverDecoder(nn.Module):
