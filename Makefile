@@ -97,15 +97,17 @@ CHECK ?= false
 tables: $(STAMP)
 	$(BIN)/safecast tables --check $(CHECK)
 
-## The fast tier (about a minute): every test not marked slow, on 2 pytest workers.
+## The fast tier (about a minute): every test not marked slow, on 2 pytest workers; pytest's
+## JUnit report and the run's facts in outputs/tests/fast (the record of docs/testing.md's table).
 test: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -q -m "not slow" -n 2 --dist loadfile
+	WANDB_MODE=offline $(BIN)/python -m pytest -q -m "not slow" -n 2 --dist loadfile \
+		--junitxml=outputs/tests/fast/junit.xml
 
 ## Both tiers (what CI runs, several minutes): training, subprocesses, SUMO, ONNX, the browser;
-## the property tests at 100 examples; the 15 slowest tests printed.
+## the property tests at 100 examples; the 15 slowest tests printed; the record in outputs/tests/all.
 test-all: $(STAMP)
 	WANDB_MODE=offline $(BIN)/python -m pytest -q --hypothesis-profile=thorough --durations=15 \
-		-n 2 --dist loadfile
+		-n 2 --dist loadfile --junitxml=outputs/tests/all/junit.xml
 
 ## ruff check and ruff format --check (CI runs it before the tests).
 lint: $(STAMP)

@@ -2,11 +2,15 @@
 
 ``make test`` runs everything not marked ``slow`` (the marker is registered in pyproject:
 tests that train beyond a few steps, start a subprocess, simulate SUMO, export ONNX or open a
-browser); ``make test-all`` runs both tiers with the thorough Hypothesis profile.
+browser); ``make test-all`` runs both tiers with the thorough Hypothesis profile. Both write
+pytest's JUnit report, and :func:`pytest_sessionfinish` the run's facts beside it, as the
+record the ``pytest`` tables of ``docs/testing.md`` are made from.
 """
 
 from __future__ import annotations
 
+import json
+import time
 from pathlib import Path
 
 import pytest
@@ -56,3 +60,26 @@ def leaves_the_checkout_clean():
     after = _untracked(repo)
     if before is not None and after is not None:
         assert after <= before, f"tests wrote into the checkout: {sorted(after - before)}"
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """With ``--junitxml``, write ``tests.json`` beside the report: the command, the code
+    version and the machine (``safecast.reporting.suite_runs``). The controller only, under
+    xdist (whose workers write no report)."""
+    report = session.config.option.xmlpath
+    if not report or hasattr(session.config, "workerinput"):
+        return
+    from safecast.reporting.suite_runs import FACTS
+    from safecast.training.fingerprint import code_version, machine
+
+    args = [a for a in session.config.invocation_params.args if not a.startswith("--junitxml")]
+    facts = {
+        "command": " ".join(["pytest", *args]),
+        "exit_status": int(exitstatus),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "code": code_version(),
+        "machine": machine(),
+    }
+    folder = Path(report).parent
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / FACTS).write_text(json.dumps(facts, indent=1) + "\n")

@@ -19,6 +19,7 @@ from safecast.reporting.records import finished_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
+pytest_plugins = ["pytester"]
 
 
 def _cell(folder: Path, model: dict[str, float], cv: dict[str, float], commit: str) -> None:
@@ -446,3 +447,53 @@ def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> 
     )
     text = _rendered(tmp_path, "README.md", "variant docs/results/a,docs/results/b")
     assert "No method" not in text and "Paired WSADE change. Method G with `--model" in text
+
+
+def _test_run(folder: Path, times: dict[str, float], skipped: int = 0, failed: int = 0) -> None:
+    """A test-run record: pytest's JUnit layout with one case per ``times`` entry."""
+    folder.mkdir(parents=True)
+    cases = "".join(
+        f'<testcase classname="tests.test_toy" name="{name}" time="{t}" />'
+        for name, t in times.items()
+    )
+    (folder / "junit.xml").write_text(
+        '<?xml version="1.0" encoding="utf-8"?><testsuites><testsuite name="pytest" '
+        f'errors="0" failures="{failed}" skipped="{skipped}" tests="{len(times)}" '
+        f'time="{sum(times.values()) + 1:.3f}">{cases}</testsuite></testsuites>'
+    )
+    facts = {
+        "command": "pytest -q -m not slow", "date": "2026-12-24 00:00 UTC",
+        "code": {"commit": "abc123", "dirty": False},
+        "machine": {"cpu": "x86_64", "cores": 2, "torch": "2.13.0+cpu"},
+    }  # fmt: skip
+    (folder / "tests.json").write_text(json.dumps(facts))
+
+
+def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) -> None:
+    (tmp_path / "docs").mkdir()
+    _test_run(tmp_path / "runs" / "fast", {"test_a": 0.5, "test_b": 2.25, "test_c": 0.1}, skipped=1)
+    _test_run(tmp_path / "runs" / "all", {"test_a": 0.5, "test_d": 9.0}, failed=1)
+    text = _rendered(tmp_path, "docs/t.md", "pytest runs/fast,runs/all slowest=2")
+    assert "| fast | `pytest -q -m not slow` | 3 | 2 | 0 | 0 | 1 | 3.9 s |" in text
+    assert "| all | `pytest -q -m not slow` | 2 | 1 | 1 | 0 | 0 | 10.5 s |" in text
+    assert "`runs/fast` (code abc123, 2026-12-24 00:00 UTC, x86_64 with 2 cores" in text
+    slowest = text.split("| s | test |")[1]
+    assert slowest.index("test_toy::test_b") < slowest.index("test_toy::test_a")
+    assert "test_c" not in slowest and "test_d" not in slowest
+    written = published.collect(tmp_path / "runs" / "fast", tmp_path / "copy")
+    assert sorted(p.name for p in written) == ["junit.xml", "tests.json"]
+    (tmp_path / "runs" / "all" / "junit.xml").write_text("<testsuites><testsuite")
+    with pytest.raises(ConfigError, match=r"runs/all/junit.xml: not a JUnit XML report"):
+        published.refresh(tmp_path, check=True)
+
+
+def test_a_junit_run_writes_its_facts_beside_the_report(pytester: pytest.Pytester) -> None:
+    pytester.makeconftest("from tests.conftest import pytest_sessionfinish  # noqa: F401\n")
+    pytester.makepyfile("def test_one():\n    assert 1 + 1 == 2\n")
+    result = pytester.runpytest_inprocess("-p", "no:cacheprovider", "--junitxml=run/junit.xml")
+    result.assert_outcomes(passed=1)
+    facts = json.loads((pytester.path / "run" / "tests.json").read_text())
+    assert facts["command"] == "pytest -p no:cacheprovider" and facts["exit_status"] == 0
+    assert facts["machine"]["cores"] and "commit" in facts["code"]
+    table = published.render(pytester.path, "pytest", "run", {})
+    assert "| run | `pytest -p no:cacheprovider` | 1 | 1 | 0 | 0 | 0 |" in table

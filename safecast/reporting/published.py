@@ -21,15 +21,18 @@ comma-separated list of record folders, see :func:`budget`), ``params`` (paramet
 block counted from the code, the totals beside the paper's; its source is a JSON file of the
 paper's counts) and ``variant`` (two matrices that differ by one option, each method's verdict
 against ``reference=`` in both; the second differs by options on its command, or its methods
-are named with ``suffix=``, see :mod:`safecast.reporting.variants`). A record folder holds
+are named with ``suffix=``, see :mod:`safecast.reporting.variants`) and ``pytest`` (the test
+suite's runs, one row per folder, ``slowest=N`` adds the first one's slowest tests; see
+:mod:`safecast.reporting.suite_runs`). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
-``<method>/seed<k>[/fold<f>]/results.json``, or a run's ``results.json`` and ``run.json``
-(:func:`collect` copies them). Each table ends with a line naming its records and the code
-commits they come from. ``safecast tables`` rewrites every table; ``--check`` only lists the
-tables that differ from their records (the test suite fails on any). A table of numbers outside
-the markers (an older log whose run kept no records) must say so on the line above it with a
-``<!-- hand-copied: why -->`` comment; ``safecast tables`` counts them, and an undeclared one
-fails ``--check`` (:func:`undeclared_tables`).
+``<method>/seed<k>[/fold<f>]/results.json``, a run's ``results.json`` and ``run.json``, or a
+test run's ``junit.xml`` and ``tests.json`` (:func:`collect` copies them). Each table ends with
+a line naming its records and the code commits they come from. ``safecast tables`` rewrites
+every table; ``--check`` only lists the tables that differ from their records (the test suite
+fails on any). A table of numbers outside the markers (an older log whose run kept no
+records) must say so on the line above it with a ``<!-- hand-copied: why -->`` comment;
+``safecast tables`` counts them, and an undeclared one fails ``--check``
+(:func:`undeclared_tables`).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ from safecast.reporting.matrix import (
     summarise,
 )
 from safecast.reporting.records import Cell, finished_cells
+from safecast.reporting.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.tables import (
     guf_markdown,
     parameters_markdown,
@@ -74,7 +78,7 @@ NUMBER = re.compile(r"\d\.\d|\d ?%")
 """What makes a table one of results: a decimal or a percentage in it."""
 KINDS = (
     "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params",
-    "variant",
+    "variant", "pytest",
 )  # fmt: skip
 
 
@@ -116,6 +120,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         return budget(repo, source)
     if kind == "variant":
         return variant(repo, source, options.get("reference", "G"), options.get("suffix", ""))
+    if kind == "pytest":
+        return pytest_markdown(repo, source, int(options.get("slowest", 0)))
     if kind == "paper":
         return paper_markdown(_json(folder))
     if kind == "params":
@@ -412,18 +418,20 @@ def undeclared_tables(repo: Path) -> tuple[list[str], int]:
 
 
 def collect(source: Path, target: Path) -> list[Path]:
-    """Copy the records of the matrix or run folder ``source`` (no checkpoints, no logs) into
-    ``target``, replacing what was there; returns the files written."""
+    """Copy the records of the matrix, run or test-run folder ``source`` (no checkpoints, no
+    logs) into ``target``, replacing what was there; returns the files written."""
     if (source / "matrix.json").is_file():
         names = ["matrix.json", *(
             str(c.folder(Path(".")) / "results.json") for c in matrix_cells(source)
         )]  # fmt: skip
     elif (source / "results.json").is_file() and (source / "run.json").is_file():
         names = ["results.json", "run.json"]
+    elif (source / REPORT).is_file() and (source / FACTS).is_file():
+        names = [REPORT, FACTS]
     else:
         raise ConfigError(
-            f"--collect {source}: expected a matrix folder (matrix.json) or a run folder "
-            "(results.json and run.json)"
+            f"--collect {source}: expected a matrix folder (matrix.json), a run folder "
+            f"(results.json and run.json) or a test-run folder ({REPORT} and {FACTS})"
         )
     if target.exists():
         shutil.rmtree(target)
