@@ -10,6 +10,7 @@ record the ``pytest`` tables of ``docs/testing.md`` are made from.
 from __future__ import annotations
 
 import json
+import shlex
 import time
 from pathlib import Path
 
@@ -74,7 +75,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
     args = [a for a in session.config.invocation_params.args if not a.startswith("--junitxml")]
     facts = {
-        "command": " ".join(["pytest", *args]),
+        "command": shlex.join(["pytest", *args]),
         "exit_status": int(exitstatus),
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "code": code_version(),

@@ -490,10 +490,12 @@ def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) 
 def test_a_junit_run_writes_its_facts_beside_the_report(pytester: pytest.Pytester) -> None:
     pytester.makeconftest("from tests.conftest import pytest_sessionfinish  # noqa: F401\n")
     pytester.makepyfile("def test_one():\n    assert 1 + 1 == 2\n")
-    result = pytester.runpytest_inprocess("-p", "no:cacheprovider", "--junitxml=run/junit.xml")
+    args = ("-p", "no:cacheprovider", "-m", "not slow", "--junitxml=run/junit.xml")
+    result = pytester.runpytest_inprocess(*args)
     result.assert_outcomes(passed=1)
     facts = json.loads((pytester.path / "run" / "tests.json").read_text())
-    assert facts["command"] == "pytest -p no:cacheprovider" and facts["exit_status"] == 0
+    assert facts["command"] == "pytest -p no:cacheprovider -m 'not slow'"
+    assert facts["exit_status"] == 0
     assert facts["machine"]["cores"] and "commit" in facts["code"]
     table = published.render(pytester.path, "pytest", "run", {})
-    assert "| run | `pytest -p no:cacheprovider` | 1 | 1 | 0 | 0 | 0 |" in table
+    assert "| run | `pytest -p no:cacheprovider -m 'not slow'` | 1 | 1 | 0 | 0 | 0 |" in table
