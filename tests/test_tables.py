@@ -478,8 +478,8 @@ def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) 
     assert "| all | `pytest -q -m not slow` | 2 | 1 | 1 | 0 | 0 | 10.5 s |" in text
     assert "`runs/fast` (code abc123, 2026-12-24 00:00 UTC, x86_64 with 2 cores" in text
     slowest = text.split("| s | test |")[1]
-    assert slowest.index("test_toy::test_b") < slowest.index("test_toy::test_a")
-    assert "test_c" not in slowest and "test_d" not in slowest
+    assert slowest.index("test_toy::test_d") < slowest.index("test_toy::test_a")
+    assert "test_b" not in slowest and "test_c" not in slowest
     written = published.collect(tmp_path / "runs" / "fast", tmp_path / "copy")
     assert sorted(p.name for p in written) == ["junit.xml", "tests.json"]
     (tmp_path / "runs" / "all" / "junit.xml").write_text("<testsuites><testsuite")

@@ -22,7 +22,7 @@ block counted from the code, the totals beside the paper's; its source is a JSON
 paper's counts) and ``variant`` (two matrices that differ by one option, each method's verdict
 against ``reference=`` in both; the second differs by options on its command, or its methods
 are named with ``suffix=``, see :mod:`safecast.reporting.variants`) and ``pytest`` (the test
-suite's runs, one row per folder, ``slowest=N`` adds the first one's slowest tests; see
+suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
 :mod:`safecast.reporting.suite_runs`). A record folder holds
 what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
 ``<method>/seed<k>[/fold<f>]/results.json``, a run's ``results.json`` and ``run.json``, or a

@@ -6,9 +6,9 @@ beside it (written by the suite's ``conftest.py``: the command, the code version
 machine). ``safecast tables --collect`` copies such a
 folder, and ``<!-- table pytest <folder>[,<folder>...] [slowest=N] -->`` renders one row per
 folder — tests passed, failed, errored and skipped, and pytest's wall time — and, with
-``slowest``, the first folder's ``N`` slowest tests. The standard library reads the XML; the
-JUnit layout is pytest's (``<testsuite tests= failures= errors= skipped= time=>`` holding
-``<testcase classname= name= time=>``).
+``slowest``, the last folder's ``N`` slowest tests (list the tier with every test last). The
+standard library reads the XML; the JUnit layout is pytest's (``<testsuite tests= failures=
+errors= skipped= time=>`` holding ``<testcase classname= name= time=>``).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def _count(suite: ElementTree.Element, name: str, path: Path) -> int:
 
 def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
     """The rows of the test runs in ``source`` (comma-separated folders under ``repo``), their
-    records note, and the first run's ``slowest`` slowest tests."""
+    records note, and the last run's ``slowest`` slowest tests."""
     names = source.split(",")
     rows, notes, suites = [], [], []
     for name in names:
@@ -88,7 +88,7 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
     ]
     if slowest:
         cases = sorted(
-            suites[0].iter("testcase"), key=lambda c: float(c.get("time", 0)), reverse=True
+            suites[-1].iter("testcase"), key=lambda c: float(c.get("time", 0)), reverse=True
         )
         lines += ["", "| s | test |", "|---:|---|"]
         lines += [
