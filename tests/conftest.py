@@ -81,6 +81,6 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         "code": code_version(),
         "machine": machine(),
     }
-    folder = Path(report).parent
+    folder = (session.config.invocation_params.dir / report).parent
     folder.mkdir(parents=True, exist_ok=True)
     (folder / FACTS).write_text(json.dumps(facts, indent=1) + "\n")
