@@ -10,6 +10,7 @@ record the ``pytest`` tables of ``docs/testing.md`` are made from.
 from __future__ import annotations
 
 import json
+import os
 import shlex
 import time
 from pathlib import Path
@@ -17,6 +18,8 @@ from pathlib import Path
 import pytest
 import torch
 from hypothesis import settings
+
+pytest_plugins = ["pytester"]
 
 settings.register_profile("fast", max_examples=25)
 settings.register_profile("thorough", max_examples=100)
@@ -63,24 +66,39 @@ def leaves_the_checkout_clean():
         assert after <= before, f"tests wrote into the checkout: {sorted(after - before)}"
 
 
+def _without_report_option(args: list[str]) -> list[str]:
+    """pytest's arguments less ``--junitxml``/``--junit-xml`` and its path (either spelling,
+    ``=PATH`` or the next argument)."""
+    kept, skip = [], False
+    for arg in args:
+        if skip:
+            skip = False
+        elif arg in ("--junitxml", "--junit-xml"):
+            skip = True
+        elif not arg.startswith(("--junitxml=", "--junit-xml=")):
+            kept.append(arg)
+    return kept
+
+
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
-    """With ``--junitxml``, write ``tests.json`` beside the report: the command, the code
-    version and the machine (``safecast.reporting.suite_runs``). The controller only, under
-    xdist (whose workers write no report)."""
-    report = session.config.option.xmlpath
+    """With ``--junitxml``, write ``tests.json`` beside the report: the command, its exit
+    status, the code version and the machine (``safecast.reporting.suite_runs``). The
+    controller only, under xdist (whose workers write no report)."""
+    report = getattr(session.config.option, "xmlpath", None)  # None under -p no:junitxml
     if not report or hasattr(session.config, "workerinput"):
         return
     from safecast.reporting.suite_runs import FACTS
     from safecast.training.fingerprint import code_version, machine
 
-    args = [a for a in session.config.invocation_params.args if not a.startswith("--junitxml")]
+    params = session.config.invocation_params
     facts = {
-        "command": shlex.join(["pytest", *args]),
+        "command": shlex.join(["pytest", *_without_report_option(list(params.args))]),
         "exit_status": int(exitstatus),
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "code": code_version(),
         "machine": machine(),
     }
-    folder = (session.config.invocation_params.dir / report).parent
+    # the path as pytest's junitxml plugin resolves it
+    folder = (params.dir / Path(os.path.expandvars(report)).expanduser()).parent
     folder.mkdir(parents=True, exist_ok=True)
     (folder / FACTS).write_text(json.dumps(facts, indent=1) + "\n")

@@ -19,7 +19,6 @@ from safecast.reporting.records import finished_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
-pytest_plugins = ["pytester"]
 
 
 def _cell(folder: Path, model: dict[str, float], cv: dict[str, float], commit: str) -> None:
@@ -449,7 +448,9 @@ def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> 
     assert "No method" not in text and "Paired WSADE change. Method G with `--model" in text
 
 
-def _test_run(folder: Path, times: dict[str, float], skipped: int = 0, failed: int = 0) -> None:
+def _test_run(
+    folder: Path, times: dict[str, float], skipped: int = 0, failed: int = 0, errors: int = 0
+) -> None:
     """A test-run record: pytest's JUnit layout with one case per ``times`` entry."""
     folder.mkdir(parents=True)
     cases = "".join(
@@ -458,11 +459,11 @@ def _test_run(folder: Path, times: dict[str, float], skipped: int = 0, failed: i
     )
     (folder / "junit.xml").write_text(
         '<?xml version="1.0" encoding="utf-8"?><testsuites><testsuite name="pytest" '
-        f'errors="0" failures="{failed}" skipped="{skipped}" tests="{len(times)}" '
+        f'errors="{errors}" failures="{failed}" skipped="{skipped}" tests="{len(times)}" '
         f'time="{sum(times.values()) + 1:.3f}">{cases}</testsuite></testsuites>'
     )
     facts = {
-        "command": "pytest -q -m not slow", "date": "2026-12-24 00:00 UTC",
+        "command": "pytest -q -m not slow", "date": "2026-12-24 00:00 UTC", "exit_status": 1,
         "code": {"commit": "abc123", "dirty": False},
         "machine": {"cpu": "x86_64", "cores": 2, "torch": "2.13.0+cpu"},
     }  # fmt: skip
@@ -472,30 +473,57 @@ def _test_run(folder: Path, times: dict[str, float], skipped: int = 0, failed: i
 def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) -> None:
     (tmp_path / "docs").mkdir()
     _test_run(tmp_path / "runs" / "fast", {"test_a": 0.5, "test_b": 2.25, "test_c": 0.1}, skipped=1)
-    _test_run(tmp_path / "runs" / "all", {"test_a": 0.5, "test_d": 9.0}, failed=1)
+    _test_run(tmp_path / "runs" / "all", {"a": 0.5, "d": 9.0, "e": 3.0, "f": 1.0}, 0, 1, 1)
     text = _rendered(tmp_path, "docs/t.md", "pytest runs/fast,runs/all slowest=2")
-    assert "| fast | `pytest -q -m not slow` | 3 | 2 | 0 | 0 | 1 | 3.9 s |" in text
-    assert "| all | `pytest -q -m not slow` | 2 | 1 | 1 | 0 | 0 | 10.5 s |" in text
+    assert "| fast | `pytest -q -m not slow` | 3 | 2 | 0 | 0 | 1 | 1 | 3.9 s |" in text
+    assert "| all | `pytest -q -m not slow` | 4 | 2 | 1 | 1 | 0 | 1 | 14.5 s |" in text
     assert "`runs/fast` (code abc123, 2026-12-24 00:00 UTC, x86_64 with 2 cores" in text
     slowest = text.split("| s | test |")[1]
-    assert slowest.index("test_toy::test_d") < slowest.index("test_toy::test_a")
-    assert "test_b" not in slowest and "test_c" not in slowest
+    assert "| 9.0 | test_toy::d |\n| 3.0 | test_toy::e |\n<!--" in slowest
     written = published.collect(tmp_path / "runs" / "fast", tmp_path / "copy")
     assert sorted(p.name for p in written) == ["junit.xml", "tests.json"]
-    (tmp_path / "runs" / "all" / "junit.xml").write_text("<testsuites><testsuite")
-    with pytest.raises(ConfigError, match=r"runs/all/junit.xml: not a JUnit XML report"):
+
+
+@pytest.mark.parametrize(
+    ("breakage", "message"),
+    [
+        ("<testsuites><testsuite", r"runs/all/junit.xml: not a JUnit XML report"),
+        ("<testsuites></testsuites>", r"runs/all/junit.xml: no <testsuite> element"),
+        ('<testsuite tests="many" time="1" />', r"<testsuite tests='many'> is not a count"),
+        (
+            '<testsuite tests="1" failures="0" errors="0" skipped="0" />',
+            r"<testsuite time=None> is not a number of seconds",
+        ),
+    ],
+)
+def test_a_broken_test_run_record_is_named(tmp_path: Path, breakage: str, message: str) -> None:
+    (tmp_path / "docs").mkdir()
+    _test_run(tmp_path / "runs" / "all", {"a": 0.5})
+    (tmp_path / "docs" / "t.md").write_text("<!-- table pytest runs/all -->\n<!-- /table -->\n")
+    (tmp_path / "runs" / "all" / "junit.xml").write_text(breakage)
+    with pytest.raises(ConfigError, match=message):
+        published.refresh(tmp_path, check=True)
+    (tmp_path / "docs" / "t.md").write_text(
+        "<!-- table pytest runs/all slowest=-1 -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match="slowest=-1 is not a count"):
         published.refresh(tmp_path, check=True)
 
 
-def test_a_junit_run_writes_its_facts_beside_the_report(pytester: pytest.Pytester) -> None:
+def test_a_junit_run_writes_its_facts_beside_the_report(
+    pytester: pytest.Pytester, monkeypatch: pytest.MonkeyPatch
+) -> None:
     pytester.makeconftest("from tests.conftest import pytest_sessionfinish  # noqa: F401\n")
     pytester.makepyfile("def test_one():\n    assert 1 + 1 == 2\n")
-    args = ("-p", "no:cacheprovider", "-m", "not slow", "--junitxml=run/junit.xml")
+    monkeypatch.setenv("REPORTS", "out")
+    args = ("-p", "no:cacheprovider", "--junitxml", "$REPORTS/junit.xml", "-m", "not slow")
     result = pytester.runpytest_inprocess(*args)
     result.assert_outcomes(passed=1)
-    facts = json.loads((pytester.path / "run" / "tests.json").read_text())
+    assert (pytester.path / "out" / "junit.xml").is_file()
+    facts = json.loads((pytester.path / "out" / "tests.json").read_text())
     assert facts["command"] == "pytest -p no:cacheprovider -m 'not slow'"
     assert facts["exit_status"] == 0
     assert facts["machine"]["cores"] and "commit" in facts["code"]
-    table = published.render(pytester.path, "pytest", "run", {})
-    assert "| run | `pytest -p no:cacheprovider -m 'not slow'` | 1 | 1 | 0 | 0 | 0 |" in table
+    table = published.render(pytester.path, "pytest", "out", {})
+    assert "| out | `pytest -p no:cacheprovider -m 'not slow'` | 1 | 1 | 0 | 0 | 0 | 0 |" in table
+    assert pytester.runpytest_inprocess("-p", "no:junitxml").ret == 0

@@ -57,7 +57,7 @@ from safecast.reporting.matrix import (
     primary_metric,
     summarise,
 )
-from safecast.reporting.records import Cell, finished_cells
+from safecast.reporting.records import Cell, commit_label, finished_cells, read_record
 from safecast.reporting.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.tables import (
     guf_markdown,
@@ -91,7 +91,7 @@ def matrix_cells(folder: Path) -> list[Cell]:
     """The cells of the matrix whose records are in ``folder``: those its latest command named
     (``matrix.json``: finished or pending) and every other cell that left a ``results.json``
     there (a root that several commands filled, e.g. other methods or seeds), in that order."""
-    spec = _json(folder / "matrix.json")
+    spec = read_record(folder / "matrix.json")
     folds = spec.get("folds")
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
     cells = [
@@ -121,13 +121,16 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     if kind == "variant":
         return variant(repo, source, options.get("reference", "G"), options.get("suffix", ""))
     if kind == "pytest":
-        return pytest_markdown(repo, source, int(options.get("slowest", 0)))
+        slowest = options.get("slowest", "0")
+        if not slowest.isdigit():
+            raise ConfigError(f"table pytest {source}: slowest={slowest} is not a count of tests")
+        return pytest_markdown(repo, source, int(slowest))
     if kind == "paper":
-        return paper_markdown(_json(folder))
+        return paper_markdown(read_record(folder))
     if kind == "params":
-        return parameters_markdown(_json(folder)["parameters_k"])
+        return parameters_markdown(read_record(folder)["parameters_k"])
     if kind == "claims":
-        spec = _json(folder)
+        spec = read_record(folder)
         name = options.get("records", spec["records"])
         records = repo / name
         if not records.is_dir():
@@ -141,10 +144,10 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
-        stored = _json(folder / "results.json")
+        stored = read_record(folder / "results.json")
         rows = ("model", "constant_velocity", "mean_velocity")
         results = {k: stored[k] for k in (*rows, *sorted(set(stored) - set(rows))) if k in stored}
-        facts = _json(folder / "run.json")
+        facts = read_record(folder / "run.json")
         horizons = sorted(
             float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
         )
@@ -173,7 +176,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
     """The learned GUF σ of a run (its ``run.json``) or of ``method``'s finished cells of a
     matrix, one column per fold (seeds averaged) or per seed."""
     if not (folder / "matrix.json").is_file():
-        facts = _json(folder / "run.json")
+        facts = read_record(folder / "run.json")
         if not facts.get("guf"):
             raise ConfigError(f"table guf {source}: the run recorded no GUF noise")
         return guf_markdown({"tested": facts["guf"]}) + "\n" + _run_note(source, facts)
@@ -208,7 +211,7 @@ def headline(repo: Path, source: str) -> str:
     "method" (k-fold records only), "details"}``; a run's value is its test metric, a k-fold's the
     method's mean ± std over the folds it finished (a fold's value: the mean over its seeds),
     constant velocity beside it, and the records' commits."""
-    rows = _json(repo / source)
+    rows = read_record(repo / source)
     lines = [
         "| what | SafeCast | constant velocity | records (commit) | details |",
         "|---|---:|---:|---|---|",
@@ -222,10 +225,10 @@ def headline(repo: Path, source: str) -> str:
             ours, cv = (_over_folds(done, key, metric) for key in ("model", "constant_velocity"))
             commits = {r["code"]["commit"] for _, r in done if r.get("code")}
         else:
-            record = _json(folder / "results.json")
+            record = read_record(folder / "results.json")
             ours = f"{record['model'][metric]:.3f}"
             cv = f"{record['constant_velocity'][metric]:.3f}"
-            commits = {(_json(folder / "run.json").get("code") or {}).get("commit")}
+            commits = {(read_record(folder / "run.json").get("code") or {}).get("commit")}
         commit = ", ".join(sorted(c for c in commits if c)) or "?"
         lines.append(
             f"| {row['what']} | {ours} | {cv} | `{row['records']}` ({commit}) | {row['details']} |"
@@ -341,8 +344,7 @@ def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], key: str, metric: s
 
 
 def _run_note(source: str, facts: dict[str, Any]) -> str:
-    code = facts.get("code") or {}
-    commit = (code.get("commit") or "?") + (" (uncommitted changes)" if code.get("dirty") else "")
+    commit = commit_label(facts.get("code") or {})
     return (
         f"Records: `{source}` (`{facts.get('command', '?')}`, code {commit}, "
         f"{facts.get('wall time', '?')}).\n"
@@ -350,13 +352,7 @@ def _run_note(source: str, facts: dict[str, Any]) -> str:
 
 
 def _records_note(source: str, records: Sequence[dict[str, Any]], cells: int) -> str:
-    commits = sorted(
-        {
-            (c.get("commit") or "?") + (" (uncommitted changes)" if c.get("dirty") else "")
-            for r in records
-            if (c := r.get("code"))
-        }
-    )
+    commits = sorted({commit_label(c) for r in records if (c := r.get("code"))})
     machines = sorted(
         {f"{m.get('cpu')} ({m.get('torch_threads')} threads, torch {m.get('torch')})"
          for r in records if (m := r.get("machine"))}
@@ -445,12 +441,3 @@ def collect(source: Path, target: Path) -> list[Path]:
 
 def _finished(folder: Path, cells: Sequence[Cell]) -> list[dict[str, Any]]:
     return [r for _, r in finished_cells(folder, cells)]
-
-
-def _json(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"record {path} is missing") from None
-    except json.JSONDecodeError as error:
-        raise ConfigError(f"record {path}, line {error.lineno}: not JSON ({error.msg})") from None

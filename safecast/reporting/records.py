@@ -127,6 +127,22 @@ def check_methods(methods: Sequence[str]) -> list[str]:
     return methods
 
 
+def read_record(path: Path) -> dict[str, Any]:
+    """The JSON record at ``path``, or a ConfigError naming the file (and the line) when it is
+    missing or not JSON."""
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"record {path} is missing") from None
+    except json.JSONDecodeError as error:
+        raise ConfigError(f"record {path}, line {error.lineno}: not JSON ({error.msg})") from None
+
+
+def commit_label(code: dict[str, Any]) -> str:
+    """A record's ``code`` as a table names it: the commit, and whether the tree was dirty."""
+    return (code.get("commit") or "?") + (" (uncommitted changes)" if code.get("dirty") else "")
+
+
 def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
     """The cell's ``results.json`` (None if it never finished writing one)."""
     path = cell.folder(root) / "results.json"
