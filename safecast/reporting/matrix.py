@@ -376,11 +376,10 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
         "|---|---:|---:|---:|---:|---|---|",
     ]
     for method, folds in values.items():
-        if method == reference:
-            mean = Summary(paired(folds, folds)[0]).mean
-            lines.append(f"| {METHODS[method].label} | {mean:.3f} | | | | | reference |")
-            continue
         summary, _, by = paired_summary(folds, values[reference])
+        if method == reference:
+            lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
+            continue
         p = p_text(summary.p_value)
         delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
         lines.append(

@@ -146,7 +146,7 @@ def commit_label(code: dict[str, Any]) -> str:
 def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
     """The cell's ``results.json`` (None if it never finished writing one)."""
     path = cell.folder(root) / "results.json"
-    return json.loads(path.read_text()) if path.exists() else None
+    return read_record(path) if path.exists() else None
 
 
 def finished_cells(root: Path, cells: Sequence[Cell]) -> list[tuple[Cell, dict[str, Any]]]:

@@ -41,10 +41,15 @@ def option_difference(base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Se
     """The options whose recorded value (``fingerprint`` of ``results.json``) differs between
     the reference's cells of ``base`` and ``variant`` on the first fold and seed both finished,
     as typed (``--model.model.cv_anchor false``); empty when none differs or none is recorded."""
-    ours = {
-        (c.fold, c.seed): r for c, r in finished_cells(base[0], base[1]) if c.method == reference
-    }
-    theirs = {(c.fold, c.seed): r for c, r in finished_cells(*variant) if c.method == twin}
+
+    def recorded(matrix: tuple[Path, Sequence[Cell]], method: str) -> dict[tuple, dict]:
+        root, cells = matrix
+        return {
+            (c.fold, c.seed): r
+            for c, r in finished_cells(root, [c for c in cells if c.method == method])
+        }
+
+    ours, theirs = recorded(base, reference), recorded(variant, twin)
     common = sorted(set(ours) & set(theirs), key=lambda k: (k[0] or 0, k[1]))
     if not common:
         return ""
