@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from safecast.cli import main
+from safecast.reporting import published
 from safecast.reporting.matrix import markdown, summarise
 from safecast.reporting.records import Cell
 from tests.tiny_config import REPO, write_tiny_config
@@ -137,6 +138,11 @@ def test_compare_table(tmp_path: Path, cache: Path) -> None:
     assert "Every row is scored with the same RSS limits, the data's: a_max " in text
     cells = [_results(root, m, 0) for m in ("safecast", "small", "cslstm", "cslstm_cv")]
     assert all(c["scoring_rss"] == cells[0]["scoring_rss"] for c in cells)
+    timing = json.loads((root / "compare.json").read_text())
+    assert set(timing["models"]) == {"safecast", "small", "cslstm", "cslstm_cv"}
+    assert timing["models"]["cslstm"]["parameters"] == 194_954 and timing["code"]["commit"]
+    docs = published.render(tmp_path, "compare", "compare", {})  # the docs' copy, from records
+    assert text.startswith(docs[: docs.index("\nRecords: `compare`, 4 of 4 cells finished")])
 
 
 def _fake(values: dict[str, list[float]]) -> dict:

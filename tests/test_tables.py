@@ -527,3 +527,40 @@ def test_a_junit_run_writes_its_facts_beside_the_report(
     table = published.render(pytester.path, "pytest", "out", {})
     assert "| out | `pytest -p no:cacheprovider -m 'not slow'` | 1 | 1 | 0 | 0 | 0 | 0 |" in table
     assert pytester.runpytest_inprocess("-p", "no:junitxml").ret == 0
+
+
+def _compare_records(root: Path) -> Path:
+    """A compare matrix of SafeCast and CS-LSTM, one seed, with its ``compare.json``."""
+    records = root / "docs" / "results" / "cmp"
+    records.mkdir(parents=True)
+    (records / "matrix.json").write_text(
+        json.dumps({"methods": ["safecast", "cslstm"], "seeds": [0]})
+    )
+    cv = {"rmse_1s": 3.0, "rmse_avg": 3.0}
+    for method, value in (("safecast", 1.0), ("cslstm", 2.0)):
+        _cell(records / method / "seed0", {"rmse_1s": value, "rmse_avg": value}, cv, "c0ffee0")
+    timing = {
+        "batch_size": 128, "batches": 10, "warmup_calls": 3, "threads": 2,
+        "models": {"safecast": {"seed": 0, "parameters": 233313, "ms_per_batch": 40.04},
+                   "cslstm": {"seed": 0, "parameters": 194954, "ms_per_batch": 52.96}},
+        "constant_velocity": {"parameters": 0, "ms_per_batch": 0.126},
+    }  # fmt: skip
+    (records / "compare.json").write_text(json.dumps(timing))
+    return records
+
+
+def test_the_compare_table_sets_the_timing_record_beside_the_metrics(tmp_path: Path) -> None:
+    records = _compare_records(tmp_path)
+    text = _rendered(tmp_path, "README.md", "compare docs/results/cmp")
+    assert "| SafeCast | 1.000 | 1.000 | 233,313 | 40.0 |" in text
+    assert "| CS-LSTM | 2.000 | 2.000 | 194,954 | 53.0 |" in text
+    assert "| Constant velocity | 3.000 | 3.000 | 0 | 0.13 |" in text
+    assert "10 test batches of 128 after 3 warm-up calls" in text and "2 CPU thread(s)" in text
+    assert "Records: `docs/results/cmp`, 2 of 2 cells finished, code c0ffee0" in text
+    written = published.collect(records, tmp_path / "copy")
+    assert tmp_path / "copy" / "compare.json" in written
+    timing = json.loads((records / "compare.json").read_text())
+    del timing["models"]["cslstm"]
+    (records / "compare.json").write_text(json.dumps(timing))
+    with pytest.raises(ConfigError, match=r"compare.json: no timing for method\(s\) \['cslstm'\]"):
+        published.refresh(tmp_path, check=True)

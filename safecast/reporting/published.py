@@ -21,11 +21,13 @@ comma-separated list of record folders, see :func:`budget`), ``params`` (paramet
 block counted from the code, the totals beside the paper's; its source is a JSON file of the
 paper's counts) and ``variant`` (two matrices that differ by one option, each method's verdict
 against ``reference=`` in both; the second differs by options on its command, or its methods
-are named with ``suffix=``, see :mod:`safecast.reporting.variants`) and ``pytest`` (the test
+are named with ``suffix=``, see :mod:`safecast.reporting.variants`), ``pytest`` (the test
 suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
-:mod:`safecast.reporting.suite_runs`). A record folder holds
-what a matrix or run wrote, without checkpoints: ``matrix.json`` and every cell's
-``<method>/seed<k>[/fold<f>]/results.json``, a run's ``results.json`` and ``run.json``, or a
+:mod:`safecast.reporting.suite_runs`) and ``compare`` (``safecast compare``'s table: metrics
+from the cells, parameters and inference time from the matrix's ``compare.json``). A record
+folder holds what a matrix or run wrote, without checkpoints: ``matrix.json``, every cell's
+``<method>/seed<k>[/fold<f>]/results.json`` and a compare matrix's ``compare.json``, a run's
+``results.json`` and ``run.json``, or a
 test run's ``junit.xml`` and ``tests.json`` (:func:`collect` copies them). Each table ends with
 a line naming its records and the code commits they come from. ``safecast tables`` rewrites
 every table; ``--check`` only lists the tables that differ from their records (the test suite
@@ -47,6 +49,7 @@ from typing import Any
 
 from safecast.core.errors import ConfigError
 from safecast.reporting.claims import claims_markdown, folds_markdown, paper_markdown
+from safecast.reporting.compare import TIMINGS, compare_markdown
 from safecast.reporting.matrix import (
     collect as collect_cells,
 )
@@ -78,7 +81,7 @@ NUMBER = re.compile(r"\d\.\d|\d ?%")
 """What makes a table one of results: a decimal or a percentage in it."""
 KINDS = (
     "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params",
-    "variant", "pytest",
+    "variant", "pytest", "compare",
 )  # fmt: skip
 
 
@@ -161,6 +164,10 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     records = _finished(folder, cells)
     if kind == "folds":
         text = folds_markdown(folder, cells, options.get("reference", "G"))
+    elif kind == "compare":
+        text = compare_markdown(
+            folder, cells, options.get("reference", "safecast"), read_record(folder / TIMINGS)
+        )
     elif kind == "kfold":
         text = kfold_markdown(folder, cells)
         if "reference" in options:
@@ -417,7 +424,7 @@ def collect(source: Path, target: Path) -> list[Path]:
     """Copy the records of the matrix, run or test-run folder ``source`` (no checkpoints, no
     logs) into ``target``, replacing what was there; returns the files written."""
     if (source / "matrix.json").is_file():
-        names = ["matrix.json", *(
+        names = ["matrix.json", TIMINGS, *(
             str(c.folder(Path(".")) / "results.json") for c in matrix_cells(source)
         )]  # fmt: skip
     elif (source / "results.json").is_file() and (source / "run.json").is_file():

@@ -1,5 +1,6 @@
-"""SafeCast beside its baselines on one split: the matrix's test metrics plus parameter counts
-and inference time per 128-batch, measured in the same run on the same test batches."""
+"""SafeCast beside its baselines on one split: parameter counts and inference time per
+128-batch of every method, measured in the same run on the same test batches, for the compare
+table (``safecast.reporting.compare``)."""
 
 from __future__ import annotations
 
@@ -7,20 +8,16 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import torch
 
 from safecast.core.io import check_checkpoint
 from safecast.evaluation.protocol import Evaluation
 from safecast.models.baselines import ConstantVelocity
-from safecast.reporting.matrix import (
-    code_note,
-    collect,
-    metric_label,
-    safety_markdown,
-    summarise,
-)
-from safecast.reporting.records import METHODS, Cell, selected_checkpoint
+from safecast.reporting.matrix import collect
+from safecast.reporting.records import Cell, selected_checkpoint
+from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule
 
 LATENCY_BATCH = 128
@@ -62,45 +59,32 @@ def ms_per_batch(net: torch.nn.Module, batches: list[dict]) -> float:
     return 1000.0 * sum(times) / len(times)
 
 
-def markdown(argv: Sequence[str], root: Path, cells: Sequence[Cell], reference: str) -> str:
-    """RMSE 1–5 s, AVG (WSADE/WSFDE when scored) as mean ± std over seeds, parameters and ms
-    per 128-batch of each method's first seed's best checkpoint (an ensemble's: all its
-    members' networks, one pass each), constant velocity last."""
+def timings(argv: Sequence[str], root: Path, cells: Sequence[Cell]) -> dict[str, Any]:
+    """The record ``compare.json``: parameters and ms per 128-batch of each finished method's
+    first seed's selected checkpoint (an ensemble's: all its members' networks, one pass each)
+    and of constant velocity, all timed now on the same test batches, with the machine and
+    code they were timed on."""
     done = collect(root, cells)
-    names, table, cv = summarise(done, reference)
     batches = test_batches(argv)
-    head = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
-    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
-    for method, rows in table.items():
-        first = done[method][min(done[method])]
-        path = selected_checkpoint(root, Cell(method, min(done[method])))
+    models = {}
+    for method in done:
+        seed = min(done[method])
+        path = selected_checkpoint(root, Cell(method, seed))
         stored = check_checkpoint(path, "compare")["hyper_parameters"].get("evaluation")
         single = replace(
             Evaluation.of(stored), test_time_mirror=False,
-            ensemble_members=tuple(first.get("ensemble_members", [])[1:]),
+            ensemble_members=tuple(done[method][seed].get("ensemble_members", [])[1:]),
         )  # fmt: skip
         module = SafeCastModule.load_from_checkpoint(path, map_location="cpu", evaluation=single)
         nets = [module.net, *module.members]
         params = sum(p.numel() for net in nets for p in net.parameters() if p.requires_grad)
-        values = [rows[n].formatted() for n in names]
-        ms = ms_per_batch(module, batches)
-        lines.append(
-            f"| {METHODS[method].label} | " + " | ".join(values) + f" | {params:,} | {ms:.1f} |"
-        )
-    t_f, dt = module.config.t_f, module.config.dt
-    cv_ms = ms_per_batch(ConstantVelocity(dt=dt, t_f=t_f), batches)
-    cv_values = " | ".join(f"{cv[n]:.3f}" for n in names)
-    lines.append(f"| Constant velocity | {cv_values} | 0 | {cv_ms:.2f} |")
-    seeds = sorted({s for by_seed in done.values() for s in by_seed})
-    threads = torch.get_num_threads()
-    lines += [
-        "",
-        f"Test metrics in metres, mean ± std over seeds {seeds}; time: mean of "
-        f"{LATENCY_BATCHES} test batches of {LATENCY_BATCH} after {WARMUP_CALLS} warm-up calls, "
-        "eval mode, "
-        f"{threads} CPU thread(s), measured in this run.",
-        "",
-        safety_markdown(done),
-        code_note([r for by_seed in done.values() for r in by_seed.values()]),
-    ]
-    return "\n".join(lines)
+        models[method] = {"seed": seed, "parameters": params, "ms_per_batch": ms_per_batch(
+            module, batches
+        )}  # fmt: skip
+    cv = ConstantVelocity(dt=module.config.dt, t_f=module.config.t_f)
+    return {
+        "batch_size": LATENCY_BATCH, "batches": LATENCY_BATCHES, "warmup_calls": WARMUP_CALLS,
+        "threads": torch.get_num_threads(), "models": models,
+        "constant_velocity": {"parameters": 0, "ms_per_batch": ms_per_batch(cv, batches)},
+        "machine": machine(), "code": code_version(),
+    }  # fmt: skip

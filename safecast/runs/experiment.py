@@ -188,10 +188,18 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         verdicts = matrix_report.kfold_verdicts(root, cells, reference) if kind != "cv" else ""
         path.write_text(matrix_report.kfold_markdown(root, cells) + verdicts)
     else:
-        from safecast.runs.compare import markdown
+        from safecast.reporting.compare import TIMINGS, compare_markdown
+        from safecast.runs.compare import timings
 
+        timing = timings(rest, root, cells)
+        atomic_write_text(root / TIMINGS, json.dumps(timing, indent=2))
         path = root / "compare.md"
-        path.write_text(markdown(rest, root, cells, reference))
+        done = [
+            r for by_seed in matrix_report.collect(root, cells).values() for r in by_seed.values()
+        ]
+        path.write_text(
+            compare_markdown(root, cells, reference, timing) + "\n" + matrix_report.code_note(done)
+        )
     from safecast.reporting.html import write_matrix_report
 
     page = write_matrix_report(
