@@ -78,9 +78,8 @@ def timings(argv: Sequence[str], root: Path, cells: Sequence[Cell]) -> dict[str,
         module = SafeCastModule.load_from_checkpoint(path, map_location="cpu", evaluation=single)
         nets = [module.net, *module.members]
         params = sum(p.numel() for net in nets for p in net.parameters() if p.requires_grad)
-        models[method] = {"seed": seed, "parameters": params, "ms_per_batch": ms_per_batch(
-            module, batches
-        )}  # fmt: skip
+        ms = ms_per_batch(module, batches)
+        models[method] = {"seed": seed, "parameters": params, "ms_per_batch": ms}
     cv = ConstantVelocity(dt=module.config.dt, t_f=module.config.t_f)
     return {
         "batch_size": LATENCY_BATCH, "batches": LATENCY_BATCHES, "warmup_calls": WARMUP_CALLS,
