@@ -484,6 +484,15 @@ def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) 
     assert sorted(p.name for p in written) == ["junit.xml", "tests.json"]
 
 
+def test_a_pipe_in_a_test_id_stays_inside_its_cell(tmp_path: Path) -> None:
+    (tmp_path / "docs").mkdir()
+    _test_run(tmp_path / "runs" / "fast", {"test_a[x|y]": 2.0, "test_b": 1.0})
+    text = _rendered(tmp_path, "docs/t.md", "pytest runs/fast slowest=1")
+    assert "| 2.0 | test_toy::test_a[x\\|y] |" in text
+    row = next(line for line in text.splitlines() if line.startswith("| 2.0 |"))
+    assert len(row.replace("\\|", "").split("|")) == 4  # two cells between three pipes
+
+
 @pytest.mark.parametrize(
     ("breakage", "message"),
     [

@@ -62,6 +62,12 @@ def _test_id(case: ElementTree.Element) -> str:
     return "::".join([*parts[start:], case.get("name", "?")])
 
 
+def _cell(text: str) -> str:
+    """``text`` as one Markdown table cell: its pipes escaped (GitHub's tables split on them,
+    code spans too)."""
+    return text.replace("|", "\\|")
+
+
 def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
     """The rows of the test runs in ``source`` (comma-separated folders under ``repo``), their
     records note, and the last run's ``slowest`` slowest tests."""
@@ -73,7 +79,7 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
             _number(suite, key, path) for key in ("tests", "failures", "errors", "skipped")
         )
         rows.append(
-            f"| {Path(name).name} | `{facts.get('command', '?')}` | {tests} | "
+            f"| {Path(name).name} | `{_cell(str(facts.get('command', '?')))}` | {tests} | "
             f"{tests - failed - errors - skipped} | {failed} | {errors} | {skipped} | "
             f"{facts.get('exit_status', '?')} | {_number(suite, 'time', path, float):.1f} s |"
         )
@@ -95,5 +101,5 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
         timed = [(_number(c, "time", path, float), _test_id(c)) for c in suite.iter("testcase")]
         timed.sort(key=lambda item: item[0], reverse=True)
         lines += ["", "| s | test |", "|---:|---|"]
-        lines += [f"| {seconds:.1f} | {test} |" for seconds, test in timed[:slowest]]
+        lines += [f"| {seconds:.1f} | {_cell(test)} |" for seconds, test in timed[:slowest]]
     return "\n".join(lines) + "\n"
