@@ -538,6 +538,24 @@ def test_a_junit_run_writes_its_facts_beside_the_report(
     assert pytester.runpytest_inprocess("-p", "no:junitxml").ret == 0
 
 
+def test_an_xdist_worker_writes_no_facts(tmp_path: Path) -> None:
+    """Under xdist only the controller writes ``tests.json`` (its workers share the report
+    option but write no report)."""
+    from types import SimpleNamespace
+
+    from tests.conftest import pytest_sessionfinish
+
+    params = SimpleNamespace(args=["-n", "2"], dir=tmp_path)
+    config = SimpleNamespace(
+        option=SimpleNamespace(xmlpath="out/junit.xml"), invocation_params=params
+    )
+    worker = SimpleNamespace(config=SimpleNamespace(**vars(config), workerinput={"id": "gw0"}))
+    pytest_sessionfinish(worker, 0)
+    assert not (tmp_path / "out").exists()
+    pytest_sessionfinish(SimpleNamespace(config=config), 0)
+    assert json.loads((tmp_path / "out" / "tests.json").read_text())["command"] == "pytest -n 2"
+
+
 def _compare_records(root: Path) -> Path:
     """A compare matrix of SafeCast and CS-LSTM, one seed, with its ``compare.json``."""
     records = root / "docs" / "results" / "cmp"
