@@ -413,6 +413,21 @@ def test_the_variant_table_sets_each_verdict_beside_the_other_matrix(tmp_path: P
     assert published.refresh(tmp_path, check=True) == []
 
 
+def test_the_variant_of_other_seeds_is_paired_by_fold(tmp_path: Path) -> None:
+    """G of seed 1 in its own matrix against G of seed 0: paired by fold, each fold's change
+    listed although the two share no seed."""
+    for name, seed, by_fold in (("seed0", 0, (1.0, 2.0)), ("seed1", 1, (1.1, 1.9))):
+        records = tmp_path / "docs" / "results" / name
+        records.mkdir(parents=True)
+        spec = {"methods": ["G"], "seeds": [seed], "folds": 2}
+        (records / "matrix.json").write_text(json.dumps(spec))
+        for fold, value in enumerate(by_fold):
+            cell = records / "G" / f"seed{seed}" / f"fold{fold}"
+            _cell(cell, {"wsade": value, "wsfde": value}, {"wsade": 5.0, "wsfde": 5.0}, name)
+    text = _rendered(tmp_path, "README.md", "variant docs/results/seed0,docs/results/seed1")
+    assert "on fold(s) 0, 1: +0.0 % (per fold +10.0 %, -5.0 %), worse on 1/2" in text
+
+
 def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> None:
     """Methods named alike in both matrices: the second's column is named by the options whose
     recorded values differ between the two matrices' reference cells on one fold."""
