@@ -424,8 +424,12 @@ def test_the_variant_of_other_seeds_is_paired_by_fold(tmp_path: Path) -> None:
         for fold, value in enumerate(by_fold):
             cell = records / "G" / f"seed{seed}" / f"fold{fold}"
             _cell(cell, {"wsade": value, "wsfde": value}, {"wsade": 5.0, "wsfde": 5.0}, name)
+            record = json.loads((cell / "results.json").read_text())
+            record["fingerprint"] = {"options": {"seed_everything": seed, "model.lr": 0.001}}
+            (cell / "results.json").write_text(json.dumps(record))
     text = _rendered(tmp_path, "README.md", "variant docs/results/seed0,docs/results/seed1")
-    assert "on fold(s) 0, 1: +0.0 % (per fold +10.0 %, -5.0 %), worse on 1/2" in text
+    assert "Method G with `--seed_everything 1` against Method G on fold(s) 0, 1: +0.0 %" in text
+    assert "(per fold +10.0 %, -5.0 %), worse on 1/2" in text
 
 
 def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> None:

@@ -40,8 +40,9 @@ def _value(value: object) -> str:
 def option_difference(base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
                       reference: str, twin: str) -> str:  # fmt: skip
     """The options whose recorded value (``fingerprint`` of ``results.json``) differs between
-    the reference's cells of ``base`` and ``variant`` on the first fold and seed both finished,
-    as typed (``--model.model.cv_anchor false``); empty when none differs or none is recorded."""
+    the reference's cells of ``base`` and ``variant`` on the first fold and seed both finished
+    (on the first fold, each side's first seed, when they share no seed), as typed
+    (``--model.model.cv_anchor false``); empty when none differs or none is recorded."""
 
     def recorded(matrix: tuple[Path, Sequence[Cell]], method: str) -> dict[tuple, dict]:
         root, cells = matrix
@@ -50,12 +51,23 @@ def option_difference(base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Se
             for c, r in finished_cells(root, [c for c in cells if c.method == method])
         }
 
+    def order(key: tuple) -> tuple:
+        return (key[0] or 0, key[1])
+
     ours, theirs = recorded(base, reference), recorded(variant, twin)
-    common = sorted(set(ours) & set(theirs), key=lambda k: (k[0] or 0, k[1]))
-    if not common:
-        return ""
-    mine = (ours[common[0]].get("fingerprint") or {}).get("options", {})
-    other = (theirs[common[0]].get("fingerprint") or {}).get("options", {})
+    common = sorted(set(ours) & set(theirs), key=order)
+    if common:
+        first, second = ours[common[0]], theirs[common[0]]
+    else:  # other seeds: the first seed of each on the first fold both finished
+        folds = sorted({k[0] for k in ours} & {k[0] for k in theirs}, key=lambda f: f or 0)
+        if not folds:
+            return ""
+        first, second = (
+            cells[min((k for k in cells if k[0] == folds[0]), key=order)]
+            for cells in (ours, theirs)
+        )
+    mine = (first.get("fingerprint") or {}).get("options", {})
+    other = (second.get("fingerprint") or {}).get("options", {})
     return " ".join(f"--{k} {_value(v)}" for k, v in other.items() if k not in mine or mine[k] != v)
 
 
