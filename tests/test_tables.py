@@ -430,6 +430,12 @@ def test_the_variant_of_other_seeds_is_paired_by_fold(tmp_path: Path) -> None:
     text = _rendered(tmp_path, "README.md", "variant docs/results/seed0,docs/results/seed1")
     assert "Method G with `--seed_everything 1` against Method G on fold(s) 0, 1: +0.0 %" in text
     assert "(per fold +10.0 %, -5.0 %), worse on 1/2" in text
+    # the base gains seed 1 on fold 0: each side's seeds are averaged per fold, in the list too
+    _cell(tmp_path / "docs/results/seed0/G/seed1/fold0", {"wsade": 1.4, "wsfde": 1.4},
+          {"wsade": 5.0, "wsfde": 5.0}, "seed0")  # fmt: skip
+    published.refresh(tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    assert "(per fold -8.3 %, -5.0 %), worse on 0/2" in text
 
 
 def test_the_variant_table_names_the_option_its_command_adds(tmp_path: Path) -> None:
@@ -506,7 +512,11 @@ def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) 
 def test_a_pipe_in_a_test_id_stays_inside_its_cell(tmp_path: Path) -> None:
     (tmp_path / "docs").mkdir()
     _test_run(tmp_path / "runs" / "fast", {"test_a[x|y]": 2.0, "test_b": 1.0})
+    facts = json.loads((tmp_path / "runs" / "fast" / "tests.json").read_text())
+    facts["command"] = "pytest -k 'a or b' | tee log"
+    (tmp_path / "runs" / "fast" / "tests.json").write_text(json.dumps(facts))
     text = _rendered(tmp_path, "docs/t.md", "pytest runs/fast slowest=1")
+    assert "| fast | `pytest -k 'a or b' \\| tee log` | 2 |" in text
     assert "| 2.0 | test_toy::test_a[x\\|y] |" in text
     row = next(line for line in text.splitlines() if line.startswith("| 2.0 |"))
     assert len(row.replace("\\|", "").split("|")) == 4  # two cells between three pipes
@@ -590,6 +600,7 @@ def _compare_records(root: Path) -> Path:
         "models": {"safecast": {"seed": 0, "parameters": 233313, "ms_per_batch": 40.04},
                    "cslstm": {"seed": 0, "parameters": 194954, "ms_per_batch": 52.96}},
         "constant_velocity": {"parameters": 0, "ms_per_batch": 0.126},
+        "machine": {"cpu": "x86_64"}, "code": {"commit": "c0ffee1", "dirty": True},
     }  # fmt: skip
     (records / "compare.json").write_text(json.dumps(timing))
     return records
@@ -601,12 +612,42 @@ def test_the_compare_table_sets_the_timing_record_beside_the_metrics(tmp_path: P
     assert "| SafeCast | 1.000 | 1.000 | 233,313 | 40.0 |" in text
     assert "| CS-LSTM | 2.000 | 2.000 | 194,954 | 53.0 |" in text
     assert "| Constant velocity | 3.000 | 3.000 | 0 | 0.13 |" in text
-    assert "10 test batches of 128 after 3 warm-up calls" in text and "2 CPU thread(s)" in text
+    assert "10 test batches of 128 after 3 warm-up calls" in text
     assert "Records: `docs/results/cmp`, 2 of 2 cells finished, code c0ffee0" in text
     written = published.collect(records, tmp_path / "copy")
     assert tmp_path / "copy" / "compare.json" in written
+    assert "code c0ffee1 (uncommitted changes), x86_64 with 2 torch thread(s)" in text
+
+
+@pytest.mark.parametrize(
+    ("breakage", "message"),
+    [
+        (lambda t: t["models"].pop("cslstm"), r"no field 'models.cslstm'"),
+        (lambda t: t.pop("constant_velocity"), r"no field 'constant_velocity'"),
+        (lambda t: t["models"]["safecast"].update(ms_per_batch="fast"),
+         r"field 'models.safecast.ms_per_batch' is 'fast'; expected a float"),
+        (lambda t: t["models"]["safecast"].update(seed=1),
+         r"field 'models.safecast.seed' is 1; the first finished seed of safecast is 0"),
+        (lambda t: t.clear(), r"no field 'models'"),
+    ],
+)  # fmt: skip
+def test_a_broken_timing_record_is_named(tmp_path: Path, breakage, message: str) -> None:
+    records = _compare_records(tmp_path)
     timing = json.loads((records / "compare.json").read_text())
-    del timing["models"]["cslstm"]
+    breakage(timing)
     (records / "compare.json").write_text(json.dumps(timing))
-    with pytest.raises(ConfigError, match=r"compare.json: no timing for method\(s\) \['cslstm'\]"):
+    (tmp_path / "README.md").write_text(
+        "<!-- table compare docs/results/cmp -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match=r"cmp/compare.json: " + message):
+        published.refresh(tmp_path, check=True)
+
+
+def test_a_timing_record_that_is_no_object_is_named(tmp_path: Path) -> None:
+    records = _compare_records(tmp_path)
+    (records / "compare.json").write_text("[]")
+    (tmp_path / "README.md").write_text(
+        "<!-- table compare docs/results/cmp -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match=r"compare.json: no field 'models'"):
         published.refresh(tmp_path, check=True)

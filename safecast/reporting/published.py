@@ -165,9 +165,7 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     if kind == "folds":
         text = folds_markdown(folder, cells, options.get("reference", "G"))
     elif kind == "compare":
-        text = compare_markdown(
-            folder, cells, options.get("reference", "safecast"), read_record(folder / TIMINGS)
-        )
+        text = compare_markdown(folder, cells)
     elif kind == "kfold":
         text = kfold_markdown(folder, cells)
         if "reference" in options:

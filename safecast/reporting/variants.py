@@ -13,7 +13,6 @@ judges them: Δ of the means, worse pairs, the paired t-test's p, and "worse", "
 from __future__ import annotations
 
 import json
-import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from safecast.reporting.matrix import (
     fold_seed_values,
     metric_label,
     p_text,
+    paired,
     paired_summary,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
@@ -78,15 +78,6 @@ def _judged(
     return paired_summary({f: ours[f] for f in folds}, {f: theirs[f] for f in folds})[0]
 
 
-def _fold_pairs(ours: dict[int, float], theirs: dict[int, float]) -> list[tuple[float, float]]:
-    """One fold's ``{seed: value}`` of two cells paired seed by seed, or their means when they
-    share no seed (e.g. a matrix of other seeds)."""
-    seeds = sorted(set(ours) & set(theirs))
-    if seeds:
-        return [(ours[s], theirs[s]) for s in seeds]
-    return [(statistics.mean(ours.values()), statistics.mean(theirs.values()))]
-
-
 def variant_markdown(
     base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
     reference: str, suffix: str = "",
@@ -134,11 +125,10 @@ def variant_markdown(
     if not folds:
         return "\n".join(lines) + note + "\n"
     own = _judged(theirs[twin], ours[reference], folds)
-    per_fold = ", ".join(
-        f"{100 * (mine / base - 1):+.1f} %"
-        for f in folds
-        for mine, base in _fold_pairs(theirs[twin][f], ours[reference][f])
+    mine, against, _ = paired(
+        {f: theirs[twin][f] for f in folds}, {f: ours[reference][f] for f in folds}
     )
+    per_fold = ", ".join(f"{100 * (mine[k] / against[k] - 1):+.1f} %" for k in mine)
     delta, pairs, p, word = _columns(own)
     return (
         "\n".join(lines)

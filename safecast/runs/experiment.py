@@ -197,9 +197,7 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         done = [
             r for by_seed in matrix_report.collect(root, cells).values() for r in by_seed.values()
         ]
-        path.write_text(
-            compare_markdown(root, cells, reference, timing) + "\n" + matrix_report.code_note(done)
-        )
+        path.write_text(compare_markdown(root, cells) + "\n" + matrix_report.code_note(done))
     from safecast.reporting.html import write_matrix_report
 
     page = write_matrix_report(
