@@ -39,11 +39,11 @@ def _field(record: Any, path: Path, *keys: str, kind: type = float) -> Any:
     return value
 
 
-def compare_markdown(root: Path, cells: Sequence[Cell], path: Path | None = None) -> str:
+def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
     """RMSE 1–5 s and AVG (WSADE/WSFDE when scored) as mean ± std over seeds, the parameters
-    and ms per 128-batch of the timing record at ``path`` (default ``root/compare.json``),
-    constant velocity last; then the safety table."""
-    path = path or root / TIMINGS
+    and ms per 128-batch of the timing record ``root/compare.json``, constant velocity last;
+    then the safety table."""
+    path = root / TIMINGS
     timing = read_record(path)
     done = collect(root, cells)
     names, table, cv = summarise(done, "")

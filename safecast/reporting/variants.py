@@ -40,32 +40,24 @@ def _value(value: object) -> str:
 def option_difference(base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
                       reference: str, twin: str) -> str:  # fmt: skip
     """The options whose recorded value (``fingerprint`` of ``results.json``) differs between
-    the reference's cells of ``base`` and ``variant`` on the first fold and seed both finished
-    (on the first fold, each side's first seed, when they share no seed), as typed
+    the reference's cells of ``base`` and ``variant`` on the first fold both finished (the
+    first seed both ran there, else each side's first seed), as typed
     (``--model.model.cv_anchor false``); empty when none differs or none is recorded."""
 
-    def recorded(matrix: tuple[Path, Sequence[Cell]], method: str) -> dict[tuple, dict]:
-        root, cells = matrix
-        return {
-            (c.fold, c.seed): r
-            for c, r in finished_cells(root, [c for c in cells if c.method == method])
-        }
-
-    def order(key: tuple) -> tuple:
-        return (key[0] or 0, key[1])
+    def recorded(matrix: tuple[Path, Sequence[Cell]], method: str) -> dict[int | None, dict]:
+        by_fold: dict[int | None, dict[int, dict]] = {}
+        for cell, record in finished_cells(matrix[0], [c for c in matrix[1] if c.method == method]):
+            by_fold.setdefault(cell.fold, {})[cell.seed] = record
+        return by_fold
 
     ours, theirs = recorded(base, reference), recorded(variant, twin)
-    common = sorted(set(ours) & set(theirs), key=order)
-    if common:
-        first, second = ours[common[0]], theirs[common[0]]
-    else:  # other seeds: the first seed of each on the first fold both finished
-        folds = sorted({k[0] for k in ours} & {k[0] for k in theirs}, key=lambda f: f or 0)
-        if not folds:
-            return ""
-        first, second = (
-            cells[min((k for k in cells if k[0] == folds[0]), key=order)]
-            for cells in (ours, theirs)
-        )
+    folds = sorted(set(ours) & set(theirs), key=lambda f: f or 0)
+    if not folds:
+        return ""
+    mine_seeds, their_seeds = ours[folds[0]], theirs[folds[0]]
+    shared = set(mine_seeds) & set(their_seeds)
+    first = mine_seeds[min(shared or mine_seeds)]
+    second = their_seeds[min(shared or their_seeds)]
     mine = (first.get("fingerprint") or {}).get("options", {})
     other = (second.get("fingerprint") or {}).get("options", {})
     return " ".join(f"--{k} {_value(v)}" for k, v in other.items() if k not in mine or mine[k] != v)

@@ -15,7 +15,6 @@ import torch
 from safecast.core.io import check_checkpoint
 from safecast.evaluation.protocol import Evaluation
 from safecast.models.baselines import ConstantVelocity
-from safecast.reporting.matrix import collect
 from safecast.reporting.records import Cell, selected_checkpoint
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule
@@ -59,12 +58,13 @@ def ms_per_batch(net: torch.nn.Module, batches: list[dict]) -> float:
     return 1000.0 * sum(times) / len(times)
 
 
-def timings(argv: Sequence[str], root: Path, cells: Sequence[Cell]) -> dict[str, Any]:
+def timings(
+    argv: Sequence[str], root: Path, done: dict[str, dict[int, dict[str, Any]]]
+) -> dict[str, Any]:
     """The record ``compare.json``: parameters and ms per 128-batch of each finished method's
-    first seed's selected checkpoint (an ensemble's: all its members' networks, one pass each)
-    and of constant velocity, all timed now on the same test batches, with the machine and
-    code they were timed on."""
-    done = collect(root, cells)
+    (``done``: ``{method: {seed: results}}``) first seed's selected checkpoint (an ensemble's:
+    all its members' networks, one pass each) and of constant velocity, all timed now on the
+    same test batches, with the machine and code they were timed on."""
     batches = test_batches(argv)
     models = {}
     for method in done:

@@ -191,13 +191,11 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         from safecast.reporting.compare import TIMINGS, compare_markdown
         from safecast.runs.compare import timings
 
-        timing = timings(rest, root, cells)
-        atomic_write_text(root / TIMINGS, json.dumps(timing, indent=2))
+        done = matrix_report.collect(root, cells)
+        atomic_write_text(root / TIMINGS, json.dumps(timings(rest, root, done), indent=2))
         path = root / "compare.md"
-        done = [
-            r for by_seed in matrix_report.collect(root, cells).values() for r in by_seed.values()
-        ]
-        path.write_text(compare_markdown(root, cells) + "\n" + matrix_report.code_note(done))
+        records = [r for by_seed in done.values() for r in by_seed.values()]
+        path.write_text(compare_markdown(root, cells) + "\n" + matrix_report.code_note(records))
     from safecast.reporting.html import write_matrix_report
 
     page = write_matrix_report(
