@@ -15,7 +15,7 @@ from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import claims, published
 from safecast.reporting.matrix import Summary, compare
-from safecast.reporting.records import finished_cells
+from safecast.reporting.records import finished_cells, pooled_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -238,8 +238,8 @@ def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
     # mean of the folds (the 1 s RMSE alike), both worse, two pairs: too wide to tell
     assert "| here: Δ RMSE at 1 s | here: Δ AVG |" in text
     assert "| Method D | worse | +10.0 %, +30.0 % | +25.0 % | +23.3 % | +23.3 % |" in text
-    assert "| 2/2 | 0.258 | cannot be told |" in text
-    assert "| Method F | worse too | — | — | — | — | — | 0/0 | — | not run yet |" in text
+    assert "| 2/2 | 0.258 | fold × seed | cannot be told |" in text
+    assert "| Method F | worse too | — | — | — | — | — | 0/0 | — | — | not run yet |" in text
     assert "| Method D | 1.200 (+20.0 %) | 2.500 (+25.0 %) | 1.850 |" in text
     assert "| Method G | 1.000 | 2.000 | 1.500 |" in text
     assert published.refresh(repo, check=True) == []
@@ -262,13 +262,80 @@ def test_the_paper_table_and_claims_on_other_records(tmp_path: Path) -> None:
         "| Horizon (s) | G | D |\n|---|---:|---:|\n| 1 | 1.00 | 1.10 |\n| 5 | 3.00 | 3.90 |" in text
     )
     assert "The paper's table: Ablation (toy)." in text
-    assert "| 2/2 | 0.258 | cannot be told |" in text  # the toy records, not the spec's
+    assert (
+        "| 2/2 | 0.258 | fold × seed | cannot be told |" in text
+    )  # the toy records, not the spec's
     assert "Records: `docs/results/toy`" in text
     (repo / "docs" / "ablation.md").write_text(
         "<!-- table claims docs/results/claims.json -->\n<!-- /table -->\n"
     )
     with pytest.raises(ConfigError, match=r"no record folder .*docs/results/none"):
         published.refresh(repo)
+
+
+def _seed_root(repo: Path, name: str, seed: int, values: dict[str, list[float]]) -> None:
+    """A matrix ``docs/results/<name>`` of one seed: ``values`` per method, one per fold."""
+    records = repo / "docs" / "results" / name
+    records.mkdir(parents=True)
+    spec = {"methods": list(values), "seeds": [seed], "folds": 2}
+    (records / "matrix.json").write_text(json.dumps(spec))
+    cv = {"rmse_1s": 3.0, "rmse_avg": 3.0, "ade": 3.0, "fde": 3.0}
+    for method, by_fold in values.items():
+        for fold, value in enumerate(by_fold):
+            model = {"rmse_1s": value, "rmse_avg": value, "ade": value, "fde": value}
+            _cell(records / method / f"seed{seed}" / f"fold{fold}", model, cv, "c0ffee")
+
+
+def test_claims_pool_matrices_of_other_seeds_and_pair_fold_by_seed(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)  # seed 0: G 1.0 / 2.0, D 1.2 / 2.5
+    _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1], "D": [1.3, 2.0]})
+    spec = {
+        "records": "docs/results/toy", "reference": "G",
+        "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
+        "claims": [{"method": "D", "claim": "worse"}],
+    }  # fmt: skip
+    (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
+    one, pooled = (
+        _rendered(repo, "docs/ablation.md", f"claims docs/results/claims.json records={folders}")
+        for folders in ("docs/results/toy", "docs/results/toy,docs/results/seed1")
+    )
+    assert "| 2/2 | 0.258 | fold × seed | cannot be told |" in one
+    # four (fold, seed) pairs, 3 worse: D 7.0 against G 6.2 over them
+    assert "| Method D | worse | +10.0 % | +10.0 % | +12.9 % | +12.9 % |" in pooled
+    assert "| 3/4 | 0.201 | fold × seed | cannot be told |" in pooled
+    assert "Records: `docs/results/toy`, 4 of 4 cells" in pooled
+    assert "; `docs/results/seed1`, 4 of 4 cells finished" in pooled
+
+
+def test_claims_pool_other_seeds_of_the_reference_alone_by_fold(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})
+    done = pooled_cells(
+        [(repo / "docs/results" / n, published.matrix_cells(repo / "docs/results" / n))
+         for n in ("toy", "seed1")]
+    )  # fmt: skip
+    spec = {"reference": "G", "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
+            "claims": [{"method": "D", "claim": "worse"}]}  # fmt: skip
+    assert "| fold (seeds averaged) |" in claims.claims_markdown(spec, done)
+
+
+def test_pooled_matrices_may_differ_by_their_seeds_only(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})
+    results = repo / "docs" / "results"
+    for name, seed, lr in (("toy", 0, 0.001), ("seed1", 1, 0.0003)):
+        path = results / name / "G" / f"seed{seed}" / "fold0" / "results.json"
+        record = json.loads(path.read_text())
+        record["fingerprint"] = {"options": {"seed_everything": seed, "model.lr": lr}}
+        path.write_text(json.dumps(record))
+    matrices = [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
+    with pytest.raises(ConfigError, match=r"G-seed1-fold0 .* by \['model.lr'\]: pooled"):
+        pooled_cells(matrices)
+    shutil.rmtree(results / "seed1" / "G")
+    shutil.copytree(results / "toy" / "G" / "seed0", results / "seed1" / "G" / "seed0")
+    matrices[1] = (results / "seed1", published.matrix_cells(results / "seed1"))
+    with pytest.raises(ConfigError, match=r"G-seed0-fold0 finished in both .*toy and .*seed1"):
+        pooled_cells(matrices)
 
 
 def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> None:

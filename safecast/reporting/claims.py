@@ -29,11 +29,11 @@ from safecast.reporting.matrix import (
     KFOLD_REFERENCES,
     RMSE_HORIZON,
     Summary,
-    fold_seed_values,
     metric_label,
     p_text,
     paired_summary,
     primary_metric,
+    seed_values,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
@@ -175,23 +175,26 @@ def horizon_changes(
     }  # fmt: skip
 
 
-def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> str:
-    """The claims table of ``spec``: ``reference`` (the full model's method key), ``paper``
-    (``{"horizons_s": [...], "rmse": {method: [RMSE per horizon]}}``, the paper's table) and
-    ``claims`` (``[{"method", "claim"}]``, a method the paper's table lacks has no number)."""
+def claims_markdown(spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
+    """The claims table of ``spec`` judged from the finished cells ``done`` (each with its
+    record; one matrix's, or several pooled by ``records.pooled_cells``): ``reference`` (the
+    full model's method key), ``paper`` (``{"horizons_s": [...], "rmse": {method: [RMSE per
+    horizon]}}``, the paper's table) and ``claims`` (``[{"method", "claim"}]``, a method the
+    paper's table lacks has no number). Pairs are (fold, seed) where a method and the reference
+    ran the same seeds, else folds (``matrix.paired``); the table says which."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
-    key, values = fold_seed_values(root, cells)
-    folds = max((c.folds or 1) for c in cells)
-    done = finished_cells(root, cells)
+    key, values = seed_values(done)
+    folds = max((c.folds or 1 for c, _ in done), default=1)
     changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
     lines = [
         f"| Method | the paper's claim | paper: Δ at {horizons} s | paper: Δ of the mean | "
         f"here: Δ RMSE at {ours_at or '—'} s | "
-        f"here: Δ {metric_label(key)} | {CONFIDENCE:.0%} interval | worse pairs | p | verdict |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+        f"here: Δ {metric_label(key)} | {CONFIDENCE:.0%} interval | worse pairs | p | pairs | "
+        "verdict |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|",
     ]
     for claim in spec["claims"]:
         method = claim["method"]
@@ -203,9 +206,9 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
             )
         else:
             paper, steps = None, "—"
-        summary, bounds = Summary({}), None
+        summary, bounds, by = Summary({}), None, "—"
         if method in values and reference in values:
-            summary, against, _ = paired_summary(values[method], values[reference])
+            summary, against, by = paired_summary(values[method], values[reference])
             bounds = interval(summary.values, against.values)
         words = verdict(summary, bounds, paper)
         if 0 < summary.paired_seeds < folds:
@@ -221,14 +224,15 @@ def claims_markdown(spec: dict[str, Any], root: Path, cells: Sequence[Cell]) -> 
             + ("—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %")
             + f" | {summary.worse_seeds}/{summary.paired_seeds} | "
             + p_text(summary.p_value, "—")
-            + f" | {words} |"
+            + f" | {by} | {words} |"
         )
     return "\n".join(lines) + (
         f"\n\nΔ: change against {METHODS[reference].label} (positive = worse). The paper's: its "
         "table's RMSE per horizon and of their mean; here: the change of the mean RMSE per "
-        "horizon, and the paired change of the means over the folds both finished, with its "
-        f"{CONFIDENCE:.0%} interval (Student's t over the "
-        "paired differences). Verdict: holds = worse in every pair with p < 0.05; not at the "
-        "paper's size = no significant change and the interval's upper end below the paper's "
-        "change; cannot be told = the interval holds both no change and the paper's size.\n"
+        "horizon, and the paired change of the means over the pairs both finished (fold × "
+        "seed, or folds with each side's seeds averaged, as the pairs column says), with its "
+        f"{CONFIDENCE:.0%} interval (Student's t over the paired differences). Verdict: holds "
+        "= worse in every pair with p < 0.05; not at the paper's size = no significant change "
+        "and the interval's upper end below the paper's change; cannot be told = the interval "
+        "holds both no change and the paper's size.\n"
     )

@@ -394,7 +394,13 @@ def fold_seed_values(
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
     """The primary metric (:func:`primary_metric`) and its value in every finished cell of a
     k-fold matrix, ``{method: {fold: {seed: value}}}`` (empty when none finished)."""
-    done = finished_cells(root, cells)
+    return seed_values(finished_cells(root, cells))
+
+
+def seed_values(
+    done: Sequence[tuple[Cell, dict[str, Any]]],
+) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
+    """:func:`fold_seed_values` of finished cells ``done``, each with its record."""
     key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
     values: dict[str, dict[int, dict[int, float]]] = {}
     for cell, results in done:

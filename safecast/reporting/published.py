@@ -11,7 +11,9 @@ Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=
 verdict of every method against it), ``folds`` (a k-fold matrix fold by fold, each method's
 change against ``reference=`` in every fold), ``claims`` (the paper's claims judged from a
 k-fold matrix; its source is a JSON file naming the records and the paper's table, see
-:mod:`safecast.reporting.claims`; ``records=`` judges another matrix), ``paper`` (the paper's
+:mod:`safecast.reporting.claims`; ``records=`` judges another matrix, or several
+comma-separated ones that hold other seeds of the same cells, pooled by
+``records.pooled_cells``), ``paper`` (the paper's
 own table from the same JSON file), ``guf`` (the learned GUF σ of a run, or of ``method=``'s
 cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the paper's layout),
 ``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
@@ -60,7 +62,13 @@ from safecast.reporting.matrix import (
     primary_metric,
     summarise,
 )
-from safecast.reporting.records import Cell, commit_label, finished_cells, read_record
+from safecast.reporting.records import (
+    Cell,
+    commit_label,
+    finished_cells,
+    pooled_cells,
+    read_record,
+)
 from safecast.reporting.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.tables import (
     guf_markdown,
@@ -134,16 +142,9 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         return parameters_markdown(read_record(folder)["parameters_k"])
     if kind == "claims":
         spec = read_record(folder)
-        name = options.get("records", spec["records"])
-        records = repo / name
-        if not records.is_dir():
-            raise ConfigError(f"table claims {source}: no record folder {records}")
-        cells = matrix_cells(records)
-        return (
-            claims_markdown(spec, records, cells)
-            + "\n"
-            + _records_note(name, _finished(records, cells), len(cells))
-        )
+        names = options.get("records", spec["records"])
+        matrices, note = _matrices(repo, f"table claims {source}", names)
+        return claims_markdown(spec, pooled_cells(matrices)) + note
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
@@ -321,19 +322,25 @@ def variant(repo: Path, source: str, reference: str, suffix: str) -> str:
     """Two matrices that differ by one option (``source``: their record folders, comma-separated;
     the second's methods carry ``suffix``), each method's verdict against ``reference`` in both
     (:func:`variants.variant_markdown`), and both folders' records."""
-    names = source.split(",")
-    if len(names) != 2:
+    if source.count(",") != 1:
         raise ConfigError(f"table variant {source}: expected two record folders, comma-separated")
+    matrices, note = _matrices(repo, f"table variant {source}", source)
+    return variant_markdown(matrices[0], matrices[1], reference, suffix) + note
+
+
+def _matrices(repo: Path, table: str, names: str) -> tuple[list[tuple[Path, list[Cell]]], str]:
+    """The matrices (each its root and cells) of the record folders ``names`` (comma-separated,
+    under ``repo``) and the line naming their records; a missing folder is a ConfigError
+    naming ``table``."""
     matrices, notes = [], []
-    for name in names:
+    for name in names.split(","):
         folder = repo / name
         if not folder.is_dir():
-            raise ConfigError(f"table variant {source}: no record folder {folder}")
+            raise ConfigError(f"{table}: no record folder {folder}")
         cells = matrix_cells(folder)
         matrices.append((folder, cells))
         notes.append(_records_note(name, _finished(folder, cells), len(cells)).rstrip(".\n"))
-    text = variant_markdown(matrices[0], matrices[1], reference, suffix)
-    return text + "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
+    return matrices, "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
 
 
 def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], key: str, metric: str) -> str:

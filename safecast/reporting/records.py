@@ -154,6 +154,42 @@ def finished_cells(root: Path, cells: Sequence[Cell]) -> list[tuple[Cell, dict[s
     return [(c, r) for c in cells if (r := cell_results(root, c)) and r.get("status") == "done"]
 
 
+SEED_OPTIONS = frozenset({"seed_everything"})
+"""The recorded options in which the matrices that :func:`pooled_cells` pools may differ."""
+
+
+def pooled_cells(
+    matrices: Sequence[tuple[Path, Sequence[Cell]]],
+) -> list[tuple[Cell, dict[str, Any]]]:
+    """The finished cells of several matrices (each its root and cells) that continue one
+    another with other seeds, as if they were one matrix (e.g. seed 0 in one root, seed 1 in
+    another). A cell finished in two of them, or a method whose recorded options
+    (``fingerprint``) in one fold differ between them other than by its seed, is a ConfigError
+    naming both roots and the options."""
+    pooled: list[tuple[Cell, dict[str, Any]]] = []
+    found: dict[Cell, Path] = {}
+    options: dict[tuple[str, int | None], tuple[Path, dict[str, Any]]] = {}
+    for root, cells in matrices:
+        for cell, record in finished_cells(root, cells):
+            if cell in found:
+                raise ConfigError(
+                    f"cell {cell.name} finished in both {found[cell]} and {root}: pooled "
+                    "matrices must hold other seeds of the same cells"
+                )
+            found[cell] = root
+            recorded = (record.get("fingerprint") or {}).get("options", {})
+            mine = {k: v for k, v in recorded.items() if k not in SEED_OPTIONS}
+            first_root, first = options.setdefault((cell.method, cell.fold), (root, mine))
+            differ = sorted(k for k in first.keys() | mine.keys() if first.get(k) != mine.get(k))
+            if differ:
+                raise ConfigError(
+                    f"cell {cell.name} of {root} differs from the same method and fold in "
+                    f"{first_root} by {differ}: pooled matrices may differ by their seeds only"
+                )
+            pooled.append((cell, record))
+    return pooled
+
+
 def selected_checkpoint(root: Path, cell: Cell) -> str:
     """The checkpoint a finished cell of the matrix at ``root`` tested, as an absolute path
     (records hold it relative to the cell's folder)."""
