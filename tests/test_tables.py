@@ -307,6 +307,27 @@ def test_claims_pool_matrices_of_other_seeds_and_pair_fold_by_seed(tmp_path: Pat
     assert "; `docs/results/seed1`, 4 of 4 cells finished" in pooled
 
 
+def test_the_brief_claims_table_keeps_the_changes_and_the_verdicts(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    spec = {
+        "records": "docs/results/toy", "reference": "G",
+        "paper": {"horizons_s": [1, 5], "rmse": {"G": [1.0, 3.0], "D": [1.1, 3.9]}},
+        "claims": [{"method": "D", "claim": "worse"}],
+    }  # fmt: skip
+    (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
+    text = _rendered(repo, "README.md", "claims docs/results/claims.json brief=true")
+    assert (
+        "| Method | the paper's claim | paper: Δ of the mean | here: Δ AVG | worse pairs | "
+        "verdict |\n|---|---|---:|---:|---:|---|\n| Method D | worse | +25.0 % | +23.3 % | 2/2 | "
+        "cannot be told |"
+    ) in text
+    (repo / "README.md").write_text(
+        "<!-- table claims docs/results/claims.json brief=yes -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match="brief=yes, expected true or false"):
+        published.refresh(repo)
+
+
 def test_claims_pool_other_seeds_of_the_reference_alone_by_fold(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)
     _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})

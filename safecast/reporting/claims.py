@@ -38,6 +38,9 @@ from safecast.reporting.matrix import (
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
 CONFIDENCE = 0.95
+BRIEF = (0, 1, 3, 5, 7, 10)
+"""The columns of the brief claims table: the method, the claim, the paper's change of the mean,
+the change here, the worse pairs and the verdict."""
 
 
 def _pct(value: float) -> str:
@@ -175,13 +178,16 @@ def horizon_changes(
     }  # fmt: skip
 
 
-def claims_markdown(spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
+def claims_markdown(
+    spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, Any]]], brief: bool = False
+) -> str:
     """The claims table of ``spec`` judged from the finished cells ``done`` (each with its
     record; one matrix's, or several pooled by ``records.pooled_cells``): ``reference`` (the
     full model's method key), ``paper`` (``{"horizons_s": [...], "rmse": {method: [RMSE per
     horizon]}}``, the paper's table) and ``claims`` (``[{"method", "claim"}]``, a method the
     paper's table lacks has no number). Pairs are (fold, seed) where a method and the reference
-    ran the same seeds, else folds (``matrix.paired``); the table says which."""
+    ran the same seeds, else folds (``matrix.paired``); the table says which. ``brief`` keeps
+    the claim, both changes of the mean, the worse pairs and the verdict (:data:`BRIEF`)."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
@@ -189,13 +195,12 @@ def claims_markdown(spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, A
     folds = max((c.folds or 1 for c, _ in done), default=1)
     changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
-    lines = [
-        f"| Method | the paper's claim | paper: Δ at {horizons} s | paper: Δ of the mean | "
-        f"here: Δ RMSE at {ours_at or '—'} s | "
-        f"here: Δ {metric_label(key)} | {CONFIDENCE:.0%} interval | worse pairs | p | pairs | "
-        "verdict |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|",
-    ]
+    header = [
+        "Method", "the paper's claim", f"paper: Δ at {horizons} s", "paper: Δ of the mean",
+        f"here: Δ RMSE at {ours_at or '—'} s", f"here: Δ {metric_label(key)}",
+        f"{CONFIDENCE:.0%} interval", "worse pairs", "p", "pairs", "verdict",
+    ]  # fmt: skip
+    rows = []
     for claim in spec["claims"]:
         method = claim["method"]
         if method in rmse:
@@ -213,26 +218,35 @@ def claims_markdown(spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, A
         words = verdict(summary, bounds, paper)
         if 0 < summary.paired_seeds < folds:
             words += f" ({summary.paired_seeds} of {folds} folds)"
-        lines.append(
-            f"| {METHODS[method].label} | {claim['claim']} | {steps} | "
-            + ("—" if paper is None else _pct(paper))
-            + " | "
-            + (", ".join(_pct(v) for v in changes[method].values()) or "—")
-            + " | "
-            + ("—" if summary.delta_pct is None else _pct(summary.delta_pct))
-            + " | "
-            + ("—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %")
-            + f" | {summary.worse_seeds}/{summary.paired_seeds} | "
-            + p_text(summary.p_value, "—")
-            + f" | {by} | {words} |"
-        )
+        rows.append([
+            METHODS[method].label, claim["claim"], steps,
+            "—" if paper is None else _pct(paper),
+            ", ".join(_pct(v) for v in changes[method].values()) or "—",
+            "—" if summary.delta_pct is None else _pct(summary.delta_pct),
+            "—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %",
+            f"{summary.worse_seeds}/{summary.paired_seeds}", p_text(summary.p_value, "—"), by,
+            words,
+        ])  # fmt: skip
+    keep = BRIEF if brief else range(len(header))
+    align = ["---", "---", *["---:"] * 7, "---", "---"]
+    lines = [
+        "| " + " | ".join(header[i] for i in keep) + " |",
+        "|" + "|".join(align[i] for i in keep) + "|",
+        *("| " + " | ".join(row[i] for i in keep) + " |" for row in rows),
+    ]
+    measured = (
+        "the paired change of the means over the pairs both finished"
+        if brief
+        else "the change of the mean RMSE per horizon, and the paired change of the means over "
+        "the pairs both finished (fold × seed, or folds with each side's seeds averaged, as the "
+        f"pairs column says), with its {CONFIDENCE:.0%} interval (Student's t over the paired "
+        "differences)"
+    )
+    paper_side = "mean RMSE over its horizons" if brief else "RMSE per horizon and of their mean"
     return "\n".join(lines) + (
         f"\n\nΔ: change against {METHODS[reference].label} (positive = worse). The paper's: its "
-        "table's RMSE per horizon and of their mean; here: the change of the mean RMSE per "
-        "horizon, and the paired change of the means over the pairs both finished (fold × "
-        "seed, or folds with each side's seeds averaged, as the pairs column says), with its "
-        f"{CONFIDENCE:.0%} interval (Student's t over the paired differences). Verdict: holds "
-        "= worse in every pair with p < 0.05; not at the paper's size = no significant change "
-        "and the interval's upper end below the paper's change; cannot be told = the interval "
-        "holds both no change and the paper's size.\n"
+        f"table's {paper_side}; here: {measured}. "
+        "Verdict: holds = worse in every pair with p < 0.05; not at the paper's size = no "
+        f"significant change and the {CONFIDENCE:.0%} interval's upper end below the paper's "
+        "change; cannot be told = the interval holds both no change and the paper's size.\n"
     )

@@ -13,31 +13,29 @@ change against ``reference=`` in every fold), ``claims`` (the paper's claims jud
 k-fold matrix; its source is a JSON file naming the records and the paper's table, see
 :mod:`safecast.reporting.claims`; ``records=`` judges another matrix, or several
 comma-separated ones that hold other seeds of the same cells, pooled by
-``records.pooled_cells``), ``paper`` (the paper's
-own table from the same JSON file), ``guf`` (the learned GUF σ of a run, or of ``method=``'s
-cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the paper's layout),
-``run`` (one ``safecast run``: the model beside constant velocity), ``headline`` (one line
-per result, each from another record folder; its source is a JSON list of rows, see
-:func:`headline`) and ``budget`` (the same matrix at several training budgets; its source is a
-comma-separated list of record folders, see :func:`budget`), ``params`` (parameters per
-block counted from the code, the totals beside the paper's; its source is a JSON file of the
-paper's counts) and ``variant`` (two matrices that differ by one option, each method's verdict
-against ``reference=`` in both; the second differs by options on its command, or its methods
-are named with ``suffix=``, see :mod:`safecast.reporting.variants`), ``pytest`` (the test
-suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
+``records.pooled_cells``; ``brief=true`` keeps the changes of the mean and the verdicts),
+``paper`` (the paper's own table from the same JSON file), ``guf`` (the learned GUF σ of a run,
+or of ``method=``'s cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the
+paper's layout), ``run`` (one ``safecast run``: the model beside constant velocity),
+``headline`` (one line per result, each from another record folder; its source is a JSON list
+of rows, see :func:`headline`) and ``budget`` (the same matrix at several training budgets; its
+source is a comma-separated list of record folders, see :func:`budget`), ``params`` (parameters
+per block counted from the code, the totals beside the paper's; its source is a JSON file of
+the paper's counts) and ``variant`` (two matrices that differ by one option, each method's
+verdict against ``reference=`` in both; the second differs by options on its command, or its
+methods are named with ``suffix=``, see :mod:`safecast.reporting.variants`), ``pytest`` (the
+test suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
 :mod:`safecast.reporting.suite_runs`) and ``compare`` (``safecast compare``'s table: metrics
 from the cells, parameters and inference time from the matrix's ``compare.json``). A record
 folder holds what a matrix or run wrote, without checkpoints: ``matrix.json``, every cell's
 ``<method>/seed<k>[/fold<f>]/results.json`` and a compare matrix's ``compare.json``, a run's
-``results.json`` and ``run.json``, or a
-test run's ``junit.xml`` and ``tests.json`` (:func:`collect` copies them). Each table ends with
-a line naming its records and the code commits they come from. ``safecast tables`` rewrites
-every table; ``--check`` only lists the tables that differ from their records (the test suite
-fails on any). A table of numbers outside the markers (an older log whose run kept no
-records) must say so on the line above it with a ``<!-- hand-copied: why -->`` comment;
-``safecast tables`` counts them, and an undeclared one fails ``--check``
-(:func:`undeclared_tables`).
-"""
+``results.json`` and ``run.json``, or a test run's ``junit.xml`` and ``tests.json``
+(:func:`collect` copies them). Each table ends with a line naming its records and the code
+commits they come from. ``safecast tables`` rewrites every table; ``--check`` only lists the
+tables that differ from their records (the test suite fails on any). A table of numbers outside
+the markers (an older log whose run kept no records) must say so on the line above it with a
+``<!-- hand-copied: why -->`` comment; ``safecast tables`` counts them, and an undeclared one
+fails ``--check`` (:func:`undeclared_tables`)."""
 
 from __future__ import annotations
 
@@ -144,7 +142,10 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         spec = read_record(folder)
         names = options.get("records", spec["records"])
         matrices, note = _matrices(repo, f"table claims {source}", names)
-        return claims_markdown(spec, pooled_cells(matrices)) + note
+        brief = options.get("brief", "false")
+        if brief not in ("true", "false"):
+            raise ConfigError(f"table claims {source}: brief={brief}, expected true or false")
+        return claims_markdown(spec, pooled_cells(matrices), brief == "true") + note
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
