@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from safecast.models.safecast import SafeCastConfig
-from safecast.runs.guf import gradient_markdown, guf_gradients
+from safecast.reporting.tables import gradient_markdown
+from safecast.runs.guf import gradient_record, guf_gradients
 from safecast.training.module import SafeCastModule
 from tests.test_model import make_batch
 
@@ -25,10 +26,25 @@ def test_every_noisy_feature_gets_a_gradient() -> None:
     assert [r.block for r in rows].count("safety GAT") == 4
     assert all(r.sigma == pytest.approx(0.1) and r.sem >= 0 for r in rows)
     assert any(r.mean != 0 for r in rows)
-    text = gradient_markdown(rows, 2)
-    assert text.startswith("| module | feature |") and "over 2 training batches" in text
     mse = guf_gradients(module, [_batch()], nll=False)
     assert [r.mean for r in mse] != [r.mean for r in rows]
+    records = [
+        gradient_record(found, n, objective, "safecast guf-gradient", "a.ckpt")
+        for found, n, objective in ((rows, 2, "NLL"), (mse, 1, "MSE"))
+    ]
+    text = gradient_markdown(records)
+    assert text.startswith(
+        "| module | feature | σ | ∂L/∂log σ, NLL (± s.e.) | ∂L/∂log σ, MSE (± s.e.) |"
+    )
+    first, second = rows[0], mse[0]
+    assert (
+        f"| intention GAT | x | 0.1000 | {first.mean:+.1e} ({first.sem:.1e}) | "
+        f"{second.mean:+.1e} ({second.sem:.1e}) |"
+    ) in text
+    assert "Training batches: 2 (NLL), 1 (MSE)" in text
+    records[1]["checkpoint"] = "b.ckpt"
+    with pytest.raises(ValueError, match="several checkpoints"):
+        gradient_markdown(records)
 
 
 def test_a_network_without_noise_is_refused() -> None:

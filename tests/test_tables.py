@@ -359,6 +359,35 @@ def test_pooled_matrices_may_differ_by_their_seeds_only(tmp_path: Path) -> None:
         pooled_cells(matrices)
 
 
+def test_guf_gradient_records_make_their_table_nll_first(tmp_path: Path) -> None:
+    source = tmp_path / "outputs" / "grad"
+    source.mkdir(parents=True)
+    for objective, mean in (("MSE", 2e-4), ("NLL", -3e-4)):
+        record = {
+            "objective": objective, "batches": 20, "checkpoint": "best.ckpt",
+            "command": f"safecast guf-gradient --mse {objective == 'MSE'}",
+            "rows": [{"block": "safety GAT", "feature": "x", "sigma": 0.0975, "mean": mean,
+                      "sem": 1e-4}],
+            "code": {"commit": "c0ffee", "dirty": False}, "machine": {"cpu": "x86_64"},
+        }  # fmt: skip
+        (source / f"guf_gradient_{objective.lower()}.json").write_text(json.dumps(record))
+    (source / "other.log").write_text("not a record")
+    written = published.collect(source, tmp_path / "docs" / "results" / "grad")
+    assert sorted(p.name for p in written) == ["guf_gradient_mse.json", "guf_gradient_nll.json"]
+    text = _rendered(tmp_path, "README.md", "guf-gradient docs/results/grad")
+    assert "| safety GAT | x | 0.0975 | -3.0e-04 (1.0e-04) | +2.0e-04 (1.0e-04) |" in text
+    assert (
+        "(`safecast guf-gradient --mse False`; `safecast guf-gradient --mse True`; code c0ffee"
+        in text
+    )
+    (tmp_path / "docs" / "results" / "none").mkdir()
+    (tmp_path / "README.md").write_text(
+        "<!-- table guf-gradient docs/results/none -->\n<!-- /table -->\n"
+    )
+    with pytest.raises(ConfigError, match=r"no guf_gradient_\*.json in"):
+        published.refresh(tmp_path)
+
+
 def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> None:
     rng = np.random.default_rng(0)
     for _ in range(200):

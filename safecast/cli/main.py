@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import os
+import shlex
 import signal
 import sys
 import warnings
@@ -250,7 +251,8 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     """Measure what drives a checkpoint's GUF noise: the training loss's gradient per log σ."""
     from itertools import islice
 
-    from safecast.runs.guf import gradient_markdown, guf_gradients
+    from safecast.reporting.tables import gradient_markdown
+    from safecast.runs.guf import gradient_record, guf_gradients
     from safecast.training.module import load_network
 
     def arguments(parser: ArgumentParser) -> None:
@@ -260,6 +262,11 @@ def guf_gradient_cmd(argv: list[str]) -> None:
             "--mse", type=bool, default=False,
             help="the pre-training objective (MSE of the ground-truth mode) instead of the NLL",
         )  # fmt: skip
+        parser.add_argument(
+            "--record", type=str, default=None,
+            help="a folder to write the gradients to (guf_gradient_<objective>.json), for the "
+            "guf-gradient table of safecast tables",
+        )  # fmt: skip
 
     cli = tool_cli(argv, arguments, "safecast guf-gradient")
     load_network(cli.config.ckpt_path, "--ckpt_path", cli.model.net)
@@ -267,7 +274,15 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     cli.datamodule.setup("fit")
     batches = list(islice(iter(cli.datamodule.train_dataloader()), cli.config.batches))
     rows = guf_gradients(cli.model, batches, nll=not cli.config.mse)
-    console.print(gradient_markdown(rows, len(batches), "MSE" if cli.config.mse else "NLL"))
+    objective = "MSE" if cli.config.mse else "NLL"
+    command = shlex.join(["safecast", "guf-gradient", *argv])
+    record = gradient_record(rows, len(batches), objective, command, cli.config.ckpt_path)
+    console.print(gradient_markdown([record]))
+    if cli.config.record:
+        path = Path(cli.config.record) / f"guf_gradient_{objective.lower()}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(record, indent=2) + "\n")
+        console.print(f"wrote {path}")
 
 
 def ensemble_cmd(argv: list[str]) -> None:

@@ -25,17 +25,19 @@ the paper's counts) and ``variant`` (two matrices that differ by one option, eac
 verdict against ``reference=`` in both; the second differs by options on its command, or its
 methods are named with ``suffix=``, see :mod:`safecast.reporting.variants`), ``pytest`` (the
 test suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
-:mod:`safecast.reporting.suite_runs`) and ``compare`` (``safecast compare``'s table: metrics
-from the cells, parameters and inference time from the matrix's ``compare.json``). A record
-folder holds what a matrix or run wrote, without checkpoints: ``matrix.json``, every cell's
-``<method>/seed<k>[/fold<f>]/results.json`` and a compare matrix's ``compare.json``, a run's
-``results.json`` and ``run.json``, or a test run's ``junit.xml`` and ``tests.json``
-(:func:`collect` copies them). Each table ends with a line naming its records and the code
-commits they come from. ``safecast tables`` rewrites every table; ``--check`` only lists the
-tables that differ from their records (the test suite fails on any). A table of numbers outside
-the markers (an older log whose run kept no records) must say so on the line above it with a
-``<!-- hand-copied: why -->`` comment; ``safecast tables`` counts them, and an undeclared one
-fails ``--check`` (:func:`undeclared_tables`)."""
+:mod:`safecast.reporting.suite_runs`), ``guf-gradient`` (what moves the GUF σ: ``safecast
+guf-gradient --record``'s records of one checkpoint, one column per objective) and ``compare``
+(``safecast compare``'s table: metrics from the cells, parameters and inference time from the
+matrix's ``compare.json``). A record folder holds what a matrix or run wrote, without
+checkpoints: ``matrix.json``, every cell's ``<method>/seed<k>[/fold<f>]/results.json`` and a
+compare matrix's ``compare.json``, a run's ``results.json`` and ``run.json``, or a test run's
+``junit.xml`` and ``tests.json``, or ``safecast guf-gradient``'s
+``guf_gradient_<objective>.json`` (:func:`collect` copies them). Each table ends with a line
+naming its records and the code commits they come from. ``safecast tables`` rewrites every
+table; ``--check`` only lists the tables that differ from their records (the test suite fails
+on any). A table of numbers outside the markers (an older log whose run kept no records) must
+say so on the line above it with a ``<!-- hand-copied: why -->`` comment; ``safecast tables``
+counts them, and an undeclared one fails ``--check`` (:func:`undeclared_tables`)."""
 
 from __future__ import annotations
 
@@ -69,6 +71,7 @@ from safecast.reporting.records import (
 )
 from safecast.reporting.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.tables import (
+    gradient_markdown,
     guf_markdown,
     parameters_markdown,
     rmse_markdown,
@@ -77,7 +80,7 @@ from safecast.reporting.tables import (
 from safecast.reporting.variants import variant_markdown
 
 MARKER = re.compile(
-    r"<!-- table (?P<kind>[a-z]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
+    r"<!-- table (?P<kind>[a-z-]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
     r"(?P<body>.*?)<!-- /table -->",
     re.S,
 )
@@ -87,8 +90,10 @@ NUMBER = re.compile(r"\d\.\d|\d ?%")
 """What makes a table one of results: a decimal or a percentage in it."""
 KINDS = (
     "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params",
-    "variant", "pytest", "compare",
+    "variant", "pytest", "compare", "guf-gradient",
 )  # fmt: skip
+GRADIENTS = "guf_gradient_*.json"
+"""The records of ``safecast guf-gradient --record`` (one per objective)."""
 
 
 def documents(repo: Path) -> list[Path]:
@@ -162,6 +167,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         )  # fmt: skip
     if kind == "guf":
         return guf_table(folder, source, options.get("method", "G"))
+    if kind == "guf-gradient":
+        return gradient_table(folder, source)
     cells = matrix_cells(folder)
     records = _finished(folder, cells)
     if kind == "folds":
@@ -199,6 +206,27 @@ def guf_table(folder: Path, source: str, method: str) -> str:
         columns.setdefault(label, []).append(record["guf"])
     runs = {label: _mean_guf(gufs) for label, gufs in columns.items()}
     return guf_markdown(runs) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
+
+
+def gradient_table(folder: Path, source: str) -> str:
+    """The GUF gradients of ``safecast guf-gradient --record`` in ``folder``, the NLL's first,
+    and a line naming their commands, code and machines."""
+    records = [read_record(p) for p in sorted(folder.glob(GRADIENTS))]
+    if not records:
+        raise ConfigError(f"table guf-gradient {source}: no {GRADIENTS} in {folder}")
+    records.sort(key=lambda r: r.get("objective") != "NLL")
+    try:
+        table = gradient_markdown(records)
+    except (KeyError, TypeError) as error:
+        raise ConfigError(f"table guf-gradient {source}: a record lacks {error}") from None
+    except ValueError as error:
+        raise ConfigError(f"table guf-gradient {source}: {error}") from None
+    commits = sorted({commit_label(r.get("code") or {}) for r in records})
+    machines = sorted({str((r.get("machine") or {}).get("cpu")) for r in records})
+    commands = "; ".join(f"`{r.get('command', '?')}`" for r in records)
+    return table + (
+        f"\nRecords: `{source}` ({commands}; code {', '.join(commits)} on {', '.join(machines)}).\n"
+    )
 
 
 def _mean_guf(gufs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -437,10 +465,13 @@ def collect(source: Path, target: Path) -> list[Path]:
         names = ["results.json", "run.json"]
     elif (source / REPORT).is_file() and (source / FACTS).is_file():
         names = [REPORT, FACTS]
+    elif gradients := sorted(source.glob(GRADIENTS)):
+        names = [p.name for p in gradients]
     else:
         raise ConfigError(
             f"--collect {source}: expected a matrix folder (matrix.json), a run folder "
-            f"(results.json and run.json) or a test-run folder ({REPORT} and {FACTS})"
+            f"(results.json and run.json), a test-run folder ({REPORT} and {FACTS}) or a "
+            f"guf-gradient folder ({GRADIENTS})"
         )
     if target.exists():
         shutil.rmtree(target)

@@ -8,7 +8,7 @@ term), so this gradient is the whole story of where σ goes.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from torch import Tensor
 from safecast.models.safecast import guf_blocks
 from safecast.reporting.figures import guf_history
 from safecast.training import losses
+from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule
 
 
@@ -65,20 +66,16 @@ def guf_gradients(
     return rows
 
 
-def gradient_markdown(rows: list[NoiseGradient], batches: int, objective: str = "NLL") -> str:
-    """The gradients as a table (positive: gradient descent shrinks that σ)."""
-    lines = [
-        "| module | feature | σ | mean ∂L/∂log σ | ± s.e. |",
-        "|---|---|---:|---:|---:|",
-        *(
-            f"| {r.block} | {r.feature} | {r.sigma:.4f} | {r.mean:+.2e} | {r.sem:.1e} |"
-            for r in rows
-        ),
-        "",
-        f"{objective} objective, over {batches} training batches, noise and dropout on; "
-        "positive = σ shrinks.",
-    ]
-    return "\n".join(lines) + "\n"
+def gradient_record(
+    rows: Sequence[NoiseGradient], batches: int, objective: str, command: str, checkpoint: str
+) -> dict[str, Any]:
+    """The gradients as a record (``guf_gradient_<objective>.json``, tabled by
+    ``reporting.tables.gradient_markdown``): the objective, batches, command and checkpoint,
+    one row per feature, the code and the machine."""
+    return {
+        "objective": objective, "batches": batches, "command": command, "checkpoint": checkpoint,
+        "rows": [asdict(r) for r in rows], "code": code_version(), "machine": machine(),
+    }  # fmt: skip
 
 
 def guf_record(net: torch.nn.Module, logs: Sequence[Path]) -> dict[str, Any]:
