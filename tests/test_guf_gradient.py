@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 import torch
 
 from safecast.models.safecast import SafeCastConfig
 from safecast.reporting.tables import gradient_markdown
-from safecast.runs.guf import gradient_record, guf_gradients
+from safecast.runs.guf import gradient_record, guf_gradients, write_gradient_record
 from safecast.training.module import SafeCastModule
 from tests.test_model import make_batch
 
@@ -42,9 +45,20 @@ def test_every_noisy_feature_gets_a_gradient() -> None:
         f"{second.mean:+.1e} ({second.sem:.1e}) |"
     ) in text
     assert "Training batches: 2 (NLL), 1 (MSE)" in text
-    records[1]["checkpoint"] = "b.ckpt"
-    with pytest.raises(ValueError, match="several checkpoints"):
+    records[1]["rows"][0]["sigma"] = 0.2
+    with pytest.raises(ValueError, match="other features or σ, so not one checkpoint's"):
         gradient_markdown(records)
+
+
+def test_the_gradient_record_is_written_per_objective(tmp_path: Path) -> None:
+    rows = guf_gradients(SafeCastModule(model=SafeCastConfig()), [_batch()], nll=False)
+    record = gradient_record(rows, 1, "MSE", "safecast guf-gradient --mse true", "a.ckpt")
+    path = write_gradient_record(tmp_path / "grad", record)
+    assert path == tmp_path / "grad" / "guf_gradient_mse.json"
+    stored = json.loads(path.read_text())
+    assert stored["rows"][0] == {"block": "intention GAT", "feature": "x", "sigma": rows[0].sigma,
+                                 "mean": rows[0].mean, "sem": rows[0].sem}  # fmt: skip
+    assert stored["code"]["commit"] is not None and stored["machine"]["cpu"]
 
 
 def test_a_network_without_noise_is_refused() -> None:

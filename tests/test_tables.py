@@ -15,7 +15,7 @@ from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import claims, published
 from safecast.reporting.matrix import Summary, compare
-from safecast.reporting.records import finished_cells, pooled_cells
+from safecast.reporting.records import METHODS, finished_cells, pooled_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -273,6 +273,17 @@ def test_the_paper_table_and_claims_on_other_records(tmp_path: Path) -> None:
         published.refresh(repo)
 
 
+def _fingerprint(root: Path, **changed: object) -> None:
+    """Give every cell record under ``root`` the options a matrix records (its seed, fold and
+    method's options, one shared learning rate), with ``changed`` on top."""
+    for path in root.glob("*/seed*/fold*/results.json"):
+        method, seed, fold = path.parts[-4], int(path.parts[-3][4:]), int(path.parts[-2][4:])
+        options = {"seed_everything": seed, "data.init_args.fold": fold, "model.lr": 0.001}
+        record = json.loads(path.read_text())
+        record["fingerprint"] = {"options": {**options, **dict(METHODS[method].options), **changed}}
+        path.write_text(json.dumps(record))
+
+
 def _seed_root(repo: Path, name: str, seed: int, values: dict[str, list[float]]) -> None:
     """A matrix ``docs/results/<name>`` of one seed: ``values`` per method, one per fold."""
     records = repo / "docs" / "results" / name
@@ -284,10 +295,12 @@ def _seed_root(repo: Path, name: str, seed: int, values: dict[str, list[float]])
         for fold, value in enumerate(by_fold):
             model = {"rmse_1s": value, "rmse_avg": value, "ade": value, "fde": value}
             _cell(records / method / f"seed{seed}" / f"fold{fold}", model, cv, "c0ffee")
+    _fingerprint(records)
 
 
 def test_claims_pool_matrices_of_other_seeds_and_pair_fold_by_seed(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)  # seed 0: G 1.0 / 2.0, D 1.2 / 2.5
+    _fingerprint(repo / "docs" / "results" / "toy")
     _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1], "D": [1.3, 2.0]})
     spec = {
         "records": "docs/results/toy", "reference": "G",
@@ -317,9 +330,9 @@ def test_the_brief_claims_table_keeps_the_changes_and_the_verdicts(tmp_path: Pat
     (repo / "docs" / "results" / "claims.json").write_text(json.dumps(spec))
     text = _rendered(repo, "README.md", "claims docs/results/claims.json brief=true")
     assert (
-        "| Method | the paper's claim | paper: Δ of the mean | here: Δ AVG | worse pairs | "
-        "verdict |\n|---|---|---:|---:|---:|---|\n| Method D | worse | +25.0 % | +23.3 % | 2/2 | "
-        "cannot be told |"
+        "| Method | the paper's claim | paper: Δ of the mean | here: Δ AVG | worse pairs | pairs "
+        "| verdict |\n|---|---|---:|---:|---:|---|---|\n| Method D | worse | +25.0 % | +23.3 % | "
+        "2/2 | fold × seed | cannot be told |"
     ) in text
     (repo / "README.md").write_text(
         "<!-- table claims docs/results/claims.json brief=yes -->\n<!-- /table -->\n"
@@ -329,34 +342,70 @@ def test_the_brief_claims_table_keeps_the_changes_and_the_verdicts(tmp_path: Pat
 
 
 def test_claims_pool_other_seeds_of_the_reference_alone_by_fold(tmp_path: Path) -> None:
-    repo = _kfold_repo(tmp_path)
-    _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})
+    repo = _kfold_repo(tmp_path)  # seed 0: G 1.0 / 2.0, D 1.2 / 2.5
+    results = repo / "docs" / "results"
+    _fingerprint(results / "toy")
+    _seed_root(repo, "seed1", 1, {"G": [1.1]})  # G's seed 1 on fold 0 only
     done = pooled_cells(
-        [(repo / "docs/results" / n, published.matrix_cells(repo / "docs/results" / n))
-         for n in ("toy", "seed1")]
-    )  # fmt: skip
+        [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
+    )
     spec = {"reference": "G", "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
             "claims": [{"method": "D", "claim": "worse"}]}  # fmt: skip
+    # by fold: D 1.2 and 2.5 against G's seed mean 1.05 and 2.0, so 3.7 / 3.05 - 1
+    assert "| +21.3 % | +21.3 % | " in claims.claims_markdown(spec, done)
     assert "| fold (seeds averaged) |" in claims.claims_markdown(spec, done)
+    assert all(row.count("|") == 12 for row in claims.claims_markdown(spec, done).split("\n")[:3])
+    brief = claims.claims_markdown(spec, done, brief=True).split("\n")[:3]
+    assert all(row.count("|") == len(claims.BRIEF) + 1 for row in brief)
+
+
+def test_the_fold_note_counts_folds_not_pairs(tmp_path: Path) -> None:
+    repo = _kfold_repo(tmp_path)
+    results = repo / "docs" / "results"
+    for method in ("G", "D"):
+        shutil.rmtree(results / "toy" / method / "seed0" / "fold1")
+    _fingerprint(results / "toy")
+    _seed_root(repo, "seed1", 1, {"G": [1.1], "D": [1.3]})  # fold 0 only, two seeds each
+    done = pooled_cells(
+        [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
+    )
+    spec = {"reference": "G", "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
+            "claims": [{"method": "D", "claim": "worse"}]}  # fmt: skip
+    assert "| 2/2 | " in claims.claims_markdown(spec, done)
+    assert "(1 of 2 folds) |" in claims.claims_markdown(spec, done)
 
 
 def test_pooled_matrices_may_differ_by_their_seeds_only(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)
-    _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})
     results = repo / "docs" / "results"
-    for name, seed, lr in (("toy", 0, 0.001), ("seed1", 1, 0.0003)):
-        path = results / name / "G" / f"seed{seed}" / "fold0" / "results.json"
-        record = json.loads(path.read_text())
-        record["fingerprint"] = {"options": {"seed_everything": seed, "model.lr": lr}}
-        path.write_text(json.dumps(record))
-    matrices = [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
-    with pytest.raises(ConfigError, match=r"G-seed1-fold0 .* by \['model.lr'\]: pooled"):
-        pooled_cells(matrices)
-    shutil.rmtree(results / "seed1" / "G")
+    _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})
+
+    def pool() -> list:
+        return pooled_cells(
+            [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
+        )
+
+    with pytest.raises(ConfigError, match=r"G-seed0-fold0 of .*toy records no options"):
+        pool()  # the toy records predate fingerprints
+    _fingerprint(results / "toy")
+    assert len(pool()) == 6
+    _fingerprint(results / "seed1", **{"model.lr": 0.0003})
+    with pytest.raises(ConfigError, match=r"G-seed1-fold0 .* by model.lr: 0.001 → 0.0003: pooled"):
+        pool()
+    _fingerprint(results / "seed1")
+    _fingerprint(results / "toy", **{"model.model.cv_anchor": False})  # D and G alike
+    with pytest.raises(ConfigError, match=r"by model.model.cv_anchor: False → None"):
+        pool()
+    _fingerprint(results / "toy")
     shutil.copytree(results / "toy" / "G" / "seed0", results / "seed1" / "G" / "seed0")
-    matrices[1] = (results / "seed1", published.matrix_cells(results / "seed1"))
     with pytest.raises(ConfigError, match=r"G-seed0-fold0 finished in both .*toy and .*seed1"):
-        pooled_cells(matrices)
+        pool()
+    shutil.rmtree(results / "seed1" / "G" / "seed0")
+    (results / "seed1" / "matrix.json").write_text(
+        json.dumps({"methods": ["G"], "seeds": [1], "folds": 3})
+    )
+    with pytest.raises(ConfigError, match=r"3-fold matrix, .* of a 2-fold one"):
+        pool()
 
 
 def test_guf_gradient_records_make_their_table_nll_first(tmp_path: Path) -> None:
@@ -386,6 +435,19 @@ def test_guf_gradient_records_make_their_table_nll_first(tmp_path: Path) -> None
     )
     with pytest.raises(ConfigError, match=r"no guf_gradient_\*.json in"):
         published.refresh(tmp_path)
+    stored = tmp_path / "docs" / "results" / "grad"
+    record = json.loads((stored / "guf_gradient_nll.json").read_text())
+    broken = [
+        ([record], r"guf_gradient_nll.json: expected an object with a list of rows"),
+        ({**record, "rows": [{**record["rows"][0], "sigma": "0.1"}]},
+         r"guf_gradient_nll.json: rows\[0\].sigma is '0.1', expected float"),
+        ({**record, "batches": None}, r"guf_gradient_nll.json: batches is None, expected int"),
+        ({**record, "objective": "MSE"}, r"objectives \['MSE', 'MSE'\] repeat"),
+    ]  # fmt: skip
+    for content, message in broken:
+        (stored / "guf_gradient_nll.json").write_text(json.dumps(content))
+        with pytest.raises(ConfigError, match=message):
+            published.render(tmp_path, "guf-gradient", "docs/results/grad", {})
 
 
 def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> None:

@@ -252,7 +252,7 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     from itertools import islice
 
     from safecast.reporting.tables import gradient_markdown
-    from safecast.runs.guf import gradient_record, guf_gradients
+    from safecast.runs.guf import gradient_record, guf_gradients, write_gradient_record
     from safecast.training.module import load_network
 
     def arguments(parser: ArgumentParser) -> None:
@@ -279,10 +279,7 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     record = gradient_record(rows, len(batches), objective, command, cli.config.ckpt_path)
     console.print(gradient_markdown([record]))
     if cli.config.record:
-        path = Path(cli.config.record) / f"guf_gradient_{objective.lower()}.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(record, indent=2) + "\n")
-        console.print(f"wrote {path}")
+        console.print(f"wrote {write_gradient_record(Path(cli.config.record), record)}")
 
 
 def ensemble_cmd(argv: list[str]) -> None:

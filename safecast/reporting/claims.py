@@ -31,6 +31,7 @@ from safecast.reporting.matrix import (
     Summary,
     metric_label,
     p_text,
+    paired,
     paired_summary,
     primary_metric,
     seed_values,
@@ -38,9 +39,11 @@ from safecast.reporting.matrix import (
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
 CONFIDENCE = 0.95
-BRIEF = (0, 1, 3, 5, 7, 10)
+BRIEF = ("method", "claim", "paper_mean", "mean", "worse", "pairs", "verdict")
 """The columns of the brief claims table: the method, the claim, the paper's change of the mean,
-the change here, the worse pairs and the verdict."""
+the change here, the worse pairs, how they paired and the verdict."""
+TEXT_COLUMNS = frozenset({"method", "claim", "pairs", "verdict"})
+"""The claims table's left-aligned columns; the others are numbers."""
 
 
 def _pct(value: float) -> str:
@@ -155,27 +158,24 @@ def horizon_changes(
     done: Sequence[tuple[Cell, dict[str, Any]]], method: str, reference: str
 ) -> dict[str, float]:
     """The change in per cent of ``method``'s RMSE at each recorded horizon against
-    ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done``
-    (``records.finished_cells``): the ratio of their means over the folds both finished (seeds
-    averaged), as the paired change of the primary metric is taken."""
-    runs: dict[str, dict[int, dict[str, list[float]]]] = {}
+    ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done`` (each with
+    its record): the ratio of their means over the pairs both finished, paired as the primary
+    metric is (``matrix.paired``)."""
+    runs: dict[str, dict[str, dict[int, dict[int, float]]]] = {}
     for cell, record in done:
-        by_fold = runs.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
         for name, value in record["model"].items():
             if (match := RMSE_HORIZON.match(name)) is not None:
-                by_fold.setdefault(match.group(1), []).append(float(value))
+                by_step = runs.setdefault(cell.method, {}).setdefault(match.group(1), {})
+                by_step.setdefault(cell.fold or 0, {})[cell.seed] = float(value)
     ours, theirs = runs.get(method, {}), runs.get(reference, {})
-    folds = sorted(set(ours) & set(theirs))
-    if not folds:
-        return {}
-    steps = sorted(set.intersection(*(set(ours[f]) & set(theirs[f]) for f in folds)), key=float)
-    return {
-        step: 100 * (
-            statistics.mean(statistics.mean(ours[f][step]) for f in folds)
-            / statistics.mean(statistics.mean(theirs[f][step]) for f in folds) - 1
-        )
-        for step in steps
-    }  # fmt: skip
+    changes = {}
+    for step in sorted(set(ours) & set(theirs), key=float):
+        mine, against, _ = paired(ours[step], theirs[step])
+        if mine:
+            changes[step] = 100 * (
+                statistics.mean(mine.values()) / statistics.mean(against.values()) - 1
+            )
+    return changes
 
 
 def claims_markdown(
@@ -187,7 +187,7 @@ def claims_markdown(
     horizon]}}``, the paper's table) and ``claims`` (``[{"method", "claim"}]``, a method the
     paper's table lacks has no number). Pairs are (fold, seed) where a method and the reference
     ran the same seeds, else folds (``matrix.paired``); the table says which. ``brief`` keeps
-    the claim, both changes of the mean, the worse pairs and the verdict (:data:`BRIEF`)."""
+    the columns of :data:`BRIEF`."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
@@ -195,11 +195,13 @@ def claims_markdown(
     folds = max((c.folds or 1 for c, _ in done), default=1)
     changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
-    header = [
-        "Method", "the paper's claim", f"paper: Δ at {horizons} s", "paper: Δ of the mean",
-        f"here: Δ RMSE at {ours_at or '—'} s", f"here: Δ {metric_label(key)}",
-        f"{CONFIDENCE:.0%} interval", "worse pairs", "p", "pairs", "verdict",
-    ]  # fmt: skip
+    titles = {
+        "method": "Method", "claim": "the paper's claim",
+        "paper_steps": f"paper: Δ at {horizons} s", "paper_mean": "paper: Δ of the mean",
+        "steps": f"here: Δ RMSE at {ours_at or '—'} s",
+        "mean": f"here: Δ {metric_label(key)}", "interval": f"{CONFIDENCE:.0%} interval",
+        "worse": "worse pairs", "p": "p", "pairs": "pairs", "verdict": "verdict",
+    }  # fmt: skip
     rows = []
     for claim in spec["claims"]:
         method = claim["method"]
@@ -211,28 +213,28 @@ def claims_markdown(
             )
         else:
             paper, steps = None, "—"
-        summary, bounds, by = Summary({}), None, "—"
+        summary, bounds, by, common = Summary({}), None, "—", 0
         if method in values and reference in values:
             summary, against, by = paired_summary(values[method], values[reference])
             bounds = interval(summary.values, against.values)
+            common = len(set(values[method]) & set(values[reference]))
         words = verdict(summary, bounds, paper)
-        if 0 < summary.paired_seeds < folds:
-            words += f" ({summary.paired_seeds} of {folds} folds)"
-        rows.append([
-            METHODS[method].label, claim["claim"], steps,
-            "—" if paper is None else _pct(paper),
-            ", ".join(_pct(v) for v in changes[method].values()) or "—",
-            "—" if summary.delta_pct is None else _pct(summary.delta_pct),
-            "—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %",
-            f"{summary.worse_seeds}/{summary.paired_seeds}", p_text(summary.p_value, "—"), by,
-            words,
-        ])  # fmt: skip
-    keep = BRIEF if brief else range(len(header))
-    align = ["---", "---", *["---:"] * 7, "---", "---"]
+        if 0 < common < folds:
+            words += f" ({common} of {folds} folds)"
+        rows.append({
+            "method": METHODS[method].label, "claim": claim["claim"], "paper_steps": steps,
+            "paper_mean": "—" if paper is None else _pct(paper),
+            "steps": ", ".join(_pct(v) for v in changes[method].values()) or "—",
+            "mean": "—" if summary.delta_pct is None else _pct(summary.delta_pct),
+            "interval": "—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %",
+            "worse": f"{summary.worse_seeds}/{summary.paired_seeds}",
+            "p": p_text(summary.p_value, "—"), "pairs": by, "verdict": words,
+        })  # fmt: skip
+    keep = BRIEF if brief else tuple(titles)
     lines = [
-        "| " + " | ".join(header[i] for i in keep) + " |",
-        "|" + "|".join(align[i] for i in keep) + "|",
-        *("| " + " | ".join(row[i] for i in keep) + " |" for row in rows),
+        "| " + " | ".join(titles[c] for c in keep) + " |",
+        "|" + "|".join("---" if c in TEXT_COLUMNS else "---:" for c in keep) + "|",
+        *("| " + " | ".join(row[c] for c in keep) + " |" for row in rows),
     ]
     measured = (
         "the paired change of the means over the pairs both finished"

@@ -208,22 +208,50 @@ def guf_table(folder: Path, source: str, method: str) -> str:
     return guf_markdown(runs) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
 
 
+GRADIENT_FIELDS = {"objective": str, "batches": int, "checkpoint": str, "command": str}
+GRADIENT_ROW = {"block": str, "feature": str, "sigma": float, "mean": float, "sem": float}
+
+
+def _gradient_record(path: Path) -> dict[str, Any]:
+    """One ``guf_gradient_<objective>.json``, checked field by field (a ConfigError naming the
+    file and the field)."""
+    record = read_record(path)
+    if not isinstance(record, dict) or not isinstance(record.get("rows"), list):
+        raise ConfigError(f"record {path}: expected an object with a list of rows")
+    checks = [(record, GRADIENT_FIELDS, "")] + [
+        (row, GRADIENT_ROW, f"rows[{k}].") for k, row in enumerate(record["rows"])
+    ]
+    for entry, fields, where in checks:
+        for name, kind in fields.items():
+            value = entry.get(name) if isinstance(entry, dict) else None
+            numeric = kind is float and isinstance(value, int | float)
+            if not (numeric or isinstance(value, kind)) or isinstance(value, bool):
+                raise ConfigError(
+                    f"record {path}: {where}{name} is {value!r}, expected {kind.__name__}"
+                )
+    if not record["rows"]:
+        raise ConfigError(f"record {path}: no rows")
+    return record
+
+
 def gradient_table(folder: Path, source: str) -> str:
     """The GUF gradients of ``safecast guf-gradient --record`` in ``folder``, the NLL's first,
     and a line naming their commands, code and machines."""
-    records = [read_record(p) for p in sorted(folder.glob(GRADIENTS))]
-    if not records:
+    paths = sorted(folder.glob(GRADIENTS))
+    if not paths:
         raise ConfigError(f"table guf-gradient {source}: no {GRADIENTS} in {folder}")
-    records.sort(key=lambda r: r.get("objective") != "NLL")
+    records = [_gradient_record(p) for p in paths]
+    objectives = [r["objective"] for r in records]
+    if len(set(objectives)) < len(objectives):
+        raise ConfigError(f"table guf-gradient {source}: objectives {objectives} repeat")
+    records.sort(key=lambda r: r["objective"] != "NLL")
     try:
         table = gradient_markdown(records)
-    except (KeyError, TypeError) as error:
-        raise ConfigError(f"table guf-gradient {source}: a record lacks {error}") from None
     except ValueError as error:
         raise ConfigError(f"table guf-gradient {source}: {error}") from None
     commits = sorted({commit_label(r.get("code") or {}) for r in records})
     machines = sorted({str((r.get("machine") or {}).get("cpu")) for r in records})
-    commands = "; ".join(f"`{r.get('command', '?')}`" for r in records)
+    commands = "; ".join(f"`{r['command']}`" for r in records)
     return table + (
         f"\nRecords: `{source}` ({commands}; code {', '.join(commits)} on {', '.join(machines)}).\n"
     )
@@ -363,6 +391,8 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[tuple[Path, list
     naming ``table``."""
     matrices, notes = [], []
     for name in names.split(","):
+        if not name:
+            raise ConfigError(f"{table}: an empty record folder name in {names!r}")
         folder = repo / name
         if not folder.is_dir():
             raise ConfigError(f"{table}: no record folder {folder}")

@@ -154,8 +154,8 @@ def finished_cells(root: Path, cells: Sequence[Cell]) -> list[tuple[Cell, dict[s
     return [(c, r) for c in cells if (r := cell_results(root, c)) and r.get("status") == "done"]
 
 
-SEED_OPTIONS = frozenset({"seed_everything"})
-"""The recorded options in which the matrices that :func:`pooled_cells` pools may differ."""
+CELL_OPTIONS = frozenset({"seed_everything", "data.init_args.fold"})
+"""Recorded options that tell a matrix's cells apart (with each method's own options)."""
 
 
 def pooled_cells(
@@ -163,12 +163,15 @@ def pooled_cells(
 ) -> list[tuple[Cell, dict[str, Any]]]:
     """The finished cells of several matrices (each its root and cells) that continue one
     another with other seeds, as if they were one matrix (e.g. seed 0 in one root, seed 1 in
-    another). A cell finished in two of them, or a method whose recorded options
-    (``fingerprint``) in one fold differ between them other than by its seed, is a ConfigError
-    naming both roots and the options."""
+    another). Every cell's recorded options (``fingerprint``) must equal the first cell's but
+    for :data:`CELL_OPTIONS` and the options that make the two cells' methods, and all must be
+    of one fold count; a cell finished in two of them, a cell without recorded options, or a
+    difference is a ConfigError naming the roots (and the options)."""
+    from safecast.training.fingerprint import differences
+
     pooled: list[tuple[Cell, dict[str, Any]]] = []
     found: dict[Cell, Path] = {}
-    options: dict[tuple[str, int | None], tuple[Path, dict[str, Any]]] = {}
+    first: tuple[Path, Cell, dict[str, Any]] | None = None
     for root, cells in matrices:
         for cell, record in finished_cells(root, cells):
             if cell in found:
@@ -177,14 +180,26 @@ def pooled_cells(
                     "matrices must hold other seeds of the same cells"
                 )
             found[cell] = root
-            recorded = (record.get("fingerprint") or {}).get("options", {})
-            mine = {k: v for k, v in recorded.items() if k not in SEED_OPTIONS}
-            first_root, first = options.setdefault((cell.method, cell.fold), (root, mine))
-            differ = sorted(k for k in first.keys() | mine.keys() if first.get(k) != mine.get(k))
+            options = (record.get("fingerprint") or {}).get("options") or {}
+            if len(matrices) > 1 and not options:
+                raise ConfigError(
+                    f"cell {cell.name} of {root} records no options (fingerprint), so it cannot "
+                    "be pooled with another matrix"
+                )
+            if first is None:
+                first = (root, cell, options)
+            base_root, base, base_options = first
+            if cell.folds != base.folds:
+                raise ConfigError(
+                    f"cell {cell.name} of {root} is of a {cell.folds}-fold matrix, "
+                    f"{base.name} of {base_root} of a {base.folds}-fold one: cannot pool them"
+                )
+            made = {k for m in (cell.method, base.method) for k, _ in METHODS[m].options}
+            differ = differences(options, base_options, ignore=(*CELL_OPTIONS, *made))
             if differ:
                 raise ConfigError(
-                    f"cell {cell.name} of {root} differs from the same method and fold in "
-                    f"{first_root} by {differ}: pooled matrices may differ by their seeds only"
+                    f"cell {cell.name} of {root} differs from {base.name} of {base_root} by "
+                    f"{differ}: pooled matrices may differ by their seeds only"
                 )
             pooled.append((cell, record))
     return pooled

@@ -160,28 +160,22 @@ def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
 def gradient_markdown(records: Sequence[Mapping[str, Any]]) -> str:
     """What moves the GUF σ: for each module and feature its σ and, per record (one objective
     each: ``runs.guf.gradient_record``), the mean ``∂L/∂log σ`` over its training batches with
-    its standard error; the records must be of one checkpoint."""
-    if len({r["checkpoint"] for r in records}) != 1:
+    its standard error. The records must be of one network: the same features with the same
+    σ (a ValueError otherwise)."""
+    weights = [[(g["block"], g["feature"], g["sigma"]) for g in r["rows"]] for r in records]
+    if any(w != weights[0] for w in weights):
         raise ValueError(
-            f"GUF gradients of several checkpoints: {[r['checkpoint'] for r in records]}"
+            "the records hold other features or σ, so not one checkpoint's: "
+            + ", ".join(str(r["checkpoint"]) for r in records)
         )
-    first = records[0]["rows"]
-    by_record = [{(g["block"], g["feature"]): g for g in r["rows"]} for r in records]
     lines = [
         "| module | feature | σ | "
         + " | ".join(f"∂L/∂log σ, {r['objective']} (± s.e.)" for r in records) + " |",
         "|---|---|---:|" + "---:|" * len(records),
     ]  # fmt: skip
-    for row in first:
-        key = (row["block"], row["feature"])
-        cells = [
-            f"{g[key]['mean']:+.1e} ({g[key]['sem']:.1e})" if key in g else "—" for g in by_record
-        ]
-        lines.append(
-            f"| {row['block']} | {row['feature']} | {row['sigma']:.4f} | "
-            + " | ".join(cells)
-            + " |"
-        )
+    for k, (block, feature, sigma) in enumerate(weights[0]):
+        cells = [f"{r['rows'][k]['mean']:+.1e} ({r['rows'][k]['sem']:.1e})" for r in records]
+        lines.append(f"| {block} | {feature} | {sigma:.4f} | " + " | ".join(cells) + " |")
     batches = ", ".join(f"{r['batches']} ({r['objective']})" for r in records)
     return "\n".join(lines) + (
         f"\n\nTraining batches: {batches}, noise and dropout on. Positive = gradient descent "

@@ -7,6 +7,7 @@ term), so this gradient is the whole story of where σ goes.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -76,6 +77,14 @@ def gradient_record(
         "objective": objective, "batches": batches, "command": command, "checkpoint": checkpoint,
         "rows": [asdict(r) for r in rows], "code": code_version(), "machine": machine(),
     }  # fmt: skip
+
+
+def write_gradient_record(folder: Path, record: dict[str, Any]) -> Path:
+    """Write ``gradient_record``'s ``record`` as ``folder/guf_gradient_<objective>.json``."""
+    path = folder / f"guf_gradient_{record['objective'].lower()}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return path
 
 
 def guf_record(net: torch.nn.Module, logs: Sequence[Path]) -> dict[str, Any]:
