@@ -341,16 +341,24 @@ def test_the_brief_claims_table_keeps_the_changes_and_the_verdicts(tmp_path: Pat
         published.refresh(repo)
 
 
+D_CLAIM = {
+    "reference": "G", "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
+    "claims": [{"method": "D", "claim": "worse"}],
+}  # fmt: skip
+
+
+def _pool(results: Path) -> list:
+    """The finished cells of the toy matrix and of its seed-1 continuation, pooled."""
+    names = ("toy", "seed1")
+    return pooled_cells([(results / n, published.matrix_cells(results / n)) for n in names])
+
+
 def test_claims_pool_other_seeds_of_the_reference_alone_by_fold(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)  # seed 0: G 1.0 / 2.0, D 1.2 / 2.5
     results = repo / "docs" / "results"
     _fingerprint(results / "toy")
     _seed_root(repo, "seed1", 1, {"G": [1.1]})  # G's seed 1 on fold 0 only
-    done = pooled_cells(
-        [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
-    )
-    spec = {"reference": "G", "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
-            "claims": [{"method": "D", "claim": "worse"}]}  # fmt: skip
+    done, spec = _pool(results), D_CLAIM
     # by fold: D 1.2 and 2.5 against G's seed mean 1.05 and 2.0, so 3.7 / 3.05 - 1
     assert "| +21.3 % | +21.3 % | " in claims.claims_markdown(spec, done)
     assert "| fold (seeds averaged) |" in claims.claims_markdown(spec, done)
@@ -366,11 +374,7 @@ def test_the_fold_note_counts_folds_not_pairs(tmp_path: Path) -> None:
         shutil.rmtree(results / "toy" / method / "seed0" / "fold1")
     _fingerprint(results / "toy")
     _seed_root(repo, "seed1", 1, {"G": [1.1], "D": [1.3]})  # fold 0 only, two seeds each
-    done = pooled_cells(
-        [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
-    )
-    spec = {"reference": "G", "paper": {"horizons_s": [1], "rmse": {"G": [1.0], "D": [1.1]}},
-            "claims": [{"method": "D", "claim": "worse"}]}  # fmt: skip
+    done, spec = _pool(results), D_CLAIM
     assert "| 2/2 | " in claims.claims_markdown(spec, done)
     assert "(1 of 2 folds) |" in claims.claims_markdown(spec, done)
 
@@ -380,32 +384,27 @@ def test_pooled_matrices_may_differ_by_their_seeds_only(tmp_path: Path) -> None:
     results = repo / "docs" / "results"
     _seed_root(repo, "seed1", 1, {"G": [1.1, 2.1]})
 
-    def pool() -> list:
-        return pooled_cells(
-            [(results / n, published.matrix_cells(results / n)) for n in ("toy", "seed1")]
-        )
-
     with pytest.raises(ConfigError, match=r"G-seed0-fold0 of .*toy records no options"):
-        pool()  # the toy records predate fingerprints
+        _pool(results)  # the toy records predate fingerprints
     _fingerprint(results / "toy")
-    assert len(pool()) == 6
+    assert len(_pool(results)) == 6
     _fingerprint(results / "seed1", **{"model.lr": 0.0003})
     with pytest.raises(ConfigError, match=r"G-seed1-fold0 .* by model.lr: 0.001 → 0.0003: pooled"):
-        pool()
+        _pool(results)
     _fingerprint(results / "seed1")
     _fingerprint(results / "toy", **{"model.model.cv_anchor": False})  # D and G alike
     with pytest.raises(ConfigError, match=r"by model.model.cv_anchor: False → None"):
-        pool()
+        _pool(results)
     _fingerprint(results / "toy")
     shutil.copytree(results / "toy" / "G" / "seed0", results / "seed1" / "G" / "seed0")
     with pytest.raises(ConfigError, match=r"G-seed0-fold0 finished in both .*toy and .*seed1"):
-        pool()
+        _pool(results)
     shutil.rmtree(results / "seed1" / "G" / "seed0")
     (results / "seed1" / "matrix.json").write_text(
         json.dumps({"methods": ["G"], "seeds": [1], "folds": 3})
     )
     with pytest.raises(ConfigError, match=r"3-fold matrix, .* of a 2-fold one"):
-        pool()
+        _pool(results)
 
 
 def test_guf_gradient_records_make_their_table_nll_first(tmp_path: Path) -> None:
