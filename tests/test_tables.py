@@ -437,10 +437,11 @@ def test_guf_gradient_records_make_their_table_nll_first(tmp_path: Path) -> None
     stored = tmp_path / "docs" / "results" / "grad"
     record = json.loads((stored / "guf_gradient_nll.json").read_text())
     broken = [
-        ([record], r"guf_gradient_nll.json: expected an object with a list of rows"),
+        ([record], r"guf_gradient_nll.json: no field 'rows'"),
         ({**record, "rows": [{**record["rows"][0], "sigma": "0.1"}]},
-         r"guf_gradient_nll.json: rows\[0\].sigma is '0.1', expected float"),
-        ({**record, "batches": None}, r"guf_gradient_nll.json: batches is None, expected int"),
+         r"guf_gradient_nll.json: field 'rows\[0\].sigma' is '0.1'; expected a float"),
+        ({**record, "batches": None},
+         r"guf_gradient_nll.json: field 'batches' is None; expected a int"),
         ({**record, "objective": "MSE"}, r"objectives \['MSE', 'MSE'\] repeat"),
     ]  # fmt: skip
     for content, message in broken:

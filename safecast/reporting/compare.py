@@ -11,32 +11,12 @@ from typing import Any
 
 from safecast.core.errors import ConfigError
 from safecast.reporting.matrix import collect, metric_label, safety_markdown, summarise
-from safecast.reporting.records import METHODS, Cell, commit_label, read_record
+from safecast.reporting.records import METHODS, Cell, commit_label, read_record, record_field
 
+RERUN = " (rerun `safecast compare` on this root)"
+"""What a broken timing record's error suggests."""
 TIMINGS = "compare.json"
 """The record of a compare matrix's parameter counts and inference times, beside matrix.json."""
-
-
-def _field(record: Any, path: Path, *keys: str, kind: type = float) -> Any:
-    """``record[keys[0]][keys[1]]…`` as ``kind`` (int, float or dict), or a ConfigError naming
-    the file and the field."""
-    value = record
-    for depth, key in enumerate(keys):
-        if not isinstance(value, dict) or key not in value:
-            where = ".".join(keys[: depth + 1])
-            raise ConfigError(f"{path}: no field '{where}' (rerun `safecast compare` on this root)")
-        value = value[key]
-    if kind is dict:
-        fits = isinstance(value, dict)
-    else:
-        fits = isinstance(value, int if kind is int else int | float) and not isinstance(
-            value, bool
-        )
-    if not fits:
-        raise ConfigError(
-            f"{path}: field '{'.'.join(keys)}' is {value!r}; expected a {kind.__name__}"
-        )
-    return value
 
 
 def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
@@ -45,37 +25,41 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
     then the safety table."""
     path = root / TIMINGS
     timing = read_record(path)
+
+    def field(*keys: str, kind: type = float) -> Any:
+        return record_field(timing, path, *keys, kind=kind, hint=RERUN)
+
     done = collect(root, cells)
     names, table, cv = summarise(done, "")
     head = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for method, rows in table.items():
-        seed = _field(timing, path, "models", method, "seed", kind=int)
+        seed = field("models", method, "seed", kind=int)
         if seed != min(done[method]):
             raise ConfigError(
                 f"{path}: field 'models.{method}.seed' is {seed}; the first finished seed of "
-                f"{method} is {min(done[method])} (rerun `safecast compare` on this root)"
+                f"{method} is {min(done[method])}" + RERUN
             )
-        params = _field(timing, path, "models", method, "parameters", kind=int)
-        ms = _field(timing, path, "models", method, "ms_per_batch")
+        params = field("models", method, "parameters", kind=int)
+        ms = field("models", method, "ms_per_batch")
         values = " | ".join(rows[n].formatted() for n in names)
         lines.append(f"| {METHODS[method].label} | {values} | {params:,} | {ms:.1f} |")
     cv_values = " | ".join(f"{cv[n]:.3f}" for n in names)
-    cv_params = _field(timing, path, "constant_velocity", "parameters", kind=int)
-    cv_ms = _field(timing, path, "constant_velocity", "ms_per_batch")
+    cv_params = field("constant_velocity", "parameters", kind=int)
+    cv_ms = field("constant_velocity", "ms_per_batch")
     lines.append(f"| Constant velocity | {cv_values} | {cv_params:,} | {cv_ms:.2f} |")
     seeds = sorted({s for by_seed in done.values() for s in by_seed})
-    machine = _field(timing, path, "machine", kind=dict)
-    code = _field(timing, path, "code", kind=dict)
+    machine = field("machine", kind=dict)
+    code = field("code", kind=dict)
     lines += [
         "",
         f"Test metrics in metres, mean ± std over seeds {seeds}; time: mean of "
-        f"{_field(timing, path, 'batches', kind=int)} test batches of "
-        f"{_field(timing, path, 'batch_size', kind=int)} after "
-        f"{_field(timing, path, 'warmup_calls', kind=int)} warm-up calls of each method's first "
+        f"{field('batches', kind=int)} test batches of "
+        f"{field('batch_size', kind=int)} after "
+        f"{field('warmup_calls', kind=int)} warm-up calls of each method's first "
         "seed's selected checkpoint, eval mode, measured when the matrix last ran: code "
         f"{commit_label(code)}, {machine.get('cpu', '?')} with "
-        f"{_field(timing, path, 'threads', kind=int)} torch thread(s).",
+        f"{field('threads', kind=int)} torch thread(s).",
         "",
         safety_markdown(done),
     ]

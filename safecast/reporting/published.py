@@ -68,6 +68,7 @@ from safecast.reporting.records import (
     finished_cells,
     pooled_cells,
     read_record,
+    record_field,
 )
 from safecast.reporting.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.tables import (
@@ -216,21 +217,14 @@ def _gradient_record(path: Path) -> dict[str, Any]:
     """One ``guf_gradient_<objective>.json``, checked field by field (a ConfigError naming the
     file and the field)."""
     record = read_record(path)
-    if not isinstance(record, dict) or not isinstance(record.get("rows"), list):
-        raise ConfigError(f"record {path}: expected an object with a list of rows")
-    checks = [(record, GRADIENT_FIELDS, "")] + [
-        (row, GRADIENT_ROW, f"rows[{k}].") for k, row in enumerate(record["rows"])
-    ]
-    for entry, fields, where in checks:
-        for name, kind in fields.items():
-            value = entry.get(name) if isinstance(entry, dict) else None
-            numeric = kind is float and isinstance(value, int | float)
-            if not (numeric or isinstance(value, kind)) or isinstance(value, bool):
-                raise ConfigError(
-                    f"record {path}: {where}{name} is {value!r}, expected {kind.__name__}"
-                )
-    if not record["rows"]:
+    rows = record_field(record, path, "rows", kind=list)
+    if not rows:
         raise ConfigError(f"record {path}: no rows")
+    for name, kind in GRADIENT_FIELDS.items():
+        record_field(record, path, name, kind=kind)
+    for k in range(len(rows)):
+        for name, kind in GRADIENT_ROW.items():
+            record_field(record, path, "rows", k, name, kind=kind)
     return record
 
 

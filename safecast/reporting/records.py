@@ -138,6 +138,30 @@ def read_record(path: Path) -> dict[str, Any]:
         raise ConfigError(f"record {path}, line {error.lineno}: not JSON ({error.msg})") from None
 
 
+def record_field(
+    record: Any, path: Path, *keys: str | int, kind: type = float, hint: str = ""
+) -> Any:
+    """``record[keys[0]][keys[1]]…`` (a str key into an object, an int into a list) as ``kind``
+    (float takes an int too; no bool passes for a number), or a ConfigError naming the file and
+    the field (``rows[0].sigma``), ``hint`` after it."""
+
+    def label(upto: int) -> str:
+        return "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in keys[:upto])[1:]
+
+    value = record
+    for depth, key in enumerate(keys):
+        inside = isinstance(value, list) if isinstance(key, int) else isinstance(value, dict)
+        if not inside or (key not in value if isinstance(key, str) else key >= len(value)):
+            raise ConfigError(f"{path}: no field '{label(depth + 1)}'{hint}")
+        value = value[key]
+    accepted = (int, float) if kind is float else kind
+    if not isinstance(value, accepted) or (kind in (int, float) and isinstance(value, bool)):
+        raise ConfigError(
+            f"{path}: field '{label(len(keys))}' is {value!r}; expected a {kind.__name__}{hint}"
+        )
+    return value
+
+
 def commit_label(code: dict[str, Any]) -> str:
     """A record's ``code`` as a table names it: the commit, and whether the tree was dirty."""
     return (code.get("commit") or "?") + (" (uncommitted changes)" if code.get("dirty") else "")
