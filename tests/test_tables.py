@@ -349,8 +349,8 @@ D_CLAIM = {
 
 def _pool(results: Path) -> list:
     """The finished cells of the toy matrix and of its seed-1 continuation, pooled."""
-    names = ("toy", "seed1")
-    return pooled_cells([(results / n, published.matrix_cells(results / n)) for n in names])
+    roots = [results / n for n in ("toy", "seed1")]
+    return pooled_cells([(r, finished_cells(r, published.matrix_cells(r))) for r in roots])
 
 
 def test_claims_pool_other_seeds_of_the_reference_alone_by_fold(tmp_path: Path) -> None:

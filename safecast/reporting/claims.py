@@ -161,20 +161,18 @@ def horizon_changes(
     ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done`` (each with
     its record): the ratio of their means over the pairs both finished, paired as the primary
     metric is (``matrix.paired``)."""
-    runs: dict[str, dict[str, dict[int, dict[int, float]]]] = {}
-    for cell, record in done:
-        for name, value in record["model"].items():
-            if (match := RMSE_HORIZON.match(name)) is not None:
-                by_step = runs.setdefault(cell.method, {}).setdefault(match.group(1), {})
-                by_step.setdefault(cell.fold or 0, {})[cell.seed] = float(value)
-    ours, theirs = runs.get(method, {}), runs.get(reference, {})
+    pair = [(c, r) for c, r in done if c.method in (method, reference)]
+    names = set.intersection(*(set(r["model"]) for _, r in pair)) if pair else set()
+    steps = sorted((m.group(1) for n in names if (m := RMSE_HORIZON.match(n))), key=float)
     changes = {}
-    for step in sorted(set(ours) & set(theirs), key=float):
-        mine, against, _ = paired(ours[step], theirs[step])
-        if mine:
-            changes[step] = 100 * (
-                statistics.mean(mine.values()) / statistics.mean(against.values()) - 1
-            )
+    for step in steps:
+        _, values = seed_values(pair, f"rmse_{step}s")
+        if method in values and reference in values:
+            mine, against, _ = paired(values[method], values[reference])
+            if mine:
+                changes[step] = 100 * (
+                    statistics.mean(mine.values()) / statistics.mean(against.values()) - 1
+                )
     return changes
 
 

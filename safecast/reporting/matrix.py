@@ -398,10 +398,12 @@ def fold_seed_values(
 
 
 def seed_values(
-    done: Sequence[tuple[Cell, dict[str, Any]]],
+    done: Sequence[tuple[Cell, dict[str, Any]]], key: str | None = None
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
-    """:func:`fold_seed_values` of finished cells ``done``, each with its record."""
-    key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
+    """:func:`fold_seed_values` of finished cells ``done``, each with its record; ``key`` names
+    another metric than the primary one."""
+    if key is None:
+        key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
     values: dict[str, dict[int, dict[int, float]]] = {}
     for cell, results in done:
         by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})

@@ -151,7 +151,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         brief = options.get("brief", "false")
         if brief not in ("true", "false"):
             raise ConfigError(f"table claims {source}: brief={brief}, expected true or false")
-        return claims_markdown(spec, pooled_cells(matrices), brief == "true") + note
+        done = pooled_cells([(root, finished) for root, _, finished in matrices])
+        return claims_markdown(spec, done, brief == "true") + note
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
     if kind == "run":
@@ -376,13 +377,18 @@ def variant(repo: Path, source: str, reference: str, suffix: str) -> str:
     if source.count(",") != 1:
         raise ConfigError(f"table variant {source}: expected two record folders, comma-separated")
     matrices, note = _matrices(repo, f"table variant {source}", source)
-    return variant_markdown(matrices[0], matrices[1], reference, suffix) + note
+    (base, base_cells, _), (other, other_cells, _) = matrices
+    return variant_markdown((base, base_cells), (other, other_cells), reference, suffix) + note
 
 
-def _matrices(repo: Path, table: str, names: str) -> tuple[list[tuple[Path, list[Cell]]], str]:
-    """The matrices (each its root and cells) of the record folders ``names`` (comma-separated,
-    under ``repo``) and the line naming their records; a missing folder is a ConfigError
-    naming ``table``."""
+Matrix = tuple[Path, list[Cell], list[tuple[Cell, dict[str, Any]]]]
+"""A record folder's root, its cells and its finished cells with their records."""
+
+
+def _matrices(repo: Path, table: str, names: str) -> tuple[list[Matrix], str]:
+    """The matrices of the record folders ``names`` (comma-separated, under ``repo``), each
+    read once, and the line naming their records; a missing folder is a ConfigError naming
+    ``table``."""
     matrices, notes = [], []
     for name in names.split(","):
         if not name:
@@ -391,8 +397,9 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[tuple[Path, list
         if not folder.is_dir():
             raise ConfigError(f"{table}: no record folder {folder}")
         cells = matrix_cells(folder)
-        matrices.append((folder, cells))
-        notes.append(_records_note(name, _finished(folder, cells), len(cells)).rstrip(".\n"))
+        done = finished_cells(folder, cells)
+        matrices.append((folder, cells, done))
+        notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
     return matrices, "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
 
 

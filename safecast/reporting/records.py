@@ -183,21 +183,22 @@ CELL_OPTIONS = frozenset({"seed_everything", "data.init_args.fold"})
 
 
 def pooled_cells(
-    matrices: Sequence[tuple[Path, Sequence[Cell]]],
+    matrices: Sequence[tuple[Path, Sequence[tuple[Cell, dict[str, Any]]]]],
 ) -> list[tuple[Cell, dict[str, Any]]]:
-    """The finished cells of several matrices (each its root and cells) that continue one
-    another with other seeds, as if they were one matrix (e.g. seed 0 in one root, seed 1 in
-    another). Every cell's recorded options (``fingerprint``) must equal the first cell's but
-    for :data:`CELL_OPTIONS` and the options that make the two cells' methods, and all must be
-    of one fold count; a cell finished in two of them, a cell without recorded options, or a
-    difference is a ConfigError naming the roots (and the options)."""
+    """The finished cells of several matrices (each its root and :func:`finished_cells`)
+    that continue one another with other seeds, as if they were one matrix (e.g. seed 0 in
+    one root, seed 1 in another). Every cell's recorded options (``fingerprint``) must equal
+    the first cell's but for :data:`CELL_OPTIONS` and the options that make the two cells'
+    methods, and all must be of one fold count; a cell finished in two of them, a cell
+    without recorded options, or a difference is a ConfigError naming the roots (and the
+    options)."""
     from safecast.training.fingerprint import differences
 
     pooled: list[tuple[Cell, dict[str, Any]]] = []
     found: dict[Cell, Path] = {}
     first: tuple[Path, Cell, dict[str, Any]] | None = None
-    for root, cells in matrices:
-        for cell, record in finished_cells(root, cells):
+    for root, done in matrices:
+        for cell, record in done:
             if cell in found:
                 raise ConfigError(
                     f"cell {cell.name} finished in both {found[cell]} and {root}: pooled "
