@@ -6,7 +6,9 @@ config's monitor, ``last.ckpt`` every epoch) and the logs of the configured logg
 its own options but the cell folder as its ``save_dir`` (wandb: ``group`` = the matrix name,
 ``name`` = ``<method>-seed<k>``, the method and seed added to its tags), and, when it has finished,
 ``results.json`` (test metrics of the best checkpoint, SafeCast and constant velocity on the same
-batches, and what its GUF noise learned: ``runs.guf.guf_record``). Re-running a matrix skips
+batches, and what its GUF noise learned: ``runs.guf.guf_record``; a re-scored cell records its
+tested network's σ with the history in the CSV logs of the cell that trained it, an ensemble
+none). Re-running a matrix skips
 finished cells and resumes an interrupted cell from its ``last.ckpt`` — bit-identical to an
 uninterrupted run (see ``SafeCastModule``). A failing cell writes its error to ``results.json`` and
 ``error.txt`` and does not stop the others; the next run retries it.
@@ -271,7 +273,9 @@ def _fit_and_test_cell(
         facts, " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
-    if checkpoint is None and (guf := guf_record(cli.model.net, run_csv_logs(folder))):
+    trained_in = folder if checkpoint is None else Path(checkpoint).parent.parent
+    single = not cli.model.evaluation.ensemble_members
+    if single and (guf := guf_record(cli.model.net, run_csv_logs(trained_in))):
         trained["guf"] = guf
     scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
     return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
