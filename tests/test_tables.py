@@ -220,6 +220,31 @@ def test_budget_table_tells_reruns_at_one_budget_by_their_code(tmp_path: Path) -
     assert header in text and "| Method G | 0 | 1.000 | 1.010 | +1.0 % |" in text
 
 
+def test_budget_table_says_when_a_rerun_at_one_commit_is_identical(tmp_path: Path) -> None:
+    """Same budget and commit: the columns are told apart by their folders, and a cell whose
+    every test metric is equal says so (one that differs only beyond the table's digits does
+    not)."""
+    for name, extra in (("first", 0.25), ("again", 0.25), ("other", 0.2500001)):
+        records = tmp_path / "docs" / "results" / name
+        records.mkdir(parents=True)
+        (records / "matrix.json").write_text(
+            json.dumps({"methods": ["G"], "seeds": [0], "folds": 5})
+        )
+        cell = records / "G" / "seed0" / "fold0"
+        _cell(cell, {"rmse_avg": 1.0, "ade": extra}, {"rmse_avg": 3.0}, "c0de")
+        path = cell / "results.json"
+        path.write_text(json.dumps({**json.loads(path.read_text()), "epochs": 30}))
+    (tmp_path / "README.md").write_text(
+        "<!-- table budget docs/results/first,docs/results/again -->\n<!-- /table -->\n\n"
+        "<!-- table budget docs/results/first,docs/results/other -->\n<!-- /table -->\n"
+    )
+    published.refresh(tmp_path)
+    first, second = (tmp_path / "README.md").read_text().split("\n\n<!-- table budget")[:2]
+    assert "AVG, 30 epochs, code c0de (docs/results/again) |" in first
+    assert "| Method G | 0 | 1.000 | 1.000 | none: every test metric identical |" in first
+    assert "| Method G | 0 | 1.000 | 1.000 | +0.0 % |" in second
+
+
 def test_claims_set_the_paper_beside_the_paired_change(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)
     spec = {

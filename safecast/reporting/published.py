@@ -301,9 +301,11 @@ def budget(repo: Path, source: str) -> str:
     change from the first to the last; then each budget's methods ranked by their mean over the
     folds that every one of them finished — the ranking a longer budget would have to keep. Two
     folders at the same budget (e.g. the same cells rerun on newer code) are told apart by the
-    commits of their common cells."""
+    commits of their common cells (and by their folders when the commits are the same too); a
+    change is "none: every test metric identical" where the cells' records agree to the bit."""
     folders = source.split(",")
     values: list[dict[tuple[str, int | None], float]] = []
+    tested: list[dict[tuple[str, int | None], list[dict]]] = []
     labels, notes, order, keys = [], [], [], set()
     commits: dict[str, dict[tuple[str, int | None], set[str]]] = {}
     for name in folders:
@@ -316,8 +318,10 @@ def budget(repo: Path, source: str) -> str:
         keys.add(key)
         order = order or list(dict.fromkeys(c.method for c in cells))
         runs: dict[tuple[str, int | None], list[float]] = {}
+        tested.append({})
         for cell, record in done:
             runs.setdefault((cell.method, cell.fold), []).append(float(record["model"][key]))
+            tested[-1].setdefault((cell.method, cell.fold), []).append(record["model"])
             code = (record.get("code") or {}).get("commit") or "?"
             commits.setdefault(name, {}).setdefault((cell.method, cell.fold), set()).add(code)
         values.append({k: statistics.mean(v) for k, v in runs.items()})
@@ -336,6 +340,8 @@ def budget(repo: Path, source: str) -> str:
             f"{label}, code " + ", ".join(sorted(set().union(*(commits[name][k] for k in common))))
             for label, name in zip(labels, folders, strict=True)
         ]
+    if len(set(labels)) < len(labels):  # the same code too: tell them by their folder
+        labels = [f"{label} ({name})" for label, name in zip(labels, folders, strict=True)]
     metric = "WSADE" if key == "wsade" else "AVG"
     lines = [
         f"| Method | fold | {' | '.join(f'{metric}, {label}' for label in labels)} | change |",
@@ -344,6 +350,8 @@ def budget(repo: Path, source: str) -> str:
     for method, fold in common:
         row = [v[method, fold] for v in values]
         change = f"{row[-1] / row[0] - 1:+.1%}".replace("%", " %")
+        if all(t[method, fold] == tested[0][method, fold] for t in tested[1:]):
+            change = "none: every test metric identical"
         cells_text = " | ".join(f"{x:.3f}" for x in row)
         lines.append(f"| Method {method} | {fold} | {cells_text} | {change} |")
     methods = list(dict.fromkeys(m for m, _ in common))
