@@ -8,10 +8,10 @@ its own options but the cell folder as its ``save_dir`` (wandb: ``group`` = the 
 ``results.json`` (test metrics of the best checkpoint, SafeCast and constant velocity on the same
 batches, and what its GUF noise learned: ``runs.guf.guf_record``; a re-scored cell records its
 tested network's σ with the history in the CSV logs of the cell that trained it, an ensemble
-none). Re-running a matrix skips
-finished cells and resumes an interrupted cell from its ``last.ckpt`` — bit-identical to an
-uninterrupted run (see ``SafeCastModule``). A failing cell writes its error to ``results.json`` and
-``error.txt`` and does not stop the others; the next run retries it.
+none). Re-running a matrix skips finished cells and resumes an interrupted cell from its
+``last.ckpt`` — bit-identical to an uninterrupted run (see ``SafeCastModule``). A failing cell
+writes its error to ``results.json`` and ``error.txt`` and does not stop the others; the next
+run retries it.
 
 An ensemble method (``Method.ensemble``) trains nothing itself: its cell of seed ``s`` tests the
 selected checkpoints of its base method's cells of seeds ``k·s … k·s + k − 1`` (same fold;
