@@ -385,8 +385,8 @@ def variant(repo: Path, source: str, reference: str, suffix: str) -> str:
     if source.count(",") != 1:
         raise ConfigError(f"table variant {source}: expected two record folders, comma-separated")
     matrices, note = _matrices(repo, f"table variant {source}", source)
-    (base, base_cells, _), (other, other_cells, _) = matrices
-    return variant_markdown((base, base_cells), (other, other_cells), reference, suffix) + note
+    (_, _, base), (_, _, other) = matrices
+    return variant_markdown(base, other, reference, suffix) + note
 
 
 Matrix = tuple[Path, list[Cell], list[tuple[Cell, dict[str, Any]]]]

@@ -14,17 +14,20 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from pathlib import Path
+from typing import Any
 
 from safecast.reporting.matrix import (
     Summary,
-    fold_seed_values,
     metric_label,
     p_text,
     paired,
     paired_summary,
+    seed_values,
 )
-from safecast.reporting.records import METHODS, Cell, finished_cells
+from safecast.reporting.records import METHODS, Cell
+
+Finished = tuple[Cell, dict[str, Any]]
+"""A finished cell and its record (:func:`records.finished_cells`)."""
 
 
 def _columns(summary: Summary) -> list[str]:
@@ -37,17 +40,19 @@ def _value(value: object) -> str:
     return json.dumps(value) if not isinstance(value, str) else value
 
 
-def option_difference(base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
-                      reference: str, twin: str) -> str:  # fmt: skip
+def option_difference(base: Sequence[Finished], variant: Sequence[Finished], reference: str,
+                      twin: str) -> str:  # fmt: skip
     """The options whose recorded value (``fingerprint`` of ``results.json``) differs between
-    the reference's cells of ``base`` and ``variant`` on the first fold both finished (the
-    first seed both ran there, else each side's first seed), as typed
-    (``--model.model.cv_anchor false``); empty when none differs or none is recorded."""
+    the reference's cells of ``base`` and ``variant`` (each a matrix's finished cells with their
+    records) on the first fold both finished (the first seed both ran there, else each side's
+    first seed), as typed (``--model.model.cv_anchor false``); empty when none differs or none
+    is recorded."""
 
-    def recorded(matrix: tuple[Path, Sequence[Cell]], method: str) -> dict[int | None, dict]:
+    def recorded(done: Sequence[Finished], method: str) -> dict[int | None, dict]:
         by_fold: dict[int | None, dict[int, dict]] = {}
-        for cell, record in finished_cells(matrix[0], [c for c in matrix[1] if c.method == method]):
-            by_fold.setdefault(cell.fold, {})[cell.seed] = record
+        for cell, record in done:
+            if cell.method == method:
+                by_fold.setdefault(cell.fold, {})[cell.seed] = record
         return by_fold
 
     ours, theirs = recorded(base, reference), recorded(variant, twin)
@@ -71,14 +76,14 @@ def _judged(
 
 
 def variant_markdown(
-    base: tuple[Path, Sequence[Cell]], variant: tuple[Path, Sequence[Cell]],
-    reference: str, suffix: str = "",
-) -> str:  # fmt: skip
+    base: Sequence[Finished], variant: Sequence[Finished], reference: str, suffix: str = ""
+) -> str:
     """The table of the module docstring for the matrices ``base`` and ``variant`` (each its
-    root and cells), every method of ``base`` with a ``<method><suffix>`` in ``variant``; then
-    the variant's reference against the base's on the folds both finished."""
-    key, ours = fold_seed_values(*base)
-    _, theirs = fold_seed_values(*variant)
+    finished cells with their records, :func:`records.finished_cells`), every method of ``base``
+    with a ``<method><suffix>`` in ``variant``; then the variant's reference against the base's
+    on the folds both finished."""
+    key, ours = seed_values(base)
+    _, theirs = seed_values(variant)
     twin = reference + suffix
     if reference not in ours or twin not in theirs:
         return f"No fold has both {reference} and {twin} finished yet.\n"
