@@ -305,7 +305,7 @@ def budget(repo: Path, source: str) -> str:
     change is "none: every test metric identical" where the cells' records agree to the bit."""
     folders = source.split(",")
     values: list[dict[tuple[str, int | None], float]] = []
-    tested: list[dict[tuple[str, int | None], list[dict]]] = []
+    tested: list[dict[tuple[str, int | None], list[dict[str, float]]]] = []
     labels, notes, order, keys = [], [], [], set()
     commits: dict[str, dict[tuple[str, int | None], set[str]]] = {}
     for name in folders:
@@ -317,14 +317,13 @@ def budget(repo: Path, source: str) -> str:
         key = primary_metric(done[0][1]["model"] if done else {})
         keys.add(key)
         order = order or list(dict.fromkeys(c.method for c in cells))
-        runs: dict[tuple[str, int | None], list[float]] = {}
-        tested.append({})
+        runs: dict[tuple[str, int | None], list[dict[str, float]]] = {}
         for cell, record in done:
-            runs.setdefault((cell.method, cell.fold), []).append(float(record["model"][key]))
-            tested[-1].setdefault((cell.method, cell.fold), []).append(record["model"])
+            runs.setdefault((cell.method, cell.fold), []).append(record["model"])
             code = (record.get("code") or {}).get("commit") or "?"
             commits.setdefault(name, {}).setdefault((cell.method, cell.fold), set()).add(code)
-        values.append({k: statistics.mean(v) for k, v in runs.items()})
+        tested.append(runs)
+        values.append({k: statistics.mean(float(m[key]) for m in v) for k, v in runs.items()})
         epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
         labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
         notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
