@@ -206,12 +206,14 @@ def run_cell(
     try:
         source_root = Path(root if rescore_from is None else rescore_from)
         members = [selected_checkpoint(source_root, member) for member in cell.members()]
+        trained_in: Path | None = cell.folder(source_root)
         if members:
             source: str | None = members[0]
+            trained_in = None  # several networks: no one σ to record
             argv = [*argv, f"--model.evaluation.ensemble_members={json.dumps(members[1:])}"]
         else:
             source = None if rescore_from is None else selected_checkpoint(source_root, cell)
-        results = _fit_and_test_cell(list(argv), folder, cell, group, source)
+        results = _fit_and_test_cell(list(argv), folder, cell, group, source, trained_in)
         record = {"status": "done", **results}
         if members:
             record["ensemble_members"] = members
@@ -230,10 +232,12 @@ def run_cell(
 
 
 def _fit_and_test_cell(
-    argv: list[str], folder: Path, cell: Cell, group: str, checkpoint: str | None = None
-) -> dict[str, Any]:
+    argv: list[str], folder: Path, cell: Cell, group: str, checkpoint: str | None = None,
+    trained_in: Path | None = None,
+) -> dict[str, Any]:  # fmt: skip
     """Fit (resuming ``last.ckpt``) and test the best checkpoint; with ``checkpoint``, only
-    test that one."""
+    test that one. ``trained_in``: the cell folder whose CSV logs hold the tested network's σ
+    history (its GUF record); None records none."""
     from safecast.training.cli import RunLabels, lightning_cli
 
     labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
@@ -273,9 +277,7 @@ def _fit_and_test_cell(
         facts, " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
-    trained_in = folder if checkpoint is None else Path(checkpoint).parent.parent
-    single = not cli.model.evaluation.ensemble_members
-    if single and (guf := guf_record(cli.model.net, run_csv_logs(trained_in))):
+    if trained_in is not None and (guf := guf_record(cli.model.net, run_csv_logs(trained_in))):
         trained["guf"] = guf
     scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
     return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
