@@ -5,6 +5,7 @@ spaces as hyphens, ``-1``, ``-2`` … for repeats)."""
 from __future__ import annotations
 
 import re
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -14,8 +15,10 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 
 
+@cache
 def heading_ids(path: Path) -> set[str]:
-    """The ids GitHub gives ``path``'s Markdown headings (outside code blocks)."""
+    """The ids GitHub gives ``path``'s Markdown headings (outside code blocks), read once per
+    page however many links name it."""
     ids: set[str] = set()
     seen: dict[str, int] = {}
     text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
