@@ -14,7 +14,7 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 
 from safecast.cli import main
 from safecast.core.errors import ConfigError
-from safecast.reporting.records import METHODS
+from safecast.reporting.records import METHODS, Cell
 from safecast.runs.matrix import root_lock
 from safecast.training.cli import RunLabels, lightning_cli
 from tests.tiny_config import write_tiny_config
@@ -106,6 +106,15 @@ def test_help_lists_every_method(capsys) -> None:
     main(["ablation", "--help"])
     text = capsys.readouterr().out
     assert all(key in text for key in METHODS)
+
+
+@pytest.mark.parametrize(("method", "base"), [("ensemble2", "safecast"), ("G_ensemble2", "G")])
+def test_an_ensemble_cell_averages_disjoint_seeds_of_its_base_method(method, base) -> None:
+    """Seed ``s`` of a two-seed ensemble tests the base method's seeds ``2s`` and ``2s + 1``
+    of the same fold, with the base method's options."""
+    assert Cell(method, 1, 3, 5).members() == [Cell(base, 2, 3, 5), Cell(base, 3, 3, 5)]
+    assert Cell(method, 0, 3, 5).options()[:-3] == Cell(base, 0, 3, 5).options()[:-3]
+    assert Cell(base, 0, 3, 5).members() == []
 
 
 def test_a_root_is_locked_while_a_matrix_runs(tmp_path: Path) -> None:

@@ -62,6 +62,7 @@ METHODS: dict[str, Method] = {
     ),
     "ensemble2": Method("SafeCast (ensemble of 2 seeds)", ensemble=("safecast", 2)),
     "ensemble3": Method("SafeCast (ensemble of 3 seeds)", ensemble=("safecast", 3)),
+    "G_ensemble2": Method("Method G (ensemble of 2 seeds)", ensemble=("G", 2)),
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),
