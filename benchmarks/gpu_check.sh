@@ -12,7 +12,7 @@ report=benchmarks/gpu_check.md
 python="${PYTHON:-.venv/bin/python}"
 command -v nvidia-smi >/dev/null || { echo "no nvidia-smi: this check needs a CUDA GPU"; exit 2; }
 "$python" -c "import torch, sys; sys.exit(0 if torch.cuda.is_available() else 3)" \
-  || { echo "torch sees no CUDA device (install the CUDA wheel of torch 2.13.0 into .venv)"; exit 3; }
+  || { echo "$python's torch sees no CUDA device (install a CUDA wheel of torch, or set PYTHON)"; exit 3; }
 export WANDB_MODE=offline
 run=(--config experiments/sumo.yaml --config experiments/quick.yaml
      --trainer.accelerator gpu --trainer.devices 1 --trainer.precision bf16-mixed

@@ -206,10 +206,9 @@ def run_cell(
     try:
         source_root = Path(root if rescore_from is None else rescore_from)
         members = [selected_checkpoint(source_root, member) for member in cell.members()]
-        trained_in: Path | None = cell.folder(source_root)
+        trained_in = None if members else cell.folder(source_root)  # an ensemble: no one σ
         if members:
             source: str | None = members[0]
-            trained_in = None  # several networks: no one σ to record
             argv = [*argv, f"--model.evaluation.ensemble_members={json.dumps(members[1:])}"]
         else:
             source = None if rescore_from is None else selected_checkpoint(source_root, cell)
