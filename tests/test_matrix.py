@@ -181,7 +181,8 @@ def test_rescore_tests_the_source_cells_checkpoints_without_training(
 ) -> None:
     """``--rescore_from``: the same options give the source's test metrics exactly, from its
     checkpoint, with no training, and the GUF record of the cell that trained it; another
-    evaluation option changes them; a cell missing from the source is recorded as failed,
+    evaluation option changes them; the record names the source relative to the matrix (alike in
+    every clone) and its training budget; a cell missing from the source is recorded as failed,
     naming it."""
     config = write_tiny_config(tmp_path, cache)
     source = tmp_path / "ablation"
@@ -194,6 +195,8 @@ def test_rescore_tests_the_source_cells_checkpoints_without_training(
     assert _checkpoint(same, "G", 0) == _checkpoint(source, "G", 0)
     assert rescored["rescored"] and not (same / "G" / "seed0" / "checkpoints").exists()
     assert rescored["guf"] == _results(source, "G", 0)["guf"]  # the tested net's σ and history
+    assert rescored["epochs"] == _results(source, "G", 0)["epochs"]  # what the source trained
+    assert rescored["fingerprint"]["options"]["matrix.rescore_from"] == "../ablation"
     main([*common, "--root", str(other), "--rescore_from", str(source),
           "--model.evaluation.test_time_mirror", "true"])  # fmt: skip
     assert _results(other, "G", 0)["model"] != rescored["model"]
@@ -223,6 +226,7 @@ def test_ensemble_cell_tests_its_base_seeds_together_without_training(
     assert not (root / "ensemble2" / "seed0" / "checkpoints").exists()
     assert all(ensemble["model"] != m["model"] for m in members)
     assert "guf" not in ensemble  # one σ per member: an ensemble records none
+    assert ensemble["epochs"] == members[0]["epochs"]  # the members' budget
     first_table = (root / "compare.md").read_text().split("\n\n")[0].splitlines()
     rows = {
         line.split(" | ")[0][2:]: line.split(" | ")

@@ -14,7 +14,7 @@ from safecast.cli import main
 from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import claims, published
-from safecast.reporting.matrix import Summary, compare
+from safecast.reporting.matrix import Summary, averaged, compare, paired
 from safecast.reporting.records import METHODS, finished_cells, pooled_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
@@ -378,15 +378,15 @@ def _pool(results: Path) -> list:
     return pooled_cells([(r, finished_cells(r, published.matrix_cells(r))) for r in roots])
 
 
-def test_claims_pool_other_seeds_of_the_reference_alone_by_fold(tmp_path: Path) -> None:
+def test_claims_pool_other_seeds_of_the_reference_on_the_common_seed(tmp_path: Path) -> None:
     repo = _kfold_repo(tmp_path)  # seed 0: G 1.0 / 2.0, D 1.2 / 2.5
     results = repo / "docs" / "results"
     _fingerprint(results / "toy")
     _seed_root(repo, "seed1", 1, {"G": [1.1]})  # G's seed 1 on fold 0 only
     done, spec = _pool(results), D_CLAIM
-    # by fold: D 1.2 and 2.5 against G's seed mean 1.05 and 2.0, so 3.7 / 3.05 - 1
-    assert "| +21.3 % | +21.3 % | " in claims.claims_markdown(spec, done)
-    assert "| fold (seeds averaged) |" in claims.claims_markdown(spec, done)
+    # on seed 0, the one both ran: D 1.2 and 2.5 against G's 1.0 and 2.0, so 3.7 / 3.0 - 1
+    assert "| +23.3 % | +23.3 % | " in claims.claims_markdown(spec, done)
+    assert "| fold × common seed |" in claims.claims_markdown(spec, done)
     assert all(row.count("|") == 12 for row in claims.claims_markdown(spec, done).split("\n")[:3])
     brief = claims.claims_markdown(spec, done, brief=True).split("\n")[:3]
     assert all(row.count("|") == len(claims.BRIEF) + 1 for row in brief)
@@ -855,3 +855,19 @@ def test_a_timing_record_that_is_no_object_is_named(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match=r"compare.json: no field 'models'"):
         published.refresh(tmp_path, check=True)
+
+
+def test_pairs_on_the_seeds_both_ran_unless_one_is_an_ensemble() -> None:
+    """A method of seed 0 against G of seeds 0 and 1: paired with G's seed 0 (the same network
+    re-scored pairs with itself), not with G's mean; an ensemble's one cell against its members'
+    mean; folds with no common seed: each side's mean."""
+    g = {0: {0: 1.0, 1: 1.4}, 1: {0: 2.0, 1: 2.4}}
+    d = {0: {0: 1.1}, 1: {0: 2.2}}
+    mine, theirs, by = paired(d, g)
+    assert by == "fold × common seed" and mine == {0: 1.1, 1000: 2.2}
+    assert theirs == {0: 1.0, 1000: 2.0}
+    assert paired(g, g)[2] == "fold × seed"
+    mine, theirs, by = paired(d, g, average=averaged("G_ensemble2", "G"))
+    assert by == "fold (seeds averaged)" and theirs == {0: 1.2, 1: 2.2}
+    assert not averaged("D", "G")
+    assert paired({0: {1: 1.1}}, {0: {0: 1.0}})[2] == "fold (seeds averaged)"

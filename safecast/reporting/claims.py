@@ -29,6 +29,7 @@ from safecast.reporting.matrix import (
     KFOLD_REFERENCES,
     RMSE_HORIZON,
     Summary,
+    averaged,
     metric_label,
     p_text,
     paired,
@@ -168,7 +169,9 @@ def horizon_changes(
     for step in steps:
         _, values = seed_values(pair, f"rmse_{step}s")
         if method in values and reference in values:
-            mine, against, _ = paired(values[method], values[reference])
+            mine, against, _ = paired(
+                values[method], values[reference], averaged(method, reference)
+            )
             if mine:
                 changes[step] = 100 * (
                     statistics.mean(mine.values()) / statistics.mean(against.values()) - 1
@@ -183,8 +186,8 @@ def claims_markdown(
     record; one matrix's, or several pooled by ``records.pooled_cells``): ``reference`` (the
     full model's method key), ``paper`` (``{"horizons_s": [...], "rmse": {method: [RMSE per
     horizon]}}``, the paper's table) and ``claims`` (``[{"method", "claim"}]``, a method the
-    paper's table lacks has no number). Pairs are (fold, seed) where a method and the reference
-    ran the same seeds, else folds (``matrix.paired``); the table says which. ``brief`` keeps
+    paper's table lacks has no number). Pairs are (fold, seed) over the seeds a method and the
+    reference both ran, else folds (``matrix.paired``); the table says which. ``brief`` keeps
     the columns of :data:`BRIEF`."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
@@ -213,7 +216,9 @@ def claims_markdown(
             paper, steps = None, "—"
         summary, bounds, by, common = Summary({}), None, "—", 0
         if method in values and reference in values:
-            summary, against, by = paired_summary(values[method], values[reference])
+            summary, against, by = paired_summary(
+                values[method], values[reference], averaged(method, reference)
+            )
             bounds = interval(summary.values, against.values)
             common = len(set(values[method]) & set(values[reference]))
         words = verdict(summary, bounds, paper)

@@ -362,8 +362,8 @@ def _kfold_label(name: str) -> str:
 def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     """The paired verdict of each method of a k-fold matrix against ``reference`` on WSADE (or
     RMSE AVG): Δ of the mean, how many pairs are worse, the paired t-test's p. Pairs are (fold,
-    seed) where both ran the same seeds, else folds (each side's mean over its seeds: e.g. an
-    ensemble's one cell against its members' seeds); a difference holds as in
+    seed) over the seeds both ran, else folds (each side's mean over its seeds: e.g. an
+    ensemble's one cell against its members' seeds; :func:`paired`); a difference holds as in
     :class:`Summary` (every pair the same way, p < 0.05)."""
     key, values = fold_seed_values(root, cells)
     if reference not in values:
@@ -376,7 +376,7 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
         "|---|---:|---:|---:|---:|---|---|",
     ]
     for method, folds in values.items():
-        summary, _, by = paired_summary(folds, values[reference])
+        summary, _, by = paired_summary(folds, values[reference], averaged(method, reference))
         if method == reference:
             lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
             continue
@@ -412,27 +412,38 @@ def seed_values(
 
 
 def paired_summary(
-    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]
+    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], average: bool = False
 ) -> tuple[Summary, Summary, str]:
     """``ours`` compared with ``theirs`` (``{fold: {seed: value}}`` each) over their pairs
     (:func:`paired`): our :class:`Summary` with its change filled in, theirs, and how they
     pair."""
-    mine, reference, by = paired(ours, theirs)
+    mine, reference, by = paired(ours, theirs, average)
     summary, against = Summary(mine), Summary(reference)
     compare(summary, against)
     return summary, against, by
 
 
 def paired(
-    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]]
+    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], average: bool = False
 ) -> tuple[dict[int, float], dict[int, float], str]:
-    """Paired values keyed alike: by (fold, seed) when both sides ran the same seeds in every
-    common fold, else by fold with each side's mean over its seeds."""
+    """Paired values keyed alike: by (fold, seed) over the seeds both sides ran in each common
+    fold, when they share one in every such fold; else, or with ``average`` (one side an
+    ensemble of the other's seeds, :func:`averaged`), by fold with each side's mean over its
+    seeds."""
     folds = sorted(set(ours) & set(theirs))
-    if all(set(ours[f]) == set(theirs[f]) for f in folds):
-        keys = [(f, s) for f in folds for s in sorted(ours[f])]
+    common = {f: sorted(set(ours[f]) & set(theirs[f])) for f in folds}
+    if not average and all(common.values()):
+        keys = [(f, s) for f in folds for s in common[f]]
+        same = all(set(ours[f]) == set(theirs[f]) for f in folds)
         return ({f * 1000 + s: ours[f][s] for f, s in keys},
-                {f * 1000 + s: theirs[f][s] for f, s in keys}, "fold × seed")  # fmt: skip
+                {f * 1000 + s: theirs[f][s] for f, s in keys},
+                "fold × seed" if same else "fold × common seed")  # fmt: skip
     return ({f: float(np.mean(list(ours[f].values()))) for f in folds},
             {f: float(np.mean(list(theirs[f].values()))) for f in folds},
             "fold (seeds averaged)")  # fmt: skip
+
+
+def averaged(*methods: str) -> bool:
+    """Whether a pairing of ``methods`` averages seeds (:func:`paired`): one is an ensemble,
+    whose one cell per fold averages the other's seeds."""
+    return any(METHODS[m].ensemble for m in methods if m in METHODS)

@@ -18,6 +18,7 @@ from typing import Any
 
 from safecast.reporting.matrix import (
     Summary,
+    averaged,
     metric_label,
     p_text,
     paired,
@@ -69,10 +70,12 @@ def option_difference(base: Sequence[Finished], variant: Sequence[Finished], ref
 
 
 def _judged(
-    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], folds: Sequence[int]
-) -> Summary:
-    """``ours`` against ``theirs`` (``{fold: {seed: value}}``) on ``folds`` only."""
-    return paired_summary({f: ours[f] for f in folds}, {f: theirs[f] for f in folds})[0]
+    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], folds: Sequence[int],
+    average: bool = False,
+) -> Summary:  # fmt: skip
+    """``ours`` against ``theirs`` (``{fold: {seed: value}}``) on ``folds`` only, seeds averaged
+    with ``average`` (``matrix.paired``)."""
+    return paired_summary({f: ours[f] for f in folds}, {f: theirs[f] for f in folds}, average)[0]
 
 
 def variant_markdown(
@@ -105,8 +108,10 @@ def variant_markdown(
         )  # fmt: skip
         if not folds:
             continue
-        with_option = _judged(ours[method], ours[reference], folds)
-        without = _judged(theirs[method + suffix], theirs[twin], folds)
+        with_option = _judged(ours[method], ours[reference], folds, averaged(method, reference))
+        without = _judged(
+            theirs[method + suffix], theirs[twin], folds, averaged(method + suffix, twin)
+        )
         changes = "yes" if with_option.verdict() != without.verdict() else "no"
         lines.append(
             f"| {METHODS[method].label} | {', '.join(map(str, folds))} | "
@@ -121,9 +126,10 @@ def variant_markdown(
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     if not folds:
         return "\n".join(lines) + note + "\n"
-    own = _judged(theirs[twin], ours[reference], folds)
+    average = averaged(twin, reference)
+    own = _judged(theirs[twin], ours[reference], folds, average)
     mine, against, _ = paired(
-        {f: theirs[twin][f] for f in folds}, {f: ours[reference][f] for f in folds}
+        {f: theirs[twin][f] for f in folds}, {f: ours[reference][f] for f in folds}, average
     )
     per_fold = ", ".join(f"{100 * (mine[k] / against[k] - 1):+.1f} %" for k in mine)
     delta, pairs, p, word = _columns(own)

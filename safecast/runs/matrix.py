@@ -76,8 +76,8 @@ def cell_options(
     argv: Sequence[str], root: Path, cell: Cell, rescore_from: str | None = None
 ) -> dict[str, Any]:
     """The fingerprinted options of the cell (``safecast.training.fingerprint``): its resolved
-    config, and what it tests when it trains nothing (the re-scored matrix, the ensemble's
-    members)."""
+    config, and what it tests when it trains nothing (the re-scored matrix, as a path relative to
+    ``root`` so that it reads alike in every clone; the ensemble's members)."""
     from safecast.training.cli import parsed_options
 
     folder = cell.folder(root)
@@ -85,7 +85,9 @@ def cell_options(
         [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], matrix=True
     )
     if rescore_from is not None:
-        options["matrix.rescore_from"] = str(Path(rescore_from).resolve())
+        options["matrix.rescore_from"] = os.path.relpath(
+            Path(rescore_from).resolve(), root.resolve()
+        )
     if cell.members():
         options["matrix.ensemble_members"] = [member.name for member in cell.members()]
     return options
@@ -216,6 +218,8 @@ def run_cell(
         record = {"status": "done", **results}
         if members:
             record["ensemble_members"] = members
+        if "epochs" not in record:  # tested what another cell trained
+            record.update(_trained_epochs(source_root, cell.members() or [cell]))
     except Exception as error:
         (folder / "error.txt").write_text(traceback.format_exc())
         record = {"status": "failed", "error": f"{type(error).__name__}: {error}"}
@@ -228,6 +232,13 @@ def run_cell(
         record["best_checkpoint"] = os.path.relpath(record["best_checkpoint"], folder)
     atomic_write_text(folder / "results.json", json.dumps(record, indent=2, sort_keys=True))
     return record
+
+
+def _trained_epochs(root: Path, cells: Sequence[Cell]) -> dict[str, int]:
+    """``{"epochs": n}`` when the records of ``cells`` in ``root`` (whose checkpoints a cell
+    tests) all trained ``n`` epochs; nothing when they differ or have none."""
+    epochs = {(cell_results(root, cell) or {}).get("epochs") for cell in cells}
+    return {"epochs": epochs.pop()} if len(epochs) == 1 and None not in epochs else {}
 
 
 def _fit_and_test_cell(
