@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: help run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
-	bench-train bench-compare gpu-check tables
+	bench-train bench-compare gpu-check gpu-carry tables
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -147,6 +147,19 @@ bench-infer: $(STAMP)
 ## The prepared GPU check: a 300-step bf16 fit, its test and bench-infer on CUDA (gpu_check.md).
 gpu-check: $(STAMP)
 	benchmarks/gpu_check.sh
+
+## What a GPU machine without this package's requirements needs for gpu-check, in .gpu/ (a few
+## MB: the pure-Python wheels its image lacks, at the versions .venv holds, and a copy of the
+## ApolloScape files); see the README's GPU section for the command that uses them there.
+GPU_WHEELS := omegaconf jsonargparse docstring-parser typeshed-client lightning \
+	lightning-utilities torchmetrics
+APOLLOSCAPE ?= ../shared/data/apolloscape/prediction_train
+gpu-carry: $(STAMP)
+	rm -rf .gpu && mkdir -p .gpu/whl
+	$(BIN)/python -m pip download --quiet --no-deps --only-binary=:all: -d .gpu/whl \
+		$(foreach p,$(GPU_WHEELS),$(p)==$$($(BIN)/python -c "import importlib.metadata as m; print(m.version('$(p)'))"))
+	cp -r $(APOLLOSCAPE) .gpu/apolloscape
+	du -sh .gpu
 
 ## Preprocessing rows per second and peak memory per file.
 bench-data: $(STAMP)

@@ -5,27 +5,31 @@ Eval mode, no autograd, all modes decoded (SafeCast 9, CS-LSTM 6), at ``--thread
 1 thread. Prints the mean and median milliseconds per batch over ``--batches`` batches after
 ``--warmup`` warm-up batches (target <= 50 ms per 128-batch; printed, not asserted), and the
 full model's p50/p99 latency on 100 single-sample batches (after 10 warm-up calls). The batches
-are the SUMO default's test batches (T_h = 16, agents padded per batch by the loader); any other
-source of contract batches can be timed with ``benchmark(model, batches)``. The full model is
-also exported to ONNX (``safecast.runs.export``) and timed in onnxruntime on the same batches and
-threads. The ratios to CS-LSTM are printed twice: from the means above (each model timed in
-its own stretch of time), and interleaved (``interleaved_ratio``: the two models alternate batch
-by batch), which is the one to read on a machine whose speed drifts.
+are the SUMO default's test batches (T_h = 16, agents padded per batch by the loader), or with
+``--source apolloscape`` the shared ApolloScape files' (``--apollo``; 6 + 6 steps at 2 Hz, so
+the models decode 6 steps of 0.5 s: a machine without the SUMO cache, e.g. a GPU one, times
+these); any other source of contract batches can be timed with ``benchmark(model, batches)``.
+The full model is also exported to ONNX (``safecast.runs.export``) and timed in onnxruntime on
+the same batches and threads. The ratios to CS-LSTM are printed twice: from the means above
+(each model timed in its own stretch of time), and interleaved (``interleaved_ratio``: the two
+models alternate batch by batch), which is the one to read on a machine whose speed drifts.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import time
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 import torch
 from torch import Tensor
 
 from benchmarks.compat import find
-from safecast.data import SUMODataModule, WindowConfig
+from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
 
 ConstantVelocity = find("ConstantVelocity")
 CSLSTM, CSLSTMConfig = find("CSLSTM"), find("CSLSTMConfig")
@@ -35,11 +39,19 @@ parameter_table = find("parameter_table")
 
 def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
     """The first ``count`` test batches of the SUMO default (simulated and cached on first use)."""
-    dm = SUMODataModule(window=WindowConfig(stride=5), batch_size=batch_size)
+    return test_batches(SUMODataModule(window=WindowConfig(stride=5), batch_size=batch_size), count)
+
+
+def test_batches(dm: TrajectoryDataModule, count: int) -> list[dict[str, Tensor]]:
+    """The first ``count`` test batches of ``dm`` (cycling through them when it has fewer)."""
     dm.prepare_data()
     dm.setup("test")
-    loader = iter(dm.test_dataloader())
-    return [next(loader) for _ in range(count)]
+    batches = list(itertools.islice(dm.test_dataloader(), count))
+    return list(itertools.islice(itertools.cycle(batches), count))
+
+
+SOURCES = {"sumo": (0.2, 25), "apolloscape": (0.5, 6)}
+"""The model step (s) and future steps the models decode on each ``--source``."""
 
 
 def _synchronize() -> None:
@@ -131,6 +143,8 @@ def benchmark_onnx(
 
 
 def main() -> None:
+    from benchmarks.bench_train import APOLLO, apollo_module  # bench_train imports this module
+
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--batches", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
@@ -138,23 +152,30 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--device", default="cpu", help="cpu, or cuda where a GPU is present")
     parser.add_argument("--rounds", type=int, default=5, help="rounds of the interleaved ratio")
+    parser.add_argument("--source", choices=sorted(SOURCES), default="sumo", help="test batches")
+    parser.add_argument("--apollo", type=Path, default=APOLLO, help="ApolloScape trajectory files")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    cpu_batches = sumo_batches(args.warmup + args.batches, args.batch_size)
+    count = args.warmup + args.batches
+    if args.source == "sumo":
+        cpu_batches = sumo_batches(count, args.batch_size)
+    else:
+        cpu_batches = test_batches(apollo_module(args.apollo, args.batch_size), count)
+    dt, t_f = SOURCES[args.source]
     batches = [{k: v.to(device) for k, v in b.items()} for b in cpu_batches]
     shape = tuple(batches[0]["hist"].shape)
     print(
-        f"device {device}; threads: {args.threads} and 1; batch hist {shape}; "
-        "all modes decoded (SafeCast 9, CS-LSTM 6)"
+        f"device {device}; threads: {args.threads} and 1; {args.source} batch hist {shape}, "
+        f"{t_f} future steps of {dt:g} s; all modes decoded (SafeCast 9, CS-LSTM 6)"
     )
     means: dict[tuple[str, int], float] = {}
     built: dict[str, torch.nn.Module] = {}
     models: dict[str, Callable[[], torch.nn.Module]] = {
-        "SafeCast-full": lambda: SafeCast(SafeCastConfig()),
-        "SafeCast-small": lambda: SafeCast(SafeCastConfig(variant="small")),
-        "CS-LSTM": lambda: CSLSTM(CSLSTMConfig()),
-        "CV": lambda: ConstantVelocity(dt=0.2, t_f=25),
+        "SafeCast-full": lambda: SafeCast(SafeCastConfig(t_f=t_f, dt=dt)),
+        "SafeCast-small": lambda: SafeCast(SafeCastConfig(variant="small", t_f=t_f, dt=dt)),
+        "CS-LSTM": lambda: CSLSTM(CSLSTMConfig(t_f=t_f, dt=dt)),
+        "CV": lambda: ConstantVelocity(dt=dt, t_f=t_f),
     }
     for name, build in models.items():
         torch.manual_seed(0)

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import pytest
 import torch
+from lightning.pytorch import Trainer
 
 from safecast.models.safecast import SafeCast, SafeCastConfig
 from safecast.training.losses import forecast_loss
+from safecast.training.module import SafeCastModule
 from tests.test_model import make_batch
 
 
@@ -25,3 +27,17 @@ def test_bf16_autocast_forecast_and_loss_are_close_to_fp32(variant: str, one_thr
     ref_loss, low_loss = (float(forecast_loss(f, batch)["loss"]) for f in (ref, low))
     assert low_loss == pytest.approx(ref_loss, rel=0.02)
     assert torch.equal(low.lat_logits.float().argmax(-1), ref.lat_logits.argmax(-1))
+
+
+@pytest.mark.parametrize(("precision", "fused"), [("32-true", True), ("bf16-mixed", False)])
+def test_adam_is_fused_unless_mixed_precision_clips_it(precision: str, fused: bool) -> None:
+    """Lightning refuses to clip the gradients of a fused optimizer under mixed precision (the
+    GPU check's bf16 fit with the configs' clipping at 1.0), so there the optimizer is not
+    fused."""
+    module = SafeCastModule()
+    module.trainer = Trainer(
+        accelerator="cpu", precision=precision, logger=False, enable_progress_bar=False,
+        enable_checkpointing=False, enable_model_summary=False,
+    )  # fmt: skip
+    optimizer = module.configure_optimizers()["optimizer"]
+    assert optimizer.defaults["fused"] is fused

@@ -18,6 +18,7 @@ import lightning as L
 import torch
 from jsonargparse.typing import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 from lightning.pytorch.callbacks import Callback
+from lightning.pytorch.plugins.precision import MixedPrecision
 from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
 
@@ -311,8 +312,12 @@ class SafeCastModule(L.LightningModule):
         }
 
     def configure_optimizers(self) -> dict[str, Any]:
-        # one fused kernel for every tensor: 1.1 ms against 7.1 ms per step on 2 CPU threads
-        fused = self.device.type in ("cpu", "cuda")
+        # one fused kernel for every tensor: 1.1 ms against 7.1 ms per step on 2 CPU threads;
+        # Lightning refuses gradient clipping of a fused optimizer under mixed precision
+        mixed = self._trainer is not None and isinstance(
+            self._trainer.precision_plugin, MixedPrecision
+        )
+        fused = self.device.type in ("cpu", "cuda") and not mixed
         optimizer = torch.optim.Adam(self.parameters(), lr=self.hparams.lr, fused=fused)
         scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
             optimizer, T_0=max(1, self.hparams.restart_epochs)
