@@ -156,8 +156,8 @@ GPU_WHEELS := omegaconf jsonargparse docstring-parser typeshed-client lightning 
 APOLLOSCAPE ?= ../shared/data/apolloscape/prediction_train
 gpu-carry: $(STAMP)
 	rm -rf .gpu && mkdir -p .gpu/whl
-	$(BIN)/python -m pip download --quiet --no-deps --only-binary=:all: -d .gpu/whl \
-		$(foreach p,$(GPU_WHEELS),$(p)==$$($(BIN)/python -c "import importlib.metadata as m; print(m.version('$(p)'))"))
+	$(BIN)/python -m pip download --quiet --no-deps --only-binary=:all: -d .gpu/whl $$($(BIN)/python \
+		-c "import importlib.metadata as m; print(*(f'{p}=={m.version(p)}' for p in '$(GPU_WHEELS)'.split()))")
 	cp -r $(APOLLOSCAPE) .gpu/apolloscape
 	du -sh .gpu
 

@@ -11,8 +11,7 @@ import argparse
 import numpy as np
 import torch
 
-from benchmarks.bench_infer import benchmark
-from benchmarks.bench_train import APOLLO, apollo_module
+from benchmarks.bench_infer import APOLLO, apollo_module, benchmark
 from benchmarks.compat import find
 
 collate = find("collate")

@@ -37,6 +37,22 @@ SafeCast, SafeCastConfig = find("SafeCast"), find("SafeCastConfig")
 parameter_table = find("parameter_table")
 
 
+APOLLO = (
+    Path(__file__).resolve().parents[2] / "shared" / "data" / "apolloscape" / "prediction_train"
+)
+"""The shared ApolloScape trajectory files (beside the repository)."""
+
+
+def apollo_module(folder: Path, batch_size: int) -> TrajectoryDataModule:
+    """The ApolloScape data module of the files in ``folder`` (validation by vehicle, batches
+    of similar agent counts, as the shipped config)."""
+    from safecast.data.apolloscape import ApolloScapeDataModule
+
+    return ApolloScapeDataModule(
+        paths=[str(folder)], batch_size=batch_size, val_split="vehicles", bucket_by_agents=True
+    )
+
+
 def sumo_batches(count: int, batch_size: int) -> list[dict[str, Tensor]]:
     """The first ``count`` test batches of the SUMO default (simulated and cached on first use)."""
     return test_batches(SUMODataModule(window=WindowConfig(stride=5), batch_size=batch_size), count)
@@ -143,8 +159,6 @@ def benchmark_onnx(
 
 
 def main() -> None:
-    from benchmarks.bench_train import APOLLO, apollo_module  # bench_train imports this module
-
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--batches", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)

@@ -19,13 +19,11 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from benchmarks.bench_infer import time_calls
+from benchmarks.bench_infer import APOLLO, apollo_module, time_calls
 from benchmarks.compat import find, module_optimiser, training_module
 from safecast.data import SUMODataModule, TrajectoryDataModule, WindowConfig
 
 SafeCastConfig = find("SafeCastConfig")
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
-APOLLO = SHARED / "apolloscape" / "prediction_train"
 
 
 def training_loader(dm: TrajectoryDataModule) -> Iterator[dict[str, Tensor]]:
@@ -33,14 +31,6 @@ def training_loader(dm: TrajectoryDataModule) -> Iterator[dict[str, Tensor]]:
     dm.prepare_data()
     dm.setup("fit")
     return iter(dm.train_dataloader())
-
-
-def apollo_module(folder: Path, batch_size: int) -> TrajectoryDataModule:
-    from safecast.data.apolloscape import ApolloScapeDataModule
-
-    return ApolloScapeDataModule(
-        paths=[str(folder)], batch_size=batch_size, val_split="vehicles", bucket_by_agents=True
-    )
 
 
 def train_step_ms(

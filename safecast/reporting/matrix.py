@@ -446,4 +446,4 @@ def paired(
 def averaged(*methods: str) -> bool:
     """Whether a pairing of ``methods`` averages seeds (:func:`paired`): one is an ensemble,
     whose one cell per fold averages the other's seeds."""
-    return any(METHODS[m].ensemble for m in methods if m in METHODS)
+    return any(METHODS[m].ensemble for m in methods)

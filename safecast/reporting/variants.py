@@ -21,7 +21,6 @@ from safecast.reporting.matrix import (
     averaged,
     metric_label,
     p_text,
-    paired,
     paired_summary,
     seed_values,
 )
@@ -126,12 +125,13 @@ def variant_markdown(
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     if not folds:
         return "\n".join(lines) + note + "\n"
-    average = averaged(twin, reference)
-    own = _judged(theirs[twin], ours[reference], folds, average)
-    mine, against, _ = paired(
-        {f: theirs[twin][f] for f in folds}, {f: ours[reference][f] for f in folds}, average
+    own, against, _ = paired_summary(
+        {f: theirs[twin][f] for f in folds}, {f: ours[reference][f] for f in folds},
+        averaged(twin, reference),
+    )  # fmt: skip
+    per_fold = ", ".join(
+        f"{100 * (mine / against.values[k] - 1):+.1f} %" for k, mine in own.values.items()
     )
-    per_fold = ", ".join(f"{100 * (mine[k] / against[k] - 1):+.1f} %" for k in mine)
     delta, pairs, p, word = _columns(own)
     return (
         "\n".join(lines)

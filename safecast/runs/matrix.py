@@ -218,7 +218,7 @@ def run_cell(
         record = {"status": "done", **results}
         if members:
             record["ensemble_members"] = members
-        if "epochs" not in record:  # tested what another cell trained
+        if source is not None:  # tested what another cell trained
             record.update(_trained_epochs(source_root, cell.members() or [cell]))
     except Exception as error:
         (folder / "error.txt").write_text(traceback.format_exc())
