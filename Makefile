@@ -79,7 +79,8 @@ compare: $(STAMP)
 ## Sim-to-real on recordings the models never saw: the fine-tuned model of `make run` (CKPT,
 ## default outputs/sim2real/best.ckpt) and the SUMO model alone (SUMO_CKPT) tested on every
 ## window of the NGSIM US-101 files in US101, CV beside them. On the shared files, which the
-## fine-tuning trained on, only their unseen test vehicles are scored.
+## fine-tuning trained on, only their unseen test groups are scored; other files the fine-tuning
+## read (make run US101=...) are refused by safecast test, which names the split options.
 CKPT ?= outputs/sim2real/best.ckpt
 SUMO_CKPT ?= outputs/sumo/best.ckpt
 UNSEEN = $(if $(filter $(US101_SHARED),$(US101)),,--data.init_args.split_fractions '[0, 0, 1]')

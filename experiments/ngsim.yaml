@@ -14,6 +14,7 @@ data:
     # Raw trajectories-*.txt, CSV exports or CS-LSTM TrainSet/ValSet/TestSet.mat files
     # (directories or globs); replace with where your copy of NGSIM lives.
     paths: [/path/to/NGSIM/data]
+    locations: [us-101, i-80]   # of a CSV export (which also holds two urban arterials)
     batch_size: 128
     seed: 42
     window:

@@ -300,3 +300,10 @@ def test_a_checkpoint_with_options_removed_since_is_named(tmp_path: Path, capsys
     torch.save({"state_dict": module.state_dict(), "hyper_parameters": hparams}, old)
     text = _fails(["test", "--config", "experiments/sumo.yaml", "--ckpt_path", str(old)], capsys)
     assert "removed in 0.2.0 (model.ema_decay" in text and "retrain" in text
+
+
+def test_another_split_of_the_fitted_recordings_is_refused(trained: Path, capsys) -> None:
+    argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
+    text = _fails([*argv, "--data.init_args.split_fractions", "[0, 0, 1]"], capsys)
+    assert "may hold windows it trained on" in text and "--allow_training_data true" in text
+    assert "split_fractions: [0.7, 0.1, 0.2] at fit → [0.0, 0.0, 1.0] here" in text

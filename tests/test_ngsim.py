@@ -295,3 +295,15 @@ def test_csv_periods_of_one_location_stay_separate_recordings(tmp_path):
     assert [t.name for t in tracks] == ["all:us-101:p0", "all:us-101:p1"]
     assert report.dropped == {}
     assert all(len(t) == 6 * 80 for t in tracks)
+
+
+def test_csv_locations_keep_the_named_ones_and_count_the_rest(tmp_path):
+    rows = pd.concat(
+        [scene().assign(Location="US-101"), scene(seed=1).assign(Location="lankershim")]
+    )
+    path = write_csv(tmp_path / "all.csv", rows)
+    tracks, report = read_ngsim(path, locations=["us-101", "i-80"])
+    assert [t.name for t in tracks] == ["all:US-101"]
+    assert report.dropped["Location not in data.locations"] == (rows.Location == "lankershim").sum()
+    with pytest.raises(DataFormatError, match=r"all\.csv.*Location.*'lankershim', 'us-101'"):
+        read_ngsim(path, locations=["peachtree"])

@@ -22,6 +22,10 @@ Columns used, and what happens to a bad value (see :mod:`safecast.data.checks`):
   ``Lane_ID`` outside 0..99 keeps the row with lane -1, counted as flagged.
 * ``Local_X``, ``Local_Y``, ``v_Vel``, ``v_Acc``: NaN/inf → row dropped, counted (warning).
 * CSV only: ``Global_Time`` NaN/inf and an empty ``Location`` → row dropped, counted.
+* CSV only, with ``locations`` given: rows of another ``Location`` (compared case-insensitively)
+  → dropped, counted. The full export also holds the Lankershim and Peachtree arterials, urban
+  traffic that a highway model should not be trained or tested on; a file holding none of the
+  given locations is an error that names the locations it holds.
 * Other columns are not used: any number (NaN included) is accepted.
 
 Format errors, each naming the file and line: a line with a field count other than 18 (raw), a
@@ -33,8 +37,10 @@ rows of a recording are dropped (first kept) and counted.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from collections.abc import Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -44,7 +50,7 @@ from safecast.core.ngsim_format import CLASS_TO_TYPE, FEET, NGSIM_RATE_HZ, RAW_C
 from safecast.data import cslstm_mat
 from safecast.data.checks import finite_rows, integer_ids, plausible_lanes
 from safecast.data.datamodule import TrajectoryDataModule
-from safecast.data.errors import DropReport, log
+from safecast.data.errors import DataFormatError, DropReport, log
 from safecast.data.parsing import TextSource, numeric_columns, read_csv_table, read_table
 from safecast.data.samples import SampleSet, build_samples
 from safecast.data.tracks import Tracks
@@ -55,8 +61,11 @@ PERIOD_GAP_MS = 60_000.0
 MIN_PERIOD_SHARE = 0.01
 
 
-def read_ngsim(path: Path | str) -> tuple[list[Tracks], DropReport]:
-    """Read one NGSIM raw txt or CSV-export file into SI tracks (one per recording)."""
+def read_ngsim(
+    path: Path | str, locations: Sequence[str] | None = None
+) -> tuple[list[Tracks], DropReport]:
+    """Read one NGSIM raw txt or CSV-export file into SI tracks (one per recording); a CSV
+    export keeps only the rows of ``locations`` when given (a raw file has no location)."""
     path = Path(path)
     source = TextSource.read(path, "NGSIM trajectory rows")
     is_csv = source.head(1)[0][1].lstrip()[:1].isalpha()
@@ -65,6 +74,8 @@ def read_ngsim(path: Path | str) -> tuple[list[Tracks], DropReport]:
     frame = _read_csv(source) if is_csv else read_table(source, RAW_COLUMNS)
     report = DropReport(source=str(path), total_rows=len(frame))
     frame = _usable_rows(source, frame, report, is_csv)
+    if locations is not None and "Location" in frame:
+        frame = _of_locations(path, frame, locations, report)
     recording = _recordings(frame, report) if is_csv else pd.Series("", index=frame.index)
     report.require_rows(int(recording.notna().sum()))
     tracks = []
@@ -100,6 +111,23 @@ def _usable_rows(
         values = frame[column].to_numpy(np.float64)
         integer_ids(values, column, source.error, frame.index.to_numpy())
     return frame
+
+
+def _of_locations(
+    path: Path, frame: pd.DataFrame, locations: Sequence[str], report: DropReport
+) -> pd.DataFrame:
+    """The rows whose ``Location`` is one of ``locations`` (case-insensitive); the others are
+    dropped and counted."""
+    location = frame["Location"].astype(str).str.strip().str.lower()
+    keep = location.isin([name.strip().lower() for name in locations]).to_numpy()
+    if not keep.any():
+        raise DataFormatError(
+            path,
+            f"field Location: no row of data.locations {list(locations)}; "
+            f"the file holds {sorted(location.unique())}",
+        )
+    report.drop("Location not in data.locations", int((~keep).sum()))
+    return frame.loc[keep]
 
 
 def _recordings(frame: pd.DataFrame, report: DropReport) -> pd.Series:
@@ -168,15 +196,25 @@ class NGSIMDataModule(TrajectoryDataModule):
     ``paths``: raw ``trajectories-*.txt``, CSV exports or CS-LSTM ``.mat`` files, directories or
     globs. Raw and CSV recordings are split 70/10/20 by vehicle id; a ``.mat`` file keeps the
     split its name gives (``Train*``, ``Val*``, ``Test*``), as CS-LSTM's loaders do.
+    ``locations`` (e.g. ``[us-101, i-80]``, as ``experiments/ngsim.yaml`` sets it) keeps only
+    those ``Location`` values of a CSV export; null keeps every location.
     """
 
     reader_name = "ngsim"
     file_kind = "NGSIM trajectory files"
 
+    def __init__(self, locations: Sequence[str] | None = None, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.locations = None if locations is None else list(locations)
+
+    def cache_settings(self, path: Path) -> dict[str, object]:
+        kept = {} if self.locations is None else {"locations": self.locations}
+        return {"window": asdict(self.window), **kept}
+
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         if path.suffix == ".mat":
             return cslstm_mat.read_samples(path, self.window)
-        tracks, report = read_ngsim(path)
+        tracks, report = read_ngsim(path, self.locations)
         sets = [build_samples(t, self.window) for t in tracks]
         log.info("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
         return sets, {"drops": report.to_dict()}

@@ -6,6 +6,8 @@
   folders *before* the checkpoint's hyper-parameters are read, so the model is rebuilt as it
   was trained; when there is none, ``fit`` starts fresh (and says so) and the other
   subcommands stop with an error.
+- ``test`` and ``validate`` refuse to score the recordings the checkpoint was fitted on under
+  other split options (``safecast.training.seen_data``; ``--allow_training_data true`` allows it).
 - A model option given on the command line that contradicts the checkpoint's hyper-parameters
   (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
   YAML's model section is replaced by the checkpoint's, as Lightning does. Evaluation choices
@@ -40,11 +42,13 @@ from safecast.training.fingerprint import (
     stored_fingerprint,
 )
 from safecast.training.module import SafeCastModule
+from safecast.training.seen_data import check_unseen
 
 DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
 """Every DataModule, imported so that jsonargparse resolves short names (``--data
 HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
+SCORING = ("test", "validate")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
 EVALUATION = "evaluation"
 """The model section that changes how a checkpoint is scored, not its weights
@@ -192,6 +196,13 @@ class SafeCastCLI(LightningCLI):
             help="test/validate/predict without a checkpoint, i.e. with untrained weights",
         )
         parser.add_argument(
+            "--allow_training_data",
+            type=bool,
+            default=False,
+            help="test/validate: score the recordings the checkpoint was fitted on under other "
+            "split options (whose test split may hold windows it trained on)",
+        )
+        parser.add_argument(
             "--overwrite",
             type=bool,
             default=False,
@@ -299,9 +310,12 @@ class SafeCastCLI(LightningCLI):
             section.ckpt_path = ckpt_path = self._find_last(section, subcommand)
             if ckpt_path is None:
                 return
-        if ckpt_path not in NAMED_CHECKPOINTS:
-            check_checkpoint(ckpt_path, "--ckpt_path")
         self.options = run_options(section)
+        if ckpt_path not in NAMED_CHECKPOINTS:
+            checkpoint = check_checkpoint(ckpt_path, "--ckpt_path")
+            if subcommand in SCORING and not section.get("allow_training_data"):
+                fitted = stored_fingerprint(checkpoint) or {}
+                check_unseen(fitted.get("options"), self.options, ckpt_path)
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()
         model = self.config[subcommand].model

@@ -1,0 +1,82 @@
+"""Whether a ``test``/``validate`` may score windows its checkpoint was fitted on.
+
+A checkpoint's :class:`~safecast.training.fingerprint.RunFingerprint` holds the data options of
+its ``fit``. Scored on the same recordings under the same split options, the test split is the
+one that fit held out. Scored on the same recordings under other split options (e.g.
+``split_fractions: [0, 0, 1]`` to score every window, another split seed, fold or group table),
+the test split may hold windows the network trained on: that is refused, naming the options,
+unless ``--allow_training_data true`` says it is meant. Recordings count as the same when a file
+of the fit's ``data.init_args.paths`` (resolved from the working directory; paths that no longer
+exist are not compared) is one of the test's, or, for a DataModule without paths (the simulated
+default), when the DataModule class is the same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from safecast.core.errors import ConfigError
+from safecast.data.datamodule import expand_paths
+
+SPLIT_OPTIONS = (
+    "seed",
+    "split_fractions",
+    "folds",
+    "fold",
+    "fold_by",
+    "val_fraction",
+    "groups",
+    "val_split",
+)
+"""``data.init_args`` options that decide which windows are in which split."""
+PATHS = "data.init_args.paths"
+CLASS = "data.class_path"
+
+
+def _files(paths: Any) -> set[Path]:
+    """The resolved files of ``paths`` that exist now."""
+    found: set[Path] = set()
+    for entry in paths or []:
+        try:
+            found |= {p.resolve() for p in expand_paths([entry])}
+        except FileNotFoundError:
+            continue
+    return found
+
+
+def shared_recordings(fitted: Mapping[str, Any], scored: Mapping[str, Any]) -> list[str]:
+    """The recordings (file names, or the DataModule class) both option sets read."""
+    if not fitted.get(PATHS) and not scored.get(PATHS):
+        same = fitted.get(CLASS) == scored.get(CLASS)
+        return [str(scored.get(CLASS))] if same else []
+    both = _files(fitted.get(PATHS)) & _files(scored.get(PATHS))
+    return sorted(p.name for p in both)
+
+
+def check_unseen(
+    fitted: Mapping[str, Any] | None, scored: Mapping[str, Any], ckpt_path: str
+) -> None:
+    """``ConfigError`` when ``scored`` reads recordings the fit of ``ckpt_path`` (its options
+    ``fitted``; None: it recorded none) read, under other split options."""
+    if not fitted:
+        return
+    changed = {
+        key: (fitted.get(key), scored.get(key))
+        for key in (f"data.init_args.{name}" for name in SPLIT_OPTIONS)
+        if fitted.get(key) != scored.get(key)
+    }
+    shared = shared_recordings(fitted, scored) if changed else []
+    if not shared:
+        return
+    named = "; ".join(
+        f"{key}: {old!r} at fit → {new!r} here" for key, (old, new) in changed.items()
+    )
+    more = f" and {len(shared) - 3} more" if len(shared) > 3 else ""
+    raise ConfigError(
+        f"--ckpt_path {ckpt_path} was fitted on {', '.join(shared[:3])}{more} with other split "
+        f"options ({named}), so this test split may hold windows it trained on. Score it with "
+        "the fit's split options (its own test split), on recordings it never read, or add "
+        "--allow_training_data true if that is meant"
+    )
