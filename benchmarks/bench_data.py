@@ -4,7 +4,7 @@ Uses one 30-simulated-minute recording of the SUMO default (≈ 1.2 M rows; simu
 cached) and times the full path a user's file takes: parse, SI conversion, dense layout,
 kinematics, windows, maneuvers, neighbours and the atomic cache write, into a fresh cache.
 Then the peak resident memory of that preprocessing, each in a fresh process: for this file and
-for the largest shared real recording (``../shared/data``, NGSIM or ApolloScape), when present.
+for the largest real recording (NGSIM or ApolloScape) in the data folder ``SHARED``, when present.
 """
 
 from __future__ import annotations
