@@ -98,8 +98,9 @@ GRADIENTS = "guf_gradient_*.json"
 
 
 def documents(repo: Path) -> list[Path]:
-    """The README and every Markdown file under ``docs/``."""
-    return [repo / "README.md", *sorted((repo / "docs").rglob("*.md"))]
+    """The README, every Markdown file under ``docs/`` and the benchmarks' history."""
+    docs = sorted((repo / "docs").rglob("*.md"))
+    return [repo / "README.md", *docs, repo / "benchmarks" / "history.md"]
 
 
 def matrix_cells(folder: Path) -> list[Cell]:
