@@ -314,8 +314,7 @@ class SafeCastCLI(LightningCLI):
         if ckpt_path not in NAMED_CHECKPOINTS:
             checkpoint = check_checkpoint(ckpt_path, "--ckpt_path")
             if subcommand in SCORING and not section.get("allow_training_data"):
-                fitted = stored_fingerprint(checkpoint) or {}
-                check_unseen(fitted.get("options"), self.options, ckpt_path)
+                check_unseen(stored_fingerprint(checkpoint), self.options, ckpt_path)
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()
         model = self.config[subcommand].model

@@ -19,10 +19,12 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+import lightning as L
 from jsonargparse import Namespace
 from lightning.pytorch.callbacks import Callback
 
 import safecast
+from safecast.data.cache import file_digest
 
 SECTIONS = ("seed_everything", "monitor", "monitor_mode", "model", "data", "trainer")
 """The top-level options a fingerprint covers."""
@@ -100,18 +102,27 @@ def differences(
 
 
 class RunFingerprint(Callback):
-    """Stores the run's fingerprint and options in every checkpoint it writes."""
+    """Stores the run's fingerprint and options in every checkpoint it writes, and the content
+    digest of each recording the fit read (``files``: resolved path → SHA-256), by which a
+    later ``test`` knows the recordings it trained on (``safecast.training.seen_data``)."""
 
     def __init__(self, options: Mapping[str, Any]) -> None:
         self.options = dict(options)
         self.digest = digest(self.options)
+        self.files: dict[str, str] = {}
 
     @property
     def state_key(self) -> str:
         return "RunFingerprint"
 
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        sources = getattr(trainer.datamodule, "set_sources", None)
+        if stage == "fit" and sources:
+            self.files = {str(p.resolve()): file_digest(p) for p in dict.fromkeys(sources)}
+
     def state_dict(self) -> dict[str, Any]:
-        return {"digest": self.digest, "options": self.options, "code": code_version()}
+        state = {"digest": self.digest, "options": self.options, "code": code_version()}
+        return state | {"files": self.files}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Resuming keeps this run's own fingerprint (the CLI checked that they agree)."""

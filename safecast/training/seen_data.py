@@ -1,14 +1,16 @@
 """Whether a ``test``/``validate`` may score windows its checkpoint was fitted on.
 
 A checkpoint's :class:`~safecast.training.fingerprint.RunFingerprint` holds the data options of
-its ``fit``. Scored on the same recordings under the same split options, the test split is the
-one that fit held out. Scored on the same recordings under other split options (e.g.
-``split_fractions: [0, 0, 1]`` to score every window, another split seed, fold or group table),
-the test split may hold windows the network trained on: that is refused, naming the options,
-unless ``--allow_training_data true`` says it is meant. Recordings count as the same when a file
-of the fit's ``data.init_args.paths`` (resolved from the working directory; paths that no longer
-exist are not compared) is one of the test's, or, for a DataModule without paths (the simulated
-default), when the DataModule class is the same.
+its ``fit`` and the content digest of every recording it read. Scored on the same recordings
+under the same split options, the test split is the one that fit held out. Scored on the same
+recordings under other split options (e.g. ``split_fractions: [0, 0, 1]`` to score every window,
+another split seed, fold or group table), the test split may hold windows the network trained
+on: that is refused, naming the options, unless ``--allow_training_data true`` says it is meant.
+
+A test recording is one the fit read when its content digest is one of the fit's (wherever the
+file lies now; a file replaced at the same path is another recording). A checkpoint written
+before the digests were recorded is compared by resolved path (paths that no longer exist are
+not compared). A DataModule without paths (the simulated default) is compared by its class.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from safecast.core.errors import ConfigError
+from safecast.data.cache import file_digest
 from safecast.data.datamodule import expand_paths
 
 SPLIT_OPTIONS = (
@@ -47,25 +50,32 @@ def _files(paths: Any) -> set[Path]:
 
 
 def shared_recordings(fitted: Mapping[str, Any], scored: Mapping[str, Any]) -> list[str]:
-    """The recordings (file names, or the DataModule class) both option sets read."""
-    if not fitted.get(PATHS) and not scored.get(PATHS):
-        same = fitted.get(CLASS) == scored.get(CLASS)
+    """The recordings (file names, or the DataModule class) that the fit recorded in ``fitted``
+    (a ``RunFingerprint`` state: ``options`` and ``files``) read and the options ``scored``
+    read too."""
+    options = fitted.get("options") or {}
+    if not scored.get(PATHS):
+        same = not options.get(PATHS) and options.get(CLASS) == scored.get(CLASS)
         return [str(scored.get(CLASS))] if same else []
-    both = _files(fitted.get(PATHS)) & _files(scored.get(PATHS))
-    return sorted(p.name for p in both)
+    ours = _files(scored.get(PATHS))
+    if digests := set((fitted.get("files") or {}).values()):
+        return sorted(p.name for p in ours if file_digest(p) in digests)
+    return sorted(p.name for p in ours & _files(options.get(PATHS)))
 
 
 def check_unseen(
     fitted: Mapping[str, Any] | None, scored: Mapping[str, Any], ckpt_path: str
 ) -> None:
-    """``ConfigError`` when ``scored`` reads recordings the fit of ``ckpt_path`` (its options
-    ``fitted``; None: it recorded none) read, under other split options."""
-    if not fitted:
+    """``ConfigError`` when the options ``scored`` read recordings that the fit of ``ckpt_path``
+    (its ``RunFingerprint`` state ``fitted``; None: it recorded none) read, under other split
+    options."""
+    options = (fitted or {}).get("options")
+    if not options:
         return
     changed = {
-        key: (fitted.get(key), scored.get(key))
+        key: (options.get(key), scored.get(key))
         for key in (f"data.init_args.{name}" for name in SPLIT_OPTIONS)
-        if fitted.get(key) != scored.get(key)
+        if options.get(key) != scored.get(key)
     }
     shared = shared_recordings(fitted, scored) if changed else []
     if not shared:
