@@ -306,7 +306,9 @@ def test_another_split_of_the_fitted_recordings_is_refused(trained: Path, capsys
     argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
     text = _fails([*argv, "--data.init_args.split_fractions", "[0, 0, 1]"], capsys)
     assert "may hold windows it trained on" in text and "--allow_training_data true" in text
-    assert "split_fractions: [0.7, 0.1, 0.2] at fit → [0.0, 0.0, 1.0] here" in text
+    assert (
+        "at fit → here: data.init_args.split_fractions: [0.7, 0.1, 0.2] → [0.0, 0.0, 1.0]" in text
+    )
     fitted = torch.load(trained.parent / "out" / "checkpoints" / "last.ckpt", weights_only=False)
     files = fitted["callbacks"]["RunFingerprint"]["files"]
     assert files and all(len(digest) == 64 for digest in files.values())

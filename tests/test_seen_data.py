@@ -50,10 +50,10 @@ def test_other_split_options_on_the_fitted_recordings_are_refused(recordings, di
     first, second = recordings
     fitted = fit_state([first.parent], [first] if digests else None)
     scored = options([first, second], split_fractions=[0, 0, 1])
-    with pytest.raises(ConfigError, match=r"x\.ckpt was fitted on a\.txt .*split_fractions: "
-                       r"\[0\.7, 0\.1, 0\.2\] at fit → \[0, 0, 1\] here"):  # fmt: skip
+    with pytest.raises(ConfigError, match=r"x\.ckpt was fitted on a\.txt .*at fit → here: .*"
+                       r"split_fractions: \[0\.7, 0\.1, 0\.2\] → \[0, 0, 1\]"):  # fmt: skip
         check_unseen(fitted, scored, "x.ckpt")
-    with pytest.raises(ConfigError, match=r"data\.init_args\.seed: 42 at fit → 7 here"):
+    with pytest.raises(ConfigError, match=r"data\.init_args\.seed: 42 → 7"):
         check_unseen(fitted, options([first], seed=7), "x.ckpt")
 
 

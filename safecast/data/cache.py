@@ -59,9 +59,17 @@ def file_digest(path: Path) -> str:
     return digest.hexdigest()
 
 
-def cache_key(path: Path, reader: str, settings: dict[str, object]) -> str:
+def cache_key(
+    path: Path, reader: str, settings: dict[str, object], digest: str | None = None
+) -> str:
+    """The key of (file content, reader, settings); ``digest``: the file's, if already known."""
     payload = json.dumps(
-        {"file": file_digest(path), "reader": reader, "settings": settings, "v": CACHE_VERSION},
+        {
+            "file": digest or file_digest(path),
+            "reader": reader,
+            "settings": settings,
+            "v": CACHE_VERSION,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(payload.encode()).hexdigest()[:24]
@@ -141,11 +149,15 @@ Builder = Callable[[], tuple[list[SampleSet], dict[str, object]]]
 
 
 def entry_path(
-    path: Path, reader: str, settings: dict[str, object], cache_dir: Path | None = None
+    path: Path,
+    reader: str,
+    settings: dict[str, object],
+    cache_dir: Path | None = None,
+    digest: str | None = None,
 ) -> Path:
     """Where the entry for (file content, reader, settings) lives."""
     folder = (cache_dir or cache_root()) / "samples"
-    return folder / f"{Path(path).stem}-{cache_key(Path(path), reader, settings)}.npz"
+    return folder / f"{Path(path).stem}-{cache_key(Path(path), reader, settings, digest)}.npz"
 
 
 def remove_stale_parts(folder: Path, older_than_s: float = STALE_PART_S) -> None:

@@ -153,6 +153,8 @@ class TrajectoryDataModule(L.LightningDataModule):
         plausibility summary)."""
         self.set_sources: list[Path] = []
         """The source file of each of ``sets``."""
+        self.digests: dict[Path, str] = {}
+        """SHA-256 per resolved source file, as :meth:`file_digest` read it."""
 
     @property
     def model_rate_hz(self) -> float:
@@ -220,8 +222,22 @@ class TrajectoryDataModule(L.LightningDataModule):
         """Everything besides the file's bytes that changes what :meth:`build_file` returns."""
         return {"window": asdict(self.window)}
 
+    def file_digest(self, path: Path) -> str:
+        """The SHA-256 of ``path``, read once per DataModule (``prepare_data`` and ``setup`` key
+        the cache by it, the run fingerprint records it)."""
+        key = path.resolve()
+        if key not in self.digests:
+            self.digests[key] = cache.file_digest(path)
+        return self.digests[key]
+
+    def source_digests(self) -> dict[str, str]:
+        """Resolved path → SHA-256 of every recording the loaded sets came from."""
+        return {str(p.resolve()): self.file_digest(p) for p in dict.fromkeys(self.set_sources)}
+
     def _entry(self, path: Path) -> Path:
-        return cache.entry_path(path, self.reader_name, self.cache_settings(path), self.cache_dir)
+        settings = self.cache_settings(path)
+        digest = self.file_digest(path)
+        return cache.entry_path(path, self.reader_name, settings, self.cache_dir, digest)
 
     def load_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         return cache.cached_samples(self._entry(path), lambda: self.build_file(path))

@@ -38,7 +38,7 @@ rows of a recording are dropped (first kept) and counted.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -209,7 +209,7 @@ class NGSIMDataModule(TrajectoryDataModule):
 
     def cache_settings(self, path: Path) -> dict[str, object]:
         kept = {} if self.locations is None else {"locations": self.locations}
-        return {"window": asdict(self.window), **kept}
+        return super().cache_settings(path) | kept
 
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         if path.suffix == ".mat":

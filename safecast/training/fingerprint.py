@@ -24,7 +24,7 @@ from jsonargparse import Namespace
 from lightning.pytorch.callbacks import Callback
 
 import safecast
-from safecast.data.cache import file_digest
+from safecast.data.datamodule import TrajectoryDataModule
 
 SECTIONS = ("seed_everything", "monitor", "monitor_mode", "model", "data", "trainer")
 """The top-level options a fingerprint covers."""
@@ -116,9 +116,8 @@ class RunFingerprint(Callback):
         return "RunFingerprint"
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
-        sources = getattr(trainer.datamodule, "set_sources", None)
-        if stage == "fit" and sources:
-            self.files = {str(p.resolve()): file_digest(p) for p in dict.fromkeys(sources)}
+        if stage == "fit" and isinstance(trainer.datamodule, TrajectoryDataModule):
+            self.files = trainer.datamodule.source_digests()
 
     def state_dict(self) -> dict[str, Any]:
         state = {"digest": self.digest, "options": self.options, "code": code_version()}

@@ -22,6 +22,7 @@ from typing import Any
 from safecast.core.errors import ConfigError
 from safecast.data.cache import file_digest
 from safecast.data.datamodule import expand_paths
+from safecast.training.fingerprint import differences
 
 SPLIT_OPTIONS = (
     "seed",
@@ -34,6 +35,7 @@ SPLIT_OPTIONS = (
     "val_split",
 )
 """``data.init_args`` options that decide which windows are in which split."""
+SPLIT_KEYS = tuple(f"data.init_args.{name}" for name in SPLIT_OPTIONS)
 PATHS = "data.init_args.paths"
 CLASS = "data.class_path"
 
@@ -72,21 +74,16 @@ def check_unseen(
     options = (fitted or {}).get("options")
     if not options:
         return
-    changed = {
-        key: (options.get(key), scored.get(key))
-        for key in (f"data.init_args.{name}" for name in SPLIT_OPTIONS)
-        if options.get(key) != scored.get(key)
-    }
-    shared = shared_recordings(fitted, scored) if changed else []
+    at_fit = {key: options.get(key) for key in SPLIT_KEYS}
+    here = {key: scored.get(key) for key in SPLIT_KEYS}
+    shared = shared_recordings(fitted, scored) if at_fit != here else []
     if not shared:
         return
-    named = "; ".join(
-        f"{key}: {old!r} at fit → {new!r} here" for key, (old, new) in changed.items()
-    )
+    named = differences(here, at_fit, limit=len(SPLIT_KEYS))
     more = f" and {len(shared) - 3} more" if len(shared) > 3 else ""
     raise ConfigError(
         f"--ckpt_path {ckpt_path} was fitted on {', '.join(shared[:3])}{more} with other split "
-        f"options ({named}), so this test split may hold windows it trained on. Score it with "
-        "the fit's split options (its own test split), on recordings it never read, or add "
-        "--allow_training_data true if that is meant"
+        f"options (at fit → here: {named}), so this test split may hold windows it trained on. "
+        "Score it with the fit's split options (its own test split), on recordings it never "
+        "read, or add --allow_training_data true if that is meant"
     )
