@@ -305,10 +305,9 @@ def test_a_checkpoint_with_options_removed_since_is_named(tmp_path: Path, capsys
 def test_another_split_of_the_fitted_recordings_is_refused(trained: Path, capsys) -> None:
     argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
     text = _fails([*argv, "--data.init_args.split_fractions", "[0, 0, 1]"], capsys)
-    assert "may hold windows it trained on" in text and "--allow_training_data true" in text
-    assert (
-        "at fit → here: data.init_args.split_fractions: [0.7, 0.1, 0.2] → [0.0, 0.0, 1.0]" in text
-    )
+    assert "last.ckpt trained on" in text and "of the 96 test windows" in text
+    assert "--allow_training_data true" in text
     fitted = torch.load(trained.parent / "out" / "checkpoints" / "last.ckpt", weights_only=False)
     files = fitted["callbacks"]["RunFingerprint"]["files"]
     assert files and all(len(digest) == 64 for digest in files.values())
+    assert set(fitted["callbacks"]["RunFingerprint"]["trained"]) == set(files.values())

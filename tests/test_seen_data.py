@@ -9,7 +9,7 @@ import pytest
 
 from safecast.core.errors import ConfigError
 from safecast.data.cache import file_digest
-from safecast.training.seen_data import check_unseen, shared_recordings
+from safecast.training.seen_data import check_split_options, shared_recordings
 
 NGSIM = "safecast.data.NGSIMDataModule"
 
@@ -42,7 +42,7 @@ def test_the_same_split_of_the_same_recordings_is_scored(recordings) -> None:
     first, _ = recordings
     fitted, scored = fit_state([first.parent], [first]), options([first])
     assert shared_recordings(fitted, scored) == ["a.txt"]
-    check_unseen(fitted, scored, "x.ckpt")
+    check_split_options(fitted, scored, "x.ckpt")
 
 
 @pytest.mark.parametrize("digests", [True, False], ids=["by content", "by path"])
@@ -52,9 +52,9 @@ def test_other_split_options_on_the_fitted_recordings_are_refused(recordings, di
     scored = options([first, second], split_fractions=[0, 0, 1])
     with pytest.raises(ConfigError, match=r"x\.ckpt was fitted on a\.txt .*at fit → here: .*"
                        r"split_fractions: \[0\.7, 0\.1, 0\.2\] → \[0, 0, 1\]"):  # fmt: skip
-        check_unseen(fitted, scored, "x.ckpt")
+        check_split_options(fitted, scored, "x.ckpt")
     with pytest.raises(ConfigError, match=r"data\.init_args\.seed: 42 → 7"):
-        check_unseen(fitted, options([first], seed=7), "x.ckpt")
+        check_split_options(fitted, options([first], seed=7), "x.ckpt")
 
 
 def test_a_copy_of_a_fitted_recording_is_that_recording(recordings, tmp_path: Path) -> None:
@@ -74,7 +74,7 @@ def test_recordings_the_fit_never_read_are_scored_with_any_split(recordings) -> 
     assert shared_recordings(fitted, other) == [] and shared_recordings(gone, every) == []
     assert shared_recordings(replaced, every) == []
     for state in (fitted, gone, replaced, None):
-        check_unseen(state, every if state is not fitted else other, "x.ckpt")
+        check_split_options(state, every if state is not fitted else other, "x.ckpt")
 
 
 def test_a_datamodule_without_paths_is_its_own_recordings() -> None:

@@ -7,7 +7,7 @@ import glob
 import os
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -51,6 +51,17 @@ def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
     if not found:
         raise FileNotFoundError(f"no trajectory files found in {list(map(str, paths))}")
     return found
+
+
+@dataclass
+class SplitTargets:
+    """The windows of one split in one recording: its file name, the target vehicle id of each
+    window per sample set of the file (in the file's order), and whether they are every window
+    of the file."""
+
+    name: str
+    vehicles: list[np.ndarray] = field(default_factory=list)
+    every_window: bool = True
 
 
 class TrajectoryDataModule(L.LightningDataModule):
@@ -233,6 +244,23 @@ class TrajectoryDataModule(L.LightningDataModule):
     def source_digests(self) -> dict[str, str]:
         """Resolved path → SHA-256 of every recording the loaded sets came from."""
         return {str(p.resolve()): self.file_digest(p) for p in dict.fromkeys(self.set_sources)}
+
+    def split_targets(self, name: str) -> dict[str, SplitTargets]:
+        """Per recording (its SHA-256), the target vehicle ids of the ``name`` split's windows:
+        ``train`` by the split labels (before ``max_samples``: every window the split gave to
+        training), ``val``/``test`` the windows their datasets hold (what is scored)."""
+        self._load()
+        if name == "train":
+            indices = [np.nonzero(labels == 0)[0] for labels in self.split]
+        else:
+            dataset = self.datasets[name]
+            indices = [dataset.local[dataset.recording == k] for k in range(len(self.sets))]
+        found: dict[str, SplitTargets] = {}
+        for sset, source, chosen in zip(self.sets, self.set_sources, indices, strict=True):
+            entry = found.setdefault(self.file_digest(source), SplitTargets(source.name))
+            entry.vehicles.append(sset.dense.vehicle_id[sset.target[chosen]])
+            entry.every_window &= len(chosen) == len(sset)
+        return found
 
     def _entry(self, path: Path) -> Path:
         settings = self.cache_settings(path)

@@ -269,6 +269,7 @@ def _fit_and_test_cell(
             )
         else:
             best = checkpoint
+            cli.check_scored(checkpoint)
         metrics = trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
     finally:
         for logger in trainer.loggers:

@@ -6,8 +6,9 @@
   folders *before* the checkpoint's hyper-parameters are read, so the model is rebuilt as it
   was trained; when there is none, ``fit`` starts fresh (and says so) and the other
   subcommands stop with an error.
-- ``test`` and ``validate`` refuse to score the recordings the checkpoint was fitted on under
-  other split options (``safecast.training.seen_data``; ``--allow_training_data true`` allows it).
+- ``test`` and ``validate`` refuse to score windows that the checkpoint or one of its ensemble
+  members trained on, whatever the options (``safecast.training.seen_data``;
+  ``--allow_training_data true`` allows it).
 - A model option given on the command line that contradicts the checkpoint's hyper-parameters
   (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
   YAML's model section is replaced by the checkpoint's, as Lightning does. Evaluation choices
@@ -42,7 +43,7 @@ from safecast.training.fingerprint import (
     stored_fingerprint,
 )
 from safecast.training.module import SafeCastModule
-from safecast.training.seen_data import check_unseen
+from safecast.training.seen_data import check_scored
 
 DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
 """Every DataModule, imported so that jsonargparse resolves short names (``--data
@@ -199,8 +200,8 @@ class SafeCastCLI(LightningCLI):
             "--allow_training_data",
             type=bool,
             default=False,
-            help="test/validate: score the recordings the checkpoint was fitted on under other "
-            "split options (whose test split may hold windows it trained on)",
+            help="test/validate: score a split although it holds windows that the checkpoint "
+            "or one of its ensemble members trained on",
         )
         parser.add_argument(
             "--overwrite",
@@ -243,6 +244,20 @@ class SafeCastCLI(LightningCLI):
         if self.subcommand == "fit":
             ckpt_path = self.prepare_fit(self.config.fit.get("ckpt_path"))
             self.config.fit.ckpt_path = self.config_init.fit.ckpt_path = ckpt_path
+        elif self.subcommand in SCORING:
+            self.check_scored(self.config[self.subcommand].get("ckpt_path"))
+
+    def check_scored(self, ckpt_path: str | None) -> None:
+        """Refuse a ``test``/``validate`` whose split holds windows that the checkpoint or one of
+        its ensemble members trained on (``safecast.training.seen_data``), unless
+        ``--allow_training_data true``."""
+        if self._section().get("allow_training_data") or ckpt_path in (None, *NAMED_CHECKPOINTS):
+            return
+        members = self.model.evaluation.ensemble_members
+        networks = [("--ckpt_path", ckpt_path)]
+        networks += [("model.evaluation.ensemble_members", str(m)) for m in members]
+        split = "val" if self.subcommand == "validate" else "test"
+        check_scored(self.datamodule, split, networks, self.options or {})
 
     def checkpoint_folders(self) -> list[Path]:
         """The folders of the trainer's ``ModelCheckpoint`` callbacks."""
@@ -312,9 +327,7 @@ class SafeCastCLI(LightningCLI):
                 return
         self.options = run_options(section)
         if ckpt_path not in NAMED_CHECKPOINTS:
-            checkpoint = check_checkpoint(ckpt_path, "--ckpt_path")
-            if subcommand in SCORING and not section.get("allow_training_data"):
-                check_unseen(stored_fingerprint(checkpoint), self.options, ckpt_path)
+            check_checkpoint(ckpt_path, "--ckpt_path")
         given = self._command_line_model_options(section)
         super()._parse_ckpt_path()
         model = self.config[subcommand].model

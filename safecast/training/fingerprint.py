@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
+import numpy as np
 from jsonargparse import Namespace
 from lightning.pytorch.callbacks import Callback
 
@@ -102,14 +103,17 @@ def differences(
 
 
 class RunFingerprint(Callback):
-    """Stores the run's fingerprint and options in every checkpoint it writes, and the content
-    digest of each recording the fit read (``files``: resolved path → SHA-256), by which a
-    later ``test`` knows the recordings it trained on (``safecast.training.seen_data``)."""
+    """Stores the run's fingerprint and options in every checkpoint it writes, the content
+    digest of each recording the fit read (``files``: resolved path → SHA-256) and what it
+    trained on (``trained``: per SHA-256, the target vehicles of the training windows per sample
+    set and whether they were every window of the recording), by which a later ``test`` knows
+    the windows it trained on (``safecast.training.seen_data``)."""
 
     def __init__(self, options: Mapping[str, Any]) -> None:
         self.options = dict(options)
         self.digest = digest(self.options)
         self.files: dict[str, str] = {}
+        self.trained: dict[str, dict[str, Any]] = {}
 
     @property
     def state_key(self) -> str:
@@ -118,13 +122,27 @@ class RunFingerprint(Callback):
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         if stage == "fit" and isinstance(trainer.datamodule, TrajectoryDataModule):
             self.files = trainer.datamodule.source_digests()
+            self.trained = trained_on(trainer.datamodule)
 
     def state_dict(self) -> dict[str, Any]:
         state = {"digest": self.digest, "options": self.options, "code": code_version()}
-        return state | {"files": self.files}
+        return state | {"files": self.files, "trained": self.trained}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Resuming keeps this run's own fingerprint (the CLI checked that they agree)."""
+
+
+def trained_on(datamodule: TrajectoryDataModule) -> dict[str, dict[str, Any]]:
+    """Per recording SHA-256, what a fit on ``datamodule`` trains on: the sorted target vehicle
+    ids of its training windows per sample set, and whether they are every window of the
+    recording (``RunFingerprint.trained``)."""
+    return {
+        sha: {
+            "every_window": entry.every_window,
+            "vehicles": [np.unique(ids).tolist() for ids in entry.vehicles],
+        }
+        for sha, entry in datamodule.split_targets("train").items()
+    }
 
 
 def stored_fingerprint(checkpoint: Mapping[str, Any]) -> dict[str, Any] | None:

@@ -1,28 +1,34 @@
-"""Whether a ``test``/``validate`` may score windows its checkpoint was fitted on.
+"""Whether a ``test``/``validate`` may score windows a scored network was fitted on.
 
 A checkpoint's :class:`~safecast.training.fingerprint.RunFingerprint` holds the data options of
-its ``fit`` and the content digest of every recording it read. Scored on the same recordings
-under the same split options, the test split is the one that fit held out. Scored on the same
-recordings under other split options (e.g. ``split_fractions: [0, 0, 1]`` to score every window,
-another split seed, fold or group table), the test split may hold windows the network trained
-on: that is refused, naming the options, unless ``--allow_training_data true`` says it is meant.
+its ``fit``, the content digest of every recording it read and, per digest, the target vehicles
+of its training windows (and whether they were every window of the recording). Before a
+``test``/``validate`` scores a split, :func:`check_scored` compares the windows about to be
+scored with what every scored network (the checkpoint and its ensemble members) trained on: a
+window of a recording that was wholly training data, or whose target vehicle was a training
+target in that recording, is a window the network trained on — whatever the file is called
+now, wherever it lies and whatever the split options are. Such a split is refused, naming the
+network and the count, unless ``--allow_training_data true`` says it is meant.
 
-A test recording is one the fit read when its content digest is one of the fit's (wherever the
-file lies now; a file replaced at the same path is another recording). A checkpoint written
-before the digests were recorded is compared by resolved path (paths that no longer exist are
-not compared). A DataModule without paths (the simulated default) is compared by its class.
+A checkpoint written before the training vehicles were recorded is compared by its split
+options instead (:func:`check_split_options`): the same recordings (by content digest, or by
+resolved path before the digests were recorded) under other split options are refused. A
+DataModule without paths (the simulated default) is compared by its class there.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from safecast.core.errors import ConfigError
+from safecast.core.io import check_checkpoint
 from safecast.data.cache import file_digest
-from safecast.data.datamodule import expand_paths
-from safecast.training.fingerprint import differences
+from safecast.data.datamodule import SplitTargets, TrajectoryDataModule, expand_paths
+from safecast.training.fingerprint import differences, stored_fingerprint
 
 SPLIT_OPTIONS = (
     "seed",
@@ -65,12 +71,13 @@ def shared_recordings(fitted: Mapping[str, Any], scored: Mapping[str, Any]) -> l
     return sorted(p.name for p in ours & _files(options.get(PATHS)))
 
 
-def check_unseen(
-    fitted: Mapping[str, Any] | None, scored: Mapping[str, Any], ckpt_path: str
-) -> None:
+def check_split_options(
+    fitted: Mapping[str, Any] | None, scored: Mapping[str, Any], ckpt_path: str,
+    option: str = "--ckpt_path",
+) -> None:  # fmt: skip
     """``ConfigError`` when the options ``scored`` read recordings that the fit of ``ckpt_path``
     (its ``RunFingerprint`` state ``fitted``; None: it recorded none) read, under other split
-    options."""
+    options (for checkpoints that recorded no training vehicles)."""
     options = (fitted or {}).get("options")
     if not options:
         return
@@ -82,8 +89,58 @@ def check_unseen(
     named = differences(here, at_fit, limit=len(SPLIT_KEYS))
     more = f" and {len(shared) - 3} more" if len(shared) > 3 else ""
     raise ConfigError(
-        f"--ckpt_path {ckpt_path} was fitted on {', '.join(shared[:3])}{more} with other split "
+        f"{option} {ckpt_path} was fitted on {', '.join(shared[:3])}{more} with other split "
         f"options (at fit → here: {named}), so this test split may hold windows it trained on. "
         "Score it with the fit's split options (its own test split), on recordings it never "
         "read, or add --allow_training_data true if that is meant"
     )
+
+
+def trained_windows(
+    trained: Mapping[str, Mapping[str, Any]], scored: Mapping[str, SplitTargets]
+) -> tuple[int, int, list[str]]:
+    """Of the windows ``scored`` (per recording digest, ``TrajectoryDataModule.split_targets``),
+    those a fit that ``trained`` on (``RunFingerprint.trained``) saw: their count, the number of
+    their target vehicles and the names of their recordings."""
+    windows, vehicles, names = 0, 0, []
+    for sha, entry in scored.items():
+        fit = trained.get(sha)
+        if fit is None:
+            continue
+        seen, targets = 0, 0
+        for index, ids in enumerate(entry.vehicles):
+            known = fit["vehicles"][index] if index < len(fit["vehicles"]) else []
+            hit = np.ones(ids.shape, bool) if fit["every_window"] else np.isin(ids, known)
+            seen += int(hit.sum())
+            targets += np.unique(ids[hit]).size
+        if seen:
+            windows, vehicles = windows + seen, vehicles + targets
+            names.append(entry.name)
+    return windows, vehicles, sorted(names)
+
+
+def check_scored(
+    datamodule: TrajectoryDataModule, split: str, networks: Sequence[tuple[str, str]],
+    options: Mapping[str, Any],
+) -> None:  # fmt: skip
+    """``ConfigError`` when a window of ``datamodule``'s ``split`` (``val`` or ``test``) was a
+    training window of one of ``networks`` (``(option, checkpoint path)``: the tested checkpoint
+    and its ensemble members); ``options``, the run's fingerprinted options, for checkpoints that
+    recorded no training vehicles (:func:`check_split_options`)."""
+    datamodule.setup({"val": "validate", "test": "test"}[split])
+    scored = datamodule.split_targets(split)
+    total = sum(ids.size for entry in scored.values() for ids in entry.vehicles)
+    for option, path in networks:
+        fitted = stored_fingerprint(check_checkpoint(path, option)) or {}
+        if "trained" not in fitted:
+            check_split_options(fitted, options, path, option)
+            continue
+        windows, vehicles, names = trained_windows(fitted["trained"], scored)
+        if windows:
+            more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+            raise ConfigError(
+                f"{option} {path} trained on {windows} of the {total} {split} windows "
+                f"({vehicles} target vehicles of {', '.join(names[:3])}{more}): score "
+                "recordings or vehicles it never trained on (the fit's own split options give "
+                "the split it held out), or add --allow_training_data true if that is meant"
+            )
