@@ -19,7 +19,7 @@ from safecast.core.errors import ConfigError
 from safecast.data import NGSIMDataModule
 from safecast.data.apolloscape import ApolloScapeDataModule
 from safecast.data.datamodule import TrajectoryDataModule
-from safecast.training.fingerprint import trained_on
+from safecast.training.fingerprint import joined, trained_on
 from safecast.training.seen_data import check_scored
 from tests.tiny_config import APOLLO, US101, write_tiny_apollo_config
 
@@ -148,3 +148,13 @@ def test_safecast_test_refuses_a_renamed_fitted_file_with_the_same_options(
     text = _fails(argv, capsys)
     assert "last.ckpt trained on" in text and "--allow_training_data true" in text
     main([*argv, "--allow_training_data", "true"])
+
+
+def test_a_fine_tuned_network_carries_what_its_start_trained_on() -> None:
+    start = {"a": {"every_window": False, "vehicles": [[1, 2]]}}
+    fine = {"a": {"every_window": False, "vehicles": [[3], [7]]}, "b": {"every_window": True,
+            "vehicles": [[]]}}  # fmt: skip
+    assert joined(fine, start) == {
+        "a": {"every_window": False, "vehicles": [[1, 2, 3], [7]]},
+        "b": {"every_window": True, "vehicles": [[]]},
+    }

@@ -16,6 +16,7 @@ import os
 import subprocess
 from collections.abc import Mapping
 from functools import cache
+from itertools import zip_longest
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from jsonargparse import Namespace
 from lightning.pytorch.callbacks import Callback
 
 import safecast
+from safecast.core.io import check_checkpoint
 from safecast.data.datamodule import TrajectoryDataModule
 
 SECTIONS = ("seed_everything", "monitor", "monitor_mode", "model", "data", "trainer")
@@ -123,6 +125,9 @@ class RunFingerprint(Callback):
         if stage == "fit" and isinstance(trainer.datamodule, TrajectoryDataModule):
             self.files = trainer.datamodule.source_digests()
             self.trained = trained_on(trainer.datamodule)
+            if start := getattr(pl_module.hparams, "init_checkpoint", None):
+                inherited = stored_fingerprint(check_checkpoint(start, "model.init_checkpoint"))
+                self.trained = joined(self.trained, (inherited or {}).get("trained") or {})
 
     def state_dict(self) -> dict[str, Any]:
         state = {"digest": self.digest, "options": self.options, "code": code_version()}
@@ -143,6 +148,19 @@ def trained_on(datamodule: TrajectoryDataModule) -> dict[str, dict[str, Any]]:
         }
         for sha, entry in datamodule.split_targets("train").items()
     }
+
+
+def joined(*records: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The union of ``trained_on`` records (a fine-tuned network trained on its start's data
+    too)."""
+    out: dict[str, dict[str, Any]] = {}
+    for record in records:
+        for sha, entry in record.items():
+            known = out.setdefault(sha, {"every_window": False, "vehicles": []})
+            known["every_window"] |= bool(entry["every_window"])
+            sets = zip_longest(known["vehicles"], entry["vehicles"], fillvalue=[])
+            known["vehicles"] = [sorted({*ours, *theirs}) for ours, theirs in sets]
+    return out
 
 
 def stored_fingerprint(checkpoint: Mapping[str, Any]) -> dict[str, Any] | None:
