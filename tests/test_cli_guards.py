@@ -5,6 +5,7 @@ each as one clear line, with the traceback behind --debug."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
@@ -214,9 +215,38 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     text = _fails(["fit", "--config", str(config), "--model.model.ablation", "D"], capsys)
     assert "already holds another run's checkpoints" in text
     assert "--ckpt_path last" in text and "--overwrite true" in text
-    main(["fit", "--config", str(config), "--model.model.ablation", "D", "--overwrite", "true"])
-    last = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", weights_only=False)
+    out = tmp_path / "out"
+    earlier = [out / name for name in ("results.json", "results.md", "run.json", "report.html")]
+    for path in earlier:
+        path.write_text("of the earlier run")
+    (out / "best.ckpt").symlink_to("checkpoints/last.ckpt")
+    backup = out / "checkpoints" / "my_manual_backup.ckpt"
+    backup.write_bytes((out / "checkpoints" / "last.ckpt").read_bytes())
+    argv = ["fit", "--config", str(config), "--model.model.ablation", "D", "--overwrite", "true"]
+    text = _fails(argv, capsys)
+    assert "also holds my_manual_backup.ckpt, which no checkpoint callback" in text
+    assert backup.is_file() and all(path.is_file() for path in earlier)
+    backup.rename(tmp_path / "my_manual_backup.ckpt")
+    main(argv)
+    assert not any(path.exists() for path in earlier) and not (out / "best.ckpt").is_symlink()
+    last = torch.load(out / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["hyper_parameters"]["model"]["ablation"] == "D"
+
+
+@pytest.mark.slow
+def test_resuming_another_runs_checkpoint_into_a_used_folder_is_refused(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    config = _fresh(trained, tmp_path)
+    main(["fit", "--config", str(config)])
+    third = tmp_path / "out" / "checkpoints" / "last.ckpt"
+    before = third.read_bytes()
+    other = str(trained.parent / "out" / "checkpoints" / "last.ckpt")
+    argv = ["fit", "--config", str(config), "--ckpt_path", other, "--trainer.max_epochs", "2"]
+    text = _fails(argv, capsys)
+    assert "already holds another run's checkpoints (best-epoch=00.ckpt, last.ckpt)" in text
+    assert f"resuming {other} there would overwrite them" in text
+    assert third.read_bytes() == before
 
 
 @pytest.mark.slow
@@ -311,3 +341,60 @@ def test_another_split_of_the_fitted_recordings_is_refused(trained: Path, capsys
     files = fitted["callbacks"]["RunFingerprint"]["files"]
     assert files and all(len(digest) == 64 for digest in files.values())
     assert set(fitted["callbacks"]["RunFingerprint"]["trained"]) == set(files.values())
+
+
+def _checkpoints(trained: Path) -> tuple[Path, Path]:
+    folder = trained.parent / "out" / "checkpoints"
+    return folder / "last.ckpt", next(folder.glob("best-*.ckpt"))
+
+
+def test_export_and_ensemble_never_write_over_an_input_or_a_runs_checkpoint(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    last, best = _checkpoints(trained)
+    before = last.read_bytes()
+    text = _fails(["export", "--ckpt_path", str(last), "--out", str(last)], capsys)
+    assert f"--out {last} is {last}, an input of this command" in text
+    text = _fails(["export", "--ckpt_path", str(last), "--out", str(best)], capsys)
+    assert f"--out {best} exists and is not an ONNX file" in text
+    ensemble = ["ensemble", "--ckpt_path", str(best), "--members", f"[{last}]"]
+    assert "an input of this command" in _fails([*ensemble, "--out", str(last)], capsys)
+    other = tmp_path / "another_run_last.ckpt"
+    other.write_bytes(before)
+    text = _fails([*ensemble, "--out", str(other)], capsys)
+    assert "exists and is not an ensemble checkpoint this command wrote" in text
+    assert last.read_bytes() == before and other.read_bytes() == before
+
+
+def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    last, _ = _checkpoints(trained)
+    copy = tmp_path / "copy.ckpt"
+    copy.write_bytes(last.read_bytes())
+    out = ["--out", str(tmp_path / "ensemble.ckpt")]
+    text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{copy}]", *out], capsys)
+    assert f"{copy} and {last} are the same checkpoint" in text
+    text = _fails(["test", "--config", str(trained), "--ckpt_path", str(last),
+                   "--model.evaluation.ensemble_members", f"[{last}]"], capsys)  # fmt: skip
+    assert "are the same checkpoint" in text
+    checkpoint = torch.load(last, weights_only=False)
+    checkpoint["hyper_parameters"]["rate_hz"] = 2.0
+    torch.save(checkpoint, copy)
+    text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{copy}]", *out], capsys)
+    assert f"{copy} holds a different network (rate_hz = 2.0 there, 5.0 here)" in text
+    assert not (tmp_path / "ensemble.ckpt").exists()
+
+
+def test_a_matrix_folder_holds_one_kind_of_matrix(trained: Path, tmp_path: Path, capsys) -> None:
+    from safecast.runs.matrix import recorded_kind
+
+    root = tmp_path / "ablation"
+    root.mkdir()
+    spec = {"argv": [], "methods": ["G", "D"], "seeds": [0], "folds": None}
+    (root / "matrix.json").write_text(json.dumps(spec))
+    text = _fails(["compare", "--config", str(trained), "--root", str(root)], capsys)
+    assert f"--root {root} holds a ablation matrix" in text and "another --root" in text
+    assert json.loads((root / "matrix.json").read_text()) == spec
+    assert recorded_kind({"methods": ["safecast"], "folds": 5}) == "cv"
+    assert recorded_kind({"kind": "compare", "methods": ["G"]}) == "compare"

@@ -31,7 +31,7 @@ from rich.table import Table
 
 import safecast
 from safecast.core.errors import ConfigError, TrainingError
-from safecast.core.io import check_output_file, check_output_folder
+from safecast.core.io import check_output_file, check_output_folder, is_checkpoint_file
 from safecast.data.errors import DataFormatError
 from safecast.data.stats import dataset_stats, print_stats
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
@@ -150,7 +150,10 @@ def export_cmd(argv: list[str]) -> None:
         raise ConfigError(f"--format {args.format!r}: only 'onnx' is supported")
     if args.history_steps < 2:
         raise ConfigError(f"--history_steps {args.history_steps}: expected an integer >= 2")
-    out = check_output_file(args.out or Path(args.ckpt_path).with_suffix(".onnx"), "--out")
+    out = check_output_file(
+        args.out or Path(args.ckpt_path).with_suffix(".onnx"), "--out", [args.ckpt_path],
+        (lambda path: not is_checkpoint_file(path) and path.suffix == ".onnx", "an ONNX file"),
+    )  # fmt: skip
     module = load_module(args.ckpt_path)
     extra = [
         name
@@ -284,14 +287,18 @@ def guf_gradient_cmd(argv: list[str]) -> None:
 
 def ensemble_cmd(argv: list[str]) -> None:
     """Write one checkpoint that tests as the ensemble of several runs of the same network."""
-    from safecast.runs.ensemble import write_ensemble
+    from safecast.runs.ensemble import is_ensemble_checkpoint, write_ensemble
 
     parser = ArgumentParser(prog="safecast ensemble", description=ensemble_cmd.__doc__)
     parser.add_argument("--ckpt_path", type=str, required=True, help="the first run's checkpoint")
     parser.add_argument("--members", type=list[str], required=True, help="the other runs'")
     parser.add_argument("--out", type=str, required=True, help="the ensemble checkpoint")
     args = parser.parse_args(argv)
-    out = write_ensemble(args.ckpt_path, args.members, check_output_file(args.out, "--out"))
+    out = check_output_file(
+        args.out, "--out", [args.ckpt_path, *args.members],
+        (is_ensemble_checkpoint, "an ensemble checkpoint this command wrote"),
+    )  # fmt: skip
+    out = write_ensemble(args.ckpt_path, args.members, out)
     console.print(f"ensemble of {1 + len(args.members)} networks: {out}", highlight=False)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -37,17 +37,43 @@ def atomic_write_text(target: Path, text: str) -> Path:
     return target
 
 
-def check_output_file(path: str | Path, option: str) -> Path:
+def check_output_file(
+    path: str | Path, option: str, inputs: Sequence[str | Path] = (),
+    replaces: tuple[Callable[[Path], bool], str] | None = None,
+) -> Path:  # fmt: skip
     """``path`` as a file to be written, its folder created: a path that is a folder, or whose
-    folder would be under a regular file, is a :class:`ConfigError` naming ``option``."""
+    folder would be under a regular file, is a :class:`ConfigError` naming ``option``; so is
+    one of the command's ``inputs``, and, with ``replaces`` (a test and what it accepts), an
+    existing file (not a link) that the test does not accept."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{option} {path} is a folder; expected a file path")
     for parent in path.parents:
         if parent.exists() and not parent.is_dir():
             raise ConfigError(f"{option} {path}: {parent} is a file, not a folder")
+    for given in inputs:
+        if path.exists() and Path(given).exists() and path.samefile(given):
+            raise ConfigError(f"{option} {path} is {given}, an input of this command: give "
+                              "another path")  # fmt: skip
+    if replaces is not None and path.is_file() and not path.is_symlink():
+        accepts, what = replaces
+        if not accepts(path):
+            raise ConfigError(f"{option} {path} exists and is not {what}: give another path "
+                              "(or move that file away)")  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def is_checkpoint_file(path: Path) -> bool:
+    """Whether ``path`` is a file ``torch.save`` wrote (a zip archive holding ``data.pkl``),
+    looked up without loading it."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return any(name.endswith("/data.pkl") for name in archive.namelist())
+    except (zipfile.BadZipFile, OSError):
+        return False
 
 
 def check_output_folder(path: str | Path, option: str) -> Path:

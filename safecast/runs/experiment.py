@@ -170,7 +170,7 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         matrix.check_folds(rest, folds)
     group = f"{kind}-{root.name}"
     cells = matrix.run_matrix(
-        rest, root, methods, seeds, launcher, group, folds, config.rescore_from, config.rerun,
+        kind, rest, root, methods, seeds, launcher, group, folds, config.rescore_from, config.rerun,
         config.fold_subset,
     )  # fmt: skip
     subset = config.fold_subset

@@ -341,7 +341,29 @@ class Launcher:
             job.result()
 
 
+def recorded_kind(spec: dict[str, Any]) -> str:
+    """The matrix command that wrote a ``matrix.json`` (``spec``); for one written before the
+    kind was recorded, told from its methods and folds."""
+    if "kind" in spec:
+        return str(spec["kind"])
+    if set(spec.get("methods") or ()) & set(KINDS["ablation"].methods):
+        return "ablation"
+    return "cv" if spec.get("folds") else "compare"
+
+
+def check_kind(root: Path, kind: str) -> None:
+    """A matrix folder holds one kind of matrix: ``ConfigError`` when ``root``'s
+    ``matrix.json`` was written by another command."""
+    spec = root / "matrix.json"
+    if spec.is_file() and (theirs := recorded_kind(json.loads(spec.read_text()))) != kind:
+        raise ConfigError(
+            f"--root {root} holds a {theirs} matrix ({spec}): give the {kind} matrix a folder "
+            "of its own (another --root)"
+        )
+
+
 def run_matrix(
+    kind: str,
     argv: Sequence[str],
     root: Path,
     methods: Sequence[str],
@@ -353,7 +375,8 @@ def run_matrix(
     rerun: bool = False,
     fold_subset: Sequence[int] | None = None,
 ) -> list[Cell]:
-    """Run every unfinished cell of ``methods × seeds`` (× folds of a k-fold by recording),
+    """Run every unfinished cell of the ``kind`` matrix (a key of :data:`KINDS`) of
+    ``methods × seeds`` (× folds of a k-fold by recording),
     or re-test the cells of the matrix at ``rescore_from`` (``run_cell``); the ensemble cells
     run after every other cell, their members included; ``fold_subset`` runs only those folds
     (the matrix's other cells are listed, and left pending). Holds the root's lock; first checks
@@ -371,8 +394,9 @@ def run_matrix(
     members = dict.fromkeys(member for cell in ensembles for member in cell.members())
     trained += [member for member in members if member not in trained]
     with root_lock(root):
+        check_kind(root, kind)
         check_cells(argv, root, [*trained, *ensembles], rescore_from, rerun)
-        options = {"argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
+        options = {"kind": kind, "argv": list(argv), "methods": list(methods), "seeds": list(seeds)}
         options.update(folds=folds, rescore_from=rescore_from, code=code_version())
         atomic_write_text(root / "matrix.json", json.dumps(options, indent=2))
         for stage in (trained, ensembles):

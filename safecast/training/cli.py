@@ -18,6 +18,8 @@
 
 from __future__ import annotations
 
+import re
+import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +44,7 @@ from safecast.training.fingerprint import (
     run_options,
     stored_fingerprint,
 )
-from safecast.training.module import SafeCastModule
+from safecast.training.module import SafeCastModule, distinct_checkpoints
 from safecast.training.seen_data import check_scored
 
 DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
@@ -137,6 +139,21 @@ MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
               "(false: such cells stop the matrix before anything runs)"),
 }  # fmt: skip
 """The matrix commands' own options (``ablation``, ``compare``, ``cv``): type, default, help."""
+
+
+RUN_OUTPUTS = ("results.json", "results.md", "run.json", "report.html", "best.ckpt", "figures")
+"""What a finished ``safecast run`` leaves in its ``default_root_dir`` beside the checkpoints
+(``runs.experiment.run_experiment``); ``--overwrite true`` deletes them with the checkpoints."""
+
+
+def own_names(callback: ModelCheckpoint) -> re.Pattern[str]:
+    """The file names ``callback`` writes: its ``filename`` with every ``{metric}`` field as any
+    text (or Lightning's default ``epoch=…-step=…``), and ``last``, each with Lightning's
+    ``-vN`` version suffix."""
+    template = callback.filename or "{epoch}-{step}"
+    literal = ".+".join(re.escape(part) for part in re.split(r"\{[^}]*\}", template))
+    last = re.escape(callback.CHECKPOINT_NAME_LAST)
+    return re.compile(rf"^(?:{literal}|{last})(?:-v\d+)?\.ckpt$")
 
 
 def newest_last(folders: Iterable[Path]) -> Path | None:
@@ -244,8 +261,13 @@ class SafeCastCLI(LightningCLI):
         if self.subcommand == "fit":
             ckpt_path = self.prepare_fit(self.config.fit.get("ckpt_path"))
             self.config.fit.ckpt_path = self.config_init.fit.ckpt_path = ckpt_path
-        elif self.subcommand in SCORING:
-            self.check_scored(self.config[self.subcommand].get("ckpt_path"))
+        elif self.subcommand in EVALUATING:
+            ckpt_path = self.config[self.subcommand].get("ckpt_path")
+            members = self.model.evaluation.ensemble_members
+            if ckpt_path not in (None, *NAMED_CHECKPOINTS):
+                distinct_checkpoints([ckpt_path, *members], "model.evaluation.ensemble_members")
+            if self.subcommand in SCORING:
+                self.check_scored(ckpt_path)
 
     def check_scored(self, ckpt_path: str | None) -> None:
         """Refuse a ``test``/``validate`` whose split holds windows that the checkpoint or one of
@@ -272,9 +294,10 @@ class SafeCastCLI(LightningCLI):
         """Guard a ``fit`` and return the checkpoint it resumes (None: a fresh start).
 
         Resuming (``ckpt_path``: a file, or ``last``, the newest ``last*.ckpt`` of the checkpoint
-        folders) needs the checkpoint's run fingerprint to be this configuration's; a fresh start
-        needs checkpoint folders without another run's checkpoints, unless ``--overwrite true``
-        deletes them. Every checkpoint written from now on carries this run's fingerprint."""
+        folders) needs the checkpoint's run fingerprint to be this configuration's; a fresh start,
+        or resuming a checkpoint of another folder, needs checkpoint folders without another
+        run's checkpoints (:meth:`claim_folders`). Every checkpoint written from now on carries
+        this run's fingerprint."""
         options = self.options or {}
         folders = self.checkpoint_folders()
         if ckpt_path == "last":
@@ -294,19 +317,51 @@ class SafeCastCLI(LightningCLI):
                     "options, or start a new run (another --trainer.default_root_dir, or "
                     "--overwrite true to replace it)"
                 )
-        elif ckpt_path is None:
-            held = [p for folder in folders for p in sorted(folder.glob("*.ckpt"))]
-            if held and not self._section().get("overwrite"):
-                names = ", ".join(p.name for p in held[:4])
-                raise ConfigError(
-                    f"{held[0].parent} already holds another run's checkpoints ({names}): resume "
-                    "that run with --ckpt_path last, replace it with --overwrite true, or give "
-                    "another --trainer.default_root_dir"
-                )
-            for path in held:
-                path.unlink()
+        ours = {folder.resolve() for folder in folders}
+        if ckpt_path is None or (
+            ckpt_path not in NAMED_CHECKPOINTS and Path(ckpt_path).resolve().parent not in ours
+        ):  # a new run in these folders (Lightning resolves its named checkpoints in them)
+            self.claim_folders(folders, ckpt_path)
         self.trainer.callbacks += [RunFingerprint(options), InterruptReport()]
         return ckpt_path
+
+    def claim_folders(self, folders: list[Path], resumed: str | None) -> None:
+        """A run starting in ``folders`` (fresh, or resuming ``resumed`` from elsewhere): they
+        must hold no other run's checkpoints, unless ``--overwrite true``, which deletes those
+        checkpoints and the earlier run's outputs in ``default_root_dir`` (:data:`RUN_OUTPUTS`)
+        and says so. A checkpoint whose name no configured ``ModelCheckpoint`` writes (a copy
+        made by hand) is never deleted: it stops the run."""
+        held = [p for folder in folders for p in sorted(folder.glob("*.ckpt"))]
+        held = [p for p in held if resumed is None or not p.samefile(resumed)]
+        if not held:
+            return
+        if not self._section().get("overwrite"):
+            names = ", ".join(p.name for p in held[:4])
+            into = f"; resuming {resumed} there would overwrite them" if resumed else ""
+            raise ConfigError(
+                f"{held[0].parent} already holds another run's checkpoints ({names}){into}: "
+                "resume that run with --ckpt_path last, replace it with --overwrite true, or "
+                "give another --trainer.default_root_dir"
+            )
+        named = [own_names(cb) for cb in self.trainer.checkpoint_callbacks]
+        foreign = [p for p in held if not any(pattern.match(p.name) for pattern in named)]
+        if foreign:
+            raise ConfigError(
+                f"--overwrite true: {foreign[0].parent} also holds "
+                f"{', '.join(p.name for p in foreign[:4])}, which no checkpoint callback of this "
+                "run writes (a copy by hand?): move them away, or give another "
+                "--trainer.default_root_dir"
+            )
+        root = Path(self.trainer.default_root_dir)
+        outputs = [root / name for name in RUN_OUTPUTS if (root / name).is_symlink()
+                   or (root / name).exists()]  # fmt: skip
+        for path in [*held, *outputs]:
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        gone = ", ".join(p.name for p in [*held, *outputs])
+        rank_zero_info(f"--overwrite true: deleted the earlier run's {gone}")
 
     def _parse_ckpt_path(self) -> None:
         subcommand = self.config.get("subcommand")

@@ -11,7 +11,9 @@ evaluates two constant-velocity references (last two points, ``cv/``; mean obser
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
@@ -25,6 +27,7 @@ from torch import Tensor, nn
 from safecast.core.errors import ConfigError, TrainingError
 from safecast.core.forecast import Forecast
 from safecast.core.io import check_checkpoint
+from safecast.data.cache import file_digest
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.evaluation.metrics import ForecastMetrics
 from safecast.evaluation.protocol import Evaluation, evaluation_forecast
@@ -124,11 +127,12 @@ class SafeCastModule(L.LightningModule):
         self.net = build_network(network, self.config, cslstm)
         self.evaluation = Evaluation.of(evaluation)
         self.save_hyperparameters({"evaluation": self.evaluation.to_dict()})
+        option = "model.evaluation.ensemble_members"
+        distinct_checkpoints(self.evaluation.ensemble_members, option)
         self.members = nn.ModuleList(
-            load_network(path, "model.evaluation.ensemble_members",
-                         build_network(network, self.config, cslstm))
+            load_network(path, option, build_network(network, self.config, cslstm), self.hparams)
             for path in self.evaluation.ensemble_members
-        )  # fmt: skip
+        )
         self.initialised = False
         self.scoring_rss: RSSParams | None = None
         t_f = self.config.t_f
@@ -337,12 +341,65 @@ def move_legacy_rss(checkpoint: dict[str, Any], net: nn.Module) -> None:
         state["net.rss"] = torch.tensor(values, dtype=torch.float64)
 
 
-def load_network(path: str, option: str, net: nn.Module) -> nn.Module:
+SAME_NETWORK = ("network", "rate_hz", "model", "cslstm")
+"""Hyper-parameters an ensemble member shares with the module it joins (``model`` but for its
+RSS parameters, which each run estimates from its own training split)."""
+
+
+def check_same_network(
+    path: str, option: str, theirs: Mapping[str, Any], ours: Mapping[str, Any]
+) -> None:
+    """``ConfigError`` naming the first hyper-parameter (of :data:`SAME_NETWORK`: the network,
+    its time base and configuration) on which the checkpoint ``path`` (``theirs``) differs from
+    the module it joins (``ours``); one that either side does not record is not compared."""
+    for key in SAME_NETWORK:
+        mine, other = ours.get(key), theirs.get(key)
+        if key == "model" and mine is not None and other is not None:
+            mine, other = _network_config(mine), _network_config(other)
+            names = sorted(k for k in mine if mine[k] != other.get(k))
+            if names:
+                key, mine, other = f"model.{names[0]}", mine[names[0]], other.get(names[0])
+        if mine is not None and other is not None and mine != other:
+            raise ConfigError(
+                f"{option}: {path} holds a different network ({key} = {other!r} there, "
+                f"{mine!r} here): an ensemble averages runs of one network on one time base"
+            )
+
+
+def _network_config(value: Any) -> dict[str, Any]:
+    """A saved ``model`` hyper-parameter as its full ``SafeCastConfig`` dict, without what each
+    run sets itself (the RSS parameters; ``dt``, which follows ``rate_hz``)."""
+    config = value if isinstance(value, SafeCastConfig) else SafeCastConfig.from_dict(dict(value))
+    return {k: v for k, v in config.to_dict().items() if k not in ("rss", "dt")}
+
+
+def distinct_checkpoints(paths: Sequence[str], option: str) -> None:
+    """``ConfigError`` when two of ``paths`` hold the same file content (one run twice in an
+    ensemble)."""
+    seen: dict[str, str] = {}
+    for path in paths:
+        if not Path(path).is_file():
+            continue
+        sha = file_digest(Path(path))
+        if sha in seen:
+            raise ConfigError(
+                f"{option}: {path} and {seen[sha]} are the same checkpoint: an ensemble averages "
+                "different runs"
+            )
+        seen[sha] = path
+
+
+def load_network(
+    path: str, option: str, net: nn.Module, like: Mapping[str, Any] | None = None
+) -> nn.Module:
     """Load into ``net`` the network weights (RSS parameters included) of the Lightning
     checkpoint ``path`` — the one place a network is read from another run's checkpoint
     (fine-tuning, ensemble members): a strict state dict, so a missing file or a different
-    network is a ``ConfigError`` naming ``option`` and the file."""
+    network is a ``ConfigError`` naming ``option`` and the file; with ``like`` (the joining
+    module's hyper-parameters), the checkpoint's must agree (:func:`check_same_network`)."""
     checkpoint = check_checkpoint(path, option)
+    if like is not None:
+        check_same_network(path, option, checkpoint.get("hyper_parameters") or {}, like)
     move_legacy_rss(checkpoint, net)
     state = {k[4:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("net.")}
     try:
