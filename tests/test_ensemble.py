@@ -97,8 +97,10 @@ def test_an_ensemble_checkpoint_tests_as_its_members_average(tmp_path: Path) -> 
 
     (a, first), (b, second), (c, third) = (_lightning_checkpoint(tmp_path, s) for s in (0, 1, 2))
     out = write_ensemble(str(first), [str(second), str(third)], tmp_path / "ensemble.ckpt")
+    for path in (first, second, third):  # the ensemble holds every member's weights
+        path.unlink()
     ensemble = SafeCastModule.load_from_checkpoint(out, map_location="cpu").eval()
-    assert ensemble.evaluation.ensemble_members == (str(second), str(third))
+    assert ensemble.hparams.ensemble_size == 2 and not ensemble.evaluation.ensemble_members
     batch = make_batch(b=3)
     with torch.no_grad():
         _assert_same(ensemble(batch), Forecast.average([a(batch), b(batch), c(batch)]))
@@ -106,6 +108,7 @@ def test_an_ensemble_checkpoint_tests_as_its_members_average(tmp_path: Path) -> 
     other = SafeCastModule(model=SafeCastConfig(variant="small"))
     wrong = tmp_path / "small.ckpt"
     torch.save({"state_dict": other.state_dict(), "hyper_parameters": dict(other.hparams)}, wrong)
+    _, first = _lightning_checkpoint(tmp_path, 0)
     with pytest.raises(ConfigError, match=rf"ensemble_members: {wrong}.*different network"):
         write_ensemble(str(first), [str(wrong)], tmp_path / "bad.ckpt")
     assert not (tmp_path / "bad.ckpt").exists()

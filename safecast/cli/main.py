@@ -159,7 +159,7 @@ def export_cmd(argv: list[str]) -> None:
         name
         for name, on in (
             ("model.evaluation.test_time_mirror", module.evaluation.test_time_mirror),
-            ("model.evaluation.ensemble_members", bool(module.evaluation.ensemble_members)),
+            ("ensemble members", bool(len(module.members))),
         )
         if on
     ]

@@ -70,11 +70,6 @@ class Evaluation:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
-    @property
-    def single_pass(self) -> bool:
-        """Whether the scored forecast is the network's own single pass."""
-        return not self.test_time_mirror and not self.ensemble_members
-
 
 def evaluation_forecast(
     nets: Sequence[nn.Module], batch: dict[str, Tensor], test_time_mirror: bool

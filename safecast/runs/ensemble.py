@@ -1,5 +1,6 @@
 """One checkpoint that tests as an ensemble of independently trained runs of one network (the
-evaluation protocol's ``ensemble_members``, e.g. fine-tuning seeds of the sim-to-real step)."""
+evaluation protocol's ensemble members, e.g. fine-tuning seeds of the sim-to-real step), holding
+every member's weights: it needs no other file."""
 
 from __future__ import annotations
 
@@ -11,33 +12,49 @@ import torch
 
 from safecast.core.io import atomic_path, check_checkpoint, is_checkpoint_file
 from safecast.evaluation.protocol import Evaluation
+from safecast.training.fingerprint import joined, stored_fingerprint
 from safecast.training.module import SafeCastModule, distinct_checkpoints
+
+KEPT = ("state_dict", "hyper_parameters", "pytorch-lightning_version", "epoch", "global_step")
+"""What an ensemble checkpoint keeps of its first run's (besides that run's fingerprint): the
+weights and what rebuilds and labels the module, not the training state (optimizer, schedule,
+loops), since an ensemble is tested, never trained on."""
 
 
 def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
-    """``first``'s checkpoint with ``model.evaluation.ensemble_members`` set to ``members`` and
-    their weights in its state dict: ``safecast test``/``predict``/``figures`` on ``out``
-    average the forecasts of all ``1 + len(members)`` networks (the members' files are read
-    again when the checkpoint is loaded, so they stay where they are). Each member must be
-    another run (other content) of the same network on the same time base (a ``ConfigError``
-    names the one that is not)."""
+    """``first``'s checkpoint with the weights of ``members`` beside its own (``members.<k>``,
+    ``ensemble_size`` in its hyper-parameters): ``safecast test``/``predict``/``figures`` on
+    ``out`` average the forecasts of all its networks. Each member must be another run (other
+    content) of the same network on the same time base (a ``ConfigError`` names the one that is
+    not). Its run fingerprint records what every network trained on (the seen-data guard reads
+    it)."""
     distinct_checkpoints([first, *members], "safecast ensemble")
     checkpoint = check_checkpoint(first, "--ckpt_path")
-    stored = Evaluation.of(checkpoint["hyper_parameters"].get("evaluation"))
-    evaluation = replace(stored, ensemble_members=tuple(str(m) for m in members))
+    hparams = checkpoint["hyper_parameters"]
+    stored = Evaluation.of(hparams.get("evaluation"))
+    evaluation = replace(stored, ensemble_members=(*stored.ensemble_members, *map(str, members)))
     module = SafeCastModule.load_from_checkpoint(first, map_location="cpu", evaluation=evaluation)
-    checkpoint["state_dict"] = module.state_dict()
-    checkpoint["hyper_parameters"]["evaluation"] = evaluation.to_dict()
+    kept = {key: checkpoint[key] for key in KEPT if key in checkpoint}
+    kept["state_dict"] = module.state_dict()
+    kept["hyper_parameters"] = hparams | {
+        "evaluation": replace(stored, ensemble_members=()).to_dict(),
+        "ensemble_size": len(module.members),
+    }
+    if (fingerprint := stored_fingerprint(checkpoint)) is not None:
+        theirs = [stored_fingerprint(check_checkpoint(m, "--members")) for m in members]
+        own = {key: value for key, value in fingerprint.items() if key != "trained"}
+        if all(run and "trained" in run for run in [fingerprint, *theirs]):  # else: by options
+            own["trained"] = joined(*(run["trained"] for run in [fingerprint, *theirs]))
+        kept["callbacks"] = {"RunFingerprint": own}
     with atomic_path(out) as tmp:
-        torch.save(checkpoint, tmp)
+        torch.save(kept, tmp)
     return out
 
 
 def is_ensemble_checkpoint(path: Path) -> bool:
-    """Whether ``path`` is a checkpoint :func:`write_ensemble` wrote (one with ensemble
-    members), which a later ``safecast ensemble --out`` may replace."""
+    """Whether ``path`` is a checkpoint :func:`write_ensemble` wrote, which a later ``safecast
+    ensemble --out`` may replace."""
     if not is_checkpoint_file(path):
         return False
     checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    evaluation = (checkpoint.get("hyper_parameters") or {}).get("evaluation") or {}
-    return bool(evaluation.get("ensemble_members"))
+    return bool((checkpoint.get("hyper_parameters") or {}).get("ensemble_size"))

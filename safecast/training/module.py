@@ -86,6 +86,9 @@ class SafeCastModule(L.LightningModule):
             metrics, the point forecast, test-time mirroring, ensemble members:
             :class:`~safecast.evaluation.protocol.Evaluation`); ``test``/``predict`` may set it
             against a checkpoint trained with another.
+        ensemble_size: networks whose weights the checkpoint holds beside the module's own
+            (``members.<k>``; a checkpoint ``safecast ensemble`` wrote), averaged with it like
+            ``model.evaluation.ensemble_members``, which add to them.
 
     Reproducibility: at the start of every training epoch the global torch RNG (GUF noise,
     dropout) is reseeded from (``seed_everything``'s seed, epoch, rank), and the training
@@ -107,11 +110,13 @@ class SafeCastModule(L.LightningModule):
         nonfinite_loss: Literal["raise", "skip"] = "raise",
         init_checkpoint: str | None = None,
         evaluation: Evaluation | None = None,
+        ensemble_size: NonNegativeInt = 0,
     ) -> None:
         super().__init__()
         # plain numbers in hparams.yaml (the constrained types are float/int subclasses)
         lr, maneuver_weight, rate_hz = float(lr), float(maneuver_weight), float(rate_hz)
         pretrain_epochs, restart_epochs = int(pretrain_epochs), int(restart_epochs)
+        ensemble_size = int(ensemble_size)
         self.save_hyperparameters()
         self.skipped_batches = 0
         config = SafeCastConfig.from_dict(model) if isinstance(model, dict) else model
@@ -130,8 +135,13 @@ class SafeCastModule(L.LightningModule):
         option = "model.evaluation.ensemble_members"
         distinct_checkpoints(self.evaluation.ensemble_members, option)
         self.members = nn.ModuleList(
-            load_network(path, option, build_network(network, self.config, cslstm), self.hparams)
-            for path in self.evaluation.ensemble_members
+            [build_network(network, self.config, cslstm) for _ in range(ensemble_size)]
+            + [
+                load_network(
+                    path, option, build_network(network, self.config, cslstm), self.hparams
+                )
+                for path in self.evaluation.ensemble_members
+            ]
         )
         self.initialised = False
         self.scoring_rss: RSSParams | None = None
@@ -209,12 +219,12 @@ class SafeCastModule(L.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """Move a legacy checkpoint's RSS parameters into its state dict (``move_legacy_rss``);
-        a checkpoint of a single network (every checkpoint ``fit`` writes) keeps the ensemble
-        members loaded."""
+        the members the checkpoint does not hold (``model.evaluation.ensemble_members``, after
+        its own ``ensemble_size``) keep the weights loaded from their files."""
         move_legacy_rss(checkpoint, self.net)
         state = checkpoint["state_dict"]
-        if not any(key.startswith("members.") for key in state):
-            state.update({f"members.{k}": v for k, v in self.members.state_dict().items()})
+        for key, value in self.members.state_dict().items():
+            state.setdefault(f"members.{key}", value)
 
     def forward(self, batch: dict[str, Tensor]) -> Forecast:
         """The evaluation forecast (``evaluation_forecast``): the network's, or the average of
