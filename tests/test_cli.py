@@ -103,15 +103,22 @@ def test_params_prints_both_variants(capsys: pytest.CaptureFixture[str]) -> None
     assert "SafeCast (full)" in text and "SafeCast (small)" in text and "total" in text
 
 
-def test_results_files(tmp_path: Path) -> None:
+def test_results_files_lead_with_the_datasets_own_metrics(tmp_path: Path) -> None:
     from safecast.reporting.tables import write_results
 
-    values = {f"rmse_{h}s": float(h) for h in range(1, 6)} | {"rmse_avg": 3.0}
-    as_json, as_md = write_results(
-        {"model": values, "constant_velocity": values}, (1, 2, 3, 4, 5), tmp_path
-    )
+    values = {f"rmse_{h}s": float(h) for h in range(1, 6)} | {"rmse_avg": 3.0, "ade": 1.5}
+    as_json, as_md = write_results({"model": values, "constant_velocity": values}, tmp_path)
     assert json.loads(as_json.read_text())["model"]["rmse_avg"] == 3.0
-    assert "| SafeCast | 1.00 | 2.00 | 3.00 | 4.00 | 5.00 | 3.00 |" in as_md.read_text()
+    text = as_md.read_text()
+    assert text.startswith("RMSE (m) per horizon on the test split")
+    assert "| Model | 1 s | 2 s | 3 s | 4 s | 5 s | AVG |" in text.splitlines()[2]
+    assert "| SafeCast | 1.000 | 2.000 | 3.000 | 4.000 | 5.000 | 3.000 |" in text
+    apollo = {"wsade": 1.1234567, "wsfde": 2.0, "ade_vehicle": 1.0, "rmse_1s": 0.5, "ade": 0.9}
+    text = write_results({"model": apollo}, tmp_path / "apollo")[1].read_text()
+    assert text.startswith("ApolloScape metrics (m): WSADE, WSFDE and ADE/FDE per class")
+    assert text.splitlines()[2].startswith("| Model | WSADE | WSFDE | ADE vehicle |")
+    assert "| SafeCast | 1.123 | 2.000 | 1.000 | — |" in text
+    assert text.index("| WSADE |") < text.index("RMSE 1 s") < text.index("RSS violations")
 
 
 @pytest.mark.parametrize(

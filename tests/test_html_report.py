@@ -19,14 +19,12 @@ RESULTS = {
 
 def test_report_opens_with_the_run_and_the_horizon_table(tmp_path: Path) -> None:
     facts = {"command": "safecast run --config x.yaml", "code": "abc123", "wall time": "5 s"}
-    page = write_report(
-        tmp_path / "report.html", "run", RESULTS, (1, 2, 3, 4, 5), facts, "seed: 0"
-    ).read_text()
+    page = write_report(tmp_path / "report.html", "run", RESULTS, facts, "seed: 0").read_text()
     assert page.index("safecast run --config x.yaml") < page.index("<table")
     tables = re.findall(r"<table>(.*?)</table>", page)
-    first = re.findall(r"<th>(.*?)</th>", tables[0])
+    first = re.findall(r"<th[^>]*>(.*?)</th>", tables[0])
     assert first == ["Model", "1 s", "2 s", "3 s", "4 s", "5 s", "AVG"]
-    assert "RSS violations, forecast" in tables[1] and "50.0" in tables[1]
+    assert "RSS violations, forecast" in tables[2] and "50.0" in tables[2]
     folded = page[page.index("<details>") :]
     assert "extra_metric_29" in folded and "extra_metric_29" not in page[: page.index("<details>")]
     assert page.count('<div class="wide"><table>') == len(tables)  # wide tables scroll in a box

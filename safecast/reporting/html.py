@@ -14,7 +14,6 @@ import base64
 import csv
 import html
 import io
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,15 +21,25 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from safecast.reporting.tables import ROW_NAMES, SAFETY_COLUMNS
+from safecast.reporting import render
+from safecast.reporting.headline import (
+    Results,
+    frame,
+    headline,
+    headline_title,
+    other_errors,
+    safety,
+)
+from safecast.reporting.render import fixed
 
 CURVES = ("loss", "mse", "nll", "rmse_avg", "wsade", "ade")
 """Series of the CSV log drawn as learning curves (under ``train/`` and ``val/``)."""
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
 table { border-collapse: collapse; margin: 1em 0; }
-th, td { border: 1px solid #ccc; padding: 4px 10px; text-align: right; }
-th:first-child, td:first-child { text-align: left; }
+th, td { border: 1px solid #ccc; padding: 4px 10px; text-align: left; }
+th.num, td.num { text-align: right; font-variant-numeric: tabular-nums; }
+caption { text-align: left; font-weight: 600; padding: 4px 0; }
 img { max-width: 100%; border: 1px solid #eee; margin: 0.5em 0; }
 pre { background: #f6f6f6; padding: 1em; overflow-x: auto; font-size: 12px; }
 .wide { max-width: 100%; overflow-x: auto; }
@@ -76,58 +85,24 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
     return buffer.getvalue()
 
 
-def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """An HTML table (escaped) inside a box that scrolls rather than overflows the page."""
-    header = "".join(f"<th>{html.escape(h)}</th>" for h in head)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in row) + "</tr>" for row in rows
-    )
-    return f'<div class="wide"><table><tr>{header}</tr>{body}</table></div>'
-
-
 def _fact(value: Any) -> str:
-    """One fact of the run as text: strings as they are, records (code, machine) as JSON."""
-    return value if isinstance(value, str) else json.dumps(value, default=str)
+    """One fact of the run as text: strings as they are, records (code, machine) as
+    ``key: value`` pairs."""
+    if isinstance(value, Mapping):
+        return ", ".join(f"{k}: {_fact(v)}" for k, v in value.items())
+    return "—" if value is None else str(value)
 
 
-def _value(values: Mapping[str, float], key: str, scale: float = 1.0, digits: int = 2) -> str:
-    return f"{values[key] * scale:.{digits}f}" if key in values else "—"
-
-
-def horizon_table(results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float]) -> str:
-    """The paper's layout: one row per model, RMSE (m) at each horizon and their average."""
-    keys = [(f"{h:g} s", f"rmse_{h:g}s") for h in horizons_s] + [("AVG", "rmse_avg")]
-    rows = [
-        [ROW_NAMES.get(name, name), *(_value(values, key) for _, key in keys)]
-        for name, values in results.items()
-    ]
-    return _table(["Model", *(label for label, _ in keys)], rows)
-
-
-def safety_table(results: Mapping[str, Mapping[str, float]]) -> str:
-    """Safety and calibration in %, with the column names of ``results.md``."""
-    rows = [
-        [ROW_NAMES.get(name, name), *(_value(values, key, 100, 1) for _, key in SAFETY_COLUMNS)]
-        for name, values in results.items()
-    ]
-    return _table(["Model", *(label for label, _ in SAFETY_COLUMNS)], rows)
-
-
-def raw_table(results: Mapping[str, Mapping[str, float]]) -> str:
+def raw_table(results: Results) -> str:
     """Every metric key of every row (the contents of ``results.json``)."""
     keys = sorted({k for values in results.values() for k in values})
-    rows = [
-        [ROW_NAMES.get(name, name), *(_value(values, k, digits=3) for k in keys)]
-        for name, values in results.items()
-    ]
-    return _table(["Model", *keys], rows)
+    return render.html_table(frame(results, {k: k for k in keys}), fixed(3))
 
 
 def write_report(
     path: Path,
     title: str,
-    results: Mapping[str, Mapping[str, float]],
-    horizons_s: Sequence[float],
+    results: Results,
     facts: Mapping[str, Any],
     config_text: str,
     metrics_csv: Path | None = None,
@@ -139,8 +114,10 @@ def write_report(
         f"<dt>{html.escape(str(k))}</dt><dd>{html.escape(_fact(v))}</dd>" for k, v in facts.items()
     )
     parts = [f"<h1>{html.escape(title)}</h1>", f'<dl class="run">{listed}</dl>']
-    parts += ["<h2>RMSE (m) on the test split</h2>", horizon_table(results, horizons_s)]
-    parts += ["<h2>Safety and calibration (%)</h2>", safety_table(results)]
+    parts += [f"<h2>{html.escape(headline_title(results))} on the test split</h2>",
+              render.html_table(headline(results))]  # fmt: skip
+    parts += ["<h2>Other errors (m; NLL in nats)</h2>", render.html_table(other_errors(results))]
+    parts += ["<h2>Safety and calibration (%)</h2>", render.html_table(safety(results), fixed(1))]
     curves = learning_curves(metrics_csv) if metrics_csv else None
     if curves:
         parts += [

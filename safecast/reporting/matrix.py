@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import re
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,11 +20,10 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
 ALPHA = 0.05
-RMSE_HORIZON = re.compile(r"^rmse_(\d+(?:\.\d+)?)s$")
-"""A metric name of the RMSE at one horizon; its group is the horizon in seconds."""
 
 
 @dataclass
@@ -303,8 +301,6 @@ def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -
     return root / f"{stem}.md"
 
 
-PER_TYPE = ("wsade", "wsfde", "ade_vehicle", "fde_vehicle", "ade_pedestrian", "fde_pedestrian",
-            "ade_bicycle", "fde_bicycle")  # fmt: skip
 KFOLD_REFERENCES = {
     "constant_velocity": "CV (last two points)",
     "mean_velocity": "CV (mean velocity)",

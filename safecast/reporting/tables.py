@@ -9,81 +9,37 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from rich.table import Table
-
 from safecast.models.safecast import GUF_FEATURES, SafeCast, SafeCastConfig, parameter_table
-
-ROW_NAMES = {
-    "model": "SafeCast",
-    "constant_velocity": "Constant velocity",
-    "mean_velocity": "Constant velocity (mean observed)",
-}
-
-
-def _columns(horizons_s: Sequence[float]) -> list[tuple[str, str]]:
-    return [(f"{h:g}", f"rmse_{h:g}s") for h in horizons_s] + [("AVG", "rmse_avg")]
-
-
-def rmse_table(
-    results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float], title: str
-) -> Table:
-    """Rich table: one row per entry of ``results``, RMSE per horizon and AVG."""
-    table = Table(title=title)
-    table.add_column("Model")
-    for label, _ in _columns(horizons_s):
-        table.add_column(f"{label} s" if label != "AVG" else label, justify="right")
-    for name, values in results.items():
-        cells = [f"{values[key]:.2f}" for _, key in _columns(horizons_s)]
-        table.add_row(ROW_NAMES.get(name, name), *cells)
-    return table
-
-
-def rmse_markdown(results: Mapping[str, Mapping[str, float]], horizons_s: Sequence[float]) -> str:
-    columns = _columns(horizons_s)
-    head = "| Model | " + " | ".join(f"{c} s" if c != "AVG" else c for c, _ in columns) + " |"
-    rule = "|---|" + "---:|" * len(columns)
-    rows = [
-        f"| {ROW_NAMES.get(name, name)} | "
-        + " | ".join(f"{values[key]:.2f}" for _, key in columns)
-        + " |"
-        for name, values in results.items()
-    ]
-    return "\n".join([head, rule, *rows]) + "\n"
-
-
-POINT_FORECASTS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
-"""How ``results.md`` names ``model.evaluation.point_forecast``."""
-
-SAFETY_COLUMNS = (
-    ("RSS violations, forecast", "rss_violation"),
-    ("RSS violations, true future", "rss_violation_true"),
-    ("collisions, forecast", "collision"),
-    ("collisions, true future", "collision_true"),
-    ("in 1σ ellipse (nominal 39.3 %)", "cover1sigma"),
-    ("in 2σ ellipse (nominal 86.5 %)", "cover2sigma"),
-    ("in mixture's 39.3 % region", "mixture_cover1sigma"),
-    ("in mixture's 86.5 % region", "mixture_cover2sigma"),
+from safecast.reporting import render
+from safecast.reporting.headline import (
+    Results,
+    frame,
+    headline,
+    headline_title,
+    other_errors,
+    safety,
 )
+from safecast.reporting.render import fixed
 
 
-def safety_markdown(results: Mapping[str, Mapping[str, float]]) -> str:
+def rmse_markdown(results: Results, horizons_s: Sequence[float]) -> str:
+    """The RMSE per horizon of ``horizons_s`` and AVG, one row per entry of ``results``."""
+    columns = {f"rmse_{h:g}s": f"{h:g} s" for h in horizons_s} | {"rmse_avg": "AVG"}
+    return render.markdown(frame(results, columns), fixed(2))
+
+
+def safety_markdown(results: Results) -> str:
     """Safety and calibration per row, in %: the fraction of future steps that violate an RSS
     safe distance to another agent's true future position and at which the target's box overlaps
     another agent's box there (forecast and true future each), and the
     fraction of true points inside the most probable mode's 1σ/2σ ellipses and inside the
     mixture's highest-density regions of the same masses (— where a row has no such value, e.g.
     the deterministic references)."""
-    head = "| Model | " + " | ".join(label for label, _ in SAFETY_COLUMNS) + " |"
-    rule = "|---|" + "---:|" * len(SAFETY_COLUMNS)
-    rows = [
-        f"| {ROW_NAMES.get(name, name)} | "
-        + " | ".join(
-            f"{values[key] * 100:.1f}" if key in values else "—" for _, key in SAFETY_COLUMNS
-        )
-        + " |"
-        for name, values in results.items()
-    ]
-    return "\n".join([head, rule, *rows]) + "\n"
+    return render.markdown(safety(results), fixed(1))
+
+
+POINT_FORECASTS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
+"""How ``results.md`` names ``model.evaluation.point_forecast``."""
 
 
 BLOCK_LABELS = {
@@ -184,21 +140,20 @@ def gradient_markdown(records: Sequence[Mapping[str, Any]]) -> str:
 
 
 def write_results(
-    results: Mapping[str, Mapping[str, float]],
-    horizons_s: Sequence[float],
-    folder: Path,
-    point_forecast: str = "mode",
+    results: Results, folder: Path, point_forecast: str = "mode"
 ) -> tuple[Path, Path]:
-    """``results.json`` (every metric) and ``results.md`` (the RMSE table of the model's
-    ``point_forecast``, then safety and calibration) in ``folder``."""
+    """``results.json`` (every metric) and ``results.md`` in ``folder``: the dataset's own table
+    (``headline``), the other errors, then safety and calibration, for the model's
+    ``point_forecast``."""
     folder.mkdir(parents=True, exist_ok=True)
     as_json = folder / "results.json"
     as_json.write_text(json.dumps(results, indent=2, sort_keys=True))
     as_md = folder / "results.md"
     as_md.write_text(
-        f"RMSE (m) on the test split; point forecast: {POINT_FORECASTS[point_forecast]}.\n\n"
-        + rmse_markdown(results, horizons_s)
+        f"{headline_title(results)} on the test split; point forecast: "
+        f"{POINT_FORECASTS[point_forecast]}.\n\n" + render.markdown(headline(results))
+        + "\nOther errors (m; NLL in nats).\n\n" + render.markdown(other_errors(results))
         + "\nSafety and calibration on the test split (%).\n\n"
-        + safety_markdown(results)
-    )
+        + render.markdown(safety(results), fixed(1))
+    )  # fmt: skip
     return as_json, as_md

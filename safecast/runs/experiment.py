@@ -15,7 +15,9 @@ from rich.console import Console
 
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
-from safecast.reporting.tables import rmse_table, write_results
+from safecast.reporting import render
+from safecast.reporting.headline import headline, headline_title
+from safecast.reporting.tables import write_results
 from safecast.training.cli import MATRIX_OPTIONS, SafeCastCLI, lightning_cli, parsed_config
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule, test_results
@@ -78,7 +80,7 @@ def write_run_report(
     config = root / "config.yaml"
     facts = {**facts, "figures": f"test scenes {rows} (largest ADE)"}
     return write_report(
-        root / "report.html", f"SafeCast run: {root}", results, module.evaluation.horizons_s, facts,
+        root / "report.html", f"SafeCast run: {root}", results, facts,
         config.read_text() if config.is_file() else "", csv_log, drawn,
     )  # fmt: skip
 
@@ -116,9 +118,8 @@ def run_experiment(argv: list[str]) -> None:
     cli.datamodule.setup("test")  # an empty test split stops the job before it trains
     start = time.perf_counter()
     results, best = fit_and_test(cli, cli.config.get("ckpt_path"))
-    horizons = cli.model.evaluation.horizons_s
     root = Path(cli.trainer.default_root_dir)
-    as_json, as_md = write_results(results, horizons, root, cli.model.evaluation.point_forecast)
+    as_json, as_md = write_results(results, root, cli.model.evaluation.point_forecast)
     facts = run_facts(cli, argv, best, time.perf_counter() - start)
     record = {**facts, "options": cli.options}  # the resolved, fingerprinted config
     if guf := guf_record(cli.model.net, run_csv_logs(root)):
@@ -128,7 +129,7 @@ def run_experiment(argv: list[str]) -> None:
         link_best(Path(best), root / "best.ckpt")
         report = write_run_report(cli, results, facts, root)
         console.print(f"report: {report}")
-    console.print(rmse_table(results, horizons, "RMSE (m) on the test split"))
+    console.print(render.console(headline(results), f"{headline_title(results)}, test split"))
     console.print(f"results: {as_md} and {as_json}")
     checkpoint = cli.trainer.checkpoint_callback
     console.print(f"checkpoints: {checkpoint.dirpath if checkpoint else None} (best: {best})")

@@ -284,8 +284,8 @@ def _fit_and_test_cell(
         "code": code_version(),
     }  # fmt: skip
     write_report(
-        folder / "report.html", f"{group}: {cell.name}", results, cli.model.evaluation.horizons_s,
-        facts, " ".join([*argv, *cell.options()]), csv_log,
+        folder / "report.html", f"{group}: {cell.name}", results, facts,
+        " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip
     trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
     if trained_in is not None and (guf := guf_record(cli.model.net, run_csv_logs(trained_in))):

@@ -1,0 +1,80 @@
+"""Every table as a pandas DataFrame, rendered in one place per format: markdown (``results.md``,
+the docs), HTML (``report.html``, the matrix pages) and the console (rich).
+
+A frame's index labels its rows (its name heads the first column); numbers are formatted by
+one function of the cell (:func:`significant` by default), text is shown as it is, and a
+missing value (NaN, None) is "—".
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Callable
+from numbers import Integral, Real
+from typing import Any
+
+import pandas as pd
+from rich.table import Table
+
+Format = Callable[[Any], str]
+
+
+def significant(value: Any, digits: int = 4) -> str:
+    """``value`` with ``digits`` significant digits (a real number; an integer whole), as it is
+    (text), "—" (missing)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    if isinstance(value, Integral) and not isinstance(value, bool):
+        return str(value)
+    if isinstance(value, Real):
+        return f"{float(value):#.{digits}g}".rstrip(".")
+    return str(value)
+
+
+def fixed(digits: int) -> Format:
+    """A cell format with ``digits`` decimals ("—" for a missing value)."""
+    return lambda v: "—" if v is None or v != v else f"{v:.{digits}f}"
+
+
+def _cells(frame: pd.DataFrame, fmt: Format) -> tuple[list[str], list[list[str]], list[bool]]:
+    """The heading, the rows as text and which columns are numeric (right-aligned)."""
+    head = [str(frame.index.name or ""), *map(str, frame.columns)]
+    rows = [[str(label), *(fmt(v) for v in values)] for label, values in zip(
+        frame.index, frame.itertuples(index=False), strict=True)]  # fmt: skip
+    numeric = [False, *(pd.api.types.is_numeric_dtype(t) for t in frame.dtypes)]
+    return head, rows, numeric
+
+
+def markdown(frame: pd.DataFrame, fmt: Format = significant) -> str:
+    """A GitHub markdown table (numeric columns right-aligned), ending in a newline."""
+    head, rows, numeric = _cells(frame, fmt)
+    rule = "|" + "".join("---:|" if right else "---|" for right in numeric)
+    lines = ["| " + " | ".join(head) + " |", rule, *("| " + " | ".join(r) + " |" for r in rows)]
+    return "\n".join(lines) + "\n"
+
+
+def html_table(frame: pd.DataFrame, fmt: Format = significant, caption: str = "") -> str:
+    """An escaped HTML table (numeric columns right-aligned) in a box that scrolls rather than
+    overflows the page."""
+    head, rows, numeric = _cells(frame, fmt)
+    align = [' class="num"' if right else "" for right in numeric]
+    header = "".join(f"<th{a}>{html.escape(h)}</th>" for h, a in zip(head, align, strict=True))
+    body = "".join(
+        "<tr>" + "".join(f"<td{a}>{html.escape(c)}</td>" for c, a in zip(row, align, strict=True))
+        + "</tr>"
+        for row in rows
+    )  # fmt: skip
+    title = f"<caption>{html.escape(caption)}</caption>" if caption else ""
+    return f'<div class="wide"><table>{title}<tr>{header}</tr>{body}</table></div>'
+
+
+def console(frame: pd.DataFrame, title: str = "", fmt: Format = significant) -> Table:
+    """A rich table; the width follows the content, also when the output is piped."""
+    head, rows, numeric = _cells(frame, fmt)
+    table = Table(title=title or None)
+    for name, right in zip(head, numeric, strict=True):
+        table.add_column(name, justify="right" if right else "left", no_wrap=True)
+    for row in rows:
+        table.add_row(*row)
+    return table
