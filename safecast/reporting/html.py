@@ -36,7 +36,8 @@ CURVES = ("loss", "mse", "nll", "rmse_avg", "wsade", "ade")
 """Series of the CSV log drawn as learning curves (under ``train/`` and ``val/``)."""
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
-table { border-collapse: collapse; margin: 1em 0; }
+table { border-collapse: collapse; margin: 1em 0; display: block; max-width: 100%;
+  overflow-x: auto; }
 th, td { border: 1px solid #ccc; padding: 4px 10px; text-align: left; }
 th.num, td.num { text-align: right; font-variant-numeric: tabular-nums; }
 caption { text-align: left; font-weight: 600; padding: 4px 0; }
@@ -128,34 +129,30 @@ def write_report(
     if images:
         parts.append("<h2>Figures</h2>")
         for figure in images:
-            name = html.escape(Path(figure).stem)
-            uri = _png_uri(Path(figure).read_bytes())
-            parts.append(f'<h3>{name}</h3><img alt="{name}" src="{uri}">')
+            parts.append(f"<h3>{html.escape(figure.stem)}</h3>{figure_html(figure)}")
     parts += [
         "<details><summary>Every metric (results.json)</summary>", raw_table(results),
         "</details>",
         "<details><summary>Configuration</summary>",
         f"<pre>{html.escape(config_text)}</pre></details>",
     ]  # fmt: skip
-    return _write_page(path, title, parts)
+    return write_page(path, title, parts)
 
 
-def write_matrix_report(
-    path: Path, title: str, summary: str, cells: Sequence[str], figure: Path | None = None
-) -> Path:
-    """A matrix's page: its summary table (markdown, as text), its figure and a link to every
-    cell's own ``report.html`` (``cells``: paths relative to ``path``'s folder)."""
-    parts = [f"<h1>{html.escape(title)}</h1>", f"<pre>{html.escape(summary)}</pre>"]
-    if figure is not None and figure.is_file():
-        parts.append(
-            f'<img alt="{html.escape(figure.stem)}" src="{_png_uri(figure.read_bytes())}">'
-        )
-    links = "".join(f'<li><a href="{html.escape(c)}">{html.escape(c)}</a></li>' for c in cells)
-    parts += ["<h2>Cells</h2>", f"<ul>{links}</ul>"]
-    return _write_page(path, title, parts)
+def figure_html(figure: Path) -> str:
+    """The PNG ``figure`` inline, with its name as the alternative text."""
+    name = html.escape(figure.stem)
+    return f'<img alt="{name}" src="{_png_uri(figure.read_bytes())}">'
 
 
-def _write_page(path: Path, title: str, parts: Sequence[str]) -> Path:
+def links_html(paths: Sequence[str]) -> str:
+    """A list of links to ``paths`` (relative to the page)."""
+    return "<ul>" + "".join(
+        f'<li><a href="{html.escape(p)}">{html.escape(p)}</a></li>' for p in paths
+    ) + "</ul>"  # fmt: skip
+
+
+def write_page(path: Path, title: str, parts: Sequence[str]) -> Path:
     page = (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{STYLE}</style></head>"

@@ -182,8 +182,10 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
             console.print(line, highlight=False, soft_wrap=True)
         raise ConfigError(f"every cell of {root} failed (each cell's error.txt has the trace)")
     reference = defaults.reference
+    drawn = None
     if kind == "ablation" and folds is None:
         path = matrix_report.write_report(root, cells, reference, "ablation")
+        drawn = path.with_suffix(".png")
     elif folds is not None:
         path = root / f"{kind}.md"
         verdicts = matrix_report.kfold_verdicts(root, cells, reference) if kind != "cv" else ""
@@ -197,14 +199,14 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         path = root / "compare.md"
         records = [r for by_seed in done.values() for r in by_seed.values()]
         path.write_text(compare_markdown(root, cells) + "\n" + matrix_report.code_note(records))
-    from safecast.reporting.html import write_matrix_report
+    from safecast.reporting.matrix_page import write_outputs
+    from safecast.reporting.records import finished_cells
 
-    page = write_matrix_report(
-        path.with_suffix(".html"), f"safecast {kind}: {root}", path.read_text(),
-        [str(c.folder(Path(".")) / "report.html") for c in cells], path.with_suffix(".png"),
-    )  # fmt: skip
+    written = write_outputs(
+        root, kind, path.read_text(), finished_cells(root, cells), cells, reference, drawn
+    )
     console.print(path.read_text())
-    console.print(f"written: {path}, {page} (and the cells under {root})")
+    console.print(f"written: {', '.join(map(str, [path, *written]))} (and the cells under {root})")
     if failed:
         for line in failed:
             console.print(line, highlight=False, soft_wrap=True)

@@ -1,0 +1,183 @@
+"""What every matrix (``ablation``, ``compare``, ``cv``) writes beside its markdown summary: the
+tidy table of its finished cells (``<kind>.csv``: one row per cell, row and metric), a figure
+(``<kind>.png``) and its HTML page (``<kind>.html``: the summary's tables as HTML tables, the
+figure, links to the cells that wrote a report).
+
+The figure of an ablation is each method's paired change against the reference on the primary
+metric (WSADE, else RMSE AVG) with its 95 % t interval, the paper's change (its NGSIM table,
+mean over 1, 3 and 5 s) beside it; that of ``compare`` and ``cv`` is the primary metric per
+model, each fold's (or seed's) value and their mean ± std, the constant-velocity reference
+beside.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import markdown as markdown_html
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from scipy import stats
+
+from safecast.reporting.headline import ROW_NAMES
+from safecast.reporting.html import figure_html, links_html, write_page
+from safecast.reporting.matrix import averaged, metric_label, paired, primary_metric
+from safecast.reporting.records import METHODS, Cell
+
+PAPER_ABLATION_RMSE = {
+    "A": (0.42, 1.56, 3.22), "B": (0.42, 1.49, 3.02), "C": (0.45, 1.49, 2.96),
+    "D": (0.43, 1.71, 3.70), "E": (0.40, 1.45, 2.93), "F": (0.42, 1.51, 3.01),
+    "G": (0.40, 1.42, 2.89),
+}  # fmt: skip
+"""The paper's ablation (its Table "ablation_comparison": NGSIM, RMSE in m at 1, 3 and 5 s)."""
+CONFIDENCE = 0.95
+
+
+def cells_frame(done: Sequence[tuple[Cell, dict[str, Any]]]) -> pd.DataFrame:
+    """The finished cells' metrics, tidy: one row per cell, result row (``model`` or a
+    reference) and metric, with the cell's method, its label, seed and fold."""
+    rows = [
+        (cell.method, METHODS[cell.method].label, cell.seed, cell.fold, row, metric, value)
+        for cell, record in done
+        for row in ("model", *(k for k in ROW_NAMES if k != "model"))
+        for metric, value in (record.get(row) or {}).items()
+        if isinstance(value, int | float)
+    ]
+    columns = ["method", "label", "seed", "fold", "row", "metric", "value"]
+    return pd.DataFrame(rows, columns=columns).astype({"fold": "Int64"})
+
+
+def _values(frame: pd.DataFrame, key: str, row: str = "model") -> dict[str, dict[int, dict]]:
+    """``{method: {fold: {seed: value}}}`` of ``key`` in ``row`` (fold 0 without folds)."""
+    found: dict[str, dict[int, dict[int, float]]] = {}
+    picked = frame[(frame.metric == key) & (frame.row == row)]
+    for item in picked.itertuples(index=False):
+        fold = 0 if pd.isna(item.fold) else int(item.fold)
+        found.setdefault(item.method, {}).setdefault(fold, {})[int(item.seed)] = item.value
+    return found
+
+
+def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:
+    """Per method, the paired change (%) of the primary metric against ``reference``: the mean
+    change, its :data:`CONFIDENCE` t interval (pairs as the tables pair them:
+    ``matrix.paired``), the pairs, and the paper's change where it tables the method."""
+    key = primary_metric(set(frame.metric))
+    values = _values(frame, key)
+    rows = []
+    for method, folds in values.items():
+        if method == reference or reference not in values:
+            continue
+        ours, theirs, _ = paired(folds, values[reference], averaged(method, reference))
+        keys = sorted(set(ours) & set(theirs))
+        diff = np.array([ours[k] - theirs[k] for k in keys])
+        scale = 100 / np.mean([theirs[k] for k in keys])
+        half = math.nan
+        if len(keys) > 1:
+            t = stats.t.ppf(0.5 + CONFIDENCE / 2, len(keys) - 1)
+            half = t * diff.std(ddof=1) / math.sqrt(len(keys)) * scale
+        paper = PAPER_ABLATION_RMSE.get(method), PAPER_ABLATION_RMSE.get(reference)
+        rows.append({
+            "method": METHODS[method].label, "change": diff.mean() * scale,
+            "low": diff.mean() * scale - half, "high": diff.mean() * scale + half,
+            "pairs": len(keys),
+            "paper": 100 * (sum(paper[0]) / sum(paper[1]) - 1) if all(paper) else math.nan,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def change_figure(changes: pd.DataFrame, key: str, reference: str, path: Path) -> Path | None:
+    """Each method's paired change with its interval (ours) and the paper's change."""
+    if changes.empty:
+        return None
+    fig = Figure(figsize=(7, 0.5 * len(changes) + 1.6), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    y = np.arange(len(changes))[::-1]
+    error = np.vstack([changes.change - changes.low, changes.high - changes.change])
+    ax.errorbar(changes.change, y, xerr=np.nan_to_num(error), fmt="o", capsize=3,
+                label=f"here: paired Δ, {CONFIDENCE:.0%} interval")  # fmt: skip
+    ax.plot(
+        changes.paper, y, "s", mfc="none", color="C3", label="the paper (NGSIM RMSE at 1, 3, 5 s)"
+    )
+    ax.axvline(0, color="0.5", lw=0.8)
+    ax.set_yticks(y, changes.method)
+    ax.set_xlabel(f"change of {metric_label(key)} against {METHODS[reference].label} (%)")
+    ax.grid(axis="x", color="0.9")
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def spread_figure(frame: pd.DataFrame, path: Path) -> Path | None:
+    """The primary metric per model: each fold's (or seed's) value and their mean ± std, the
+    constant-velocity reference (last two points) on the same windows beside."""
+    key = primary_metric(set(frame.metric))
+    values = _values(frame, key)
+    if not values:
+        return None
+    cv = next(iter(_values(frame, key, "constant_velocity").values()), {})
+    rows = [(METHODS[m].label, folds) for m, folds in values.items()]
+    rows.append((ROW_NAMES["constant_velocity"], cv))
+    fig = Figure(figsize=(7, 0.45 * len(rows) + 1.6), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for y, (_, folds) in enumerate(reversed(rows)):
+        per_fold = [float(np.mean(list(seeds.values()))) for seeds in folds.values()]
+        if per_fold:
+            ax.plot(per_fold, [y] * len(per_fold), "o", color="0.6", ms=4)
+            spread = float(np.std(per_fold, ddof=1)) if len(per_fold) > 1 else 0.0
+            ax.errorbar([np.mean(per_fold)], [y], xerr=[spread], fmt="D", color="C0", capsize=4)
+    ax.set_yticks(range(len(rows)), [label for label, _ in reversed(rows)])
+    ax.set_xlabel(f"{metric_label(key)} (m): folds or seeds (grey), mean ± std (blue)")
+    ax.grid(axis="x", color="0.9")
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def write_outputs(
+    root: Path, kind: str, summary: str, done: Sequence[tuple[Cell, dict[str, Any]]],
+    cells: Sequence[Cell], reference: str, drawn: Path | None = None,
+) -> list[Path]:  # fmt: skip
+    """The matrix's files beside its summary: ``<kind>.csv`` (:func:`cells_frame`) and
+    ``<kind>.png`` (its figure) unless the summary's own report wrote them (``drawn``: its
+    figure), an ablation's paired changes (:func:`change_figure`; ``ablation_change.png``
+    beside a drawn figure), and ``<kind>.html`` with every figure; returns what it wrote."""
+    frame = cells_frame(done)
+    written: list[Path] = []
+    if drawn is None:
+        frame.to_csv(root / f"{kind}.csv", index=False)
+        written.append(root / f"{kind}.csv")
+    figures = [drawn] if drawn is not None else []
+    if not frame.empty and kind == "ablation":
+        key = primary_metric(set(frame.metric))
+        png = root / ("ablation_change.png" if drawn is not None else "ablation.png")
+        figures.append(change_figure(paired_changes(frame, reference), key, reference, png))
+    elif not frame.empty and drawn is None:
+        figures.append(spread_figure(frame, root / f"{kind}.png"))
+    figures = [f for f in figures if f is not None]
+    written += [f for f in figures if f != drawn]
+    reports = [c.folder(Path(".")) / "report.html" for c in cells]
+    links = [str(r) for r in reports if (root / r).is_file()]
+    title = f"safecast {kind}: {root}"
+    written.append(matrix_page(root / f"{kind}.html", title, summary, links, figures))
+    return written
+
+
+def matrix_page(
+    path: Path, title: str, summary: str, cells: Sequence[str], figures: Sequence[Path]
+) -> Path:
+    """A matrix's page: its summary (markdown, its tables drawn as HTML tables), its figures,
+    and a link to each of ``cells`` (reports that exist, relative to ``path``'s folder)."""
+    body = markdown_html.markdown(summary, extensions=["tables"], output_format="html")
+    parts = [f"<h1>{html.escape(title)}</h1>", body]
+    parts += [figure_html(figure) for figure in figures]
+    parts += ["<h2>Cells</h2>", links_html(cells) if cells else "<p>No cell report yet.</p>"]
+    return write_page(path, title, parts)
