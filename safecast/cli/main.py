@@ -18,11 +18,12 @@ import shlex
 import signal
 import sys
 import warnings
+from argparse import ArgumentError
 from dataclasses import replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
-from jsonargparse import ArgumentParser
+import jsonargparse
 from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from rich.logging import RichHandler
@@ -42,6 +43,14 @@ from safecast.runs.experiment import (
     run_matrix_command,
 )
 from safecast.training.cli import lightning_cli, tool_cli
+
+
+class ArgumentParser(jsonargparse.ArgumentParser):
+    """The tools' parser: a bad option raises ``ArgumentError`` (``main`` prints it as one
+    line) instead of printing the usage text."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **{"exit_on_error": False, **kwargs})
 
 
 def simulate_cmd(argv: list[str]) -> None:
@@ -372,11 +381,14 @@ traceback."""
 
 SIGTERM_STATUS = 128 + int(signal.SIGTERM)
 """Exit status of a command stopped by SIGTERM (143, as the shell reports a killed process)."""
+SIGINT_STATUS = 128 + int(signal.SIGINT)
+"""Exit status of a command stopped by Ctrl-C (130, as the shell reports it)."""
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: runs the command; a user error prints one line and exits with status 2, a
-    SIGTERM stops it with status 143 (after ``fit`` said what it lost)."""
+    """Entry point: runs the command; a user error or a bad option prints one line (a bad
+    option a second one: where the options are listed) and exits with status 2, a SIGTERM
+    stops it with status 143 and Ctrl-C with 130 (after ``fit`` said what it lost)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv or os.environ.get("SAFECAST_DEBUG", "") not in ("", "0")
     argv = [a for a in argv if a != "--debug"]
@@ -385,21 +397,55 @@ def main(argv: list[str] | None = None) -> None:
     except SIGTERMException:
         console.print("[bold red]stopped by SIGTERM[/bold red]", highlight=False)
         raise SystemExit(SIGTERM_STATUS) from None
+    except KeyboardInterrupt:
+        stopped_by_ctrl_c()
+    except SystemExit as stop:
+        # Lightning's fit turns Ctrl-C into sys.exit(1), the status of a failed command
+        if isinstance(stop.__context__, KeyboardInterrupt):
+            stopped_by_ctrl_c()
+        raise
     except Exception as error:
-        cause = user_error(error)
-        if debug or cause is None:
+        if debug:
             raise
-        console.print(f"[bold red]error:[/bold red] {cause}", highlight=False, soft_wrap=True)
+        parsing = user_error(error, (ArgumentError,))
+        if parsing is not None:
+            say_error(" ".join(str(parsing).split()))
+            console.print(f"{help_command(argv)} lists the options", highlight=False)
+            raise SystemExit(2) from None
+        cause = user_error(error)
+        if cause is None:
+            raise
+        say_error(str(cause))
         raise SystemExit(2) from None
 
 
-def user_error(error: BaseException) -> BaseException | None:
-    """``error`` or the user error it wraps (jsonargparse re-raises errors of the classes it
-    instantiates as a ``ValueError`` with the original as its cause/context); else None."""
+def say_error(text: str) -> None:
+    """Print ``text`` as the command's error line."""
+    console.print(f"[bold red]error:[/bold red] {escape(text)}", highlight=False, soft_wrap=True)
+
+
+def stopped_by_ctrl_c() -> None:
+    """Say that Ctrl-C stopped the command and exit with :data:`SIGINT_STATUS`."""
+    console.print("[bold red]stopped by Ctrl-C (SIGINT)[/bold red]", highlight=False)
+    raise SystemExit(SIGINT_STATUS) from None
+
+
+def help_command(argv: list[str]) -> str:
+    """The command that lists the options of the command ``argv`` runs."""
+    known = argv and (argv[0] in LIGHTNING_COMMANDS or argv[0] in COMMANDS)
+    return f"safecast {argv[0]} --help" if known else "safecast --help"
+
+
+def user_error(
+    error: BaseException, kinds: tuple[type[BaseException], ...] = USER_ERRORS
+) -> BaseException | None:
+    """``error`` or the error of one of ``kinds`` (default: a user error) it wraps (jsonargparse
+    re-raises errors of the classes it instantiates as a ``ValueError`` with the original as its
+    cause/context); else None."""
     seen: set[int] = set()
     current: BaseException | None = error
     while current is not None and id(current) not in seen:
-        if isinstance(current, USER_ERRORS):
+        if isinstance(current, kinds):
             return current
         seen.add(id(current))
         current = current.__cause__ or current.__context__

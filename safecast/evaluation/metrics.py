@@ -28,6 +28,7 @@ from torchmetrics.classification import MulticlassAccuracy
 from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.core.contract import AgentType, LatManeuver, LonManeuver
+from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast, PointForecast, lon_labels_for
 from safecast.core.gaussian import bivariate_nll
 from safecast.safety.collisions import colliding_steps
@@ -55,6 +56,29 @@ def horizon_index(horizon_s: float, rate_hz: float) -> int:
     if index < 0 or abs(steps - round(steps)) > 1e-6:
         raise ValueError(f"horizon {horizon_s} s does not fall on a future sample at {rate_hz} Hz")
     return index
+
+
+def check_horizons(horizons_s: Sequence[float], rate_hz: float, t_f: int) -> None:
+    """The model's horizons must fall on its future samples: a horizon off the ``rate_hz`` grid
+    or past ``t_f`` steps is a ``ConfigError`` naming the options
+    (``model.evaluation.horizons_s``, ``model.rate_hz``, ``model.model.t_f``)."""
+    if t_f < 1:
+        raise ConfigError(f"model.model.t_f = {t_f}: expected an integer >= 1 (future steps)")
+    for horizon in horizons_s:
+        steps = horizon * rate_hz
+        if abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(
+                f"model.evaluation.horizons_s: {horizon:g} s falls on no future point at "
+                f"model.rate_hz = {rate_hz:g} Hz; give multiples of {1 / rate_hz:g} s"
+            )
+    longest = max(horizons_s)
+    if round(longest * rate_hz) > t_f:
+        raise ConfigError(
+            f"model.evaluation.horizons_s: {longest:g} s needs {round(longest * rate_hz)} future "
+            f"steps at model.rate_hz = {rate_hz:g} Hz, but model.model.t_f = {t_f}: give horizons "
+            f"up to {t_f / rate_hz:g} s or a longer model.model.t_f (with the data's "
+            "window.fut_len)"
+        )
 
 
 def _horizon_key(prefix: str, horizon_s: float) -> str:
@@ -584,6 +608,7 @@ class ForecastMetrics(MetricCollection):
         point: PointForecast = "mode",
         prefix: str = "",
     ) -> None:
+        check_horizons(horizons_s, rate_hz, t_f)
         steps = {"horizons_s": tuple(horizons_s), "num_steps": t_f}
         metrics: dict[str, Metric] = {
             "rmse": HorizonRMSE(rate_hz, **steps),

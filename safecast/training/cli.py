@@ -19,9 +19,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 from typing import Any, Literal
 
+import yaml
 from jsonargparse import Namespace, lazy_instance, set_parsing_settings
 from jsonargparse.typing import NonNegativeInt, PositiveInt, register_type
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -153,6 +155,7 @@ class SafeCastCLI(LightningCLI):
         parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
         prog: str = "safecast", matrix: bool = False,
     ) -> None:  # fmt: skip
+        check_config_files(args)
         self._argv = list(args)
         self._matrix = matrix
         self._labels = labels
@@ -171,7 +174,8 @@ class SafeCastCLI(LightningCLI):
             args=args,
             run=run,
             save_config_kwargs={"overwrite": True},
-            parser_kwargs={"parser_mode": "omegaconf+", "prog": prog},
+            # a parser error raises (``safecast.cli.main`` prints it as one line), no usage text
+            parser_kwargs={"parser_mode": "omegaconf+", "prog": prog, "exit_on_error": False},
         )
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
@@ -240,6 +244,8 @@ class SafeCastCLI(LightningCLI):
         super().instantiate_classes()
         if self._tool is None:
             check_time_base(self.datamodule, self.model)
+            if self.subcommand in (None, "fit"):  # fit, run and a matrix's cells train
+                check_budget(self._section().trainer)
         if self.subcommand == "fit":
             ckpt_path = self.prepare_fit(self.config.fit.get("ckpt_path"))
             self.config.fit.ckpt_path = self.config_init.fit.ckpt_path = ckpt_path
@@ -359,6 +365,71 @@ class SafeCastCLI(LightningCLI):
                     f"--model.{key} {value!r} contradicts the checkpoint {ckpt_path} "
                     f"(model.{key} = {stored!r}); drop the option or pick a matching checkpoint"
                 )
+
+
+def config_paths(argv: Iterable[str]) -> list[Path]:
+    """The files the ``--config``/``-c`` options of ``argv`` name (values that are no file,
+    e.g. inline YAML, are left to the parser)."""
+    args = list(argv)
+    values = [v for flag, v in pairwise(args) if flag in ("--config", "-c")]
+    values += [a.split("=", 1)[1] for a in args if a.startswith("--config=")]
+    return [Path(v) for v in values if Path(v).is_file()]
+
+
+def check_config_files(argv: Iterable[str]) -> None:
+    """Every ``--config`` file of ``argv``, and every config it includes (``config:``), holds a
+    YAML mapping: a syntax error is a ``ConfigError`` naming the file, line and column, an
+    empty file one saying so (the parser would name neither)."""
+    pending, seen = config_paths(argv), set()
+    while pending:
+        path = pending.pop()
+        if not path.is_file() or path.resolve() in seen:
+            continue
+        seen.add(path.resolve())
+        node = _yaml_node(path)
+        if node is None:
+            raise ConfigError(f"{path} is empty: a config is a YAML mapping of options")
+        if not isinstance(node, yaml.MappingNode):
+            raise ConfigError(f"{path}: expected a YAML mapping of options, not a {node.id}")
+        for key, value in node.value:
+            if key.value == "config":
+                items = value.value if isinstance(value, yaml.SequenceNode) else [value]
+                pending += [
+                    path.parent / item.value for item in items if isinstance(item, yaml.ScalarNode)
+                ]
+
+
+def _yaml_node(path: Path) -> yaml.Node | None:
+    """The YAML document of ``path``, composed, not constructed (None: empty); a syntax error
+    is a ``ConfigError`` naming the file and the place."""
+    try:
+        return yaml.compose(path.read_text(), Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as error:
+        where = _place(error.problem_mark, ",")
+        context = ""
+        if error.context:
+            context = f" ({error.context}{_place(error.context_mark, ' from')})"
+        raise ConfigError(f"{path}{where}: not valid YAML: {error.problem}{context}") from None
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path}: not valid YAML: {error}") from None
+
+
+def _place(mark: yaml.Mark | None, lead: str) -> str:
+    """`` line L, column C`` of a YAML mark (1-based) after ``lead``; empty without one."""
+    return f"{lead} line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+
+
+def check_budget(trainer: Namespace) -> None:
+    """A training run needs an end: ``trainer.max_epochs`` < 1 (-1: endless, 0: nothing) with
+    neither ``max_steps`` nor ``max_time`` is a ``ConfigError``."""
+    epochs, steps = trainer.get("max_epochs"), trainer.get("max_steps")
+    bounded = (steps is not None and steps >= 0) or trainer.get("max_time")
+    if epochs is not None and epochs < 1 and not bounded:
+        raise ConfigError(
+            f"trainer.max_epochs = {epochs} with no trainer.max_steps or trainer.max_time "
+            f"trains {'forever' if epochs < 0 else 'nothing'}: set trainer.max_epochs >= 1 (or "
+            "a trainer.max_steps or trainer.max_time budget)"
+        )
 
 
 def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> None:
