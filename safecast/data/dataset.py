@@ -214,6 +214,13 @@ class TrajectoryDataset(Dataset):
             return np.zeros(0, np.int64)
         return self._agents(self.offset[self.recording] + self.local)
 
+    def frames(self) -> np.ndarray:
+        """The frame of every sample's last observed step (``meta[:, 2]``), without building
+        the samples."""
+        if self.merged is None:
+            return np.zeros(0, np.int64)
+        return self.merged.frame[self.offset[self.recording] + self.local].astype(np.int64)
+
     def _agents(self, samples: np.ndarray) -> np.ndarray:
         """Agents of the merged set's ``samples``."""
         ptr = self._merged().nbr_ptr

@@ -3,6 +3,9 @@ CLI adds :class:`InterruptReport` to every ``fit``)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from pathlib import Path
+
 import lightning as L
 from lightning.pytorch.callbacks import (
     Callback,
@@ -40,28 +43,37 @@ class RSSEstimation(Callback):
         rank_zero_info(f"RSS parameters of the network: {pl_module.rss.to_dict()}")
 
 
+def newest_last(folders: Iterable[Path]) -> Path | None:
+    """The newest ``last*.ckpt`` in ``folders`` (what ``--ckpt_path last`` names), or None."""
+    found = [p for folder in folders for p in folder.glob("last*.ckpt")]
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
+
+
 class InterruptReport(Callback):
-    """Says what a SIGTERM (a scheduler's pre-emption, ``kill``) cost a ``fit``: Lightning stops
-    after the current batch without saving it, so the epoch in progress is lost and the last
-    finished epoch's ``last.ckpt`` is where ``--ckpt_path last`` resumes."""
+    """Says what a SIGTERM (a scheduler's pre-emption, ``kill``) or Ctrl-C cost a ``fit``:
+    Lightning stops after the current batch without saving it, so the epoch in progress is lost
+    and the last finished epoch's ``last.ckpt`` is where ``--ckpt_path last`` resumes."""
 
     def on_exception(
         self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException
     ) -> None:
-        if not isinstance(exception, SIGTERMException) or trainer.state.fn != TrainerFn.FITTING:
+        signals = {SIGTERMException: "SIGTERM", KeyboardInterrupt: "Ctrl-C (SIGINT)"}
+        name = next((n for kind, n in signals.items() if isinstance(exception, kind)), None)
+        if name is None or trainer.state.fn != TrainerFn.FITTING:
             return
-        saved = [
-            cb.last_model_path or cb.best_model_path
+        folders = [
+            Path(cb.dirpath)
             for cb in trainer.checkpoint_callbacks
-            if isinstance(cb, ModelCheckpoint) and (cb.last_model_path or cb.best_model_path)
+            if isinstance(cb, ModelCheckpoint) and cb.dirpath
         ]
+        last = newest_last(folders)
         where = (
-            f"{saved[0]} holds the last finished epoch; resume with --ckpt_path last"
-            if saved
-            else "no checkpoint was written yet: the run starts over"
+            f"{last} holds the last finished epoch; resume with --ckpt_path last"
+            if last
+            else "no last.ckpt was written yet: --ckpt_path last starts over"
         )
         rank_zero_warn(
-            f"SIGTERM at epoch {trainer.current_epoch}, step {trainer.global_step}: that epoch's "
+            f"{name} at epoch {trainer.current_epoch}, step {trainer.global_step}: that epoch's "
             f"progress is lost; {where}"
         )
 

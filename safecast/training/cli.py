@@ -26,7 +26,7 @@ from typing import Any, Literal
 import yaml
 from jsonargparse import Namespace, lazy_instance, set_parsing_settings
 from jsonargparse.typing import NonNegativeInt, PositiveInt, register_type
-from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.callbacks import BasePredictionWriter, Callback, ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 
@@ -34,7 +34,7 @@ from safecast import data
 from safecast.core.errors import ConfigError
 from safecast.core.io import check_checkpoint
 from safecast.data import SUMODataModule, TrajectoryDataModule
-from safecast.training.callbacks import InterruptReport
+from safecast.training.callbacks import InterruptReport, newest_last
 from safecast.training.fingerprint import (
     BUDGET,
     RunFingerprint,
@@ -140,12 +140,6 @@ MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
 """The matrix commands' own options (``ablation``, ``compare``, ``cv``): type, default, help."""
 
 
-def newest_last(folders: Iterable[Path]) -> Path | None:
-    """The newest ``last*.ckpt`` in ``folders`` (what ``--ckpt_path last`` names), or None."""
-    found = [p for folder in folders for p in folder.glob("last*.ckpt")]
-    return max(found, key=lambda p: p.stat().st_mtime) if found else None
-
-
 class SafeCastCLI(LightningCLI):
     """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`;
     ``labels`` relabels the configured loggers (a matrix cell's folder and wandb group)."""
@@ -246,6 +240,8 @@ class SafeCastCLI(LightningCLI):
             check_time_base(self.datamodule, self.model)
             if self.subcommand in (None, "fit"):  # fit, run and a matrix's cells train
                 check_budget(self._section().trainer)
+        if self.subcommand == "predict":
+            check_writer(self.trainer.callbacks)
         if self.subcommand == "fit":
             ckpt_path = self.prepare_fit(self.config.fit.get("ckpt_path"))
             self.config.fit.ckpt_path = self.config_init.fit.ckpt_path = ckpt_path
@@ -417,6 +413,17 @@ def _yaml_node(path: Path) -> yaml.Node | None:
 def _place(mark: yaml.Mark | None, lead: str) -> str:
     """`` line L, column C`` of a YAML mark (1-based) after ``lead``; empty without one."""
     return f"{lead} line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+
+
+def check_writer(callbacks: Iterable[Callback]) -> None:
+    """``predict`` writes its forecasts through a prediction writer callback: without one it
+    would compute them and write nothing, so that is a ``ConfigError`` saying how to add it."""
+    if not any(isinstance(cb, BasePredictionWriter) for cb in callbacks):
+        raise ConfigError(
+            "`safecast predict` writes nothing without a writer: add "
+            "--trainer.callbacks+=safecast.training.prediction.PredictionWriter "
+            "--trainer.callbacks.output_dir=<folder>"
+        )
 
 
 def check_budget(trainer: Namespace) -> None:

@@ -41,6 +41,7 @@ from lightning.pytorch.callbacks import BasePredictionWriter
 
 from safecast.core.errors import ConfigError
 from safecast.core.io import check_output_folder
+from safecast.data.dataset import TrajectoryDataset
 from safecast.evaluation.apolloscape import write_considered, write_result
 
 
@@ -93,7 +94,13 @@ class PredictionWriter(BasePredictionWriter):
         self.overwrite = overwrite
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
-        if stage != "predict" or trainer.global_rank != 0:
+        if stage != "predict":
+            return
+        if self.apolloscape:
+            datamodule = trainer.datamodule
+            span = datamodule.window.step * datamodule.window.fut_len
+            check_blocks(datamodule.datasets["test"], datamodule.recording_names(), span)
+        if trainer.global_rank != 0:
             return
         folder = check_output_folder(self.output_dir, "PredictionWriter output_dir")
         held = sorted(p.name for p in folder.iterdir())
@@ -180,24 +187,31 @@ class PredictionWriter(BasePredictionWriter):
                 write_result(folder / f"{name}_result.txt", forecast)
                 truth = _points(joined, fut_dataset, rows, step)
                 write_result(folder / f"{name}_gt.txt", truth[np.isfinite(truth[:, 3])])
-                blocks = _blocks(joined["meta"][rows], step * point.shape[1], name)
-                write_considered(folder / f"{name}_considered.txt", blocks)
+                write_considered(folder / f"{name}_considered.txt", _blocks(joined["meta"][rows]))
 
 
-def _blocks(meta: np.ndarray, span: int, name: str) -> list[list[int]]:
+def check_blocks(dataset: TrajectoryDataset, names: list[str], span: int) -> None:
+    """The challenge's blocks must hold the forecasts of ``dataset`` (the predicted split):
+    futures (``span`` raw frames) of two last-observed frames of a recording less than ``span``
+    frames apart would overlap, which no block layout can hold; a ``ConfigError`` then, before
+    the predict pass writes anything."""
+    frames = dataset.frames()
+    for k, name in enumerate(names or ["predictions"]):
+        found = np.unique(frames[dataset.recording == k])
+        close = np.nonzero(np.diff(found) < span)[0]
+        if close.size:
+            a, b = found[close[0]], found[close[0] + 1]
+            raise ConfigError(
+                f"{name}: forecasts from frames {a} and {b} overlap, so the challenge's blocks "
+                f"of 6 frames cannot hold them; set --data.init_args.stride to {span} "
+                "(window.fut_len × window.step raw frames)"
+            )
+
+
+def _blocks(meta: np.ndarray) -> list[list[int]]:
     """Per challenge block (one last-observed frame, in frame order), the targets forecast in
-    it: the considered objects of that block. Futures of two last-observed frames less than
-    ``span`` frames apart would overlap, which no block layout can hold."""
-    frames = np.unique(meta[:, 2])
-    close = np.nonzero(np.diff(frames) < span)[0]
-    if close.size:
-        a, b = frames[close[0]], frames[close[0] + 1]
-        raise ConfigError(
-            f"{name}: forecasts from frames {a} and {b} overlap, so the challenge's blocks of "
-            f"6 frames cannot hold them; set --data.init_args.stride to {span} (window.fut_len "
-            "× window.step raw frames)"
-        )
-    return [sorted(meta[meta[:, 2] == frame, 1].tolist()) for frame in frames]
+    it: the considered objects of that block (:func:`check_blocks` holds them apart)."""
+    return [sorted(meta[meta[:, 2] == frame, 1].tolist()) for frame in np.unique(meta[:, 2])]
 
 
 def _points(
