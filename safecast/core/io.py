@@ -109,8 +109,17 @@ REMOVED_MODEL_OPTIONS = ("type_heads",)
 
 def cache_root() -> Path:
     """Where every cache lives: ``$SAFECAST_CACHE``, else ``$XDG_CACHE_HOME/safecast``
-    (``~/.cache/safecast``); preprocessed samples and simulations have sub-folders in it."""
-    root = os.environ.get("SAFECAST_CACHE")
-    if root:
-        return Path(root)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "safecast"
+    (``~/.cache/safecast``); preprocessed samples and simulations have sub-folders in it. A root
+    that is, or lies under, a regular file is a :class:`ConfigError` naming the variable."""
+    if os.environ.get("SAFECAST_CACHE"):
+        variable, root = "SAFECAST_CACHE", Path(os.environ["SAFECAST_CACHE"])
+    else:
+        home = os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")
+        variable, root = "XDG_CACHE_HOME", Path(home) / "safecast"
+    for folder in (root, *root.parents):
+        if folder.exists() and not folder.is_dir():
+            raise ConfigError(
+                f"the cache folder {root} ({variable}): {folder} is a file, not a folder; point "
+                "SAFECAST_CACHE at a folder"
+            )
+    return root

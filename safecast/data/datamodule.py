@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import errno
 import fnmatch
 import glob
 import os
+import stat
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -19,7 +21,7 @@ from torch.utils.data import DataLoader
 from safecast.core.errors import ConfigError, require
 from safecast.data import cache
 from safecast.data.dataset import TrajectoryDataset, merge_sets, passthrough, share_rows
-from safecast.data.errors import log
+from safecast.data.errors import DataFormatError, log
 from safecast.data.folds import fold_split
 from safecast.data.groups import group_folds, group_of, group_splits, read_groups
 from safecast.data.samples import SampleSet, WindowConfig, target_split
@@ -35,22 +37,71 @@ STAGE_SPLITS = {
 """Splits a Lightning stage cannot run without (``predict`` writes the test split)."""
 
 
-def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
-    """Files from explicit paths, directories (all ``*.txt``/``*.csv``/``*.mat``) and globs."""
-    found: list[Path] = []
-    for entry in paths:
-        entry = Path(entry)
+RECORDING_SUFFIXES = (".txt", ".csv", ".mat")
+"""The suffixes a folder's recordings are found by (the DataModules' ``file_patterns`` then
+pick their format's files among them)."""
+
+
+@dataclass
+class FoundFiles:
+    """What :func:`find_files` found: the regular files, each once, in order; the entries of
+    folders and globs it skipped as no regular file (what each is); the number of paths that
+    reached a file already found."""
+
+    files: list[Path] = field(default_factory=list)
+    skipped: dict[Path, str] = field(default_factory=dict)
+    duplicates: int = 0
+
+
+def not_a_file(path: Path) -> str | None:
+    """What ``path`` is when it is no regular file (nor a link to one), else None."""
+    try:
+        mode = path.stat().st_mode
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            return "a symlink loop"
+        return "a broken symlink" if path.is_symlink() else f"unreadable ({error.strerror})"
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    return "a FIFO" if stat.S_ISFIFO(mode) else "a socket or device"
+
+
+def find_files(paths: Sequence[str | Path]) -> FoundFiles:
+    """Files from explicit paths, directories (their ``*.txt``/``*.csv``/``*.mat``) and globs.
+    A file reached twice (the same resolved path: ``[d, d/]``, a link) is listed once; the
+    entries of folders and globs that are no regular file (a folder named ``x.txt``, a FIFO, a
+    broken link, a symlink loop) are skipped; an explicit path that is none is an error."""
+    found = FoundFiles()
+    seen: set[Path] = set()
+    for entry in map(Path, paths):
         if entry.is_dir():
-            found += sorted(p for p in entry.iterdir() if p.suffix in {".txt", ".csv", ".mat"})
+            listed = sorted(p for p in entry.iterdir() if p.suffix in RECORDING_SUFFIXES)
         elif any(ch in str(entry) for ch in "*?["):
-            found += sorted(Path(p) for p in glob.glob(str(entry)))
-        elif entry.exists():
-            found.append(entry)
-        else:
+            listed = sorted(Path(p) for p in glob.glob(str(entry)))
+        elif not entry.exists() and not entry.is_symlink():
             raise FileNotFoundError(f"{entry}: no such file or directory")
-    if not found:
+        elif kind := not_a_file(entry):
+            raise DataFormatError(entry, f"{kind}, not a recording file")
+        else:
+            listed = [entry]
+        for path in listed:
+            if kind := not_a_file(path):
+                found.skipped[path] = kind
+            elif path.resolve() in seen:
+                found.duplicates += 1
+            else:
+                seen.add(path.resolve())
+                found.files.append(path)
+    if not found.files:
         raise FileNotFoundError(f"no trajectory files found in {list(map(str, paths))}")
     return found
+
+
+def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
+    """The files of ``paths``, each once (:func:`find_files`)."""
+    return find_files(paths).files
 
 
 class TrajectoryDataModule(L.LightningDataModule):
@@ -155,6 +206,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         """The source file of each of ``sets``."""
         self.digests: dict[Path, str] = {}
         """SHA-256 per resolved source file, as :meth:`file_digest` read it."""
+        self._scan_reported = False
 
     @property
     def model_rate_hz(self) -> float:
@@ -169,15 +221,38 @@ class TrajectoryDataModule(L.LightningDataModule):
         return self.window.fut_len
 
     def source_files(self) -> list[Path]:
-        """The recordings of ``paths``: the files whose names match ``file_patterns``."""
-        found = [
-            p for p in expand_paths(self.paths)
-            if any(fnmatch.fnmatch(p.name, pattern) for pattern in self.file_patterns)
-        ]  # fmt: skip
+        """The recordings of ``paths``: the files whose names match ``file_patterns``, each once;
+        the first call warns of the paths that reached a file twice and of the entries named
+        like a recording that are no regular file (skipped)."""
+        scan = find_files(self.paths)
+        found = [p for p in scan.files if self._is_recording(p)]
+        skipped = {p: kind for p, kind in scan.skipped.items() if self._is_recording(p)}
+        if not self._scan_reported:
+            self._scan_reported = True
+            self._report_scan(skipped, scan.duplicates)
         if not found:
             patterns = ", ".join(self.file_patterns)
             raise FileNotFoundError(f"no {self.file_kind} ({patterns}) in {self.paths}")
         return found
+
+    def _is_recording(self, path: Path) -> bool:
+        return any(fnmatch.fnmatch(path.name, pattern) for pattern in self.file_patterns)
+
+    @staticmethod
+    def _report_scan(skipped: dict[Path, str], duplicates: int) -> None:
+        """Warn of what :meth:`source_files` left out of ``paths``."""
+        if duplicates:
+            log.warning(
+                "data.paths: %d path(s) reach a recording already listed; each recording is "
+                "read once", duplicates,
+            )  # fmt: skip
+        if skipped:
+            named = "; ".join(f"{p} is {kind}" for p, kind in list(skipped.items())[:3])
+            more = f" and {len(skipped) - 3} more" if len(skipped) > 3 else ""
+            log.warning(
+                "data.paths: skipped %d entry(ies) that are no regular file: %s%s",
+                len(skipped), named, more,
+            )  # fmt: skip
 
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         raise NotImplementedError
