@@ -30,7 +30,7 @@ def read_groups(path: str | Path) -> dict[int, int]:
     if not path.is_file():
         raise ConfigError(f"data.groups {path}: no such group table (CSV: Vehicle_ID,group)")
     groups: dict[int, int] = {}
-    with path.open(newline="") as handle:
+    with path.open(newline="", encoding="utf-8-sig") as handle:  # a spreadsheet's BOM too
         reader = csv.DictReader(handle)
         missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
         if missing:

@@ -25,9 +25,11 @@ Scoring (:func:`evaluate`), the rules of the challenge's own evaluation script:
 Where the challenge's script would silently drop or misread input this module stops with an
 error naming the file and line instead: a frame whose rows are not consecutive, two predictions
 of one object in one frame, a result with more blocks than the ground truth or than the
-considered-objects file has lines, a result whose frames are not whole blocks. Ground-truth
-blocks (and considered lines) past the result's are not scored, as by the script, with a
-warning. A class with no scored point has score NaN (the challenge's script divides by zero).
+considered-objects file has lines, a considered-objects file whose line count is not the
+ground truth's block count, a result whose frames are not whole blocks, a ground truth without
+a point to score (no object of types 1-4, or none considered). Ground-truth blocks (and their
+considered lines) past the result's are not scored, as by the script, with a warning. A class
+with no scored point has score NaN (the challenge's script divides by zero).
 """
 
 from __future__ import annotations
@@ -160,8 +162,12 @@ def evaluate(
         raise DataFormatError(
             names[2], f"{len(considered)} lines, expected one per block of {names[1]}: {blocks}"
         )
+    if considered is not None and len(considered) != gt_blocks:
+        raise DataFormatError(
+            names[2], f"{len(considered)} lines, expected one per block of {names[0]}: {gt_blocks}"
+        )
     unscored = gt_blocks - blocks
-    if unscored or (considered is not None and len(considered) > blocks):
+    if unscored:
         log.warning(
             "%s has %d blocks: the last %d block(s) of %s%s are not scored (as by the "
             "challenge's script)", names[1], blocks, unscored, names[0],
@@ -180,11 +186,20 @@ def evaluate(
     types = ground_truth[:, 2].astype(np.int64)
     ids = ground_truth[:, 1].astype(np.int64)
     scored = np.isin(types, [c for codes in APOLLO_TYPE_GROUPS.values() for c in codes])
+    if not scored.any():
+        raise DataFormatError(
+            names[0], "no object of a scored type (1-4: vehicles, pedestrians, bicycles)"
+        )
     if considered is not None:
         pairs = [b * _KEY + i for b, block in enumerate(considered[:blocks]) for i in block]
         wanted = np.array(pairs, np.int64)
         scored &= np.isin((gt_pos // BLOCK) * _KEY + ids, wanted)
     scored &= gt_pos < blocks * BLOCK
+    if not scored.any():
+        raise DataFormatError(
+            names[2] if considered is not None else names[0],
+            f"no object of types 1-4 to score in the {blocks} block(s) of {names[1]}",
+        )
     gt, pos, ids, types = ground_truth[scored], gt_pos[scored], ids[scored], types[scored]
     keys = pos * _KEY + ids
     at = np.searchsorted(sorted_keys, keys).clip(max=sorted_keys.size - 1)

@@ -359,8 +359,16 @@ def run_matrix(
     every cell's fingerprint (:func:`check_cells`; ``rerun`` runs changed cells again). Returns
     the cells of ``methods × seeds`` (finished or not)."""
     fold_ids: list[int | None] = list(range(folds)) if folds else [None]
-    if fold_subset is not None and (not folds or not set(fold_subset) <= set(range(folds))):
-        raise ConfigError(f"--fold_subset {list(fold_subset)}: expected folds of 0…{folds}")
+    if fold_subset is not None and not folds:
+        raise ConfigError(
+            f"--fold_subset {','.join(map(str, fold_subset))} picks folds of a k-fold: it needs "
+            "--folds (e.g. --folds 5 --fold_subset 0,1)"
+        )
+    if fold_subset is not None and not set(fold_subset) <= set(range(folds)):
+        raise ConfigError(
+            f"--fold_subset {','.join(map(str, fold_subset))}: expected folds of 0…{folds - 1} "
+            f"(--folds {folds})"
+        )
     cells = [
         Cell(method, seed, fold, folds) for method in methods for seed in seeds for fold in fold_ids
     ]
