@@ -223,3 +223,24 @@ def _history_only_input_gives_a_result_for_every_considered_object(
     considered = [set(scored[scored[:, 0] == t, 1].astype(int).tolist()) for t in starts]
     scores = evaluate(truth, result, considered)
     assert scores["missing_points"] == 0 and 0 < scores["wsade"] < 10
+
+
+def test_a_considered_file_of_another_block_count_is_refused(tmp_path: Path, capsys) -> None:
+    gt_path, result_path, considered_path = _fixture(tmp_path)
+    considered_path.write_text("1 2 4 6\n1 3 5\n" * 2)  # 4 lines for 2 blocks
+    with pytest.raises(SystemExit) as stop:
+        main(["evaluate-apolloscape", "--gt", str(gt_path), "--result", str(result_path),
+              "--objects", str(considered_path)])  # fmt: skip
+    assert stop.value.code == 2
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"error: {considered_path}: 4 lines, expected one per block of {gt_path}: 2" in text
+
+
+def test_a_ground_truth_without_a_scored_object_is_refused(tmp_path: Path) -> None:
+    gt_path, result_path, _ = _fixture(tmp_path)
+    gt, result = read_points(gt_path), read_points(result_path)
+    gt[:, 2] = 5  # "others" only
+    with pytest.raises(DataFormatError, match="no object of a scored type"):
+        evaluate(gt, result)
+    with pytest.raises(DataFormatError, match="no object of types 1-4 to score"):
+        evaluate(read_points(gt_path), result, [{4}, {4}])  # only the type-5 object considered

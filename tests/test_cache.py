@@ -8,6 +8,8 @@ import time
 import numpy as np
 import pytest
 
+from safecast.core.errors import ConfigError
+from safecast.core.io import cache_root
 from safecast.data import cache
 from safecast.data.ngsim import read_ngsim
 from safecast.data.samples import WindowConfig, build_samples
@@ -148,3 +150,13 @@ def test_entry_keeps_a_plausibility_summary(tmp_path):
     assert summary["speed_m_s"]["p50"] == pytest.approx(12.0, abs=0.01)
     assert summary["speed_m_s"]["max"] == pytest.approx(13.0, abs=0.01)
     assert summary["abs_accel_m_s2"]["max"] < 0.01 and summary["no_samples"] == {}
+
+
+def test_a_cache_root_under_a_regular_file_is_named(tmp_path, monkeypatch):
+    (tmp_path / "file").write_text("")
+    for root in (tmp_path / "file", tmp_path / "file" / "sub"):
+        monkeypatch.setenv("SAFECAST_CACHE", str(root))
+        with pytest.raises(ConfigError, match=f"SAFECAST_CACHE.*{tmp_path / 'file'} is a file"):
+            cache.entry_path(tmp_path / "rec.txt", "ngsim", {}, digest="0" * 64)
+    monkeypatch.setenv("SAFECAST_CACHE", str(tmp_path / "cache"))
+    assert cache_root() == tmp_path / "cache"

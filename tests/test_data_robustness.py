@@ -8,6 +8,8 @@ The cache findings (corrupt entries, source keys, stale parts, drops shown on a 
 
 from __future__ import annotations
 
+import os
+
 import h5py
 import numpy as np
 import pandas as pd
@@ -15,7 +17,7 @@ import pytest
 import scipy.io
 from rich.console import Console
 
-from safecast.data import NGSIMDataModule
+from safecast.data import ApolloScapeDataModule, NGSIMDataModule
 from safecast.data.apolloscape import apollo_window, build_apollo_samples, read_apolloscape
 from safecast.data.cslstm_mat import HLTP, read_samples, write_mat
 from safecast.data.dataset import make_sample
@@ -417,3 +419,60 @@ def test_mat_file_that_crashes_scipy_is_an_error_naming_it(tmp_path) -> None:
     path.write_bytes(bytes(data))
     with pytest.raises(DataFormatError, match=r"TrainSet\.mat"):
         read_samples(path, WindowConfig(), scale=1.0)
+
+
+# --- what a data folder holds -------------------------------------------------------------
+
+
+def _apollo_folder(folder):
+    """A data folder with two small ApolloScape recordings."""
+    folder.mkdir()
+    for k in (1, 2):
+        write_apollo(folder / f"rec{k}.txt", moving(1, 1, (5.0, 0.0)), moving(2, 3, (0.0, 1.0)))
+    return folder
+
+
+def test_a_recording_reached_twice_is_read_once_and_counted(tmp_path, caplog):
+    folder = _apollo_folder(tmp_path / "d")
+    once = ApolloScapeDataModule(paths=[str(folder)], cache_dir=str(tmp_path / "c"))
+    twice = ApolloScapeDataModule(
+        paths=[str(folder), f"{folder}/", str(folder / "rec1.txt")], cache_dir=str(tmp_path / "c")
+    )
+    with caplog.at_level("WARNING", logger="safecast.data"):
+        assert twice.source_files() == once.source_files() == sorted(folder.iterdir())
+        twice.setup()
+    assert "3 path(s) reach a recording already listed; each recording is read once" in caplog.text
+    once.setup()
+    assert len(twice.sets) == 2
+    assert {n: len(d) for n, d in twice.datasets.items()} == {
+        n: len(d) for n, d in once.datasets.items()
+    }
+
+
+def test_entries_of_a_data_folder_that_are_no_regular_file_are_skipped_and_counted(
+    tmp_path, caplog
+):
+    folder = _apollo_folder(tmp_path / "d")
+    os.mkfifo(folder / "fifo.txt")  # opening it would block data-stats forever
+    (folder / "x.txt").mkdir()
+    (folder / "loop.txt").symlink_to("loop.txt")
+    (folder / "broken.txt").symlink_to("nowhere.txt")
+    (folder / "sub").mkdir()  # not named like a recording: not counted
+    dm = ApolloScapeDataModule(paths=[str(folder)], cache_dir=str(tmp_path / "c"))
+    with caplog.at_level("WARNING", logger="safecast.data"):
+        assert dm.source_files() == [folder / "rec1.txt", folder / "rec2.txt"]
+        dm.source_files()
+    assert caplog.text.count("skipped 4 entry(ies) that are no regular file") == 1
+    for kind in ("broken.txt is a broken symlink", "fifo.txt is a FIFO", "loop.txt is a symlink"):
+        assert kind in caplog.text
+    dm.setup()
+    assert len(dm.sets) == 2
+
+
+def test_an_explicit_path_that_is_no_regular_file_is_named(tmp_path):
+    os.mkfifo(tmp_path / "fifo.txt")
+    (tmp_path / "loop.txt").symlink_to("loop.txt")
+    for name, kind in (("fifo.txt", "a FIFO"), ("loop.txt", "a symlink loop")):
+        dm = ApolloScapeDataModule(paths=[str(tmp_path / name)])
+        with pytest.raises(DataFormatError, match=f"{name}: {kind}, not a recording file"):
+            dm.source_files()

@@ -87,3 +87,9 @@ def test_shared_us101_split_and_folds_by_group(tmp_path: Path) -> None:
         tested += sorted(test)
     assert len(tested) == len(set(tested))  # no group tested twice
     assert set(tested) == train | val | test  # every group with windows tested once
+
+
+def test_a_group_table_with_a_byte_order_mark_is_read(tmp_path: Path) -> None:
+    path = tmp_path / "groups.csv"
+    path.write_text("Vehicle_ID,group\n1,0\n2,1\n", encoding="utf-8-sig")  # a spreadsheet's
+    assert read_groups(path) == {1: 0, 2: 1}
