@@ -5,15 +5,22 @@ each as one clear line, with the traceback behind --debug."""
 from __future__ import annotations
 
 import csv
+import importlib
+import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import torch
 import yaml
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.trainer.states import TrainerFn
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from safecast.cli import main
 from safecast.core.errors import ConfigError
 from safecast.training import losses
+from safecast.training.callbacks import InterruptReport
 from safecast.training.cli import lightning_cli
 from safecast.training.module import SafeCastModule
 from tests.tiny_config import write_tiny_config
@@ -312,3 +319,163 @@ def test_another_split_of_the_fitted_recordings_is_refused(trained: Path, capsys
     fitted = torch.load(trained.parent / "out" / "checkpoints" / "last.ckpt", weights_only=False)
     files = fitted["callbacks"]["RunFingerprint"]["files"]
     assert files and all(len(digest) == 64 for digest in files.values())
+
+
+def _said(argv: list[str], capsys: pytest.CaptureFixture[str]) -> list[str]:
+    """The non-empty output lines of a command that stops with status 2."""
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    captured = capsys.readouterr()
+    return [line.strip() for line in (captured.out + captured.err).splitlines() if line.strip()]
+
+
+APOLLO_YAML = ["--config", "experiments/apolloscape.yaml"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        ([*APOLLO_YAML, "--model.model.t_f", "3"],
+         "horizons_s: 3 s needs 6 future steps at model.rate_hz = 2 Hz, but model.model.t_f = 3"),
+        ([*APOLLO_YAML, "--model.model.t_f", "0"], "model.model.t_f = 0: expected an integer >= 1"),
+        ([*APOLLO_YAML, "--model.rate_hz", "5"],
+         "3 s needs 15 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 6"),
+        ([*APOLLO_YAML, "--model.evaluation.horizons_s", "[1.25]"],
+         "1.25 s falls on no future point at model.rate_hz = 2 Hz; give multiples of 0.5 s"),
+        (["--config", "experiments/ngsim.yaml", "--model.model.t_f", "6"],
+         "5 s needs 25 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 6"),
+    ],
+)  # fmt: skip
+def test_horizons_off_the_models_future_are_named_at_start_up(
+    argv: list[str], message: str, tmp_path: Path, capsys
+) -> None:
+    lines = _said(["fit", *argv, "--trainer.default_root_dir", str(tmp_path)], capsys)
+    assert lines[-1].startswith("error: ") and message in lines[-1]
+    assert "Traceback" not in " ".join(lines)
+
+
+def test_test_horizons_past_the_checkpoints_future_are_named(trained: Path, capsys) -> None:
+    argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
+    lines = _said([*argv, "--model.evaluation.horizons_s", "[1.0, 10.0]"], capsys)
+    assert (
+        "10 s needs 50 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 25"
+        in (lines[-1])
+    )
+
+
+@pytest.mark.parametrize(
+    ("budget", "trains"),
+    [(["--trainer.max_epochs", "-1"], "forever"), (["--trainer.max_epochs", "0"], "nothing")],
+)
+def test_a_fit_without_a_finite_budget_is_refused(trained: Path, budget, trains) -> None:
+    argv = ["--config", str(trained), *budget]
+    with pytest.raises(
+        ConfigError, match=f"no trainer.max_steps or trainer.max_time trains {trains}"
+    ):
+        lightning_cli(argv, run=False)  # run=False: the old code would train forever
+    cli = lightning_cli([*argv, "--trainer.max_steps", "2"], run=False)
+    assert cli.trainer.max_steps == 2
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["fit", "--config", "experiments/sumo.yaml", "--bogus", "1"],
+        ["fit", "--config", "experiments/sumo.yaml", "--model.lr", "abc"],
+        ["data-stats", "--data.init_args.batch_size", "x"],
+        ["simulate", "--bogus", "1"],
+        ["evaluate-apolloscape"],
+        ["ablation", "--config", "experiments/sumo.yaml", "--methods"],
+    ],
+    ids=lambda argv: " ".join(argv[:1] + argv[-2:]),
+)
+def test_a_parser_error_is_one_line_and_where_the_options_are(argv: list[str], capsys) -> None:
+    lines = _said(argv, capsys)
+    assert len(lines) == 2 and lines[0].startswith("error: "), lines
+    assert lines[1] == f"safecast {argv[0]} --help lists the options"
+
+
+def test_a_config_with_a_yaml_error_or_none_is_named(tmp_path: Path, capsys) -> None:
+    bad, empty, including = tmp_path / "bad.yaml", tmp_path / "empty.yaml", tmp_path / "inc.yaml"
+    bad.write_text("trainer:\n  max_epochs: [1\n")
+    empty.write_text("# nothing yet\n")
+    including.write_text("config: empty.yaml\n")
+    [line] = _said(["fit", "--config", str(bad)], capsys)
+    assert line == (
+        f"error: {bad}, line 3, column 1: not valid YAML: expected ',' or ']', but got "
+        "'<stream end>' (while parsing a flow sequence from line 2, column 15)"
+    )
+    for config in (empty, including):
+        [line] = _said(["fit", "--config", str(config)], capsys)
+        assert line == f"error: {empty} is empty: a config is a YAML mapping of options"
+
+
+def test_fold_subset_without_folds_says_it_needs_folds(tmp_path: Path, capsys) -> None:
+    argv = ["ablation", "--config", "experiments/sumo.yaml", "--fold_subset", "0"]
+    [line] = _said([*argv, "--trainer.default_root_dir", str(tmp_path)], capsys)
+    assert (
+        line == "error: --fold_subset 0 picks folds of a k-fold: it needs --folds (e.g. "
+        "--folds 5 --fold_subset 0,1)"
+    )
+
+
+def test_predict_without_a_writer_is_refused(trained: Path, capsys) -> None:
+    [line] = _said(["predict", "--config", str(trained), "--ckpt_path", "last"], capsys)[-1:]
+    assert "`safecast predict` writes nothing without a writer" in line
+    assert "--trainer.callbacks+=safecast.training.prediction.PredictionWriter" in line
+
+
+def test_the_challenge_writer_checks_its_blocks_before_writing(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "pred"
+    argv = ["predict", "--config", str(trained), "--ckpt_path", "last",
+            "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
+            f"--trainer.callbacks.output_dir={out}",
+            "--trainer.callbacks.apolloscape=true"]  # fmt: skip
+    line = _said(argv, capsys)[-1]
+    assert "cannot hold them; set --data.init_args.stride to 50" in line
+    assert not out.exists() or not any(out.iterdir())  # the retry is not refused as non-empty
+
+
+def _fitting_trainer(folder: Path) -> SimpleNamespace:
+    """What ``InterruptReport`` reads of a trainer fitting in epoch 1 with a best and a last
+    checkpoint in ``folder``."""
+    (folder / "best-epoch=00.ckpt").write_text("")
+    (folder / "last.ckpt").write_text("")
+    best = ModelCheckpoint(dirpath=folder, filename="best-{epoch:02d}", monitor="val/rmse_avg")
+    best.best_model_path = str(folder / "best-epoch=00.ckpt")
+    last = ModelCheckpoint(dirpath=folder, filename="last")
+    last.best_model_path = str(folder / "last.ckpt")
+    return SimpleNamespace(
+        checkpoint_callbacks=[best, last], state=SimpleNamespace(fn=TrainerFn.FITTING),
+        current_epoch=1, global_step=6,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("stop", "name"), [(SIGTERMException(), "SIGTERM"), (KeyboardInterrupt(), "Ctrl-C (SIGINT)")]
+)
+def test_the_interrupt_report_names_last_ckpt(tmp_path: Path, stop, name) -> None:
+    trainer = _fitting_trainer(tmp_path)
+    with pytest.warns(UserWarning) as said:
+        InterruptReport().on_exception(trainer, None, stop)
+    assert str(said[0].message) == (
+        f"{name} at epoch 1, step 6: that epoch's progress is lost; {tmp_path / 'last.ckpt'} "
+        "holds the last finished epoch; resume with --ckpt_path last"
+    )
+
+
+def test_ctrl_c_during_fit_exits_130(monkeypatch, capsys) -> None:
+    def lightning_fit(argv: list[str]) -> None:
+        try:  # what Lightning's trainer does with a KeyboardInterrupt
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            sys.exit(1)
+
+    monkeypatch.setattr(importlib.import_module("safecast.cli.main"), "dispatch", lightning_fit)
+    with pytest.raises(SystemExit) as stop:
+        main(["fit"])
+    assert stop.value.code == 130
+    assert "stopped by Ctrl-C (SIGINT)" in capsys.readouterr().out
