@@ -166,8 +166,24 @@ def test_sigterm_exits_143_saying_what_was_lost(tmp_path: Path, sumo_cache: Path
     assert stopped.returncode == 143, stopped.stderr[-3000:]
     said = " ".join((stopped.stdout + stopped.stderr).split())
     assert "SIGTERM at epoch 1" in said and "progress is lost" in said
+    assert "last.ckpt holds the last finished epoch" in said
     assert "resume with --ckpt_path last" in said and "stopped by SIGTERM" in said
     assert _last(config)["epoch"] == 0
     resumed = _fit(config, "--ckpt_path", "last")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert _last(config)["epoch"] == 1
+
+
+def test_ctrl_c_exits_130_naming_where_the_fit_resumes(tmp_path: Path, sumo_cache: Path) -> None:
+    """Ctrl-C mid-epoch: status 130 (not the 1 of a failed command, which Lightning exits
+    with), and the line saying which checkpoint ``--ckpt_path last`` resumes."""
+    config = write_tiny_config(tmp_path, sumo_cache, max_epochs=2)
+    mid_epoch = BATCHES_PER_EPOCH + BATCHES_PER_EPOCH // 2
+    stopped = _fit(config, "--trainer.callbacks+=tests.callbacks.SignalAtStep",
+                   f"--trainer.callbacks.step={mid_epoch}",
+                   f"--trainer.callbacks.signal={int(signal.SIGINT)}")  # fmt: skip
+    assert stopped.returncode == 130, stopped.stderr[-3000:]
+    said = " ".join((stopped.stdout + stopped.stderr).split())
+    assert "Ctrl-C (SIGINT) at epoch 1" in said and "stopped by Ctrl-C (SIGINT)" in said
+    assert "last.ckpt holds the last finished epoch; resume with --ckpt_path last" in said
+    assert _last(config)["epoch"] == 0
