@@ -176,11 +176,11 @@ def test_tools_read_the_config_as_fit_does(form: str, tmp_path: Path, capsys) ->
 @pytest.mark.parametrize(
     ("content", "message"),
     [
-        ("- a\n- b\n", "Unexpected config"),
+        ("- a\n- b\n", "self.yaml: expected a YAML mapping of options, not a sequence"),
         ("config: self.yaml\n", "loop detected"),
-        ("data: [unclosed\n", "Problems parsing config"),
+        ("data: [unclosed\n", "self.yaml, line 2, column 1: not valid YAML: expected ',' or ']'"),
         ("dta:\n  class_path: x\n", "'dta.class_path'"),
-        ("", "Unexpected config"),
+        ("", "self.yaml is empty: a config is a YAML mapping of options"),
     ],
     ids=["list", "loop", "malformed", "typo", "empty"],
 )

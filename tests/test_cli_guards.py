@@ -346,6 +346,7 @@ APOLLO_YAML = ["--config", "experiments/apolloscape.yaml"]
         (["--config", "experiments/ngsim.yaml", "--model.model.t_f", "6"],
          "5 s needs 25 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 6"),
     ],
+    ids=["apolloscape t_f 3", "t_f 0", "apolloscape 5 Hz", "apolloscape 1.25 s", "ngsim t_f 6"],
 )  # fmt: skip
 def test_horizons_off_the_models_future_are_named_at_start_up(
     argv: list[str], message: str, tmp_path: Path, capsys
