@@ -76,7 +76,7 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     assert np.allclose(back, saved["traj_dataset"], atol=1e-3)
 
     # The logged test RMSE equals a recomputation from the saved predictions.
-    from safecast.cli.main import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     cli = lightning_cli(["--config", str(config)], run=False)
     cli.datamodule.setup("test")
@@ -128,7 +128,7 @@ def test_results_files_lead_with_the_datasets_own_metrics(tmp_path: Path) -> Non
     ids="+".join,
 )  # fmt: skip
 def test_every_experiment_config_parses(configs: list[str]) -> None:
-    from safecast.cli.main import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     argv = [a for c in configs for a in ("--config", str(REPO / "experiments" / f"{c}.yaml"))]
     cli = lightning_cli(argv, run=False)

@@ -110,8 +110,12 @@ def test_user_errors_print_one_line_and_debug_shows_the_traceback(capsys) -> Non
 
 
 def test_unknown_scenario_names_the_choices(capsys) -> None:
+    from safecast.cli.commands import SCENARIOS
+    from safecast.sim import PRESETS
+
     text = _fails(["simulate", "--scenario", "rush_hour"], capsys)
-    assert "choose one of ['congested', 'free_flow']" in text
+    assert "Expected a typing.Literal['congested', 'free_flow']. Got value: rush_hour" in text
+    assert set(SCENARIOS) == set(PRESETS)  # the parser's names, which need no SUMO
 
 
 @pytest.mark.parametrize(
@@ -403,7 +407,7 @@ def test_a_matrix_folder_holds_one_kind_of_matrix(trained: Path, tmp_path: Path,
     text = _fails(["compare", "--config", str(trained), "--root", str(root)], capsys)
     assert f"--root {root} holds a ablation matrix" in text and "another --root" in text
     assert json.loads((root / "matrix.json").read_text()) == spec
-    assert recorded_kind({"methods": ["safecast"], "folds": 5}) == "cv"
+    assert recorded_kind({"methods": ["safecast"], "folds": 5}) == "kfold"
     assert recorded_kind({"kind": "compare", "methods": ["G"]}) == "compare"
 
 

@@ -17,7 +17,7 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 PRINT_CONFIG = {
     *("fit", "validate", "test", "predict", "run", "data-stats", "plot-sample", "figures"),
     "guf-gradient",
-    *("ablation", "compare", "cv"),
+    *("ablation", "compare", "kfold"),
 }
 """Commands whose parser is LightningCLI's: ``--print_config`` parses every option and stops."""
 
@@ -38,7 +38,7 @@ COMMANDS = sorted({(p.relative_to(REPO).as_posix(), c) for p in DOCS for c in sh
 
 def test_the_docs_show_commands() -> None:
     assert len(COMMANDS) >= 15
-    assert {c.split()[1] for _, c in COMMANDS} >= {"fit", "test", "run", "cv", "export"}
+    assert {c.split()[1] for _, c in COMMANDS} >= {"fit", "test", "run", "kfold", "export"}
 
 
 @pytest.mark.parametrize(("doc", "command"), COMMANDS, ids=[c for _, c in COMMANDS])

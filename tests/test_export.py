@@ -55,7 +55,7 @@ def test_onnx_equals_pytorch_on_real_batches(tmp_path: Path) -> None:
 def test_export_rejects_unknown_format(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["export", "--ckpt_path", str(tmp_path / "x.ckpt"), "--format", "tflite"])
-    assert "only 'onnx'" in capsys.readouterr().out
+    assert "Expected a typing.Literal['onnx']. Got value: tflite" in capsys.readouterr().out
 
 
 def _checkpoint(path: Path, module: SafeCastModule) -> Path:

@@ -56,10 +56,10 @@ def test_apolloscape_folds_test_every_file_once(tmp_path: Path) -> None:
 @needs_apollo
 def test_kfold_table_on_a_tiny_two_fold_run(tmp_path: Path) -> None:
     config = write_tiny_apollo_config(tmp_path, tmp_path / "cache")
-    root = tmp_path / "cv"
-    main(["cv", "--config", str(config), "--folds", "2", "--methods", "safecast",
+    root = tmp_path / "kfold"
+    main(["kfold", "--config", str(config), "--folds", "2", "--methods", "safecast",
           "--root", str(root)])  # fmt: skip
-    lines = (root / "cv.md").read_text().splitlines()
+    lines = (root / "kfold.md").read_text().splitlines()
     assert lines[0].startswith("| Model | WSADE | WSFDE | ADE vehicle | FDE vehicle |")
     labels = [line.split(" | ")[0] for line in lines[2:5]]
     assert labels == ["| SafeCast", "| CV (last two points)", "| CV (mean velocity)"]

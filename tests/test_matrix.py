@@ -291,9 +291,9 @@ def test_kfold_with_too_few_recordings_stops_before_training(
     tmp_path: Path, cache: Path, capsys
 ) -> None:
     config = write_tiny_config(tmp_path, cache)
-    root = tmp_path / "cv"
+    root = tmp_path / "kfold"
     with pytest.raises(SystemExit):
-        main(["cv", "--config", str(config), "--folds", "5", "--root", str(root)])
+        main(["kfold", "--config", str(config), "--folds", "5", "--root", str(root)])
     text = " ".join(capsys.readouterr().out.split())
     assert "data.folds = 5 needs at least 5 recordings; found 1" in text
     assert not root.exists()

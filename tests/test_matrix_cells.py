@@ -91,7 +91,7 @@ def test_matrix_options_are_checked_up_front(
 )
 def test_kfold_needs_two_folds(folds, message, tmp_path: Path, sumo_cache: Path, capsys) -> None:
     config = write_tiny_config(tmp_path, sumo_cache)
-    text = _fails(["cv", "--config", str(config), "--folds", folds], capsys)
+    text = _fails(["kfold", "--config", str(config), "--folds", folds], capsys)
     assert message in text
 
 

@@ -10,7 +10,8 @@ import torch
 from torch.distributions import MultivariateNormal
 
 from safecast.core.forecast import Forecast
-from safecast.models.safecast import ABLATIONS, SafeCast, SafeCastConfig, parameter_table
+from safecast.models.ablations import ABLATIONS
+from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.safety import RSSParams
 from safecast.training.losses import (
     bivariate_nll,

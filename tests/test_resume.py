@@ -75,7 +75,7 @@ def test_killed_and_resumed_fit_is_bit_identical(runs: dict[str, Path]) -> None:
 
 
 def test_test_metrics_of_resumed_run_equal_uninterrupted(runs: dict[str, Path]) -> None:
-    from safecast.cli.main import lightning_cli
+    from safecast.training.cli import lightning_cli
 
     scores = []
     for name in ("straight", "killed"):

@@ -282,7 +282,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
     def build_file(self, path: Path) -> tuple[list[SampleSet], dict[str, object]]:
         tracks, report = read_apolloscape(path)
         sset = build_apollo_samples(tracks, self.window, self.labels, self.targets)
-        log.info("%s: %d rows kept, %d samples", path, report.kept_rows, len(sset))
+        log.debug("%s: %d rows kept, %d samples", path, report.kept_rows, len(sset))
         return [sset], {"drops": report.to_dict()}
 
     def split_labels(self, sset: SampleSet, extra: dict[str, object]) -> np.ndarray:

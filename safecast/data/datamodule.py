@@ -387,7 +387,9 @@ class TrajectoryDataModule(L.LightningDataModule):
             indices = [np.nonzero(s == code)[0] for s in self.split]
             indices = self._limit(indices, self.max_samples.get(name), code)
             self.datasets[name] = TrajectoryDataset(self.sets, indices, merged)
-            log.info("%s: %d samples", name, len(self.datasets[name]))
+        counts = ", ".join(f"{name} {len(self.datasets[name]):,}" for name in SPLITS)
+        recordings = len(dict.fromkeys(self.set_sources))
+        log.info("%s: %d recording(s), samples %s", type(self).__name__, recordings, counts)
 
     def recording_names(self) -> list[str]:
         """A unique name per sample set: its source file's path relative to the folder common

@@ -4,19 +4,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from pathlib import Path
+
+from safecast.core.errors import DataFormatError
+
+__all__ = ["DataFormatError", "DropReport", "log"]
 
 log = logging.getLogger("safecast.data")
-
-
-class DataFormatError(ValueError):
-    """A source file does not have the published layout; the message names file, line/field."""
-
-    def __init__(self, path: Path | str, what: str, line: int | None = None) -> None:
-        where = f"{path}" if line is None else f"{path}, line {line}"
-        super().__init__(f"{where}: {what}")
-        self.path = Path(path)
-        self.line = line
 
 
 @dataclass

@@ -267,5 +267,5 @@ class HighDDataModule(TrajectoryDataModule):
         tracks, report, rate = read_highd(path)
         window = highd_window(rate, meta_paths(path)[1]) if self.derive_window else self.window
         sets = [build_samples(t, window) for t in tracks]
-        log.info("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
+        log.debug("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
         return sets, {"drops": report.to_dict(), "frame_rate": rate}

@@ -216,5 +216,5 @@ class NGSIMDataModule(TrajectoryDataModule):
             return cslstm_mat.read_samples(path, self.window)
         tracks, report = read_ngsim(path, self.locations)
         sets = [build_samples(t, self.window) for t in tracks]
-        log.info("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
+        log.debug("%s: %d rows kept, %d samples", path, report.kept_rows, sum(map(len, sets)))
         return sets, {"drops": report.to_dict()}

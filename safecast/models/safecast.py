@@ -41,6 +41,7 @@ from safecast.core.blocking import in_batch_blocks, samples_per_block
 from safecast.core.contract import NUM_AGENT_TYPES, AgentType
 from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast
+from safecast.models.ablations import ABLATIONS
 from safecast.models.baselines import constant_velocity, mean_velocity
 from safecast.nn.decoder import N_LON, ManeuverDecoder
 from safecast.nn.fusion import FeatureFusion, SpatialMerge
@@ -60,15 +61,6 @@ TYPE_DIM = NUM_AGENT_TYPES - 1
 """One-hot over the real agent types (``AgentType.PAD`` has no column)."""
 NODE_DIM = KINEMATIC_DIM + TYPE_DIM
 RSS_DIM = 2
-ABLATIONS = {
-    "A": "use_intention",
-    "B": "use_safety_spatial",
-    "C": "use_safety_temporal",
-    "D": "multimodal",
-    "E": "fusion_attention",
-    "F": "guf_noise",
-    "G": None,
-}
 
 
 @dataclass

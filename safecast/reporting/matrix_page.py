@@ -1,11 +1,11 @@
-"""What every matrix (``ablation``, ``compare``, ``cv``) writes beside its markdown summary: the
+"""What every matrix (``ablation``, ``compare``, ``kfold``) writes beside its markdown summary: the
 tidy table of its finished cells (``<kind>.csv``: one row per cell, row and metric), a figure
 (``<kind>.png``) and its HTML page (``<kind>.html``: the summary's tables as HTML tables, the
 figure, links to the cells that wrote a report).
 
 The figure of an ablation is each method's paired change against the reference on the primary
 metric (WSADE, else RMSE AVG) with its 95 % t interval, the paper's change (its NGSIM table,
-mean over 1, 3 and 5 s) beside it; that of ``compare`` and ``cv`` is the primary metric per
+mean over 1, 3 and 5 s) beside it; that of ``compare`` and ``kfold`` is the primary metric per
 model, each fold's (or seed's) value and their mean ± std, the constant-velocity reference
 beside.
 """

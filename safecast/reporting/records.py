@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from safecast.core.errors import ConfigError
-from safecast.models.safecast import ABLATIONS
+from safecast.models.ablations import ABLATIONS
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ METHODS: dict[str, Method] = {
     ),
 }
 """Every method a matrix can run, by key (the ablation letters come from
-``models.safecast.ABLATIONS``;
+``models.ablations.ABLATIONS``;
 ``<letter>_no_anchor`` is the same method decoding displacements from the last position instead
 of from the constant-velocity forecast, to measure how much the anchor shrinks each ablation)."""
 

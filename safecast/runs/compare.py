@@ -16,6 +16,7 @@ from safecast.core.io import check_checkpoint
 from safecast.evaluation.protocol import Evaluation
 from safecast.models.baselines import ConstantVelocity
 from safecast.reporting.records import Cell, selected_checkpoint
+from safecast.runs.matrix_options import MATRIX_OPTIONS
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule
 
@@ -29,7 +30,7 @@ def test_batches(argv: Sequence[str], count: int = LATENCY_BATCHES + 1) -> list[
     from safecast.training.cli import lightning_cli
 
     cli = lightning_cli(
-        [*argv, f"--data.init_args.batch_size={LATENCY_BATCH}"], run=False, matrix=True
+        [*argv, f"--data.init_args.batch_size={LATENCY_BATCH}"], run=False, extra=MATRIX_OPTIONS
     )
     datamodule = cli.datamodule
     datamodule.setup("test")

@@ -1,5 +1,5 @@
 """Experiment orchestration behind the CLI: the main job (``safecast run``: fit, test the best
-checkpoint, results, report) and the matrices (``ablation``, ``compare``, ``cv``)."""
+checkpoint, results, report) and the matrices (``ablation``, ``compare``, ``kfold``)."""
 
 from __future__ import annotations
 
@@ -11,18 +11,17 @@ from pathlib import Path
 from typing import Any
 
 from lightning.pytorch.cli import LightningCLI
-from rich.console import Console
 
+from safecast.core.console import console
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.reporting import render
 from safecast.reporting.headline import headline, headline_title
 from safecast.reporting.tables import write_results
-from safecast.training.cli import MATRIX_OPTIONS, SafeCastCLI, lightning_cli, parsed_config
+from safecast.runs.matrix_options import MATRIX_OPTIONS
+from safecast.training.cli import SafeCastCLI, lightning_cli, parsed_config
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule, test_results
-
-console = Console()
 
 
 def load_module(path: str) -> SafeCastModule:
@@ -138,27 +137,18 @@ def run_experiment(argv: list[str]) -> None:
 
 
 def run_matrix_command(argv: list[str], kind: str) -> None:
-    """``safecast ablation|compare|cv``: the matrix of ``kind`` over ``argv``, its report."""
+    """``safecast ablation|compare|kfold``: the matrix of ``kind`` over ``argv``, its report."""
     from safecast.reporting import matrix as matrix_report
     from safecast.reporting import records
     from safecast.runs import matrix
 
-    if "-h" in argv or "--help" in argv:
-        console.print(f"usage: safecast {kind} --config <dataset>.yaml [matrix options] "
-                      "[LightningCLI options]")  # fmt: skip
-        for key, (_, _, text) in MATRIX_OPTIONS.items():
-            console.print(f"  --{key:16} {text}", highlight=False)
-        console.print("methods:", highlight=False)
-        for key, method in records.METHODS.items():
-            console.print(f"  {key:18} {method.label}", highlight=False)
-        return
-    config = parsed_config(argv, matrix=True, prog=f"safecast {kind}")
+    config = parsed_config(argv, MATRIX_OPTIONS, prog=f"safecast {kind}")
     defaults = matrix.KINDS[kind]
     methods = records.check_methods(config.methods or defaults.methods)
     seeds = list(config.seeds or defaults.seeds)
-    folds = config.folds if config.folds is not None or kind != "cv" else 5
+    folds = config.folds if config.folds is not None or kind != "kfold" else 5
     if folds is not None and (kind == "compare" or folds < 2):
-        raise ConfigError(f"--folds {folds}: expected an integer >= 2, for cv or ablation")
+        raise ConfigError(f"--folds {folds}: expected an integer >= 2, for kfold or ablation")
     root = Path(config.root or Path(config.trainer.default_root_dir or ".") / kind)
     if root.exists() and not root.is_dir():
         raise ConfigError(f"--root {root} is a file; expected a matrix folder")
@@ -188,7 +178,7 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         drawn = path.with_suffix(".png")
     elif folds is not None:
         path = root / f"{kind}.md"
-        verdicts = matrix_report.kfold_verdicts(root, cells, reference) if kind != "cv" else ""
+        verdicts = matrix_report.kfold_verdicts(root, cells, reference) if kind != "kfold" else ""
         path.write_text(matrix_report.kfold_markdown(root, cells) + verdicts)
     else:
         from safecast.reporting.compare import TIMINGS, compare_markdown

@@ -39,11 +39,12 @@ from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
-from safecast.models.safecast import ABLATIONS
+from safecast.models.ablations import ABLATIONS
 from safecast.reporting.figures import run_csv_logs
 from safecast.reporting.html import write_report
 from safecast.reporting.records import Cell, cell_results, selected_checkpoint
 from safecast.runs.guf import guf_record
+from safecast.runs.matrix_options import MATRIX_OPTIONS
 from safecast.training.fingerprint import (
     BUDGET,
     code_version,
@@ -68,7 +69,7 @@ class MatrixKind:
 KINDS = {
     "ablation": MatrixKind((*ABLATIONS, "noRSS"), (0, 1, 2), "G"),
     "compare": MatrixKind(("safecast", "small", "cslstm", "cslstm_cv"), (0,), "safecast"),
-    "cv": MatrixKind(("safecast", "small"), (0,), "safecast"),
+    "kfold": MatrixKind(("safecast", "small"), (0,), "safecast"),
 }
 
 
@@ -82,7 +83,7 @@ def cell_options(
 
     folder = cell.folder(root)
     options = parsed_options(
-        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], matrix=True
+        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], MATRIX_OPTIONS
     )
     if rescore_from is not None:
         options["matrix.rescore_from"] = os.path.relpath(
@@ -99,7 +100,9 @@ def check_folds(argv: Sequence[str], folds: int) -> None:
     from safecast.training.cli import lightning_cli
 
     options = [f"--data.init_args.folds={folds}", "--data.init_args.fold=0"]
-    cli = lightning_cli([*argv, *options, "--trainer.logger=false"], run=False, matrix=True)
+    cli = lightning_cli(
+        [*argv, *options, "--trainer.logger=false"], run=False, extra=MATRIX_OPTIONS
+    )
     cli.datamodule.setup("fit")
 
 
@@ -253,7 +256,7 @@ def _fit_and_test_cell(
     labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
     cli = lightning_cli(
         [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], run=False,
-        labels=labels, matrix=True,
+        labels=labels, extra=MATRIX_OPTIONS,
     )  # fmt: skip
     trainer = cli.trainer
     for callback in trainer.checkpoint_callbacks:
@@ -348,7 +351,7 @@ def recorded_kind(spec: dict[str, Any]) -> str:
         return str(spec["kind"])
     if set(spec.get("methods") or ()) & set(KINDS["ablation"].methods):
         return "ablation"
-    return "cv" if spec.get("folds") else "compare"
+    return "kfold" if spec.get("folds") else "compare"
 
 
 def check_kind(root: Path, kind: str) -> None:

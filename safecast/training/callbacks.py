@@ -12,11 +12,12 @@ from lightning.pytorch.callbacks import (
     ModelCheckpoint,
 )
 from lightning.pytorch.trainer.states import TrainerFn
-from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
+from lightning.pytorch.utilities import rank_zero_warn
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from safecast.models.safecast import guf_blocks
 from safecast.safety.params import estimate_rss_params
+from safecast.training.notes import note
 
 
 class RSSEstimation(Callback):
@@ -40,7 +41,7 @@ class RSSEstimation(Callback):
         if pl_module.rss is None:
             return
         pl_module.save_hyperparameters({"model": pl_module.net.config.to_dict()})
-        rank_zero_info(f"RSS parameters of the network: {pl_module.rss.to_dict()}")
+        note(f"RSS parameters of the network: {pl_module.rss.to_dict()}")
 
 
 def newest_last(folders: Iterable[Path]) -> Path | None:

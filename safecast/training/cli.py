@@ -20,18 +20,17 @@ from __future__ import annotations
 
 import re
 import shutil
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import yaml
 from jsonargparse import Namespace, lazy_instance, set_parsing_settings
-from jsonargparse.typing import NonNegativeInt, PositiveInt, register_type
 from lightning.pytorch.callbacks import BasePredictionWriter, Callback, ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
-from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
+from lightning.pytorch.utilities import rank_zero_warn
 
 from safecast import data
 from safecast.core.errors import ConfigError
@@ -47,6 +46,14 @@ from safecast.training.fingerprint import (
     stored_fingerprint,
 )
 from safecast.training.module import SafeCastModule, distinct_checkpoints
+from safecast.training.notes import note
+from safecast.training.options import (
+    RESUME_OPTION,
+    RUN_OPTIONS,
+    Option,
+    add_options,
+    verbose,
+)
 from safecast.training.seen_data import check_scored
 
 DATAMODULES = [getattr(data, name) for name in data.__all__ if name.endswith("DataModule")]
@@ -89,60 +96,6 @@ class RunLabels:
                 args.tags = [*(args.get("tags") or []), *self.tags]
 
 
-class CommaInts(tuple):
-    """Comma-separated integers >= 0 on the command line (``--seeds 0,1,2``)."""
-
-
-class CommaNames(tuple):
-    """Comma-separated names on the command line (``--methods A,D,G``)."""
-
-
-def _comma_text(value: Any) -> str:
-    """The command line's ``a,b,c`` (or a YAML list, from a config file) as one string."""
-    return ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
-
-
-def _comma_ints(value: Any) -> CommaInts:
-    text = _comma_text(value)
-    try:
-        values = [int(t) for t in text.split(",") if t.strip()]
-    except ValueError:
-        values = []
-    if not values or min(values) < 0:
-        raise ValueError(f"{text!r}: expected comma-separated integers >= 0, e.g. 0,1,2")
-    return CommaInts(values)
-
-
-def _comma_names(value: Any) -> CommaNames:
-    return CommaNames(t.strip() for t in _comma_text(value).split(",") if t.strip())
-
-
-register_type(CommaInts, serializer=lambda v: ",".join(map(str, v)), deserializer=_comma_ints)
-register_type(CommaNames, serializer=",".join, deserializer=_comma_names)
-
-MATRIX_OPTIONS: dict[str, tuple[Any, Any, str]] = {
-    "methods": (CommaNames | None, None, "comma-separated method keys (default per command)"),
-    "seeds": (CommaInts | None, None, "comma-separated seeds (default 0,1,2 for ablation, 0 for "
-              "compare and cv)"),
-    "root": (str | None, None, "matrix folder (default <trainer.default_root_dir>/<command>)"),
-    "launcher": (Literal["inline", "submitit"], "inline", "how cells run"),
-    "cluster": (str | None, None, "submitit cluster: local, slurm or debug (default: SLURM when "
-                "available)"),
-    "timeout_min": (PositiveInt, 24 * 60, "submitit job time limit in minutes"),
-    "slurm_partition": (str | None, None, "SLURM partition"),
-    "gpus_per_node": (NonNegativeInt, 0, "GPUs per SLURM job (one DDP rank per GPU)"),
-    "folds": (int | None, None, "the number of folds of a k-fold by recording (>= 2; cv: "
-              "default 5; ablation: none unless given)"),
-    "fold_subset": (CommaInts | None, None, "k-fold: run only these folds now (e.g. 0,1; the "
-                    "others stay pending for a later run or another machine)"),
-    "rescore_from": (str | None, None, "another matrix folder: test its cells' selected "
-                     "checkpoints with these options instead of training"),
-    "rerun": (bool, False, "run again the cells whose recorded options differ from these "
-              "(false: such cells stop the matrix before anything runs)"),
-}  # fmt: skip
-"""The matrix commands' own options (``ablation``, ``compare``, ``cv``): type, default, help."""
-
-
 RUN_OUTPUTS = ("results.json", "results.md", "run.json", "report.html", "best.ckpt", "figures")
 """What a finished ``safecast run`` leaves in its ``default_root_dir`` beside the checkpoints
 (``runs.experiment.run_experiment``); ``--overwrite true`` deletes them with the checkpoints."""
@@ -165,11 +118,11 @@ class SafeCastCLI(LightningCLI):
     def __init__(
         self, args: list[str], run: bool = True, labels: RunLabels | None = None,
         parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
-        prog: str = "safecast", matrix: bool = False,
+        prog: str = "safecast", extra: Mapping[str, Option] | None = None,
     ) -> None:  # fmt: skip
         check_config_files(args)
         self._argv = list(args)
-        self._matrix = matrix
+        self._extra = dict(extra or {})
         self._labels = labels
         self._run = run
         self._tool = tool
@@ -190,54 +143,24 @@ class SafeCastCLI(LightningCLI):
             parser_kwargs={"parser_mode": "omegaconf+", "prog": prog, "exit_on_error": False},
         )
 
+    def _prepare_subcommand_parser(
+        self, klass: type, subcommand: str, **kwargs: Any
+    ) -> LightningArgumentParser:
+        """Lightning's subcommand parser; ``test``/``validate`` print Lightning's table of every
+        metric only with ``--verbose`` (``safecast.cli.main`` prints the dataset's table)."""
+        parser = super()._prepare_subcommand_parser(klass, subcommand, **kwargs)
+        if subcommand in SCORING:
+            parser.set_defaults(verbose=verbose())
+        return parser
+
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
-        parser.add_argument(
-            "--monitor",
-            type=str,
-            default="val/rmse_avg",
-            help="validation metric the best checkpoint is selected by (experiments/base.yaml "
-            "interpolates it into its ModelCheckpoint)",
-        )
-        parser.add_argument(
-            "--monitor_mode",
-            type=Literal["min", "max"],
-            default="min",
-            help="whether the best checkpoint has the smallest or the largest --monitor value "
-            "(--monitor epoch --monitor_mode max: the last epoch's)",
-        )
-        parser.add_argument(
-            "--untrained",
-            type=bool,
-            default=False,
-            help="test/validate/predict without a checkpoint, i.e. with untrained weights",
-        )
-        parser.add_argument(
-            "--allow_training_data",
-            type=bool,
-            default=False,
-            help="test/validate: score a split although it holds windows that the checkpoint "
-            "or one of its ensemble members trained on",
-        )
-        parser.add_argument(
-            "--overwrite",
-            type=bool,
-            default=False,
-            help="fit/run: delete the checkpoints an earlier run left in the checkpoint folders "
-            "instead of stopping (--ckpt_path last resumes that run instead)",
-        )
-        if self._matrix:
-            for name, (kind, default, text) in MATRIX_OPTIONS.items():
-                parser.add_argument(f"--{name}", type=kind, default=default, help=text)
+        add_options(parser, RUN_OPTIONS)
+        add_options(parser, self._extra)
         if self._tool is not None:
             parser.set_defaults(data=lazy_instance(SUMODataModule))
             self._tool(parser)
         elif not self._run:
-            parser.add_argument(
-                "--ckpt_path",
-                type=str | None,
-                default=None,
-                help="run: resume the interrupted main job ('last' or a checkpoint file)",
-            )
+            add_options(parser, RESUME_OPTION)
 
     def _section(self) -> Namespace:
         subcommand = self.config.get("subcommand")
@@ -306,7 +229,7 @@ class SafeCastCLI(LightningCLI):
             newest = newest_last(folders)
             ckpt_path = str(newest) if newest else None
             where = ", ".join(map(str, folders)) or "no checkpoint folder"
-            rank_zero_info(f"--ckpt_path last: {ckpt_path or f'none in {where}; starting fresh'}")
+            note(f"--ckpt_path last: {ckpt_path or f'none in {where}; starting fresh'}")
         if ckpt_path is not None and ckpt_path not in NAMED_CHECKPOINTS:
             stored = stored_fingerprint(check_checkpoint(ckpt_path, "--ckpt_path"))
             if stored is None:
@@ -363,7 +286,7 @@ class SafeCastCLI(LightningCLI):
             else:
                 path.unlink()
         gone = ", ".join(p.name for p in [*held, *outputs])
-        rank_zero_info(f"--overwrite true: deleted the earlier run's {gone}")
+        note(f"--overwrite true: deleted the earlier run's {gone}")
 
     def _parse_ckpt_path(self) -> None:
         subcommand = self.config.get("subcommand")
@@ -403,11 +326,11 @@ class SafeCastCLI(LightningCLI):
         }
         newest = newest_last(folders)
         if newest:
-            rank_zero_info(f"--ckpt_path last: {newest}")
+            note(f"--ckpt_path last: {newest}")
             return str(newest)
         where = ", ".join(map(str, sorted(folders))) or "no ModelCheckpoint folder configured"
         if subcommand == "fit":
-            rank_zero_info(f"--ckpt_path last: no last checkpoint in {where}; starting fresh")
+            note(f"--ckpt_path last: no last checkpoint in {where}; starting fresh")
             return None
         raise ConfigError(f"--ckpt_path last: no last*.ckpt in {where}")
 
@@ -525,12 +448,12 @@ def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> 
 
 def lightning_cli(
     argv: list[str], run: bool = True, labels: RunLabels | None = None, prog: str = "safecast",
-    matrix: bool = False,
+    extra: Mapping[str, Option] | None = None,
 ) -> SafeCastCLI:  # fmt: skip
     """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
-    its loggers; ``prog`` names the command in its usage text; ``matrix``: ``argv`` may hold
-    the matrix commands' options (:data:`MATRIX_OPTIONS`), which the run itself ignores."""
-    return SafeCastCLI(argv, run=run, labels=labels, prog=prog, matrix=matrix)
+    its loggers; ``prog`` names the command in its usage text; ``extra``: options ``argv`` may
+    hold beside the run's (a matrix command's own), which the run itself ignores."""
+    return SafeCastCLI(argv, run=run, labels=labels, prog=prog, extra=extra)
 
 
 def tool_cli(
@@ -543,22 +466,26 @@ def tool_cli(
     return SafeCastCLI(argv, run=False, tool=arguments, prog=prog)
 
 
-def _parsed(argv: list[str], matrix: bool = False, prog: str = "safecast") -> SafeCastCLI:
+def _parsed(
+    argv: list[str], extra: Mapping[str, Option] | None = None, prog: str = "safecast"
+) -> SafeCastCLI:
     """A ``run=False`` CLI for ``argv`` stopped after parsing: nothing is built."""
     cli = SafeCastCLI.__new__(SafeCastCLI)
     try:
-        SafeCastCLI.__init__(cli, argv, run=False, parse_only=True, matrix=matrix, prog=prog)
+        SafeCastCLI.__init__(cli, argv, run=False, parse_only=True, extra=extra, prog=prog)
     except _Parsed:
         return cli
     raise RuntimeError("a parse-only CLI went past parsing")
 
 
-def parsed_options(argv: list[str], matrix: bool = False) -> dict[str, Any]:
+def parsed_options(argv: list[str], extra: Mapping[str, Option] | None = None) -> dict[str, Any]:
     """The fingerprinted options of the configuration ``argv`` gives, parsed only."""
-    return _parsed(argv, matrix).options or {}
+    return _parsed(argv, extra).options or {}
 
 
-def parsed_config(argv: list[str], matrix: bool = False, prog: str = "safecast") -> Namespace:
+def parsed_config(
+    argv: list[str], extra: Mapping[str, Option] | None = None, prog: str = "safecast"
+) -> Namespace:
     """The resolved configuration ``argv`` gives (configs, includes, interpolations and
     options merged by the CLI's own parser), parsed only."""
-    return _parsed(argv, matrix, prog).config
+    return _parsed(argv, extra, prog).config

@@ -21,7 +21,7 @@ import torch
 from jsonargparse.typing import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 from lightning.pytorch.callbacks import Callback
 from lightning.pytorch.plugins.precision import MixedPrecision
-from lightning.pytorch.utilities import grad_norm, rank_zero_info, rank_zero_warn
+from lightning.pytorch.utilities import grad_norm, rank_zero_warn
 from torch import Tensor, nn
 
 from safecast.core.errors import ConfigError, TrainingError
@@ -38,6 +38,7 @@ from safecast.models.safecast import SafeCastConfig
 from safecast.safety.params import RSSParams, estimate_rss_params
 from safecast.training import losses
 from safecast.training.callbacks import RSSEstimation
+from safecast.training.notes import note
 
 REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mean")}
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
@@ -206,7 +207,7 @@ class SafeCastModule(L.LightningModule):
             return base
         lon, lat = datamodule.train_accelerations()
         if not lon.size or not lat.size:
-            rank_zero_info("no training accelerations: safety scored with model.model.rss")
+            note("no training accelerations: safety scored with model.model.rss")
             return base
         return estimate_rss_params(lon, lat, base=base)
 
@@ -215,7 +216,7 @@ class SafeCastModule(L.LightningModule):
         tuning, e.g. a SUMO model on real recordings); optimiser and epochs start afresh."""
         load_network(path, "model.init_checkpoint", self.net)
         self.initialised = True
-        rank_zero_info(f"initial weights from {path}")
+        note(f"initial weights from {path}")
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """Move a legacy checkpoint's RSS parameters into its state dict (``move_legacy_rss``);

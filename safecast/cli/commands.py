@@ -1,0 +1,404 @@
+"""The ``safecast`` commands besides Lightning's ``fit | validate | test | predict``.
+
+Each command builds its parser from light types first and imports what it runs (torch,
+Lightning, pandas, SUMO) only after parsing, so ``--help`` and a bad option answer at once. The
+commands that parse the experiment's whole configuration (``run``, the matrices and the data and
+model tools) have a quick help of their own options (:data:`HELP`); their full option list is
+``--help full``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Literal
+
+from jsonargparse import ArgumentParser
+
+from safecast.core.console import console
+from safecast.core.errors import ConfigError
+
+SCENARIOS = ("congested", "free_flow")
+"""The SUMO presets (``safecast.sim.PRESETS``), named here so that ``--help`` needs no SUMO."""
+PICKS = ("index", "error", "lane_change")
+"""How ``figures`` chooses its test scenes (``safecast.reporting.figures.PICKS``)."""
+
+
+def parser(prog: str, description: str | None) -> ArgumentParser:
+    """A command's parser: a bad option raises ``ArgumentError`` (``main`` prints it as one line)
+    instead of printing the usage text."""
+    return ArgumentParser(prog=f"safecast {prog}", description=description, exit_on_error=False)
+
+
+def simulate_cmd(argv: list[str]) -> None:
+    """Run SUMO and write the default recordings (cached by their settings)."""
+    options = parser("simulate", simulate_cmd.__doc__)
+    options.add_argument("--scenario", type=Literal[SCENARIOS], default="congested")
+    options.add_argument("--seeds", type=list[int], default=[1, 2, 3])
+    options.add_argument("--duration_s", type=float, default=900.0)
+    options.add_argument("--demand_main", type=float | None, default=None, help="veh/h")
+    options.add_argument("--out_dir", type=str | None, default=None)
+    args = options.parse_args(argv)
+    from safecast.sim import PRESETS, simulate
+
+    changes = {"seeds": tuple(args.seeds), "duration_s": args.duration_s}
+    if args.demand_main is not None:
+        changes["demand_main"] = args.demand_main
+    scenario = replace(PRESETS[args.scenario], **changes)
+    for path in simulate(scenario, Path(args.out_dir) if args.out_dir else None):
+        console.print(f"[green]recording[/green] {path}")
+
+
+def data_stats_cmd(argv: list[str]) -> None:
+    """Preprocess a dataset (cached) and print its statistics."""
+    from safecast.data.stats import dataset_stats, print_stats
+    from safecast.training.cli import tool_cli
+
+    dm = tool_cli(argv, no_arguments, "safecast data-stats").datamodule
+    dm.prepare_data()
+    print_stats(dataset_stats(dm), console)
+
+
+def run_cmd(argv: list[str]) -> None:
+    """The main job: fit, test the best checkpoint beside constant velocity, print the table."""
+    from safecast.runs.experiment import run_experiment
+
+    run_experiment(argv)
+
+
+def ablation_cmd(argv: list[str]) -> None:
+    """Paper Table "ablation" as a resumable matrix: methods A-G and -RSS × seeds, mean ± std,
+    Δ vs G and a paired verdict per method (``<root>/ablation.md``, ``.csv``, ``.png``,
+    ``.html``)."""
+    from safecast.runs.experiment import run_matrix_command
+
+    run_matrix_command(argv, "ablation")
+
+
+def compare_cmd(argv: list[str]) -> None:
+    """SafeCast beside SafeCast-small, CS-LSTM and constant velocity on one split
+    (``<root>/compare.md``, ``.csv``, ``.png``, ``.html``: metrics, parameters, ms per
+    128-batch)."""
+    from safecast.runs.experiment import run_matrix_command
+
+    run_matrix_command(argv, "compare")
+
+
+def kfold_cmd(argv: list[str]) -> None:
+    """k-fold cross-validation by recording (``--folds 5``): SafeCast and SafeCast-small beside
+    both constant-velocity references, mean ± std over folds (``<root>/kfold.md``, ``.csv``,
+    ``.png``, ``.html``)."""
+    from safecast.runs.experiment import run_matrix_command
+
+    run_matrix_command(argv, "kfold")
+
+
+def evaluate_apolloscape_cmd(argv: list[str]) -> None:
+    """Score an ApolloScape challenge result file by the challenge's rules."""
+    options = parser("evaluate-apolloscape", evaluate_apolloscape_cmd.__doc__)
+    options.add_argument("--gt", type=str, required=True, help="ground-truth trajectory file")
+    options.add_argument("--result", type=str, required=True, help="result file (5 columns)")
+    options.add_argument(
+        "--objects", type=str | None, default=None,
+        help="considered_objects.txt: per block (line), the ids scored in it; default: all",
+    )  # fmt: skip
+    options.add_argument("--json", type=str | None, default=None, help="also write the scores")
+    args = options.parse_args(argv)
+    from rich.table import Table
+
+    from safecast.core.io import check_output_file
+    from safecast.evaluation.apolloscape import evaluate, read_considered, read_points
+
+    if args.json:
+        check_output_file(args.json, "--json")
+    considered = read_considered(args.objects) if args.objects else None
+    names = (args.gt, args.result, args.objects or "")
+    scores = evaluate(read_points(args.gt), read_points(args.result), considered, names)
+    table = Table(title=f"ApolloScape challenge scores of {args.result}")
+    for name in scores:
+        table.add_column(name, justify="right")
+    counts = ("missing_points", "scored_points")
+    table.add_row(*(f"{v:.0f}" if k in counts else f"{v:.4f}" for k, v in scores.items()))
+    console.print(table)
+    if args.json:
+        finite = {k: (v if math.isfinite(v) else None) for k, v in scores.items()}
+        Path(args.json).write_text(json.dumps(finite, indent=2))
+
+
+def export_cmd(argv: list[str]) -> None:
+    """Export a checkpoint's network for deployment (ONNX, dynamic batch/history/agent axes)."""
+    options = parser("export", export_cmd.__doc__)
+    options.add_argument("--ckpt_path", type=str, required=True)
+    options.add_argument("--format", type=Literal["onnx"], default="onnx", help="the only one")
+    options.add_argument("--out", type=str | None, default=None, help="default: <ckpt>.onnx")
+    options.add_argument(
+        "--single_pass", type=bool, default=False,
+        help="export the network's single pass although the checkpoint's evaluation adds "
+        "test-time mirroring or ensemble members (the graph's forecasts then differ from test's)",
+    )  # fmt: skip
+    options.add_argument(
+        "--history_steps", type=int, default=16,
+        help="CS-LSTM only (its recurrence is unrolled): the graph's fixed number of history "
+        "steps; SafeCast's graph takes any",
+    )  # fmt: skip
+    args = options.parse_args(argv)
+    if args.history_steps < 2:
+        raise ConfigError(f"--history_steps {args.history_steps}: expected an integer >= 2")
+    from safecast.core.io import check_output_file, is_checkpoint_file
+    from safecast.runs.experiment import load_module
+    from safecast.runs.export import export_onnx, unrolled_history
+
+    out = check_output_file(
+        args.out or Path(args.ckpt_path).with_suffix(".onnx"), "--out", [args.ckpt_path],
+        (lambda path: not is_checkpoint_file(path) and path.suffix == ".onnx", "an ONNX file"),
+    )  # fmt: skip
+    module = load_module(args.ckpt_path)
+    extra = [
+        name
+        for name, on in (
+            ("model.evaluation.test_time_mirror", module.evaluation.test_time_mirror),
+            ("ensemble members", bool(len(module.members))),
+        )
+        if on
+    ]
+    if extra and not args.single_pass:
+        raise ConfigError(
+            f"{args.ckpt_path} is evaluated with {' and '.join(extra)}, which an ONNX graph of "
+            "the network cannot hold: export its single pass with --single_pass true (its "
+            "forecasts then differ from `safecast test`'s)"
+        )
+    outputs = export_onnx(module.net, out, args.history_steps)
+    console.print(f"ONNX model: {out} (outputs: {', '.join(outputs)})")
+    if unrolled_history(module.net):
+        console.print(f"history steps fixed at {args.history_steps} (--history_steps)")
+    console.print(
+        f"point forecast of the checkpoint: {module.evaluation.point_forecast} (computed from traj "
+        "and the logits by the caller)" + (f"; left out: {', '.join(extra)}" if extra else ""),
+        highlight=False,
+    )
+
+
+def params_cmd(argv: list[str]) -> None:
+    """Print per-block parameter counts of SafeCast and SafeCast-small."""
+    from rich.table import Table
+
+    from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
+
+    options = parser("params", params_cmd.__doc__)
+    options.add_argument("--model", type=SafeCastConfig, default=SafeCastConfig())
+    config = options.instantiate(options.parse_args(argv)).model
+    for variant in ("full", "small"):
+        rows = parameter_table(SafeCast(replace(config, variant=variant)))
+        table = Table(title=f"SafeCast ({variant}) parameters")
+        table.add_column("block")
+        table.add_column("parameters", justify="right")
+        for name, count in rows:
+            table.add_row(name, f"{count:,}")
+        console.print(table)
+
+
+def params_arguments(options: ArgumentParser) -> None:
+    """``params``' option as its quick help shows it (its parser types it as ``SafeCastConfig``,
+    which loads torch)."""
+    options.add_argument(
+        "--model", type=dict | None, default=None,
+        help="SafeCast's configuration (a config's model.model section) as --model.<field> "
+        "value, e.g. --model.hidden 32; `safecast params --help full` lists every field",
+    )  # fmt: skip
+
+
+def no_arguments(options: ArgumentParser) -> None:
+    """``data-stats`` adds nothing to the experiment's options."""
+
+
+def plot_sample_arguments(options: ArgumentParser) -> None:
+    """``plot-sample``'s own options."""
+    options.add_argument("--split", type=Literal["train", "val", "test"], default="test")
+    options.add_argument("--index", type=int, default=0, help="sample index in that split")
+    options.add_argument("--out", type=str, default="sample.png")
+
+
+def plot_sample_cmd(argv: list[str]) -> None:
+    """Draw one sample (target red, neighbours blue, history solid, future dashed) to PNG."""
+    from safecast.core.io import check_output_file
+    from safecast.data.plot import plot_from_datamodule
+    from safecast.training.cli import tool_cli
+
+    cli = tool_cli(argv, plot_sample_arguments, "safecast plot-sample")
+    out = check_output_file(cli.config.out, "--out")
+    cli.datamodule.prepare_data()
+    path = plot_from_datamodule(cli.datamodule, cli.config.split, cli.config.index, out)
+    console.print(f"wrote {path}")
+
+
+def figures_arguments(options: ArgumentParser) -> None:
+    """``figures``' own options."""
+    options.add_argument("--ckpt_path", type=str, required=True)
+    options.add_argument(
+        "--compare_ckpt", type=str | None, default=None,
+        help="a second checkpoint to draw beside the first",
+    )  # fmt: skip
+    options.add_argument("--labels", type=list[str], default=["SafeCast", "other"])
+    options.add_argument("--scenes", type=int, default=3)
+    options.add_argument("--pick", type=Literal[PICKS], default="error")
+    options.add_argument(
+        "--out", type=str | None, default=None,
+        help="default: <checkpoint>.figures/ beside the checkpoint file",
+    )  # fmt: skip
+
+
+def figures_cmd(argv: list[str]) -> None:
+    """The paper's figures from a checkpoint: mixture heat maps, GUF noise (and its σ over
+    training, from the CSV logs of the checkpoint's run), two checkpoints side by side, RMSE vs
+    horizon (PNGs in --out)."""
+    from safecast.core.io import check_output_folder
+    from safecast.reporting import figures
+    from safecast.runs.experiment import load_module
+    from safecast.training.cli import tool_cli
+
+    cli = tool_cli(argv, figures_arguments, "safecast figures")
+    options, dm = cli.config, cli.datamodule
+    if options.scenes < 1:
+        raise ConfigError(f"--scenes {options.scenes}: expected an integer >= 1")
+    module = load_module(options.ckpt_path)
+    default = Path(options.ckpt_path).resolve().with_suffix(".figures")
+    out = check_output_folder(options.out or default, "--out")
+    dm.prepare_data()
+    dm.setup("test")
+    compare = None
+    if options.compare_ckpt:
+        compare = (load_module(options.compare_ckpt), options.labels)
+    rows, written = figures.write_figures(
+        module, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
+        compare, run=Path(options.ckpt_path).resolve().parent.parent,
+    )  # fmt: skip
+    console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
+
+
+def guf_gradient_arguments(options: ArgumentParser) -> None:
+    """``guf-gradient``'s own options."""
+    options.add_argument("--ckpt_path", type=str, required=True)
+    options.add_argument("--batches", type=int, default=20, help="training batches to average")
+    options.add_argument(
+        "--mse", type=bool, default=False,
+        help="the pre-training objective (MSE of the ground-truth mode) instead of the NLL",
+    )  # fmt: skip
+    options.add_argument(
+        "--record", type=str, default=None,
+        help="a folder to write the gradients to (guf_gradient_<objective>.json), for the "
+        "guf-gradient table of safecast tables",
+    )  # fmt: skip
+
+
+def guf_gradient_cmd(argv: list[str]) -> None:
+    """Measure what drives a checkpoint's GUF noise: the training loss's gradient per log σ."""
+    from itertools import islice
+
+    from safecast.reporting.tables import gradient_markdown
+    from safecast.runs.guf import gradient_record, guf_gradients, write_gradient_record
+    from safecast.training.cli import tool_cli
+    from safecast.training.module import load_network
+
+    cli = tool_cli(argv, guf_gradient_arguments, "safecast guf-gradient")
+    load_network(cli.config.ckpt_path, "--ckpt_path", cli.model.net)
+    cli.datamodule.prepare_data()
+    cli.datamodule.setup("fit")
+    batches = list(islice(iter(cli.datamodule.train_dataloader()), cli.config.batches))
+    rows = guf_gradients(cli.model, batches, nll=not cli.config.mse)
+    objective = "MSE" if cli.config.mse else "NLL"
+    command = shlex.join(["safecast", "guf-gradient", *argv])
+    record = gradient_record(rows, len(batches), objective, command, cli.config.ckpt_path)
+    console.print(gradient_markdown([record]))
+    if cli.config.record:
+        console.print(f"wrote {write_gradient_record(Path(cli.config.record), record)}")
+
+
+def ensemble_cmd(argv: list[str]) -> None:
+    """Write one checkpoint that tests as the ensemble of several runs of the same network."""
+    options = parser("ensemble", ensemble_cmd.__doc__)
+    options.add_argument("--ckpt_path", type=str, required=True, help="the first run's checkpoint")
+    options.add_argument("--members", type=list[str], required=True, help="the other runs'")
+    options.add_argument("--out", type=str, required=True, help="the ensemble checkpoint")
+    args = options.parse_args(argv)
+    from safecast.core.io import check_output_file
+    from safecast.runs.ensemble import is_ensemble_checkpoint, write_ensemble
+
+    out = check_output_file(
+        args.out, "--out", [args.ckpt_path, *args.members],
+        (is_ensemble_checkpoint, "an ensemble checkpoint this command wrote"),
+    )  # fmt: skip
+    out = write_ensemble(args.ckpt_path, args.members, out)
+    console.print(f"ensemble of {1 + len(args.members)} networks: {out}", highlight=False)
+
+
+def tables_cmd(argv: list[str]) -> None:
+    """Regenerate the results tables of the README and docs/ from the committed records."""
+    options = parser("tables", tables_cmd.__doc__)
+    options.add_argument("--repo", type=Path, default=Path("."), help="repository root")
+    options.add_argument(
+        "--check", type=bool, default=False,
+        help="write nothing; exit 1 listing the tables that differ from their records",
+    )  # fmt: skip
+    options.add_argument(
+        "--collect", type=Path | None, default=None,
+        help="first copy the records of this matrix or run folder (no checkpoints) to --to",
+    )  # fmt: skip
+    options.add_argument("--to", type=Path | None, default=None, help="record folder to fill")
+    args = options.parse_args(argv)
+    from safecast.reporting import published
+
+    if args.collect is not None:
+        if args.to is None:
+            raise ConfigError("--collect needs --to (e.g. docs/results/<name>)")
+        written = published.collect(args.collect, args.to)
+        console.print(f"{len(written)} record file(s) in {args.to}", highlight=False)
+    stale = published.refresh(args.repo, check=args.check)
+    for name in stale:
+        console.print(f"{'stale' if args.check else 'rewritten'}: {name}", highlight=False)
+    undeclared, declared = published.undeclared_tables(args.repo)
+    console.print(
+        f"{declared} table(s) hand-copied from runs that kept no records (declared)",
+        highlight=False,
+    )
+    for place in undeclared:
+        console.print(
+            f"{place}: a table of numbers that no record makes; generate it or declare it "
+            f"with {published.HAND_COPIED} why -->",
+            highlight=False,
+        )
+    if args.check and (stale or undeclared):
+        raise SystemExit(1)
+
+
+COMMANDS: dict[str, Callable[[list[str]], None]] = {
+    "run": run_cmd,
+    "ablation": ablation_cmd,
+    "compare": compare_cmd,
+    "kfold": kfold_cmd,
+    "simulate": simulate_cmd,
+    "data-stats": data_stats_cmd,
+    "params": params_cmd,
+    "plot-sample": plot_sample_cmd,
+    "evaluate-apolloscape": evaluate_apolloscape_cmd,
+    "export": export_cmd,
+    "figures": figures_cmd,
+    "tables": tables_cmd,
+    "guf-gradient": guf_gradient_cmd,
+    "ensemble": ensemble_cmd,
+}
+"""Every command besides Lightning's, by name."""
+TOOL_ARGUMENTS: dict[str, Callable[[ArgumentParser], None]] = {
+    "data-stats": no_arguments,
+    "plot-sample": plot_sample_arguments,
+    "figures": figures_arguments,
+    "guf-gradient": guf_gradient_arguments,
+}
+"""The data and model tools that read the experiment's configuration, with their own options."""
+MATRICES = ("ablation", "compare", "kfold")
+"""The matrix commands."""
+OWN_HELP: dict[str, Callable[[ArgumentParser], None]] = {"params": params_arguments}
+"""Commands whose parser loads torch, with the options their quick help shows."""
