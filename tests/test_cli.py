@@ -273,3 +273,52 @@ def test_predict_keeps_same_named_recordings_apart_and_never_overwrites(
     with pytest.raises(SystemExit):
         main(["plot-sample", *data, "--out", str(tmp_path / "file" / "x.png")])
     assert "is a file, not a folder" in " ".join(capsys.readouterr().out.split())
+
+
+def test_one_version_source_the_citation_agrees() -> None:
+    import tomllib
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    citation = yaml.safe_load((REPO / "CITATION.cff").read_text())
+    assert str(citation["version"]) == project["version"]
+
+
+def test_quiet_output_keeps_our_lines_and_warnings_only() -> None:
+    import logging
+
+    from safecast.cli.main import QuietFilter
+
+    def record(name: str, level: int) -> logging.LogRecord:
+        return logging.LogRecord(name, level, __file__, 1, "message", None, None)
+
+    keep = QuietFilter().filter
+    assert keep(record("safecast.data", logging.INFO))
+    assert keep(record("lightning.pytorch.utilities.rank_zero", logging.WARNING))
+    assert not keep(record("lightning.pytorch.utilities.rank_zero", logging.INFO))
+    assert not keep(record("onnxscript", logging.INFO)) and not keep(record("wandb", 20))
+
+
+def test_piped_tables_keep_their_width() -> None:
+    import io
+
+    import pandas as pd
+    from rich.console import Console
+
+    from safecast.core.console import PIPED_WIDTH
+    from safecast.reporting.render import console
+
+    wide = pd.DataFrame({f"a long column heading {k}": [1.0] for k in range(8)}, index=["row"])
+    out = io.StringIO()
+    Console(file=out, width=PIPED_WIDTH).print(console(wide))
+    assert all(f"a long column heading {k}" in out.getvalue() for k in range(8))
+    assert max(len(line) for line in out.getvalue().splitlines()) > 80
+
+
+def test_help_full_is_lightnings_whole_option_list(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["fit", "--help"])
+    quick = capsys.readouterr().out
+    assert "--help full" in quick and "--trainer.max_epochs" not in quick
+    with pytest.raises(SystemExit):
+        main(["fit", "--help", "full"])
+    assert "--trainer.max_epochs" in capsys.readouterr().out

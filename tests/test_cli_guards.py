@@ -570,3 +570,12 @@ def test_ctrl_c_during_fit_exits_130(monkeypatch, capsys) -> None:
         main(["fit"])
     assert stop.value.code == 130
     assert "stopped by Ctrl-C (SIGINT)" in capsys.readouterr().out
+
+
+def test_test_prints_the_datasets_table_and_where_every_metric_is(trained: Path, capsys) -> None:
+    main(["test", "--config", str(trained), "--ckpt_path", "last"])
+    out = capsys.readouterr().out
+    table = out[out.index("RMSE (m) per horizon, test split") :]
+    assert "SafeCast" in table and "Constant velocity" in table and "AVG" in table
+    assert "every metric: in " in out and "metrics.csv" in out
+    assert "Test metric" not in out  # Lightning's table of every metric, only with --verbose

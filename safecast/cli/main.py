@@ -288,7 +288,7 @@ def dispatch(argv: list[str]) -> None:
         if command in ("test", "validate"):
             print_scores(cli, "test" if command == "test" else "val")
         return
-    if command not in LIGHT:
+    if command not in LIGHT and not asks_help:
         route_lightning_logs()
     COMMANDS[command](rest)
 
