@@ -47,7 +47,7 @@ def test_unknown_pick_is_an_error(trained, capsys) -> None:
     config, ckpt = trained
     with pytest.raises(SystemExit):
         main(["figures", "--config", str(config), "--ckpt_path", str(ckpt), "--pick", "best"])
-    assert "--pick 'best'" in capsys.readouterr().out
+    assert "Got value: best" in capsys.readouterr().out
 
 
 def test_default_folder_is_the_checkpoints_own(trained) -> None:

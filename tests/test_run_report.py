@@ -6,21 +6,16 @@ from __future__ import annotations
 import csv
 import json
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
 
 from safecast.cli import main
+from tests.browser import CHROMIUM, layout
 from tests.tiny_config import write_tiny_config
 
 pytestmark = pytest.mark.slow
-
-CHROMIUM = next(
-    (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
-    None,
-)
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +30,8 @@ def run_root(tmp_path_factory, sumo_cache) -> Path:
         "true",
     ]
     guf_log = ["--trainer.callbacks+=safecast.training.callbacks.GUFNoiseLog"]
-    main(["run", "--config", str(config), *evaluation, *guf_log])
+    limited = ["--trainer.limit_test_batches", "2"]  # the curve follows the table's batches
+    main(["run", "--config", str(config), *evaluation, *guf_log, *limited])
     return root / "out"
 
 
@@ -91,5 +87,6 @@ def test_report_renders_in_headless_chromium(run_root: Path, tmp_path: Path) -> 
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert dom.stdout.count("<img") >= 3
-    first = re.search(r"<table>(.*?)</table>", dom.stdout, flags=re.S).group(1)
-    assert "AVG" in first and "1 s" in first  # the horizon table comes first
+    seen = layout(page, tmp_path)
+    assert seen["headings"] == ["Model", "1 s", "2 s", "3 s", "4 s", "5 s", "AVG"]
+    assert seen["scrollWidth"] <= 1280  # nothing overflows the window

@@ -254,7 +254,9 @@ def figures_arguments(options: ArgumentParser) -> None:
 def figures_cmd(argv: list[str]) -> None:
     """The paper's figures from a checkpoint: mixture heat maps, GUF noise (and its σ over
     training, from the CSV logs of the checkpoint's run), two checkpoints side by side, RMSE vs
-    horizon (PNGs in --out)."""
+    horizon (PNGs in --out; the curve and the scenes from one test pass)."""
+    from lightning import Trainer
+
     from safecast.core.io import check_output_folder
     from safecast.reporting import figures
     from safecast.runs.experiment import load_module
@@ -267,8 +269,8 @@ def figures_cmd(argv: list[str]) -> None:
     module = load_module(options.ckpt_path)
     default = Path(options.ckpt_path).resolve().with_suffix(".figures")
     out = check_output_folder(options.out or default, "--out")
-    dm.prepare_data()
-    dm.setup("test")
+    quiet = {"logger": False, "enable_checkpointing": False, "enable_model_summary": False}
+    Trainer(**quiet, enable_progress_bar=False).test(module, datamodule=dm, verbose=False)
     compare = None
     if options.compare_ckpt:
         compare = (load_module(options.compare_ckpt), options.labels)

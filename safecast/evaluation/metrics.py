@@ -25,6 +25,7 @@ import torch
 from torch import Tensor
 from torchmetrics import Metric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy
+from torchmetrics.utilities import dim_zero_cat
 from torchmetrics.wrappers import MultitaskWrapper
 
 from safecast.core.contract import AgentType, LatManeuver, LonManeuver
@@ -334,6 +335,28 @@ class MixtureCoverage(_PerStepMean):
             out[name] = sums.sum() / self.count.sum()
             out.update(self._at_horizons(sums / self.count, name))
         return out
+
+
+class SampleADE(Metric):
+    """Every scored sample's ADE, in the order the samples came (``compute()``: ``[S]``; NaN for a
+    sample with no valid step), so that a report picks its scenes from the test pass itself."""
+
+    full_state_update = False
+    higher_is_better = False
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.add_state("ade", default=[], dist_reduce_fx="cat")
+
+    def update(self, pred: Tensor, fut: Tensor, fut_mask: Tensor) -> None:
+        """Keep the ADE of each sample of ``pred [B,T_f,2]`` against ``fut`` over ``fut_mask``."""
+        _check_traj(pred, fut, fut_mask)
+        ade, _, valid = _displacements(pred, fut, fut_mask)
+        self.ade.append(torch.where(valid, ade, torch.nan))
+
+    def compute(self) -> Tensor:
+        """The ADE of every sample so far."""
+        return dim_zero_cat(self.ade) if self.ade else torch.zeros(0, dtype=torch.float64)
 
 
 class ADEFDE(Metric):

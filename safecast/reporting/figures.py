@@ -12,8 +12,10 @@ canvas in the target frame (metres; ``x`` lateral, ``y`` along travel).
 - ``rmse_horizon.png`` — RMSE per future step of the model and of constant velocity.
 
 Every figure draws the forecast the test metrics score (:func:`forecast`: a ``SafeCastModule``'s
-evaluation forecast, with its ``point_forecast``, test-time mirroring and ensemble members), and
-``rmse_horizon.csv`` holds the curve's numbers. Scenes are chosen reproducibly
+evaluation forecast, with its ``point_forecast``, test-time mirroring and ensemble members); the
+RMSE curve (``rmse_horizon.csv`` holds its numbers) and the per-sample errors the scenes are
+picked by come from the module's test pass itself (``SafeCastModule.test_pass``: the metric
+state of the logged table, over the batches it tested). Scenes are chosen reproducibly
 (:func:`pick_scenes`): evenly spaced test indices, the largest errors of the model, or lane
 changes.
 """
@@ -34,8 +36,8 @@ from safecast.core.contract import LatManeuver, collate
 from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
-from safecast.models.baselines import constant_velocity
 from safecast.models.safecast import guf_blocks
+from safecast.training.module import TestPass
 
 PICKS = ("index", "error", "lane_change")
 POINT_LABELS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
@@ -70,40 +72,12 @@ def forecast(module: torch.nn.Module, samples: Sequence[dict]) -> tuple[dict, Fo
         return batch, module(batch)
 
 
-def score_samples(
-    module: torch.nn.Module, data: TrajectoryDataset, dt: float, limit: int | None = None
-) -> dict[str, np.ndarray]:
-    """One pass over the first ``limit`` test samples (all by default): per-sample ADE of the
-    point forecast (``ade [S]``) and RMSE per future step of it and of constant velocity
-    (``rmse``, ``cv_rmse [T_f]``, metres) — the test metrics' forecast and formula
-    (``metrics.HorizonRMSE``), so the curve at the table's horizons is the table's."""
-    count = len(data) if limit is None else min(limit, len(data))
-    kind = point_kind(module)
-    ade, sums, cv_sums, steps = [], 0.0, 0.0, 0.0
-    for start in range(0, count, 256):
-        batch, out = forecast(module, [data[i] for i in range(start, min(start + 256, count))])
-        mask = batch["fut_mask"].bool()
-        err = (out.point(kind).double() - batch["fut"].double()).square().sum(-1)
-        cv = constant_velocity(batch, batch["fut"].shape[1], dt).double() - batch["fut"].double()
-        dist = torch.where(mask, err.sqrt(), 0.0)
-        ade.append(dist.sum(1) / mask.sum(1).clamp(min=1))
-        sums = sums + torch.where(mask, err, 0.0).sum(0)
-        cv_sums = cv_sums + torch.where(mask, cv.square().sum(-1), 0.0).sum(0)
-        steps = steps + mask.sum(0)
-    steps = torch.as_tensor(steps, dtype=torch.float64)
-    return {
-        "ade": torch.cat(ade).numpy(),
-        "rmse": (sums / steps).sqrt().numpy(),
-        "cv_rmse": (cv_sums / steps).sqrt().numpy(),
-    }
-
-
 def pick_scenes(
     data: TrajectoryDataset, count: int, how: str, ade: np.ndarray | None = None
 ) -> list[int]:
-    """``count`` test indices: evenly spaced (``index``), the largest per-sample ``ade`` (from
-    :func:`score_samples`, over the samples it scored; ``error``), or evenly spaced lane changes
-    among those samples (``lane_change``; an error when there are none)."""
+    """``count`` test indices: evenly spaced (``index``), the largest per-sample ``ade`` (the
+    test pass's, over the samples it scored; ``error``), or evenly spaced lane changes among
+    those samples (``lane_change``; an error when there are none)."""
     if how not in PICKS:
         raise ConfigError(f"--pick {how!r}: choose one of {PICKS}")
     if count < 1:
@@ -113,7 +87,7 @@ def pick_scenes(
     if how == "index":
         return np.unique(np.linspace(0, len(data) - 1, count).round().astype(int)).tolist()
     if ade is None:
-        raise ValueError(f"--pick {how} needs the per-sample ADE of score_samples")
+        raise ValueError(f"--pick {how} needs the test pass's per-sample ADE")
     if how == "error":
         return np.argsort(-ade, kind="stable")[:count].tolist()
     lat = np.array([int(data[i]["lat_maneuver"]) for i in range(len(ade))])
@@ -136,14 +110,18 @@ def write_figures(
     how: str = "error",
     compare: tuple[torch.nn.Module, Sequence[str]] | None = None,
     run: Path | None = None,
+    scores: TestPass | None = None,
 ) -> tuple[list[int], list[Path]]:
     """Every figure of the module docstring for ``count`` scenes picked by ``how``, from
     ``module``'s evaluation forecast (:func:`forecast`); ``compare`` = (a second module, the two
-    column labels); ``run``: the run folder whose CSV logs give ``guf_history.png``. Also
-    writes ``rmse_horizon.csv`` (the curve's numbers). Returns the scenes and the files
-    written."""
-    scores = score_samples(module, data, dt)
-    rows = pick_scenes(data, count, how, scores["ade"])
+    column labels); ``run``: the run folder whose CSV logs give ``guf_history.png``; ``scores``:
+    what ``module``'s test pass saw (default: its ``test_pass``), whose curve and per-sample
+    errors the horizon figure and the scene picks use. Also writes ``rmse_horizon.csv`` (the
+    curve's numbers). Returns the scenes and the files written."""
+    scores = scores or module.test_pass
+    if scores is None:
+        raise ValueError("write_figures needs a test pass of the module (trainer.test)")
+    rows = pick_scenes(data, count, how, scores.sample_ade)
     batch, result = forecast(module, [data[i] for i in rows])
     kind = point_kind(module)
     written = [
@@ -164,8 +142,9 @@ def write_figures(
         written.append(
             comparison_figure(batch, [result, other_result], labels[:2], scenes, path, kinds)
         )
-    written.append(horizon_figure(scores["rmse"], scores["cv_rmse"], dt, out / "rmse_horizon.png"))
-    written.append(horizon_table(scores["rmse"], scores["cv_rmse"], dt, out / "rmse_horizon.csv"))
+    curves = scores.rmse_per_step, scores.cv_rmse_per_step
+    written.append(horizon_figure(*curves, dt, out / "rmse_horizon.png"))
+    written.append(horizon_table(*curves, dt, out / "rmse_horizon.csv"))
     return rows, written
 
 
@@ -185,12 +164,15 @@ def _mixture_density(out: Forecast, row: int, xs: np.ndarray, ys: np.ndarray) ->
 def _scene(ax, batch: dict, row: int) -> None:
     hist, mask = batch["hist"][row].numpy(), batch["hist_mask"][row].numpy().astype(bool)
     fut = batch["fut"][row].numpy()[batch["fut_mask"][row].numpy().astype(bool)]
+    labelled = set()
     for n in range(hist.shape[1] - 1, -1, -1):
         seen = mask[:, n]
         if seen.any():
-            color = "tab:red" if n == 0 else "tab:cyan"
-            ax.plot(hist[seen, n, 0], hist[seen, n, 1], "-", color=color, lw=2 if n == 0 else 1)
+            color, label = ("tab:red", "target history") if n == 0 else ("tab:cyan", "neighbours")
+            ax.plot(hist[seen, n, 0], hist[seen, n, 1], "-", color=color, lw=2 if n == 0 else 1,
+                    label=None if label in labelled else label)  # fmt: skip
             ax.plot(hist[seen, n, 0][-1:], hist[seen, n, 1][-1:], "o", color=color, ms=3)
+            labelled.add(label)
     if fut.size:
         ax.plot(np.r_[0.0, fut[:, 0]], np.r_[0.0, fut[:, 1]], "--", color="white", lw=1.5,
                 label="ground truth")  # fmt: skip

@@ -55,29 +55,35 @@ def _png_uri(data: bytes) -> str:
 
 
 def learning_curves(metrics_csv: Path) -> bytes | None:
-    """PNG of every train/val series in a Lightning CSV log against the step; None if empty."""
+    """PNG of the train/val series of a Lightning CSV log: training against the step, validation
+    (one point per epoch) against the epoch; a panel only for the stage the log holds (a short
+    run logs no training step); None if it holds neither."""
     if not metrics_csv.is_file():
         return None
     series: dict[str, list[tuple[float, float]]] = {}
     with metrics_csv.open() as handle:
         for row in csv.DictReader(handle):
-            step = float(row.get("step") or 0)
             for key, value in row.items():
                 stage, _, name = key.partition("/")
                 if value and stage in ("train", "val") and name in CURVES:
-                    series.setdefault(key, []).append((step, float(value)))
-    if not series:
+                    x = row.get("step") if stage == "train" else row.get("epoch")
+                    series.setdefault(key, []).append((float(x or 0), float(value)))
+    panels = [
+        (title, axis, {k: v for k, v in sorted(series.items()) if k.startswith(f"{stage}/")})
+        for stage, title, axis in (("train", "training", "step"), ("val", "validation", "epoch"))
+    ]
+    panels = [panel for panel in panels if panel[2]]
+    if not panels:
         return None
-    fig = Figure(figsize=(8, 3.5), dpi=100)
+    fig = Figure(figsize=(4 * len(panels), 3.5), dpi=100)
     FigureCanvasAgg(fig)
-    train, val = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    for key, points in sorted(series.items()):
-        ax = train if key.startswith("train/") else val
-        xs, ys = zip(*points, strict=True)
-        ax.plot(xs, ys, "-" if ax is train else "o-", ms=3, label=key)
-    for ax, title in ((train, "training"), (val, "validation (per epoch)")):
+    for k, (title, axis, drawn) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        for key, points in drawn.items():
+            xs, ys = zip(*points, strict=True)
+            ax.plot(xs, ys, "-" if axis == "step" else "o-", ms=3, label=key)
         ax.set_title(title)
-        ax.set_xlabel("step")
+        ax.set_xlabel(axis)
         ax.grid(True, color="0.9")
         ax.legend(fontsize=7)
     buffer = io.BytesIO()

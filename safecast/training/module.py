@@ -12,11 +12,12 @@ evaluates two constant-velocity references (last two points, ``cv/``; mean obser
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
+import numpy as np
 import torch
 from jsonargparse.typing import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 from lightning.pytorch.callbacks import Callback
@@ -29,7 +30,7 @@ from safecast.core.forecast import Forecast
 from safecast.core.io import check_checkpoint
 from safecast.data.cache import file_digest
 from safecast.data.sampling import derived_seed, global_seed
-from safecast.evaluation.metrics import ForecastMetrics
+from safecast.evaluation.metrics import ForecastMetrics, SampleADE
 from safecast.evaluation.protocol import Evaluation, evaluation_forecast
 from safecast.models.baselines import ConstantVelocity
 from safecast.models.cslstm import CSLSTMConfig
@@ -44,6 +45,17 @@ REFERENCES = {"cv": ("constant_velocity", "last"), "cvm": ("mean_velocity", "mea
 """Kinematic references scored on every test batch: log prefix → (results name, velocity):
 constant velocity from the last two points (``cv/``) and from the mean observed velocity
 (``cvm/``)."""
+
+
+@dataclass(frozen=True)
+class TestPass:
+    """What the last ``test`` saw beyond its logged metrics, for the report's figures: the RMSE
+    per future step (metres, ``[T_f]``) of the model and of constant velocity — the same metric
+    state as the logged ``rmse_<h>s`` — and every tested sample's ADE in loader order."""
+
+    rmse_per_step: np.ndarray
+    cv_rmse_per_step: np.ndarray
+    sample_ade: np.ndarray
 
 
 def test_results(logged: dict[str, float]) -> dict[str, dict[str, float]]:
@@ -153,6 +165,8 @@ class SafeCastModule(L.LightningModule):
                 for prefix, (_, velocity) in REFERENCES.items()
             }
         )
+        self.sample_ade = SampleADE()
+        self.test_pass: TestPass | None = None
         scored = {"val": True, "test": True, **dict.fromkeys(REFERENCES, False)}
         self.scores = nn.ModuleDict(
             {
@@ -290,8 +304,11 @@ class SafeCastModule(L.LightningModule):
         if self.scoring_rss is None:
             self.scoring_rss = self.data_rss()
         params = self.scoring_rss
-        self.scores[stage].update(self(batch), batch, params)
+        out = self(batch)
+        self.scores[stage].update(out, batch, params)
         if stage == "test":
+            point = out.point(self.evaluation.point_forecast)
+            self.sample_ade.update(point, batch["fut"], batch["fut_mask"])
             for prefix, reference in self.references.items():
                 self.scores[prefix].update(reference(batch), batch, params)
 
@@ -305,6 +322,12 @@ class SafeCastModule(L.LightningModule):
         self._log_scores("val")
 
     def on_test_epoch_end(self) -> None:
+        self.test_pass = TestPass(
+            self.scores["test"]["rmse"].compute_per_step().cpu().numpy(),
+            self.scores["cv"]["rmse"].compute_per_step().cpu().numpy(),
+            self.sample_ade.compute().cpu().numpy(),
+        )
+        self.sample_ade.reset()
         self._log_scores("test", *REFERENCES)
 
     def _log_scores(self, *prefixes: str) -> None:
