@@ -14,11 +14,15 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 .DEFAULT_GOAL := help
-## This list: every target with the first line of its comment.
+## This list: every target with the first sentence of its comment, wrapped.
 help:
-	@awk '/^## /{if (!doc) doc = substr($$0, 4); next} /^$$/{doc = ""; next} \
-		/^[a-z][a-z0-9-]*:/{if (doc) printf "  make %-14s %s\n", substr($$1, 1, length($$1) - 1), doc; \
-		doc = ""}' $(firstword $(MAKEFILE_LIST))
+	@awk 'function show(name, text,   n, words, i, line) { \
+			sub(/\. .*/, ".", text); n = split(text, words, " "); line = sprintf("  make %-14s", name); \
+			for (i = 1; i <= n; i++) { if (length(line) + length(words[i]) > 98) { print line; \
+				line = sprintf("%21s", "") } line = line " " words[i] } print line } \
+		/^## /{doc = doc (doc ? " " : "") substr($$0, 4); next} /^$$/{doc = ""; next} \
+		/^[a-z][a-z0-9-]*:/{if (doc) show(substr($$1, 1, length($$1) - 1), doc); doc = ""}' \
+		$(firstword $(MAKEFILE_LIST))
 
 QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 
@@ -67,12 +71,12 @@ METHODS ?=
 MATRIX = --config experiments/$(DATA).yaml $(if $(filter full,$(PROFILE)),,--config experiments/$(PROFILE).yaml) \
 	$(if $(METHODS),--methods $(METHODS)) $(ARGS)
 
-## Methods A-G and SafeCast(-RSS) x SEEDS: <default_root_dir>/ablation/ablation.{md,csv,png}.
+## Methods A-G and SafeCast(-RSS) x SEEDS: <default_root_dir>/ablation/ablation.{md,csv,png,html}.
 ablation: $(STAMP)
 	WANDB_MODE=offline $(BIN)/safecast ablation $(MATRIX) --seeds $(SEEDS)
 
 ## SafeCast, SafeCast-small, CS-LSTM and constant velocity on one split (seed 0 unless SEEDS
-## is given on the command line): <default_root_dir>/compare/compare.md.
+## is given on the command line): <default_root_dir>/compare/compare.{md,csv,png,html}.
 compare: $(STAMP)
 	WANDB_MODE=offline $(BIN)/safecast compare $(MATRIX) --seeds $(if $(filter command line,$(origin SEEDS)),$(SEEDS),0)
 

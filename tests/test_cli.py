@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -239,7 +240,7 @@ def test_usage_names_the_command(command: str, capsys) -> None:
 
 @pytest.mark.slow
 def test_predict_keeps_same_named_recordings_apart_and_never_overwrites(
-    tmp_path: Path, capsys
+    tmp_path: Path, capsys, caplog
 ) -> None:
     from tests.ngsim_factory import scene, write_raw
 
@@ -254,7 +255,9 @@ def test_predict_keeps_same_named_recordings_apart_and_never_overwrites(
                "--trainer.default_root_dir", str(tmp_path / "run"),
                "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
                f"--trainer.callbacks.output_dir={out}"]  # fmt: skip
+    caplog.set_level(logging.INFO, logger="safecast")
     main(predict)
+    assert "predictions of " in caplog.text and str(out / "predictions.npz") in caplog.text
     saved = dict(np.load(out / "predictions.npz"))
     assert saved["recordings"].tolist() == ["a/rec", "b/rec"]
     assert set(saved["meta"][:, 0].tolist()) == {0, 1}
@@ -322,3 +325,11 @@ def test_help_full_is_lightnings_whole_option_list(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["fit", "--help", "full"])
     assert "--trainer.max_epochs" in capsys.readouterr().out
+
+
+def test_the_placeholder_path_names_the_option_to_set(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["data-stats", "--config", str(REPO / "experiments" / "ngsim.yaml")])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "data.init_args.paths: /path/to/NGSIM/data: no such file or directory" in text
+    assert "--data.init_args.paths '[<folder or files>]'" in text

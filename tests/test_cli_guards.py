@@ -36,6 +36,16 @@ def trained(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
     return config
 
 
+def test_fit_writes_run_json(trained: Path) -> None:
+    record = json.loads((trained.parent / "out" / "run.json").read_text())
+    assert record["command"].startswith("safecast fit --config")
+    assert (
+        record["last checkpoint"].endswith("last.ckpt")
+        and "best-epoch" in record["best checkpoint"]
+    )
+    assert record["options"]["data.init_args.seed"] == 42 and record["code"]["version"]
+
+
 def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     with pytest.raises(SystemExit) as stop:
         main(argv)

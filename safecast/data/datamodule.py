@@ -81,7 +81,10 @@ def find_files(paths: Sequence[str | Path]) -> FoundFiles:
         elif any(ch in str(entry) for ch in "*?["):
             listed = sorted(Path(p) for p in glob.glob(str(entry)))
         elif not entry.exists() and not entry.is_symlink():
-            raise FileNotFoundError(f"{entry}: no such file or directory")
+            raise FileNotFoundError(
+                f"data.init_args.paths: {entry}: no such file or directory (point it at your "
+                "copy: --data.init_args.paths '[<folder or files>]')"
+            )
         elif kind := not_a_file(entry):
             raise DataFormatError(entry, f"{kind}, not a recording file")
         else:

@@ -18,7 +18,9 @@
 
 from __future__ import annotations
 
+import json
 import re
+import shlex
 import shutil
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -34,13 +36,15 @@ from lightning.pytorch.utilities import rank_zero_warn
 
 from safecast import data
 from safecast.core.errors import ConfigError
-from safecast.core.io import check_checkpoint
+from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.training.callbacks import InterruptReport, newest_last
 from safecast.training.fingerprint import (
     BUDGET,
     RunFingerprint,
+    code_version,
     differences,
+    machine,
     resumable,
     run_options,
     stored_fingerprint,
@@ -142,6 +146,26 @@ class SafeCastCLI(LightningCLI):
             # a parser error raises (``safecast.cli.main`` prints it as one line), no usage text
             parser_kwargs={"parser_mode": "omegaconf+", "prog": prog, "exit_on_error": False},
         )
+
+    def after_fit(self) -> None:
+        """``fit`` writes ``run.json`` in its ``default_root_dir`` as ``run`` does: the command,
+        its resolved options, the checkpoints, the budget reached, the code and the machine."""
+        trainer = self.trainer
+        folders = self.checkpoint_folders()
+        best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
+        record = {
+            "command": shlex.join(["safecast", *self._argv]),
+            "best checkpoint": best or None,
+            "last checkpoint": str(newest_last(folders) or "") or None,
+            "budget": f"max_epochs {trainer.max_epochs}, {trainer.current_epoch} epochs, "
+            f"{trainer.global_step} steps",
+            "code": code_version(),
+            "machine": machine(),
+            "options": self.options,
+        }
+        root = Path(trainer.default_root_dir)
+        atomic_write_text(root / "run.json", json.dumps(record, indent=2, default=str))
+        note(f"run: {root / 'run.json'}; checkpoints in {', '.join(map(str, folders))}")
 
     def _prepare_subcommand_parser(
         self, klass: type, subcommand: str, **kwargs: Any

@@ -43,6 +43,7 @@ from safecast.core.errors import ConfigError
 from safecast.core.io import check_output_folder
 from safecast.data.dataset import TrajectoryDataset
 from safecast.evaluation.apolloscape import write_considered, write_result
+from safecast.training.notes import note
 
 
 def _inverse_rotation(heading: np.ndarray) -> np.ndarray:
@@ -188,6 +189,8 @@ class PredictionWriter(BasePredictionWriter):
                 truth = _points(joined, fut_dataset, rows, step)
                 write_result(folder / f"{name}_gt.txt", truth[np.isfinite(truth[:, 3])])
                 write_considered(folder / f"{name}_considered.txt", _blocks(joined["meta"][rows]))
+        where = " and the challenge's files in apolloscape/" if self.apolloscape else ""
+        note(f"predictions of {len(traj):,} samples: {self.output_dir / 'predictions.npz'}{where}")
 
 
 def check_blocks(dataset: TrajectoryDataset, names: list[str], span: int) -> None:
