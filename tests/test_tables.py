@@ -15,7 +15,7 @@ from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import claims, published
 from safecast.reporting.matrix import Summary, averaged, compare, paired
-from safecast.reporting.records import METHODS, finished_cells, pooled_cells
+from safecast.reporting.records import METHODS, finished_cells, matrix_cells, pooled_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -147,7 +147,7 @@ def test_cells_another_command_left_in_the_root_are_read(tmp_path: Path) -> None
     for fold, value in enumerate((0.9, 1.9)):
         model = {"rmse_1s": value, "rmse_avg": value, "ade": value, "fde": value}
         _cell(records / "G" / "seed1" / f"fold{fold}", model, cv, "c0ffee2")
-    names = [c.name for c in published.matrix_cells(records)]
+    names = [c.name for c in matrix_cells(records)]
     assert names[:4] == ["G-seed0-fold0", "G-seed0-fold1", "D-seed0-fold0", "D-seed0-fold1"]
     assert set(names[4:]) == {"G-seed1-fold0", "G-seed1-fold1"}
     published.refresh(repo)
@@ -375,7 +375,7 @@ D_CLAIM = {
 def _pool(results: Path) -> list:
     """The finished cells of the toy matrix and of its seed-1 continuation, pooled."""
     roots = [results / n for n in ("toy", "seed1")]
-    return pooled_cells([(r, finished_cells(r, published.matrix_cells(r))) for r in roots])
+    return pooled_cells([(r, finished_cells(r, matrix_cells(r))) for r in roots])
 
 
 def test_claims_pool_other_seeds_of_the_reference_on_the_common_seed(tmp_path: Path) -> None:
@@ -871,3 +871,14 @@ def test_pairs_on_the_seeds_both_ran_unless_one_is_an_ensemble() -> None:
     assert by == "fold (seeds averaged)" and theirs == {0: 1.2, 1: 2.2}
     assert not averaged("D", "G")
     assert paired({0: {1: 1.1}}, {0: {0: 1.0}})[2] == "fold (seeds averaged)"
+
+
+def test_paper_vs_here_reads_the_records_and_names_what_is_not_run() -> None:
+    from safecast.reporting.paper_vs_here import paper_vs_here
+
+    table = paper_vs_here(REPO, "docs/results/paper_vs_here.json")
+    assert table.loc["highD, RMSE AVG over 1–5 s (m)", "here"] == "not run here"
+    assert table.loc["highD, RMSE AVG over 1–5 s (m)"].iloc[-1].startswith("needs the highD")
+    apollo = table.loc["ApolloScape, WSADE (m)"]
+    assert apollo["the paper"] == "1.1253" and apollo["here"].startswith("0.965 ± 0.238 (CV 1.362")
+    assert table.loc["Parameters, SafeCast", "here"].startswith("233.31 K")

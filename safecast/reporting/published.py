@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from safecast.core.errors import ConfigError
+from safecast.reporting import render as render_table
 from safecast.reporting.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.compare import TIMINGS, compare_markdown
 from safecast.reporting.matrix import (
@@ -62,10 +63,12 @@ from safecast.reporting.matrix import (
     primary_metric,
     summarise,
 )
+from safecast.reporting.paper_vs_here import paper_vs_here
 from safecast.reporting.records import (
     Cell,
     commit_label,
     finished_cells,
+    matrix_cells,
     pooled_cells,
     read_record,
     record_field,
@@ -91,7 +94,7 @@ NUMBER = re.compile(r"\d\.\d|\d ?%")
 """What makes a table one of results: a decimal or a percentage in it."""
 KINDS = (
     "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params",
-    "variant", "pytest", "compare", "guf-gradient",
+    "variant", "pytest", "compare", "guf-gradient", "paper-vs-here",
 )  # fmt: skip
 GRADIENTS = "guf_gradient_*.json"
 """The records of ``safecast guf-gradient --record`` (one per objective)."""
@@ -103,28 +106,6 @@ def documents(repo: Path) -> list[Path]:
     return [repo / "README.md", *docs, repo / "benchmarks" / "history.md"]
 
 
-def matrix_cells(folder: Path) -> list[Cell]:
-    """The cells of the matrix whose records are in ``folder``: those its latest command named
-    (``matrix.json``: finished or pending) and every other cell that left a ``results.json``
-    there (a root that several commands filled, e.g. other methods or seeds), in that order."""
-    spec = read_record(folder / "matrix.json")
-    folds = spec.get("folds")
-    fold_ids: list[int | None] = list(range(folds)) if folds else [None]
-    cells = [
-        Cell(method, seed, fold, folds)
-        for method in spec["methods"]
-        for seed in spec["seeds"]
-        for fold in fold_ids
-    ]
-    for path in sorted(folder.glob("*/seed*/**/results.json")):
-        parts = path.relative_to(folder).parts
-        fold = int(parts[2][4:]) if len(parts) == 4 and parts[2].startswith("fold") else None
-        cell = Cell(parts[0], int(parts[1][4:]), fold, folds if fold is not None else None)
-        if cell not in cells:
-            cells.append(cell)
-    return cells
-
-
 def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
     """The Markdown of the table ``kind`` made from the records at ``repo/source``."""
     folder = repo / source
@@ -132,6 +113,8 @@ def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
         raise ConfigError(f"table kind {kind!r} ({source}): expected one of {list(KINDS)}")
     if kind == "headline":
         return headline(repo, source)
+    if kind == "paper-vs-here":
+        return render_table.markdown(paper_vs_here(repo, source), str)
     if kind == "budget":
         return budget(repo, source)
     if kind == "variant":

@@ -241,3 +241,25 @@ def selected_checkpoint(root: Path, cell: Cell) -> str:
             f"best_checkpoint under {cell.folder(root)}"
         )
     return str((cell.folder(root) / results["best_checkpoint"]).resolve())
+
+
+def matrix_cells(folder: Path) -> list[Cell]:
+    """The cells of the matrix whose records are in ``folder``: those its latest command named
+    (``matrix.json``: finished or pending) and every other cell that left a ``results.json``
+    there (a root that several commands filled, e.g. other methods or seeds), in that order."""
+    spec = read_record(folder / "matrix.json")
+    folds = spec.get("folds")
+    fold_ids: list[int | None] = list(range(folds)) if folds else [None]
+    cells = [
+        Cell(method, seed, fold, folds)
+        for method in spec["methods"]
+        for seed in spec["seeds"]
+        for fold in fold_ids
+    ]
+    for path in sorted(folder.glob("*/seed*/**/results.json")):
+        parts = path.relative_to(folder).parts
+        fold = int(parts[2][4:]) if len(parts) == 4 and parts[2].startswith("fold") else None
+        cell = Cell(parts[0], int(parts[1][4:]), fold, folds if fold is not None else None)
+        if cell not in cells:
+            cells.append(cell)
+    return cells

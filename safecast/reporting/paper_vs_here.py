@@ -1,0 +1,115 @@
+"""The paper's headline results beside what this project measured (the README's "paper vs here"
+table, ``safecast tables`` kind ``paper-vs-here``).
+
+The spec (a JSON list under ``docs/results/``) holds, per row, the result, the paper's number and
+its protocol as the paper states them, and either what measures it here (``here``: a record
+folder and what to read from it) with this project's protocol, or what running it here needs
+(``needs``: data or a device this machine lacks). What is measured is read from the committed
+records each time the table is made:
+
+- ``{"records", "method", "metric"}``: the metric of a run (``results.json``) or of a matrix
+  method's cells, mean ± std over the folds (a fold's value: the mean over its seeds), constant
+  velocity on the same windows beside it;
+- ``{"records", "method", "against", "metric"}``: the paired change of ``method`` against
+  ``against`` over the folds both finished (``matrix_page.paired_changes``);
+- ``{"records", "parameters": method}`` and ``{"records", "timing": method, "against": other}``:
+  a compare matrix's parameter count and ms per 128-sample batch (its ``compare.json``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from safecast.core.errors import ConfigError
+from safecast.reporting.compare import TIMINGS
+from safecast.reporting.matrix_page import cells_frame, paired_changes
+from safecast.reporting.records import (
+    METHODS,
+    commit_label,
+    finished_cells,
+    matrix_cells,
+    read_record,
+    record_field,
+)
+
+COLUMNS = (
+    "result",
+    "the paper",
+    "the paper's protocol",
+    "here",
+    "here: protocol, or what it needs",
+)
+
+
+def _spread(values: pd.Series) -> str:
+    """``mean ± std`` of per-fold values (the value alone for a single run)."""
+    if len(values) == 1:
+        return f"{values.iloc[0]:.3f}"
+    return f"{values.mean():.3f} ± {values.std(ddof=1):.3f}"
+
+
+def _per_fold(frame: pd.DataFrame, method: str, metric: str, row: str) -> pd.Series:
+    picked = frame[(frame.method == method) & (frame.metric == metric) & (frame.row == row)]
+    return picked.groupby(picked.fold.fillna(-1)).value.mean()
+
+
+def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
+    """What the records at ``here["records"]`` say (the ``here`` kinds of the module docstring),
+    and their commits."""
+    folder = repo / here["records"]
+    if not folder.is_dir():
+        raise ConfigError(f"table paper-vs-here {source}: no record folder {folder}")
+    if "parameters" in here or "timing" in here:
+        path = folder / TIMINGS
+        timing = read_record(path)
+        commit = commit_label(timing.get("code") or {})
+        if "parameters" in here:
+            count = record_field(timing, path, "models", here["parameters"], "parameters")
+            return f"{count / 1000:.2f} K", commit
+        ms = record_field(timing, path, "models", here["timing"], "ms_per_batch")
+        other = record_field(timing, path, "models", here["against"], "ms_per_batch")
+        label = METHODS[here["against"]].label
+        return f"{ms / 1000:.3f} s ({label} {other / 1000:.3f} s)", commit
+    if (folder / "matrix.json").is_file():
+        done = finished_cells(folder, matrix_cells(folder))
+    else:
+        done = []
+    commits = ", ".join(sorted({commit_label(r.get("code") or {}) for _, r in done})) or "?"
+    frame = cells_frame(done) if done else None
+    if "against" in here:
+        changes = paired_changes(frame, here["against"]).set_index("method")
+        change = changes.loc[METHODS[here["method"]].label]
+        return (f"{change.change:+.1f} % (95 % interval {change.low:+.1f} … {change.high:+.1f}, "
+                f"{int(change.pairs)} pairs)", commits)  # fmt: skip
+    if frame is None:
+        record = read_record(folder / "results.json")
+        facts = read_record(folder / "run.json")
+        ours = record_field(record, folder / "results.json", "model", here["metric"])
+        cv = record_field(record, folder / "results.json", "constant_velocity", here["metric"])
+        return f"{ours:.3f} (CV {cv:.3f})", commit_label(facts.get("code") or {})
+    ours = _per_fold(frame, here["method"], here["metric"], "model")
+    cv = _per_fold(frame, here["method"], here["metric"], "constant_velocity")
+    if ours.empty:
+        raise ConfigError(f"table paper-vs-here {source}: {folder} has no finished "
+                          f"{here['method']} cell")  # fmt: skip
+    folds = f"; {len(ours)} folds" if len(ours) > 1 else ""
+    return f"{_spread(ours)} (CV {_spread(cv)}{folds})", commits
+
+
+def paper_vs_here(repo: Path, source: str) -> pd.DataFrame:
+    """One row per result of the spec at ``repo/source``: the paper's number and protocol, ours
+    from the records (with their commits) and our protocol, or "not run here" and what it
+    needs."""
+    rows = []
+    for row in read_record(repo / source):
+        if row.get("here"):
+            value, commits = measured(repo, row["here"], source)
+            ours = f"{value} [`{row['here']['records']}`, {commits}]"
+            protocol = row["here_protocol"]
+        else:
+            ours, protocol = "not run here", f"needs {row['needs']}"
+        rows.append([row["result"], row["paper"], row["paper_protocol"], ours, protocol])
+    return pd.DataFrame(rows, columns=list(COLUMNS)).set_index("result")
