@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: help run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
-	bench-train bench-compare gpu-check gpu-carry tables
+	bench-train bench-compare bench-cli gpu-check gpu-carry tables
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -148,6 +148,12 @@ bench-train: $(STAMP)
 DEVICE ?= cpu
 bench-infer: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_infer --device $(DEVICE)
+
+## How fast the command line answers: safecast --version, --help and each <command> --help,
+## fresh interpreters (TREE= another checkout, e.g. a worktree of an older commit).
+TREE ?= .
+bench-cli: $(STAMP)
+	$(BIN)/python -m benchmarks.bench_cli --tree $(TREE)
 
 ## The prepared GPU check: a 300-step bf16 fit, its test and bench-infer on CUDA (gpu_check.md).
 gpu-check: $(STAMP)
