@@ -589,3 +589,17 @@ def test_test_prints_the_datasets_table_and_where_every_metric_is(trained: Path,
     assert "SafeCast" in table and "Constant velocity" in table and "AVG" in table
     assert "every metric: in " in out and "metrics.csv" in out
     assert "Test metric" not in out  # Lightning's table of every metric, only with --verbose
+
+
+def test_ensemble_without_members_writes_one_network_weights_only(
+    trained: Path, tmp_path: Path
+) -> None:
+    last, _ = _checkpoints(trained)
+    out = tmp_path / "shipped.ckpt"
+    main(["ensemble", "--ckpt_path", str(last), "--out", str(out)])
+    shipped, full = torch.load(out, weights_only=False), torch.load(last, weights_only=False)
+    assert "optimizer_states" not in shipped and shipped["hyper_parameters"]["ensemble_size"] == 0
+    assert out.stat().st_size < last.stat().st_size
+    assert all(torch.equal(v, full["state_dict"][k]) for k, v in shipped["state_dict"].items())
+    assert shipped["callbacks"]["RunFingerprint"]["trained"]  # the guard still knows its data
+    main(["ensemble", "--ckpt_path", str(last), "--out", str(out)])  # its own output: replaced

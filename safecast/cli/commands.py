@@ -320,10 +320,11 @@ def guf_gradient_cmd(argv: list[str]) -> None:
 
 
 def ensemble_cmd(argv: list[str]) -> None:
-    """Write one checkpoint that tests as the ensemble of several runs of the same network."""
+    """Write one checkpoint that tests as the ensemble of several runs of the same network,
+    weights only (with no --members: one run's network alone), needing no other file."""
     options = parser("ensemble", ensemble_cmd.__doc__)
     options.add_argument("--ckpt_path", type=str, required=True, help="the first run's checkpoint")
-    options.add_argument("--members", type=list[str], required=True, help="the other runs'")
+    options.add_argument("--members", type=list[str], default=[], help="the other runs'")
     options.add_argument("--out", type=str, required=True, help="the ensemble checkpoint")
     args = options.parse_args(argv)
     from safecast.core.io import check_output_file
@@ -334,7 +335,8 @@ def ensemble_cmd(argv: list[str]) -> None:
         (is_ensemble_checkpoint, "an ensemble checkpoint this command wrote"),
     )  # fmt: skip
     out = write_ensemble(args.ckpt_path, args.members, out)
-    console.print(f"ensemble of {1 + len(args.members)} networks: {out}", highlight=False)
+    size = f"ensemble of {1 + len(args.members)} networks" if args.members else "one network"
+    console.print(f"{size}, weights only: {out}", highlight=False)
 
 
 def tables_cmd(argv: list[str]) -> None:

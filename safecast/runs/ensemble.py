@@ -21,10 +21,15 @@ weights and what rebuilds and labels the module, not the training state (optimiz
 loops), since an ensemble is tested, never trained on."""
 
 
+MARK = "safecast_weights_only"
+"""The key that marks a checkpoint :func:`write_ensemble` wrote."""
+
+
 def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
-    """``first``'s checkpoint with the weights of ``members`` beside its own (``members.<k>``,
-    ``ensemble_size`` in its hyper-parameters): ``safecast test``/``predict``/``figures`` on
-    ``out`` average the forecasts of all its networks. Each member must be another run (other
+    """``first``'s checkpoint, weights only, with the weights of ``members`` beside its own
+    (``members.<k>``, ``ensemble_size`` in its hyper-parameters; none: the one network):
+    ``safecast test``/``predict``/``figures`` on ``out`` average the forecasts of all its
+    networks. Each member must be another run (other
     content) of the same network on the same time base (a ``ConfigError`` names the one that is
     not). Its run fingerprint records what every network trained on (the seen-data guard reads
     it)."""
@@ -36,6 +41,7 @@ def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
     module = SafeCastModule.load_from_checkpoint(first, map_location="cpu", evaluation=evaluation)
     kept = {key: checkpoint[key] for key in KEPT if key in checkpoint}
     kept["state_dict"] = module.state_dict()
+    kept[MARK] = True
     kept["hyper_parameters"] = hparams | {
         "evaluation": replace(stored, ensemble_members=()).to_dict(),
         "ensemble_size": len(module.members),
@@ -57,4 +63,4 @@ def is_ensemble_checkpoint(path: Path) -> bool:
     if not is_checkpoint_file(path):
         return False
     checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    return bool((checkpoint.get("hyper_parameters") or {}).get("ensemble_size"))
+    return checkpoint.get(MARK) is True
