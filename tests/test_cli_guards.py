@@ -361,7 +361,7 @@ def test_another_split_of_the_fitted_recordings_is_refused(trained: Path, capsys
     fitted = torch.load(trained.parent / "out" / "checkpoints" / "last.ckpt", weights_only=False)
     files = fitted["callbacks"]["RunFingerprint"]["files"]
     assert files and all(len(digest) == 64 for digest in files.values())
-    assert set(fitted["callbacks"]["RunFingerprint"]["trained"]) == set(files.values())
+    assert len(fitted["callbacks"]["RunFingerprint"]["tracks"]) > 10  # its training tracks
 
 
 def _checkpoints(trained: Path) -> tuple[Path, Path]:
@@ -395,12 +395,13 @@ def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
     copy.write_bytes(last.read_bytes())
     out = ["--out", str(tmp_path / "ensemble.ckpt")]
     text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{copy}]", *out], capsys)
-    assert f"{copy} and {last} are the same checkpoint" in text
+    assert f"{copy} and {last} hold the same network (the same weights)" in text
     text = _fails(["test", "--config", str(trained), "--ckpt_path", str(last),
                    "--model.evaluation.ensemble_members", f"[{last}]"], capsys)  # fmt: skip
-    assert "are the same checkpoint" in text
+    assert "hold the same network" in text
     checkpoint = torch.load(last, weights_only=False)
     checkpoint["hyper_parameters"]["rate_hz"] = 2.0
+    checkpoint["state_dict"] = {k: v * 2 for k, v in checkpoint["state_dict"].items()}
     torch.save(checkpoint, copy)
     text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{copy}]", *out], capsys)
     assert f"{copy} holds a different network (rate_hz = 2.0 there, 5.0 here)" in text
@@ -601,5 +602,20 @@ def test_ensemble_without_members_writes_one_network_weights_only(
     assert "optimizer_states" not in shipped and shipped["hyper_parameters"]["ensemble_size"] == 0
     assert out.stat().st_size < last.stat().st_size
     assert all(torch.equal(v, full["state_dict"][k]) for k, v in shipped["state_dict"].items())
-    assert shipped["callbacks"]["RunFingerprint"]["trained"]  # the guard still knows its data
+    assert shipped["callbacks"]["RunFingerprint"]["tracks"]  # the guard still knows its data
     main(["ensemble", "--ckpt_path", str(last), "--out", str(out)])  # its own output: replaced
+
+
+def test_an_ensemble_never_holds_one_network_twice(trained: Path, tmp_path: Path, capsys) -> None:
+    last, best = _checkpoints(trained)  # one epoch: best and last hold the same weights
+    out = ["--out", str(tmp_path / "e.ckpt")]
+    text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{best}]", *out], capsys)
+    assert "hold the same network (the same weights)" in text
+    checkpoint = torch.load(last, weights_only=False)
+    other = {k: v + 1 if v.is_floating_point() else v for k, v in checkpoint["state_dict"].items()}
+    torch.save({**checkpoint, "state_dict": other}, tmp_path / "other.ckpt")
+    pair = tmp_path / "pair.ckpt"
+    main(["ensemble", "--ckpt_path", str(last), "--members", f"[{tmp_path / 'other.ckpt'}]",
+          "--out", str(pair)])  # fmt: skip
+    again = ["ensemble", "--ckpt_path", str(pair), "--members", f"[{tmp_path / 'other.ckpt'}]"]
+    assert "hold the same network" in _fails([*again, *out], capsys)  # already a member

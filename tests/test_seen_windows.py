@@ -3,8 +3,8 @@
 copies under other names, an edited group table and ensemble members fitted on another split.
 
 The fast tests compare the real shared recordings' splits with the training windows a fit on
-them records (``fingerprint.trained_on``, written into a checkpoint as ``fit`` writes it); the
-slow ones fit through the CLI and test the checkpoint."""
+them records (``TrajectoryDataModule.trained_tracks``, written into a checkpoint as ``fit``
+writes it); the slow ones fit through the CLI and test the checkpoint."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from safecast.core.errors import ConfigError
 from safecast.data import NGSIMDataModule
 from safecast.data.apolloscape import ApolloScapeDataModule
 from safecast.data.datamodule import TrajectoryDataModule
-from safecast.training.fingerprint import joined, trained_on
+from safecast.training.fingerprint import joined
 from safecast.training.seen_data import check_scored
 from tests.tiny_config import APOLLO, US101, write_tiny_apollo_config
 
@@ -36,7 +36,7 @@ needs_us101 = pytest.mark.skipif(
 def _checkpoint(dm: TrajectoryDataModule, path: Path) -> str:
     """A checkpoint whose run fingerprint records a fit on ``dm``."""
     dm.setup("fit")
-    state = {"options": {}, "files": dm.source_digests(), "trained": trained_on(dm)}
+    state = {"options": {}, "files": dm.source_digests(), "tracks": dm.trained_tracks().tolist()}
     torch.save({"state_dict": {}, "callbacks": {"RunFingerprint": state}}, path)
     return str(path)
 
@@ -151,10 +151,48 @@ def test_safecast_test_refuses_a_renamed_fitted_file_with_the_same_options(
 
 
 def test_a_fine_tuned_network_carries_what_its_start_trained_on() -> None:
-    start = {"a": {"every_window": False, "vehicles": [[1, 2]]}}
-    fine = {"a": {"every_window": False, "vehicles": [[3], [7]]}, "b": {"every_window": True,
-            "vehicles": [[]]}}  # fmt: skip
-    assert joined(fine, start) == {
-        "a": {"every_window": False, "vehicles": [[1, 2, 3], [7]]},
-        "b": {"every_window": True, "vehicles": [[]]},
-    }
+    assert joined([5, 1], [1, 3], []) == [1, 3, 5]
+
+
+@needs_apollo
+def test_copies_of_other_bytes_and_cut_copies_are_known_by_their_tracks(
+    ten_recordings: Path, tmp_path: Path
+) -> None:
+    fitted = _apollo([ten_recordings], tmp_path)
+    ckpt = _checkpoint(fitted, tmp_path / "fit.ckpt")
+    trained = [p for p, s in zip(fitted.set_sources, fitted.split, strict=True) if (s == 0).all()]
+    crlf, half = tmp_path / "crlf", tmp_path / "half"
+    crlf.mkdir()
+    half.mkdir()
+    for path in trained[:3]:
+        lines = path.read_text().splitlines()
+        (crlf / path.name).write_text("\r\n".join(lines) + "\r\n")
+        (half / f"cut_{path.name}").write_text("\n".join(lines[: len(lines) // 2]) + "\n")
+    for folder in (crlf, half):
+        scored = _apollo([folder], tmp_path, split_fractions=(0.0, 0.0, 1.0))
+        with pytest.raises(ConfigError, match="trained on"):
+            check_scored(scored, "test", [("--ckpt_path", ckpt)], {})
+
+
+@needs_apollo
+def test_a_recording_with_the_content_of_another_is_read_once(
+    ten_recordings: Path, tmp_path: Path, caplog
+) -> None:
+    first = sorted(ten_recordings.glob("*.txt"))[0]
+    shutil.copy(first, ten_recordings / "copy_of_the_first.txt")
+    dm = _apollo([ten_recordings], tmp_path)
+    with caplog.at_level("WARNING"):
+        files = dm.source_files()
+    names = {p.name for p in files}
+    assert len(files) == 10 and len(names & {first.name, "copy_of_the_first.txt"}) == 1
+    assert "1 recording(s) with the content of another, read once" in caplog.text
+
+
+def test_a_checkpoint_without_a_fingerprint_is_scored_with_a_warning(tmp_path: Path) -> None:
+    bare = tmp_path / "bare.ckpt"
+    torch.save({"state_dict": {}}, bare)
+    dm = NGSIMDataModule(paths=[str(US101_FILE)], cache_dir=str(tmp_path))
+    if not US101_FILE.is_file():
+        pytest.skip(f"shared US-101 file not found at {US101_FILE}")
+    with pytest.warns(UserWarning, match="records no run fingerprint"):
+        check_scored(dm, "test", [("--ckpt_path", str(bare))], {})

@@ -26,6 +26,7 @@ from safecast.data.folds import fold_split
 from safecast.data.groups import group_folds, group_of, group_splits, read_groups
 from safecast.data.samples import SampleSet, WindowConfig, target_split
 from safecast.data.sampling import AgentCountBatchSampler, EpochShuffleSampler, global_seed
+from safecast.data.tracks import track_signatures
 
 SPLITS = ("train", "val", "test")
 STAGE_SPLITS = {
@@ -109,12 +110,14 @@ def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
 
 @dataclass
 class SplitTargets:
-    """The windows of one split in one recording: its file name, the target vehicle id of each
-    window per sample set of the file (in the file's order), and whether they are every window
-    of the file."""
+    """The windows of one split in one recording: its file name, per sample set of the file (in
+    the file's order) the target vehicle id and the target's track signature
+    (``tracks.track_signatures``) of each window, and whether they are every window of the
+    file."""
 
     name: str
     vehicles: list[np.ndarray] = field(default_factory=list)
+    tracks: list[np.ndarray] = field(default_factory=list)
     every_window: bool = True
 
 
@@ -218,6 +221,7 @@ class TrajectoryDataModule(L.LightningDataModule):
         plausibility summary)."""
         self.set_sources: list[Path] = []
         """The source file of each of ``sets``."""
+        self._signatures: dict[int, np.ndarray] = {}
         self.digests: dict[Path, str] = {}
         """SHA-256 per resolved source file, as :meth:`file_digest` read it."""
         self._scan_reported = False
@@ -235,15 +239,26 @@ class TrajectoryDataModule(L.LightningDataModule):
         return self.window.fut_len
 
     def source_files(self) -> list[Path]:
-        """The recordings of ``paths``: the files whose names match ``file_patterns``, each once;
-        the first call warns of the paths that reached a file twice and of the entries named
-        like a recording that are no regular file (skipped)."""
+        """The recordings of ``paths``: the files whose names match ``file_patterns``, each once
+        (a second file of the same content is skipped); the first call warns of the paths that
+        reached a file twice, of the copies and of the entries named like a recording that are
+        no regular file (skipped)."""
         scan = find_files(self.paths)
-        found = [p for p in scan.files if self._is_recording(p)]
+        found, copies, seen = [], [], {}
+        for path in (p for p in scan.files if self._is_recording(p)):
+            sha = self.file_digest(path)
+            if sha in seen:
+                copies.append(f"{path} (a copy of {seen[sha]})")
+            else:
+                seen[sha] = path
+                found.append(path)
         skipped = {p: kind for p, kind in scan.skipped.items() if self._is_recording(p)}
         if not self._scan_reported:
             self._scan_reported = True
             self._report_scan(skipped, scan.duplicates)
+            if copies:
+                log.warning("%d recording(s) with the content of another, read once: %s",
+                            len(copies), "; ".join(copies[:3]))  # fmt: skip
         if not found:
             patterns = ", ".join(self.file_patterns)
             raise FileNotFoundError(f"no {self.file_kind} ({patterns}) in {self.paths}")
@@ -334,11 +349,32 @@ class TrajectoryDataModule(L.LightningDataModule):
             dataset = self.datasets[name]
             indices = [dataset.local[dataset.recording == k] for k in range(len(self.sets))]
         found: dict[str, SplitTargets] = {}
-        for sset, source, chosen in zip(self.sets, self.set_sources, indices, strict=True):
+        for k, (sset, source) in enumerate(zip(self.sets, self.set_sources, strict=True)):
             entry = found.setdefault(self.file_digest(source), SplitTargets(source.name))
-            entry.vehicles.append(sset.dense.vehicle_id[sset.target[chosen]])
-            entry.every_window &= len(chosen) == len(sset)
+            targets = sset.target[indices[k]]
+            entry.vehicles.append(sset.dense.vehicle_id[targets])
+            entry.tracks.append(self.track_signatures(k)[targets])
+            entry.every_window &= len(indices[k]) == len(sset)
         return found
+
+    def trained_tracks(self) -> np.ndarray:
+        """The track signatures a fit on this DataModule trains on (sorted, unique): of its
+        training windows' targets, and of every vehicle of a recording all of whose windows are
+        training windows."""
+        whole = {sha: entry.every_window for sha, entry in self.split_targets("train").items()}
+        found = [np.zeros(0, np.uint64)]
+        for k, (sset, labels) in enumerate(zip(self.sets, self.split, strict=True)):
+            signatures = self.track_signatures(k)
+            if not whole[self.file_digest(self.set_sources[k])]:
+                signatures = signatures[np.unique(sset.target[labels == 0])]
+            found.append(signatures)
+        return np.unique(np.concatenate(found))
+
+    def track_signatures(self, k: int) -> np.ndarray:
+        """The track signature of every vehicle of sample set ``k`` (computed once)."""
+        if k not in self._signatures:
+            self._signatures[k] = track_signatures(self.sets[k].dense)
+        return self._signatures[k]
 
     def _entry(self, path: Path) -> Path:
         settings = self.cache_settings(path)

@@ -16,6 +16,7 @@ row at frame 10⁹ is an error, not tens of gigabytes.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,6 +115,23 @@ class DenseTracks:
         inside = (offset >= 0) & (offset < self.length[veh])
         rows = np.where(inside, self.start[veh] + offset, 0)
         return rows, inside & self.valid[rows]
+
+
+def track_signatures(dense: DenseTracks) -> np.ndarray:
+    """One 64-bit signature per vehicle of ``dense`` (``[V]`` uint64): a hash of its observed
+    positions to the centimetre and of which frames of its span they fill — what the recording
+    says of the vehicle, not how the file is written: a copy re-saved with other line endings,
+    under another name, with other vehicle ids or shifted frame numbers, or cut so that the
+    vehicle's whole track is kept, gives the same signature (the seen-data guard compares
+    them)."""
+    centimetres = np.where(dense.valid[:, None], np.round(dense.pos * 100), 0).astype(np.int64)
+    out = np.empty(dense.vehicle_id.size, np.uint64)
+    for k, (start, length) in enumerate(zip(dense.start, dense.length, strict=True)):
+        rows = slice(int(start), int(start + length))
+        digest = hashlib.blake2b(dense.valid[rows].tobytes(), digest_size=8)
+        digest.update(centimetres[rows].tobytes())
+        out[k] = int.from_bytes(digest.digest(), "little")
+    return out
 
 
 def densify(tracks: Tracks, diff_frames: int, limits: TrackLimits = TrackLimits()) -> DenseTracks:

@@ -12,7 +12,7 @@ import torch
 
 from safecast.core.io import atomic_path, check_checkpoint, is_checkpoint_file
 from safecast.evaluation.protocol import Evaluation
-from safecast.training.fingerprint import joined, stored_fingerprint
+from safecast.training.fingerprint import stored_fingerprint
 from safecast.training.module import SafeCastModule, distinct_checkpoints
 
 KEPT = ("state_dict", "hyper_parameters", "pytorch-lightning_version", "epoch", "global_step")
@@ -47,11 +47,9 @@ def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
         "ensemble_size": len(module.members),
     }
     if (fingerprint := stored_fingerprint(checkpoint)) is not None:
-        theirs = [stored_fingerprint(check_checkpoint(m, "--members")) for m in members]
-        own = {key: value for key, value in fingerprint.items() if key != "trained"}
-        if all(run and "trained" in run for run in [fingerprint, *theirs]):  # else: by options
-            own["trained"] = joined(*(run["trained"] for run in [fingerprint, *theirs]))
-        kept["callbacks"] = {"RunFingerprint": own}
+        theirs = [stored_fingerprint(check_checkpoint(m, "--members")) or {} for m in members]
+        held = [*fingerprint.get("members", []), *theirs]
+        kept["callbacks"] = {"RunFingerprint": fingerprint | {"members": held}}
     with atomic_path(out) as tmp:
         torch.save(kept, tmp)
     return out

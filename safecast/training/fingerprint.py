@@ -14,14 +14,12 @@ import hashlib
 import json
 import os
 import subprocess
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import cache
-from itertools import zip_longest
 from pathlib import Path
 from typing import Any
 
 import lightning as L
-import numpy as np
 from jsonargparse import Namespace
 from lightning.pytorch.callbacks import Callback
 
@@ -107,15 +105,15 @@ def differences(
 class RunFingerprint(Callback):
     """Stores the run's fingerprint and options in every checkpoint it writes, the content
     digest of each recording the fit read (``files``: resolved path → SHA-256) and what it
-    trained on (``trained``: per SHA-256, the target vehicles of the training windows per sample
-    set and whether they were every window of the recording), by which a later ``test`` knows
-    the windows it trained on (``safecast.training.seen_data``)."""
+    trained on (``tracks``: the track signatures of ``TrajectoryDataModule.trained_tracks``, with
+    those of a fine-tuned run's start), by which a later ``test`` knows the windows it trained
+    on (``safecast.training.seen_data``)."""
 
     def __init__(self, options: Mapping[str, Any]) -> None:
         self.options = dict(options)
         self.digest = digest(self.options)
         self.files: dict[str, str] = {}
-        self.trained: dict[str, dict[str, Any]] = {}
+        self.tracks: list[int] = []
 
     @property
     def state_key(self) -> str:
@@ -124,43 +122,24 @@ class RunFingerprint(Callback):
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         if stage == "fit" and isinstance(trainer.datamodule, TrajectoryDataModule):
             self.files = trainer.datamodule.source_digests()
-            self.trained = trained_on(trainer.datamodule)
+            tracks = [trainer.datamodule.trained_tracks().tolist()]
             if start := getattr(pl_module.hparams, "init_checkpoint", None):
                 inherited = stored_fingerprint(check_checkpoint(start, "model.init_checkpoint"))
-                self.trained = joined(self.trained, (inherited or {}).get("trained") or {})
+                tracks.append((inherited or {}).get("tracks") or [])
+            self.tracks = joined(*tracks)
 
     def state_dict(self) -> dict[str, Any]:
         state = {"digest": self.digest, "options": self.options, "code": code_version()}
-        return state | {"files": self.files, "trained": self.trained}
+        return state | {"files": self.files, "tracks": self.tracks}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Resuming keeps this run's own fingerprint (the CLI checked that they agree)."""
 
 
-def trained_on(datamodule: TrajectoryDataModule) -> dict[str, dict[str, Any]]:
-    """Per recording SHA-256, what a fit on ``datamodule`` trains on: the sorted target vehicle
-    ids of its training windows per sample set, and whether they are every window of the
-    recording (``RunFingerprint.trained``)."""
-    return {
-        sha: {
-            "every_window": entry.every_window,
-            "vehicles": [np.unique(ids).tolist() for ids in entry.vehicles],
-        }
-        for sha, entry in datamodule.split_targets("train").items()
-    }
-
-
-def joined(*records: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """The union of ``trained_on`` records (a fine-tuned network trained on its start's data
-    too)."""
-    out: dict[str, dict[str, Any]] = {}
-    for record in records:
-        for sha, entry in record.items():
-            known = out.setdefault(sha, {"every_window": False, "vehicles": []})
-            known["every_window"] |= bool(entry["every_window"])
-            sets = zip_longest(known["vehicles"], entry["vehicles"], fillvalue=[])
-            known["vehicles"] = [sorted({*ours, *theirs}) for ours, theirs in sets]
-    return out
+def joined(*tracks: Sequence[int]) -> list[int]:
+    """The union of track-signature lists, sorted (a fine-tuned network or an ensemble trained on
+    every part's data)."""
+    return sorted(set().union(*map(set, tracks)))
 
 
 def stored_fingerprint(checkpoint: Mapping[str, Any]) -> dict[str, Any] | None:

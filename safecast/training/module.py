@@ -11,6 +11,7 @@ evaluates two constant-velocity references (last two points, ``cv/``; mean obser
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -28,7 +29,6 @@ from torch import Tensor, nn
 from safecast.core.errors import ConfigError, TrainingError
 from safecast.core.forecast import Forecast
 from safecast.core.io import check_checkpoint
-from safecast.data.cache import file_digest
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.evaluation.metrics import ForecastMetrics, SampleADE
 from safecast.evaluation.protocol import Evaluation, evaluation_forecast
@@ -407,20 +407,40 @@ def _network_config(value: Any) -> dict[str, Any]:
     return {k: v for k, v in config.to_dict().items() if k not in ("rss", "dt")}
 
 
+def network_digests(path: str, option: str) -> list[str]:
+    """A digest of the weights of each network the checkpoint ``path`` holds (its own, then
+    each embedded ensemble member's ``members.<k>``)."""
+    state = check_checkpoint(path, option)["state_dict"]
+    groups: dict[str, list[str]] = {}
+    for key in sorted(state):
+        parts = key.split(".")
+        if parts[0] in ("net", "members"):
+            groups.setdefault(".".join(parts[: 1 if parts[0] == "net" else 2]), []).append(key)
+    digests = []
+    for group, keys in groups.items():
+        sha = hashlib.sha256()
+        for key in keys:
+            sha.update(key.removeprefix(group).encode())
+            sha.update(state[key].detach().cpu().contiguous().numpy().tobytes())
+        digests.append(sha.hexdigest())
+    return digests
+
+
 def distinct_checkpoints(paths: Sequence[str], option: str) -> None:
-    """``ConfigError`` when two of ``paths`` hold the same file content (one run twice in an
-    ensemble)."""
+    """``ConfigError`` when two networks among the checkpoints ``paths`` (and the ensemble
+    members they hold) have the same weights: one run twice in an ensemble."""
     seen: dict[str, str] = {}
     for path in paths:
         if not Path(path).is_file():
             continue
-        sha = file_digest(Path(path))
-        if sha in seen:
-            raise ConfigError(
-                f"{option}: {path} and {seen[sha]} are the same checkpoint: an ensemble averages "
-                "different runs"
-            )
-        seen[sha] = path
+        for digest in network_digests(path, option):
+            if digest in seen:
+                twice = path if seen[digest] == path else f"{path} and {seen[digest]}"
+                raise ConfigError(
+                    f"{option}: {twice} hold the same network (the same weights): an ensemble "
+                    "averages different runs"
+                )
+            seen[digest] = path
 
 
 def load_network(

@@ -18,6 +18,7 @@ DataModule without paths (the simulated default) is compared by its class there.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -96,12 +97,30 @@ def check_split_options(
     )
 
 
+def seen_tracks(
+    tracks: Sequence[int], scored: Mapping[str, SplitTargets]
+) -> tuple[int, int, list[str]]:
+    """Of the windows ``scored`` (per recording, ``TrajectoryDataModule.split_targets``), those
+    whose target's track is one a fit trained on (``tracks``: ``RunFingerprint.tracks``): their
+    count, the number of their target vehicles and the names of their recordings."""
+    known = np.asarray(tracks, dtype=np.uint64)
+    windows, vehicles, names = 0, 0, []
+    for entry in scored.values():
+        hits = [signatures[np.isin(signatures, known)] for signatures in entry.tracks]
+        seen = sum(hit.size for hit in hits)
+        if seen:
+            windows += seen
+            vehicles += np.unique(np.concatenate(hits)).size
+            names.append(entry.name)
+    return windows, vehicles, sorted(names)
+
+
 def trained_windows(
     trained: Mapping[str, Mapping[str, Any]], scored: Mapping[str, SplitTargets]
 ) -> tuple[int, int, list[str]]:
-    """Of the windows ``scored`` (per recording digest, ``TrajectoryDataModule.split_targets``),
-    those a fit that ``trained`` on (``RunFingerprint.trained``) saw: their count, the number of
-    their target vehicles and the names of their recordings."""
+    """:func:`seen_tracks` for a checkpoint that recorded, per recording digest, the target
+    vehicle ids of its training windows and whether they were every window of the recording
+    (``trained``: written before the track signatures)."""
     windows, vehicles, names = 0, 0, []
     for sha, entry in scored.items():
         fit = trained.get(sha)
@@ -125,22 +144,33 @@ def check_scored(
 ) -> None:  # fmt: skip
     """``ConfigError`` when a window of ``datamodule``'s ``split`` (``val`` or ``test``) was a
     training window of one of ``networks`` (``(option, checkpoint path)``: the tested checkpoint
-    and its ensemble members); ``options``, the run's fingerprinted options, for checkpoints that
-    recorded no training vehicles (:func:`check_split_options`)."""
+    and its ensemble members, and the networks an ensemble checkpoint holds: ``members`` of its
+    fingerprint); ``options``, the run's fingerprinted options, for checkpoints that recorded
+    no training data (:func:`check_split_options`). A checkpoint without a fingerprint is
+    scored with a warning that nothing was checked."""
     datamodule.setup({"val": "validate", "test": "test"}[split])
     scored = datamodule.split_targets(split)
     total = sum(ids.size for entry in scored.values() for ids in entry.vehicles)
     for option, path in networks:
-        fitted = stored_fingerprint(check_checkpoint(path, option)) or {}
-        if "trained" not in fitted:
-            check_split_options(fitted, options, path, option)
+        fitted = stored_fingerprint(check_checkpoint(path, option))
+        if fitted is None:
+            unchecked = f"whether the {split} split holds windows it trained on is unchecked"
+            warnings.warn(f"{option} {path} records no run fingerprint: {unchecked}", stacklevel=2)
             continue
-        windows, vehicles, names = trained_windows(fitted["trained"], scored)
-        if windows:
-            more = f" and {len(names) - 3} more" if len(names) > 3 else ""
-            raise ConfigError(
-                f"{option} {path} trained on {windows} of the {total} {split} windows "
-                f"({vehicles} target vehicles of {', '.join(names[:3])}{more}): score "
-                "recordings or vehicles it never trained on (the fit's own split options give "
-                "the split it held out), or add --allow_training_data true if that is meant"
-            )
+        for state in (fitted, *fitted.get("members", [])):
+            if "tracks" in state:
+                windows, vehicles, names = seen_tracks(state["tracks"], scored)
+            elif "trained" in state:
+                windows, vehicles, names = trained_windows(state["trained"], scored)
+            else:
+                check_split_options(state, options, path, option)
+                continue
+            if windows:
+                more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+                raise ConfigError(
+                    f"{option} {path} trained on {windows} of the {total} {split} windows "
+                    f"({vehicles} target vehicles of {', '.join(names[:3])}{more}): score "
+                    "recordings or vehicles it never trained on (the fit's own split options "
+                    "give the split it held out), or add --allow_training_data true if that is "
+                    "meant"
+                )
