@@ -50,8 +50,30 @@ def _imported_helpers(tree: ast.Module) -> set[str]:
     return names
 
 
+def returns_early(node: ast.FunctionDef, helpers: set[str]) -> bool:
+    """Whether the test ``node`` can ``return`` before any check (it then passes having checked
+    nothing): a ``return`` that no check precedes on its way from the function's start
+    (nested functions are not the test's own code)."""
+
+    def walk(body: list[ast.stmt], checked: bool) -> bool:
+        for statement in body:
+            if isinstance(statement, ast.Return) and not checked:
+                return True
+            if isinstance(statement, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                continue
+            blocks = [getattr(statement, name, []) for name in ("body", "orelse", "finalbody")]
+            blocks += [handler.body for handler in getattr(statement, "handlers", [])]
+            if any(walk(block, checked) for block in blocks if isinstance(block, list)):
+                return True
+            checked = checked or _checks(statement, helpers)
+        return False
+
+    return walk(node.body, False)
+
+
 def unchecked_tests() -> list[str]:
-    """``module::test`` of every test function that cannot fail by itself."""
+    """``module::test`` of every test function that cannot fail by itself: no check, or a
+    ``return`` before its last check."""
     found = []
     for path in sorted(TESTS.glob("test_*.py")):
         tree = ast.parse(path.read_text())
@@ -59,7 +81,8 @@ def unchecked_tests() -> list[str]:
         for node in ast.walk(tree):
             if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
                 name = f"{path.stem}::{node.name}"
-                if not _checks(node, helpers) and name not in NO_ASSERT:
+                vacuous = not _checks(node, helpers) or returns_early(node, helpers)
+                if vacuous and name not in NO_ASSERT:
                     found.append(name)
     return found
 
@@ -72,3 +95,12 @@ def test_the_check_finds_a_test_without_assertion(tmp_path: Path) -> None:
     tree = ast.parse("def test_smoke():\n    run()\n\ndef test_real():\n    assert run()\n")
     tests = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
     assert [_checks(n, _helpers(tree)) for n in tests] == [False, True]
+
+
+def test_the_check_finds_a_test_that_returns_before_its_assertion() -> None:
+    tree = ast.parse(
+        "def test_early(x):\n    if x:\n        return\n    assert x\n\n"
+        "def test_late(x):\n    assert x\n    return\n"
+    )
+    tests = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
+    assert [returns_early(n, _helpers(tree)) for n in tests] == [True, False]

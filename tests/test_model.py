@@ -184,10 +184,12 @@ def _count(net: SafeCast) -> int:
 def test_each_ablation_changes_the_model(letter: str) -> None:
     full, ablated = model(), model(ablation=letter)
     batch = make_batch()
-    if _count(full) != _count(ablated):
-        return
-    out_full, out_ablated = full.eval()(batch), ablated.eval()(batch)
-    assert not torch.allclose(out_full.traj, out_ablated.traj)
+    outs = []
+    for net in (full, ablated):  # training mode: F's GUF noise acts only there
+        torch.manual_seed(1)
+        outs.append(net.train()(batch).traj)
+    assert _count(full) != _count(ablated)  # every ablation removes or swaps a block
+    assert outs[0].shape != outs[1].shape or not torch.allclose(*outs)
 
 
 @pytest.mark.parametrize("letter", ["D", "E", "F"])
