@@ -112,6 +112,30 @@ def test_json_path_under_a_file_is_named(tmp_path: Path, capsys) -> None:
     assert "is a file, not a folder" in " ".join(capsys.readouterr().out.split())
 
 
+def test_json_never_replaces_an_input_or_a_file_that_is_not_json(tmp_path: Path, capsys) -> None:
+    gt_path, result_path, considered_path = _fixture(tmp_path)
+    files = ["--gt", str(gt_path), "--result", str(result_path), "--objects", str(considered_path)]
+    checkpoint, broken = tmp_path / "run.ckpt", tmp_path / "broken.json"
+    checkpoint.write_bytes(b"PK\x03\x04 a checkpoint")
+    broken.write_text('{"wsade": ')
+    inputs = {path: path.read_bytes() for path in (gt_path, result_path, considered_path)}
+    for path in inputs:
+        with pytest.raises(SystemExit):
+            main(["evaluate-apolloscape", *files, "--json", str(path)])
+        assert f"--json {path} is {path}, an input of this command" in capsys.readouterr().out
+    for path in (checkpoint, broken):
+        with pytest.raises(SystemExit):
+            main(["evaluate-apolloscape", *files, "--json", str(path)])
+        text = " ".join(capsys.readouterr().out.split())
+        assert f"--json {path} exists and is not a JSON file" in text
+    assert all(path.read_bytes() == data for path, data in inputs.items())
+    assert checkpoint.read_bytes() == b"PK\x03\x04 a checkpoint"
+    out = tmp_path / "scores.json"
+    out.write_text('{"earlier": 1}')
+    main(["evaluate-apolloscape", *files, "--json", str(out)])  # an earlier score: replaced
+    assert "wsade" in json.loads(out.read_text())
+
+
 def test_frame_blocks_follow_file_order_not_frame_ids() -> None:
     frames = np.array([30, 30, 31, 10, 10, 11, 12])
     assert frame_positions(frames).tolist() == [0, 0, 1, 2, 2, 3, 4]

@@ -154,6 +154,18 @@ def test_plot_sample_and_data_stats_commands(tmp_path: Path, capsys) -> None:
     main(["data-stats", *data])
     text = capsys.readouterr().out
     assert "Dataset statistics" in text and "vehicles" in text
+    main(["plot-sample", *data, "--out", str(out)])  # an earlier PNG: replaced
+    recording = (tmp_path / "rec.txt").read_bytes()
+    checkpoint = tmp_path / "last.ckpt"
+    checkpoint.write_bytes(b"PK\x03\x04 a checkpoint")
+    for path, said in ((tmp_path / "rec.txt", "an input of this command"),
+                       (checkpoint, "exists and is not a PNG image")):  # fmt: skip
+        with pytest.raises(SystemExit):
+            main(["plot-sample", *data, "--out", str(path)])
+        text = " ".join(capsys.readouterr().out.split())
+        assert f"--out {path} " in text and said in text
+    assert (tmp_path / "rec.txt").read_bytes() == recording
+    assert checkpoint.read_bytes() == b"PK\x03\x04 a checkpoint"
 
 
 def _ngsim_config(tmp_path: Path) -> Path:

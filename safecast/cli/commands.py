@@ -110,11 +110,12 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
     args = options.parse_args(argv)
     from rich.table import Table
 
-    from safecast.core.io import check_output_file
+    from safecast.core.io import check_output_file, is_json_file
     from safecast.evaluation.apolloscape import evaluate, read_considered, read_points
 
     if args.json:
-        check_output_file(args.json, "--json")
+        inputs = [name for name in (args.gt, args.result, args.objects) if name]
+        check_output_file(args.json, "--json", inputs, (is_json_file, "a JSON file"))
     considered = read_considered(args.objects) if args.objects else None
     names = (args.gt, args.result, args.objects or "")
     scores = evaluate(read_points(args.gt), read_points(args.result), considered, names)
@@ -224,14 +225,16 @@ def plot_sample_arguments(options: ArgumentParser) -> None:
 
 def plot_sample_cmd(argv: list[str]) -> None:
     """Draw one sample (target red, neighbours blue, history solid, future dashed) to PNG."""
-    from safecast.core.io import check_output_file
+    from safecast.core.io import check_output_file, is_png
     from safecast.data.plot import plot_from_datamodule
     from safecast.training.cli import tool_cli
 
     cli = tool_cli(argv, plot_sample_arguments, "safecast plot-sample")
-    out = check_output_file(cli.config.out, "--out")
-    cli.datamodule.prepare_data()
-    path = plot_from_datamodule(cli.datamodule, cli.config.split, cli.config.index, out)
+    dm = cli.datamodule
+    inputs = [*dm.source_files(), *([dm.groups] if dm.groups else [])]
+    out = check_output_file(cli.config.out, "--out", inputs, (is_png, "a PNG image"))
+    dm.prepare_data()
+    path = plot_from_datamodule(dm, cli.config.split, cli.config.index, out)
     console.print(f"wrote {path}")
 
 

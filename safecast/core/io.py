@@ -9,7 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from safecast.core.errors import ConfigError
+from safecast.core.errors import ConfigError, DataFormatError
 
 PART_SUFFIX = ".part"
 """Suffix of the temporary files of :func:`atomic_path` (a killed writer leaves them behind)."""
@@ -48,9 +48,8 @@ def check_output_file(
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{option} {path} is a folder; expected a file path")
-    for parent in path.parents:
-        if parent.exists() and not parent.is_dir():
-            raise ConfigError(f"{option} {path}: {parent} is a file, not a folder")
+    if (blocking := file_in_the_way(path.parent)) is not None:
+        raise ConfigError(f"{option} {path}: {blocking} is a file, not a folder")
     for given in inputs:
         if path.exists() and Path(given).exists() and path.samefile(given):
             raise ConfigError(f"{option} {path} is {given}, an input of this command: give "
@@ -76,14 +75,66 @@ def is_checkpoint_file(path: Path) -> bool:
         return False
 
 
+def is_png(path: Path) -> bool:
+    """Whether ``path`` is a PNG image (by its signature)."""
+    try:
+        with path.open("rb") as handle:
+            return handle.read(len(PNG_SIGNATURE)) == PNG_SIGNATURE
+    except OSError:
+        return False
+
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+"""The first bytes of every PNG file."""
+
+
+def is_json_file(path: Path) -> bool:
+    """Whether ``path`` is named ``*.json`` and holds JSON (UTF-8 text)."""
+    import json
+
+    if path.suffix != ".json":
+        return False
+    try:
+        json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return True
+
+
+def read_utf8(path: Path, bom: bool = False) -> str:
+    """The text of ``path``, UTF-8 (``bom``: a leading byte-order mark is dropped); bytes that
+    are not UTF-8 (Latin-1, UTF-16) are a :class:`DataFormatError` naming the file and line."""
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8-sig" if bom else "utf-8")
+    except UnicodeDecodeError as error:
+        line = data[: error.start].count(b"\n") + 1
+        byte = data[error.start : error.start + 1]
+        raise DataFormatError(
+            path, f"not UTF-8 text (byte 0x{byte.hex()}); save the file as UTF-8", line
+        ) from None
+
+
 def check_output_folder(path: str | Path, option: str) -> Path:
     """``path`` as a folder to write into, created: a path that is, or lies under, a regular
     file is a :class:`ConfigError` naming ``option``."""
-    path = Path(path)
-    for folder in (path, *path.parents):
-        if folder.exists() and not folder.is_dir():
-            raise ConfigError(f"{option} {path}: {folder} is a file, not a folder")
+    path = check_folder(path, option)
     path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def file_in_the_way(path: Path) -> Path | None:
+    """The first of ``path`` and its parents that exists and is no folder (so ``path`` cannot
+    be one); None when there is none."""
+    return next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
+
+
+def check_folder(path: str | Path, option: str) -> Path:
+    """``path`` as a folder that may be created later (nothing is created now): a path that is,
+    or lies under, a regular file is a :class:`ConfigError` naming ``option``."""
+    path = Path(path)
+    if (blocking := file_in_the_way(path)) is not None:
+        raise ConfigError(f"{option} {path}: {blocking} is a file, not a folder")
     return path
 
 
@@ -142,10 +193,9 @@ def cache_root() -> Path:
     else:
         home = os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")
         variable, root = "XDG_CACHE_HOME", Path(home) / "safecast"
-    for folder in (root, *root.parents):
-        if folder.exists() and not folder.is_dir():
-            raise ConfigError(
-                f"the cache folder {root} ({variable}): {folder} is a file, not a folder; point "
-                "SAFECAST_CACHE at a folder"
-            )
+    if (blocking := file_in_the_way(root)) is not None:
+        raise ConfigError(
+            f"the cache folder {root} ({variable}): {blocking} is a file, not a folder; point "
+            "SAFECAST_CACHE at a folder"
+        )
     return root
