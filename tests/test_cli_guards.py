@@ -60,6 +60,19 @@ def test_test_and_predict_need_a_checkpoint(trained: Path, capsys) -> None:
         assert "needs --ckpt_path" in text and "Traceback" not in text
 
 
+def test_evaluating_best_or_hpc_is_refused(trained: Path, tmp_path: Path, capsys) -> None:
+    (tmp_path / "hpc_ckpt_1.ckpt").write_bytes(b"")  # an hpc file skipped the seen-data guard
+    for command in ("test", "validate", "predict"):
+        for name in ("best", "hpc"):
+            argv = [command, "--config", str(trained), "--ckpt_path", name,
+                    "--trainer.default_root_dir", str(tmp_path)]  # fmt: skip
+            [line] = _said(argv, capsys)
+            assert line == (
+                f"error: --ckpt_path {name}: `safecast {command}` takes the checkpoint file to "
+                "score (a run's best.ckpt, say) or 'last'"
+            )
+
+
 def test_untrained_weights_only_on_request(trained: Path) -> None:
     argv = [
         "validate",

@@ -1,7 +1,8 @@
 """LightningCLI for SafeCast with the guards a careless command line needs.
 
-- ``test``, ``validate`` and ``predict`` need ``--ckpt_path`` (a file or ``last``); scoring the
-  untrained weights takes an explicit ``--untrained true``.
+- ``test``, ``validate`` and ``predict`` need ``--ckpt_path`` (a file or ``last``; Lightning's
+  ``best`` and ``hpc`` are refused); scoring the untrained weights takes an explicit
+  ``--untrained true``.
 - ``--ckpt_path last`` is resolved to the newest ``last*.ckpt`` in the configured checkpoint
   folders *before* the checkpoint's hyper-parameters are read, so the model is rebuilt as it
   was trained; when there is none, ``fit`` starts fresh (and says so) and the other
@@ -325,6 +326,11 @@ class SafeCastCLI(LightningCLI):
                     "add --untrained true to score untrained weights on purpose"
                 )
             return
+        if subcommand in EVALUATING and ckpt_path in NAMED_CHECKPOINTS and ckpt_path != "last":
+            raise ConfigError(
+                f"--ckpt_path {ckpt_path}: `safecast {subcommand}` takes the checkpoint file to "
+                "score (a run's best.ckpt, say) or 'last'"
+            )
         if ckpt_path == "last":
             section.ckpt_path = ckpt_path = self._find_last(section, subcommand)
             if ckpt_path is None:
