@@ -73,6 +73,21 @@ def test_evaluating_best_or_hpc_is_refused(trained: Path, tmp_path: Path, capsys
             )
 
 
+@pytest.mark.parametrize("command", ["fit", "validate", "data-stats"])
+def test_a_root_or_cache_folder_at_or_under_a_file_is_named(
+    command: str, trained: Path, tmp_path: Path, capsys
+) -> None:
+    file = tmp_path / "notes.txt"
+    file.write_text("a file")
+    given = {"fit": ["--config", str(trained)], "data-stats": [],  # data-stats: the SUMO default
+             "validate": ["--config", str(trained), "--untrained", "true"]}  # fmt: skip
+    for option in ("trainer.default_root_dir", "data.init_args.cache_dir"):
+        for path in (file, file / "sub"):
+            argv = [command, *given[command], f"--{option}", str(path)]
+            lines = _said(argv, capsys)
+            assert lines[-1] == f"error: {option} {path}: {file} is a file, not a folder", lines
+
+
 def test_untrained_weights_only_on_request(trained: Path) -> None:
     argv = [
         "validate",

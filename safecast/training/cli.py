@@ -37,7 +37,7 @@ from lightning.pytorch.utilities import rank_zero_warn
 
 from safecast import data
 from safecast.core.errors import ConfigError
-from safecast.core.io import atomic_write_text, check_checkpoint
+from safecast.core.io import atomic_write_text, check_checkpoint, check_folder
 from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.training.callbacks import InterruptReport, newest_last
 from safecast.training.fingerprint import (
@@ -197,6 +197,7 @@ class SafeCastCLI(LightningCLI):
             self._labels.apply(section.trainer)
         if self.options is None:
             self.options = run_options(section)
+        check_folders(section)
         if self._parse_only:
             raise _Parsed
 
@@ -434,6 +435,22 @@ def _yaml_node(path: Path) -> yaml.Node | None:
 def _place(mark: yaml.Mark | None, lead: str) -> str:
     """`` line L, column C`` of a YAML mark (1-based) after ``lead``; empty without one."""
     return f"{lead} line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+
+
+def check_folders(section: Namespace) -> None:
+    """``trainer.default_root_dir`` and ``data.init_args.cache_dir``, when set, must be folders
+    or paths to create ones at: one that is, or lies under, a regular file is a ``ConfigError``
+    naming the option at start-up (Lightning's loggers and the cache stopped with a
+    ``NotADirectoryError``)."""
+    data = section.get("data")
+    init = data.get("init_args") if isinstance(data, Namespace) else None
+    folders = {
+        "trainer.default_root_dir": section.trainer.get("default_root_dir"),
+        "data.init_args.cache_dir": init.get("cache_dir") if isinstance(init, Namespace) else None,
+    }
+    for option, path in folders.items():
+        if path:
+            check_folder(path, option)
 
 
 def check_writer(callbacks: Iterable[Callback]) -> None:
