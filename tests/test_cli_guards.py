@@ -540,6 +540,21 @@ def test_a_config_with_a_yaml_error_or_none_is_named(tmp_path: Path, capsys) -> 
         assert line == f"error: {empty} is empty: a config is a YAML mapping of options"
 
 
+@pytest.mark.parametrize(
+    ("data", "byte"),
+    [("trainer:\n  max_epochs: 1\n".encode("utf-16"), "0xff"),
+     ("# réglages\ntrainer:\n  max_epochs: 1\n".encode("latin-1"), "0xe9")],
+    ids=["utf-16", "latin-1"],
+)  # fmt: skip
+def test_a_config_that_is_not_utf8_is_named(data: bytes, byte: str, tmp_path: Path, capsys):
+    config = tmp_path / "config.yaml"
+    config.write_bytes(data)
+    [line] = _said(["fit", "--config", str(config)], capsys)
+    assert line == (
+        f"error: {config}, line 1: not UTF-8 text (byte {byte}); save the file as UTF-8"
+    )
+
+
 def test_fold_subset_without_folds_says_it_needs_folds(tmp_path: Path, capsys) -> None:
     argv = ["ablation", "--config", "experiments/sumo.yaml", "--fold_subset", "0"]
     [line] = _said([*argv, "--trainer.default_root_dir", str(tmp_path)], capsys)

@@ -93,3 +93,15 @@ def test_a_group_table_with_a_byte_order_mark_is_read(tmp_path: Path) -> None:
     path = tmp_path / "groups.csv"
     path.write_text("Vehicle_ID,group\n1,0\n2,1\n", encoding="utf-8-sig")  # a spreadsheet's
     assert read_groups(path) == {1: 0, 2: 1}
+
+
+@pytest.mark.parametrize(
+    ("data", "line"),
+    [("Vehicle_ID,group\n1,0\n".encode("utf-16"), 1), (b"Vehicle_ID,group\n1,0\n2,\xe9\n", 3)],
+    ids=["utf-16", "latin-1"],
+)
+def test_a_group_table_that_is_not_utf8_is_named(data: bytes, line: int, tmp_path: Path) -> None:
+    path = tmp_path / "groups.csv"
+    path.write_bytes(data)
+    with pytest.raises(DataFormatError, match=f"groups.csv, line {line}: not UTF-8 text"):
+        read_groups(path)

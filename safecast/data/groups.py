@@ -13,12 +13,14 @@ of every file it is used with.
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from safecast.core.errors import ConfigError
+from safecast.core.io import read_utf8
 from safecast.data.errors import DataFormatError
 
 COLUMNS = ("Vehicle_ID", "group")
@@ -30,21 +32,21 @@ def read_groups(path: str | Path) -> dict[int, int]:
     if not path.is_file():
         raise ConfigError(f"data.groups {path}: no such group table (CSV: Vehicle_ID,group)")
     groups: dict[int, int] = {}
-    with path.open(newline="", encoding="utf-8-sig") as handle:  # a spreadsheet's BOM too
-        reader = csv.DictReader(handle)
-        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            raise DataFormatError(path, f"no column {', '.join(missing)}; expected {COLUMNS}", 1)
-        for line, row in enumerate(reader, start=2):
-            try:
-                vehicle, group = int(row["Vehicle_ID"]), int(row["group"])
-            except (TypeError, ValueError):
-                raise DataFormatError(
-                    path, f"Vehicle_ID {row['Vehicle_ID']!r}, group {row['group']!r}: expected "
-                    "integers", line,
-                ) from None  # fmt: skip
-            if groups.setdefault(vehicle, group) != group:
-                raise DataFormatError(path, f"Vehicle_ID {vehicle} is in two groups", line)
+    text = read_utf8(path, bom=True)  # a spreadsheet's BOM too
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+    if missing:
+        raise DataFormatError(path, f"no column {', '.join(missing)}; expected {COLUMNS}", 1)
+    for line, row in enumerate(reader, start=2):
+        try:
+            vehicle, group = int(row["Vehicle_ID"]), int(row["group"])
+        except (TypeError, ValueError):
+            raise DataFormatError(
+                path, f"Vehicle_ID {row['Vehicle_ID']!r}, group {row['group']!r}: expected "
+                "integers", line,
+            ) from None  # fmt: skip
+        if groups.setdefault(vehicle, group) != group:
+            raise DataFormatError(path, f"Vehicle_ID {vehicle} is in two groups", line)
     if not groups:
         raise DataFormatError(path, "no rows: expected one row per vehicle")
     return groups

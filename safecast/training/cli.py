@@ -37,7 +37,7 @@ from lightning.pytorch.utilities import rank_zero_warn
 
 from safecast import data
 from safecast.core.errors import ConfigError
-from safecast.core.io import atomic_write_text, check_checkpoint, check_folder
+from safecast.core.io import atomic_write_text, check_checkpoint, check_folder, read_utf8
 from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.training.callbacks import InterruptReport, newest_last
 from safecast.training.fingerprint import (
@@ -419,9 +419,11 @@ def check_config_files(argv: Iterable[str]) -> None:
 
 def _yaml_node(path: Path) -> yaml.Node | None:
     """The YAML document of ``path``, composed, not constructed (None: empty); a syntax error
-    is a ``ConfigError`` naming the file and the place."""
+    is a ``ConfigError`` naming the file and the place, bytes that are not UTF-8 a
+    ``DataFormatError`` naming the file and line."""
+    text = read_utf8(path)
     try:
-        return yaml.compose(path.read_text(), Loader=yaml.SafeLoader)
+        return yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as error:
         where = _place(error.problem_mark, ",")
         context = ""
