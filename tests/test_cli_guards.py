@@ -449,6 +449,32 @@ def test_a_matrix_folder_holds_one_kind_of_matrix(trained: Path, tmp_path: Path,
     assert recorded_kind({"kind": "compare", "methods": ["G"]}) == "compare"
 
 
+def test_a_matrix_json_that_is_no_json_or_no_file_is_named(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    root = tmp_path / "compare"
+    root.mkdir()
+    spec = root / "matrix.json"
+    argv = ["compare", "--config", str(trained), "--root", str(root)]
+    contents = [
+        (b'{"kind": "compare", "argv"', "line 1: not JSON (Expecting"),
+        (b"[1, 2]", "expected a JSON object"),
+        (b"\xff\xfe{", "not UTF-8 text"),
+    ]
+    for data, said in contents:
+        spec.write_bytes(data)
+        [line] = _said(argv, capsys)
+        assert line.startswith(f"error: record {spec}") and said in line, line
+    spec.unlink()
+    spec.mkdir()
+    [line] = _said(argv, capsys)
+    assert (
+        line == f"error: --root {root}: {spec} is not a regular file; move it away or give "
+        "another --root"
+    )
+    assert spec.is_dir() and not any(spec.iterdir())
+
+
 def _said(argv: list[str], capsys: pytest.CaptureFixture[str]) -> list[str]:
     """The non-empty output lines of a command that stops with status 2."""
     with pytest.raises(SystemExit) as stop:

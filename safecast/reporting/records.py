@@ -137,6 +137,8 @@ def read_record(path: Path) -> dict[str, Any]:
         raise ConfigError(f"record {path} is missing") from None
     except json.JSONDecodeError as error:
         raise ConfigError(f"record {path}, line {error.lineno}: not JSON ({error.msg})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"record {path}: not UTF-8 text, so not JSON") from None
 
 
 def record_field(

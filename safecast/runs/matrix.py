@@ -42,7 +42,7 @@ from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.models.ablations import ABLATIONS
 from safecast.reporting.figures import run_csv_logs
 from safecast.reporting.html import write_report
-from safecast.reporting.records import Cell, cell_results, selected_checkpoint
+from safecast.reporting.records import Cell, cell_results, read_record, selected_checkpoint
 from safecast.runs.guf import guf_record
 from safecast.runs.matrix_options import MATRIX_OPTIONS
 from safecast.training.fingerprint import (
@@ -356,9 +356,19 @@ def recorded_kind(spec: dict[str, Any]) -> str:
 
 def check_kind(root: Path, kind: str) -> None:
     """A matrix folder holds one kind of matrix: ``ConfigError`` when ``root``'s
-    ``matrix.json`` was written by another command."""
+    ``matrix.json`` was written by another command, is not a regular file (a folder, a broken
+    link) or holds no JSON object (``read_record`` names the file and line)."""
     spec = root / "matrix.json"
-    if spec.is_file() and (theirs := recorded_kind(json.loads(spec.read_text()))) != kind:
+    if not spec.exists() and not spec.is_symlink():
+        return
+    if not spec.is_file():
+        raise ConfigError(
+            f"--root {root}: {spec} is not a regular file; move it away or give another --root"
+        )
+    record = read_record(spec)
+    if not isinstance(record, dict):
+        raise ConfigError(f"record {spec}: expected a JSON object (a matrix's options)")
+    if (theirs := recorded_kind(record)) != kind:
         raise ConfigError(
             f"--root {root} holds a {theirs} matrix ({spec}): give the {kind} matrix a folder "
             "of its own (another --root)"
