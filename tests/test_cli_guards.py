@@ -520,17 +520,42 @@ def test_test_horizons_past_the_checkpoints_future_are_named(trained: Path, caps
 
 
 @pytest.mark.parametrize(
-    ("budget", "trains"),
-    [(["--trainer.max_epochs", "-1"], "forever"), (["--trainer.max_epochs", "0"], "nothing")],
-)
-def test_a_fit_without_a_finite_budget_is_refused(trained: Path, budget, trains) -> None:
+    ("budget", "refused"),
+    [
+        (["--trainer.max_epochs", "-1"],
+         "trainer.max_epochs = -1 with no trainer.max_steps or trainer.max_time trains forever"),
+        (["--trainer.max_epochs", "null", "--trainer.max_steps", "-1"],
+         "trainer.max_epochs = null with no trainer.max_steps or trainer.max_time trains "
+         "Lightning's default of 1000 epochs"),
+        (["--trainer.max_epochs", "0"], "trainer.max_epochs = 0 trains nothing"),
+        (["--trainer.max_epochs", "0", "--trainer.max_steps", "5"],
+         "trainer.max_epochs = 0 trains nothing"),
+        (["--trainer.max_steps", "0"], "trainer.max_steps = 0 trains nothing"),
+    ],
+    ids=["endless", "null", "0 epochs", "0 epochs 5 steps", "0 steps"],
+)  # fmt: skip
+def test_a_fit_without_a_finite_budget_is_refused(trained: Path, budget, refused) -> None:
     argv = ["--config", str(trained), *budget]
-    with pytest.raises(
-        ConfigError, match=f"no trainer.max_steps or trainer.max_time trains {trains}"
-    ):
+    with pytest.raises(ConfigError) as error:
         lightning_cli(argv, run=False)  # run=False: the old code would train forever
-    cli = lightning_cli([*argv, "--trainer.max_steps", "2"], run=False)
-    assert cli.trainer.max_steps == 2
+    assert (
+        str(error.value) == f"{refused}: set trainer.max_epochs >= 1 (or a trainer.max_steps > "
+        "0 or trainer.max_time budget)"
+    )
+
+
+@pytest.mark.parametrize(
+    "budget",
+    [["--trainer.max_epochs", "-1", "--trainer.max_steps", "2"],
+     ["--trainer.max_epochs", "null", "--trainer.max_steps", "2"],
+     ["--trainer.max_epochs", "-1", "--trainer.max_time", "00:00:00:01"]],
+    ids=["endless 2 steps", "null 2 steps", "endless 1 s"],
+)  # fmt: skip
+def test_a_fit_with_a_finite_budget_is_accepted(trained: Path, budget) -> None:
+    argv = ["--config", str(trained), *budget]
+    assert lightning_cli(argv, run=False).trainer.max_steps == (
+        -1 if "--trainer.max_time" in budget else 2
+    )
 
 
 @pytest.mark.parametrize(

@@ -467,16 +467,24 @@ def check_writer(callbacks: Iterable[Callback]) -> None:
 
 
 def check_budget(trainer: Namespace) -> None:
-    """A training run needs an end: ``trainer.max_epochs`` < 1 (-1: endless, 0: nothing) with
-    neither ``max_steps`` nor ``max_time`` is a ``ConfigError``."""
+    """A training run needs a finite budget it can spend: ``trainer.max_epochs`` >= 1,
+    ``trainer.max_steps`` > 0 or a ``trainer.max_time``. Anything else is a ``ConfigError``
+    naming the options: a limit of 0 trains nothing, -1 (no limit) trains forever, and
+    ``max_epochs`` null with no other limit trains Lightning's default of 1000 epochs."""
     epochs, steps = trainer.get("max_epochs"), trainer.get("max_steps")
-    bounded = (steps is not None and steps >= 0) or trainer.get("max_time")
-    if epochs is not None and epochs < 1 and not bounded:
+    for name, limit in (("max_epochs", epochs), ("max_steps", steps)):
+        if limit == 0:
+            raise ConfigError(f"trainer.{name} = 0 trains nothing: {BUDGET_HINT}")
+    if (epochs or 0) < 1 and (steps or 0) <= 0 and not trainer.get("max_time"):
+        trains = "forever" if epochs is not None else "Lightning's default of 1000 epochs"
         raise ConfigError(
-            f"trainer.max_epochs = {epochs} with no trainer.max_steps or trainer.max_time "
-            f"trains {'forever' if epochs < 0 else 'nothing'}: set trainer.max_epochs >= 1 (or "
-            "a trainer.max_steps or trainer.max_time budget)"
+            f"trainer.max_epochs = {'null' if epochs is None else epochs} with no "
+            f"trainer.max_steps or trainer.max_time trains {trains}: {BUDGET_HINT}"
         )
+
+
+BUDGET_HINT = "set trainer.max_epochs >= 1 (or a trainer.max_steps > 0 or trainer.max_time budget)"
+"""How to give a training run a finite budget (:func:`check_budget`)."""
 
 
 def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> None:
