@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import importlib
 import json
+import logging
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -280,6 +281,43 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     assert not any(path.exists() for path in earlier) and not (out / "best.ckpt").is_symlink()
     last = torch.load(out / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["hyper_parameters"]["model"]["ablation"] == "D"
+
+
+def test_overwrite_keeps_the_files_put_into_figures_by_hand(
+    trained: Path, tmp_path: Path, caplog
+) -> None:
+    out = tmp_path / "out"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "last.ckpt").write_bytes(b"the earlier run's")
+    (out / "results.json").write_text("{}")
+    figures = out / "figures"
+    (figures / "notes").mkdir(parents=True)
+    written = ["multimodal_0.png", "multimodal_12.png", "guf_noise.png", "guf_history.png",
+               "comparison.png", "rmse_horizon.png", "rmse_horizon.csv"]  # fmt: skip
+    for name in [*written, "my_annotated_plot.png", "multimodal_0.png.bak"]:
+        (figures / name).write_bytes(b"a figure")
+    argv = ["--config", str(_fresh(trained, tmp_path)), "--overwrite", "true"]
+    cli = lightning_cli(argv, run=False)
+    caplog.set_level(logging.INFO, logger="safecast")
+    cli.claim_folders(cli.checkpoint_folders(), None)
+    assert sorted(p.name for p in figures.iterdir()) == [
+        "multimodal_0.png.bak", "my_annotated_plot.png", "notes"
+    ]  # fmt: skip
+    assert not (out / "results.json").exists() and not (out / "checkpoints" / "last.ckpt").exists()
+    assert (
+        "deleted the earlier run's last.ckpt, results.json, figures/ (its figures)" in caplog.text
+    )
+    assert (
+        f"kept {figures / 'multimodal_0.png.bak'}, {figures / 'my_annotated_plot.png'}, "
+        f"{figures / 'notes'}, which no run writes" in caplog.text
+    )
+    (figures / "notes").rmdir()
+    for name in ("multimodal_0.png.bak", "my_annotated_plot.png"):
+        (figures / name).unlink()
+    (figures / "guf_noise.png").write_bytes(b"a figure")
+    (out / "checkpoints" / "last.ckpt").write_bytes(b"the earlier run's")
+    cli.claim_folders(cli.checkpoint_folders(), None)
+    assert not figures.exists()  # only a run's figures: the folder goes too
 
 
 @pytest.mark.slow

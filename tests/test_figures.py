@@ -13,6 +13,7 @@ from safecast.cli import main
 from safecast.core.contract import LatManeuver
 from safecast.core.errors import ConfigError
 from safecast.reporting.figures import pick_scenes
+from safecast.training.cli import RUN_FIGURES
 from tests.tiny_config import write_tiny_config
 
 pytestmark = pytest.mark.slow
@@ -37,6 +38,7 @@ def test_figures_are_written(trained, tmp_path: Path, capsys) -> None:
                 "rmse_horizon.png"}  # fmt: skip
     assert (out / "rmse_horizon.csv").read_text().startswith("step,horizon_s,model_rmse")
     assert names == expected
+    assert all(RUN_FIGURES.match(p.name) for p in out.iterdir())  # --overwrite deletes them
     assert all((out / n).stat().st_size > 5000 for n in names)
     first = capsys.readouterr().out
     main(argv)  # the same scenes again

@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import re
 import shlex
-import shutil
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from itertools import pairwise
@@ -103,7 +102,28 @@ class RunLabels:
 
 RUN_OUTPUTS = ("results.json", "results.md", "run.json", "report.html", "best.ckpt", "figures")
 """What a finished ``safecast run`` leaves in its ``default_root_dir`` beside the checkpoints
-(``runs.experiment.run_experiment``); ``--overwrite true`` deletes them with the checkpoints."""
+(``runs.experiment.run_experiment``); ``--overwrite true`` deletes them with the checkpoints (of
+a folder, the files of :data:`RUN_FIGURES` only)."""
+RUN_FIGURES = re.compile(
+    r"^(?:multimodal_\d+\.png|guf_noise\.png|guf_history\.png|comparison\.png|"
+    r"rmse_horizon\.(?:png|csv))$"
+)
+"""The names of the files ``reporting.figures.write_figures`` writes into a run's ``figures/``:
+``--overwrite true`` deletes these, not what a user put beside them."""
+
+
+def remove_run_figures(folder: Path) -> list[Path]:
+    """Delete the files of ``folder`` a run writes (:data:`RUN_FIGURES`), and the folder once
+    empty; returns what is kept (files put there by hand, sub-folders)."""
+    kept = []
+    for path in sorted(folder.iterdir()):
+        if RUN_FIGURES.match(path.name) and (path.is_symlink() or path.is_file()):
+            path.unlink()
+        else:
+            kept.append(path)
+    if not kept:
+        folder.rmdir()
+    return kept
 
 
 def own_names(callback: ModelCheckpoint) -> re.Pattern[str]:
@@ -279,9 +299,10 @@ class SafeCastCLI(LightningCLI):
     def claim_folders(self, folders: list[Path], resumed: str | None) -> None:
         """A run starting in ``folders`` (fresh, or resuming ``resumed`` from elsewhere): they
         must hold no other run's checkpoints, unless ``--overwrite true``, which deletes those
-        checkpoints and the earlier run's outputs in ``default_root_dir`` (:data:`RUN_OUTPUTS`)
-        and says so. A checkpoint whose name no configured ``ModelCheckpoint`` writes (a copy
-        made by hand) is never deleted: it stops the run."""
+        checkpoints and the earlier run's outputs in ``default_root_dir`` (:data:`RUN_OUTPUTS`;
+        in ``figures/`` only the files a run writes) and says what it deleted and kept. A
+        checkpoint whose name no configured ``ModelCheckpoint`` writes (a copy made by hand) is
+        never deleted: it stops the run."""
         held = [p for folder in folders for p in sorted(folder.glob("*.ckpt"))]
         held = [p for p in held if resumed is None or not p.samefile(resumed)]
         if not held:
@@ -306,13 +327,17 @@ class SafeCastCLI(LightningCLI):
         root = Path(self.trainer.default_root_dir)
         outputs = [root / name for name in RUN_OUTPUTS if (root / name).is_symlink()
                    or (root / name).exists()]  # fmt: skip
+        gone, kept = [], []
         for path in [*held, *outputs]:
             if path.is_dir() and not path.is_symlink():
-                shutil.rmtree(path)
+                kept += remove_run_figures(path)
+                gone.append(f"{path.name}/ (its figures)")
             else:
                 path.unlink()
-        gone = ", ".join(p.name for p in [*held, *outputs])
-        note(f"--overwrite true: deleted the earlier run's {gone}")
+                gone.append(path.name)
+        note(f"--overwrite true: deleted the earlier run's {', '.join(gone)}")
+        if kept:
+            note(f"--overwrite true: kept {', '.join(map(str, kept))}, which no run writes")
 
     def _parse_ckpt_path(self) -> None:
         subcommand = self.config.get("subcommand")
