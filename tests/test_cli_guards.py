@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import lightning
 import pytest
 import torch
 import yaml
@@ -511,6 +512,28 @@ def test_a_matrix_json_that_is_no_json_or_no_file_is_named(
         "another --root"
     )
     assert spec.is_dir() and not any(spec.iterdir())
+
+
+def _apolloscape_checkpoint(folder: Path) -> Path:
+    """A checkpoint of the ApolloScape model (6 future steps at 2 Hz), untrained."""
+    argv = ["--config", "experiments/apolloscape.yaml", "--trainer.default_root_dir", str(folder)]
+    module = lightning_cli(argv, run=False).model
+    path = folder / "apollo.ckpt"
+    checkpoint = {"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams),
+                  "pytorch-lightning_version": lightning.__version__}  # fmt: skip
+    torch.save(checkpoint, path)
+    return path
+
+
+@pytest.mark.parametrize("command", ["figures", "guf-gradient"])
+def test_a_checkpoint_of_other_data_asks_for_its_config(command: str, tmp_path: Path, capsys):
+    checkpoint = _apolloscape_checkpoint(tmp_path)  # and no --config: the SUMO default data
+    lines = _said([command, "--ckpt_path", str(checkpoint)], capsys)
+    assert lines[-1] == (
+        "error: model.model.t_f = 6 contradicts the data's time base (data.window.fut_len gives "
+        f"25); {checkpoint} was trained on other data: give its data config (--config "
+        "experiments/<name>.yaml)"
+    )
 
 
 def _said(argv: list[str], capsys: pytest.CaptureFixture[str]) -> list[str]:

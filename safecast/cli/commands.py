@@ -15,12 +15,16 @@ import shlex
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from jsonargparse import ArgumentParser
 
 from safecast.core.console import console
 from safecast.core.errors import ConfigError
+
+if TYPE_CHECKING:
+    from safecast.data import TrajectoryDataModule
+    from safecast.training.module import SafeCastModule
 
 SCENARIOS = ("congested", "free_flow")
 """The SUMO presets (``safecast.sim.PRESETS``), named here so that ``--help`` needs no SUMO."""
@@ -262,26 +266,40 @@ def figures_cmd(argv: list[str]) -> None:
 
     from safecast.core.io import check_output_folder
     from safecast.reporting import figures
-    from safecast.runs.experiment import load_module
     from safecast.training.cli import tool_cli
 
     cli = tool_cli(argv, figures_arguments, "safecast figures")
     options, dm = cli.config, cli.datamodule
     if options.scenes < 1:
         raise ConfigError(f"--scenes {options.scenes}: expected an integer >= 1")
-    module = load_module(options.ckpt_path)
+    module = trained_on(dm, options.ckpt_path)
+    compare = None
+    if options.compare_ckpt:
+        compare = (trained_on(dm, options.compare_ckpt), options.labels)
     default = Path(options.ckpt_path).resolve().with_suffix(".figures")
     out = check_output_folder(options.out or default, "--out")
     quiet = {"logger": False, "enable_checkpointing": False, "enable_model_summary": False}
     Trainer(**quiet, enable_progress_bar=False).test(module, datamodule=dm, verbose=False)
-    compare = None
-    if options.compare_ckpt:
-        compare = (load_module(options.compare_ckpt), options.labels)
     rows, written = figures.write_figures(
         module, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
         compare, run=Path(options.ckpt_path).resolve().parent.parent,
     )  # fmt: skip
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
+
+
+def trained_on(datamodule: TrajectoryDataModule, path: str) -> SafeCastModule:
+    """The module of the checkpoint ``path`` (``runs.experiment.load_module``), whose time base
+    must be ``datamodule``'s: another is one line naming both settings and asking for the
+    checkpoint's data config (the SUMO default data, with no ``--config``, is often not it)."""
+    from safecast.runs.experiment import load_module
+    from safecast.training.cli import check_time_base
+
+    module = load_module(path)
+    hint = (
+        f"{path} was trained on other data: give its data config (--config experiments/<name>.yaml)"
+    )
+    check_time_base(datamodule, module, hint)
+    return module
 
 
 def guf_gradient_arguments(options: ArgumentParser) -> None:
@@ -309,6 +327,7 @@ def guf_gradient_cmd(argv: list[str]) -> None:
     from safecast.training.module import load_network
 
     cli = tool_cli(argv, guf_gradient_arguments, "safecast guf-gradient")
+    trained_on(cli.datamodule, cli.config.ckpt_path)
     load_network(cli.config.ckpt_path, "--ckpt_path", cli.model.net)
     cli.datamodule.prepare_data()
     cli.datamodule.setup("fit")

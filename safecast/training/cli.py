@@ -512,9 +512,12 @@ BUDGET_HINT = "set trainer.max_epochs >= 1 (or a trainer.max_steps > 0 or traine
 """How to give a training run a finite budget (:func:`check_budget`)."""
 
 
-def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> None:
+def check_time_base(
+    datamodule: TrajectoryDataModule, model: SafeCastModule, hint: str = "set them alike"
+) -> None:
     """The model's future length and rate must be the DataModule's: a contradiction is a
-    ``ConfigError`` at start-up naming both settings, not a shape error deep in the loss."""
+    ``ConfigError`` at start-up naming both settings (then ``hint``), not a shape error deep in
+    the loss."""
     pairs = (
         ("model.model.t_f", model.config.t_f, "data.window.fut_len", datamodule.future_steps),
         ("model.rate_hz", model.hparams.rate_hz, "data: frame rate / window.step",
@@ -524,7 +527,7 @@ def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> 
         if abs(float(ours) - float(theirs)) > 1e-9:
             raise ConfigError(
                 f"{model_setting} = {theirs:g} contradicts the data's time base "
-                f"({data_setting} gives {ours:g}); set them alike"
+                f"({data_setting} gives {ours:g}); {hint}"
             )
 
 
