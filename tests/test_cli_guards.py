@@ -454,6 +454,31 @@ def test_export_and_ensemble_never_write_over_an_input_or_a_runs_checkpoint(
     assert last.read_bytes() == before and other.read_bytes() == before
 
 
+def test_a_checkpoint_of_another_network_shape_is_one_line(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    last, _ = _checkpoints(trained)
+    checkpoint = torch.load(last, weights_only=False)
+    size = len(checkpoint["state_dict"]["net.rss"])
+    checkpoint["state_dict"]["net.rss"] = torch.zeros(size + 2, dtype=torch.float64)
+    edited = tmp_path / "edited.ckpt"
+    torch.save(checkpoint, edited)
+    said = (
+        f"error: --ckpt_path {edited} holds another network than the configuration builds "
+        f"(net.rss: shape [{size + 2}] in the checkpoint, [{size}] in the network): give a "
+        "checkpoint of this network, or the settings it was trained with"
+    )
+    commands = [
+        ["test", "--config", str(trained), "--ckpt_path", str(edited)],
+        ["export", "--ckpt_path", str(edited), "--out", str(tmp_path / "x.onnx")],
+    ]
+    for argv in commands:
+        assert _said(argv, capsys)[-1] == said
+    del checkpoint["state_dict"]["net.rss"]
+    torch.save(checkpoint, edited)
+    assert "(net.rss: not in the checkpoint)" in _said(argv, capsys)[-1]
+
+
 def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
     trained: Path, tmp_path: Path, capsys
 ) -> None:

@@ -20,10 +20,13 @@ from __future__ import annotations
 import difflib
 import logging
 import os
+import re
 import signal
 import sys
 import warnings
 from argparse import ArgumentError
+from collections.abc import Iterator
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +48,9 @@ LIGHTNING_COMMANDS = {
 }
 USER_ERRORS = (ConfigError, DataFormatError, TrainingError, FileNotFoundError)
 """Errors caused by the input or the settings (with Lightning's ``MisconfigurationException``
-once Lightning is loaded): printed as one line (``--debug`` shows the traceback). Any other
-exception is a bug and keeps its traceback."""
+once Lightning is loaded): printed as one line (``--debug`` shows the traceback), as is torch's
+error loading a checkpoint's weights into a network of other shapes (:func:`network_mismatch`).
+Any other exception is a bug and keeps its traceback."""
 QUIET_WARNINGS = (
     r".*isinstance\(treespec, LeafSpec\)",
     r".*The number of training batches .* is smaller than the logging interval",
@@ -93,10 +97,10 @@ def main(argv: list[str] | None = None) -> None:
             say_error(" ".join(str(parsing).split()))
             console.print(f"{help_command(argv)} lists the options", highlight=False)
             raise SystemExit(2) from None
-        cause = user_error(error, user_errors())
-        if cause is None:
+        line = error_line(error, argv)
+        if line is None:
             raise
-        say_error(str(cause))
+        say_error(line)
         raise SystemExit(2) from None
 
 
@@ -158,20 +162,61 @@ def help_command(argv: list[str]) -> str:
     return f"safecast {argv[0]} --help" if known else "safecast --help"
 
 
-def user_error(
-    error: BaseException, kinds: tuple[type[BaseException], ...]
-) -> BaseException | None:
-    """``error`` or the error of one of ``kinds`` it wraps (jsonargparse re-raises errors of the
-    classes it instantiates as a ``ValueError`` with the original as its cause/context); else
-    None."""
+def causes(error: BaseException) -> Iterator[BaseException]:
+    """``error`` and the errors it wraps, each once (jsonargparse re-raises errors of the classes
+    it instantiates as a ``ValueError`` with the original as its cause/context)."""
     seen: set[int] = set()
     current: BaseException | None = error
     while current is not None and id(current) not in seen:
-        if isinstance(current, kinds):
-            return current
+        yield current
         seen.add(id(current))
         current = current.__cause__ or current.__context__
-    return None
+
+
+def user_error(
+    error: BaseException, kinds: tuple[type[BaseException], ...]
+) -> BaseException | None:
+    """``error`` or the error of one of ``kinds`` it wraps (:func:`causes`); else None."""
+    return next((cause for cause in causes(error) if isinstance(cause, kinds)), None)
+
+
+def error_line(error: Exception, argv: list[str]) -> str | None:
+    """The one line of a user error (:func:`user_errors`) or of a checkpoint whose weights do
+    not fit the network built (:func:`network_mismatch`); None for a bug."""
+    cause = user_error(error, user_errors())
+    if cause is not None:
+        return str(cause)
+    loading = [c for c in causes(error) if str(c).startswith(STATE_DICT_ERROR)]
+    return network_mismatch(str(loading[0]), argv) if loading else None
+
+
+STATE_DICT_ERROR = "Error(s) in loading state_dict"
+"""How torch's ``RuntimeError`` of ``load_state_dict`` starts (Lightning loading a checkpoint)."""
+SIZE_MISMATCH = re.compile(
+    r"size mismatch for (\S+): copying a param with shape torch\.Size\((\[.*?\])\) from "
+    r"checkpoint, the shape in current model is torch\.Size\((\[.*?\])\)"
+)
+KEY_MISMATCH = re.compile(r'(Missing|Unexpected) key\(s\) in state_dict: "([^"]+)"')
+
+
+def network_mismatch(message: str, argv: list[str]) -> str:
+    """The line for torch's error loading a checkpoint's state dict into the network the
+    configuration builds (a hand-edited checkpoint, another network's): the checkpoint
+    (``--ckpt_path``) and the first key that does not fit."""
+    detail = (message.splitlines()[1:] or [""])[0].strip()
+    if size := SIZE_MISMATCH.search(detail):
+        key, theirs, ours = size.groups()
+        detail = f"{key}: shape {theirs} in the checkpoint, {ours} in the network"
+    elif keys := KEY_MISMATCH.search(detail):
+        kind, key = keys.groups()
+        detail = f"{key}: {'not in the checkpoint' if kind == 'Missing' else 'not in the network'}"
+    given = [v for flag, v in pairwise(argv) if flag == "--ckpt_path"]
+    given += [a.split("=", 1)[1] for a in argv if a.startswith("--ckpt_path=")]
+    where = f"--ckpt_path {given[-1]}" if given else "the checkpoint"
+    return (
+        f"{where} holds another network than the configuration builds ({detail}): give a "
+        "checkpoint of this network, or the settings it was trained with"
+    )
 
 
 def print_usage() -> None:
