@@ -8,6 +8,8 @@ import csv
 import importlib
 import json
 import logging
+import os
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -26,7 +28,7 @@ from safecast.training import losses
 from safecast.training.callbacks import InterruptReport
 from safecast.training.cli import lightning_cli
 from safecast.training.module import SafeCastModule
-from tests.tiny_config import write_tiny_config
+from tests.tiny_config import REPO, write_tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -756,6 +758,44 @@ def test_ctrl_c_during_fit_exits_130(monkeypatch, capsys) -> None:
             sys.exit(1)
 
     monkeypatch.setattr(importlib.import_module("safecast.cli.main"), "dispatch", lightning_fit)
+    with pytest.raises(SystemExit) as stop:
+        main(["fit"])
+    assert stop.value.code == 130
+    assert "stopped by Ctrl-C (SIGINT)" in capsys.readouterr().out
+
+
+CTRL_C_PROBE = """
+import importlib, runpy
+main = importlib.import_module("safecast.cli.main")
+def interrupted(argv):  # a Ctrl-C that lands while a dataclass is built during an import
+    exec("raise KeyboardInterrupt")
+main.dispatch = interrupted
+runpy.run_module("safecast.cli", run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_importing_exits_130_from_python_m(tmp_path: Path) -> None:
+    """``python -m safecast.cli``: a Ctrl-C caught in ``exec``'d code made CPython exit by
+    SIGINT (-2) after the Ctrl-C line."""
+    (tmp_path / "ctrl_c_probe.py").write_text(CTRL_C_PROBE)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    run = subprocess.run([sys.executable, "-m", "ctrl_c_probe", "fit"], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert run.returncode == 130, run.stderr[-2000:]
+    assert run.stdout.strip() == "stopped by Ctrl-C (SIGINT)" and "Traceback" not in run.stderr
+
+
+def test_ctrl_c_anywhere_in_main_exits_130(monkeypatch, capsys) -> None:
+    def failing(argv: list[str]) -> None:
+        raise ConfigError("a bad setting")
+
+    def interrupted(text: str) -> None:
+        raise KeyboardInterrupt  # Ctrl-C while the error line is printed
+
+    main_module = importlib.import_module("safecast.cli.main")
+    monkeypatch.setattr(main_module, "dispatch", failing)
+    monkeypatch.setattr(main_module, "say_error", interrupted)
     with pytest.raises(SystemExit) as stop:
         main(["fit"])
     assert stop.value.code == 130

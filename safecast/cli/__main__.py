@@ -1,5 +1,5 @@
 """``python -m safecast.cli``: the ``safecast`` command."""
 
-from safecast.cli.main import main
+from safecast.cli.main import module_main
 
-main()
+module_main()

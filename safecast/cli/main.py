@@ -17,6 +17,7 @@ of a user error.
 
 from __future__ import annotations
 
+import atexit
 import difflib
 import logging
 import os
@@ -70,8 +71,17 @@ SIGINT_STATUS = 128 + int(signal.SIGINT)
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the command; a user error or a bad option prints one line (a bad
     option a second one: where the options are listed) and exits with status 2, a SIGTERM
-    stops it with status 143 and Ctrl-C with 130 (after ``fit`` said what it lost)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    stops it with status 143 and Ctrl-C with 130 (after ``fit`` said what it lost), wherever
+    in the command it lands (importing, parsing, running, printing an error)."""
+    try:
+        run_command(list(sys.argv[1:] if argv is None else argv))
+    except KeyboardInterrupt:
+        stopped_by_ctrl_c()
+
+
+def run_command(argv: list[str]) -> None:
+    """:func:`main` but for Ctrl-C outside Lightning's loops: the command, its user errors as
+    one line with status 2, a SIGTERM with status 143."""
     debug = _flag(argv, "--debug", "SAFECAST_DEBUG")
     if "--verbose" in argv:
         os.environ[VERBOSE] = "1"
@@ -79,8 +89,6 @@ def main(argv: list[str] | None = None) -> None:
     try:
         quiet_output(not verbose())
         dispatch(argv)
-    except KeyboardInterrupt:
-        stopped_by_ctrl_c()
     except SystemExit as stop:
         if _is_sigterm(stop):
             console.print("[bold red]stopped by SIGTERM[/bold red]", highlight=False)
@@ -102,6 +110,23 @@ def main(argv: list[str] | None = None) -> None:
             raise
         say_error(line)
         raise SystemExit(2) from None
+
+
+def module_main() -> None:
+    """``python -m safecast.cli``: :func:`main`, leaving the interpreter with status 130 after
+    a Ctrl-C through ``os._exit`` once the exit handlers ran. Run as a module, CPython exits by
+    SIGINT itself (status -2, as if nothing had caught it) after any Ctrl-C that landed in
+    ``exec``'d code, such as a dataclass being built while a library is imported, even one
+    caught and answered; the ``safecast`` script exits 130 as it is."""
+    try:
+        main()
+    except SystemExit as stop:
+        if stop.code != SIGINT_STATUS:
+            raise
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(SIGINT_STATUS)
 
 
 def _flag(argv: list[str], option: str, variable: str) -> bool:
@@ -347,4 +372,4 @@ def route_lightning_logs() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    module_main()
