@@ -281,7 +281,9 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     assert backup.is_file() and all(path.is_file() for path in earlier)
     backup.rename(tmp_path / "my_manual_backup.ckpt")
     main(argv)
-    assert not any(path.exists() for path in earlier) and not (out / "best.ckpt").is_symlink()
+    assert not any(path.exists() for path in earlier if path.name != "run.json")
+    assert not (out / "best.ckpt").is_symlink()
+    assert json.loads((out / "run.json").read_text())["command"].endswith("--overwrite true")
     last = torch.load(out / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["hyper_parameters"]["model"]["ablation"] == "D"
 
