@@ -235,7 +235,8 @@ def plot_sample_cmd(argv: list[str]) -> None:
 
     cli = tool_cli(argv, plot_sample_arguments, "safecast plot-sample")
     dm = cli.datamodule
-    inputs = [*dm.source_files(), *([dm.groups] if dm.groups else [])]
+    # no paths: the SUMO default, whose recordings are simulated later (no PNG either)
+    inputs = [*(dm.source_files() if dm.paths else []), *([dm.groups] if dm.groups else [])]
     out = check_output_file(cli.config.out, "--out", inputs, (is_png, "a PNG image"))
     dm.prepare_data()
     path = plot_from_datamodule(dm, cli.config.split, cli.config.index, out)
