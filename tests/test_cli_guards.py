@@ -7,10 +7,14 @@ from __future__ import annotations
 import csv
 import importlib
 import json
+import logging
+import os
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import lightning
 import pytest
 import torch
 import yaml
@@ -24,7 +28,7 @@ from safecast.training import losses
 from safecast.training.callbacks import InterruptReport
 from safecast.training.cli import lightning_cli
 from safecast.training.module import SafeCastModule
-from tests.tiny_config import write_tiny_config
+from tests.tiny_config import REPO, write_tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +62,34 @@ def test_test_and_predict_need_a_checkpoint(trained: Path, capsys) -> None:
     for command in ("test", "predict", "validate"):
         text = _fails([command, "--config", str(trained)], capsys)
         assert "needs --ckpt_path" in text and "Traceback" not in text
+
+
+def test_evaluating_best_or_hpc_is_refused(trained: Path, tmp_path: Path, capsys) -> None:
+    (tmp_path / "hpc_ckpt_1.ckpt").write_bytes(b"")  # an hpc file skipped the seen-data guard
+    for command in ("test", "validate", "predict"):
+        for name in ("best", "hpc"):
+            argv = [command, "--config", str(trained), "--ckpt_path", name,
+                    "--trainer.default_root_dir", str(tmp_path)]  # fmt: skip
+            [line] = _said(argv, capsys)
+            assert line == (
+                f"error: --ckpt_path {name}: `safecast {command}` takes the checkpoint file to "
+                "score (a run's best.ckpt, say) or 'last'"
+            )
+
+
+@pytest.mark.parametrize("command", ["fit", "validate", "data-stats"])
+def test_a_root_or_cache_folder_at_or_under_a_file_is_named(
+    command: str, trained: Path, tmp_path: Path, capsys
+) -> None:
+    file = tmp_path / "notes.txt"
+    file.write_text("a file")
+    given = {"fit": ["--config", str(trained)], "data-stats": [],  # data-stats: the SUMO default
+             "validate": ["--config", str(trained), "--untrained", "true"]}  # fmt: skip
+    for option in ("trainer.default_root_dir", "data.init_args.cache_dir"):
+        for path in (file, file / "sub"):
+            argv = [command, *given[command], f"--{option}", str(path)]
+            lines = _said(argv, capsys)
+            assert lines[-1] == f"error: {option} {path}: {file} is a file, not a folder", lines
 
 
 def test_untrained_weights_only_on_request(trained: Path) -> None:
@@ -249,9 +281,48 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     assert backup.is_file() and all(path.is_file() for path in earlier)
     backup.rename(tmp_path / "my_manual_backup.ckpt")
     main(argv)
-    assert not any(path.exists() for path in earlier) and not (out / "best.ckpt").is_symlink()
+    assert not any(path.exists() for path in earlier if path.name != "run.json")
+    assert not (out / "best.ckpt").is_symlink()
+    assert json.loads((out / "run.json").read_text())["command"].endswith("--overwrite true")
     last = torch.load(out / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["hyper_parameters"]["model"]["ablation"] == "D"
+
+
+def test_overwrite_keeps_the_files_put_into_figures_by_hand(
+    trained: Path, tmp_path: Path, caplog
+) -> None:
+    out = tmp_path / "out"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "last.ckpt").write_bytes(b"the earlier run's")
+    (out / "results.json").write_text("{}")
+    figures = out / "figures"
+    (figures / "notes").mkdir(parents=True)
+    written = ["multimodal_0.png", "multimodal_12.png", "guf_noise.png", "guf_history.png",
+               "comparison.png", "rmse_horizon.png", "rmse_horizon.csv"]  # fmt: skip
+    for name in [*written, "my_annotated_plot.png", "multimodal_0.png.bak"]:
+        (figures / name).write_bytes(b"a figure")
+    argv = ["--config", str(_fresh(trained, tmp_path)), "--overwrite", "true"]
+    cli = lightning_cli(argv, run=False)
+    caplog.set_level(logging.INFO, logger="safecast")
+    cli.claim_folders(cli.checkpoint_folders(), None)
+    assert sorted(p.name for p in figures.iterdir()) == [
+        "multimodal_0.png.bak", "my_annotated_plot.png", "notes"
+    ]  # fmt: skip
+    assert not (out / "results.json").exists() and not (out / "checkpoints" / "last.ckpt").exists()
+    assert (
+        "deleted the earlier run's last.ckpt, results.json, figures/ (its figures)" in caplog.text
+    )
+    assert (
+        f"kept {figures / 'multimodal_0.png.bak'}, {figures / 'my_annotated_plot.png'}, "
+        f"{figures / 'notes'}, which no run writes" in caplog.text
+    )
+    (figures / "notes").rmdir()
+    for name in ("multimodal_0.png.bak", "my_annotated_plot.png"):
+        (figures / name).unlink()
+    (figures / "guf_noise.png").write_bytes(b"a figure")
+    (out / "checkpoints" / "last.ckpt").write_bytes(b"the earlier run's")
+    cli.claim_folders(cli.checkpoint_folders(), None)
+    assert not figures.exists()  # only a run's figures: the folder goes too
 
 
 @pytest.mark.slow
@@ -387,6 +458,31 @@ def test_export_and_ensemble_never_write_over_an_input_or_a_runs_checkpoint(
     assert last.read_bytes() == before and other.read_bytes() == before
 
 
+def test_a_checkpoint_of_another_network_shape_is_one_line(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    last, _ = _checkpoints(trained)
+    checkpoint = torch.load(last, weights_only=False)
+    size = len(checkpoint["state_dict"]["net.rss"])
+    checkpoint["state_dict"]["net.rss"] = torch.zeros(size + 2, dtype=torch.float64)
+    edited = tmp_path / "edited.ckpt"
+    torch.save(checkpoint, edited)
+    said = (
+        f"error: --ckpt_path {edited} holds another network than the configuration builds "
+        f"(net.rss: shape [{size + 2}] in the checkpoint, [{size}] in the network): give a "
+        "checkpoint of this network, or the settings it was trained with"
+    )
+    commands = [
+        ["test", "--config", str(trained), "--ckpt_path", str(edited)],
+        ["export", "--ckpt_path", str(edited), "--out", str(tmp_path / "x.onnx")],
+    ]
+    for argv in commands:
+        assert _said(argv, capsys)[-1] == said
+    del checkpoint["state_dict"]["net.rss"]
+    torch.save(checkpoint, edited)
+    assert "(net.rss: not in the checkpoint)" in _said(argv, capsys)[-1]
+
+
 def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
     trained: Path, tmp_path: Path, capsys
 ) -> None:
@@ -420,6 +516,54 @@ def test_a_matrix_folder_holds_one_kind_of_matrix(trained: Path, tmp_path: Path,
     assert json.loads((root / "matrix.json").read_text()) == spec
     assert recorded_kind({"methods": ["safecast"], "folds": 5}) == "kfold"
     assert recorded_kind({"kind": "compare", "methods": ["G"]}) == "compare"
+
+
+def test_a_matrix_json_that_is_no_json_or_no_file_is_named(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    root = tmp_path / "compare"
+    root.mkdir()
+    spec = root / "matrix.json"
+    argv = ["compare", "--config", str(trained), "--root", str(root)]
+    contents = [
+        (b'{"kind": "compare", "argv"', "line 1: not JSON (Expecting"),
+        (b"[1, 2]", "expected a JSON object"),
+        (b"\xff\xfe{", "not UTF-8 text"),
+    ]
+    for data, said in contents:
+        spec.write_bytes(data)
+        [line] = _said(argv, capsys)
+        assert line.startswith(f"error: record {spec}") and said in line, line
+    spec.unlink()
+    spec.mkdir()
+    [line] = _said(argv, capsys)
+    assert (
+        line == f"error: --root {root}: {spec} is not a regular file; move it away or give "
+        "another --root"
+    )
+    assert spec.is_dir() and not any(spec.iterdir())
+
+
+def _apolloscape_checkpoint(folder: Path) -> Path:
+    """A checkpoint of the ApolloScape model (6 future steps at 2 Hz), untrained."""
+    argv = ["--config", "experiments/apolloscape.yaml", "--trainer.default_root_dir", str(folder)]
+    module = lightning_cli(argv, run=False).model
+    path = folder / "apollo.ckpt"
+    checkpoint = {"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams),
+                  "pytorch-lightning_version": lightning.__version__}  # fmt: skip
+    torch.save(checkpoint, path)
+    return path
+
+
+@pytest.mark.parametrize("command", ["figures", "guf-gradient"])
+def test_a_checkpoint_of_other_data_asks_for_its_config(command: str, tmp_path: Path, capsys):
+    checkpoint = _apolloscape_checkpoint(tmp_path)  # and no --config: the SUMO default data
+    lines = _said([command, "--ckpt_path", str(checkpoint)], capsys)
+    assert lines[-1] == (
+        "error: model.model.t_f = 6 contradicts the data's time base (data.window.fut_len gives "
+        f"25); {checkpoint} was trained on other data: give its data config (--config "
+        "experiments/<name>.yaml)"
+    )
 
 
 def _said(argv: list[str], capsys: pytest.CaptureFixture[str]) -> list[str]:
@@ -467,17 +611,42 @@ def test_test_horizons_past_the_checkpoints_future_are_named(trained: Path, caps
 
 
 @pytest.mark.parametrize(
-    ("budget", "trains"),
-    [(["--trainer.max_epochs", "-1"], "forever"), (["--trainer.max_epochs", "0"], "nothing")],
-)
-def test_a_fit_without_a_finite_budget_is_refused(trained: Path, budget, trains) -> None:
+    ("budget", "refused"),
+    [
+        (["--trainer.max_epochs", "-1"],
+         "trainer.max_epochs = -1 with no trainer.max_steps or trainer.max_time trains forever"),
+        (["--trainer.max_epochs", "null", "--trainer.max_steps", "-1"],
+         "trainer.max_epochs = null with no trainer.max_steps or trainer.max_time trains "
+         "Lightning's default of 1000 epochs"),
+        (["--trainer.max_epochs", "0"], "trainer.max_epochs = 0 trains nothing"),
+        (["--trainer.max_epochs", "0", "--trainer.max_steps", "5"],
+         "trainer.max_epochs = 0 trains nothing"),
+        (["--trainer.max_steps", "0"], "trainer.max_steps = 0 trains nothing"),
+    ],
+    ids=["endless", "null", "0 epochs", "0 epochs 5 steps", "0 steps"],
+)  # fmt: skip
+def test_a_fit_without_a_finite_budget_is_refused(trained: Path, budget, refused) -> None:
     argv = ["--config", str(trained), *budget]
-    with pytest.raises(
-        ConfigError, match=f"no trainer.max_steps or trainer.max_time trains {trains}"
-    ):
+    with pytest.raises(ConfigError) as error:
         lightning_cli(argv, run=False)  # run=False: the old code would train forever
-    cli = lightning_cli([*argv, "--trainer.max_steps", "2"], run=False)
-    assert cli.trainer.max_steps == 2
+    assert (
+        str(error.value) == f"{refused}: set trainer.max_epochs >= 1 (or a trainer.max_steps > "
+        "0 or trainer.max_time budget)"
+    )
+
+
+@pytest.mark.parametrize(
+    "budget",
+    [["--trainer.max_epochs", "-1", "--trainer.max_steps", "2"],
+     ["--trainer.max_epochs", "null", "--trainer.max_steps", "2"],
+     ["--trainer.max_epochs", "-1", "--trainer.max_time", "00:00:00:01"]],
+    ids=["endless 2 steps", "null 2 steps", "endless 1 s"],
+)  # fmt: skip
+def test_a_fit_with_a_finite_budget_is_accepted(trained: Path, budget) -> None:
+    argv = ["--config", str(trained), *budget]
+    assert lightning_cli(argv, run=False).trainer.max_steps == (
+        -1 if "--trainer.max_time" in budget else 2
+    )
 
 
 @pytest.mark.parametrize(
@@ -511,6 +680,21 @@ def test_a_config_with_a_yaml_error_or_none_is_named(tmp_path: Path, capsys) -> 
     for config in (empty, including):
         [line] = _said(["fit", "--config", str(config)], capsys)
         assert line == f"error: {empty} is empty: a config is a YAML mapping of options"
+
+
+@pytest.mark.parametrize(
+    ("data", "byte"),
+    [("trainer:\n  max_epochs: 1\n".encode("utf-16"), "0xff"),
+     ("# réglages\ntrainer:\n  max_epochs: 1\n".encode("latin-1"), "0xe9")],
+    ids=["utf-16", "latin-1"],
+)  # fmt: skip
+def test_a_config_that_is_not_utf8_is_named(data: bytes, byte: str, tmp_path: Path, capsys):
+    config = tmp_path / "config.yaml"
+    config.write_bytes(data)
+    [line] = _said(["fit", "--config", str(config)], capsys)
+    assert line == (
+        f"error: {config}, line 1: not UTF-8 text (byte {byte}); save the file as UTF-8"
+    )
 
 
 def test_fold_subset_without_folds_says_it_needs_folds(tmp_path: Path, capsys) -> None:
@@ -577,6 +761,44 @@ def test_ctrl_c_during_fit_exits_130(monkeypatch, capsys) -> None:
             sys.exit(1)
 
     monkeypatch.setattr(importlib.import_module("safecast.cli.main"), "dispatch", lightning_fit)
+    with pytest.raises(SystemExit) as stop:
+        main(["fit"])
+    assert stop.value.code == 130
+    assert "stopped by Ctrl-C (SIGINT)" in capsys.readouterr().out
+
+
+CTRL_C_PROBE = """
+import importlib, runpy
+main = importlib.import_module("safecast.cli.main")
+def interrupted(argv):  # a Ctrl-C that lands while a dataclass is built during an import
+    exec("raise KeyboardInterrupt")
+main.dispatch = interrupted
+runpy.run_module("safecast.cli", run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_importing_exits_130_from_python_m(tmp_path: Path) -> None:
+    """``python -m safecast.cli``: a Ctrl-C caught in ``exec``'d code made CPython exit by
+    SIGINT (-2) after the Ctrl-C line."""
+    (tmp_path / "ctrl_c_probe.py").write_text(CTRL_C_PROBE)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    run = subprocess.run([sys.executable, "-m", "ctrl_c_probe", "fit"], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert run.returncode == 130, run.stderr[-2000:]
+    assert run.stdout.strip() == "stopped by Ctrl-C (SIGINT)" and "Traceback" not in run.stderr
+
+
+def test_ctrl_c_anywhere_in_main_exits_130(monkeypatch, capsys) -> None:
+    def failing(argv: list[str]) -> None:
+        raise ConfigError("a bad setting")
+
+    def interrupted(text: str) -> None:
+        raise KeyboardInterrupt  # Ctrl-C while the error line is printed
+
+    main_module = importlib.import_module("safecast.cli.main")
+    monkeypatch.setattr(main_module, "dispatch", failing)
+    monkeypatch.setattr(main_module, "say_error", interrupted)
     with pytest.raises(SystemExit) as stop:
         main(["fit"])
     assert stop.value.code == 130

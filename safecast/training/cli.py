@@ -1,7 +1,8 @@
 """LightningCLI for SafeCast with the guards a careless command line needs.
 
-- ``test``, ``validate`` and ``predict`` need ``--ckpt_path`` (a file or ``last``); scoring the
-  untrained weights takes an explicit ``--untrained true``.
+- ``test``, ``validate`` and ``predict`` need ``--ckpt_path`` (a file or ``last``; Lightning's
+  ``best`` and ``hpc`` are refused); scoring the untrained weights takes an explicit
+  ``--untrained true``.
 - ``--ckpt_path last`` is resolved to the newest ``last*.ckpt`` in the configured checkpoint
   folders *before* the checkpoint's hyper-parameters are read, so the model is rebuilt as it
   was trained; when there is none, ``fit`` starts fresh (and says so) and the other
@@ -21,7 +22,6 @@ from __future__ import annotations
 import json
 import re
 import shlex
-import shutil
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from itertools import pairwise
@@ -36,7 +36,7 @@ from lightning.pytorch.utilities import rank_zero_warn
 
 from safecast import data
 from safecast.core.errors import ConfigError
-from safecast.core.io import atomic_write_text, check_checkpoint
+from safecast.core.io import atomic_write_text, check_checkpoint, check_folder, read_utf8
 from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.training.callbacks import InterruptReport, newest_last
 from safecast.training.fingerprint import (
@@ -102,7 +102,28 @@ class RunLabels:
 
 RUN_OUTPUTS = ("results.json", "results.md", "run.json", "report.html", "best.ckpt", "figures")
 """What a finished ``safecast run`` leaves in its ``default_root_dir`` beside the checkpoints
-(``runs.experiment.run_experiment``); ``--overwrite true`` deletes them with the checkpoints."""
+(``runs.experiment.run_experiment``); ``--overwrite true`` deletes them with the checkpoints (of
+a folder, the files of :data:`RUN_FIGURES` only)."""
+RUN_FIGURES = re.compile(
+    r"^(?:multimodal_\d+\.png|guf_noise\.png|guf_history\.png|comparison\.png|"
+    r"rmse_horizon\.(?:png|csv))$"
+)
+"""The names of the files ``reporting.figures.write_figures`` writes into a run's ``figures/``:
+``--overwrite true`` deletes these, not what a user put beside them."""
+
+
+def remove_run_figures(folder: Path) -> list[Path]:
+    """Delete the files of ``folder`` a run writes (:data:`RUN_FIGURES`), and the folder once
+    empty; returns what is kept (files put there by hand, sub-folders)."""
+    kept = []
+    for path in sorted(folder.iterdir()):
+        if RUN_FIGURES.match(path.name) and (path.is_symlink() or path.is_file()):
+            path.unlink()
+        else:
+            kept.append(path)
+    if not kept:
+        folder.rmdir()
+    return kept
 
 
 def own_names(callback: ModelCheckpoint) -> re.Pattern[str]:
@@ -196,6 +217,7 @@ class SafeCastCLI(LightningCLI):
             self._labels.apply(section.trainer)
         if self.options is None:
             self.options = run_options(section)
+        check_folders(section)
         if self._parse_only:
             raise _Parsed
 
@@ -277,9 +299,10 @@ class SafeCastCLI(LightningCLI):
     def claim_folders(self, folders: list[Path], resumed: str | None) -> None:
         """A run starting in ``folders`` (fresh, or resuming ``resumed`` from elsewhere): they
         must hold no other run's checkpoints, unless ``--overwrite true``, which deletes those
-        checkpoints and the earlier run's outputs in ``default_root_dir`` (:data:`RUN_OUTPUTS`)
-        and says so. A checkpoint whose name no configured ``ModelCheckpoint`` writes (a copy
-        made by hand) is never deleted: it stops the run."""
+        checkpoints and the earlier run's outputs in ``default_root_dir`` (:data:`RUN_OUTPUTS`;
+        in ``figures/`` only the files a run writes) and says what it deleted and kept. A
+        checkpoint whose name no configured ``ModelCheckpoint`` writes (a copy made by hand) is
+        never deleted: it stops the run."""
         held = [p for folder in folders for p in sorted(folder.glob("*.ckpt"))]
         held = [p for p in held if resumed is None or not p.samefile(resumed)]
         if not held:
@@ -304,13 +327,17 @@ class SafeCastCLI(LightningCLI):
         root = Path(self.trainer.default_root_dir)
         outputs = [root / name for name in RUN_OUTPUTS if (root / name).is_symlink()
                    or (root / name).exists()]  # fmt: skip
+        gone, kept = [], []
         for path in [*held, *outputs]:
             if path.is_dir() and not path.is_symlink():
-                shutil.rmtree(path)
+                kept += remove_run_figures(path)
+                gone.append(f"{path.name}/ (its figures)")
             else:
                 path.unlink()
-        gone = ", ".join(p.name for p in [*held, *outputs])
-        note(f"--overwrite true: deleted the earlier run's {gone}")
+                gone.append(path.name)
+        note(f"--overwrite true: deleted the earlier run's {', '.join(gone)}")
+        if kept:
+            note(f"--overwrite true: kept {', '.join(map(str, kept))}, which no run writes")
 
     def _parse_ckpt_path(self) -> None:
         subcommand = self.config.get("subcommand")
@@ -325,6 +352,11 @@ class SafeCastCLI(LightningCLI):
                     "add --untrained true to score untrained weights on purpose"
                 )
             return
+        if subcommand in EVALUATING and ckpt_path in NAMED_CHECKPOINTS and ckpt_path != "last":
+            raise ConfigError(
+                f"--ckpt_path {ckpt_path}: `safecast {subcommand}` takes the checkpoint file to "
+                "score (a run's best.ckpt, say) or 'last'"
+            )
         if ckpt_path == "last":
             section.ckpt_path = ckpt_path = self._find_last(section, subcommand)
             if ckpt_path is None:
@@ -412,9 +444,11 @@ def check_config_files(argv: Iterable[str]) -> None:
 
 def _yaml_node(path: Path) -> yaml.Node | None:
     """The YAML document of ``path``, composed, not constructed (None: empty); a syntax error
-    is a ``ConfigError`` naming the file and the place."""
+    is a ``ConfigError`` naming the file and the place, bytes that are not UTF-8 a
+    ``DataFormatError`` naming the file and line."""
+    text = read_utf8(path)
     try:
-        return yaml.compose(path.read_text(), Loader=yaml.SafeLoader)
+        return yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as error:
         where = _place(error.problem_mark, ",")
         context = ""
@@ -430,6 +464,22 @@ def _place(mark: yaml.Mark | None, lead: str) -> str:
     return f"{lead} line {mark.line + 1}, column {mark.column + 1}" if mark else ""
 
 
+def check_folders(section: Namespace) -> None:
+    """``trainer.default_root_dir`` and ``data.init_args.cache_dir``, when set, must be folders
+    or paths to create ones at: one that is, or lies under, a regular file is a ``ConfigError``
+    naming the option at start-up (Lightning's loggers and the cache stopped with a
+    ``NotADirectoryError``)."""
+    data = section.get("data")
+    init = data.get("init_args") if isinstance(data, Namespace) else None
+    folders = {
+        "trainer.default_root_dir": section.trainer.get("default_root_dir"),
+        "data.init_args.cache_dir": init.get("cache_dir") if isinstance(init, Namespace) else None,
+    }
+    for option, path in folders.items():
+        if path:
+            check_folder(path, option)
+
+
 def check_writer(callbacks: Iterable[Callback]) -> None:
     """``predict`` writes its forecasts through a prediction writer callback: without one it
     would compute them and write nothing, so that is a ``ConfigError`` saying how to add it."""
@@ -442,21 +492,32 @@ def check_writer(callbacks: Iterable[Callback]) -> None:
 
 
 def check_budget(trainer: Namespace) -> None:
-    """A training run needs an end: ``trainer.max_epochs`` < 1 (-1: endless, 0: nothing) with
-    neither ``max_steps`` nor ``max_time`` is a ``ConfigError``."""
+    """A training run needs a finite budget it can spend: ``trainer.max_epochs`` >= 1,
+    ``trainer.max_steps`` > 0 or a ``trainer.max_time``. Anything else is a ``ConfigError``
+    naming the options: a limit of 0 trains nothing, -1 (no limit) trains forever, and
+    ``max_epochs`` null with no other limit trains Lightning's default of 1000 epochs."""
     epochs, steps = trainer.get("max_epochs"), trainer.get("max_steps")
-    bounded = (steps is not None and steps >= 0) or trainer.get("max_time")
-    if epochs is not None and epochs < 1 and not bounded:
+    for name, limit in (("max_epochs", epochs), ("max_steps", steps)):
+        if limit == 0:
+            raise ConfigError(f"trainer.{name} = 0 trains nothing: {BUDGET_HINT}")
+    if (epochs or 0) < 1 and (steps or 0) <= 0 and not trainer.get("max_time"):
+        trains = "forever" if epochs is not None else "Lightning's default of 1000 epochs"
         raise ConfigError(
-            f"trainer.max_epochs = {epochs} with no trainer.max_steps or trainer.max_time "
-            f"trains {'forever' if epochs < 0 else 'nothing'}: set trainer.max_epochs >= 1 (or "
-            "a trainer.max_steps or trainer.max_time budget)"
+            f"trainer.max_epochs = {'null' if epochs is None else epochs} with no "
+            f"trainer.max_steps or trainer.max_time trains {trains}: {BUDGET_HINT}"
         )
 
 
-def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> None:
+BUDGET_HINT = "set trainer.max_epochs >= 1 (or a trainer.max_steps > 0 or trainer.max_time budget)"
+"""How to give a training run a finite budget (:func:`check_budget`)."""
+
+
+def check_time_base(
+    datamodule: TrajectoryDataModule, model: SafeCastModule, hint: str = "set them alike"
+) -> None:
     """The model's future length and rate must be the DataModule's: a contradiction is a
-    ``ConfigError`` at start-up naming both settings, not a shape error deep in the loss."""
+    ``ConfigError`` at start-up naming both settings (then ``hint``), not a shape error deep in
+    the loss."""
     pairs = (
         ("model.model.t_f", model.config.t_f, "data.window.fut_len", datamodule.future_steps),
         ("model.rate_hz", model.hparams.rate_hz, "data: frame rate / window.step",
@@ -466,7 +527,7 @@ def check_time_base(datamodule: TrajectoryDataModule, model: SafeCastModule) -> 
         if abs(float(ours) - float(theirs)) > 1e-9:
             raise ConfigError(
                 f"{model_setting} = {theirs:g} contradicts the data's time base "
-                f"({data_setting} gives {ours:g}); set them alike"
+                f"({data_setting} gives {ours:g}); {hint}"
             )
 
 
