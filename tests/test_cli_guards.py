@@ -841,3 +841,12 @@ def test_an_ensemble_never_holds_one_network_twice(trained: Path, tmp_path: Path
           "--out", str(pair)])  # fmt: skip
     again = ["ensemble", "--ckpt_path", str(pair), "--members", f"[{tmp_path / 'other.ckpt'}]"]
     assert "hold the same network" in _fails([*again, *out], capsys)  # already a member
+
+
+def test_zero_epochs_only_from_an_initial_checkpoint(trained: Path) -> None:
+    last, _ = _checkpoints(trained)
+    argv = ["--config", str(trained), "--trainer.max_epochs", "0"]
+    with pytest.raises(ConfigError, match=r"trainer\.max_epochs = 0 trains nothing"):
+        lightning_cli(argv, run=False)
+    cli = lightning_cli([*argv, "--model.init_checkpoint", str(last)], run=False)
+    assert cli.trainer.max_epochs == 0  # the zero_shot method: the start tested as it is

@@ -103,7 +103,8 @@ def test_root_that_is_a_file_is_refused(tmp_path: Path, sumo_cache: Path, capsys
 
 
 def test_help_lists_every_method(capsys) -> None:
-    main(["ablation", "--help"])
+    with pytest.raises(SystemExit):
+        main(["ablation", "--help"])
     text = capsys.readouterr().out
     assert all(key in text for key in METHODS)
 

@@ -226,7 +226,7 @@ class SafeCastCLI(LightningCLI):
         if self._tool is None:
             check_time_base(self.datamodule, self.model)
             if self.subcommand in (None, "fit"):  # fit, run and a matrix's cells train
-                check_budget(self._section().trainer)
+                check_budget(self._section().trainer, bool(self.model.hparams.init_checkpoint))
         if self.subcommand == "predict":
             check_writer(self.trainer.callbacks)
         if self.subcommand == "fit":
@@ -491,12 +491,16 @@ def check_writer(callbacks: Iterable[Callback]) -> None:
         )
 
 
-def check_budget(trainer: Namespace) -> None:
+def check_budget(trainer: Namespace, initialised: bool = False) -> None:
     """A training run needs a finite budget it can spend: ``trainer.max_epochs`` >= 1,
     ``trainer.max_steps`` > 0 or a ``trainer.max_time``. Anything else is a ``ConfigError``
     naming the options: a limit of 0 trains nothing, -1 (no limit) trains forever, and
-    ``max_epochs`` null with no other limit trains Lightning's default of 1000 epochs."""
+    ``max_epochs`` null with no other limit trains Lightning's default of 1000 epochs. Only a
+    run that starts from ``model.init_checkpoint`` (``initialised``) may train 0 epochs: it then
+    tests those weights as they are (the ``zero_shot`` matrix method)."""
     epochs, steps = trainer.get("max_epochs"), trainer.get("max_steps")
+    if initialised and epochs == 0:
+        return
     for name, limit in (("max_epochs", epochs), ("max_steps", steps)):
         if limit == 0:
             raise ConfigError(f"trainer.{name} = 0 trains nothing: {BUDGET_HINT}")
