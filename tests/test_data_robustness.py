@@ -425,10 +425,11 @@ def test_mat_file_that_crashes_scipy_is_an_error_naming_it(tmp_path) -> None:
 
 
 def _apollo_folder(folder):
-    """A data folder with two small ApolloScape recordings."""
+    """A data folder with two small ApolloScape recordings (of other content: a copy would be
+    read once)."""
     folder.mkdir()
     for k in (1, 2):
-        write_apollo(folder / f"rec{k}.txt", moving(1, 1, (5.0, 0.0)), moving(2, 3, (0.0, 1.0)))
+        write_apollo(folder / f"rec{k}.txt", moving(1, 1, (5.0 * k, 0.0)), moving(2, 3, (0.0, 1.0)))
     return folder
 
 

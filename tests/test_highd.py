@@ -225,7 +225,7 @@ def _scene(folder, rec, n=20):
 
 def test_datamodule_splits_by_vehicle_per_recording_and_direction(tmp_path):
     _scene(tmp_path, "01")
-    _scene(tmp_path, "02")
+    _scene(tmp_path, "02", n=21)  # another recording: a copy of 01 would be read once
     dm = _dm(tmp_path)
     dm.setup()
     assert sorted(s.dense.name for s in dm.sets) == ["01_dir1", "01_dir2", "02_dir1", "02_dir2"]
