@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: help run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
+.PHONY: help install run test test-all lint simulate data-stats ablation compare sim2real bench bench-data bench-infer bench-agents \
 	bench-train bench-compare bench-cli gpu-check gpu-carry tables
 
 $(STAMP): pyproject.toml
@@ -23,6 +23,9 @@ help:
 		/^## /{doc = doc (doc ? " " : "") substr($$0, 4); next} /^$$/{doc = ""; next} \
 		/^[a-z][a-z0-9-]*:/{if (doc) show(substr($$1, 1, length($$1) - 1), doc); doc = ""}' \
 		$(firstword $(MAKEFILE_LIST))
+
+## Create .venv and install the package into it (every other target does it first).
+install: $(STAMP)
 
 QUICK := --config experiments/sumo.yaml --config experiments/quick.yaml
 
