@@ -36,7 +36,7 @@ def test_make_help_lists_every_documented_target(tmp_path: Path) -> None:
     done = subprocess.run(["make", "-f", str(REPO / "Makefile")], cwd=tmp_path,
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert done.returncode == 0, done.stderr
-    listed = [line.split()[1] for line in done.stdout.splitlines()]
+    listed = [line.split()[1] for line in done.stdout.splitlines() if line.startswith("  make ")]
     assert {"run", "test", "test-all", "lint", "bench", "sim2real", "help"} <= set(listed)
     assert not (tmp_path / ".venv").exists()  # help installs nothing
 

@@ -356,7 +356,9 @@ class SampleADE(Metric):
 
     def compute(self) -> Tensor:
         """The ADE of every sample so far."""
-        return dim_zero_cat(self.ade) if self.ade else torch.zeros(0, dtype=torch.float64)
+        if isinstance(self.ade, list) and not self.ade:  # nothing scored (a list until synced)
+            return torch.zeros(0, dtype=torch.float64)
+        return dim_zero_cat(self.ade)
 
 
 class ADEFDE(Metric):
