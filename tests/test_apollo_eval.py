@@ -112,28 +112,32 @@ def test_json_path_under_a_file_is_named(tmp_path: Path, capsys) -> None:
     assert "is a file, not a folder" in " ".join(capsys.readouterr().out.split())
 
 
-def test_json_never_replaces_an_input_or_a_file_that_is_not_json(tmp_path: Path, capsys) -> None:
+def test_json_replaces_only_its_own_earlier_scores(tmp_path: Path, capsys) -> None:
     gt_path, result_path, considered_path = _fixture(tmp_path)
     files = ["--gt", str(gt_path), "--result", str(result_path), "--objects", str(considered_path)]
     checkpoint, broken = tmp_path / "run.ckpt", tmp_path / "broken.json"
+    config = tmp_path / "config.json"
     checkpoint.write_bytes(b"PK\x03\x04 a checkpoint")
     broken.write_text('{"wsade": ')
+    config.write_text('{"model": {"lr": 0.001}}')
     inputs = {path: path.read_bytes() for path in (gt_path, result_path, considered_path)}
     for path in inputs:
         with pytest.raises(SystemExit):
             main(["evaluate-apolloscape", *files, "--json", str(path)])
         assert f"--json {path} is {path}, an input of this command" in capsys.readouterr().out
-    for path in (checkpoint, broken):
+    for path in (checkpoint, broken, config):
         with pytest.raises(SystemExit):
             main(["evaluate-apolloscape", *files, "--json", str(path)])
         text = " ".join(capsys.readouterr().out.split())
-        assert f"--json {path} exists and is not a JSON file" in text
+        assert f"--json {path} exists and is not an earlier scores JSON of this command" in text
     assert all(path.read_bytes() == data for path, data in inputs.items())
     assert checkpoint.read_bytes() == b"PK\x03\x04 a checkpoint"
+    assert config.read_text() == '{"model": {"lr": 0.001}}'
     out = tmp_path / "scores.json"
-    out.write_text('{"earlier": 1}')
+    out.write_text('{"wsade": 9.0, "scored_points": 1}')
     main(["evaluate-apolloscape", *files, "--json", str(out)])  # an earlier score: replaced
-    assert "wsade" in json.loads(out.read_text())
+    assert json.loads(out.read_text())["wsade"] != 9.0
+    assert f"wrote {out}" in " ".join(capsys.readouterr().out.split())
 
 
 def test_frame_blocks_follow_file_order_not_frame_ids() -> None:

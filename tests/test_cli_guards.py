@@ -9,6 +9,7 @@ import importlib
 import json
 import logging
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -500,7 +501,7 @@ def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
     checkpoint["state_dict"] = {k: v * 2 for k, v in checkpoint["state_dict"].items()}
     torch.save(checkpoint, copy)
     text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{copy}]", *out], capsys)
-    assert f"{copy} holds a different network (rate_hz = 2.0 there, 5.0 here)" in text
+    assert f"--members: {copy} holds a different network (rate_hz = 2.0 there, 5.0 here)" in text
     assert not (tmp_path / "ensemble.ckpt").exists()
 
 
@@ -850,3 +851,16 @@ def test_zero_epochs_only_from_an_initial_checkpoint(trained: Path) -> None:
         lightning_cli(argv, run=False)
     cli = lightning_cli([*argv, "--model.init_checkpoint", str(last)], run=False)
     assert cli.trainer.max_epochs == 0  # the zero_shot method: the start tested as it is
+
+
+def test_a_fine_tuning_never_validates_on_what_its_start_trained_on(
+    trained: Path, tmp_path: Path, capsys
+) -> None:
+    last, _ = _checkpoints(trained)
+    argv = ["fit", "--config", str(trained), "--model.init_checkpoint", str(last),
+            "--trainer.default_root_dir", str(tmp_path / "tuned"),
+            "--data.init_args.seed", "7"]  # fmt: skip
+    text = _fails(argv, capsys)  # another split of the same recording: val holds its training
+    assert re.search(r"model\.init_checkpoint \S+last\.ckpt trained on \d+ of the \d+ val "
+                     r"windows .*--allow_training_data true", text), text  # fmt: skip
+    assert not (tmp_path / "tuned").exists()  # refused before anything was written

@@ -3,6 +3,7 @@ reproducible."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -66,3 +67,17 @@ def test_pick_lane_change_without_lane_changes_is_an_error() -> None:
     assert pick_scenes(data, 2, "lane_change", np.zeros(5)) == [3]
     with pytest.raises(ConfigError, match="--scenes 0"):
         pick_scenes(data, 0, "index")
+
+
+def test_figures_refuse_a_test_split_of_training_windows(trained, tmp_path: Path, capsys) -> None:
+    config, ckpt = trained
+    argv = ["figures", "--config", str(config), "--ckpt_path", str(ckpt), "--scenes", "1",
+            "--out", str(tmp_path / "figs"), "--data.init_args.seed", "7"]  # fmt: skip
+    with pytest.raises(SystemExit):
+        main(argv)
+    captured = capsys.readouterr()
+    text = " ".join((captured.out + captured.err).split())
+    assert re.search(r"--ckpt_path \S+ trained on \d+ of the \d+ test windows", text), text
+    assert not (tmp_path / "figs").exists()
+    main([*argv, "--allow_training_data", "true"])
+    assert (tmp_path / "figs" / "rmse_horizon.png").is_file()

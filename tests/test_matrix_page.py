@@ -63,6 +63,17 @@ def test_paired_changes_sit_beside_the_papers(ablation) -> None:
     assert pd.isna(changes.loc["SafeCast (−RSS)"].paper)  # the paper tables no number
 
 
+def test_folds_still_pending_are_named_not_shown_as_no_spread(ablation) -> None:
+    root, cells = ablation
+    for fold in range(1, 5):  # as after --fold_subset 0: one of five folds finished
+        shutil.rmtree(Cell("G", 0, fold, 5).folder(root))
+    table = matrix_report.kfold_markdown(root, cells)
+    label = matrix_report.METHODS["G"].label
+    row = next(line for line in table.splitlines() if line.startswith(f"| {label} |"))
+    assert "±" not in row and row.endswith("| 1 of 5 |")
+    assert "pending" in table and "| 5 |" in table  # the other methods finished all five
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium/Chrome on this machine")
 def test_the_ablation_page_renders_in_headless_chromium(ablation, tmp_path: Path) -> None:

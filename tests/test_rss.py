@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from safecast.core.errors import ConfigError
 from safecast.safety import (
     RSSParams,
     estimate_rss_params,
@@ -128,6 +129,8 @@ def test_params_defaults_and_round_trip() -> None:
         hw.rho = 1.0  # type: ignore[misc]
     with pytest.raises(ValueError):
         RSSParams(b_min=0.0)
+    with pytest.raises(ConfigError, match="a_max = nan: expected a finite positive number"):
+        RSSParams(a_max=float("nan"))  # e.g. a checkpoint's net.rss edited: one line, no trace
     with pytest.raises(ValueError):
         RSSParams.from_dict({"rho": 1.0, "bogus": 2.0})
 

@@ -188,11 +188,22 @@ def test_a_recording_with_the_content_of_another_is_read_once(
     assert "1 recording(s) with the content of another, read once" in caplog.text
 
 
-def test_a_checkpoint_without_a_fingerprint_is_scored_with_a_warning(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("callbacks", "warning"),
+    [
+        ({}, "records no run fingerprint"),
+        ({"RunFingerprint": ["edited", "by", "hand"]}, "records no run fingerprint"),
+        ({"RunFingerprint": {"options": {}, "tracks": []}}, "records no training tracks"),
+        ({"RunFingerprint": {"options": {}, "members": ["?"]}}, "records no training tracks"),
+    ],
+)
+def test_a_checkpoint_without_a_usable_fingerprint_is_scored_with_a_warning(
+    tmp_path: Path, callbacks: dict, warning: str
+) -> None:
     bare = tmp_path / "bare.ckpt"
-    torch.save({"state_dict": {}}, bare)
+    torch.save({"state_dict": {}, "callbacks": callbacks}, bare)
     dm = NGSIMDataModule(paths=[str(US101_FILE)], cache_dir=str(tmp_path))
     if not US101_FILE.is_file():
         pytest.skip(f"shared US-101 file not found at {US101_FILE}")
-    with pytest.warns(UserWarning, match="records no run fingerprint"):
+    with pytest.warns(UserWarning, match=warning):
         check_scored(dm, "test", [("--ckpt_path", str(bare))], {})

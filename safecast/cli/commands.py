@@ -114,12 +114,14 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
     args = options.parse_args(argv)
     from rich.table import Table
 
-    from safecast.core.io import check_output_file, is_json_file
+    from safecast.core.io import check_output_file, is_scores_json
     from safecast.evaluation.apolloscape import evaluate, read_considered, read_points
 
     if args.json:
         inputs = [name for name in (args.gt, args.result, args.objects) if name]
-        check_output_file(args.json, "--json", inputs, (is_json_file, "a JSON file"))
+        check_output_file(
+            args.json, "--json", inputs, (is_scores_json, "an earlier scores JSON of this command")
+        )
     considered = read_considered(args.objects) if args.objects else None
     names = (args.gt, args.result, args.objects or "")
     scores = evaluate(read_points(args.gt), read_points(args.result), considered, names)
@@ -132,6 +134,7 @@ def evaluate_apolloscape_cmd(argv: list[str]) -> None:
     if args.json:
         finite = {k: (v if math.isfinite(v) else None) for k, v in scores.items()}
         Path(args.json).write_text(json.dumps(finite, indent=2))
+        console.print(f"wrote {args.json}")
 
 
 def export_cmd(argv: list[str]) -> None:
@@ -268,6 +271,7 @@ def figures_cmd(argv: list[str]) -> None:
     from safecast.core.io import check_output_folder
     from safecast.reporting import figures
     from safecast.training.cli import tool_cli
+    from safecast.training.seen_data import check_scored
 
     cli = tool_cli(argv, figures_arguments, "safecast figures")
     options, dm = cli.config, cli.datamodule
@@ -277,6 +281,10 @@ def figures_cmd(argv: list[str]) -> None:
     compare = None
     if options.compare_ckpt:
         compare = (trained_on(dm, options.compare_ckpt), options.labels)
+    if not options.get("allow_training_data"):  # its scenes and curve are test scores
+        networks = [("--ckpt_path", options.ckpt_path)]
+        networks += [("--compare_ckpt", options.compare_ckpt)] if compare else []
+        check_scored(dm, "test", networks, cli.options or {})
     default = Path(options.ckpt_path).resolve().with_suffix(".figures")
     out = check_output_folder(options.out or default, "--out")
     quiet = {"logger": False, "enable_checkpointing": False, "enable_model_summary": False}

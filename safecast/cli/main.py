@@ -58,6 +58,9 @@ QUIET_WARNINGS = (
     r".*Checkpoint directory .* exists and is not empty",
     r".*LightningCLI's args parameter",
     r".*does not have many workers which may be a bottleneck",
+    r".*Be aware that when using `ckpt_path`.* callbacks: \['(RunFingerprint|InterruptReport)'"
+    r"(, '(RunFingerprint|InterruptReport)')?\]",
+    r".*dirpath has changed from",
 )
 """Warnings of other libraries that say nothing a user can act on (``--verbose`` shows them)."""
 LIGHT = ("simulate", "evaluate-apolloscape", "tables", "params")

@@ -88,17 +88,18 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 """The first bytes of every PNG file."""
 
 
-def is_json_file(path: Path) -> bool:
-    """Whether ``path`` is named ``*.json`` and holds JSON (UTF-8 text)."""
+def is_scores_json(path: Path) -> bool:
+    """Whether ``path`` is named ``*.json`` and holds the JSON scores ``evaluate-apolloscape``
+    writes (an object with ``wsade`` and ``scored_points``)."""
     import json
 
     if path.suffix != ".json":
         return False
     try:
-        json.loads(path.read_bytes().decode("utf-8"))
+        held = json.loads(path.read_bytes().decode("utf-8"))
     except (OSError, UnicodeDecodeError, ValueError):
         return False
-    return True
+    return isinstance(held, dict) and {"wsade", "scored_points"} <= held.keys()
 
 
 def read_utf8(path: Path, bom: bool = False) -> str:

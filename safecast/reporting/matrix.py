@@ -325,14 +325,17 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     head = ["Model", *(_kfold_label(n) for n in names), "folds"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     order = [k for k in per_fold if k not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
+    planned = {c.method: len({d.fold for d in cells if d.method == c.method}) for c in cells}
+    planned.update(dict.fromkeys(KFOLD_REFERENCES, max(planned.values())))
     for key in order:
         folds = per_fold[key]
         row = [labels[key]]
         for name in names:
             values = [np.mean([r[name] for r in runs]) for runs in folds.values()]
-            std = np.std(values, ddof=1) if len(values) > 1 else 0.0
-            row.append(f"{np.mean(values):.3f} ± {std:.3f}")
-        row.append(str(len(folds)))
+            spread = f" ± {np.std(values, ddof=1):.3f}" if len(values) > 1 else ""
+            row.append(f"{np.mean(values):.3f}{spread}")
+        shown = len(folds)
+        row.append(str(shown) if shown == planned[key] else f"{shown} of {planned[key]}")
         lines.append("| " + " | ".join(row) + " |")
     seeds = sorted({c.seed for c, _ in done})
     lines += [
@@ -342,6 +345,12 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
         f"seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
+    if any(len(per_fold[key]) < planned[key] for key in order):
+        lines.append(
+            "Rows with fewer folds than planned (“k of K”) are the mean over their finished "
+            "folds only, with no spread for one fold; the other folds are pending (rerun the "
+            "matrix command, or its --fold_subset, to finish them)."
+        )
     return "\n".join(lines) + "\n" + code_note([r for _, r in done])
 
 

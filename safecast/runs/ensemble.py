@@ -13,7 +13,7 @@ import torch
 from safecast.core.io import atomic_path, check_checkpoint, is_checkpoint_file
 from safecast.evaluation.protocol import Evaluation
 from safecast.training.fingerprint import stored_fingerprint
-from safecast.training.module import SafeCastModule, distinct_checkpoints
+from safecast.training.module import SafeCastModule, check_same_network, distinct_checkpoints
 
 KEPT = ("state_dict", "hyper_parameters", "pytorch-lightning_version", "epoch", "global_step")
 """What an ensemble checkpoint keeps of its first run's (besides that run's fingerprint): the
@@ -36,6 +36,9 @@ def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
     distinct_checkpoints([first, *members], "safecast ensemble")
     checkpoint = check_checkpoint(first, "--ckpt_path")
     hparams = checkpoint["hyper_parameters"]
+    for member in members:  # named as this command's option, before the module loads them
+        theirs = check_checkpoint(member, "--members").get("hyper_parameters") or {}
+        check_same_network(member, "--members", theirs, hparams)
     stored = Evaluation.of(hparams.get("evaluation"))
     evaluation = replace(stored, ensemble_members=(*stored.ensemble_members, *map(str, members)))
     module = SafeCastModule.load_from_checkpoint(first, map_location="cpu", evaluation=evaluation)

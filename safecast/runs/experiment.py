@@ -22,6 +22,7 @@ from safecast.runs.matrix_options import MATRIX_OPTIONS
 from safecast.training.cli import SafeCastCLI, lightning_cli, parsed_config
 from safecast.training.fingerprint import code_version, machine
 from safecast.training.module import SafeCastModule, test_results
+from safecast.training.options import verbose
 
 
 def load_module(path: str) -> SafeCastModule:
@@ -41,7 +42,9 @@ def fit_and_test(
     cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
     checkpoint = cli.trainer.checkpoint_callback
     best = checkpoint.best_model_path if checkpoint and checkpoint.best_model_path else None
-    logged = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
+    logged = cli.trainer.test(
+        cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=verbose()
+    )[0]
     return test_results(logged), best
 
 

@@ -55,6 +55,7 @@ from safecast.training.fingerprint import (
     stored_fingerprint,
 )
 from safecast.training.module import test_results
+from safecast.training.options import verbose
 
 
 @dataclass(frozen=True)
@@ -273,7 +274,9 @@ def _fit_and_test_cell(
         else:
             best = checkpoint
             cli.check_scored(checkpoint)
-        metrics = trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)[0]
+        metrics = trainer.test(
+            cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=verbose()
+        )[0]
     finally:
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):

@@ -44,7 +44,7 @@ register_type(CommaNames, serializer=",".join, deserializer=_comma_names)
 MATRIX_OPTIONS: dict[str, Option] = {
     "methods": (CommaNames | None, None, "comma-separated method keys (default per command)"),
     "seeds": (CommaInts | None, None, "comma-separated seeds (default 0,1,2 for ablation, 0 for "
-              "compare and cv)"),
+              "compare and kfold)"),
     "root": (str | None, None, "matrix folder (default <trainer.default_root_dir>/<command>)"),
     "launcher": (Literal["inline", "submitit"], "inline", "how cells run"),
     "cluster": (str | None, None, "submitit cluster: local, slurm or debug (default: SLURM when "
@@ -52,7 +52,7 @@ MATRIX_OPTIONS: dict[str, Option] = {
     "timeout_min": (PositiveInt, 24 * 60, "submitit job time limit in minutes"),
     "slurm_partition": (str | None, None, "SLURM partition"),
     "gpus_per_node": (NonNegativeInt, 0, "GPUs per SLURM job (one DDP rank per GPU)"),
-    "folds": (int | None, None, "the number of folds of a k-fold by recording (>= 2; cv: "
+    "folds": (int | None, None, "the number of folds of a k-fold by recording (>= 2; kfold: "
               "default 5; ablation: none unless given)"),
     "fold_subset": (CommaInts | None, None, "k-fold: run only these folds now (e.g. 0,1; the "
                     "others stay pending for a later run or another machine)"),

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from safecast.core.errors import ConfigError
+
 log = logging.getLogger("safecast.safety")
 G = 9.81
 """Standard gravity (m/s²): the ceiling of every estimated acceleration."""
@@ -48,7 +50,11 @@ class RSSParams:
             value = float(getattr(self, f.name))
             object.__setattr__(self, f.name, value)
             if not np.isfinite(value) or value < 0 or (value == 0 and f.name != "mu"):
-                raise ValueError(f"RSSParams.{f.name} must be finite and positive, got {value}")
+                raise ConfigError(
+                    f"RSS parameter {f.name} = {value}: expected a finite "
+                    f"{'non-negative' if f.name == 'mu' else 'positive'} number (the "
+                    "model.model.rss settings, or the net.rss weights of a loaded checkpoint)"
+                )
 
     @classmethod
     def highway(cls) -> RSSParams:

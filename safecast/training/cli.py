@@ -264,11 +264,13 @@ class SafeCastCLI(LightningCLI):
     def prepare_fit(self, ckpt_path: str | None) -> str | None:
         """Guard a ``fit`` and return the checkpoint it resumes (None: a fresh start).
 
-        Resuming (``ckpt_path``: a file, or ``last``, the newest ``last*.ckpt`` of the checkpoint
-        folders) needs the checkpoint's run fingerprint to be this configuration's; a fresh start,
-        or resuming a checkpoint of another folder, needs checkpoint folders without another
-        run's checkpoints (:meth:`claim_folders`). Every checkpoint written from now on carries
-        this run's fingerprint."""
+        A fine-tuning (``model.init_checkpoint``) must not validate (nor, in a ``run``, test)
+        on windows its initial network trained on (``check_scored``), unless
+        ``--allow_training_data true``. Resuming (``ckpt_path``: a file, or ``last``, the
+        newest ``last*.ckpt`` of the checkpoint folders) needs the checkpoint's run fingerprint
+        to be this configuration's; a fresh start, or resuming a checkpoint of another folder,
+        needs checkpoint folders without another run's checkpoints (:meth:`claim_folders`).
+        Every checkpoint written from now on carries this run's fingerprint."""
         options = self.options or {}
         folders = self.checkpoint_folders()
         if ckpt_path == "last":
@@ -288,6 +290,10 @@ class SafeCastCLI(LightningCLI):
                     "options, or start a new run (another --trainer.default_root_dir, or "
                     "--overwrite true to replace it)"
                 )
+        start = self.model.hparams.init_checkpoint
+        if start and not self._section().get("allow_training_data"):
+            for split in ("val", "test") if self._run else ("val",):
+                check_scored(self.datamodule, split, [("model.init_checkpoint", start)], options)
         ours = {folder.resolve() for folder in folders}
         if ckpt_path is None or (
             ckpt_path not in NAMED_CHECKPOINTS and Path(ckpt_path).resolve().parent not in ours

@@ -143,8 +143,11 @@ def joined(*tracks: Sequence[int]) -> list[int]:
 
 
 def stored_fingerprint(checkpoint: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The :class:`RunFingerprint` state of a loaded checkpoint (None if it has none)."""
-    return (checkpoint.get("callbacks") or {}).get("RunFingerprint")
+    """The :class:`RunFingerprint` state of a loaded checkpoint (None if it has none, or one
+    that is not a mapping: a checkpoint edited by hand)."""
+    callbacks = checkpoint.get("callbacks")
+    state = callbacks.get("RunFingerprint") if isinstance(callbacks, Mapping) else None
+    return dict(state) if isinstance(state, Mapping) else None
 
 
 @cache

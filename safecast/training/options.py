@@ -23,7 +23,8 @@ RUN_OPTIONS: dict[str, Option] = {
                   "weights"),
     "allow_training_data": (bool, False, "test/validate: score a split although it holds "
                             "windows that the checkpoint or one of its ensemble members trained "
-                            "on"),
+                            "on; fit/run: validate and test a fine-tuning although its "
+                            "model.init_checkpoint trained on some of those windows"),
     "overwrite": (bool, False, "fit/run: delete the checkpoints and outputs an earlier run left "
                   "in the run's folders instead of stopping (--ckpt_path last resumes that run "
                   "instead)"),

@@ -30,6 +30,7 @@ per object and frame).
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -75,6 +76,29 @@ def to_dataset_frame(traj: np.ndarray, origin: np.ndarray, heading: np.ndarray) 
 
 OWN_OUTPUTS = ("predictions.npz", "apolloscape")
 """What the writer puts in its folder (``overwrite`` replaces exactly these)."""
+CHALLENGE_FILE = re.compile(r".+_(result|gt|considered)\.txt")
+"""The files the writer puts in ``apolloscape/`` (one triple per recording)."""
+
+
+def remove_own_outputs(folder: Path) -> list[Path]:
+    """Delete what a :class:`PredictionWriter` wrote in ``folder`` (``predictions.npz`` and the
+    challenge files in ``apolloscape/``); return the other entries of ``apolloscape/`` (a file
+    put there by hand), which stay."""
+    (folder / "predictions.npz").unlink(missing_ok=True)
+    challenge = folder / "apolloscape"
+    if challenge.is_symlink() or challenge.is_file():
+        challenge.unlink()
+    if not challenge.is_dir():
+        return []
+    kept = []
+    for path in sorted(challenge.iterdir()):
+        if path.is_file() and not path.is_symlink() and CHALLENGE_FILE.fullmatch(path.name):
+            path.unlink()
+        else:
+            kept.append(path)
+    if not kept:
+        challenge.rmdir()
+    return kept
 
 
 class PredictionWriter(BasePredictionWriter):
@@ -111,12 +135,9 @@ class PredictionWriter(BasePredictionWriter):
                 "choose another folder, or set --trainer.callbacks.overwrite=true to replace "
                 f"{' and '.join(OWN_OUTPUTS)} there"
             )
-        for name in OWN_OUTPUTS:
-            path = folder / name
-            if path.is_dir():
-                shutil.rmtree(path)
-            elif path.exists():
-                path.unlink()
+        kept = remove_own_outputs(folder)
+        if kept:
+            note(f"overwrite: kept {', '.join(map(str, kept))}, which the writer does not write")
 
     def write_on_epoch_end(
         self,

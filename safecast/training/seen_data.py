@@ -157,7 +157,15 @@ def check_scored(
             unchecked = f"whether the {split} split holds windows it trained on is unchecked"
             warnings.warn(f"{option} {path} records no run fingerprint: {unchecked}", stacklevel=2)
             continue
-        for state in (fitted, *fitted.get("members", [])):
+        for state in (fitted, *(fitted.get("members") or [])):
+            if not isinstance(state, Mapping) or (
+                "tracks" in state and not len(state["tracks"] or [])
+            ):
+                warnings.warn(
+                    f"{option} {path} records no training tracks: whether the {split} split "
+                    "holds windows it trained on is unchecked", stacklevel=2,
+                )  # fmt: skip
+                continue
             if "tracks" in state:
                 windows, vehicles, names = seen_tracks(state["tracks"], scored)
             elif "trained" in state:
