@@ -1,4 +1,5 @@
-"""Every ``safecast`` command shown in the README's and the docs' shell blocks still parses:
+"""Every ``safecast`` command shown in the shell blocks of the README, the docs and the model
+cards still parses:
 the LightningCLI-based ones with ``--print_config`` (nothing is built or run), the others with
 ``--help``, each of whose options must be one the command offers."""
 
@@ -13,7 +14,11 @@ import pytest
 from safecast.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
-DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
+DOCS = [
+    REPO / "README.md",
+    *sorted((REPO / "docs").rglob("*.md")),
+    *sorted((REPO / "checkpoints").glob("*/README.md")),
+]
 PRINT_CONFIG = {
     *("fit", "validate", "test", "predict", "run", "data-stats", "plot-sample", "figures"),
     "guf-gradient",
@@ -27,7 +32,7 @@ def shell_commands(path: Path) -> list[str]:
     found = []
     for block in re.findall(r"```bash\n(.*?)```", path.read_text(), flags=re.S):
         for line in block.replace("\\\n", " ").splitlines():
-            line = line.split(" #")[0].strip()
+            line = line.split(" #")[0].strip().removeprefix(".venv/bin/")
             if line.startswith("safecast ") and "<" not in line:
                 found.extend(part.strip() for part in line.split(";"))
     return found

@@ -32,6 +32,7 @@ import yaml
 from jsonargparse import Namespace, lazy_instance, set_parsing_settings
 from lightning.pytorch.callbacks import BasePredictionWriter, Callback, ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+from lightning.pytorch.loggers import WandbLogger
 from lightning.pytorch.utilities import rank_zero_warn
 
 from safecast import data
@@ -223,6 +224,9 @@ class SafeCastCLI(LightningCLI):
 
     def instantiate_classes(self) -> None:
         super().instantiate_classes()
+        for logger in getattr(self.trainer, "loggers", []):
+            if isinstance(logger, WandbLogger):  # Lightning 2.6 passes anonymous=None, which
+                logger._wandb_init.pop("anonymous", None)  # wandb 0.31 warns has no effect
         if self._tool is None:
             check_time_base(self.datamodule, self.model)
             if self.subcommand in (None, "fit"):  # fit, run and a matrix's cells train
