@@ -367,11 +367,19 @@ def dispatch(argv: list[str]) -> None:
 
 
 def route_lightning_logs() -> None:
-    """Lightning's root package prints through a stderr handler of its own (every line, in its
-    own format); drop it, so that its lines go through the command line's handler, filtered."""
+    """Lightning's packages print through stderr handlers of their own (every line, in their
+    own format, not passed on); drop them, so that their lines go through the command line's
+    handler, filtered."""
     import lightning
 
-    logging.getLogger(lightning.__name__).handlers.clear()
+    for name in (
+        lightning.__name__,
+        f"{lightning.__name__}.fabric",
+        f"{lightning.__name__}.pytorch",
+    ):
+        logger = logging.getLogger(name)
+        logger.handlers.clear()
+        logger.propagate = True
 
 
 if __name__ == "__main__":
