@@ -9,6 +9,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -50,3 +51,24 @@ def test_the_checkpoint_reproduces_its_card(
     logged = {k: float(v) for row in rows for k, v in row.items() if v}
     for key, value in spec["scores"].items():
         assert logged[key] == pytest.approx(value, rel=1e-4, abs=1e-5), key
+
+
+TESTED = [card for card in CARDS if _card(card)["reproduce"][0] == "test"]
+"""The cards scored by ``safecast test``: their data has a test split to forecast and draw."""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"the shared data is not at {SHARED}")
+@pytest.mark.parametrize("card", TESTED, ids=[p.parent.name for p in TESTED])
+def test_the_checkpoint_forecasts_and_draws_its_cards_data(
+    card: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    options = _card(card)["reproduce"][1:]
+    monkeypatch.chdir(REPO)
+    cache = ["--data.init_args.cache_dir", str(tmp_path / "cache")]
+    main(["predict", *options, *cache, "--trainer.logger", "false",
+          "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
+          f"--trainer.callbacks.output_dir={tmp_path / 'forecasts'}"])  # fmt: skip
+    assert len(np.load(tmp_path / "forecasts" / "predictions.npz")["traj_dataset"]) > 0
+    main(["figures", *options, *cache, "--scenes", "1", "--out", str(tmp_path / "figures")])
+    assert (tmp_path / "figures" / "multimodal_0.png").stat().st_size > 5000
