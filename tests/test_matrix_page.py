@@ -15,7 +15,8 @@ import pandas as pd
 import pytest
 
 from safecast.reporting import matrix as matrix_report
-from safecast.reporting.matrix_page import cells_frame, paired_changes, write_outputs
+from safecast.reporting.frame import cells_frame
+from safecast.reporting.matrix_page import paired_changes, write_outputs
 from safecast.reporting.records import Cell, finished_cells
 from tests.browser import CHROMIUM, layout
 from tests.tiny_config import REPO

@@ -23,10 +23,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 from scipy import stats
 
+from safecast.reporting import render
+from safecast.reporting.frame import cells_frame, fold_values
 from safecast.reporting.matrix import (
     KFOLD_REFERENCES,
+    METHOD_LABELS,
     RMSE_HORIZON,
     Summary,
     averaged,
@@ -53,48 +57,37 @@ def _pct(value: float) -> str:
 
 def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     """One row per method (and per kinematic reference): the primary metric in each fold (mean
-    over its seeds), in brackets its change against ``reference`` in that fold; the last column
-    is the mean over the folds it finished."""
+    over its seeds; a reference's over every cell of the fold), in brackets its change against
+    ``reference`` in that fold; the last column is the mean over the folds it finished."""
     done = finished_cells(root, cells)
     if not done:
         raise ValueError("no finished fold to lay out")
     key = primary_metric(done[0][1]["model"])
-    runs: dict[str, dict[int, list[float]]] = {}
-    references: dict[str, dict[int, list[float]]] = {name: {} for name in KFOLD_REFERENCES}
-    for cell, record in done:
-        fold = cell.fold or 0
-        runs.setdefault(cell.method, {}).setdefault(fold, []).append(float(record["model"][key]))
-        for name in KFOLD_REFERENCES:
-            if name in record:
-                references[name].setdefault(fold, [float(record[name][key])])
+    frame = cells_frame(done)
+    references = frame[frame.row.isin(list(KFOLD_REFERENCES))]
+    frame = pd.concat([frame[frame.row == "model"], references.assign(method=references.row)])
+    values = fold_values(frame.assign(row="model"), key)
     folds = list(range(max((c.folds or 1) for c in cells)))
-    means = {
-        m: {f: statistics.mean(v) for f, v in by_fold.items()}
-        for m, by_fold in {**runs, **references}.items()
-    }
-    labels = {**{m: METHODS[m].label for m in METHODS}, **KFOLD_REFERENCES}
-    lines = [
-        f"| {metric_label(key)} | " + " | ".join(f"fold {f}" for f in folds) + " | mean |",
-        "|---|" + "---:|" * (len(folds) + 1),
-    ]
-    base = means.get(reference, {})
-    for method, by_fold in means.items():
-        row = []
-        for fold in folds:
-            if fold not in by_fold:
-                row.append("—")
+    values = values.reindex(columns=folds)
+    base = values.loc[reference] if reference in values.index else None
+    table = pd.DataFrame(index=pd.Index(
+        [{**METHOD_LABELS, **KFOLD_REFERENCES}[m] for m in values.index], name=metric_label(key)
+    ))  # fmt: skip
+    for fold in folds:
+        column = []
+        for method, value in values[fold].items():
+            if pd.isna(value):
+                column.append("—")
                 continue
-            value = by_fold[fold]
-            change = (
-                f" ({_pct(100 * (value / base[fold] - 1))})"
-                if method != reference and fold in base and method not in KFOLD_REFERENCES
-                else ""
-            )
-            row.append(f"{value:.3f}{change}")
-        mean = statistics.mean(by_fold.values()) if by_fold else math.nan
-        lines.append(f"| {labels[method]} | " + " | ".join(row) + f" | {mean:.3f} |")
-    return "\n".join(lines) + (
-        f"\n\nIn brackets: the change against {METHODS[reference].label} in the same fold "
+            compared = method != reference and method not in KFOLD_REFERENCES
+            if compared and base is not None and not pd.isna(base[fold]):
+                column.append(f"{value:.3f} ({_pct(100 * (value / base[fold] - 1))})")
+            else:
+                column.append(f"{value:.3f}")
+        table[f"fold {fold}"] = column
+    table["mean"] = [f"{v:.3f}" for v in values.mean(axis=1)]
+    return render.markdown(table, str, right=table.columns) + (
+        f"\nIn brackets: the change against {METHODS[reference].label} in the same fold "
         "(positive = worse); — : not run yet.\n"
     )
 

@@ -18,8 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from scipy import stats
 
+from safecast.reporting import render
+from safecast.reporting.frame import cells_frame, mean_std, over_folds
 from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
@@ -301,6 +304,8 @@ def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -
     return root / f"{stem}.md"
 
 
+METHOD_LABELS = {key: method.label for key, method in METHODS.items()}
+"""Each method's label in a table."""
 KFOLD_REFERENCES = {
     "constant_velocity": "CV (last two points)",
     "mean_velocity": "CV (mean velocity)",
@@ -309,43 +314,40 @@ KFOLD_REFERENCES = {
 
 def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     """k-fold table: one row per method and per kinematic reference, each metric as mean ± std
-    over folds (a fold's value is the mean over its seeds). ApolloScape-style results get
-    WSADE, WSFDE and the per-class ADE/FDE; others RMSE per horizon, AVG, ADE and FDE."""
+    over folds (a fold's value is the mean over its seeds; a reference's, over every cell of the
+    fold). ApolloScape-style results get WSADE, WSFDE and the per-class ADE/FDE; others RMSE per
+    horizon, AVG, ADE and FDE. A row with fewer finished folds than planned says so."""
     done = finished_cells(root, cells)
     if not done:
         raise ValueError("no finished fold to summarise")
     sample = done[0][1]["model"]
     names = list(PER_TYPE) if "wsade" in sample else [*metric_names(sample), "ade", "fde"]
-    per_fold: dict[str, dict[int, list[dict[str, float]]]] = {}
-    for cell, results in done:
-        per_fold.setdefault(cell.method, {}).setdefault(cell.fold, []).append(results["model"])
-        for key in KFOLD_REFERENCES:
-            per_fold.setdefault(key, {}).setdefault(cell.fold, []).append(results[key])
-    labels = {**{m: METHODS[m].label for m in METHODS}, **KFOLD_REFERENCES}
-    head = ["Model", *(_kfold_label(n) for n in names), "folds"]
-    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
-    order = [k for k in per_fold if k not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
+    frame = cells_frame(done)
+    references = frame[frame.row.isin(list(KFOLD_REFERENCES))]
+    frame = pd.concat([frame[frame.row == "model"], references.assign(method=references.row)])
+    frame = frame.assign(row="model")
+    methods = list(dict.fromkeys(frame.method))
+    order = [m for m in methods if m not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
     planned = {c.method: len({d.fold for d in cells if d.method == c.method}) for c in cells}
     planned.update(dict.fromkeys(KFOLD_REFERENCES, max(planned.values())))
-    for key in order:
-        folds = per_fold[key]
-        row = [labels[key]]
-        for name in names:
-            values = [np.mean([r[name] for r in runs]) for runs in folds.values()]
-            spread = f" ± {np.std(values, ddof=1):.3f}" if len(values) > 1 else ""
-            row.append(f"{np.mean(values):.3f}{spread}")
-        shown = len(folds)
-        row.append(str(shown) if shown == planned[key] else f"{shown} of {planned[key]}")
-        lines.append("| " + " | ".join(row) + " |")
+    spread = {name: over_folds(frame, name).reindex(order) for name in names}
+    table = pd.DataFrame(
+        {_kfold_label(n): [mean_std(r.mean, r.std) for r in spread[n].itertuples()] for n in names},
+        index=pd.Index([{**METHOD_LABELS, **KFOLD_REFERENCES}[k] for k in order], name="Model"),
+    )
+    shown = spread[names[0]].folds.astype(int)
+    table["folds"] = [
+        str(n) if n == planned[k] else f"{n} of {planned[k]}" for k, n in shown.items()
+    ]
     seeds = sorted({c.seed for c, _ in done})
-    lines += [
-        "",
+    lines = [
+        render.markdown(table, str, right=table.columns),
         "Mean ± std over folds (k-fold by recording, by vehicle with data.fold_by vehicle, or "
         f"by scenario group with data.fold_by group; "
         f"seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
-    if any(len(per_fold[key]) < planned[key] for key in order):
+    if any(shown[k] < planned[k] for k in order):
         lines.append(
             "Rows with fewer folds than planned (“k of K”) are the mean over their finished "
             "folds only, with no spread for one fold; the other folds are pending (rerun the "

@@ -25,6 +25,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
 
+from safecast.reporting.frame import cells_frame, seed_values
 from safecast.reporting.headline import ROW_NAMES
 from safecast.reporting.html import figure_html, links_html, write_page
 from safecast.reporting.matrix import averaged, metric_label, paired, primary_metric
@@ -39,36 +40,12 @@ PAPER_ABLATION_RMSE = {
 CONFIDENCE = 0.95
 
 
-def cells_frame(done: Sequence[tuple[Cell, dict[str, Any]]]) -> pd.DataFrame:
-    """The finished cells' metrics, tidy: one row per cell, result row (``model`` or a
-    reference) and metric, with the cell's method, its label, seed and fold."""
-    rows = [
-        (cell.method, METHODS[cell.method].label, cell.seed, cell.fold, row, metric, value)
-        for cell, record in done
-        for row in ("model", *(k for k in ROW_NAMES if k != "model"))
-        for metric, value in (record.get(row) or {}).items()
-        if isinstance(value, int | float)
-    ]
-    columns = ["method", "label", "seed", "fold", "row", "metric", "value"]
-    return pd.DataFrame(rows, columns=columns).astype({"fold": "Int64"})
-
-
-def _values(frame: pd.DataFrame, key: str, row: str = "model") -> dict[str, dict[int, dict]]:
-    """``{method: {fold: {seed: value}}}`` of ``key`` in ``row`` (fold 0 without folds)."""
-    found: dict[str, dict[int, dict[int, float]]] = {}
-    picked = frame[(frame.metric == key) & (frame.row == row)]
-    for item in picked.itertuples(index=False):
-        fold = 0 if pd.isna(item.fold) else int(item.fold)
-        found.setdefault(item.method, {}).setdefault(fold, {})[int(item.seed)] = item.value
-    return found
-
-
 def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:
     """Per method, the paired change (%) of the primary metric against ``reference``: the mean
     change, its :data:`CONFIDENCE` t interval (pairs as the tables pair them:
     ``matrix.paired``), the pairs, and the paper's change where it tables the method."""
     key = primary_metric(set(frame.metric))
-    values = _values(frame, key)
+    values = seed_values(frame, key)
     rows = []
     for method, folds in values.items():
         if method == reference or reference not in values:
@@ -119,10 +96,10 @@ def spread_figure(frame: pd.DataFrame, path: Path) -> Path | None:
     """The primary metric per model: each fold's (or seed's) value and their mean ± std, the
     constant-velocity reference (last two points) on the same windows beside."""
     key = primary_metric(set(frame.metric))
-    values = _values(frame, key)
+    values = seed_values(frame, key)
     if not values:
         return None
-    cv = next(iter(_values(frame, key, "constant_velocity").values()), {})
+    cv = next(iter(seed_values(frame, key, "constant_velocity").values()), {})
     rows = [(METHODS[m].label, folds) for m, folds in values.items()]
     rows.append((ROW_NAMES["constant_velocity"], cv))
     fig = Figure(figsize=(7, 0.45 * len(rows) + 1.6), dpi=110)
@@ -146,7 +123,7 @@ def write_outputs(
     root: Path, kind: str, summary: str, done: Sequence[tuple[Cell, dict[str, Any]]],
     cells: Sequence[Cell], reference: str, drawn: Path | None = None,
 ) -> list[Path]:  # fmt: skip
-    """The matrix's files beside its summary: ``<kind>.csv`` (:func:`cells_frame`) and
+    """The matrix's files beside its summary: ``<kind>.csv`` (``frame.cells_frame``) and
     ``<kind>.png`` (its figure) unless the summary's own report wrote them (``drawn``: its
     figure), an ablation's paired changes (:func:`change_figure`; ``ablation_change.png``
     beside a drawn figure), and ``<kind>.html`` with every figure; returns what it wrote."""

@@ -25,7 +25,8 @@ import pandas as pd
 
 from safecast.core.errors import ConfigError
 from safecast.reporting.compare import TIMINGS
-from safecast.reporting.matrix_page import cells_frame, paired_changes
+from safecast.reporting.frame import cells_frame
+from safecast.reporting.matrix_page import paired_changes
 from safecast.reporting.records import (
     METHODS,
     commit_label,

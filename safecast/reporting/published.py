@@ -45,14 +45,17 @@ import json
 import re
 import shutil
 import statistics
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+
+import pandas as pd
 
 from safecast.core.errors import ConfigError
 from safecast.reporting import render as render_table
 from safecast.reporting.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.compare import TIMINGS, compare_markdown
+from safecast.reporting.frame import cells_frame, mean_std, over_folds
 from safecast.reporting.matrix import (
     collect as collect_cells,
 )
@@ -92,10 +95,6 @@ HAND_COPIED = "<!-- hand-copied:"
 """The comment above a table of numbers whose run left no record (an older log), saying so."""
 NUMBER = re.compile(r"\d\.\d|\d ?%")
 """What makes a table one of results: a decimal or a percentage in it."""
-KINDS = (
-    "kfold", "folds", "claims", "paper", "guf", "ablation", "run", "headline", "budget", "params",
-    "variant", "pytest", "compare", "guf-gradient", "paper-vs-here",
-)  # fmt: skip
 GRADIENTS = "guf_gradient_*.json"
 """The records of ``safecast guf-gradient --record`` (one per objective)."""
 
@@ -106,70 +105,114 @@ def documents(repo: Path) -> list[Path]:
     return [repo / "README.md", *docs, repo / "benchmarks" / "history.md"]
 
 
-def render(repo: Path, kind: str, source: str, options: dict[str, str]) -> str:
-    """The Markdown of the table ``kind`` made from the records at ``repo/source``."""
+Options = dict[str, str]
+Table = Callable[[Path, str, Options], str]
+"""A table kind: from the repository root, the marker's source and options to its Markdown."""
+
+
+def _folder(repo: Path, kind: str, source: str) -> Path:
+    """The record folder ``repo/source`` of a table ``kind`` (a ConfigError when absent)."""
     folder = repo / source
-    if kind not in KINDS:
-        raise ConfigError(f"table kind {kind!r} ({source}): expected one of {list(KINDS)}")
-    if kind == "headline":
-        return headline(repo, source)
-    if kind == "paper-vs-here":
-        return render_table.markdown(paper_vs_here(repo, source), str)
-    if kind == "budget":
-        return budget(repo, source)
-    if kind == "variant":
-        return variant(repo, source, options.get("reference", "G"), options.get("suffix", ""))
-    if kind == "pytest":
-        slowest = options.get("slowest", "0")
-        if not slowest.isdigit():
-            raise ConfigError(f"table pytest {source}: slowest={slowest} is not a count of tests")
-        return pytest_markdown(repo, source, int(slowest))
-    if kind == "paper":
-        return paper_markdown(read_record(folder))
-    if kind == "params":
-        return parameters_markdown(read_record(folder)["parameters_k"])
-    if kind == "claims":
-        spec = read_record(folder)
-        names = options.get("records", spec["records"])
-        matrices, note = _matrices(repo, f"table claims {source}", names)
-        brief = options.get("brief", "false")
-        if brief not in ("true", "false"):
-            raise ConfigError(f"table claims {source}: brief={brief}, expected true or false")
-        done = pooled_cells([(root, finished) for root, _, finished in matrices])
-        return claims_markdown(spec, done, brief == "true") + note
     if not folder.is_dir():
         raise ConfigError(f"table {kind} {source}: no record folder {folder}")
-    if kind == "run":
-        stored = read_record(folder / "results.json")
-        rows = ("model", "constant_velocity", "mean_velocity")
-        results = {k: stored[k] for k in (*rows, *sorted(set(stored) - set(rows))) if k in stored}
-        facts = read_record(folder / "run.json")
-        horizons = sorted(
-            float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
-        )
-        return (
-            rmse_markdown(results, horizons) + "\nSafety and calibration (%):\n\n"
-            + safety_markdown(results) + "\n" + _run_note(source, facts)
-        )  # fmt: skip
-    if kind == "guf":
-        return guf_table(folder, source, options.get("method", "G"))
-    if kind == "guf-gradient":
-        return gradient_table(folder, source)
-    cells = matrix_cells(folder)
-    records = _finished(folder, cells)
-    if kind == "folds":
-        text = folds_markdown(folder, cells, options.get("reference", "G"))
-    elif kind == "compare":
-        text = compare_markdown(folder, cells)
-    elif kind == "kfold":
-        text = kfold_markdown(folder, cells)
-        if "reference" in options:
-            text += kfold_verdicts(folder, cells, options["reference"])
-    else:
-        done = collect_cells(folder, cells)
-        names, table, cv = summarise(done, options.get("reference", "G"))
-        text = markdown(names, table, cv, options.get("reference", "G"))
-    return text + "\n" + _records_note(source, records, len(cells))
+    return folder
+
+
+def _pytest_table(repo: Path, source: str, options: Options) -> str:
+    slowest = options.get("slowest", "0")
+    if not slowest.isdigit():
+        raise ConfigError(f"table pytest {source}: slowest={slowest} is not a count of tests")
+    return pytest_markdown(repo, source, int(slowest))
+
+
+def _claims_table(repo: Path, source: str, options: Options) -> str:
+    spec = read_record(repo / source)
+    names = options.get("records", spec["records"])
+    matrices, note = _matrices(repo, f"table claims {source}", names)
+    brief = options.get("brief", "false")
+    if brief not in ("true", "false"):
+        raise ConfigError(f"table claims {source}: brief={brief}, expected true or false")
+    done = pooled_cells([(root, finished) for root, _, finished in matrices])
+    return claims_markdown(spec, done, brief == "true") + note
+
+
+def _run_table(repo: Path, source: str, options: Options) -> str:
+    folder = _folder(repo, "run", source)
+    stored = read_record(folder / "results.json")
+    rows = ("model", "constant_velocity", "mean_velocity")
+    results = {k: stored[k] for k in (*rows, *sorted(set(stored) - set(rows))) if k in stored}
+    facts = read_record(folder / "run.json")
+    horizons = sorted(
+        float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
+    )
+    return (
+        rmse_markdown(results, horizons) + "\nSafety and calibration (%):\n\n"
+        + safety_markdown(results) + "\n" + _run_note(source, facts)
+    )  # fmt: skip
+
+
+def _matrix_table(kind: str, summary: Callable[[Path, list[Cell], Options], str]) -> Table:
+    """A table of one matrix's records: ``summary`` of its cells, then the line naming them."""
+
+    def table(repo: Path, source: str, options: Options) -> str:
+        folder = _folder(repo, kind, source)
+        cells = matrix_cells(folder)
+        text = summary(folder, cells, options)
+        return text + "\n" + _records_note(source, _finished(folder, cells), len(cells))
+
+    return table
+
+
+def _kfold(folder: Path, cells: list[Cell], options: Options) -> str:
+    text = kfold_markdown(folder, cells)
+    if "reference" in options:
+        text += kfold_verdicts(folder, cells, options["reference"])
+    return text
+
+
+def _ablation(folder: Path, cells: list[Cell], options: Options) -> str:
+    reference = options.get("reference", "G")
+    names, table, cv = summarise(collect_cells(folder, cells), reference)
+    return markdown(names, table, cv, reference)
+
+
+TABLES: dict[str, Table] = {
+    "kfold": _matrix_table("kfold", _kfold),
+    "folds": _matrix_table(
+        "folds", lambda folder, cells, o: folds_markdown(folder, cells, o.get("reference", "G"))
+    ),
+    "claims": _claims_table,
+    "paper": lambda repo, source, o: paper_markdown(read_record(repo / source)),
+    "guf": lambda repo, source, o: guf_table(
+        _folder(repo, "guf", source), source, o.get("method", "G")
+    ),
+    "ablation": _matrix_table("ablation", _ablation),
+    "run": _run_table,
+    "headline": lambda repo, source, o: headline(repo, source),
+    "budget": lambda repo, source, o: budget(repo, source),
+    "params": lambda repo, source, o: parameters_markdown(
+        read_record(repo / source)["parameters_k"]
+    ),
+    "variant": lambda repo, source, o: variant(
+        repo, source, o.get("reference", "G"), o.get("suffix", "")
+    ),
+    "pytest": _pytest_table,
+    "compare": _matrix_table("compare", lambda folder, cells, o: compare_markdown(folder, cells)),
+    "guf-gradient": lambda repo, source, o: gradient_table(
+        _folder(repo, "guf-gradient", source), source
+    ),
+    "paper-vs-here": lambda repo, source, o: render_table.markdown(
+        paper_vs_here(repo, source), str
+    ),
+}
+"""Every table kind by name (the module docstring says what each is)."""
+
+
+def render(repo: Path, kind: str, source: str, options: Options) -> str:
+    """The Markdown of the table ``kind`` made from the records at ``repo/source``."""
+    if kind not in TABLES:
+        raise ConfigError(f"table kind {kind!r} ({source}): expected one of {list(TABLES)}")
+    return TABLES[kind](repo, source, options)
 
 
 def guf_table(folder: Path, source: str, method: str) -> str:
@@ -254,10 +297,7 @@ def headline(repo: Path, source: str) -> str:
     method's mean ± std over the folds it finished (a fold's value: the mean over its seeds),
     constant velocity beside it, and the records' commits."""
     rows = read_record(repo / source)
-    lines = [
-        "| what | SafeCast | constant velocity | records (commit) | details |",
-        "|---|---:|---:|---|---|",
-    ]
+    table = []
     for row in rows:
         folder = repo / row["records"]
         metric = row["metric"]
@@ -272,10 +312,10 @@ def headline(repo: Path, source: str) -> str:
             cv = f"{record['constant_velocity'][metric]:.3f}"
             commits = {(read_record(folder / "run.json").get("code") or {}).get("commit")}
         commit = ", ".join(sorted(c for c in commits if c)) or "?"
-        lines.append(
-            f"| {row['what']} | {ours} | {cv} | `{row['records']}` ({commit}) | {row['details']} |"
-        )
-    return "\n".join(lines) + "\n"
+        table.append((row["what"], ours, cv, f"`{row['records']}` ({commit})", row["details"]))
+    columns = ["what", "SafeCast", "constant velocity", "records (commit)", "details"]
+    frame = pd.DataFrame(table, columns=columns).set_index("what")
+    return render_table.markdown(frame, str, right=columns[1:3])
 
 
 def budget(repo: Path, source: str) -> str:
@@ -394,16 +434,15 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[Matrix], str]:
     return matrices, "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
 
 
-def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], key: str, metric: str) -> str:
-    """Mean ± std over folds of ``metric`` of the records' ``key`` row (seeds averaged)."""
-    by_fold: dict[int | None, list[float]] = {}
-    for cell, record in done:
-        by_fold.setdefault(cell.fold, []).append(float(record[key][metric]))
-    values = [statistics.mean(v) for v in by_fold.values()]
-    if not values:
+def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], row: str, metric: str) -> str:
+    """Mean ± std over folds of ``metric`` of the records' ``row`` (seeds averaged in a fold),
+    and the number of folds."""
+    frame = cells_frame(done)
+    frame = frame[frame.row == row].assign(method=row)
+    if frame.empty:
         return "—"
-    std = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.mean(values):.3f} ± {std:.3f} ({len(values)} folds)"
+    spread = over_folds(frame, metric, row).iloc[0]
+    return f"{mean_std(spread['mean'], spread['std'])} ({int(spread['folds'])} folds)"
 
 
 def _run_note(source: str, facts: dict[str, Any]) -> str:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from numbers import Integral, Real
 from typing import Any
 
@@ -46,9 +46,14 @@ def _cells(frame: pd.DataFrame, fmt: Format) -> tuple[list[str], list[list[str]]
     return head, rows, numeric
 
 
-def markdown(frame: pd.DataFrame, fmt: Format = significant) -> str:
-    """A GitHub markdown table (numeric columns right-aligned), ending in a newline."""
+def markdown(
+    frame: pd.DataFrame, fmt: Format = significant, right: Collection[str] | None = None
+) -> str:
+    """A GitHub markdown table, ending in a newline; right-aligned: the ``right`` columns (by
+    default the numeric ones: a column of numbers formatted as text names itself here)."""
     head, rows, numeric = _cells(frame, fmt)
+    if right is not None:
+        numeric = [False, *(column in right for column in frame.columns)]
     rule = "|" + "".join("---:|" if right else "---|" for right in numeric)
     lines = ["| " + " | ".join(head) + " |", rule, *("| " + " | ".join(r) + " |" for r in rows)]
     return "\n".join(lines) + "\n"

@@ -1,0 +1,69 @@
+"""The one results frame under every matrix table: the records of finished cells as a tidy
+pandas DataFrame (a row per cell, result row and metric), and the aggregations every table
+shares — the mean of the seeds inside each fold, then the mean ± std over folds.
+
+A matrix without folds counts as one fold (0), so "over folds" is then over nothing but the
+seeds' mean. The standard deviation is the sample one (ddof 1), undefined (NaN) for one fold.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import pandas as pd
+
+from safecast.reporting.headline import ROW_NAMES
+from safecast.reporting.records import METHODS, Cell
+
+COLUMNS = ("method", "label", "seed", "fold", "row", "metric", "value")
+"""The frame's columns: the cell's method key and label, seed, fold (NA without folds), the
+result row (``model`` or a kinematic reference), the metric and its value."""
+
+
+def cells_frame(done: Sequence[tuple[Cell, dict[str, Any]]]) -> pd.DataFrame:
+    """The finished cells' metrics (``records.finished_cells``), tidy: one row per cell, result
+    row (``model`` or a reference) and metric, in the cells' order."""
+    rows = [
+        (cell.method, METHODS[cell.method].label, cell.seed, cell.fold, row, metric, value)
+        for cell, record in done
+        for row in ("model", *(k for k in ROW_NAMES if k != "model"))
+        for metric, value in (record.get(row) or {}).items()
+        if isinstance(value, int | float) and not isinstance(value, bool)
+    ]
+    return pd.DataFrame(rows, columns=list(COLUMNS)).astype({"fold": "Int64", "value": float})
+
+
+def _picked(frame: pd.DataFrame, metric: str, row: str) -> pd.DataFrame:
+    picked = frame[(frame.metric == metric) & (frame.row == row)]
+    return picked.assign(fold=picked.fold.fillna(0).astype(int))
+
+
+def fold_values(frame: pd.DataFrame, metric: str, row: str = "model") -> pd.DataFrame:
+    """``metric`` of ``row`` per method (rows, in first-seen order) and fold (columns): the mean
+    over the seeds of that fold; NaN where a method has not finished a fold."""
+    picked = _picked(frame, metric, row)
+    table = picked.groupby(["method", "fold"], sort=False).value.mean().unstack("fold")
+    return table.reindex(columns=sorted(table.columns))
+
+
+def over_folds(frame: pd.DataFrame, metric: str, row: str = "model") -> pd.DataFrame:
+    """Per method (in first-seen order): ``mean`` and ``std`` over its finished folds of the
+    seeds' mean in each fold (:func:`fold_values`), and the number of ``folds``."""
+    values = fold_values(frame, metric, row)
+    spread = {"mean": values.mean(axis=1), "std": values.std(axis=1, ddof=1)}
+    return pd.DataFrame({**spread, "folds": values.notna().sum(axis=1)})
+
+
+def seed_values(frame: pd.DataFrame, metric: str, row: str = "model") -> dict[str, dict]:
+    """``{method: {fold: {seed: value}}}`` of ``metric`` in ``row`` (fold 0 without folds):
+    what the paired comparisons pair."""
+    found: dict[str, dict[int, dict[int, float]]] = {}
+    for item in _picked(frame, metric, row).itertuples(index=False):
+        found.setdefault(item.method, {}).setdefault(item.fold, {})[int(item.seed)] = item.value
+    return found
+
+
+def mean_std(mean: float, std: float, digits: int = 3) -> str:
+    """``mean ± std`` as the tables print it; the mean alone where the std is undefined."""
+    return f"{mean:.{digits}f}" if pd.isna(std) else f"{mean:.{digits}f} ± {std:.{digits}f}"
