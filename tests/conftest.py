@@ -82,12 +82,12 @@ def _without_report_option(args: list[str]) -> list[str]:
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     """With ``--junitxml``, write ``tests.json`` beside the report: the command, its exit
-    status, the code version and the machine (``safecast.reporting.suite_runs``). The
+    status, the code version and the machine (``safecast.reporting.docs_tables.suite_runs``). The
     controller only, under xdist (whose workers write no report)."""
     report = getattr(session.config.option, "xmlpath", None)  # None under -p no:junitxml
     if not report or hasattr(session.config, "workerinput"):
         return
-    from safecast.reporting.suite_runs import FACTS
+    from safecast.reporting.docs_tables.suite_runs import FACTS
     from safecast.training.fingerprint import code_version, machine
 
     params = session.config.invocation_params

@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from safecast.reporting.html import write_report
+from safecast.reporting.html import write_report_page
 
 RESULTS = {
     "model": {
@@ -19,7 +19,7 @@ RESULTS = {
 
 def test_report_opens_with_the_run_and_the_horizon_table(tmp_path: Path) -> None:
     facts = {"command": "safecast run --config x.yaml", "code": "abc123", "wall time": "5 s"}
-    page = write_report(tmp_path / "report.html", "run", RESULTS, facts, "seed: 0").read_text()
+    page = write_report_page(tmp_path / "report.html", "run", RESULTS, facts, "seed: 0").read_text()
     assert page.index("safecast run --config x.yaml") < page.index("<table")
     tables = re.findall(r"<table>(.*?)</table>", page)
     first = re.findall(r"<th[^>]*>(.*?)</th>", tables[0])

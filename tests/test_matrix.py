@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from safecast.cli import main
-from safecast.reporting import published
-from safecast.reporting.matrix import markdown, summarise
+from safecast.reporting.docs_tables import engine as published
+from safecast.reporting.matrix_tables import seed_markdown, summarise_seeds
 from safecast.reporting.records import Cell
 from tests.tiny_config import REPO, write_tiny_config
 
@@ -161,14 +161,14 @@ def _fake(values: dict[str, list[float]]) -> dict:
 
 def test_seed_statistics_and_the_paired_verdict() -> None:
     done = _fake({"G": [1.0, 1.1, 1.2], "C": [1.5, 1.62, 1.69], "D": [0.9, 1.2, 1.25]})
-    names, table, cv = summarise(done, "G")
+    names, table, cv = summarise_seeds(done, "G")
     assert table["G"]["rmse_avg"].mean == pytest.approx(1.1)
     assert table["G"]["rmse_avg"].std == pytest.approx(0.1)
     steady, noisy = table["C"]["rmse_avg"], table["D"]["rmse_avg"]
     assert steady.delta_pct == pytest.approx(100 * (1.6033333 / 1.1 - 1), rel=1e-4)
     assert steady.worse_seeds == 3 and steady.holds
     assert noisy.worse_seeds == 2 and not noisy.holds
-    text = markdown(names, table, cv, "G")
+    text = seed_markdown(names, table, cv, "G")
     assert (
         "1.100 ± 0.100" in text and "worse in 3/3 seeds, p < 0.001" in text and ": worse |" in text
     )

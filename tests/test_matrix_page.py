@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from safecast.reporting import matrix as matrix_report
+from safecast.reporting import matrix_tables as matrix_report
 from safecast.reporting.frame import cells_frame
 from safecast.reporting.matrix_page import paired_changes, write_outputs
 from safecast.reporting.records import Cell, finished_cells

@@ -13,8 +13,9 @@ import pytest
 from safecast.cli import main
 from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
-from safecast.reporting import claims, published
-from safecast.reporting.matrix import Summary, averaged, compare, paired
+from safecast.reporting.docs_tables import claims
+from safecast.reporting.docs_tables import engine as published
+from safecast.reporting.matrix_tables import Summary, averaged, compare, paired, paired_interval
 from safecast.reporting.records import METHODS, finished_cells, matrix_cells, pooled_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
@@ -105,10 +106,10 @@ def test_collect_copies_records_only(tmp_path: Path) -> None:
     shutil.copytree(repo / "docs" / "results" / "toy", matrix)
     (matrix / "G" / "seed0" / "fold0" / "checkpoints").mkdir()
     (matrix / "G" / "seed0" / "fold0" / "checkpoints" / "last.ckpt").write_bytes(b"x")
-    written = published.collect(matrix, tmp_path / "copy")
+    written = published.copy_records(matrix, tmp_path / "copy")
     assert len(written) == 5 and not list((tmp_path / "copy").rglob("*.ckpt"))
     with pytest.raises(ConfigError, match="expected a matrix folder"):
-        published.collect(tmp_path / "copy" / "G", tmp_path / "other")
+        published.copy_records(tmp_path / "copy" / "G", tmp_path / "other")
 
 
 def test_a_broken_record_is_named(tmp_path: Path) -> None:
@@ -445,7 +446,7 @@ def test_guf_gradient_records_make_their_table_nll_first(tmp_path: Path) -> None
         }  # fmt: skip
         (source / f"guf_gradient_{objective.lower()}.json").write_text(json.dumps(record))
     (source / "other.log").write_text("not a record")
-    written = published.collect(source, tmp_path / "docs" / "results" / "grad")
+    written = published.copy_records(source, tmp_path / "docs" / "results" / "grad")
     assert sorted(p.name for p in written) == ["guf_gradient_mse.json", "guf_gradient_nll.json"]
     text = _rendered(tmp_path, "README.md", "guf-gradient docs/results/grad")
     assert "| safety GAT | x | 0.0975 | -3.0e-04 (1.0e-04) | +2.0e-04 (1.0e-04) |" in text
@@ -483,7 +484,7 @@ def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> N
         ours = {k: v + rng.normal(0.05, 0.1) for k, v in theirs.items()}
         summary = Summary(ours)
         compare(summary, Summary(theirs))
-        low, high = claims.interval(ours, theirs)
+        low, high = paired_interval(ours, theirs)
         assert low < summary.delta_pct < high
         assert (low > 0 or high < 0) == (summary.p_value < 0.05)
 
@@ -505,7 +506,7 @@ def test_claim_verdicts(diffs: tuple[float, ...], paper: float | None, expected:
     ours = {k: theirs[k] + d for k, d in enumerate(diffs)}
     summary = Summary(ours)
     compare(summary, Summary(theirs))
-    assert claims.verdict(summary, claims.interval(ours, theirs), paper) == expected
+    assert claims.verdict(summary, paired_interval(ours, theirs), paper) == expected
 
 
 def _guf(sigma_vx: float, mu: float) -> dict:
@@ -709,7 +710,7 @@ def test_the_pytest_table_counts_each_run_and_lists_the_slowest(tmp_path: Path) 
     assert "`runs/fast` (code abc123, 2026-12-24 00:00 UTC, x86_64 with 2 cores" in text
     slowest = text.split("| s | test |")[1]
     assert "| 9.0 | test_toy::d |\n| 3.0 | test_toy::e |\n<!--" in slowest
-    written = published.collect(tmp_path / "runs" / "fast", tmp_path / "copy")
+    written = published.copy_records(tmp_path / "runs" / "fast", tmp_path / "copy")
     assert sorted(p.name for p in written) == ["junit.xml", "tests.json"]
 
 
@@ -818,7 +819,7 @@ def test_the_compare_table_sets_the_timing_record_beside_the_metrics(tmp_path: P
     assert "| Constant velocity | 3.000 | 3.000 | 0 | 0.13 |" in text
     assert "10 test batches of 128 after 3 warm-up calls" in text
     assert "Records: `docs/results/cmp`, 2 of 2 cells finished, code c0ffee0" in text
-    written = published.collect(records, tmp_path / "copy")
+    written = published.copy_records(records, tmp_path / "copy")
     assert tmp_path / "copy" / "compare.json" in written
     assert "code c0ffee1 (uncommitted changes), x86_64 with 2 torch thread(s)" in text
 
@@ -874,7 +875,7 @@ def test_pairs_on_the_seeds_both_ran_unless_one_is_an_ensemble() -> None:
 
 
 def test_paper_vs_here_reads_the_records_and_names_what_is_not_run() -> None:
-    from safecast.reporting.paper_vs_here import paper_vs_here
+    from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
 
     table = paper_vs_here(REPO, "docs/results/paper_vs_here.json")
     assert table.loc["highD, RMSE AVG over 1–5 s (m)", "here"] == "not run here"

@@ -384,12 +384,12 @@ def tables_cmd(argv: list[str]) -> None:
     )  # fmt: skip
     options.add_argument("--to", type=Path | None, default=None, help="record folder to fill")
     args = options.parse_args(argv)
-    from safecast.reporting import published
+    from safecast.reporting.docs_tables import engine as published
 
     if args.collect is not None:
         if args.to is None:
             raise ConfigError("--collect needs --to (e.g. docs/results/<name>)")
-        written = published.collect(args.collect, args.to)
+        written = published.copy_records(args.collect, args.to)
         console.print(f"{len(written)} record file(s) in {args.to}", highlight=False)
     stale = published.refresh(args.repo, check=args.check)
     for name in stale:

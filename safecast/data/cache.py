@@ -29,7 +29,7 @@ import numpy as np
 
 from safecast.core.io import PART_SUFFIX, atomic_path, cache_root
 from safecast.data.errors import DropReport, log
-from safecast.data.plausibility import summarise
+from safecast.data.plausibility import plausibility_summary
 from safecast.data.samples import SampleSet, WindowConfig
 from safecast.data.tracks import DenseTracks
 
@@ -207,7 +207,7 @@ def cached_samples(entry: Path, build: Builder) -> tuple[list[SampleSet], dict[s
         _announce(loaded[1], cached=True)
         return loaded
     sets, extra = build()
-    extra = {**extra, "plausibility": summarise(sets)}
+    extra = {**extra, "plausibility": plausibility_summary(sets)}
     save(sets, entry, extra)
     _announce(extra, cached=False)
     return sets, extra

@@ -14,7 +14,7 @@ import numpy as np
 from safecast.data.samples import SampleSet
 
 
-def summarise(sets: Sequence[SampleSet]) -> dict[str, object]:
+def plausibility_summary(sets: Sequence[SampleSet]) -> dict[str, object]:
     """Rows, samples, speed/acceleration percentiles and frame gaps over ``sets``."""
     speed, accel, gaps = [], [], []
     for sset in sets:

@@ -106,7 +106,7 @@ def raw_table(results: Results) -> str:
     return render.html_table(frame(results, {k: k for k in keys}), fixed(3))
 
 
-def write_report(
+def write_report_page(
     path: Path,
     title: str,
     results: Results,

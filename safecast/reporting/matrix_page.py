@@ -23,12 +23,17 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from scipy import stats
 
 from safecast.reporting.frame import cells_frame, seed_values
 from safecast.reporting.headline import ROW_NAMES
 from safecast.reporting.html import figure_html, links_html, write_page
-from safecast.reporting.matrix import averaged, metric_label, paired, primary_metric
+from safecast.reporting.matrix_tables import (
+    averaged,
+    metric_label,
+    paired,
+    paired_interval,
+    primary_metric,
+)
 from safecast.reporting.records import METHODS, Cell
 
 PAPER_ABLATION_RMSE = {
@@ -54,15 +59,11 @@ def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:
         keys = sorted(set(ours) & set(theirs))
         diff = np.array([ours[k] - theirs[k] for k in keys])
         scale = 100 / np.mean([theirs[k] for k in keys])
-        half = math.nan
-        if len(keys) > 1:
-            t = stats.t.ppf(0.5 + CONFIDENCE / 2, len(keys) - 1)
-            half = t * diff.std(ddof=1) / math.sqrt(len(keys)) * scale
+        low, high = paired_interval(ours, theirs, CONFIDENCE) or (math.nan, math.nan)
         paper = PAPER_ABLATION_RMSE.get(method), PAPER_ABLATION_RMSE.get(reference)
         rows.append({
             "method": METHODS[method].label, "change": diff.mean() * scale,
-            "low": diff.mean() * scale - half, "high": diff.mean() * scale + half,
-            "pairs": len(keys),
+            "low": low, "high": high, "pairs": len(keys),
             "paper": 100 * (sum(paper[0]) / sum(paper[1]) - 1) if all(paper) else math.nan,
         })  # fmt: skip
     return pd.DataFrame(rows)

@@ -1,6 +1,6 @@
 """SafeCast beside its baselines on one split: parameter counts and inference time per
 128-batch of every method, measured in the same run on the same test batches, for the compare
-table (``safecast.reporting.compare``)."""
+table (``safecast.reporting.compare_table``)."""
 
 from __future__ import annotations
 

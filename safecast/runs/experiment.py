@@ -56,7 +56,7 @@ def link_best(best: Path, link: Path) -> None:
     link.symlink_to(os.path.relpath(best.resolve(), link.parent.resolve()))
 
 
-def write_run_report(
+def write_report(
     cli: LightningCLI, results: dict[str, dict[str, float]], facts: dict[str, Any], root: Path
 ) -> Path:
     """``<root>/report.html`` of a finished run: what it was (``facts``), the results beside
@@ -65,7 +65,7 @@ def write_run_report(
     from lightning.pytorch.loggers import CSVLogger
 
     from safecast.reporting import figures
-    from safecast.reporting.html import write_report
+    from safecast.reporting.html import write_report_page
 
     module = cli.model.cpu().eval()
     rows, drawn = figures.write_figures(
@@ -81,7 +81,7 @@ def write_run_report(
     )
     config = root / "config.yaml"
     facts = {**facts, "figures": f"test scenes {rows} (largest ADE)"}
-    return write_report(
+    return write_report_page(
         root / "report.html", f"SafeCast run: {root}", results, facts,
         config.read_text() if config.is_file() else "", csv_log, drawn,
     )  # fmt: skip
@@ -129,7 +129,7 @@ def run_experiment(argv: list[str]) -> None:
     atomic_write_text(root / "run.json", json.dumps(record, indent=2, default=str))
     if best:
         link_best(Path(best), root / "best.ckpt")
-        report = write_run_report(cli, results, facts, root)
+        report = write_report(cli, results, facts, root)
         console.print(f"report: {report}")
     console.print(render.console(headline(results), f"{headline_title(results)}, test split"))
     console.print(f"results: {as_md} and {as_json}")
@@ -141,7 +141,7 @@ def run_experiment(argv: list[str]) -> None:
 
 def run_matrix_command(argv: list[str], kind: str) -> None:
     """``safecast ablation|compare|kfold``: the matrix of ``kind`` over ``argv``, its report."""
-    from safecast.reporting import matrix as matrix_report
+    from safecast.reporting import matrix_tables as matrix_report
     from safecast.reporting import records
     from safecast.runs import matrix
 
@@ -177,17 +177,17 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
     reference = defaults.reference
     drawn = None
     if kind == "ablation" and folds is None:
-        path = matrix_report.write_report(root, cells, reference, "ablation")
+        path = matrix_report.write_summary(root, cells, reference, "ablation")
         drawn = path.with_suffix(".png")
     elif folds is not None:
         path = root / f"{kind}.md"
         verdicts = matrix_report.kfold_verdicts(root, cells, reference) if kind != "kfold" else ""
         path.write_text(matrix_report.kfold_markdown(root, cells) + verdicts)
     else:
-        from safecast.reporting.compare import TIMINGS, compare_markdown
+        from safecast.reporting.compare_table import TIMINGS, compare_markdown
         from safecast.runs.compare import timings
 
-        done = matrix_report.collect(root, cells)
+        done = matrix_report.cells_by_method(root, cells)
         atomic_write_text(root / TIMINGS, json.dumps(timings(rest, root, done), indent=2))
         path = root / "compare.md"
         records = [r for by_seed in done.values() for r in by_seed.values()]

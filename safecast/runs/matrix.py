@@ -41,7 +41,7 @@ from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.models.ablations import ABLATIONS
 from safecast.reporting.figures import run_csv_logs
-from safecast.reporting.html import write_report
+from safecast.reporting.html import write_report_page
 from safecast.reporting.records import Cell, cell_results, read_record, selected_checkpoint
 from safecast.runs.guf import guf_record
 from safecast.runs.matrix_options import MATRIX_OPTIONS
@@ -289,7 +289,7 @@ def _fit_and_test_cell(
         "budget": f"max_epochs {trainer.max_epochs}, {trainer.global_step} steps",
         "code": code_version(),
     }  # fmt: skip
-    write_report(
+    write_report_page(
         folder / "report.html", f"{group}: {cell.name}", results, facts,
         " ".join([*argv, *cell.options()]), csv_log,
     )  # fmt: skip

@@ -10,7 +10,12 @@ from pathlib import Path
 from typing import Any
 
 from safecast.core.errors import ConfigError
-from safecast.reporting.matrix import collect, metric_label, safety_markdown, summarise
+from safecast.reporting.matrix_tables import (
+    cells_by_method,
+    metric_label,
+    seed_safety_markdown,
+    summarise_seeds,
+)
 from safecast.reporting.records import METHODS, Cell, commit_label, read_record, record_field
 
 RERUN = " (rerun `safecast compare` on this root)"
@@ -29,8 +34,8 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
     def field(*keys: str, kind: type = float) -> Any:
         return record_field(timing, path, *keys, kind=kind, hint=RERUN)
 
-    done = collect(root, cells)
-    names, table, cv = summarise(done, "")
+    done = cells_by_method(root, cells)
+    names, table, cv = summarise_seeds(done, "")
     head = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for method, rows in table.items():
@@ -61,6 +66,6 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
         f"{commit_label(code)}, {machine.get('cpu', '?')} with "
         f"{field('threads', kind=int)} torch thread(s).",
         "",
-        safety_markdown(done),
+        seed_safety_markdown(done),
     ]
     return "\n".join(lines)

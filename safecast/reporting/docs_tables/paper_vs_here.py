@@ -24,7 +24,7 @@ from typing import Any
 import pandas as pd
 
 from safecast.core.errors import ConfigError
-from safecast.reporting.compare import TIMINGS
+from safecast.reporting.compare_table import TIMINGS
 from safecast.reporting.frame import cells_frame
 from safecast.reporting.matrix_page import paired_changes
 from safecast.reporting.records import (

@@ -17,29 +17,28 @@ paired differences, the interval of the same test as the verdicts' p), and words
 
 from __future__ import annotations
 
-import math
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from scipy import stats
 
 from safecast.reporting import render
 from safecast.reporting.frame import cells_frame, fold_values
-from safecast.reporting.matrix import (
+from safecast.reporting.matrix_tables import (
     KFOLD_REFERENCES,
     METHOD_LABELS,
     RMSE_HORIZON,
     Summary,
     averaged,
+    cell_values,
     metric_label,
     p_text,
     paired,
+    paired_interval,
     paired_summary,
     primary_metric,
-    seed_values,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
@@ -113,20 +112,6 @@ def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) 
     return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
 
 
-def interval(ours: dict[int, float], theirs: dict[int, float]) -> tuple[float, float] | None:
-    """The :data:`CONFIDENCE` interval of the paired change (ours − theirs), in per cent of
-    ``theirs``' mean; None under two pairs."""
-    keys = sorted(set(ours) & set(theirs))
-    if len(keys) < 2:
-        return None
-    differences = [ours[k] - theirs[k] for k in keys]
-    mean = statistics.mean(differences)
-    half = stats.t.ppf(0.5 + CONFIDENCE / 2, len(keys) - 1) * statistics.stdev(differences)
-    half /= math.sqrt(len(keys))
-    scale = 100 / statistics.mean(theirs[k] for k in keys)
-    return (mean - half) * scale, (mean + half) * scale
-
-
 def verdict(summary: Summary, bounds: tuple[float, float] | None, paper: float | None) -> str:
     """The words of the module docstring for one claim (``summary`` compared already)."""
     if summary.paired_seeds == 0:
@@ -160,7 +145,7 @@ def horizon_changes(
     steps = sorted((m.group(1) for n in names if (m := RMSE_HORIZON.match(n))), key=float)
     changes = {}
     for step in steps:
-        _, values = seed_values(pair, f"rmse_{step}s")
+        _, values = cell_values(pair, f"rmse_{step}s")
         if method in values and reference in values:
             mine, against, _ = paired(
                 values[method], values[reference], averaged(method, reference)
@@ -185,7 +170,7 @@ def claims_markdown(
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
-    key, values = seed_values(done)
+    key, values = cell_values(done)
     folds = max((c.folds or 1 for c, _ in done), default=1)
     changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
@@ -212,7 +197,7 @@ def claims_markdown(
             summary, against, by = paired_summary(
                 values[method], values[reference], averaged(method, reference)
             )
-            bounds = interval(summary.values, against.values)
+            bounds = paired_interval(summary.values, against.values)
             common = len(set(values[method]) & set(values[reference]))
         words = verdict(summary, bounds, paper)
         if 0 < common < folds:

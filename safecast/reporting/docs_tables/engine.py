@@ -11,28 +11,29 @@ Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=
 verdict of every method against it), ``folds`` (a k-fold matrix fold by fold, each method's
 change against ``reference=`` in every fold), ``claims`` (the paper's claims judged from a
 k-fold matrix; its source is a JSON file naming the records and the paper's table, see
-:mod:`safecast.reporting.claims`; ``records=`` judges another matrix, or several
+``docs_tables.claims``; ``records=`` judges another matrix, or several
 comma-separated ones that hold other seeds of the same cells, pooled by
 ``records.pooled_cells``; ``brief=true`` keeps the changes of the mean and the verdicts),
 ``paper`` (the paper's own table from the same JSON file), ``guf`` (the learned GUF σ of a run,
 or of ``method=``'s cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the
 paper's layout), ``run`` (one ``safecast run``: the model beside constant velocity),
 ``headline`` (one line per result, each from another record folder; its source is a JSON list
-of rows, see :func:`headline`) and ``budget`` (the same matrix at several training budgets; its
+of rows, see :func:`headline_table`) and ``budget`` (the same matrix at several training
+budgets; its
 source is a comma-separated list of record folders, see :func:`budget`), ``params`` (parameters
 per block counted from the code, the totals beside the paper's; its source is a JSON file of
 the paper's counts) and ``variant`` (two matrices that differ by one option, each method's
 verdict against ``reference=`` in both; the second differs by options on its command, or its
-methods are named with ``suffix=``, see :mod:`safecast.reporting.variants`), ``pytest`` (the
+methods are named with ``suffix=``, see ``docs_tables.variants``), ``pytest`` (the
 test suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
-:mod:`safecast.reporting.suite_runs`), ``guf-gradient`` (what moves the GUF σ: ``safecast
+``docs_tables.suite_runs``), ``guf-gradient`` (what moves the GUF σ: ``safecast
 guf-gradient --record``'s records of one checkpoint, one column per objective) and ``compare``
 (``safecast compare``'s table: metrics from the cells, parameters and inference time from the
 matrix's ``compare.json``). A record folder holds what a matrix or run wrote, without
 checkpoints: ``matrix.json``, every cell's ``<method>/seed<k>[/fold<f>]/results.json`` and a
 compare matrix's ``compare.json``, a run's ``results.json`` and ``run.json``, or a test run's
 ``junit.xml`` and ``tests.json``, or ``safecast guf-gradient``'s
-``guf_gradient_<objective>.json`` (:func:`collect` copies them). Each table ends with a line
+``guf_gradient_<objective>.json`` (:func:`copy_records` copies them). Each table ends with a line
 naming its records and the code commits they come from. ``safecast tables`` rewrites every
 table; ``--check`` only lists the tables that differ from their records (the test suite fails
 on any). A table of numbers outside the markers (an older log whose run kept no records) must
@@ -53,20 +54,20 @@ import pandas as pd
 
 from safecast.core.errors import ConfigError
 from safecast.reporting import render as render_table
-from safecast.reporting.claims import claims_markdown, folds_markdown, paper_markdown
-from safecast.reporting.compare import TIMINGS, compare_markdown
+from safecast.reporting.compare_table import TIMINGS, compare_markdown
+from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
+from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
+from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
+from safecast.reporting.docs_tables.variants import variant_markdown
 from safecast.reporting.frame import cells_frame, mean_std, over_folds
-from safecast.reporting.matrix import (
-    collect as collect_cells,
-)
-from safecast.reporting.matrix import (
+from safecast.reporting.matrix_tables import (
+    cells_by_method,
     kfold_markdown,
     kfold_verdicts,
-    markdown,
     primary_metric,
-    summarise,
+    seed_markdown,
+    summarise_seeds,
 )
-from safecast.reporting.paper_vs_here import paper_vs_here
 from safecast.reporting.records import (
     Cell,
     commit_label,
@@ -76,7 +77,6 @@ from safecast.reporting.records import (
     read_record,
     record_field,
 )
-from safecast.reporting.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.tables import (
     gradient_markdown,
     guf_markdown,
@@ -84,7 +84,6 @@ from safecast.reporting.tables import (
     rmse_markdown,
     safety_markdown,
 )
-from safecast.reporting.variants import variant_markdown
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z-]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
@@ -172,8 +171,8 @@ def _kfold(folder: Path, cells: list[Cell], options: Options) -> str:
 
 def _ablation(folder: Path, cells: list[Cell], options: Options) -> str:
     reference = options.get("reference", "G")
-    names, table, cv = summarise(collect_cells(folder, cells), reference)
-    return markdown(names, table, cv, reference)
+    names, table, cv = summarise_seeds(cells_by_method(folder, cells), reference)
+    return seed_markdown(names, table, cv, reference)
 
 
 TABLES: dict[str, Table] = {
@@ -188,7 +187,7 @@ TABLES: dict[str, Table] = {
     ),
     "ablation": _matrix_table("ablation", _ablation),
     "run": _run_table,
-    "headline": lambda repo, source, o: headline(repo, source),
+    "headline": lambda repo, source, o: headline_table(repo, source),
     "budget": lambda repo, source, o: budget(repo, source),
     "params": lambda repo, source, o: parameters_markdown(
         read_record(repo / source)["parameters_k"]
@@ -291,7 +290,7 @@ def _mean_guf(gufs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return mean
 
 
-def headline(repo: Path, source: str) -> str:
+def headline_table(repo: Path, source: str) -> str:
     """One line per result: ``source`` is a JSON list of rows ``{"what", "records", "metric",
     "method" (k-fold records only), "details"}``; a run's value is its test metric, a k-fold's the
     method's mean ± std over the folds it finished (a fold's value: the mean over its seeds),
@@ -515,7 +514,7 @@ def undeclared_tables(repo: Path) -> tuple[list[str], int]:
     return undeclared, declared
 
 
-def collect(source: Path, target: Path) -> list[Path]:
+def copy_records(source: Path, target: Path) -> list[Path]:
     """Copy the records of the matrix, run or test-run folder ``source`` (no checkpoints, no
     logs) into ``target``, replacing what was there; returns the files written."""
     if (source / "matrix.json").is_file():

@@ -22,7 +22,7 @@ import pandas as pd
 from scipy import stats
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, mean_std, over_folds
+from safecast.reporting.frame import cells_frame, mean_std, over_folds, seed_values
 from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
@@ -71,7 +71,7 @@ def metric_names(results: dict[str, float]) -> list[str]:
     return names + [k for k in ("wsade", "wsfde") if k in results]
 
 
-def collect(root: Path, cells: Sequence[Cell]) -> dict[str, dict[int, dict[str, Any]]]:
+def cells_by_method(root: Path, cells: Sequence[Cell]) -> dict[str, dict[int, dict[str, Any]]]:
     """``{method: {seed: results.json}}`` of the finished cells."""
     done: dict[str, dict[int, dict[str, Any]]] = {}
     for cell, results in finished_cells(root, cells):
@@ -79,7 +79,7 @@ def collect(root: Path, cells: Sequence[Cell]) -> dict[str, dict[int, dict[str, 
     return done
 
 
-def summarise(
+def summarise_seeds(
     done: dict[str, dict[int, dict[str, Any]]], reference: str
 ) -> tuple[list[str], dict[str, dict[str, Summary]], dict[str, float]]:
     """Metric names, ``{method: {metric: Summary}}`` and the constant-velocity values."""
@@ -138,7 +138,7 @@ def metric_label(name: str) -> str:
     return {"rmse_avg": "AVG", "wsade": "WSADE", "wsfde": "WSFDE"}[name]
 
 
-def markdown(
+def seed_markdown(
     names: list[str], table: dict[str, dict[str, Summary]], cv: dict[str, float], reference: str
 ) -> str:
     """Paper layout: one row per horizon (and AVG, WSADE/WSFDE), one column per method with
@@ -188,7 +188,7 @@ SAFETY = (
 """The safety columns of a matrix table (fractions of future steps, shown in %)."""
 
 
-def safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
+def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
     """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
     limits every row was scored with (each cell's ``scoring_rss``: the data's, so the rows are
     comparable)."""
@@ -285,11 +285,11 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
     plt.close(fig)
 
 
-def write_report(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
+def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
     """``<root>/<stem>.md``, ``.csv`` and ``.png`` from the finished cells; returns the .md."""
-    names, table, cv = summarise(collect(root, cells), reference)
-    done = collect(root, cells)
-    text = markdown(names, table, cv, reference) + "\n" + safety_markdown(done)
+    names, table, cv = summarise_seeds(cells_by_method(root, cells), reference)
+    done = cells_by_method(root, cells)
+    text = seed_markdown(names, table, cv, reference) + "\n" + seed_safety_markdown(done)
     text += code_note([r for by_seed in done.values() for r in by_seed.values()])
     failed = [
         f"- {c.name}: {r.get('error')}"
@@ -401,21 +401,17 @@ def fold_seed_values(
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
     """The primary metric (:func:`primary_metric`) and its value in every finished cell of a
     k-fold matrix, ``{method: {fold: {seed: value}}}`` (empty when none finished)."""
-    return seed_values(finished_cells(root, cells))
+    return cell_values(finished_cells(root, cells))
 
 
-def seed_values(
+def cell_values(
     done: Sequence[tuple[Cell, dict[str, Any]]], key: str | None = None
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
     """:func:`fold_seed_values` of finished cells ``done``, each with its record; ``key`` names
     another metric than the primary one."""
     if key is None:
         key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
-    values: dict[str, dict[int, dict[int, float]]] = {}
-    for cell, results in done:
-        by_fold = values.setdefault(cell.method, {}).setdefault(cell.fold or 0, {})
-        by_fold[cell.seed] = float(results["model"][key])
-    return key, values
+    return key, seed_values(cells_frame(done), key)
 
 
 def paired_summary(
@@ -448,6 +444,21 @@ def paired(
     return ({f: float(np.mean(list(ours[f].values()))) for f in folds},
             {f: float(np.mean(list(theirs[f].values()))) for f in folds},
             "fold (seeds averaged)")  # fmt: skip
+
+
+def paired_interval(
+    ours: dict[int, float], theirs: dict[int, float], confidence: float = 0.95
+) -> tuple[float, float] | None:
+    """The ``confidence`` interval of the paired change (ours − theirs, paired by key: the
+    paired t-test's, ``scipy.stats.ttest_rel``), in per cent of ``theirs``' mean; None under
+    two pairs."""
+    keys = sorted(set(ours) & set(theirs))
+    if len(keys) < 2:
+        return None
+    a, b = np.array([ours[k] for k in keys]), np.array([theirs[k] for k in keys])
+    low, high = stats.ttest_rel(a, b).confidence_interval(confidence_level=confidence)
+    scale = 100 / b.mean()
+    return float(low) * scale, float(high) * scale
 
 
 def averaged(*methods: str) -> bool:

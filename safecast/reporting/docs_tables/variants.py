@@ -16,13 +16,13 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-from safecast.reporting.matrix import (
+from safecast.reporting.matrix_tables import (
     Summary,
     averaged,
+    cell_values,
     metric_label,
     p_text,
     paired_summary,
-    seed_values,
 )
 from safecast.reporting.records import METHODS, Cell
 
@@ -84,8 +84,8 @@ def variant_markdown(
     finished cells with their records, :func:`records.finished_cells`), every method of ``base``
     with a ``<method><suffix>`` in ``variant``; then the variant's reference against the base's
     on the folds both finished."""
-    key, ours = seed_values(base)
-    _, theirs = seed_values(variant)
+    key, ours = cell_values(base)
+    _, theirs = cell_values(variant)
     twin = reference + suffix
     if reference not in ours or twin not in theirs:
         return f"No fold has both {reference} and {twin} finished yet.\n"
