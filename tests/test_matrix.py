@@ -50,8 +50,9 @@ def test_toy_matrix_writes_the_table(tmp_path: Path, cache: Path) -> None:
     assert any(line.startswith("| AVG |") for line in table)
     assert "seeds, p " in table[table.index(next(t for t in table if "paired" in t))]
     csv = (root / "ablation.csv").read_text().splitlines()
-    assert csv[0].startswith("method,label,metric,mean,std,n_seeds")
-    assert len(csv) == 1 + 2 * 6
+    assert csv[0] == "method,label,seed,fold,row,metric,value"  # the tidy results frame
+    cells = {tuple(line.split(",")[:3:2]) for line in csv[1:]}
+    assert cells == {(m, s) for m in "DG" for s in "01"}
     assert (root / "ablation.png").read_bytes()[:4] == b"\x89PNG"
     for method in "DG":
         for seed in (0, 1):

@@ -124,15 +124,13 @@ def write_outputs(
     root: Path, kind: str, summary: str, done: Sequence[tuple[Cell, dict[str, Any]]],
     cells: Sequence[Cell], reference: str, drawn: Path | None = None,
 ) -> list[Path]:  # fmt: skip
-    """The matrix's files beside its summary: ``<kind>.csv`` (``frame.cells_frame``) and
-    ``<kind>.png`` (its figure) unless the summary's own report wrote them (``drawn``: its
-    figure), an ablation's paired changes (:func:`change_figure`; ``ablation_change.png``
-    beside a drawn figure), and ``<kind>.html`` with every figure; returns what it wrote."""
+    """The matrix's files beside its summary: ``<kind>.csv`` (``frame.cells_frame``),
+    ``<kind>.png`` (its figure) unless the summary's own report drew it (``drawn``), an
+    ablation's paired changes (:func:`change_figure`; ``ablation_change.png`` beside a drawn
+    figure), and ``<kind>.html`` with every figure; returns what it wrote."""
     frame = cells_frame(done)
-    written: list[Path] = []
-    if drawn is None:
-        frame.to_csv(root / f"{kind}.csv", index=False)
-        written.append(root / f"{kind}.csv")
+    frame.to_csv(root / f"{kind}.csv", index=False)
+    written = [root / f"{kind}.csv"]
     figures = [drawn] if drawn is not None else []
     if not frame.empty and kind == "ablation":
         key = primary_metric(set(frame.metric))

@@ -9,7 +9,6 @@ every other metric here are errors: lower is better, a positive Δ is worse.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from collections.abc import Collection, Sequence
@@ -240,26 +239,6 @@ def code_note(records: Sequence[dict[str, Any]]) -> str:
     return f"These cells come from more than one code version, or an uncommitted one: {listed}.\n"
 
 
-def write_csv(path: Path, table: dict[str, dict[str, Summary]]) -> None:
-    """One row per (method, metric): mean, std, seeds, per-seed values, Δ %, paired test."""
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(
-            ["method", "label", "metric", "mean", "std", "n_seeds", "values", "delta_pct",
-             "worse_seeds", "paired_seeds", "p_value", "holds"]
-        )  # fmt: skip
-        for method, rows in table.items():
-            for name, s in rows.items():
-                values = ";".join(f"{seed}:{v:.6f}" for seed, v in sorted(s.values.items()))
-                writer.writerow(
-                    [method, METHODS[method].label, name, f"{s.mean:.6f}", f"{s.std:.6f}",
-                     len(s.values), values,
-                     "" if s.delta_pct is None else f"{s.delta_pct:.3f}",
-                     s.worse_seeds, s.paired_seeds,
-                     "" if s.p_value is None else f"{s.p_value:.4f}", s.holds]
-                )  # fmt: skip
-
-
 def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv: dict[str, float]):
     """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
     import matplotlib
@@ -286,7 +265,7 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
 
 
 def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
-    """``<root>/<stem>.md``, ``.csv`` and ``.png`` from the finished cells; returns the .md."""
+    """``<root>/<stem>.md`` and ``.png`` from the finished cells; returns the .md."""
     names, table, cv = summarise_seeds(cells_by_method(root, cells), reference)
     done = cells_by_method(root, cells)
     text = seed_markdown(names, table, cv, reference) + "\n" + seed_safety_markdown(done)
@@ -299,7 +278,6 @@ def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) 
     if failed:
         text += "\nFailed cells (rerun the command to retry them):\n" + "\n".join(failed) + "\n"
     (root / f"{stem}.md").write_text(text)
-    write_csv(root / f"{stem}.csv", table)
     plot(root / f"{stem}.png", names, table, cv)
     return root / f"{stem}.md"
 

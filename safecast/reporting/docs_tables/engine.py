@@ -50,6 +50,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from safecast.core.errors import ConfigError
@@ -59,7 +60,7 @@ from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdow
 from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
 from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.docs_tables.variants import variant_markdown
-from safecast.reporting.frame import cells_frame, mean_std, over_folds
+from safecast.reporting.frame import cells_frame, fold_values, mean_std, over_folds
 from safecast.reporting.matrix_tables import (
     cells_by_method,
     kfold_markdown,
@@ -327,77 +328,85 @@ def budget(repo: Path, source: str) -> str:
     commits of their common cells (and by their folders when the commits are the same too); a
     change is "none: every test metric identical" where the cells' records agree to the bit."""
     folders = source.split(",")
-    values: list[dict[tuple[str, int | None], float]] = []
-    tested: list[dict[tuple[str, int | None], list[dict[str, float]]]] = []
-    labels, notes, order, keys = [], [], [], set()
-    commits: dict[str, dict[tuple[str, int | None], set[str]]] = {}
+    frames, labels, notes, commits = [], [], [], []
     for name in folders:
         folder = repo / name
         if not folder.is_dir():
             raise ConfigError(f"table budget {source}: no record folder {folder}")
         cells = matrix_cells(folder)
         done = finished_cells(folder, cells)
-        key = primary_metric(done[0][1]["model"] if done else {})
-        keys.add(key)
-        order = order or list(dict.fromkeys(c.method for c in cells))
-        runs: dict[tuple[str, int | None], list[dict[str, float]]] = {}
+        frame = cells_frame(done)
+        frames.append(frame[frame.row == "model"])
+        codes: dict[tuple[str, int], set[str]] = {}
         for cell, record in done:
-            runs.setdefault((cell.method, cell.fold), []).append(record["model"])
             code = (record.get("code") or {}).get("commit") or "?"
-            commits.setdefault(name, {}).setdefault((cell.method, cell.fold), set()).add(code)
-        tested.append(runs)
-        values.append({k: statistics.mean(float(m[key]) for m in v) for k, v in runs.items()})
+            codes.setdefault((cell.method, cell.fold or 0), set()).add(code)
+        commits.append(codes)
         epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
         labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
         notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
+    keys = {primary_metric(set(f.metric)) if not f.empty else "rmse_avg" for f in frames}
     if len(keys) > 1:
         raise ConfigError(f"table budget {source}: the record folders score different metrics")
+    key = keys.pop()
+    values = [fold_values(f, key).stack() for f in frames]
+    order = list(dict.fromkeys(m for f in frames[:1] for m in f.method))
     common = sorted(
-        set.intersection(*(set(v) for v in values)), key=lambda k: (order.index(k[0]), k[1] or 0)
+        set.intersection(*(set(v.index) for v in values)),
+        key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[1]),
     )
     if not common:
         return f"No method and fold is finished at every budget yet ({source}).\n"
     if len(set(labels)) < len(labels):  # the same budget: tell the folders by their code
         labels = [
-            f"{label}, code " + ", ".join(sorted(set().union(*(commits[name][k] for k in common))))
-            for label, name in zip(labels, folders, strict=True)
+            f"{label}, code " + ", ".join(sorted(set().union(*(c[k] for k in common))))
+            for label, c in zip(labels, commits, strict=True)
         ]
     if len(set(labels)) < len(labels):  # the same code too: tell them by their folder
         labels = [f"{label} ({name})" for label, name in zip(labels, folders, strict=True)]
     metric = "WSADE" if key == "wsade" else "AVG"
-    lines = [
-        f"| Method | fold | {' | '.join(f'{metric}, {label}' for label in labels)} | change |",
-        "|---|---:|" + "---:|" * len(labels) + "---:|",
-    ]
+    rows = []
     for method, fold in common:
         row = [v[method, fold] for v in values]
         change = f"{row[-1] / row[0] - 1:+.1%}".replace("%", " %")
-        if all(t[method, fold] == tested[0][method, fold] for t in tested[1:]):
+        if all(_same_tests(f, frames[0], method, fold) for f in frames[1:]):
             change = "none: every test metric identical"
-        cells_text = " | ".join(f"{x:.3f}" for x in row)
-        lines.append(f"| Method {method} | {fold} | {cells_text} | {change} |")
+        rows.append((f"Method {method}", str(fold), *(f"{x:.3f}" for x in row), change))
+    columns = ["Method", "fold", *(f"{metric}, {label}" for label in labels), "change"]
+    table = pd.DataFrame(rows, columns=columns).set_index("Method")
     methods = list(dict.fromkeys(m for m, _ in common))
     every = [
         f for f in dict.fromkeys(f for _, f in common) if all((m, f) in common for m in methods)
     ]
-    folds = sorted(every or {f for _, f in common}, key=lambda f: f or 0)
+    folds = sorted(every or {f for _, f in common})
     ranks = []
     for label, v in zip(labels, values, strict=True):
         means = {
-            m: statistics.mean(v[m, f] for f in folds)
+            m: float(np.mean([v[m, f] for f in folds]))
             for m in methods
-            if all((m, f) in v for f in folds)
+            if all((m, f) in v.index for f in folds)
         }
         ranked = sorted(means, key=means.get)
         ranks.append(f"{label}: " + " < ".join(f"{m} {means[m]:.3f}" for m in ranked))
     return (
-        "\n".join(lines)
-        + f"\n\nRanked by the mean over fold(s) {', '.join(map(str, folds))}: "
+        render_table.markdown(table, str, right=columns[1:])
+        + f"\nRanked by the mean over fold(s) {', '.join(map(str, folds))}: "
         + "; ".join(ranks)
         + ".\n\nRecords: "
         + "; ".join(n.removeprefix("Records: ") for n in notes)
         + ".\n"
     )
+
+
+def _same_tests(frame: pd.DataFrame, other: pd.DataFrame, method: str, fold: int) -> bool:
+    """Whether two matrices' cells of ``method`` in ``fold`` recorded the same test metrics,
+    to the bit."""
+
+    def tested(f: pd.DataFrame) -> list[tuple]:
+        cell = f[(f.method == method) & (f.fold.fillna(0) == fold)]
+        return sorted(cell[["seed", "metric", "value"]].itertuples(index=False, name=None))
+
+    return tested(frame) == tested(other)
 
 
 def variant(repo: Path, source: str, reference: str, suffix: str) -> str:
