@@ -9,7 +9,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from safecast.core.errors import ConfigError
+from safecast.reporting import render
 from safecast.reporting.matrix_tables import (
     cells_by_method,
     metric_label,
@@ -36,9 +39,8 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
 
     done = cells_by_method(root, cells)
     names, table, cv = summarise_seeds(done, "")
-    head = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
-    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
-    for method, rows in table.items():
+    rows = []
+    for method, metrics in table.items():
         seed = field("models", method, "seed", kind=int)
         if seed != min(done[method]):
             raise ConfigError(
@@ -47,12 +49,15 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
             )
         params = field("models", method, "parameters", kind=int)
         ms = field("models", method, "ms_per_batch")
-        values = " | ".join(rows[n].formatted() for n in names)
-        lines.append(f"| {METHODS[method].label} | {values} | {params:,} | {ms:.1f} |")
-    cv_values = " | ".join(f"{cv[n]:.3f}" for n in names)
+        values = [metrics[n].formatted() for n in names]
+        rows.append((METHODS[method].label, *values, f"{params:,}", f"{ms:.1f}"))
     cv_params = field("constant_velocity", "parameters", kind=int)
     cv_ms = field("constant_velocity", "ms_per_batch")
-    lines.append(f"| Constant velocity | {cv_values} | {cv_params:,} | {cv_ms:.2f} |")
+    rows.append(("Constant velocity", *(f"{cv[n]:.3f}" for n in names), f"{cv_params:,}",
+                 f"{cv_ms:.2f}"))  # fmt: skip
+    columns = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
+    frame = pd.DataFrame(rows, columns=columns).set_index("Model")
+    lines = [render.markdown(frame, str, right=columns[1:]).rstrip("\n")]
     seeds = sorted({s for by_seed in done.values() for s in by_seed})
     machine = field("machine", kind=dict)
     code = field("code", kind=dict)

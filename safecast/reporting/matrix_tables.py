@@ -143,21 +143,19 @@ def seed_markdown(
     """Paper layout: one row per horizon (and AVG, WSADE/WSFDE), one column per method with
     ``mean ± std (Δ% vs reference)``, constant velocity last; then the paired verdict on AVG."""
     methods = list(table)
-    head = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
-    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     ref_label = METHODS[reference].label
+    rows = []
     for name in names:
-        cells = [metric_label(name)]
+        cells = []
         for method in methods:
             s = table[method][name]
             delta = "" if s.delta_pct is None else f" ({s.delta_pct:+.1f} %)"
             cells.append(f"{s.formatted()}{delta}")
         ref_mean = table[reference][name].mean if reference in table else None
         cv_delta = "" if not ref_mean else f" ({100 * (cv[name] / ref_mean - 1):+.1f} %)"
-        cells.append(f"{cv[name]:.3f}{cv_delta}")
-        lines.append("| " + " | ".join(cells) + " |")
-    verdict = [f"vs {ref_label} (AVG, paired)"]
+        rows.append((metric_label(name), *cells, f"{cv[name]:.3f}{cv_delta}"))
     key = primary_metric(names)
+    verdict = []
     for method in methods:
         s = table[method][key]
         if s.p_value is None and s.delta_pct is None:
@@ -167,10 +165,11 @@ def seed_markdown(
             relation = p if p.startswith("<") else f"= {p}"
             word = s.verdict("within seed noise")
             verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p {relation}: {word}")
-    verdict.append("")
-    lines.append("| " + " | ".join(verdict) + " |")
+    rows.append((f"vs {ref_label} (AVG, paired)", *verdict, ""))
+    columns = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
+    lines = [render.markdown(pd.DataFrame(rows, columns=columns).set_index(columns[0]), str,
+                             right=columns[1:])]  # fmt: skip
     seeds = sorted({seed for rows in table.values() for seed in rows[key].values})
-    lines.append("")
     lines.append(
         f"Test metrics in metres, mean ± std over seeds {seeds}; in brackets the change of the "
         f"mean against {ref_label} (positive = worse). A difference holds when every seed moves "
@@ -191,21 +190,21 @@ def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
     """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
     limits every row was scored with (each cell's ``scoring_rss``: the data's, so the rows are
     comparable)."""
-    head = ["Model", *(label for _, label in SAFETY)]
-    lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * len(SAFETY) + "|"]
-    for method, by_seed in done.items():
-        cells = [METHODS[method].label]
-        for key, _ in SAFETY:
-            summary = Summary(
-                {s: 100 * float(r["model"].get(key, math.nan)) for s, r in by_seed.items()}
-            )
-            cells.append(summary.formatted())
-        lines.append("| " + " | ".join(cells) + " |")
+    rows = [
+        (METHODS[method].label, *(
+            Summary({s: 100 * float(r["model"].get(key, math.nan)) for s, r in by_seed.items()})
+            .formatted() for key, _ in SAFETY))
+        for method, by_seed in done.items()
+    ]  # fmt: skip
     first = next(iter(next(iter(done.values())).values()))
-    cv_cells = [
-        f"{100 * float(first['constant_velocity'].get(k, math.nan)):.3f}" for k, _ in SAFETY
-    ]
-    lines.append("| Constant velocity | " + " | ".join(cv_cells) + " |")
+    cv = first["constant_velocity"]
+    rows.append(
+        ("Constant velocity", *(f"{100 * float(cv.get(k, math.nan)):.3f}" for k, _ in SAFETY))
+    )
+    columns = ["Model", *(label for _, label in SAFETY)]
+    table = render.markdown(
+        pd.DataFrame(rows, columns=columns).set_index("Model"), str, right=columns[1:]
+    )
     limits = {
         json.dumps(r.get("scoring_rss"), sort_keys=True)
         for by_seed in done.values() for r in by_seed.values()
@@ -221,7 +220,7 @@ def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
             "Every row of a fold is scored with that fold's RSS limits, estimated from its "
             "training split (the same for every method)."
         )
-    return "\n".join(lines) + "\n\n" + note + "\n"
+    return table + "\n" + note + "\n"
 
 
 def code_note(records: Sequence[dict[str, Any]]) -> str:
@@ -353,25 +352,20 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     key, values = fold_seed_values(root, cells)
     if reference not in values:
         return ""
-    lines = [
-        "",
-        f"Paired against {METHODS[reference].label} ({metric_label(key)}):",
-        "",
-        "| Method | mean | Δ | worse pairs | p | pairs | verdict |",
-        "|---|---:|---:|---:|---:|---|---|",
-    ]
+    rows = []
     for method, folds in values.items():
         summary, _, by = paired_summary(folds, values[reference], averaged(method, reference))
         if method == reference:
-            lines.append(f"| {METHODS[method].label} | {summary.mean:.3f} | | | | | reference |")
+            rows.append((METHODS[method].label, f"{summary.mean:.3f}", "", "", "", "", "reference"))
             continue
-        p = p_text(summary.p_value)
         delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
-        lines.append(
-            f"| {METHODS[method].label} | {summary.mean:.3f} | {delta} | "
-            f"{summary.worse_seeds}/{summary.paired_seeds} | {p} | {by} | {summary.verdict()} |"
-        )
-    return "\n".join(lines) + "\n"
+        pairs = f"{summary.worse_seeds}/{summary.paired_seeds}"
+        rows.append((METHODS[method].label, f"{summary.mean:.3f}", delta, pairs,
+                     p_text(summary.p_value), by, summary.verdict()))  # fmt: skip
+    columns = ["Method", "mean", "Δ", "worse pairs", "p", "pairs", "verdict"]
+    table = pd.DataFrame(rows, columns=columns).set_index("Method")
+    heading = f"\nPaired against {METHODS[reference].label} ({metric_label(key)}):\n\n"
+    return heading + render.markdown(table, str, right=columns[1:5])
 
 
 def fold_seed_values(

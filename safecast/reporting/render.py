@@ -55,8 +55,13 @@ def markdown(
     if right is not None:
         numeric = [False, *(column in right for column in frame.columns)]
     rule = "|" + "".join("---:|" if right else "---|" for right in numeric)
-    lines = ["| " + " | ".join(head) + " |", rule, *("| " + " | ".join(r) + " |" for r in rows)]
+    lines = [_row(head), rule, *map(_row, rows)]
     return "\n".join(lines) + "\n"
+
+
+def _row(cells: list[str]) -> str:
+    """One markdown table row (an empty cell as one space)."""
+    return "|" + "|".join(f" {cell} " if cell else " " for cell in cells) + "|"
 
 
 def html_table(frame: pd.DataFrame, fmt: Format = significant, caption: str = "") -> str:

@@ -9,6 +9,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from safecast.models.safecast import GUF_FEATURES, SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import render
 from safecast.reporting.headline import (
@@ -67,10 +69,11 @@ def parameters_markdown(paper_k: Mapping[str, float]) -> str:
         {b for c in counts.values() for b in c if b != "total"},
         key=lambda b: (order.index(b) if b in order else len(order), b),
     )
-    lines = ["| block | SafeCast | SafeCast (small) |", "|---|---:|---:|"]
-    for block in blocks:
-        row = " | ".join(f"{c[block]:,}" if block in c else "—" for c in counts.values())
-        lines.append(f"| {BLOCK_LABELS.get(block, block)} | {row} |")
+    rows = [
+        (BLOCK_LABELS.get(block, block), *(f"{c[block]:,}" if block in c else "—"
+                                           for c in counts.values()))
+        for block in blocks
+    ]  # fmt: skip
     changes = {v: f"{c['total'] / (1000 * paper_k[v]) - 1:+.1%}" for v, c in counts.items()}
     totals = [
         f"**{c['total']:,}** (paper {paper_k[v]:g} K, "
@@ -78,7 +81,9 @@ def parameters_markdown(paper_k: Mapping[str, float]) -> str:
         + ")"
         for v, c in counts.items()
     ]
-    return "\n".join([*lines, f"| **total** | {' | '.join(totals)} |"]) + "\n"
+    columns = ["block", "SafeCast", "SafeCast (small)"]
+    table = pd.DataFrame([*rows, ("**total**", *totals)], columns=columns).set_index("block")
+    return render.markdown(table, str, right=columns[1:])
 
 
 def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
@@ -89,10 +94,7 @@ def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
     (records store them sorted by name)."""
     first = next(iter(runs.values()))
     labels = list(runs)
-    lines = [
-        "| module | feature | σ at the start | " + " | ".join(labels) + " | mean | change |",
-        "|---|---|---:|" + "---:|" * (len(labels) + 2),
-    ]
+    rows = []
     for block, entry in first.items():
         start = entry.get("sigma_init")
         known = GUF_FEATURES.get(block, ())
@@ -100,17 +102,14 @@ def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
             values = [float(run[block]["sigma"][feature]) for run in runs.values()]
             mean = statistics.mean(values)
             change = f"{100 * (mean / start - 1):+.0f} %" if start else "—"
-            lines.append(
-                f"| {block} | {feature} | {start if start is not None else '—'} | "
-                + " | ".join(f"{v:.3f}" for v in values)
-                + f" | {mean:.3f} | {change} |"
-            )
+            rows.append((block, feature, "—" if start is None else str(start),
+                         *(f"{v:.3f}" for v in values), f"{mean:.3f}", change))  # fmt: skip
         mus = [float(run[block]["mu"]) for run in runs.values()]
-        lines.append(
-            f"| {block} | μ | 0 | " + " | ".join(f"{v:+.3f}" for v in mus)
-            + f" | {statistics.mean(mus):+.3f} | |"
-        )  # fmt: skip
-    return "\n".join(lines) + "\n"
+        rows.append((block, "μ", "0", *(f"{v:+.3f}" for v in mus),
+                     f"{statistics.mean(mus):+.3f}", ""))  # fmt: skip
+    columns = ["module", "feature", "σ at the start", *labels, "mean", "change"]
+    table = pd.DataFrame(rows, columns=columns).set_index("module")
+    return render.markdown(table, str, right=columns[2:])
 
 
 def gradient_markdown(records: Sequence[Mapping[str, Any]]) -> str:
@@ -124,17 +123,17 @@ def gradient_markdown(records: Sequence[Mapping[str, Any]]) -> str:
             "the records hold other features or σ, so not one checkpoint's: "
             + ", ".join(str(r["checkpoint"]) for r in records)
         )
-    lines = [
-        "| module | feature | σ | "
-        + " | ".join(f"∂L/∂log σ, {r['objective']} (± s.e.)" for r in records) + " |",
-        "|---|---|---:|" + "---:|" * len(records),
+    rows = [
+        (block, feature, f"{sigma:.4f}",
+         *(f"{r['rows'][k]['mean']:+.1e} ({r['rows'][k]['sem']:.1e})" for r in records))
+        for k, (block, feature, sigma) in enumerate(weights[0])
     ]  # fmt: skip
-    for k, (block, feature, sigma) in enumerate(weights[0]):
-        cells = [f"{r['rows'][k]['mean']:+.1e} ({r['rows'][k]['sem']:.1e})" for r in records]
-        lines.append(f"| {block} | {feature} | {sigma:.4f} | " + " | ".join(cells) + " |")
+    columns = ["module", "feature", "σ",
+               *(f"∂L/∂log σ, {r['objective']} (± s.e.)" for r in records)]  # fmt: skip
+    table = pd.DataFrame(rows, columns=columns).set_index("module")
     batches = ", ".join(f"{r['batches']} ({r['objective']})" for r in records)
-    return "\n".join(lines) + (
-        f"\n\nTraining batches: {batches}, noise and dropout on. Positive = gradient descent "
+    return render.markdown(table, str, right=columns[2:]) + (
+        f"\nTraining batches: {batches}, noise and dropout on. Positive = gradient descent "
         "shrinks that σ.\n"
     )
 

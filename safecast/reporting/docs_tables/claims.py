@@ -96,14 +96,11 @@ def paper_markdown(spec: dict[str, Any]) -> str:
     it prints it: one row per horizon, one column per method."""
     paper = spec["paper"]
     methods = list(paper["rmse"])
-    lines = [
-        "| Horizon (s) | " + " | ".join(methods) + " |",
-        "|---|" + "---:|" * len(methods),
-    ]
-    for i, horizon in enumerate(paper["horizons_s"]):
-        row = " | ".join(f"{paper['rmse'][m][i]:.2f}" for m in methods)
-        lines.append(f"| {horizon:g} | {row} |")
-    return "\n".join(lines) + f"\n\nThe paper's table: {paper['table']}.\n"
+    table = pd.DataFrame(
+        {m: [f"{v:.2f}" for v in paper["rmse"][m]] for m in methods},
+        index=pd.Index([f"{h:g}" for h in paper["horizons_s"]], name="Horizon (s)"),
+    )
+    return render.markdown(table, str, right=methods) + f"\nThe paper's table: {paper['table']}.\n"
 
 
 def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
@@ -212,11 +209,9 @@ def claims_markdown(
             "p": p_text(summary.p_value, "—"), "pairs": by, "verdict": words,
         })  # fmt: skip
     keep = BRIEF if brief else tuple(titles)
-    lines = [
-        "| " + " | ".join(titles[c] for c in keep) + " |",
-        "|" + "|".join("---" if c in TEXT_COLUMNS else "---:" for c in keep) + "|",
-        *("| " + " | ".join(row[c] for c in keep) + " |" for row in rows),
-    ]
+    table = pd.DataFrame(rows, columns=list(keep)).set_index(keep[0])
+    right = [titles[c] for c in keep[1:] if c not in TEXT_COLUMNS]
+    table = table.rename(columns=titles).rename_axis(titles[keep[0]])
     measured = (
         "the paired change of the means over the pairs both finished"
         if brief
@@ -226,8 +221,8 @@ def claims_markdown(
         "differences)"
     )
     paper_side = "mean RMSE over its horizons" if brief else "RMSE per horizon and of their mean"
-    return "\n".join(lines) + (
-        f"\n\nΔ: change against {METHODS[reference].label} (positive = worse). The paper's: its "
+    return render.markdown(table, str, right=right) + (
+        f"\nΔ: change against {METHODS[reference].label} (positive = worse). The paper's: its "
         f"table's {paper_side}; here: {measured}. "
         "Verdict: holds = worse in every pair with p < 0.05; not at the paper's size = no "
         f"significant change and the {CONFIDENCE:.0%} interval's upper end below the paper's "

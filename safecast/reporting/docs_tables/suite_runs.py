@@ -17,7 +17,10 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from safecast.core.errors import ConfigError
+from safecast.reporting import render
 from safecast.reporting.records import commit_label, read_record
 
 REPORT = "junit.xml"
@@ -78,28 +81,25 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
         tests, failed, errors, skipped = (
             _number(suite, key, path) for key in ("tests", "failures", "errors", "skipped")
         )
-        rows.append(
-            f"| {Path(name).name} | `{_cell(str(facts.get('command', '?')))}` | {tests} | "
-            f"{tests - failed - errors - skipped} | {failed} | {errors} | {skipped} | "
-            f"{facts.get('exit_status', '?')} | {_number(suite, 'time', path, float):.1f} s |"
-        )
+        rows.append((
+            Path(name).name, f"`{_cell(str(facts.get('command', '?')))}`", tests,
+            tests - failed - errors - skipped, failed, errors, skipped,
+            facts.get("exit_status", "?"), f"{_number(suite, 'time', path, float):.1f} s",
+        ))  # fmt: skip
         machine = facts.get("machine") or {}
         notes.append(
             f"`{name}` (code {commit_label(facts.get('code') or {})}, {facts.get('date', '?')}, "
             f"{machine.get('cpu', '?')} with {machine.get('cores', '?')} cores, torch "
             f"{machine.get('torch', '?')})"
         )
-    lines = [
-        "| run | command | tests | passed | failed | errors | skipped | exit status "
-        "| pytest's wall time |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
-        *rows,
-        "",
-        f"Records: {'; '.join(notes)}.",
-    ]
+    columns = ["run", "command", "tests", "passed", "failed", "errors", "skipped",
+               "exit status", "pytest's wall time"]  # fmt: skip
+    runs = pd.DataFrame(rows, columns=columns).set_index("run")
+    text = render.markdown(runs, str, right=columns[2:]) + f"\nRecords: {'; '.join(notes)}.\n"
     if slowest:
         timed = [(_number(c, "time", path, float), _test_id(c)) for c in suite.iter("testcase")]
         timed.sort(key=lambda item: item[0], reverse=True)
-        lines += ["", "| s | test |", "|---:|---|"]
+        lines = ["| s | test |", "|---:|---|"]  # seconds first: no label column to lead
         lines += [f"| {seconds:.1f} | {_cell(test)} |" for seconds, test in timed[:slowest]]
-    return "\n".join(lines) + "\n"
+        text += "\n" + "\n".join(lines) + "\n"
+    return text
