@@ -9,7 +9,7 @@ from safecast.core.augment import mirror
 from safecast.core.contract import LatManeuver
 from safecast.safety import RSSParams
 from safecast.safety.rss import rss_node_features
-from tests.test_model import make_batch
+from tests.batch_factory import make_batch
 
 
 def test_mirror_flips_lateral_axis_and_labels_of_chosen_samples() -> None:

@@ -12,8 +12,8 @@ from safecast.data.apolloscape import ApolloScapeDataModule
 from safecast.data.dataset import TrajectoryDataset, merge_sets
 from safecast.data.ngsim import read_ngsim
 from safecast.data.samples import WindowConfig, build_samples
+from tests.apollo_factory import REAL, moving, samples, write
 from tests.ngsim_factory import scene, write_csv
-from tests.test_apolloscape import REAL, moving, samples, write
 
 
 def assert_same_batches(dataset: TrajectoryDataset, seed: int, rounds: int = 10) -> None:

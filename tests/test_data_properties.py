@@ -40,9 +40,9 @@ from safecast.data.errors import DataFormatError
 from safecast.data.highd import TRACK_COLUMNS, highd_window, read_highd
 from safecast.data.ngsim import RAW_COLUMNS, REQUIRED, read_ngsim
 from safecast.data.samples import WindowConfig, build_samples
+from tests.apollo_factory import moving
+from tests.highd_factory import cruise, write_recording
 from tests.ngsim_factory import scene, write_csv
-from tests.test_apolloscape import moving
-from tests.test_highd import cruise, write_recording
 
 PROPERTY = settings(
     deadline=None,

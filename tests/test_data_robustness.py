@@ -26,10 +26,10 @@ from safecast.data.highd import highd_window, read_highd
 from safecast.data.ngsim import read_ngsim
 from safecast.data.samples import WindowConfig, build_samples
 from safecast.data.stats import dataset_stats, print_stats
+from tests.apollo_factory import moving
+from tests.apollo_factory import write as write_apollo
+from tests.highd_factory import cruise, write_recording
 from tests.ngsim_factory import cruising, scene, write_csv, write_raw
-from tests.test_apolloscape import moving
-from tests.test_apolloscape import write as write_apollo
-from tests.test_highd import cruise, write_recording
 
 W = WindowConfig()
 

@@ -15,7 +15,7 @@ from safecast.core.forecast import Forecast
 from safecast.evaluation.protocol import Evaluation
 from safecast.models.safecast import SafeCastConfig
 from safecast.training.module import SafeCastModule
-from tests.test_model import make_batch
+from tests.batch_factory import make_batch
 
 
 def _saved(tmp_path: Path, seed: int, **options: object) -> tuple[SafeCastModule, Path]:

@@ -95,7 +95,7 @@ def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys
 
 @pytest.mark.slow
 def test_cslstm_exports_and_equals_pytorch(tmp_path: Path) -> None:
-    from tests.test_cslstm import random_batch
+    from tests.batch_factory import random_batch
 
     torch.manual_seed(0)
     module = SafeCastModule(network="cslstm").eval()

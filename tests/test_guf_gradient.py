@@ -12,7 +12,7 @@ from safecast.models.safecast import SafeCastConfig
 from safecast.reporting.tables import gradient_markdown
 from safecast.runs.guf import gradient_record, guf_gradients, write_gradient_record
 from safecast.training.module import SafeCastModule
-from tests.test_model import make_batch
+from tests.batch_factory import make_batch
 
 
 def _batch() -> dict:

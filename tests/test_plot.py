@@ -11,8 +11,8 @@ from safecast.data.dataset import make_sample
 from safecast.data.highd import highd_window, read_highd
 from safecast.data.plot import plot_from_datamodule, plot_sample
 from safecast.data.samples import build_samples
-from tests.test_apolloscape import moving, write
-from tests.test_highd import cruise, vehicle, write_recording
+from tests.apollo_factory import moving, write
+from tests.highd_factory import cruise, vehicle, write_recording
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

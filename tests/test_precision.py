@@ -10,7 +10,7 @@ from lightning.pytorch import Trainer
 from safecast.models.safecast import SafeCast, SafeCastConfig
 from safecast.training.losses import forecast_loss
 from safecast.training.module import SafeCastModule
-from tests.test_model import make_batch
+from tests.batch_factory import make_batch
 
 
 @pytest.mark.parametrize("variant", ["full", "small"])

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from safecast.models.safecast import SafeCast, SafeCastConfig
-from tests.test_model import make_batch
+from tests.batch_factory import make_batch
 
 REFERENCE = Path(__file__).parent / "data" / "reference_forecasts.pt"
 CASES = {
