@@ -202,6 +202,7 @@ def _nan_loss(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(losses, "forecast_loss", poisoned)
 
 
+@pytest.mark.slow  # it fits
 def test_nonfinite_loss_stops_naming_the_samples(
     trained: Path, tmp_path: Path, monkeypatch, capsys
 ) -> None:
@@ -211,6 +212,7 @@ def test_nonfinite_loss_stops_naming_the_samples(
     assert "vehicle" in text and "frame" in text and "more" in text
 
 
+@pytest.mark.slow  # it fits
 def test_nonfinite_loss_skip_counts_the_batches(trained: Path, tmp_path: Path, monkeypatch):
     _nan_loss(monkeypatch)
     config = write_tiny_config(tmp_path, _cache(trained))

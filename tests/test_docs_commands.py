@@ -46,7 +46,20 @@ def test_the_docs_show_commands() -> None:
     assert {c.split()[1] for _, c in COMMANDS} >= {"fit", "test", "run", "kfold", "export"}
 
 
-@pytest.mark.parametrize(("doc", "command"), COMMANDS, ids=[c for _, c in COMMANDS])
+def _cases() -> list:
+    """Every documented command; in the fast tier the first of each subcommand, the others
+    in the slow one (each parse builds a LightningCLI parser: about a second)."""
+    seen: set[str] = set()
+    cases = []
+    for doc, command in COMMANDS:
+        first = command.split()[1] not in seen
+        seen.add(command.split()[1])
+        marks = () if first else (pytest.mark.slow,)
+        cases.append(pytest.param(doc, command, marks=marks, id=command))
+    return cases
+
+
+@pytest.mark.parametrize(("doc", "command"), _cases())
 def test_documented_command_parses(doc: str, command: str, capsys, monkeypatch) -> None:
     monkeypatch.chdir(REPO)
     argv = shlex.split(command)[1:]
