@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import shlex
+import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -23,6 +24,8 @@ from safecast.core.console import console
 from safecast.core.errors import ConfigError
 
 if TYPE_CHECKING:
+    from jsonargparse import Namespace
+
     from safecast.data import TrajectoryDataModule
     from safecast.training.module import SafeCastModule
 
@@ -58,13 +61,64 @@ def simulate_cmd(argv: list[str]) -> None:
 
 
 def data_stats_cmd(argv: list[str]) -> None:
-    """Preprocess a dataset (cached) and print its statistics."""
-    from safecast.data.stats import dataset_stats, print_stats
+    """Preprocess a dataset (cached) and print its statistics; with --compare_config, compare
+    its driving with a second dataset's over the same windows (table and figure in --out)."""
+    started = time.perf_counter()
     from safecast.training.cli import tool_cli
 
-    dm = tool_cli(argv, no_arguments, "safecast data-stats").datamodule
+    cli = tool_cli(argv, data_stats_arguments, "safecast data-stats")
+    if cli.config.compare_config is not None:
+        compare_data(argv, cli.config, cli.datamodule, started)
+        return
+    from safecast.data.stats import dataset_stats, print_stats
+
+    dm = cli.datamodule
     dm.prepare_data()
     print_stats(dataset_stats(dm), console)
+
+
+def compare_data(
+    argv: list[str], options: Namespace, dm: TrajectoryDataModule, started: float
+) -> None:
+    """``data-stats --compare_config``: every driving feature of ``dm``'s windows beside the
+    second config's data's, and the distance between each pair of distributions, written to
+    ``--out`` (``data_gap.csv``, ``.json``, ``.md``, ``.png``) and printed."""
+    labels, config = list(options.labels), Path(options.compare_config)
+    if len(labels) != 2 or len(set(labels)) != 2:
+        raise ConfigError(f"--labels {labels}: expected two different names (this data, the other)")
+    if not config.is_file():
+        raise ConfigError(f"--compare_config {config}: no such file")
+    from safecast.core.io import check_output_folder
+
+    out = check_output_folder(options.out, "--out")
+    from safecast.data import distribution_gap as gap
+    from safecast.reporting.data_gap import FIGURE, gap_console, gap_figure, write_gap_record
+    from safecast.training.cli import tool_cli
+    from safecast.training.fingerprint import code_version, machine
+
+    prog = "safecast data-stats --compare_config"
+    other = tool_cli(["--config", str(config)], no_arguments, prog).datamodule
+    gap.check_same_windows(dm, other, f"--compare_config {config}")
+    for datamodule, name in ((dm, "the data of --config"), (other, f"--compare_config {config}")):
+        datamodule.prepare_data()
+        datamodule.setup()
+        gap.check_has_windows(datamodule, name)
+    values = [gap.feature_values(d.sets) for d in (dm, other)]
+    frame = gap.gap_frame(*values, labels)
+    console.print(gap_console(frame, labels))
+    figure = gap_figure(values, frame, labels, out / FIGURE)
+    facts = {
+        "command": shlex.join(["safecast", "data-stats", *argv]),
+        "labels": labels,
+        "windows": gap.window_shape(dm),
+        "data": {k: gap.window_counts(d.sets) for k, d in zip(labels, (dm, other), strict=True)},
+        "code": code_version(),
+        "machine": machine(),
+        "wall_s": round(time.perf_counter() - started, 1),
+    }
+    written = [*write_gap_record(out, frame, facts, labels), figure]
+    wrote = ", ".join(map(str, written))
+    console.print(f"{facts['wall_s']:.0f} s; wrote {wrote}", highlight=False)
 
 
 def run_cmd(argv: list[str]) -> None:
@@ -220,7 +274,27 @@ def params_arguments(options: ArgumentParser) -> None:
 
 
 def no_arguments(options: ArgumentParser) -> None:
-    """``data-stats`` adds nothing to the experiment's options."""
+    """A tool that adds nothing to the experiment's options (the second data of
+    ``data-stats --compare_config``)."""
+
+
+def data_stats_arguments(options: ArgumentParser) -> None:
+    """``data-stats``' own options: a second dataset to compare with, and where to write."""
+    options.add_argument(
+        "--compare_config", type=str | None, default=None,
+        help="a second experiment config (e.g. experiments/sim2real.yaml): instead of the "
+        "statistics, compare the driving features (speed, accelerations, jerk, headway, gap, "
+        "lateral velocity, lane changes, speed oscillation) of its data's windows with this "
+        "data's, each with its Wasserstein distance and KS statistic (table and figure in --out)",
+    )  # fmt: skip
+    options.add_argument(
+        "--labels", type=list[str], default=["SUMO", "real"],
+        help="names of this data and the compared data in the table and figure",
+    )  # fmt: skip
+    options.add_argument(
+        "--out", type=str, default="outputs/data_gap",
+        help="folder of the comparison: data_gap.csv, .json (the record), .md and .png",
+    )  # fmt: skip
 
 
 def plot_sample_arguments(options: ArgumentParser) -> None:
@@ -427,7 +501,7 @@ COMMANDS: dict[str, Callable[[list[str]], None]] = {
 }
 """Every command besides Lightning's, by name."""
 TOOL_ARGUMENTS: dict[str, Callable[[ArgumentParser], None]] = {
-    "data-stats": no_arguments,
+    "data-stats": data_stats_arguments,
     "plot-sample": plot_sample_arguments,
     "figures": figures_arguments,
     "guf-gradient": guf_gradient_arguments,

@@ -38,7 +38,9 @@ naming its records and the code commits they come from. ``safecast tables`` rewr
 table; ``--check`` only lists the tables that differ from their records (the test suite fails
 on any). A table of numbers outside the markers (an older log whose run kept no records) must
 say so on the line above it with a ``<!-- hand-copied: why -->`` comment; ``safecast tables``
-counts them, and an undeclared one fails ``--check`` (:func:`undeclared_tables`)."""
+counts them, and an undeclared one fails ``--check`` (:func:`undeclared_tables`). Kind
+``data-gap``: ``safecast data-stats --compare_config``'s table (two datasets' driving features
+and their distances) from its ``data_gap.csv`` and ``data_gap.json`` (``reporting.data_gap``)."""
 
 from __future__ import annotations
 
@@ -56,6 +58,7 @@ import pandas as pd
 from safecast.core.errors import ConfigError
 from safecast.reporting import render as render_table
 from safecast.reporting.compare_table import TIMINGS, compare_markdown
+from safecast.reporting.data_gap import gap_table
 from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
 from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
@@ -204,6 +207,7 @@ TABLES: dict[str, Table] = {
     "paper-vs-here": lambda repo, source, o: render_table.markdown(
         paper_vs_here(repo, source), str
     ),
+    "data-gap": lambda repo, source, o: gap_table(_folder(repo, "data-gap", source), source),
 }
 """Every table kind by name (the module docstring says what each is)."""
 

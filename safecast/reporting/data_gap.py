@@ -1,0 +1,162 @@
+"""The table, figure and record of ``safecast data-stats --compare_config``: two datasets'
+driving features side by side (:mod:`safecast.data.distribution_gap`).
+
+The record is ``data_gap.csv`` (one row per feature: each side's count, mean, std and
+percentiles, the Wasserstein distance and the KS statistic) and ``data_gap.json`` (the command,
+the two labels, what each side holds, the code, the machine and the wall time); the ``data-gap``
+table kind of ``safecast tables`` renders them as the command's own ``data_gap.md`` does.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from rich.table import Table
+
+from safecast.core.errors import ConfigError
+from safecast.core.io import atomic_write_text
+from safecast.data.distribution_gap import FEATURES, PERCENTILES
+from safecast.reporting import render
+from safecast.reporting.records import commit_label, read_record
+
+RECORD = "data_gap.csv"
+"""The per-feature numbers."""
+FACTS = "data_gap.json"
+"""The command, labels, counts, code, machine and wall time beside them."""
+FIGURE = "data_gap.png"
+"""Both histograms of every feature."""
+
+
+def _number(value: Any) -> str:
+    return render.significant(value, 3)
+
+
+def _side(row: pd.Series, label: str) -> tuple[str, str]:
+    """``mean ± std`` and ``p5 / p50 / p95`` of one side of a feature's row."""
+    spread = f"{_number(row[f'{label} mean'])} ± {_number(row[f'{label} std'])}"
+    return spread, " / ".join(_number(row[f"{label} p{p}"]) for p in PERCENTILES)
+
+
+def gap_rows(frame: pd.DataFrame, labels: Sequence[str]) -> pd.DataFrame:
+    """The table as text: per feature its unit, both counts, each side's mean ± std and
+    percentiles, the Wasserstein distance and the KS statistic."""
+    rows = {}
+    for name, row in frame.iterrows():
+        sizes = [row[f"{label} n"] for label in labels]
+        counts = " / ".join("—" if pd.isna(n) else f"{int(n):,}" for n in sizes)
+        sides = [cell for label in labels for cell in _side(row, label)]
+        rows[name] = [row["unit"], counts, *sides, _number(row["wasserstein"]), _number(row["ks"])]
+    percentiles = " / ".join(f"p{p}" for p in PERCENTILES)
+    columns = [
+        "unit", f"n ({' / '.join(labels)})",
+        *(f"{label} {what}" for label in labels for what in ("mean ± std", percentiles)),
+        "Wasserstein", "KS",
+    ]  # fmt: skip
+    table = pd.DataFrame.from_dict(rows, orient="index", columns=columns)
+    table.index.name = "feature"
+    return table
+
+
+def gap_markdown(frame: pd.DataFrame, labels: Sequence[str]) -> str:
+    """The Markdown table of :func:`gap_rows` (numbers right-aligned)."""
+    table = gap_rows(frame, labels)
+    return render.markdown(table, str, right=[c for c in table.columns if c != "unit"])
+
+
+def gap_console(frame: pd.DataFrame, labels: Sequence[str]) -> Table:
+    """The same table for the console."""
+    return render.console(gap_rows(frame, labels), f"{labels[0]} against {labels[1]}", str)
+
+
+def _edges(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Shared histogram bins: one per value of a feature with few, else 40 from the lower of
+    the two sides' 0.5th percentiles to the higher of their 99.5th."""
+    values = np.unique(np.concatenate([a, b]))
+    if values.size <= 12:
+        middles = (values[1:] + values[:-1]) / 2
+        width = np.diff(values).min(initial=1.0)
+        return np.concatenate([[values[0] - width / 2], middles, [values[-1] + width / 2]])
+    low = min(np.percentile(a, 0.5), np.percentile(b, 0.5))
+    high = max(np.percentile(a, 99.5), np.percentile(b, 99.5))
+    return np.linspace(low, high, 41) if high > low else np.linspace(low - 0.5, low + 0.5, 41)
+
+
+def gap_figure(
+    values: Sequence[dict[str, np.ndarray]], frame: pd.DataFrame, labels: Sequence[str],
+    path: Path,
+) -> Path:  # fmt: skip
+    """One panel per feature, both sides' histograms (density, log scale, each side's values
+    beyond both sides' 0.5–99.5 percentiles left out) and the two distances in its title."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(19, 7.5), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, (len(FEATURES) + 1) // 2).ravel()
+    for ax, feature in zip(axes, FEATURES, strict=False):
+        a, b = (side[feature.name] for side in values)
+        if a.size and b.size:
+            edges = _edges(a, b)
+            for side, label, colour in zip((a, b), labels, ("C0", "C3"), strict=True):
+                ax.hist(side, edges, density=True, histtype="step", lw=1.6, color=colour,
+                        label=f"{label} ({side.size:,})")  # fmt: skip
+            ax.set_yscale("log")
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "no values on one side", ha="center", transform=ax.transAxes)
+        row = frame.loc[feature.name]
+        ax.set_title(
+            f"{feature.name}\nW {_number(row['wasserstein'])} {feature.unit}, "
+            f"KS {_number(row['ks'])}", fontsize=10,
+        )  # fmt: skip
+        ax.set_xlabel(f"{feature.unit} (one value per {feature.per})", fontsize=9)
+    for ax in axes[len(FEATURES) :]:
+        ax.set_visible(False)
+    axes[0].set_ylabel("density (log)")
+    axes[len(axes) // 2].set_ylabel("density (log)")
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    return path
+
+
+def records_note(source: str, facts: dict[str, Any]) -> str:
+    """The line under the table: the records, the command, the code and the wall time."""
+    return (
+        f"Records: `{source}` (`{facts.get('command', '?')}`, code "
+        f"{commit_label(facts.get('code') or {})}, {facts.get('wall_s', float('nan')):.0f} s).\n"
+    )
+
+
+def write_gap_record(
+    out: Path, frame: pd.DataFrame, facts: dict[str, Any], labels: Sequence[str]
+) -> list[Path]:
+    """``data_gap.csv``, ``data_gap.json`` and ``data_gap.md`` in ``out``; returns them."""
+    csv = out / RECORD
+    frame.to_csv(csv)
+    written = [csv, atomic_write_text(out / FACTS, json.dumps(facts, indent=2, default=str))]
+    text = gap_markdown(frame, labels) + "\n" + records_note(str(out), facts)
+    return [*written, atomic_write_text(out / "data_gap.md", text)]
+
+
+def gap_table(folder: Path, source: str) -> str:
+    """The ``data-gap`` table kind: the table of the record in ``folder`` and its note."""
+    facts = read_record(folder / FACTS)
+    labels = facts.get("labels")
+    if not (isinstance(labels, list) and len(labels) == 2):
+        raise ConfigError(f"record {folder / FACTS}: labels is not a list of two names")
+    try:
+        frame = pd.read_csv(folder / RECORD, index_col="feature")
+    except FileNotFoundError:
+        raise ConfigError(f"record {folder / RECORD} is missing") from None
+    except (ValueError, pd.errors.ParserError) as error:
+        message = f"not the table data-stats writes ({error})"
+        raise ConfigError(f"record {folder / RECORD}: {message}") from None
+    missing = {"unit", "wasserstein", "ks", *(f"{k} mean" for k in labels)} - set(frame.columns)
+    if missing:
+        raise ConfigError(f"record {folder / RECORD}: no column {', '.join(sorted(missing))}")
+    return gap_markdown(frame, labels) + "\n" + records_note(source, facts)
