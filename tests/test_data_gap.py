@@ -111,6 +111,8 @@ def test_compare_config_writes_the_table_figure_and_record(tmp_path: Path, capsy
     table = engine.render(tmp_path, "data-gap", "gap", {})
     assert table.split("\nRecords:")[0] == text.split("\nRecords:")[0]
     assert "Records: `gap` (`safecast data-stats --config" in table
+    copied = engine.copy_records(out, tmp_path / "docs" / "results" / "gap")  # tables --collect
+    assert sorted(p.name for p in copied) == ["data_gap.csv", "data_gap.json"]
 
 
 @pytest.mark.parametrize(

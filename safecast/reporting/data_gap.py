@@ -30,10 +30,13 @@ FACTS = "data_gap.json"
 """The command, labels, counts, code, machine and wall time beside them."""
 FIGURE = "data_gap.png"
 """Both histograms of every feature."""
+ZERO = 1e-6
+"""Numbers of the table smaller than this (in the feature's unit) are shown as 0."""
 
 
 def _number(value: Any) -> str:
-    return render.significant(value, 3)
+    """Three significant digits; below :data:`ZERO` in size, 0 (a float's rounding residue)."""
+    return render.significant(0.0 if abs(value) < ZERO else value, 3)
 
 
 def _side(row: pd.Series, label: str) -> tuple[str, str]:

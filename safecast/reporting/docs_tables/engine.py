@@ -58,6 +58,8 @@ import pandas as pd
 from safecast.core.errors import ConfigError
 from safecast.reporting import render as render_table
 from safecast.reporting.compare_table import TIMINGS, compare_markdown
+from safecast.reporting.data_gap import FACTS as GAP_FACTS
+from safecast.reporting.data_gap import RECORD as GAP_RECORD
 from safecast.reporting.data_gap import gap_table
 from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
@@ -540,11 +542,14 @@ def copy_records(source: Path, target: Path) -> list[Path]:
         names = [REPORT, FACTS]
     elif gradients := sorted(source.glob(GRADIENTS)):
         names = [p.name for p in gradients]
+    elif (source / GAP_RECORD).is_file() and (source / GAP_FACTS).is_file():
+        names = [GAP_RECORD, GAP_FACTS]
     else:
         raise ConfigError(
             f"--collect {source}: expected a matrix folder (matrix.json), a run folder "
-            f"(results.json and run.json), a test-run folder ({REPORT} and {FACTS}) or a "
-            f"guf-gradient folder ({GRADIENTS})"
+            f"(results.json and run.json), a test-run folder ({REPORT} and {FACTS}), a "
+            f"guf-gradient folder ({GRADIENTS}) or a data-gap folder ({GAP_RECORD} and "
+            f"{GAP_FACTS})"
         )
     if target.exists():
         shutil.rmtree(target)
