@@ -3,7 +3,6 @@ CLI adds :class:`InterruptReport` to every ``fit``)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from pathlib import Path
 
 import lightning as L
@@ -17,6 +16,7 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from safecast.models.safecast import guf_blocks
 from safecast.safety.params import estimate_rss_params
+from safecast.training.last_checkpoint import newest_last
 from safecast.training.notes import note
 
 
@@ -42,12 +42,6 @@ class RSSEstimation(Callback):
             return
         pl_module.save_hyperparameters({"model": pl_module.net.config.to_dict()})
         note(f"RSS parameters of the network: {pl_module.rss.to_dict()}")
-
-
-def newest_last(folders: Iterable[Path]) -> Path | None:
-    """The newest ``last*.ckpt`` in ``folders`` (what ``--ckpt_path last`` names), or None."""
-    found = [p for folder in folders for p in folder.glob("last*.ckpt")]
-    return max(found, key=lambda p: p.stat().st_mtime) if found else None
 
 
 class InterruptReport(Callback):

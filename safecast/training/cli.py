@@ -39,7 +39,7 @@ from safecast import data
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint, check_folder, read_utf8
 from safecast.data import SUMODataModule, TrajectoryDataModule
-from safecast.training.callbacks import InterruptReport, newest_last
+from safecast.training.callbacks import InterruptReport
 from safecast.training.fingerprint import (
     BUDGET,
     RunFingerprint,
@@ -50,6 +50,7 @@ from safecast.training.fingerprint import (
     run_options,
     stored_fingerprint,
 )
+from safecast.training.last_checkpoint import newest_last, resolve_last
 from safecast.training.module import SafeCastModule, distinct_checkpoints
 from safecast.training.notes import note
 from safecast.training.options import (
@@ -278,10 +279,7 @@ class SafeCastCLI(LightningCLI):
         options = self.options or {}
         folders = self.checkpoint_folders()
         if ckpt_path == "last":
-            newest = newest_last(folders)
-            ckpt_path = str(newest) if newest else None
-            where = ", ".join(map(str, folders)) or "no checkpoint folder"
-            note(f"--ckpt_path last: {ckpt_path or f'none in {where}; starting fresh'}")
+            ckpt_path = resolve_last(folders, fresh_start=True)
         if ckpt_path is not None and ckpt_path not in NAMED_CHECKPOINTS:
             stored = stored_fingerprint(check_checkpoint(ckpt_path, "--ckpt_path"))
             if stored is None:
@@ -382,7 +380,8 @@ class SafeCastCLI(LightningCLI):
         self._check_contradictions(given, self.config[subcommand], ckpt_path)
 
     def _find_last(self, section: Namespace, subcommand: str) -> str | None:
-        """Newest ``last*.ckpt`` in the folders of the configured ``ModelCheckpoint``s."""
+        """``--ckpt_path last`` (:func:`resolve_last`) in the folders of the configured
+        ``ModelCheckpoint``s, read from the parsed configuration before any is built."""
         folders = {
             Path(cb.init_args.dirpath)
             for cb in section.trainer.get("callbacks") or []
@@ -390,15 +389,7 @@ class SafeCastCLI(LightningCLI):
             and str(cb.get("class_path", "")).endswith("ModelCheckpoint")
             and cb.init_args.get("dirpath")
         }
-        newest = newest_last(folders)
-        if newest:
-            note(f"--ckpt_path last: {newest}")
-            return str(newest)
-        where = ", ".join(map(str, sorted(folders))) or "no ModelCheckpoint folder configured"
-        if subcommand == "fit":
-            note(f"--ckpt_path last: no last checkpoint in {where}; starting fresh")
-            return None
-        raise ConfigError(f"--ckpt_path last: no last*.ckpt in {where}")
+        return resolve_last(folders, fresh_start=subcommand == "fit")
 
     def _command_line_model_options(self, section: Namespace) -> dict[str, Any]:
         """``{dotted key: value}`` of the ``--model.*`` options on the command line."""
