@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import socket
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,9 +14,9 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 from safecast.cli import main
 from safecast.core.errors import ConfigError
 from safecast.reporting.records import METHODS, Cell
-from safecast.runs.matrix import root_lock
+from safecast.runs.matrix_lock import root_lock
 from safecast.training.cli import RunLabels, lightning_cli
-from tests.tiny_config import write_tiny_config
+from tests.tiny_config import REPO, write_tiny_config
 
 
 def test_cell_loggers_keep_their_options_with_the_cells_folder_and_group(
@@ -119,15 +118,22 @@ def test_an_ensemble_cell_averages_disjoint_seeds_of_its_base_method(method, bas
 
 
 def test_a_root_is_locked_while_a_matrix_runs(tmp_path: Path) -> None:
-    with (
-        root_lock(tmp_path),
-        pytest.raises(ConfigError, match="in use by another matrix"),
-        root_lock(tmp_path),
-    ):
+    in_use = re.escape(f"matrix {tmp_path} is in use by another matrix")
+    with root_lock(tmp_path), pytest.raises(ConfigError, match=in_use), root_lock(tmp_path):
         pass
-    assert not (tmp_path / ".lock").exists()
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-    (tmp_path / ".lock").write_text(f"{dead} {socket.gethostname()}")
-    with root_lock(tmp_path):  # a dead process's lock is taken over
-        assert (tmp_path / ".lock").read_text().startswith(str(os.getpid()))
+    with root_lock(tmp_path):  # released when the matrix ends
+        pass
+    holds = (f"import pathlib\nfrom safecast.runs.matrix_lock import root_lock\n"
+             f"with root_lock(pathlib.Path({str(tmp_path)!r})):\n"
+             "    print('held', flush=True)\n    input()")  # fmt: skip
+    holder = subprocess.Popen([sys.executable, "-c", holds], cwd=REPO, stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert holder.stdout.readline() == "held\n"
+        with pytest.raises(ConfigError, match=in_use), root_lock(tmp_path):
+            pass
+    finally:
+        holder.kill()
+        holder.wait()
+    with root_lock(tmp_path):  # a killed matrix's lock blocks nothing
+        pass

@@ -25,11 +25,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
 import time
 import traceback
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +42,7 @@ from safecast.reporting.figures import run_csv_logs
 from safecast.reporting.html import write_report_page
 from safecast.reporting.records import Cell, cell_results, read_record, selected_checkpoint
 from safecast.runs.guf import guf_record
+from safecast.runs.matrix_lock import root_lock
 from safecast.runs.matrix_options import MATRIX_OPTIONS
 from safecast.training.fingerprint import (
     BUDGET,
@@ -149,43 +148,6 @@ def check_cells(
         f"matrix {root}: {len(changed)} cell(s) ran with other options: {listed}{more}; "
         "run them again with --rerun true, or give another --root"
     )
-
-
-@contextmanager
-def root_lock(root: Path) -> Iterator[None]:
-    """Hold ``<root>/.lock`` while a matrix runs, so that two matrices never train the same
-    cell at once; a lock whose process has died on this host is taken over."""
-    root.mkdir(parents=True, exist_ok=True)
-    path = root / ".lock"
-    me = f"{os.getpid()} {socket.gethostname()}"
-    for _ in range(2):
-        try:
-            with os.fdopen(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY), "w") as handle:
-                handle.write(me)
-            break
-        except FileExistsError:
-            pid, _, host = path.read_text().partition(" ")
-            if host == socket.gethostname() and pid.isdigit() and not _alive(int(pid)):
-                path.unlink(missing_ok=True)
-                continue
-            raise ConfigError(
-                f"matrix {root} is in use by another matrix (process {pid} on {host}; lock "
-                f"{path}): wait for it to finish, or delete the lock if that process is gone"
-            ) from None
-    try:
-        yield
-    finally:
-        path.unlink(missing_ok=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def is_done(root: Path, cell: Cell) -> bool:
