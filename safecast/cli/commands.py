@@ -132,7 +132,7 @@ def ablation_cmd(argv: list[str]) -> None:
     """Paper Table "ablation" as a resumable matrix: methods A-G and -RSS × seeds, mean ± std,
     Δ vs G and a paired verdict per method (``<root>/ablation.md``, ``.csv``, ``.png``,
     ``.html``)."""
-    from safecast.runs.experiment import run_matrix_command
+    from safecast.runs.matrix_command import run_matrix_command
 
     run_matrix_command(argv, "ablation")
 
@@ -141,7 +141,7 @@ def compare_cmd(argv: list[str]) -> None:
     """SafeCast beside SafeCast-small, CS-LSTM and constant velocity on one split
     (``<root>/compare.md``, ``.csv``, ``.png``, ``.html``: metrics, parameters, ms per
     128-batch)."""
-    from safecast.runs.experiment import run_matrix_command
+    from safecast.runs.matrix_command import run_matrix_command
 
     run_matrix_command(argv, "compare")
 
@@ -150,7 +150,7 @@ def kfold_cmd(argv: list[str]) -> None:
     """k-fold cross-validation by recording (``--folds 5``): SafeCast and SafeCast-small beside
     both constant-velocity references, mean ± std over folds (``<root>/kfold.md``, ``.csv``,
     ``.png``, ``.html``)."""
-    from safecast.runs.experiment import run_matrix_command
+    from safecast.runs.matrix_command import run_matrix_command
 
     run_matrix_command(argv, "kfold")
 
