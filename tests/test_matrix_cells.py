@@ -14,8 +14,9 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 from safecast.cli import main
 from safecast.core.errors import ConfigError
 from safecast.reporting.records import METHODS, Cell
+from safecast.runs.matrix_cell import RunLabels
 from safecast.runs.matrix_lock import root_lock
-from safecast.training.cli import RunLabels, lightning_cli
+from safecast.training.cli import lightning_cli
 from tests.tiny_config import REPO, write_tiny_config
 
 

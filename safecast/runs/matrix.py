@@ -1,17 +1,10 @@
 """Experiment matrix: (dataset config, method, seed, budget) cells, resumable, in-process or
 through submitit (SLURM, or its local executor on one machine).
 
-Each cell has its own folder ``<root>/<method>/seed<k>/`` holding its checkpoints (best on the
-config's monitor, ``last.ckpt`` every epoch) and the logs of the configured loggers, each with
-its own options but the cell folder as its ``save_dir`` (wandb: ``group`` = the matrix name,
-``name`` = ``<method>-seed<k>``, the method and seed added to its tags), and, when it has finished,
-``results.json`` (test metrics of the best checkpoint, SafeCast and constant velocity on the same
-batches, and what its GUF noise learned: ``runs.guf.guf_record``; a re-scored cell records its
-tested network's σ with the history in the CSV logs of the cell that trained it, an ensemble
-none). Re-running a matrix skips finished cells and resumes an interrupted cell from its
-``last.ckpt`` — bit-identical to an uninterrupted run (see ``SafeCastModule``). A failing cell
-writes its error to ``results.json`` and ``error.txt`` and does not stop the others; the next
-run retries it.
+Each cell runs in its own folder (``runs.matrix_cell``: its checkpoints, logs, report and
+``results.json``). Re-running a matrix skips finished cells and resumes an interrupted cell from
+its ``last.ckpt``. A failing cell records its error and does not stop the others; the next run
+retries it. One matrix at a time holds the root (``runs.matrix_lock``).
 
 An ensemble method (``Method.ensemble``) trains nothing itself: its cell of seed ``s`` tests the
 selected checkpoints of its base method's cells of seeds ``k·s … k·s + k − 1`` (same fold;
@@ -23,38 +16,28 @@ cells are trained first when unfinished.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import time
-import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from lightning.pytorch.callbacks import ModelCheckpoint
-from lightning.pytorch.loggers import CSVLogger, WandbLogger
-
 from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint
 from safecast.models.ablations import ABLATIONS
-from safecast.reporting.figures import run_csv_logs
-from safecast.reporting.html import write_report_page
-from safecast.reporting.records import Cell, cell_results, read_record, selected_checkpoint
-from safecast.runs.guf import guf_record
+from safecast.reporting.records import Cell, cell_results, read_record
+from safecast.runs.matrix_cell import cell_options, run_cell
 from safecast.runs.matrix_lock import root_lock
 from safecast.runs.matrix_options import MATRIX_OPTIONS
+from safecast.training.cli import lightning_cli
 from safecast.training.fingerprint import (
     BUDGET,
     code_version,
     differences,
     digest,
-    machine,
     resumable,
     stored_fingerprint,
 )
-from safecast.training.module import test_results
-from safecast.training.options import verbose
 
 
 @dataclass(frozen=True)
@@ -73,32 +56,9 @@ KINDS = {
 }
 
 
-def cell_options(
-    argv: Sequence[str], root: Path, cell: Cell, rescore_from: str | None = None
-) -> dict[str, Any]:
-    """The fingerprinted options of the cell (``safecast.training.fingerprint``): its resolved
-    config, and what it tests when it trains nothing (the re-scored matrix, as a path relative to
-    ``root`` so that it reads alike in every clone; the ensemble's members)."""
-    from safecast.training.cli import parsed_options
-
-    folder = cell.folder(root)
-    options = parsed_options(
-        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], MATRIX_OPTIONS
-    )
-    if rescore_from is not None:
-        options["matrix.rescore_from"] = os.path.relpath(
-            Path(rescore_from).resolve(), root.resolve()
-        )
-    if cell.members():
-        options["matrix.ensemble_members"] = [member.name for member in cell.members()]
-    return options
-
-
 def check_folds(argv: Sequence[str], folds: int) -> None:
     """Before a k-fold trains anything: build fold 0's data (``data.folds``), which stops with a
     ``ConfigError`` when the data has fewer recordings (or vehicles) than folds."""
-    from safecast.training.cli import lightning_cli
-
     options = [f"--data.init_args.folds={folds}", "--data.init_args.fold=0"]
     cli = lightning_cli(
         [*argv, *options, "--trainer.logger=false"], run=False, extra=MATRIX_OPTIONS
@@ -153,113 +113,6 @@ def check_cells(
 def is_done(root: Path, cell: Cell) -> bool:
     results = cell_results(root, cell)
     return results is not None and results.get("status") == "done"
-
-
-def run_cell(
-    argv: Sequence[str], root: str, cell: Cell, group: str, rescore_from: str | None = None
-) -> dict[str, Any]:
-    """Fit (or resume) and test one cell; returns and writes its ``results.json``.
-
-    ``argv``: the LightningCLI options shared by every cell (``--config`` files, overrides).
-    ``rescore_from``: another matrix folder; instead of fitting, the same cell's selected
-    checkpoint there is tested with ``argv`` (e.g. another evaluation option). An ensemble
-    cell tests its members' selected checkpoints (in ``rescore_from`` when given, else in
-    ``root``) together. Errors are caught, recorded and returned as
-    ``{"status": "failed", ...}``.
-    """
-    folder = cell.folder(Path(root))
-    folder.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    options = cell_options(argv, Path(root), cell, rescore_from)
-    try:
-        source_root = Path(root if rescore_from is None else rescore_from)
-        members = [selected_checkpoint(source_root, member) for member in cell.members()]
-        trained_in = None if members else cell.folder(source_root)  # an ensemble: no one σ
-        if members:
-            source: str | None = members[0]
-            argv = [*argv, f"--model.evaluation.ensemble_members={json.dumps(members[1:])}"]
-        else:
-            source = None if rescore_from is None else selected_checkpoint(source_root, cell)
-        results = _fit_and_test_cell(list(argv), folder, cell, group, source, trained_in)
-        record = {"status": "done", **results}
-        if members:
-            record["ensemble_members"] = members
-        if source is not None:  # tested what another cell trained
-            record.update(_trained_epochs(source_root, cell.members() or [cell]))
-    except Exception as error:
-        (folder / "error.txt").write_text(traceback.format_exc())
-        record = {"status": "failed", "error": f"{type(error).__name__}: {error}"}
-    record.update(
-        method=cell.method, seed=cell.seed, fold=cell.fold, wall_s=time.perf_counter() - started,
-        fingerprint={"digest": digest(options), "options": options}, code=code_version(),
-        machine=machine(),
-    )  # fmt: skip
-    if record.get("best_checkpoint"):
-        record["best_checkpoint"] = os.path.relpath(record["best_checkpoint"], folder)
-    atomic_write_text(folder / "results.json", json.dumps(record, indent=2, sort_keys=True))
-    return record
-
-
-def _trained_epochs(root: Path, cells: Sequence[Cell]) -> dict[str, int]:
-    """``{"epochs": n}`` when the records of ``cells`` in ``root`` (whose checkpoints a cell
-    tests) all trained ``n`` epochs; nothing when they differ or have none."""
-    epochs = {(cell_results(root, cell) or {}).get("epochs") for cell in cells}
-    return {"epochs": epochs.pop()} if len(epochs) == 1 and None not in epochs else {}
-
-
-def _fit_and_test_cell(
-    argv: list[str], folder: Path, cell: Cell, group: str, checkpoint: str | None = None,
-    trained_in: Path | None = None,
-) -> dict[str, Any]:  # fmt: skip
-    """Fit (resuming ``last.ckpt``) and test the best checkpoint; with ``checkpoint``, only
-    test that one. ``trained_in``: the cell folder whose CSV logs hold the tested network's σ
-    history (its GUF record); None records none."""
-    from safecast.training.cli import RunLabels, lightning_cli
-
-    labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
-    cli = lightning_cli(
-        [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], run=False,
-        labels=labels, extra=MATRIX_OPTIONS,
-    )  # fmt: skip
-    trainer = cli.trainer
-    for callback in trainer.checkpoint_callbacks:
-        if isinstance(callback, ModelCheckpoint):
-            callback.dirpath = str(folder / "checkpoints")
-    last = folder / "checkpoints" / "last.ckpt"
-    try:
-        if checkpoint is None:
-            resume = cli.prepare_fit(str(last) if last.exists() else None)
-            trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
-            best = trainer.checkpoint_callback.best_model_path or (
-                str(last) if last.exists() else None
-            )
-        else:
-            best = checkpoint
-            cli.check_scored(checkpoint)
-        metrics = trainer.test(
-            cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=verbose()
-        )[0]
-    finally:
-        for logger in trainer.loggers:
-            if isinstance(logger, WandbLogger):
-                logger.experiment.finish()
-    results = test_results(metrics)
-    csv_log = next((Path(lg.log_dir) / "metrics.csv" for lg in trainer.loggers
-                    if isinstance(lg, CSVLogger)), None)  # fmt: skip
-    facts = {
-        "matrix": group, "cell": cell.name, "tested checkpoint": str(best),
-        "budget": f"max_epochs {trainer.max_epochs}, {trainer.global_step} steps",
-        "code": code_version(),
-    }  # fmt: skip
-    write_report_page(
-        folder / "report.html", f"{group}: {cell.name}", results, facts,
-        " ".join([*argv, *cell.options()]), csv_log,
-    )  # fmt: skip
-    trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
-    if trained_in is not None and (guf := guf_record(cli.model.net, run_csv_logs(trained_in))):
-        trained["guf"] = guf
-    scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
-    return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
 
 
 @dataclass

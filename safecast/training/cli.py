@@ -23,7 +23,6 @@ import json
 import re
 import shlex
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -77,29 +76,9 @@ class _Parsed(Exception):
     """Stops a parse-only CLI before anything is instantiated."""
 
 
-@dataclass(frozen=True)
-class RunLabels:
-    """What a matrix sets on every configured logger of one of its cells, keeping the logger's
-    other options: the folder, and for wandb the run's group, name and added tags."""
-
-    save_dir: str
-    group: str
-    name: str
-    tags: tuple[str, ...] = ()
-
-    def apply(self, trainer: Namespace) -> None:
-        """Set these labels on the logger specs of a parsed ``trainer`` section."""
-        loggers = trainer.get("logger")
-        specs = loggers if isinstance(loggers, list) else [loggers]
-        for spec in specs:
-            if not isinstance(spec, Namespace) or "init_args" not in spec:
-                continue
-            args = spec.init_args
-            if "save_dir" in args:
-                args.save_dir = self.save_dir
-            if str(spec.class_path).endswith("WandbLogger"):
-                args.group, args.name = self.group, self.name
-                args.tags = [*(args.get("tags") or []), *self.tags]
+Labels = Callable[[Namespace], None]
+"""Relabels the logger specs of a parsed ``trainer`` section before they are built (a matrix
+cell's folder and wandb group: ``runs.matrix_cell.RunLabels``)."""
 
 
 RUN_OUTPUTS = ("results.json", "results.md", "run.json", "report.html", "best.ckpt", "figures")
@@ -140,10 +119,10 @@ def own_names(callback: ModelCheckpoint) -> re.Pattern[str]:
 
 class SafeCastCLI(LightningCLI):
     """``LightningCLI`` over :class:`SafeCastModule` and any :class:`TrajectoryDataModule`;
-    ``labels`` relabels the configured loggers (a matrix cell's folder and wandb group)."""
+    ``labels`` relabels the configured loggers (:data:`Labels`)."""
 
     def __init__(
-        self, args: list[str], run: bool = True, labels: RunLabels | None = None,
+        self, args: list[str], run: bool = True, labels: Labels | None = None,
         parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
         prog: str = "safecast", extra: Mapping[str, Option] | None = None,
     ) -> None:  # fmt: skip
@@ -216,7 +195,7 @@ class SafeCastCLI(LightningCLI):
     def before_instantiate_classes(self) -> None:
         section = self._section()
         if self._labels is not None:
-            self._labels.apply(section.trainer)
+            self._labels(section.trainer)
         if self.options is None:
             self.options = run_options(section)
         check_folders(section)
@@ -537,7 +516,7 @@ def check_time_base(
 
 
 def lightning_cli(
-    argv: list[str], run: bool = True, labels: RunLabels | None = None, prog: str = "safecast",
+    argv: list[str], run: bool = True, labels: Labels | None = None, prog: str = "safecast",
     extra: Mapping[str, Option] | None = None,
 ) -> SafeCastCLI:  # fmt: skip
     """The CLI for ``argv`` (omegaconf interpolation in the YAML configs); ``labels`` relabels
