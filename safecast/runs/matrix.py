@@ -38,6 +38,7 @@ from safecast.training.fingerprint import (
     resumable,
     stored_fingerprint,
 )
+from safecast.training.last_checkpoint import newest_last
 
 
 @dataclass(frozen=True)
@@ -86,12 +87,12 @@ def check_cells(
     for cell in cells:
         options = cell_options(argv, root, cell, rescore_from)
         record = cell_results(root, cell) or {}
-        last = cell.folder(root) / "checkpoints" / "last.ckpt"
+        last = newest_last([cell.folder(root) / "checkpoints"])
         if record.get("status") == "done":
             stored = record.get("fingerprint") or {"options": {}}
             if stored.get("digest") != digest(options):
                 changed.append((cell, differences(options, stored["options"], limit=3)))
-        elif last.exists():
+        elif last is not None:
             stored = stored_fingerprint(check_checkpoint(last, f"cell {cell.name}"))
             if stored is not None and not resumable(options, stored["options"]):
                 diff = differences(options, stored["options"], limit=3, ignore=BUDGET)

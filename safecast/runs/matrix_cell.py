@@ -1,5 +1,5 @@
-"""One matrix cell: its options, its loggers' labels and its run, recorded in its folder's
-``results.json``.
+"""One matrix cell: its options, its loggers' labels and its run (``runs.fit_test``, the path
+``safecast run`` takes), recorded in its folder's ``results.json``.
 
 A cell's folder ``<root>/<method>/seed<k>/`` (``/fold<f>`` in a k-fold) holds its checkpoints,
 the logs of the configured loggers (each with its own options but the cell folder as its
@@ -26,18 +26,13 @@ from typing import Any
 
 from jsonargparse import Namespace
 from lightning.pytorch.callbacks import ModelCheckpoint
-from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
 from safecast.core.io import atomic_write_text
-from safecast.reporting.figures import run_csv_logs
-from safecast.reporting.html import write_report_page
 from safecast.reporting.records import Cell, cell_results, selected_checkpoint
-from safecast.runs.guf import guf_record
+from safecast.runs.fit_test import Rescore, fit_test_record
 from safecast.runs.matrix_options import MATRIX_OPTIONS
 from safecast.training.cli import lightning_cli, parsed_options
 from safecast.training.fingerprint import code_version, digest, machine
-from safecast.training.module import test_results
-from safecast.training.options import verbose
 
 
 @dataclass(frozen=True)
@@ -104,17 +99,16 @@ def run_cell(
     try:
         source_root = Path(root if rescore_from is None else rescore_from)
         members = [selected_checkpoint(source_root, member) for member in cell.members()]
-        trained_in = None if members else cell.folder(source_root)  # an ensemble: no one σ
+        rescore = None
         if members:
-            source: str | None = members[0]
+            rescore = Rescore(members[0], None)  # an ensemble: no one σ
             argv = [*argv, f"--model.evaluation.ensemble_members={json.dumps(members[1:])}"]
-        else:
-            source = None if rescore_from is None else selected_checkpoint(source_root, cell)
-        results = _fit_and_test_cell(list(argv), folder, cell, group, source, trained_in)
-        record = {"status": "done", **results}
+        elif rescore_from is not None:
+            rescore = Rescore(selected_checkpoint(source_root, cell), cell.folder(source_root))
+        record = {"status": "done", **_test_cell(list(argv), folder, cell, group, rescore)}
         if members:
             record["ensemble_members"] = members
-        if source is not None:  # tested what another cell trained
+        if rescore is not None:  # tested what another cell trained
             record.update(_trained_epochs(source_root, cell.members() or [cell]))
     except Exception as error:
         (folder / "error.txt").write_text(traceback.format_exc())
@@ -137,54 +131,25 @@ def _trained_epochs(root: Path, cells: Sequence[Cell]) -> dict[str, int]:
     return {"epochs": epochs.pop()} if len(epochs) == 1 and None not in epochs else {}
 
 
-def _fit_and_test_cell(
-    argv: list[str], folder: Path, cell: Cell, group: str, checkpoint: str | None = None,
-    trained_in: Path | None = None,
-) -> dict[str, Any]:  # fmt: skip
-    """Fit (resuming ``last.ckpt``) and test the best checkpoint; with ``checkpoint``, only
-    test that one. ``trained_in``: the cell folder whose CSV logs hold the tested network's σ
-    history (its GUF record); None records none."""
+def _test_cell(
+    argv: list[str], folder: Path, cell: Cell, group: str, rescore: Rescore | None
+) -> dict[str, Any]:
+    """The cell's run in ``folder`` (its loggers relabelled, its checkpoints in
+    ``folder/checkpoints``): fit, resuming its ``last.ckpt``, and test, or test ``rescore``'s
+    checkpoint; what its ``results.json`` records of it."""
     labels = RunLabels(str(folder), group, cell.name, (cell.method, f"seed{cell.seed}"))
     cli = lightning_cli(
         [*argv, *cell.options(), f"--trainer.default_root_dir={folder}"], run=False,
         labels=labels, extra=MATRIX_OPTIONS,
     )  # fmt: skip
-    trainer = cli.trainer
-    for callback in trainer.checkpoint_callbacks:
+    for callback in cli.trainer.checkpoint_callbacks:
         if isinstance(callback, ModelCheckpoint):
             callback.dirpath = str(folder / "checkpoints")
-    last = folder / "checkpoints" / "last.ckpt"
-    try:
-        if checkpoint is None:
-            resume = cli.prepare_fit(str(last) if last.exists() else None)
-            trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
-            best = trainer.checkpoint_callback.best_model_path or (
-                str(last) if last.exists() else None
-            )
-        else:
-            best = checkpoint
-            cli.check_scored(checkpoint)
-        metrics = trainer.test(
-            cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=verbose()
-        )[0]
-    finally:
-        for logger in trainer.loggers:
-            if isinstance(logger, WandbLogger):
-                logger.experiment.finish()
-    results = test_results(metrics)
-    csv_log = next((Path(lg.log_dir) / "metrics.csv" for lg in trainer.loggers
-                    if isinstance(lg, CSVLogger)), None)  # fmt: skip
-    facts = {
-        "matrix": group, "cell": cell.name, "tested checkpoint": str(best),
-        "budget": f"max_epochs {trainer.max_epochs}, {trainer.global_step} steps",
-        "code": code_version(),
-    }  # fmt: skip
-    write_report_page(
-        folder / "report.html", f"{group}: {cell.name}", results, facts,
-        " ".join([*argv, *cell.options()]), csv_log,
-    )  # fmt: skip
-    trained = {"epochs": trainer.current_epoch} if checkpoint is None else {"rescored": True}
-    if trained_in is not None and (guf := guf_record(cli.model.net, run_csv_logs(trained_in))):
-        trained["guf"] = guf
+    lead = {"matrix": group, "cell": cell.name}
+    tested = fit_test_record(cli, f"{group}: {cell.name}", lead, resume="last", rescore=rescore)
+    trained = {"epochs": tested.epochs} if rescore is None else {"rescored": True}
+    if tested.guf:
+        trained["guf"] = tested.guf
     scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
-    return {"best_checkpoint": best, **trained, **results, "scoring_rss": scoring}
+    return {"best_checkpoint": tested.checkpoint, **trained, **tested.results,
+            "scoring_rss": scoring}  # fmt: skip
