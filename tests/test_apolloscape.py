@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from safecast.core.contract import AgentType, LatManeuver, LonManeuver, collate
+from safecast.data.accelerations import training_accelerations
 from safecast.data.apolloscape import (
     ApolloScapeDataModule,
     apollo_window,
@@ -280,7 +281,7 @@ def test_real_speeds_are_physical_per_type(real):
     assert (peds > 5).mean() < 0.03 and peds.max() < 20
 
 
-def test_train_accelerations_are_along_and_across_each_agents_travel(tmp_path):
+def test_training_accelerations_are_along_and_across_each_agents_travel(tmp_path):
     """A vehicle driving west and braking at 1 m/s²: longitudinal -1, lateral 0 (not world x/y)."""
     data = tmp_path / "data"
     data.mkdir()
@@ -289,7 +290,8 @@ def test_train_accelerations_are_along_and_across_each_agents_travel(tmp_path):
     for k in range(10):
         write(data / f"rec{k}.txt", obj(1, 1, range(30), west))
     dm = ApolloScapeDataModule(paths=[str(data)], cache_dir=str(tmp_path / "cache"))
-    lon, lat = dm.train_accelerations()
+    dm.setup()
+    lon, lat = training_accelerations(dm.sets, dm.split)
     steady = np.abs(lon + 1.0) < 1e-4
     assert steady.mean() > 0.9
     np.testing.assert_allclose(lat, 0.0, atol=1e-6)

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from safecast.data import NGSIMDataModule
+from safecast.data.accelerations import training_accelerations
 from safecast.models.safecast import SafeCastConfig
 from safecast.safety.params import estimate_rss_params
 from safecast.training.module import SafeCastModule
@@ -41,7 +42,7 @@ def test_safety_is_scored_with_the_datas_rss_limits(
     dm = NGSIMDataModule(paths=[str(tmp_path / "rec.txt")], cache_dir=str(tmp_path / "c"))
     dm.setup("test")
     configured = SafeCastConfig().rss
-    expected = estimate_rss_params(*dm.train_accelerations(), base=configured)
+    expected = estimate_rss_params(*training_accelerations(dm.sets, dm.split), base=configured)
     assert expected != configured  # the data's limits differ from the YAML's
     module = SafeCastModule(network=network, **options)
     trainer = L.Trainer(

@@ -14,6 +14,7 @@ from lightning.pytorch.trainer.states import TrainerFn
 from lightning.pytorch.utilities import rank_zero_warn
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from safecast.data.accelerations import training_accelerations
 from safecast.models.safecast import guf_blocks
 from safecast.safety.params import estimate_rss_params
 from safecast.training.last_checkpoint import newest_last
@@ -34,7 +35,8 @@ class RSSEstimation(Callback):
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         if stage != "fit" or pl_module.rss is None or pl_module.hparams.init_checkpoint:
             return
-        lon, lat = trainer.datamodule.train_accelerations()
+        dm = trainer.datamodule
+        lon, lat = training_accelerations(dm.sets, dm.split)
         pl_module.net.set_rss(estimate_rss_params(lon, lat, base=pl_module.rss))
 
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:

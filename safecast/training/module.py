@@ -29,6 +29,8 @@ from torch import Tensor, nn
 from safecast.core.errors import ConfigError, TrainingError
 from safecast.core.forecast import Forecast
 from safecast.core.io import check_checkpoint
+from safecast.data.accelerations import training_accelerations
+from safecast.data.datamodule import TrajectoryDataModule
 from safecast.data.sampling import derived_seed, global_seed
 from safecast.evaluation.metrics import ForecastMetrics, SampleADE
 from safecast.evaluation.protocol import Evaluation, evaluation_forecast
@@ -217,9 +219,9 @@ class SafeCastModule(L.LightningModule):
         no training split to estimate from."""
         datamodule = getattr(self.trainer, "datamodule", None) if self._trainer else None
         base = self.config.rss
-        if datamodule is None or not hasattr(datamodule, "train_accelerations"):
+        if not isinstance(datamodule, TrajectoryDataModule):
             return base
-        lon, lat = datamodule.train_accelerations()
+        lon, lat = training_accelerations(datamodule.sets, datamodule.split)
         if not lon.size or not lat.size:
             note("no training accelerations: safety scored with model.model.rss")
             return base
