@@ -7,7 +7,8 @@ trainer:
   max_epochs: 4
 model:
   pretrain_epochs: 1
-  restart_epochs: 4
+  scheduler:
+    init_args: {T_0: 4}   # cosine restarts every 4 epochs
 data:
   init_args:
     max_samples:

@@ -4,19 +4,13 @@ config: base.yaml
 monitor: val/wsade
 trainer.default_root_dir: outputs/apolloscape
 trainer.max_epochs: 30   # 6 cosine cycles of 5 epochs
-model:
-  model:
-    variant: full
-    t_f: 6
-    rss: {mu: 2.5}   # urban margin (paper); accelerations are estimated from the data
-  lr: 0.001
-  pretrain_epochs: 2
-  rate_hz: 2.0
-  evaluation:
-    horizons_s: [1.0, 2.0, 3.0]
-    per_type_metrics: true
-    point_forecast: mixture_mean
-    test_time_mirror: true
+model.rss: {mu: 2.5}   # urban margin (paper); accelerations are estimated from the data
+model.pretrain_epochs: 2
+model.evaluation:
+  horizons_s: [1.0, 2.0, 3.0]
+  per_type_metrics: true
+  point_forecast: mixture_mean
+  test_time_mirror: true
 data:
   class_path: safecast.data.apolloscape.ApolloScapeDataModule
   init_args:

@@ -1,9 +1,22 @@
-# What every experiment shares; a dataset config includes it and sets trainer options by dotted
-# names (a `trainer:` block would replace this one). See docs/usage.md, "Configs".
+# What every experiment shares; a dataset config includes it and sets trainer and model options
+# by dotted names (a `trainer:` or `model:` block would replace this one). See docs/usage.md,
+# "Configs".
 seed_everything: 42
 # The metric the best checkpoint is selected by (`monitor: epoch`, `max`: the last epoch).
 monitor: val/rmse_avg
 monitor_mode: min
+# The LightningModule's parts (docs/design.md, "The LightningModule"): the network (its t_f and
+# dt are linked from the data), Adam at the paper's 1e-3 (left unfused: fused where it can be),
+# cosine warm restarts every 5 epochs, stepped per epoch.
+model:
+  net:
+    class_path: safecast.models.safecast.SafeCast
+  optimizer:
+    class_path: torch.optim.Adam
+    init_args: {lr: 0.001}
+  scheduler:
+    class_path: torch.optim.lr_scheduler.CosineAnnealingWarmRestarts
+    init_args: {T_0: 5}
 trainer:
   max_epochs: 20
   gradient_clip_val: 1.0

@@ -4,13 +4,7 @@
 # Split: by vehicle id, 70/10/20, per recording and driving direction.
 config: base.yaml
 trainer.default_root_dir: outputs/highd
-model:
-  model:
-    variant: full
-    t_f: 25
-  lr: 0.001
-  pretrain_epochs: 2
-  rate_hz: 5.0
+model.pretrain_epochs: 2
 data:
   class_path: safecast.data.highd.HighDDataModule
   init_args:

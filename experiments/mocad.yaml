@@ -2,14 +2,8 @@
 # NGSIM windows at 5 Hz. Lengths on disk are taken as metres (scale 1.0); use 0.3048 for feet.
 config: base.yaml
 trainer.default_root_dir: outputs/mocad
-model:
-  model:
-    variant: full
-    t_f: 25
-    rss: {mu: 2.5}   # urban margin (paper); accelerations are estimated from the data
-  lr: 0.001
-  pretrain_epochs: 2
-  rate_hz: 5.0
+model.rss: {mu: 2.5}   # urban margin (paper); accelerations are estimated from the data
+model.pretrain_epochs: 2
 data:
   class_path: safecast.data.mocad.MoCADDataModule
   init_args:

@@ -1,13 +1,7 @@
 # NGSIM US-101 / I-80 (10 Hz, feet on disk, metres inside), CS-LSTM windows at 5 Hz.
 config: base.yaml
 trainer.default_root_dir: outputs/ngsim
-model:
-  model:
-    variant: full
-    t_f: 25
-  lr: 0.001
-  pretrain_epochs: 2
-  rate_hz: 5.0
+model.pretrain_epochs: 2
 data:
   class_path: safecast.data.NGSIMDataModule
   init_args:

@@ -5,7 +5,8 @@ trainer:
   max_epochs: 5
 model:
   pretrain_epochs: 1
-  restart_epochs: 5
+  scheduler:
+    init_args: {T_0: 5}   # cosine restarts every 5 epochs
 data:
   init_args:
     max_samples:

@@ -5,14 +5,10 @@ monitor: epoch        # the last epoch, not the best on validation
 monitor_mode: max
 trainer.default_root_dir: outputs/sim2real
 trainer.log_every_n_steps: 5
-model:
-  model:
-    variant: full
-    t_f: 25
-  lr: 0.001
-  pretrain_epochs: 0
-  restart_epochs: 20
-  rate_hz: 5.0
+model.pretrain_epochs: 0
+model.scheduler:   # one cosine cycle over the budget
+  class_path: torch.optim.lr_scheduler.CosineAnnealingWarmRestarts
+  init_args: {T_0: 20}
 data:
   class_path: safecast.data.NGSIMDataModule
   init_args:

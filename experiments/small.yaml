@@ -2,5 +2,7 @@
 # (small)"). An overlay for any dataset config:
 #   safecast fit --config experiments/ngsim.yaml --config experiments/small.yaml
 model:
-  model:
-    variant: small
+  net:
+    class_path: safecast.models.safecast.SafeCast
+    init_args:
+      config: {variant: small}

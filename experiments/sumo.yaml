@@ -2,13 +2,7 @@
 # the NGSIM reader. Full-length training profile; `experiments/quick.yaml` shortens it.
 config: base.yaml
 trainer.default_root_dir: outputs/sumo
-model:
-  model:
-    variant: full
-    t_f: 25
-  lr: 0.001
-  pretrain_epochs: 2
-  rate_hz: 5.0
+model.pretrain_epochs: 2
 data:
   class_path: safecast.data.SUMODataModule
   init_args:

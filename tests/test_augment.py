@@ -73,13 +73,13 @@ def test_test_time_mirror_forecast_is_mirror_equivariant() -> None:
     """``model.evaluation.test_time_mirror``: the forecast of the mirrored scene is the mirror
     image of the scene's forecast (a single pass of an untrained network is not)."""
     from safecast.evaluation.protocol import Evaluation
-    from safecast.training.module import SafeCastModule
+    from tests.module_factory import safecast_module
 
     batch = make_batch(b=5)
     flip = torch.ones(5, dtype=torch.bool)
     for tta in (True, False):
         torch.manual_seed(0)
-        module = SafeCastModule(evaluation=Evaluation(test_time_mirror=tta)).eval()
+        module = safecast_module(evaluation=Evaluation(test_time_mirror=tta)).eval()
         with torch.no_grad():
             out, mirrored = module(batch), module(mirror(batch, flip)).mirrored()
         close = torch.allclose(mirrored.traj, out.traj, atol=1e-5)

@@ -46,17 +46,18 @@ def test_fit_resume_test_predict(config: Path, tmp_path: Path) -> None:
     assert last.exists()
     first = torch.load(last, map_location="cpu", weights_only=False)
     assert first["epoch"] == 0
-    estimated = RSSParams.from_tuple(first["state_dict"]["net.rss"].tolist())
+    estimated = RSSParams.from_tuple(first["state_dict"]["rss.values"].tolist())
     assert estimated != RSSParams.highway(), "estimated from the training split"
-    assert first["hyper_parameters"]["model"]["rss"] == estimated.to_dict(), "hparams: what it uses"
+    assert torch.equal(first["state_dict"]["net.rss.values"], first["state_dict"]["rss.values"])
+    assert first["hyper_parameters"]["rss"] == RSSParams.highway().to_dict(), "hparams: configured"
     logged = yaml.safe_load((out / "csv" / "version_0" / "hparams.yaml").read_text())
-    assert logged["model"]["rss"]["a_max"] == estimated.a_max
+    assert logged["optimizer"]["init_args"]["lr"] == 0.001  # the components as configured
 
     main(["fit", "--config", str(config), "--trainer.max_epochs", "2", "--ckpt_path", "last"])
     resumed = torch.load(last, map_location="cpu", weights_only=False)
     assert resumed["epoch"] == 1
     assert resumed["global_step"] > first["global_step"]
-    assert torch.equal(resumed["state_dict"]["net.rss"], first["state_dict"]["net.rss"])
+    assert torch.equal(resumed["state_dict"]["rss.values"], first["state_dict"]["rss.values"])
 
     main(["test", "--config", str(config), "--ckpt_path", str(last)])
     logged = [r for r in _metrics_csv(config) if r.get("test/rmse_avg")][-1]
@@ -133,11 +134,32 @@ def test_every_experiment_config_parses(configs: list[str]) -> None:
 
     argv = [a for c in configs for a in ("--config", str(REPO / "experiments" / f"{c}.yaml"))]
     cli = lightning_cli(argv, run=False)
-    assert cli.model.config.t_f == cli.datamodule.future_steps
-    assert cli.model.hparams.rate_hz == cli.datamodule.model_rate_hz
-    assert cli.model.config.dt * cli.datamodule.model_rate_hz == pytest.approx(1.0)
-    assert cli.model.net.config.dt == cli.model.config.dt, "the network reads the derived dt"
-    assert cli.model.config.variant == ("small" if "small" in configs else "full")
+    config = cli.model.net.config  # the time base is linked from the data
+    assert config.t_f == cli.datamodule.future_steps
+    assert config.dt == 1.0 / cli.datamodule.model_rate_hz
+    assert cli.model.hparams.net["init_args"]["config"]["dt"] == config.dt, "the hparams record it"
+    assert config.variant == ("small" if "small" in configs else "full")
+
+
+@pytest.mark.parametrize(
+    "before", [[], ["--config", "experiments/small.yaml", "--model.net.init_args.config", "null"]],
+    ids=["dataset config", "after SafeCast-small"],
+)  # fmt: skip
+def test_cslstm_takes_its_own_settings_and_the_datas_time_base(before: list[str]) -> None:
+    from safecast.models.cslstm import CSLSTM, CSLSTMConfig
+    from safecast.training.cli import lightning_cli
+
+    argv = [
+        "--config",
+        "experiments/apolloscape.yaml",
+        *before,
+        "--config",
+        "experiments/cslstm.yaml",
+    ]
+    cli = lightning_cli([*argv, "--trainer.logger", "false"], run=False)
+    assert isinstance(cli.model.net, CSLSTM)
+    assert cli.model.net.config == CSLSTMConfig(t_f=6, dt=0.5)
+    assert cli.model.rss.params.mu == 2.5  # the run's RSS parameters stay the dataset's
 
 
 def test_plot_sample_and_data_stats_commands(tmp_path: Path, capsys) -> None:

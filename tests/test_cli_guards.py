@@ -28,7 +28,7 @@ from safecast.core.errors import ConfigError
 from safecast.training import losses
 from safecast.training.callbacks import InterruptReport
 from safecast.training.cli import lightning_cli
-from safecast.training.module import SafeCastModule
+from tests.module_factory import safecast_module
 from tests.tiny_config import REPO, write_tiny_config
 
 
@@ -126,20 +126,25 @@ def test_missing_checkpoint_file_is_an_error(trained: Path, tmp_path: Path, caps
     assert f"--ckpt_path {missing}: no such checkpoint file" in text
 
 
-def test_model_option_contradicting_the_checkpoint_is_an_error(trained: Path, capsys) -> None:
-    argv = ["test", "--config", str(trained), "--ckpt_path", "last", "--model.model.ablation", "D"]
+@pytest.mark.parametrize(
+    "option", ["--model.net.init_args.config.ablation", "--model.net.config.ablation"]
+)
+def test_model_option_contradicting_the_checkpoint_is_an_error(
+    trained: Path, option: str, capsys
+) -> None:
+    argv = ["test", "--config", str(trained), "--ckpt_path", "last", option, "D"]
     text = _fails(argv, capsys)
-    assert "--model.model.ablation 'D' contradicts the checkpoint" in text
-    assert "model.model.ablation = 'G'" in text
+    assert "--model.net.init_args.config.ablation 'D' contradicts the checkpoint" in text
+    assert "model.net.init_args.config.ablation = 'G'" in text
 
 
 @pytest.mark.slow
 def test_ckpt_path_last_rebuilds_the_checkpoint_model(trained: Path, tmp_path: Path) -> None:
     """A D checkpoint tested under a G config is rebuilt as D (its hyper-parameters win)."""
     config = write_tiny_config(tmp_path, _cache(trained))
-    main(["fit", "--config", str(config), "--model.model.ablation", "D"])
+    main(["fit", "--config", str(config), "--model.net.config.ablation", "D"])
     test = ["test", "--config", str(config), "--ckpt_path", "last", "--trainer.logger", "false"]
-    for extra in ([], ["--model.model.ablation", "D"]):
+    for extra in ([], ["--model.net.config.ablation", "D"]):
         cli = lightning_cli([*test, *extra])
         assert cli.model.net.config.ablation == "D" and not cli.model.net.config.multimodal
         assert cli.model.net(next(iter(cli.datamodule.test_dataloader()))).traj.shape[1] == 1
@@ -166,8 +171,9 @@ def test_unknown_scenario_names_the_choices(capsys) -> None:
     [
         ("--data.init_args.batch_size", "0", "data.batch_size = 0 is not allowed"),
         ("--data.init_args.num_workers", "-1", "data.num_workers = -1 is not allowed"),
-        ("--model.lr", "-0.1", 'key "model.lr": Not of type PositiveFloat: -0.1 does not'),
-        ("--model.restart_epochs", "0", 'key "model.restart_epochs": Not of type PositiveInt'),
+        ("--model.optimizer.init_args.lr", "-0.1", "model.optimizer: Invalid learning rate: -0.1"),
+        ("--model.scheduler.init_args.T_0", "0", "model.scheduler: Expected positive integer T_0"),
+        ("--model.pretrain_epochs", "-1", 'key "model.pretrain_epochs": Not of type NonNegative'),
         ("--trainer.max_epochs", "-5", "`max_epochs` must be a non-negative integer or -1"),
     ],
 )
@@ -254,12 +260,33 @@ def test_test_time_mirror_may_differ_from_the_checkpoint(trained: Path) -> None:
     assert scored["false"] != scored["true"]
 
 
-def test_time_base_contradicting_the_data_names_both_settings(trained: Path, capsys) -> None:
-    argv = ["validate", "--config", str(trained), "--untrained", "true"]
-    text = _fails([*argv, "--model.model.t_f", "26"], capsys)
-    assert "model.model.t_f = 26 contradicts" in text and "data.window.fut_len gives 25" in text
-    text = _fails([*argv, "--model.model.dt", "0.5"], capsys)
-    assert "model.model.dt = 0.5 s contradicts model.rate_hz = 5" in text
+@pytest.mark.parametrize(
+    ("option", "said"),
+    [
+        ("--model.model.ablation=D", "--model.model.ablation moved in 0.5.0 to "
+         "model.net.init_args.config.ablation"),
+        ("--model.model.t_f=26", "--model.model.t_f moved in 0.5.0 to the data's time base"),
+        ("--model.network=cslstm", "--model.network moved in 0.5.0 to model.net (its class_path)"),
+        ("--model.cslstm.cv_anchor=true", "--model.cslstm.cv_anchor moved in 0.5.0 to "
+         "model.net.init_args.config.cv_anchor with model.net safecast.models.cslstm.CSLSTM"),
+        ("--model.lr=0.1", "--model.lr moved in 0.5.0 to model.optimizer.init_args.lr"),
+        ("--model.rate_hz=2", "--model.rate_hz moved in 0.5.0 to the data"),
+        ("--model.net.config.t_f=26", "--model.net.config.t_f: the network's t_f is the data's"),
+        ("--model.net.init_args.config.dt=0.5", "the network's dt is the data's"),
+    ],
+)  # fmt: skip
+def test_an_option_that_moved_or_is_the_datas_is_named(
+    trained: Path, option: str, said: str, capsys
+) -> None:
+    text = _fails(["validate", "--config", str(trained), "--untrained", "true", option], capsys)
+    assert text.startswith("error: ") and said in text
+
+
+def test_a_config_with_a_moved_option_is_named(tmp_path: Path, capsys) -> None:
+    old = tmp_path / "old.yaml"
+    old.write_text("model:\n  model:\n    rss: {mu: 2.5}\n  lr: 0.001\n")
+    text = _fails(["fit", "--config", "experiments/sumo.yaml", "--config", str(old)], capsys)
+    assert text == f"error: {old}: model.model.rss.mu moved in 0.5.0 to model.rss.mu"
 
 
 @pytest.mark.slow
@@ -268,7 +295,7 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
 ) -> None:
     config = _fresh(trained, tmp_path)
     main(["fit", "--config", str(config)])
-    text = _fails(["fit", "--config", str(config), "--model.model.ablation", "D"], capsys)
+    text = _fails(["fit", "--config", str(config), "--model.net.config.ablation", "D"], capsys)
     assert "already holds another run's checkpoints" in text
     assert "--ckpt_path last" in text and "--overwrite true" in text
     out = tmp_path / "out"
@@ -278,7 +305,15 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     (out / "best.ckpt").symlink_to("checkpoints/last.ckpt")
     backup = out / "checkpoints" / "my_manual_backup.ckpt"
     backup.write_bytes((out / "checkpoints" / "last.ckpt").read_bytes())
-    argv = ["fit", "--config", str(config), "--model.model.ablation", "D", "--overwrite", "true"]
+    argv = [
+        "fit",
+        "--config",
+        str(config),
+        "--model.net.config.ablation",
+        "D",
+        "--overwrite",
+        "true",
+    ]
     text = _fails(argv, capsys)
     assert "also holds my_manual_backup.ckpt, which no checkpoint callback" in text
     assert backup.is_file() and all(path.is_file() for path in earlier)
@@ -288,7 +323,7 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
     assert not (out / "best.ckpt").is_symlink()
     assert json.loads((out / "run.json").read_text())["command"].endswith("--overwrite true")
     last = torch.load(out / "checkpoints" / "last.ckpt", weights_only=False)
-    assert last["hyper_parameters"]["model"]["ablation"] == "D"
+    assert last["hyper_parameters"]["net"]["init_args"]["config"]["ablation"] == "D"
 
 
 def test_overwrite_keeps_the_files_put_into_figures_by_hand(
@@ -350,11 +385,11 @@ def test_resuming_needs_the_runs_own_options(trained: Path, tmp_path: Path, caps
     main(["fit", "--config", str(config)])
     argv = ["fit", "--config", str(config), "--ckpt_path", "last"]
     edited = yaml.safe_load(config.read_text())
-    edited["model"]["lr"] = 0.05  # the config's value, not an option typed beside it
+    edited["model"]["optimizer"]["init_args"]["lr"] = 0.05  # the config's, not typed beside it
     config.write_text(yaml.safe_dump(edited))
     text = _fails(argv, capsys)
-    assert "belongs to a run with other options (model.lr: 0.001 → 0.05)" in text
-    edited["model"]["lr"] = 0.001
+    assert "other options (model.optimizer.init_args.lr: 0.001 → 0.05)" in text
+    edited["model"]["optimizer"]["init_args"]["lr"] = 0.001
     config.write_text(yaml.safe_dump(edited))
     text = _fails([*argv, "--data.init_args.seed", "7"], capsys)
     assert "data.init_args.seed: 42 → 7" in text
@@ -419,7 +454,7 @@ def test_a_file_that_is_no_checkpoint_is_named(trained: Path, tmp_path: Path, ca
 
 
 def test_a_checkpoint_with_options_removed_since_is_named(tmp_path: Path, capsys) -> None:
-    module = SafeCastModule()
+    module = safecast_module()
     hparams = {**dict(module.hparams), "ema_decay": 0.99}
     old = tmp_path / "old.ckpt"
     torch.save({"state_dict": module.state_dict(), "hyper_parameters": hparams}, old)
@@ -466,13 +501,13 @@ def test_a_checkpoint_of_another_network_shape_is_one_line(
 ) -> None:
     last, _ = _checkpoints(trained)
     checkpoint = torch.load(last, weights_only=False)
-    size = len(checkpoint["state_dict"]["net.rss"])
-    checkpoint["state_dict"]["net.rss"] = torch.zeros(size + 2, dtype=torch.float64)
+    size = len(checkpoint["state_dict"]["net.rss.values"])
+    checkpoint["state_dict"]["net.rss.values"] = torch.zeros(size + 2, dtype=torch.float64)
     edited = tmp_path / "edited.ckpt"
     torch.save(checkpoint, edited)
     said = (
         f"error: --ckpt_path {edited} holds another network than the configuration builds "
-        f"(net.rss: shape [{size + 2}] in the checkpoint, [{size}] in the network): give a "
+        f"(net.rss.values: shape [{size + 2}] in the checkpoint, [{size}] in the network): give a "
         "checkpoint of this network, or the settings it was trained with"
     )
     commands = [
@@ -481,9 +516,9 @@ def test_a_checkpoint_of_another_network_shape_is_one_line(
     ]
     for argv in commands:
         assert _said(argv, capsys)[-1] == said
-    del checkpoint["state_dict"]["net.rss"]
+    del checkpoint["state_dict"]["net.rss.values"]
     torch.save(checkpoint, edited)
-    assert "(net.rss: not in the checkpoint)" in _said(argv, capsys)[-1]
+    assert "(net.rss.values: not in the checkpoint)" in _said(argv, capsys)[-1]
 
 
 def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
@@ -499,11 +534,14 @@ def test_an_ensemble_of_one_run_twice_or_of_another_time_base_is_refused(
                    "--model.evaluation.ensemble_members", f"[{last}]"], capsys)  # fmt: skip
     assert "hold the same network" in text
     checkpoint = torch.load(last, weights_only=False)
-    checkpoint["hyper_parameters"]["rate_hz"] = 2.0
+    checkpoint["hyper_parameters"]["net"]["init_args"]["config"]["dt"] = 0.5
     checkpoint["state_dict"] = {k: v * 2 for k, v in checkpoint["state_dict"].items()}
     torch.save(checkpoint, copy)
     text = _fails(["ensemble", "--ckpt_path", str(last), "--members", f"[{copy}]", *out], capsys)
-    assert f"--members: {copy} holds a different network (rate_hz = 2.0 there, 5.0 here)" in text
+    assert (
+        f"--members: {copy} holds a different network (net.init_args.config.dt = 0.5 there, "
+        "0.2 here)" in text
+    )
     assert not (tmp_path / "ensemble.ckpt").exists()
 
 
@@ -563,9 +601,8 @@ def test_a_checkpoint_of_other_data_asks_for_its_config(command: str, tmp_path: 
     checkpoint = _apolloscape_checkpoint(tmp_path)  # and no --config: the SUMO default data
     lines = _said([command, "--ckpt_path", str(checkpoint)], capsys)
     assert lines[-1] == (
-        "error: model.model.t_f = 6 contradicts the data's time base (data.window.fut_len gives "
-        f"25); {checkpoint} was trained on other data: give its data config (--config "
-        "experiments/<name>.yaml)"
+        f"error: --ckpt_path {checkpoint} forecasts 6 steps of 0.5 s, the data 25 steps of 0.2 s; "
+        "it was trained on other data: give its data config (--config experiments/<name>.yaml)"
     )
 
 
@@ -584,17 +621,14 @@ APOLLO_YAML = ["--config", "experiments/apolloscape.yaml"]
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        ([*APOLLO_YAML, "--model.model.t_f", "3"],
-         "horizons_s: 3 s needs 6 future steps at model.rate_hz = 2 Hz, but model.model.t_f = 3"),
-        ([*APOLLO_YAML, "--model.model.t_f", "0"], "model.model.t_f = 0: expected an integer >= 1"),
-        ([*APOLLO_YAML, "--model.rate_hz", "5"],
-         "3 s needs 15 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 6"),
+        ([*APOLLO_YAML, "--model.evaluation.horizons_s", "[1.0, 4.0]"],
+         "horizons_s: 4 s needs 8 future steps at the data's 2 Hz, but its windows hold 6"),
         ([*APOLLO_YAML, "--model.evaluation.horizons_s", "[1.25]"],
-         "1.25 s falls on no future point at model.rate_hz = 2 Hz; give multiples of 0.5 s"),
-        (["--config", "experiments/ngsim.yaml", "--model.model.t_f", "6"],
-         "5 s needs 25 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 6"),
+         "1.25 s falls on no future point at the data's 2 Hz; give multiples of 0.5 s"),
+        (["--config", "experiments/ngsim.yaml", "--data.init_args.window.fut_len", "6"],
+         "5 s needs 25 future steps at the data's 5 Hz, but its windows hold 6"),
     ],
-    ids=["apolloscape t_f 3", "t_f 0", "apolloscape 5 Hz", "apolloscape 1.25 s", "ngsim t_f 6"],
+    ids=["apolloscape 4 s", "apolloscape 1.25 s", "ngsim 6 future points"],
 )  # fmt: skip
 def test_horizons_off_the_models_future_are_named_at_start_up(
     argv: list[str], message: str, tmp_path: Path, capsys
@@ -607,10 +641,7 @@ def test_horizons_off_the_models_future_are_named_at_start_up(
 def test_test_horizons_past_the_checkpoints_future_are_named(trained: Path, capsys) -> None:
     argv = ["test", "--config", str(trained), "--ckpt_path", "last"]
     lines = _said([*argv, "--model.evaluation.horizons_s", "[1.0, 10.0]"], capsys)
-    assert (
-        "10 s needs 50 future steps at model.rate_hz = 5 Hz, but model.model.t_f = 25"
-        in (lines[-1])
-    )
+    assert "10 s needs 50 future steps at the data's 5 Hz, but its windows hold 25" in (lines[-1])
 
 
 @pytest.mark.parametrize(
@@ -656,7 +687,7 @@ def test_a_fit_with_a_finite_budget_is_accepted(trained: Path, budget) -> None:
     "argv",
     [
         ["fit", "--config", "experiments/sumo.yaml", "--bogus", "1"],
-        ["fit", "--config", "experiments/sumo.yaml", "--model.lr", "abc"],
+        ["fit", "--config", "experiments/sumo.yaml", "--model.optimizer.init_args.lr", "abc"],
         ["data-stats", "--data.init_args.batch_size", "x"],
         ["simulate", "--bogus", "1"],
         ["evaluate-apolloscape"],

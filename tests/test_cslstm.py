@@ -85,7 +85,7 @@ def test_parameter_count_from_layer_sizes() -> None:
         + (dec * 5 + 5)  # bivariate Gaussian output
     )
     assert expected == 194_954
-    model = CSLSTM()
+    model = CSLSTM(CSLSTMConfig())
     assert model.config.soc_embedding == social
     assert parameter_table(model)[-1] == ("total", expected)
     assert sum(p.numel() for p in model.parameters()) == expected

@@ -14,13 +14,15 @@ from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast
 from safecast.evaluation.protocol import Evaluation
 from safecast.models.safecast import SafeCastConfig
+from safecast.training.loading import load_module
 from safecast.training.module import SafeCastModule
 from tests.batch_factory import make_batch
+from tests.module_factory import safecast_module
 
 
 def _saved(tmp_path: Path, seed: int, **options: object) -> tuple[SafeCastModule, Path]:
     torch.manual_seed(seed)
-    module = SafeCastModule(**options).eval()
+    module = safecast_module(**options).eval()
     path = tmp_path / f"seed{seed}.ckpt"
     torch.save({"state_dict": module.state_dict()}, path)
     return module, path
@@ -28,7 +30,7 @@ def _saved(tmp_path: Path, seed: int, **options: object) -> tuple[SafeCastModule
 
 def _restored(path: Path, **options: object) -> SafeCastModule:
     """A module restored from ``path`` as ``trainer.test(ckpt_path=...)`` does."""
-    module = SafeCastModule(**options).eval()
+    module = safecast_module(**options).eval()
     checkpoint = torch.load(path, weights_only=False)
     module.on_load_checkpoint(checkpoint)
     module.load_state_dict(checkpoint["state_dict"])
@@ -72,12 +74,12 @@ def test_forecast_average_of_copies_is_the_forecast() -> None:
 def test_ensemble_refuses_fit_and_a_different_network(tmp_path: Path) -> None:
     _, path = _saved(tmp_path, 0)
     with pytest.raises(ConfigError, match="evaluation option"):
-        SafeCastModule(evaluation=Evaluation(ensemble_members=(str(path),))).setup("fit")
-    _, small = _saved(tmp_path, 1, model=SafeCastConfig(variant="small"))
+        safecast_module(evaluation=Evaluation(ensemble_members=(str(path),))).setup("fit")
+    _, small = _saved(tmp_path, 1, config=SafeCastConfig(variant="small"))
     with pytest.raises(ConfigError, match=rf"ensemble_members: {small}.*different network"):
-        SafeCastModule(evaluation=Evaluation(ensemble_members=(str(small),)))
+        safecast_module(evaluation=Evaluation(ensemble_members=(str(small),)))
     with pytest.raises(ConfigError, match="no such checkpoint file"):
-        SafeCastModule(evaluation=Evaluation(ensemble_members=(str(tmp_path / "missing.ckpt"),)))
+        safecast_module(evaluation=Evaluation(ensemble_members=(str(tmp_path / "missing.ckpt"),)))
 
 
 def _lightning_checkpoint(tmp_path: Path, seed: int) -> tuple[SafeCastModule, Path]:
@@ -85,7 +87,7 @@ def _lightning_checkpoint(tmp_path: Path, seed: int) -> tuple[SafeCastModule, Pa
     import lightning
 
     torch.manual_seed(seed)
-    module = SafeCastModule().eval()
+    module = safecast_module().eval()
     path = tmp_path / f"run{seed}.ckpt"
     torch.save({"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams),
                 "pytorch-lightning_version": lightning.__version__}, path)  # fmt: skip
@@ -99,16 +101,19 @@ def test_an_ensemble_checkpoint_tests_as_its_members_average(tmp_path: Path) -> 
     out = write_ensemble(str(first), [str(second), str(third)], tmp_path / "ensemble.ckpt")
     for path in (first, second, third):  # the ensemble holds every member's weights
         path.unlink()
-    ensemble = SafeCastModule.load_from_checkpoint(out, map_location="cpu").eval()
+    ensemble = load_module(str(out))
     assert ensemble.hparams.ensemble_size == 2 and not ensemble.evaluation.ensemble_members
     batch = make_batch(b=3)
     with torch.no_grad():
         _assert_same(ensemble(batch), Forecast.average([a(batch), b(batch), c(batch)]))
     torch.manual_seed(4)
-    other = SafeCastModule(model=SafeCastConfig(variant="small"))
+    other = safecast_module(SafeCastConfig(variant="small"))
     wrong = tmp_path / "small.ckpt"
     torch.save({"state_dict": other.state_dict(), "hyper_parameters": dict(other.hparams)}, wrong)
     _, first = _lightning_checkpoint(tmp_path, 0)
-    with pytest.raises(ConfigError, match=rf"ensemble_members: {wrong}.*different network"):
+    with pytest.raises(
+        ConfigError,
+        match=rf"--members: {wrong} holds a different network \(net.init_args.config.variant",
+    ):
         write_ensemble(str(first), [str(wrong)], tmp_path / "bad.ckpt")
     assert not (tmp_path / "bad.ckpt").exists()

@@ -14,6 +14,7 @@ from safecast.core.contract import collate
 from safecast.evaluation.protocol import Evaluation
 from safecast.safety import RSSParams
 from safecast.training.module import SafeCastModule
+from tests.module_factory import cslstm_module, safecast_module
 from tests.tiny_config import APOLLO
 
 
@@ -23,8 +24,8 @@ def test_onnx_equals_pytorch_on_real_batches(tmp_path: Path) -> None:
     from safecast.data.apolloscape import ApolloScapeDataModule
 
     torch.manual_seed(0)
-    module = SafeCastModule()
-    module.net.set_rss(RSSParams(a_max=3.3, b_max=5.1, b_min=2.9))  # baked in as constants
+    module = safecast_module()
+    module.rss.set(RSSParams(a_max=3.3, b_max=5.1, b_min=2.9))  # baked in as constants
     module.eval()
     ckpt = tmp_path / "model.ckpt"
     checkpoint = {
@@ -81,7 +82,7 @@ def _one_line(argv: list[str], capsys) -> str:
 @pytest.mark.slow
 def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys) -> None:
     ckpt = _checkpoint(
-        tmp_path / "mirror.ckpt", SafeCastModule(evaluation=Evaluation(test_time_mirror=True))
+        tmp_path / "mirror.ckpt", safecast_module(evaluation=Evaluation(test_time_mirror=True))
     )
     text = _one_line(["export", "--ckpt_path", str(ckpt)], capsys)
     assert "model.evaluation.test_time_mirror" in text and "--single_pass true" in text
@@ -98,7 +99,7 @@ def test_cslstm_exports_and_equals_pytorch(tmp_path: Path) -> None:
     from tests.batch_factory import random_batch
 
     torch.manual_seed(0)
-    module = SafeCastModule(network="cslstm").eval()
+    module = cslstm_module().eval()
     ckpt = _checkpoint(tmp_path / "cslstm.ckpt", module)
     main(["export", "--ckpt_path", str(ckpt)])
     session = ort.InferenceSession(str(tmp_path / "cslstm.onnx"))
@@ -116,7 +117,7 @@ def test_export_names_bad_paths(tmp_path: Path, capsys) -> None:
     text = _one_line(["export", "--ckpt_path", str(tmp_path / "not.ckpt")], capsys)
     assert "is not a checkpoint file" in text
     (tmp_path / "file").write_text("")
-    ckpt = _checkpoint(tmp_path / "m.ckpt", SafeCastModule())
+    ckpt = _checkpoint(tmp_path / "m.ckpt", safecast_module())
     text = _one_line(["export", "--ckpt_path", str(ckpt), "--out", str(tmp_path / "file" / "m")],
                      capsys)  # fmt: skip
     assert "is a file, not a folder" in text

@@ -11,8 +11,8 @@ import torch
 from safecast.models.safecast import SafeCastConfig
 from safecast.reporting.tables import gradient_markdown
 from safecast.runs.guf import gradient_record, guf_gradients, write_gradient_record
-from safecast.training.module import SafeCastModule
 from tests.batch_factory import make_batch
+from tests.module_factory import safecast_module
 
 
 def _batch() -> dict:
@@ -23,7 +23,7 @@ def _batch() -> dict:
 
 
 def test_every_noisy_feature_gets_a_gradient() -> None:
-    module = SafeCastModule(model=SafeCastConfig())
+    module = safecast_module()
     rows = guf_gradients(module, [_batch(), _batch()])
     assert [r.block for r in rows].count("intention GAT") == 11
     assert [r.block for r in rows].count("safety GAT") == 4
@@ -51,7 +51,7 @@ def test_every_noisy_feature_gets_a_gradient() -> None:
 
 
 def test_the_gradient_record_is_written_per_objective(tmp_path: Path) -> None:
-    rows = guf_gradients(SafeCastModule(model=SafeCastConfig()), [_batch()], nll=False)
+    rows = guf_gradients(safecast_module(), [_batch()], nll=False)
     record = gradient_record(rows, 1, "MSE", "safecast guf-gradient --mse true", "a.ckpt")
     path = write_gradient_record(tmp_path / "grad", record)
     assert path == tmp_path / "grad" / "guf_gradient_mse.json"
@@ -63,4 +63,4 @@ def test_the_gradient_record_is_written_per_objective(tmp_path: Path) -> None:
 
 def test_a_network_without_noise_is_refused() -> None:
     with pytest.raises(ValueError, match="no GUF noise"):
-        guf_gradients(SafeCastModule(model=SafeCastConfig(ablation="F")), [_batch()])
+        guf_gradients(safecast_module(SafeCastConfig(ablation="F")), [_batch()])

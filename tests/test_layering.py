@@ -14,7 +14,7 @@ LAYERS = (
     "data",  # formats (reader + DataModule per dataset) and the sample pipeline
     "safety",  # RSS distances and parameters, violations, collisions
     "nn",  # the paper's blocks
-    "models",  # SafeCast, SafeCast-small, CS-LSTM, constant velocity, registry
+    "models",  # SafeCast, SafeCast-small, CS-LSTM, constant velocity
     "evaluation",  # metrics, the challenge scorer
     "training",  # LightningModule, losses, callbacks, fingerprints, writer, Lightning CLI
     "reporting",  # tables, figures, HTML report, matrix tables and records

@@ -25,7 +25,7 @@ def _loaded(statement: str) -> list[str]:
 
 
 @pytest.mark.parametrize(
-    "module", ["safecast.models.safecast", "safecast.training.losses", "safecast.models.registry"]
+    "module", ["safecast.models.safecast", "safecast.training.losses", "safecast.models.cslstm"]
 )
 def test_network_side_loads_nothing_heavy(module: str) -> None:
     assert _loaded(f"import {module}") == []

@@ -114,7 +114,7 @@ def test_failing_cell_is_recorded_and_others_run(tmp_path: Path, cache: Path) ->
     root = tmp_path / "ablation"
     with pytest.raises(SystemExit) as stop:
         main(["ablation", "--config", str(config), "--methods", "G,small", "--seeds", "0",
-              "--root", str(root), "--model.model.ablation", "A"])  # fmt: skip
+              "--root", str(root), "--model.net.config.ablation", "A"])  # fmt: skip
     assert stop.value.code == 1  # a scheduler sees the failure
     failed = _results(root, "small", 0)
     assert failed["status"] == "failed" and "full model only" in failed["error"]
@@ -254,22 +254,23 @@ def test_changed_options_refuse_finished_and_interrupted_cells(
     common = ["ablation", "--config", str(config), "--seeds", "0", "--root", str(root)]
     main([*common, "--methods", "D,G"])
     first = _results(root, "G", 0)
-    assert first["fingerprint"]["options"]["model.lr"] == 0.001
+    assert first["fingerprint"]["options"]["model.optimizer.init_args.lr"] == 0.001
     assert not Path(first["best_checkpoint"]).is_absolute()
     (root / "D" / "seed0" / "results.json").unlink()  # D as if killed after its last epoch
     stamp = (root / "G" / "seed0" / "checkpoints" / "last.ckpt").stat().st_mtime_ns
-    changed = [*common, "--methods", "D,G", "--model.lr", "0.05", "--trainer.max_epochs", "2"]
+    lr = "model.optimizer.init_args.lr"
+    changed = [*common, "--methods", "D,G", f"--{lr}", "0.05", "--trainer.max_epochs", "2"]
     with pytest.raises(SystemExit):
         main(changed)
     text = " ".join(capsys.readouterr().out.split())
     assert "2 cell(s) ran with other options" in text and "G-seed0" in text
-    assert "model.lr: 0.001 → 0.05" in text and "its last.ckpt" in text
+    assert "model.optimizer.init_args.lr: 0.001 → 0.05" in text and "its last.ckpt" in text
     assert "--rerun true" in text
     assert (root / "G" / "seed0" / "checkpoints" / "last.ckpt").stat().st_mtime_ns == stamp
     assert json.loads((root / "matrix.json").read_text())["argv"][-1] != "2"
     main([*changed, "--rerun", "true"])
     again = _results(root, "G", 0)
-    assert again["fingerprint"]["options"]["model.lr"] == 0.05 and again["epochs"] == 2
+    assert again["fingerprint"]["options"][lr] == 0.05 and again["epochs"] == 2
     assert _results(root, "D", 0)["status"] == "done"
 
 

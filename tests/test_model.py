@@ -132,7 +132,6 @@ def test_config_ablation_letters_and_round_trip() -> None:
     cfg = SafeCastConfig(ablation="C")
     assert not cfg.use_safety_temporal and cfg.use_intention
     assert SafeCastConfig.from_dict(cfg.to_dict()) == cfg
-    assert SafeCastConfig.from_dict(SafeCastConfig(rss=RSSParams.urban()).to_dict()).rss.mu == 2.5
     with pytest.raises(ValueError):
         SafeCastConfig(ablation="Z")
     with pytest.raises(ValueError):
@@ -267,7 +266,7 @@ def test_config_is_a_dataclass_with_paper_defaults() -> None:
     cfg = SafeCastConfig()
     assert dataclasses.is_dataclass(cfg)
     assert (cfg.hidden, cfg.gat_heads, cfg.attn_heads, cfg.d_close) == (64, 2, 4, 25.0)
-    assert cfg.rss == RSSParams.highway()
+    assert SafeCast(cfg).rss.params == RSSParams.highway()  # until a module puts its run's there
 
 
 @pytest.mark.parametrize("variant", ["full", "small"])
@@ -279,7 +278,8 @@ def test_no_rss_switch_changes_the_output_not_the_blocks(variant: str) -> None:
     batch = make_batch()
     out_full, out_no_rss = full.eval()(batch), no_rss.eval()(batch)
     assert not torch.allclose(out_full.traj, out_no_rss.traj)
-    zero_limits = model(variant=variant, use_rss=False, rss=RSSParams(a_max=9.0, b_max=9.5))
+    zero_limits = model(variant=variant, use_rss=False)
+    zero_limits.rss.set(RSSParams(a_max=9.0, b_max=9.5))
     torch.testing.assert_close(zero_limits.eval()(batch).traj, out_no_rss.traj)
 
 

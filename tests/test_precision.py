@@ -9,8 +9,8 @@ from lightning.pytorch import Trainer
 
 from safecast.models.safecast import SafeCast, SafeCastConfig
 from safecast.training.losses import forecast_loss
-from safecast.training.module import SafeCastModule
 from tests.batch_factory import make_batch
+from tests.module_factory import safecast_module
 
 
 @pytest.mark.parametrize("variant", ["full", "small"])
@@ -32,12 +32,12 @@ def test_bf16_autocast_forecast_and_loss_are_close_to_fp32(variant: str, one_thr
 @pytest.mark.parametrize(("precision", "fused"), [("32-true", True), ("bf16-mixed", False)])
 def test_adam_is_fused_unless_mixed_precision_clips_it(precision: str, fused: bool) -> None:
     """Lightning refuses to clip the gradients of a fused optimizer under mixed precision (the
-    GPU check's bf16 fit with the configs' clipping at 1.0), so there the optimizer is not
-    fused."""
-    module = SafeCastModule()
+    GPU check's bf16 fit with the configs' clipping at 1.0), so there the optimizer, whose
+    ``fused`` the configs leave unset, is not fused."""
+    module = safecast_module()
     module.trainer = Trainer(
         accelerator="cpu", precision=precision, logger=False, enable_progress_bar=False,
         enable_checkpointing=False, enable_model_summary=False,
     )  # fmt: skip
     optimizer = module.configure_optimizers()["optimizer"]
-    assert optimizer.defaults["fused"] is fused
+    assert bool(optimizer.defaults["fused"]) is fused

@@ -1,5 +1,6 @@
-"""Every model is scored alike: the safety metrics use the RSS limits of the data (estimated
-from its training split), whatever the network and its own RSS parameters."""
+"""The RSS limits once: ``fit`` estimates the run's limits from the training split, whatever
+the network (CS-LSTM reads none, its run has them), and the network's RSS features and the
+safety metrics read that one object; ``model.estimate_rss: false`` keeps ``model.rss``."""
 
 from __future__ import annotations
 
@@ -10,11 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safecast.core.forecast import Forecast
 from safecast.data import NGSIMDataModule
 from safecast.data.accelerations import training_accelerations
-from safecast.models.safecast import SafeCastConfig
-from safecast.safety.params import estimate_rss_params
-from safecast.training.module import SafeCastModule
+from safecast.safety.params import RSSParams, estimate_rss_params
+from tests.module_factory import cslstm_module, safecast_module
 from tests.ngsim_factory import vehicle, write_raw
 
 
@@ -31,24 +32,35 @@ def _speeding_and_braking(n_vehicles: int = 30, frames: int = 120) -> pd.DataFra
 
 
 @pytest.mark.parametrize(
-    "network, options",
-    [("cslstm", {}), ("safecast", {"estimate_rss": False})],
-    ids=["cslstm", "safecast-fixed-rss"],
-)
-def test_safety_is_scored_with_the_datas_rss_limits(
-    tmp_path: Path, network: str, options: dict
+    "build, options, estimated",
+    [(cslstm_module, {}, True), (safecast_module, {}, True),
+     (safecast_module, {"estimate_rss": False}, False)],
+    ids=["cslstm", "safecast", "safecast-fixed-rss"],
+)  # fmt: skip
+def test_the_network_and_the_metrics_read_the_runs_rss_limits(
+    tmp_path: Path, build, options: dict, estimated: bool
 ) -> None:
     write_raw(tmp_path / "rec.txt", _speeding_and_braking())
     dm = NGSIMDataModule(paths=[str(tmp_path / "rec.txt")], cache_dir=str(tmp_path / "c"))
-    dm.setup("test")
-    configured = SafeCastConfig().rss
-    expected = estimate_rss_params(*training_accelerations(dm.sets, dm.split), base=configured)
-    assert expected != configured  # the data's limits differ from the YAML's
-    module = SafeCastModule(network=network, **options)
+    dm.setup("fit")
+    configured = RSSParams.highway()
+    data = estimate_rss_params(*training_accelerations(dm.sets, dm.split), base=configured)
+    assert data != configured  # the data's limits differ from the YAML's
+    module = build(**options)
+    scored = []
+    update = module.scores["val"].update
+
+    def recorded(out: Forecast, batch: dict, rss: RSSParams) -> None:
+        scored.append(rss)
+        update(out, batch, rss)
+
+    module.scores["val"].update = recorded
     trainer = L.Trainer(
-        logger=False, enable_progress_bar=False, enable_model_summary=False,
-        limit_test_batches=1, accelerator="cpu",
+        logger=False, enable_progress_bar=False, enable_model_summary=False, max_epochs=1,
+        limit_train_batches=1, limit_val_batches=1, num_sanity_val_steps=0,
+        enable_checkpointing=False, accelerator="cpu",
     )  # fmt: skip
-    trainer.test(module, datamodule=dm, verbose=False)
-    assert module.scoring_rss == expected
-    assert module.rss is None or module.rss == configured  # the network keeps its own
+    trainer.fit(module, datamodule=dm)
+    assert module.rss.params == (data if estimated else configured)
+    assert scored and all(rss is module.rss.params for rss in scored)
+    assert getattr(module.net, "rss", module.rss) is module.rss  # SafeCast's features read it

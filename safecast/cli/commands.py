@@ -25,6 +25,7 @@ from safecast.core.errors import ConfigError
 
 if TYPE_CHECKING:
     from jsonargparse import Namespace
+    from torch import nn
 
     from safecast.data import TrajectoryDataModule
     from safecast.training.module import SafeCastModule
@@ -66,7 +67,7 @@ def data_stats_cmd(argv: list[str]) -> None:
     started = time.perf_counter()
     from safecast.training.cli import tool_cli
 
-    cli = tool_cli(argv, data_stats_arguments, "safecast data-stats")
+    cli = tool_cli(argv, data_stats_arguments, "safecast data-stats", data_only=True)
     if cli.config.compare_config is not None:
         compare_data(argv, cli.config, cli.datamodule, started)
         return
@@ -97,7 +98,7 @@ def compare_data(
     from safecast.training.fingerprint import code_version, machine
 
     prog = "safecast data-stats --compare_config"
-    other = tool_cli(["--config", str(config)], no_arguments, prog).datamodule
+    other = tool_cli(["--config", str(config)], no_arguments, prog, data_only=True).datamodule
     gap.check_same_windows(dm, other, f"--compare_config {config}")
     for datamodule, name in ((dm, "the data of --config"), (other, f"--compare_config {config}")):
         datamodule.prepare_data()
@@ -211,8 +212,8 @@ def export_cmd(argv: list[str]) -> None:
     if args.history_steps < 2:
         raise ConfigError(f"--history_steps {args.history_steps}: expected an integer >= 2")
     from safecast.core.io import check_output_file, is_checkpoint_file
-    from safecast.runs.experiment import load_module
     from safecast.runs.export import export_onnx, unrolled_history
+    from safecast.training.loading import load_module
 
     out = check_output_file(
         args.out or Path(args.ckpt_path).with_suffix(".onnx"), "--out", [args.ckpt_path],
@@ -268,7 +269,7 @@ def params_arguments(options: ArgumentParser) -> None:
     which loads torch)."""
     options.add_argument(
         "--model", type=dict | None, default=None,
-        help="SafeCast's configuration (a config's model.model section) as --model.<field> "
+        help="SafeCast's configuration (a config's model.net.init_args.config) as --model.<field> "
         "value, e.g. --model.hidden 32; `safecast params --help full` lists every field",
     )  # fmt: skip
 
@@ -310,7 +311,7 @@ def plot_sample_cmd(argv: list[str]) -> None:
     from safecast.data.plot import plot_from_datamodule
     from safecast.training.cli import tool_cli
 
-    cli = tool_cli(argv, plot_sample_arguments, "safecast plot-sample")
+    cli = tool_cli(argv, plot_sample_arguments, "safecast plot-sample", data_only=True)
     dm = cli.datamodule
     # no paths: the SUMO default, whose recordings are simulated later (no PNG either)
     inputs = [*(dm.source_files() if dm.paths else []), *([dm.groups] if dm.groups else [])]
@@ -351,10 +352,10 @@ def figures_cmd(argv: list[str]) -> None:
     options, dm = cli.config, cli.datamodule
     if options.scenes < 1:
         raise ConfigError(f"--scenes {options.scenes}: expected an integer >= 1")
-    module = trained_on(dm, options.ckpt_path)
+    module = trained_on(cli.model.net, options.ckpt_path)
     compare = None
     if options.compare_ckpt:
-        compare = (trained_on(dm, options.compare_ckpt), options.labels)
+        compare = (trained_on(cli.model.net, options.compare_ckpt), options.labels)
     if not options.get("allow_training_data"):  # its scenes and curve are test scores
         networks = [("--ckpt_path", options.ckpt_path)]
         networks += [("--compare_ckpt", options.compare_ckpt)] if compare else []
@@ -364,24 +365,23 @@ def figures_cmd(argv: list[str]) -> None:
     quiet = {"logger": False, "enable_checkpointing": False, "enable_model_summary": False}
     Trainer(**quiet, enable_progress_bar=False).test(module, datamodule=dm, verbose=False)
     rows, written = figures.write_figures(
-        module, dm.datasets["test"], module.config.dt, out, options.scenes, options.pick,
+        module, dm.datasets["test"], module.net.config.dt, out, options.scenes, options.pick,
         compare, run=Path(options.ckpt_path).resolve().parent.parent,
     )  # fmt: skip
     console.print(f"test scenes {rows} ({options.pick}); wrote " + ", ".join(map(str, written)))
 
 
-def trained_on(datamodule: TrajectoryDataModule, path: str) -> SafeCastModule:
-    """The module of the checkpoint ``path`` (``runs.experiment.load_module``), whose time base
-    must be ``datamodule``'s: another is one line naming both settings and asking for the
-    checkpoint's data config (the SUMO default data, with no ``--config``, is often not it)."""
-    from safecast.runs.experiment import load_module
-    from safecast.training.cli import check_time_base
+def trained_on(net: nn.Module, path: str) -> SafeCastModule:
+    """The module of the checkpoint ``path`` (``training.loading.load_module``), whose time base
+    must be the data's (``net``: the configuration's network, on it): another is one line naming
+    both and asking for the checkpoint's data config (the SUMO default data, with no
+    ``--config``, is often not it)."""
+    from safecast.training.checkpoints import check_time_base
+    from safecast.training.loading import load_module
 
     module = load_module(path)
-    hint = (
-        f"{path} was trained on other data: give its data config (--config experiments/<name>.yaml)"
-    )
-    check_time_base(datamodule, module, hint)
+    hint = "it was trained on other data: give its data config (--config experiments/<name>.yaml)"
+    check_time_base(path, "--ckpt_path", {"hyper_parameters": module.hparams}, net, hint)
     return module
 
 
@@ -406,11 +406,11 @@ def guf_gradient_cmd(argv: list[str]) -> None:
 
     from safecast.reporting.tables import gradient_markdown
     from safecast.runs.guf import gradient_record, guf_gradients, write_gradient_record
+    from safecast.training.checkpoints import load_network
     from safecast.training.cli import tool_cli
-    from safecast.training.module import load_network
 
     cli = tool_cli(argv, guf_gradient_arguments, "safecast guf-gradient")
-    trained_on(cli.datamodule, cli.config.ckpt_path)
+    trained_on(cli.model.net, cli.config.ckpt_path)
     load_network(cli.config.ckpt_path, "--ckpt_path", cli.model.net)
     cli.datamodule.prepare_data()
     cli.datamodule.setup("fit")

@@ -2,8 +2,8 @@
 
 ``fit | validate | test | predict`` are LightningCLI subcommands over :class:`SafeCastModule`
 and any :class:`TrajectoryDataModule` (``--config experiments/<name>.yaml``, command-line
-overrides as ``--model.lr 3e-4``); ``run`` is the main job (fit, test on the best checkpoint,
-report; orchestrated in ``safecast.runs.experiment``); the other commands are in
+overrides as ``--model.optimizer.lr 3e-4``); ``run`` is the main job (fit, test on the best
+checkpoint, report; orchestrated in ``safecast.runs.experiment``); the other commands are in
 ``safecast.cli.commands``.
 
 Nothing heavy is imported before a command runs: ``--version``, ``--help`` and ``<command>

@@ -228,14 +228,14 @@ class TrajectoryDataModule(L.LightningDataModule):
 
     @property
     def model_rate_hz(self) -> float:
-        """Rate of the windows' points (Hz), ``raw_rate_hz / window.step``: the CLI holds
-        ``model.rate_hz`` to it (docs/design.md, "Time base")."""
+        """Rate of the windows' points (Hz), ``raw_rate_hz / window.step``: the CLI links the
+        network's step ``dt`` to it (docs/design.md, "Time base")."""
         return self.raw_rate_hz / self.window.step
 
     @property
     def future_steps(self) -> int:
-        """Future points per window (``window.fut_len``): the CLI holds ``model.model.t_f`` to
-        it."""
+        """Future points per window (``window.fut_len``): the CLI links the network's ``t_f``
+        to it."""
         return self.window.fut_len
 
     def source_files(self) -> list[Path]:

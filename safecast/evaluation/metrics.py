@@ -61,24 +61,23 @@ def horizon_index(horizon_s: float, rate_hz: float) -> int:
 
 def check_horizons(horizons_s: Sequence[float], rate_hz: float, t_f: int) -> None:
     """The model's horizons must fall on its future samples: a horizon off the ``rate_hz`` grid
-    or past ``t_f`` steps is a ``ConfigError`` naming the options
-    (``model.evaluation.horizons_s``, ``model.rate_hz``, ``model.model.t_f``)."""
+    or past ``t_f`` steps (the data's time base) is a ``ConfigError`` naming
+    ``model.evaluation.horizons_s``."""
     if t_f < 1:
-        raise ConfigError(f"model.model.t_f = {t_f}: expected an integer >= 1 (future steps)")
+        raise ConfigError(f"t_f = {t_f} future steps: expected >= 1 (the data's window.fut_len)")
     for horizon in horizons_s:
         steps = horizon * rate_hz
         if abs(steps - round(steps)) > 1e-6:
             raise ConfigError(
-                f"model.evaluation.horizons_s: {horizon:g} s falls on no future point at "
-                f"model.rate_hz = {rate_hz:g} Hz; give multiples of {1 / rate_hz:g} s"
+                f"model.evaluation.horizons_s: {horizon:g} s falls on no future point at the "
+                f"data's {rate_hz:g} Hz; give multiples of {1 / rate_hz:g} s"
             )
     longest = max(horizons_s)
     if round(longest * rate_hz) > t_f:
         raise ConfigError(
             f"model.evaluation.horizons_s: {longest:g} s needs {round(longest * rate_hz)} future "
-            f"steps at model.rate_hz = {rate_hz:g} Hz, but model.model.t_f = {t_f}: give horizons "
-            f"up to {t_f / rate_hz:g} s or a longer model.model.t_f (with the data's "
-            "window.fut_len)"
+            f"steps at the data's {rate_hz:g} Hz, but its windows hold {t_f}: give horizons up "
+            f"to {t_f / rate_hz:g} s or a longer data window.fut_len"
         )
 
 

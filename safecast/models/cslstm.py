@@ -60,7 +60,8 @@ N_MODES = N_LAT * N_LON
 class CSLSTMConfig:
     """Hyper-parameters of CS-LSTM (paper Sec. 4.4 "Implementation details" unless noted).
 
-    ``t_f`` future steps and ``dt`` the model step in seconds (as ``SafeCastConfig``).
+    ``t_f`` future steps and ``dt`` the model step in seconds (as ``SafeCastConfig``: the data's,
+    linked by the command line).
     ``input_embedding`` (32), ``encoder_size`` (64), ``dyn_embedding`` (32), ``decoder_size``
     (128), ``soc_conv_depth`` (64, 3×3), ``conv_3x1_depth`` (16), ``leaky_slope`` (0.1).
     ``grid_cells_lon`` (13) cells of ``cell_length_m`` (15 ft) along the road per lane.
@@ -155,9 +156,9 @@ class CSLSTM(nn.Module):
     ``maneuvers = (lat, lon)`` (the framework's 3-class ``lon``) to decode only their mode, the
     one the loss reads (``traj [B, 1, T_f, 5]``). Any ``B``, ``N >= 1`` and ``T_h``."""
 
-    def __init__(self, config: CSLSTMConfig | None = None) -> None:
+    def __init__(self, config: CSLSTMConfig) -> None:
         super().__init__()
-        c = self.config = config or CSLSTMConfig()
+        c = self.config = config
         context = c.soc_embedding + c.dyn_embedding
         self.input_embedding = nn.Linear(2, c.input_embedding)
         self.encoder = nn.LSTMCell(c.input_embedding, c.encoder_size)

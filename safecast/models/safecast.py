@@ -30,7 +30,7 @@ A–C apply to the full model only (SafeCast-small merges the encoders and has n
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 import torch
@@ -53,6 +53,7 @@ from safecast.nn.graphs import (
     target_neighbourhood_first,
 )
 from safecast.nn.temporal import TemporalEncoder
+from safecast.safety.limits import RSSLimits
 from safecast.safety.params import RSSParams
 from safecast.safety.rss import LANE_WIDTH, rss_node_features
 
@@ -61,6 +62,8 @@ TYPE_DIM = NUM_AGENT_TYPES - 1
 """One-hot over the real agent types (``AgentType.PAD`` has no column)."""
 NODE_DIM = KINEMATIC_DIM + TYPE_DIM
 RSS_DIM = 2
+CONFIG = "model.net.init_args.config."
+"""Where the command line takes these settings (``model.net``'s ``config``)."""
 
 
 @dataclass
@@ -68,14 +71,16 @@ class SafeCastConfig:
     """Hyper-parameters of SafeCast.
 
     Paper values: ``hidden = 64`` (``C``: every LSTM, ``F_T``, ``F_I``, ``F_S``, ``F``),
-    ``gat_heads = 2``, ``attn_heads = 4``, ``d_close = 25``, conv kernel 3 / padding 1, μ and ρ
-    of ``rss``. Ours (the paper leaves them open; chosen to land near its parameter counts):
-    ``gat_hidden`` (per-head GAT width), ``conv_channels`` (Conv2D output maps),
+    ``gat_heads = 2``, ``attn_heads = 4``, ``d_close = 25``, conv kernel 3 / padding 1 (μ and ρ
+    of the RSS limits are the run's: ``SafeCastModule``'s ``rss``). Ours (the paper leaves them
+    open; chosen to land near its parameter counts): ``gat_hidden`` (per-head GAT width),
+    ``conv_channels`` (Conv2D output maps),
     ``mlp_hidden`` (temporal-encoder and fusion MLPs), ``dec_mlp_hidden`` (the decoder's input
     MLP), ``dropout``, ``guf_sigma_init`` (initial σ of the GUF noise on BatchNorm-scaled inputs),
     ``disp_scale`` (see ``ManeuverDecoder``), ``dsg_radius`` (see ``dsg_adjacency``),
     ``lane_width`` (see ``lane_relations``). ``t_f`` is the number of future steps, ``dt`` the
-    model step in seconds (0.2 at 5 Hz, 0.5 for ApolloScape at 2 Hz).
+    model step in seconds (0.2 at 5 Hz, 0.5 for ApolloScape at 2 Hz): the data's time base,
+    which the command line links from the DataModule (``training.cli``).
 
     ``cv_anchor`` (not in the paper, on by default): the decoded means are offsets from the
     constant-velocity extrapolation of the target's last observed velocity
@@ -96,6 +101,7 @@ class SafeCastConfig:
     features ``d_lon_max, d_lat_max`` are replaced by zeros wherever they enter (the safety
     spatial GAT's nodes, the temporal encoder's input, SafeCast-small's merged GAT), so every
     block keeps its shape and parameter count and only the safety information is removed.
+    The RSS limits themselves are the run's, not the configuration's (``SafeCast.rss``).
     """
 
     variant: Literal["full", "small"] = "full"
@@ -125,17 +131,16 @@ class SafeCastConfig:
     d_close: float = D_CLOSE
     dsg_radius: float = DSG_RADIUS
     lane_width: float = LANE_WIDTH
-    rss: RSSParams = field(default_factory=RSSParams.highway)
 
     def __post_init__(self) -> None:
         if self.ablation not in ABLATIONS:
             raise ConfigError(
-                f"model.model.ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}"
+                f"{CONFIG}ablation must be one of {sorted(ABLATIONS)}, got {self.ablation!r}"
             )
         off = ABLATIONS[self.ablation]
         if off is not None and getattr(self, off) is True:
             raise ConfigError(
-                f"model.model.ablation {self.ablation} switches {off} off, but model.model.{off} "
+                f"{CONFIG}ablation {self.ablation} switches {off} off, but {CONFIG}{off} "
                 "is set true: drop one of the two"
             )
         for name in filter(None, ABLATIONS.values()):
@@ -160,8 +165,6 @@ class SafeCastConfig:
             raise ConfigError("ablations A-C are defined for the full model only")
         if not (self.use_intention or self.use_safety_spatial):
             raise ConfigError("at least one of the intention and safety spatial encoders is needed")
-        if isinstance(self.rss, dict):
-            self.rss = RSSParams.from_dict(self.rss)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -177,27 +180,20 @@ def agent_type_one_hot(agent_type: Tensor, mask: Tensor, dtype: torch.dtype) -> 
     return one_hot[:, None].to(dtype) * mask[..., None]
 
 
-def _refresh_rss_view(module: nn.Module, incompatible: Any) -> None:
-    """``load_state_dict`` post-hook: ``config.rss`` follows the loaded ``rss`` buffer."""
-    module.config = replace(module.config, rss=RSSParams.from_tuple(module.rss.tolist()))
-
-
 class SafeCast(nn.Module):
     """SafeCast (``variant="full"``) or SafeCast-small; ``forward(batch) -> dict`` (see
     ``nn.decoder`` for the output layout). Ground-truth maneuvers are never read from the batch;
     training passes them as ``maneuvers = (lat, lon)`` (``[B]`` labels) to decode only their
     mode, the one its loss reads (``traj [B, 1, T_f, 5]``).
 
-    The RSS parameters are model state: the float64 buffer ``rss`` (``RSSParams`` field order)
-    travels in ``state_dict`` and checkpoints; ``config.rss`` is its view, refreshed whenever a
-    state dict is loaded, and the forward pass reads the view's plain floats (constants in an
-    exported graph)."""
+    The RSS limits the features read are ``rss`` (:class:`~safecast.safety.limits.RSSLimits`,
+    the highway defaults until a LightningModule puts its run's there); the forward pass reads
+    their plain floats (constants in an exported graph)."""
 
-    def __init__(self, config: SafeCastConfig | None = None) -> None:
+    def __init__(self, config: SafeCastConfig) -> None:
         super().__init__()
-        c = self.config = config or SafeCastConfig()
-        self.register_buffer("rss", torch.tensor(c.rss.to_tuple(), dtype=torch.float64))
-        self.register_load_state_dict_post_hook(_refresh_rss_view)
+        c = self.config = config
+        self.rss = RSSLimits(RSSParams.highway())
         gat = {
             "hidden": c.gat_hidden,
             "heads": c.gat_heads,
@@ -227,11 +223,6 @@ class SafeCast(nn.Module):
             c.disp_scale,
         )
 
-    def set_rss(self, params: RSSParams) -> None:
-        """Use ``params`` from now on (estimated from a training split, or restored)."""
-        self.rss.copy_(torch.tensor(params.to_tuple(), dtype=torch.float64))
-        self.config = replace(self.config, rss=params)
-
     def forward(
         self, batch: dict[str, Tensor], maneuvers: tuple[Tensor, Tensor] | None = None
     ) -> Forecast:
@@ -243,7 +234,7 @@ class SafeCast(nn.Module):
         lane = batch["lane"].masked_fill(~mask, -1)
         nodes = torch.cat((hist, agent_type_one_hot(batch["agent_type"], mask, dtype)), -1)
         if c.use_rss:
-            rss = rss_node_features(hist, mask, lane, c.rss, c.lane_width)
+            rss = rss_node_features(hist, mask, lane, self.rss.params, c.lane_width)
         else:
             rss = hist.new_zeros(*hist.shape[:3], RSS_DIM)
         pos = hist[..., :2]
@@ -341,10 +332,12 @@ def _reorder(x: Tensor, samples: Tensor, agents: Tensor) -> Tensor:
 
 
 def parameter_table(model: nn.Module) -> list[tuple[str, int]]:
-    """Trainable parameters per top-level block, then ``("total", n)``."""
+    """Trainable parameters per top-level block (not the RSS limits, which are state), then
+    ``("total", n)``."""
     rows = [
         (name, sum(p.numel() for p in child.parameters() if p.requires_grad))
         for name, child in model.named_children()
+        if not isinstance(child, RSSLimits)
     ]
     return [*rows, ("total", sum(p.numel() for p in model.parameters() if p.requires_grad))]
 

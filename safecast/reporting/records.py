@@ -24,33 +24,41 @@ class Method:
     ensemble: tuple[str, int] | None = None
 
 
+CONFIG = "model.net.init_args.config."
+"""Where a network's settings are (``model.net``'s ``config``)."""
+CSLSTM = (("model.net.init_args.config", "null"), ("model.net", "safecast.models.cslstm.CSLSTM"))
+"""The CS-LSTM baseline as ``model.net``, the shared configs' SafeCast settings dropped first
+(both networks take a ``config``, which a change of class alone would keep)."""
 METHODS: dict[str, Method] = {
     **{
-        letter: Method(f"Method {letter}", (("model.model.ablation", letter),))
-        for letter in ABLATIONS
+        letter: Method(f"Method {letter}", ((f"{CONFIG}ablation", letter),)) for letter in ABLATIONS
     },
     **{
         f"{letter}_no_anchor": Method(
             f"Method {letter}, no CV anchor",
-            (("model.model.ablation", letter), ("model.model.cv_anchor", "false")),
+            (
+                (f"{CONFIG}ablation", letter),
+                (f"{CONFIG}cv_anchor", "false"),
+            ),
         )
         for letter in ABLATIONS
     },
-    "noRSS": Method("SafeCast (−RSS)", (("model.model.use_rss", "false"),)),
+    "noRSS": Method("SafeCast (−RSS)", ((f"{CONFIG}use_rss", "false"),)),
     "guf_wide": Method(
-        "SafeCast (GUF σ from 0.3, not 0.1)", (("model.model.guf_sigma_init", "0.3"),)
+        "SafeCast (GUF σ from 0.3, not 0.1)",
+        ((f"{CONFIG}guf_sigma_init", "0.3"),),
     ),
     "fixed_rss": Method(
         "SafeCast (config's RSS accelerations, not estimated)", (("model.estimate_rss", "false"),)
     ),
     "safecast": Method("SafeCast"),
-    "small": Method("SafeCast (small)", (("model.model.variant", "small"),)),
+    "small": Method("SafeCast (small)", ((f"{CONFIG}variant", "small"),)),
     "mean_anchor": Method(
-        "SafeCast (mean-velocity anchor)", (("model.model.anchor_velocity", "mean"),)
+        "SafeCast (mean-velocity anchor)", ((f"{CONFIG}anchor_velocity", "mean"),)
     ),
     "type_anchor": Method(
         "SafeCast (mean-velocity anchor for pedestrians)",
-        (("model.model.anchor_velocity", "per_type"),),
+        ((f"{CONFIG}anchor_velocity", "per_type"),),
     ),
     "partial_targets": Method(
         "SafeCast (+ partial-window training targets)",
@@ -66,10 +74,8 @@ METHODS: dict[str, Method] = {
     "zero_shot": Method(
         "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
     ),
-    "cslstm": Method("CS-LSTM", (("model.network", "cslstm"),)),
-    "cslstm_cv": Method(
-        "CS-LSTM (CV anchor)", (("model.network", "cslstm"), ("model.cslstm.cv_anchor", "true"))
-    ),
+    "cslstm": Method("CS-LSTM", CSLSTM),
+    "cslstm_cv": Method("CS-LSTM (CV anchor)", (*CSLSTM, (f"{CONFIG}cv_anchor", "true"))),
 }
 """Every method a matrix can run, by key (the ablation letters come from
 ``models.ablations.ABLATIONS``;
@@ -222,7 +228,12 @@ def pooled_cells(
                     f"cell {cell.name} of {root} is of a {cell.folds}-fold matrix, "
                     f"{base.name} of {base_root} of a {base.folds}-fold one: cannot pool them"
                 )
-            made = {k for m in (cell.method, base.method) for k, _ in METHODS[m].options}
+            made = {
+                name
+                for m in (cell.method, base.method)
+                for key, _ in METHODS[m].options
+                for name in recorded_names(key)
+            }
             differ = differences(options, base_options, ignore=(*CELL_OPTIONS, *made))
             if differ:
                 raise ConfigError(
@@ -231,6 +242,18 @@ def pooled_cells(
                 )
             pooled.append((cell, record))
     return pooled
+
+
+def recorded_names(option: str) -> set[str]:
+    """``option`` and the names records of 0.4 hold it by (``model.model.ablation`` or
+    ``model.cslstm.cv_anchor`` for ``model.net.init_args.config.…``, ``model.network`` for
+    ``model.net``), so that committed records pool as they did."""
+    if option == "model.net":
+        return {option, "model.network"}
+    if option.startswith(CONFIG):
+        name = option.removeprefix(CONFIG)
+        return {option, f"model.model.{name}", f"model.cslstm.{name}"}
+    return {option}
 
 
 def selected_checkpoint(root: Path, cell: Cell) -> str:

@@ -12,13 +12,13 @@ from typing import Any
 
 import torch
 
-from safecast.core.io import check_checkpoint
 from safecast.evaluation.protocol import Evaluation
 from safecast.models.baselines import ConstantVelocity
 from safecast.reporting.records import Cell, selected_checkpoint
 from safecast.runs.matrix_options import MATRIX_OPTIONS
+from safecast.training.checkpoints import read_checkpoint
 from safecast.training.fingerprint import code_version, machine
-from safecast.training.module import SafeCastModule
+from safecast.training.loading import load_module
 
 LATENCY_BATCH = 128
 LATENCY_BATCHES = 10
@@ -71,17 +71,17 @@ def timings(
     for method in done:
         seed = min(done[method])
         path = selected_checkpoint(root, Cell(method, seed))
-        stored = check_checkpoint(path, "compare")["hyper_parameters"].get("evaluation")
+        stored = read_checkpoint(path, "compare")["hyper_parameters"].get("evaluation")
         single = replace(
             Evaluation.of(stored), test_time_mirror=False,
             ensemble_members=tuple(done[method][seed].get("ensemble_members", [])[1:]),
         )  # fmt: skip
-        module = SafeCastModule.load_from_checkpoint(path, map_location="cpu", evaluation=single)
+        module = load_module(path, evaluation=single.to_dict())
         nets = [module.net, *module.members]
         params = sum(p.numel() for net in nets for p in net.parameters() if p.requires_grad)
         ms = ms_per_batch(module, batches)
         models[method] = {"seed": seed, "parameters": params, "ms_per_batch": ms}
-    cv = ConstantVelocity(dt=module.config.dt, t_f=module.config.t_f)
+    cv = ConstantVelocity(dt=module.net.config.dt, t_f=module.net.config.t_f)
     return {
         "batch_size": LATENCY_BATCH, "batches": LATENCY_BATCHES, "warmup_calls": WARMUP_CALLS,
         "threads": torch.get_num_threads(), "models": models,

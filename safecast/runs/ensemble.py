@@ -10,10 +10,11 @@ from pathlib import Path
 
 import torch
 
-from safecast.core.io import atomic_path, check_checkpoint, is_checkpoint_file
+from safecast.core.io import atomic_path, is_checkpoint_file
 from safecast.evaluation.protocol import Evaluation
+from safecast.training.checkpoints import check_same_network, distinct_checkpoints, read_checkpoint
 from safecast.training.fingerprint import stored_fingerprint
-from safecast.training.module import SafeCastModule, check_same_network, distinct_checkpoints
+from safecast.training.loading import load_module
 
 KEPT = ("state_dict", "hyper_parameters", "pytorch-lightning_version", "epoch", "global_step")
 """What an ensemble checkpoint keeps of its first run's (besides that run's fingerprint): the
@@ -34,14 +35,14 @@ def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
     not). Its run fingerprint records what every network trained on (the seen-data guard reads
     it)."""
     distinct_checkpoints([first, *members], "safecast ensemble")
-    checkpoint = check_checkpoint(first, "--ckpt_path")
+    checkpoint = read_checkpoint(first, "--ckpt_path")
     hparams = checkpoint["hyper_parameters"]
     for member in members:  # named as this command's option, before the module loads them
-        theirs = check_checkpoint(member, "--members").get("hyper_parameters") or {}
+        theirs = read_checkpoint(member, "--members").get("hyper_parameters") or {}
         check_same_network(member, "--members", theirs, hparams)
     stored = Evaluation.of(hparams.get("evaluation"))
     evaluation = replace(stored, ensemble_members=(*stored.ensemble_members, *map(str, members)))
-    module = SafeCastModule.load_from_checkpoint(first, map_location="cpu", evaluation=evaluation)
+    module = load_module(first, evaluation=evaluation.to_dict())
     kept = {key: checkpoint[key] for key in KEPT if key in checkpoint}
     kept["state_dict"] = module.state_dict()
     kept[MARK] = True
@@ -50,7 +51,7 @@ def write_ensemble(first: str, members: Sequence[str], out: Path) -> Path:
         "ensemble_size": len(module.members),
     }
     if (fingerprint := stored_fingerprint(checkpoint)) is not None:
-        theirs = [stored_fingerprint(check_checkpoint(m, "--members")) or {} for m in members]
+        theirs = [stored_fingerprint(read_checkpoint(m, "--members")) or {} for m in members]
         held = [*fingerprint.get("members", []), *theirs]
         kept["callbacks"] = {"RunFingerprint": fingerprint | {"members": held}}
     with atomic_path(out) as tmp:

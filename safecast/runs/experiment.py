@@ -1,6 +1,6 @@
 """``safecast run``, the main job (``make run`` runs it, its fine-tuning too): fit, test the
 checkpoint selected (``runs.fit_test``), then its results, ``run.json``, ``best.ckpt`` and
-``report.html``; and the checkpoint loader the model tools share."""
+``report.html``."""
 
 from __future__ import annotations
 
@@ -10,20 +10,12 @@ import shlex
 from pathlib import Path
 
 from safecast.core.console import console
-from safecast.core.io import atomic_write_text, check_checkpoint
+from safecast.core.io import atomic_write_text
 from safecast.reporting import render
 from safecast.reporting.headline import headline, headline_title
 from safecast.reporting.tables import write_results
 from safecast.runs.fit_test import fit_test_record
 from safecast.training.cli import lightning_cli
-from safecast.training.module import SafeCastModule
-
-
-def load_module(path: str) -> SafeCastModule:
-    """The ``SafeCastModule`` of the checkpoint ``path`` in eval mode, on the CPU; a file that
-    is not a Lightning checkpoint is a ``ConfigError``."""
-    check_checkpoint(path, "checkpoint")
-    return SafeCastModule.load_from_checkpoint(path, map_location="cpu").eval()
 
 
 def link_best(best: Path, link: Path) -> None:

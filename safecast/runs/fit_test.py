@@ -127,9 +127,8 @@ def _write_report(
     drawn: list[Path] = []
     if figures:
         module = cli.model.cpu().eval()
-        rows, drawn = write_figures(
-            module, cli.datamodule.datasets["test"], module.config.dt, root / "figures", run=root
-        )
+        test, dt = cli.datamodule.datasets["test"], module.net.config.dt
+        rows, drawn = write_figures(module, test, dt, root / "figures", run=root)
         facts = {**facts, "figures": f"test scenes {rows} (largest ADE)"}
     csv_log = next((Path(lg.log_dir) / "metrics.csv" for lg in cli.trainer.loggers
                     if isinstance(lg, CSVLogger)), None)  # fmt: skip

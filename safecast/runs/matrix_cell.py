@@ -150,6 +150,6 @@ def _test_cell(
     trained = {"epochs": tested.epochs} if rescore is None else {"rescored": True}
     if tested.guf:
         trained["guf"] = tested.guf
-    scoring = cli.model.scoring_rss.to_dict() if cli.model.scoring_rss is not None else None
+    scoring = cli.model.rss.params.to_dict()  # the run's RSS limits, which scored its safety
     return {"best_checkpoint": tested.checkpoint, **trained, **tested.results,
             "scoring_rss": scoring}  # fmt: skip

@@ -53,7 +53,7 @@ class RSSParams:
                 raise ConfigError(
                     f"RSS parameter {f.name} = {value}: expected a finite "
                     f"{'non-negative' if f.name == 'mu' else 'positive'} number (the "
-                    "model.model.rss settings, or the net.rss weights of a loaded checkpoint)"
+                    "model.rss settings, or the rss.values of a loaded checkpoint)"
                 )
 
     @classmethod

@@ -1,5 +1,5 @@
-"""Lightning callbacks the framework adds itself (``SafeCastModule.configure_callbacks``; the
-CLI adds :class:`InterruptReport` to every ``fit``)."""
+"""Lightning callbacks of the framework: the CLI adds :class:`InterruptReport` to every ``fit``;
+``experiments/base.yaml`` configures :class:`GUFNoiseLog`."""
 
 from __future__ import annotations
 
@@ -14,36 +14,8 @@ from lightning.pytorch.trainer.states import TrainerFn
 from lightning.pytorch.utilities import rank_zero_warn
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
-from safecast.data.accelerations import training_accelerations
 from safecast.models.safecast import guf_blocks
-from safecast.safety.params import estimate_rss_params
 from safecast.training.last_checkpoint import newest_last
-from safecast.training.notes import note
-
-
-class RSSEstimation(Callback):
-    """The paper's data-driven RSS parameters as model state.
-
-    ``setup("fit")`` estimates the acceleration limits from the training split
-    (``estimate_rss_params``, a pure function of its accelerations) into the network's ``rss``
-    buffer — except when fine-tuning (``model.init_checkpoint``: that checkpoint's values are
-    kept). A resumed run's checkpoint then restores its own buffer. ``on_fit_start``, after any
-    restore and before the loggers write ``hparams.yaml``, makes the saved hyper-parameters (and
-    so ``hparams.yaml`` and every checkpoint's) show the values the network uses, and prints them.
-    """
-
-    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
-        if stage != "fit" or pl_module.rss is None or pl_module.hparams.init_checkpoint:
-            return
-        dm = trainer.datamodule
-        lon, lat = training_accelerations(dm.sets, dm.split)
-        pl_module.net.set_rss(estimate_rss_params(lon, lat, base=pl_module.rss))
-
-    def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if pl_module.rss is None:
-            return
-        pl_module.save_hyperparameters({"model": pl_module.net.config.to_dict()})
-        note(f"RSS parameters of the network: {pl_module.rss.to_dict()}")
 
 
 class InterruptReport(Callback):

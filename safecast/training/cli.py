@@ -11,10 +11,16 @@
   members trained on, whatever the options (``safecast.training.seen_data``;
   ``--allow_training_data true`` allows it).
 - A model option given on the command line that contradicts the checkpoint's hyper-parameters
-  (``--model.model.ablation D`` with a G checkpoint) is an error naming both values; the
-  YAML's model section is replaced by the checkpoint's, as Lightning does. Evaluation choices
-  that change no weight (everything under ``--model.evaluation``: the point forecast, test-time
-  mirroring, ensemble members, horizons) may differ from the checkpoint's.
+  (``--model.net.init_args.config.ablation D`` with a G checkpoint) is an error naming both
+  values; the YAML's model section is replaced by the checkpoint's (an 0.3/0.4 one's in today's
+  layout, ``training.migration``), as Lightning does. Evaluation choices that change no weight
+  (everything under ``--model.evaluation``: the point forecast, test-time mirroring, ensemble
+  members, horizons) may differ from the checkpoint's.
+- The network's time base is the data's: ``link_arguments`` sets ``model.net``'s ``t_f`` and
+  ``dt`` from the DataModule's ``future_steps`` and ``model_rate_hz`` when the classes are
+  built; a checkpoint scored on data of another time base is an error naming both.
+- An option that moved in 0.5.0 (``--model.model.*``, ``--model.network``, ``--model.lr`` …) is
+  an error naming where it is now (``training.migration.moved_to``).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from __future__ import annotations
 import json
 import re
 import shlex
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -39,6 +45,7 @@ from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text, check_checkpoint, check_folder, read_utf8
 from safecast.data import SUMODataModule, TrajectoryDataModule
 from safecast.training.callbacks import InterruptReport
+from safecast.training.checkpoints import check_time_base, distinct_checkpoints, read_checkpoint
 from safecast.training.fingerprint import (
     BUDGET,
     RunFingerprint,
@@ -50,7 +57,8 @@ from safecast.training.fingerprint import (
     stored_fingerprint,
 )
 from safecast.training.last_checkpoint import newest_last, resolve_last
-from safecast.training.module import SafeCastModule, distinct_checkpoints
+from safecast.training.migration import legacy_options, moved_to
+from safecast.training.module import SafeCastModule
 from safecast.training.notes import note
 from safecast.training.options import (
     RESUME_OPTION,
@@ -67,6 +75,11 @@ HighDDataModule``) and lists them in ``--help``."""
 EVALUATING = ("test", "validate", "predict")
 SCORING = ("test", "validate")
 NAMED_CHECKPOINTS = ("last", "best", "hpc")
+SUBCLASS_OPTIONS = ("net", "optimizer", "scheduler")
+"""The model's components given by ``class_path``: ``--model.net.config.x`` is jsonargparse's
+short form of ``--model.net.init_args.config.x``."""
+DEFAULT_NET = "safecast.models.safecast.SafeCast"
+"""The network of a command line whose configs name none (``experiments/base.yaml`` names it)."""
 EVALUATION = "evaluation"
 """The model section that changes how a checkpoint is scored, not its weights
 (``model.evaluation``): the command line's values win over the checkpoint's."""
@@ -124,14 +137,16 @@ class SafeCastCLI(LightningCLI):
     def __init__(
         self, args: list[str], run: bool = True, labels: Labels | None = None,
         parse_only: bool = False, tool: Callable[[LightningArgumentParser], None] | None = None,
-        prog: str = "safecast", extra: Mapping[str, Option] | None = None,
+        prog: str = "safecast", extra: Mapping[str, Option] | None = None, linked: bool = True,
     ) -> None:  # fmt: skip
-        check_config_files(args)
+        configured = check_config_files(args)
+        check_moved_options(args)
         self._argv = list(args)
         self._extra = dict(extra or {})
         self._labels = labels
         self._run = run
         self._tool = tool
+        self._linked = linked
         self._parse_only = parse_only
         self.options: dict[str, Any] | None = None
         """The run's fingerprinted options (``safecast.training.fingerprint``), as configured."""
@@ -142,7 +157,7 @@ class SafeCastCLI(LightningCLI):
             SafeCastModule,
             TrajectoryDataModule,
             subclass_mode_data=True,
-            args=args,
+            args=with_default_network(list(args), configured),
             run=run,
             save_config_kwargs={"overwrite": True},
             # a parser error raises (``safecast.cli.main`` prints it as one line), no usage text
@@ -182,6 +197,14 @@ class SafeCastCLI(LightningCLI):
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
         add_options(parser, RUN_OPTIONS)
         add_options(parser, self._extra)
+        if self._linked:
+            parser.link_arguments(
+                "data.future_steps", "model.net.init_args.config.t_f", apply_on="instantiate"
+            )
+            parser.link_arguments(
+                "data.model_rate_hz", "model.net.init_args.config.dt", compute_fn=model_step,
+                apply_on="instantiate",
+            )  # fmt: skip
         if self._tool is not None:
             parser.set_defaults(data=lazy_instance(SUMODataModule))
             self._tool(parser)
@@ -194,6 +217,7 @@ class SafeCastCLI(LightningCLI):
 
     def before_instantiate_classes(self) -> None:
         section = self._section()
+        reset_network_config(section)
         if self._labels is not None:
             self._labels(section.trainer)
         if self.options is None:
@@ -207,10 +231,9 @@ class SafeCastCLI(LightningCLI):
         for logger in getattr(self.trainer, "loggers", []):
             if isinstance(logger, WandbLogger):  # Lightning 2.6 passes anonymous=None, which
                 logger._wandb_init.pop("anonymous", None)  # wandb 0.31 warns has no effect
-        if self._tool is None:
-            check_time_base(self.datamodule, self.model)
-            if self.subcommand in (None, "fit"):  # fit, run and a matrix's cells train
-                check_budget(self._section().trainer, bool(self.model.hparams.init_checkpoint))
+        if self._tool is None and self.subcommand in (None, "fit"):  # fit, run, matrix cells
+            check_budget(self._section().trainer, bool(self.model.hparams.init_checkpoint))
+            self.model.configure_optimizers()  # a refused optimizer setting, before any data
         if self.subcommand == "predict":
             check_writer(self.trainer.callbacks)
         if self.subcommand == "fit":
@@ -220,6 +243,8 @@ class SafeCastCLI(LightningCLI):
             ckpt_path = self.config[self.subcommand].get("ckpt_path")
             members = self.model.evaluation.ensemble_members
             if ckpt_path not in (None, *NAMED_CHECKPOINTS):
+                checkpoint = read_checkpoint(ckpt_path, "--ckpt_path")
+                check_time_base(ckpt_path, "--ckpt_path", checkpoint, self.model.net)
                 distinct_checkpoints([ckpt_path, *members], "model.evaluation.ensemble_members")
             if self.subcommand in SCORING:
                 self.check_scored(ckpt_path)
@@ -260,7 +285,14 @@ class SafeCastCLI(LightningCLI):
         if ckpt_path == "last":
             ckpt_path = resolve_last(folders, fresh_start=True)
         if ckpt_path is not None and ckpt_path not in NAMED_CHECKPOINTS:
-            stored = stored_fingerprint(check_checkpoint(ckpt_path, "--ckpt_path"))
+            checkpoint = check_checkpoint(ckpt_path, "--ckpt_path")
+            if moved := legacy_options(checkpoint.get("hyper_parameters") or {}):
+                raise ConfigError(
+                    f"--ckpt_path {ckpt_path} was written by safecast 0.4 or earlier, whose "
+                    f"{', '.join(moved)} moved in 0.5.0 (see CHANGELOG.md): test it, fine-tune "
+                    "from it (--model.init_checkpoint) or start a new run; its fit cannot resume"
+                )
+            stored = stored_fingerprint(checkpoint)
             if stored is None:
                 rank_zero_warn(f"{ckpt_path} records no run fingerprint: its options are unchecked")
             elif not resumable(options, stored["options"]):
@@ -352,7 +384,12 @@ class SafeCastCLI(LightningCLI):
         if ckpt_path not in NAMED_CHECKPOINTS:
             check_checkpoint(ckpt_path, "--ckpt_path")
         given = self._command_line_model_options(section)
-        super()._parse_ckpt_path()
+        if Path(ckpt_path).is_file():
+            hparams = read_checkpoint(ckpt_path, "--ckpt_path").get("hyper_parameters") or {}
+            hparams = {k: v for k, v in hparams.items() if not k.startswith("_")}
+            if hparams:
+                update = {subcommand: {"model": hparams}}
+                self.config = self.parser.parse_object(update, self.config)
         model = self.config[subcommand].model
         for key in [key for key in given if key.split(".")[0] == EVALUATION]:
             model[key] = given.pop(key)
@@ -371,11 +408,16 @@ class SafeCastCLI(LightningCLI):
         return resolve_last(folders, fresh_start=subcommand == "fit")
 
     def _command_line_model_options(self, section: Namespace) -> dict[str, Any]:
-        """``{dotted key: value}`` of the ``--model.*`` options on the command line."""
+        """``{dotted key: value}`` of the ``--model.*`` options on the command line (a
+        component's short form, ``net.config.x``, as ``net.init_args.config.x``)."""
         keys = []
         for arg in self._argv:
             if arg.startswith("--model."):
-                keys.append(arg[len("--model.") :].split("=", 1)[0])
+                key = arg[len("--model.") :].split("=", 1)[0]
+                head, _, rest = key.partition(".")
+                if head in SUBCLASS_OPTIONS and rest and not rest.startswith("init_args"):
+                    key = f"{head}.init_args.{rest}"
+                keys.append(key)
         model = section.model
         return {key: model.get(key) for key in keys if model.get(key) is not None}
 
@@ -399,11 +441,13 @@ def config_paths(argv: Iterable[str]) -> list[Path]:
     return [Path(v) for v in values if Path(v).is_file()]
 
 
-def check_config_files(argv: Iterable[str]) -> None:
+def check_config_files(argv: Iterable[str]) -> list[str]:
     """Every ``--config`` file of ``argv``, and every config it includes (``config:``), holds a
     YAML mapping: a syntax error is a ``ConfigError`` naming the file, line and column, an
-    empty file one saying so (the parser would name neither)."""
-    pending, seen = config_paths(argv), set()
+    empty file one saying so (the parser would name neither); an option that moved in 0.5.0 is
+    one naming where it is now. Returns the dotted keys the files set (``model.net.class_path``,
+    ``trainer.max_epochs``)."""
+    pending, seen, keys = config_paths(argv), set(), []
     while pending:
         path = pending.pop()
         if not path.is_file() or path.resolve() in seen:
@@ -420,6 +464,70 @@ def check_config_files(argv: Iterable[str]) -> None:
                 pending += [
                     path.parent / item.value for item in items if isinstance(item, yaml.ScalarNode)
                 ]
+                continue
+            dotted = list(_dotted(value, key.value)) if isinstance(value, yaml.MappingNode) else []
+            keys += dotted or [key.value]
+            for option in dotted if key.value == "model" else []:
+                if where := moved_to(option):
+                    raise ConfigError(f"{path}: {option} moved in 0.5.0 to {where}")
+    return keys
+
+
+def with_default_network(argv: list[str], configured: Iterable[str]) -> list[str]:
+    """``argv`` with SafeCast as ``--model.net`` when neither it nor its configs (their dotted
+    keys ``configured``) name a network, as a command line without configs builds it
+    (``experiments/base.yaml`` names it)."""
+    options = [a.split("=", 1)[0] for a in argv if a.startswith("--model.net")]
+    if options or any(key == "model.net" or key.startswith("model.net.") for key in configured):
+        return argv
+    at = 1 if argv and not argv[0].startswith("-") else 0  # after a subcommand
+    return [*argv[:at], f"--model.net={DEFAULT_NET}", *argv[at:]]
+
+
+def _dotted(node: yaml.MappingNode, prefix: str) -> Iterator[str]:
+    """The dotted keys of a YAML mapping's values (of nested mappings', their own)."""
+    for key, value in node.value:
+        dotted = f"{prefix}.{key.value}"
+        if isinstance(value, yaml.MappingNode):
+            yield from _dotted(value, dotted)
+        else:
+            yield dotted
+
+
+LINKED = re.compile(r"^model\.net\.(?:init_args\.)?config\.(t_f|dt)$")
+"""The network's time base, which the data sets (``link_arguments``): not an option to type."""
+
+
+def reset_network_config(section: Namespace) -> None:
+    """``model.net.init_args.config: null`` (how a class change drops the settings of the
+    network before it, since every network takes a ``config``) is the network's own defaults:
+    a config of the time base alone, which the links then set (a link sets only a key that is
+    there)."""
+    net = section.get("model", Namespace()).get("net")
+    init = net.get("init_args") if isinstance(net, Namespace) else None
+    if isinstance(init, Namespace) and "config" in init and init.config is None:
+        init.config = Namespace(t_f=None, dt=None)
+
+
+def check_moved_options(argv: Iterable[str]) -> None:
+    """An option of ``argv`` that moved in 0.5.0 (``--model.model.ablation``, ``--model.lr``, …)
+    is a ``ConfigError`` naming where it is now; so is the network's time base (:data:`LINKED`),
+    which the data gives."""
+    for arg in argv:
+        if arg.startswith("--model."):
+            option = arg[2:].split("=", 1)[0]
+            if where := moved_to(option):
+                raise ConfigError(f"--{option} moved in 0.5.0 to {where}")
+            if linked := LINKED.match(option):
+                raise ConfigError(
+                    f"--{option}: the network's {linked.group(1)} is the data's (window.fut_len, "
+                    "frame rate / window.step), linked when it is built: set the data's window"
+                )
+
+
+def model_step(rate_hz: float) -> float:
+    """The network's step ``dt`` (s) at the data's model rate."""
+    return 1.0 / rate_hz
 
 
 def _yaml_node(path: Path) -> yaml.Node | None:
@@ -496,25 +604,6 @@ BUDGET_HINT = "set trainer.max_epochs >= 1 (or a trainer.max_steps > 0 or traine
 """How to give a training run a finite budget (:func:`check_budget`)."""
 
 
-def check_time_base(
-    datamodule: TrajectoryDataModule, model: SafeCastModule, hint: str = "set them alike"
-) -> None:
-    """The model's future length and rate must be the DataModule's: a contradiction is a
-    ``ConfigError`` at start-up naming both settings (then ``hint``), not a shape error deep in
-    the loss."""
-    pairs = (
-        ("model.model.t_f", model.config.t_f, "data.window.fut_len", datamodule.future_steps),
-        ("model.rate_hz", model.hparams.rate_hz, "data: frame rate / window.step",
-         datamodule.model_rate_hz),
-    )  # fmt: skip
-    for model_setting, theirs, data_setting, ours in pairs:
-        if abs(float(ours) - float(theirs)) > 1e-9:
-            raise ConfigError(
-                f"{model_setting} = {theirs:g} contradicts the data's time base "
-                f"({data_setting} gives {ours:g}); {hint}"
-            )
-
-
 def lightning_cli(
     argv: list[str], run: bool = True, labels: Labels | None = None, prog: str = "safecast",
     extra: Mapping[str, Option] | None = None,
@@ -526,13 +615,15 @@ def lightning_cli(
 
 
 def tool_cli(
-    argv: list[str], arguments: Callable[[LightningArgumentParser], None], prog: str
-) -> SafeCastCLI:
+    argv: list[str], arguments: Callable[[LightningArgumentParser], None], prog: str,
+    data_only: bool = False,
+) -> SafeCastCLI:  # fmt: skip
     """The command line of a data or model tool (``data-stats``, ``plot-sample``, ``figures``):
     the experiment's own options, configs read exactly as ``fit`` reads them (the SUMO default
     dataset when none names a DataModule), plus the tool's (``arguments`` adds them), in one
-    parser; the model's and data's time bases are not checked against each other."""
-    return SafeCastCLI(argv, run=False, tool=arguments, prog=prog)
+    parser. ``data_only``: the tool reads the data alone, so the module it builds (unused) keeps
+    the configured time base instead of the data's, and its evaluation is not held to it."""
+    return SafeCastCLI(argv, run=False, tool=arguments, prog=prog, linked=not data_only)
 
 
 def _parsed(

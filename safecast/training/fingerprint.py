@@ -41,9 +41,12 @@ LEFT_OUT = (
     "data.init_args.cache_dir",
     "data.init_args.progress",
     "model.evaluation.ensemble_members",
+    "model.net.init_args.config.t_f",
+    "model.net.init_args.config.dt",
 )
 """Dotted options (and everything under them) that change where or how a run is shown, not what
-it computes; ``model.evaluation.ensemble_members`` is an evaluation option ``fit`` refuses."""
+it computes; ``model.evaluation.ensemble_members`` is an evaluation option ``fit`` refuses, and
+the network's time base is linked from the data (whose options are covered) when it is built."""
 
 
 def _flatten(value: Any, prefix: str, out: dict[str, Any]) -> None:

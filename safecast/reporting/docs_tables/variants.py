@@ -1,6 +1,6 @@
 """Whether one option changes an ablation's verdicts: the paired verdicts of a matrix beside
 those of a second matrix that differs from it by that option alone: given on its command (e.g.
-``--model.model.cv_anchor false``; the table names the options whose recorded values differ
+``--model.net.config.cv_anchor false``; the table names the options whose recorded values differ
 between the two matrices' reference cells), or in its methods, named with a suffix (``D`` and
 ``G`` beside ``D_no_anchor`` and ``G_no_anchor``).
 
@@ -45,7 +45,7 @@ def option_difference(base: Sequence[Finished], variant: Sequence[Finished], ref
     """The options whose recorded value (``fingerprint`` of ``results.json``) differs between
     the reference's cells of ``base`` and ``variant`` (each a matrix's finished cells with their
     records) on the first fold both finished (the first seed both ran there, else each side's
-    first seed), as typed (``--model.model.cv_anchor false``); empty when none differs or none
+    first seed), as typed (``--model.net.config.cv_anchor false``); empty when none differs or none
     is recorded."""
 
     def recorded(done: Sequence[Finished], method: str) -> dict[int | None, dict]:
