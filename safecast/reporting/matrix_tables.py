@@ -188,8 +188,8 @@ SAFETY = (
 
 def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
     """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
-    limits every row was scored with (each cell's ``scoring_rss``: the data's, so the rows are
-    comparable)."""
+    limits every row was scored with (each cell's ``scoring_rss``: its run's, estimated from
+    the training split unless the method keeps its own, e.g. ``fixed_rss``)."""
     rows = [
         (METHODS[method].label, *(
             Summary({s: 100 * float(r["model"].get(key, math.nan)) for s, r in by_seed.items()})
@@ -205,20 +205,29 @@ def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
     table = render.markdown(
         pd.DataFrame(rows, columns=columns).set_index("Model"), str, right=columns[1:]
     )
-    limits = {
-        json.dumps(r.get("scoring_rss"), sort_keys=True)
-        for by_seed in done.values() for r in by_seed.values()
-    }  # fmt: skip
+    per_fold: dict[Any, set[str]] = {}
+    for by_seed in done.values():
+        for r in by_seed.values():
+            per_fold.setdefault(r.get("fold"), set()).add(
+                json.dumps(r.get("scoring_rss"), sort_keys=True)
+            )
+    limits = set().union(*per_fold.values())
     if limits == {"null"}:
         note = "RSS limits: not recorded by these cells (written before the limits were)."
     elif len(limits) == 1:
         values = json.loads(limits.pop())
         listed = ", ".join(f"{k} {v:g}" for k, v in values.items())
         note = f"Every row is scored with the same RSS limits, the data's: {listed}."
-    else:
+    elif all(len(fold) == 1 for fold in per_fold.values()):
         note = (
             "Every row of a fold is scored with that fold's RSS limits, estimated from its "
             "training split (the same for every method)."
+        )
+    else:
+        note = (
+            "The rows are scored with their runs' RSS limits, which differ (a method that keeps "
+            "its own, e.g. the configured ones of `fixed_rss`, is scored by them): each cell's "
+            "`scoring_rss` in its results.json."
         )
     return table + "\n" + note + "\n"
 
