@@ -42,7 +42,7 @@ def train_step_ms(
     loader = iter(batches)
     torch.manual_seed(0)
     horizons = tuple(float(h) for h in range(1, int(config.t_f * config.dt) + 1))
-    module = training_module(horizons, model=config, pretrain_epochs=0, rate_hz=1.0 / config.dt)
+    module = training_module(horizons, config, pretrain_epochs=0)
     module.log = lambda *args, **kwargs: None
     module.train()
     optimiser = module_optimiser(module)

@@ -38,11 +38,17 @@ def find(name: str) -> Any:
     raise ImportError(f"{name}: none of {PLACES[name]} in the safecast at {package}")
 
 
-def training_module(horizons: tuple[float, ...], **options: Any) -> Any:
-    """A fresh ``SafeCastModule`` reporting ``horizons``: through ``model.evaluation`` (0.3.0
-    on) or the module's own ``horizons_s`` (before)."""
+def training_module(horizons: tuple[float, ...], config: Any, **options: Any) -> Any:
+    """A fresh ``SafeCastModule`` of SafeCast ``config`` reporting ``horizons``: the network
+    injected (0.5.0 on) or built from ``model`` on ``rate_hz`` (before); the horizons through
+    ``model.evaluation`` (0.3.0 on) or the module's own ``horizons_s`` (before)."""
     module = find("SafeCastModule")
-    if "evaluation" not in inspect.signature(module).parameters:
+    parameters = inspect.signature(module).parameters
+    if "net" in parameters:
+        options["net"] = find("SafeCast")(config)
+    else:
+        options.update(model=config, rate_hz=1.0 / config.dt)
+    if "evaluation" not in parameters:
         return module(horizons_s=horizons, **options)
     from safecast.evaluation.protocol import Evaluation
 
