@@ -20,6 +20,18 @@ CARDS = sorted((REPO / "checkpoints").glob("*/card.json"))
 SHARED = REPO.parent / "shared" / "data"
 
 
+def on_shared_data(test):
+    """A slow test of a card's command on the shared data, run from the repository root."""
+    skip = pytest.mark.skipif(not SHARED.is_dir(), reason=f"the shared data is not at {SHARED}")
+    return pytest.mark.slow(skip(pytest.mark.usefixtures("in_repo")(test)))
+
+
+@pytest.fixture
+def in_repo(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cards' commands name paths relative to the repository root."""
+    monkeypatch.chdir(REPO)
+
+
 def _card(path: Path) -> dict:
     return json.loads(path.read_text())
 
@@ -35,14 +47,10 @@ def test_the_checkpoint_is_weights_only_and_small(card: Path) -> None:
         assert f"{value:.4f}" in page  # the card prints every score it holds
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"the shared data is not at {SHARED}")
+@on_shared_data
 @pytest.mark.parametrize("card", CARDS, ids=[p.parent.name for p in CARDS])
-def test_the_checkpoint_reproduces_its_card(
-    card: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_the_checkpoint_reproduces_its_card(card: Path, tmp_path: Path) -> None:
     spec = _card(card)
-    monkeypatch.chdir(REPO)
     logger = ["--trainer.logger", "lightning.pytorch.loggers.CSVLogger",
               "--trainer.logger.save_dir", str(tmp_path),
               "--data.init_args.cache_dir", str(tmp_path / "cache")]  # fmt: skip
@@ -57,14 +65,10 @@ TESTED = [card for card in CARDS if _card(card)["reproduce"][0] == "test"]
 """The cards scored by ``safecast test``: their data has a test split to forecast and draw."""
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"the shared data is not at {SHARED}")
+@on_shared_data
 @pytest.mark.parametrize("card", TESTED, ids=[p.parent.name for p in TESTED])
-def test_the_checkpoint_forecasts_and_draws_its_cards_data(
-    card: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_the_checkpoint_forecasts_and_draws_its_cards_data(card: Path, tmp_path: Path) -> None:
     options = _card(card)["reproduce"][1:]
-    monkeypatch.chdir(REPO)
     cache = ["--data.init_args.cache_dir", str(tmp_path / "cache")]
     main(["predict", *options, *cache, "--trainer.logger", "false",
           "--trainer.callbacks+=safecast.training.prediction.PredictionWriter",
