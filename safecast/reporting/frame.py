@@ -67,3 +67,11 @@ def seed_values(frame: pd.DataFrame, metric: str, row: str = "model") -> dict[st
 def mean_std(mean: float, std: float, digits: int = 3) -> str:
     """``mean ± std`` as the tables print it; the mean alone where the std is undefined."""
     return f"{mean:.{digits}f}" if pd.isna(std) else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def references_as_methods(frame: pd.DataFrame, references: Sequence[str]) -> pd.DataFrame:
+    """The ``model`` rows, and the rows of each kinematic reference as a method of that name
+    (one value per fold: the mean over every cell of the fold), all as row ``model``."""
+    picked = frame[frame.row.isin(list(references))]
+    both = pd.concat([frame[frame.row == "model"], picked.assign(method=picked.row)])
+    return both.assign(row="model")

@@ -21,7 +21,13 @@ import pandas as pd
 from scipy import stats
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, mean_std, over_folds, seed_values
+from safecast.reporting.frame import (
+    cells_frame,
+    mean_std,
+    over_folds,
+    references_as_methods,
+    seed_values,
+)
 from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
@@ -308,10 +314,7 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
         raise ValueError("no finished fold to summarise")
     sample = done[0][1]["model"]
     names = list(PER_TYPE) if "wsade" in sample else [*metric_names(sample), "ade", "fde"]
-    frame = cells_frame(done)
-    references = frame[frame.row.isin(list(KFOLD_REFERENCES))]
-    frame = pd.concat([frame[frame.row == "model"], references.assign(method=references.row)])
-    frame = frame.assign(row="model")
+    frame = references_as_methods(cells_frame(done), list(KFOLD_REFERENCES))
     methods = list(dict.fromkeys(frame.method))
     order = [m for m in methods if m not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
     planned = {c.method: len({d.fold for d in cells if d.method == c.method}) for c in cells}

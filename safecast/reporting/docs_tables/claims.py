@@ -25,7 +25,7 @@ from typing import Any
 import pandas as pd
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, fold_values
+from safecast.reporting.frame import cells_frame, fold_values, references_as_methods
 from safecast.reporting.matrix_tables import (
     KFOLD_REFERENCES,
     METHOD_LABELS,
@@ -62,10 +62,8 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     if not done:
         raise ValueError("no finished fold to lay out")
     key = primary_metric(done[0][1]["model"])
-    frame = cells_frame(done)
-    references = frame[frame.row.isin(list(KFOLD_REFERENCES))]
-    frame = pd.concat([frame[frame.row == "model"], references.assign(method=references.row)])
-    values = fold_values(frame.assign(row="model"), key)
+    frame = references_as_methods(cells_frame(done), list(KFOLD_REFERENCES))
+    values = fold_values(frame, key)
     folds = list(range(max((c.folds or 1) for c in cells)))
     values = values.reindex(columns=folds)
     base = values.loc[reference] if reference in values.index else None
