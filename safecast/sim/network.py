@@ -109,7 +109,7 @@ def _nodes_xml(s: Scenario, lay: Layout) -> str:
 def _edges_xml(s: Scenario, lay: Layout) -> str:
     n, v = s.lanes, s.speed_limit
     edges = [
-        ("up", "A", "B", n, v),
+        ("up", "A", "B", n, v if s.upstream_speed is None else s.upstream_speed),
         ("win1", "B", "M", n, v),
         ("acc", "M", "N", n + 1, v),
         ("win2", "N", "E", n, v),
@@ -144,6 +144,7 @@ def _vtype(vid: str, vclass: str, t: VehicleType, probability: float) -> dict[st
     return {
         "id": vid,
         "vClass": vclass,
+        "carFollowModel": t.car_follow_model,
         "length": t.length,
         "width": t.width,
         "minGap": t.min_gap,

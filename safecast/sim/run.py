@@ -18,6 +18,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from safecast.core.io import cache_root
 from safecast.sim import network
+from safecast.sim.jitter import track_offsets
 from safecast.sim.ngsim_writer import Recording, write
 from safecast.sim.scenario import CONGESTED, Scenario
 
@@ -68,6 +69,25 @@ def _sumo_args(s: Scenario, net: Path, routes: Path, seed: int) -> list[str]:
     ]  # fmt: skip
 
 
+def wave_schedule(s: Scenario, seed: int) -> list[tuple[float, float]]:
+    """The ``(start, end)`` times (s) of the bottleneck's slow spells (none without waves)."""
+    if s.wave_speed is None:
+        return []
+    rng = np.random.default_rng([seed, 50])
+    spells, t, end = [], 0.0, s.warmup_s + s.duration_s
+    while True:
+        t += s.wave_every_s * rng.uniform(0.5, 1.5)
+        if t >= end:
+            return spells
+        spells.append((t, t + s.wave_length_s * rng.uniform(0.5, 1.5)))
+
+
+def _set_bottleneck(s: Scenario, time_s: float, spells: list[tuple[float, float]]) -> None:
+    """The bottleneck's speed limit at ``time_s``: ``wave_speed`` inside a spell."""
+    slow = any(a <= time_s < b for a, b in spells)
+    libsumo.edge.setMaxSpeed("neck", s.wave_speed if slow else s.bottleneck_speed)
+
+
 def _record(s: Scenario, net: Path, routes: Path, seed: int, bar: Progress) -> Recording:
     """Step SUMO and collect every vehicle inside the window at each 10 Hz frame after warm-up."""
     lay = network.layout(s)
@@ -79,10 +99,13 @@ def _record(s: Scenario, net: Path, routes: Path, seed: int, bar: Progress) -> R
     index: dict[str, int] = {}
     types: list[int] = []
     rows: list[tuple[int, int, float, float, float, float]] = []
+    spells = wave_schedule(s, seed)
     libsumo.start(_sumo_args(s, net, routes, seed))
     try:
         libsumo.simulation.subscribe([libsumo.VAR_DEPARTED_VEHICLES_IDS])
         for step in range(1, last + 1):
+            if spells:
+                _set_bottleneck(s, step * s.step_length, spells)
             libsumo.simulationStep()
             for vid in libsumo.simulation.getSubscriptionResults()[
                 libsumo.VAR_DEPARTED_VEHICLES_IDS
@@ -121,6 +144,7 @@ def _to_recording(s: Scenario, a: np.ndarray, types: list[int], seed: int) -> Re
         rng = np.random.default_rng(seed)
         local_x = local_x + rng.normal(0.0, s.noise_std_m, len(a))
         local_y = local_y + rng.normal(0.0, s.noise_std_m, len(a))
+    local_x, local_y = _jittered(s, ngsim_id[sumo_idx], frame, local_x, local_y, seed)
     return Recording(
         vehicle=ngsim_id[sumo_idx],
         frame=frame,
@@ -135,6 +159,21 @@ def _to_recording(s: Scenario, a: np.ndarray, types: list[int], seed: int) -> Re
         accel=a[:, 5],
         lane=lane,
     )
+
+
+def _jittered(
+    s: Scenario, vehicle: np.ndarray, frame: np.ndarray, x: np.ndarray, y: np.ndarray, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions plus each track's lateral and longitudinal jitter (unchanged without any)."""
+    rng = np.random.default_rng([seed, 51])
+    order = np.lexsort((frame, vehicle))
+    out = []
+    for values, jitter in ((x, s.lateral_jitter), (y, s.longitudinal_jitter)):
+        values = values.copy()
+        if jitter is not None:
+            values[order] += track_offsets(vehicle[order], jitter, rng)
+        out.append(values)
+    return out[0], out[1]
 
 
 def _progress_bar(enabled: bool) -> Progress:
@@ -158,8 +197,11 @@ def simulate(
     paths = [folder / f"{scenario.name}_seed{seed}.txt" for seed in scenario.seeds]
     todo = [(seed, p) for seed, p in zip(scenario.seeds, paths, strict=True) if not p.exists()]
     if todo:
-        net, routes = network.build(scenario, folder / "sumo")
         with _progress_bar(progress) as bar:
             for seed, path in todo:
-                write(_record(scenario, net, routes, seed, bar), path, TIME_ORIGIN_MS)
+                s = scenario.for_seed(seed)
+                net, routes = network.build(
+                    s, folder / "sumo" / (f"seed{seed}" if scenario.vary else "")
+                )
+                write(_record(s, net, routes, seed, bar), path, TIME_ORIGIN_MS)
     return paths

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from safecast.core.errors import require
+from safecast.sim.jitter import Jitter
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,7 @@ class VehicleType:
     lc_impatience: float
     lc_speed_gain_right: float = 0.1
     min_gap: float = 2.5
+    car_follow_model: str = "Krauss"
 
 
 CAR = VehicleType(
@@ -81,7 +85,17 @@ class Scenario:
     (the ramp merges ``merge_m`` into it and its acceleration lane runs ``accel_lane_m``),
     then ``downstream_m`` of road and, unless ``bottleneck_speed`` is None, ``bottleneck_m``
     of the same lanes limited to ``bottleneck_speed``. ``noise_std_m`` adds Gaussian
-    measurement noise to the written positions (0 = exact SUMO positions).
+    measurement noise to the written positions (0 = exact SUMO positions). ``upstream_speed``
+    (None = ``speed_limit``) limits the road before the window, so traffic leaving that
+    slower section accelerates inside it. Unless
+    ``wave_speed`` is None, the bottleneck drops to ``wave_speed`` for spells of about
+    ``wave_length_s`` starting about every ``wave_every_s`` (both uniform within ±50 %, drawn
+    from the recording's seed): the stop-and-go waves they start travel back into the window.
+    ``lateral_jitter``/``longitudinal_jitter`` add each track's correlated offsets
+    (:mod:`safecast.sim.jitter`) to the written positions. ``vary`` randomises settings per
+    recording (domain randomisation): each ``(name, low, high)`` draws the setting ``name`` (a
+    field of the scenario, or ``car.<field>``/``truck.<field>`` of a vehicle type) uniformly
+    from ``[low, high]`` with the recording's seed (:meth:`for_seed`).
     """
 
     name: str
@@ -109,6 +123,13 @@ class Scenario:
     duration_s: float = 900.0
     seeds: tuple[int, ...] = field(default=(1, 2, 3))
     noise_std_m: float = 0.0
+    upstream_speed: float | None = None
+    wave_speed: float | None = None
+    wave_every_s: float = 60.0
+    wave_length_s: float = 15.0
+    lateral_jitter: Jitter | None = None
+    longitudinal_jitter: Jitter | None = None
+    vary: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         require(self.duration_s > 0, "duration_s", self.duration_s, "> 0 simulated seconds")
@@ -119,11 +140,39 @@ class Scenario:
         require(0 <= self.truck_share <= 1, "truck_share", self.truck_share, "in [0, 1]")
         require(self.noise_std_m >= 0, "noise_std_m", self.noise_std_m, ">= 0 m")
         require(self.lanes >= 1, "lanes", self.lanes, ">= 1")
+        if self.wave_speed is not None:
+            require(self.bottleneck_speed is not None, "wave_speed", self.wave_speed,
+                    "None without a bottleneck (bottleneck_speed None)")  # fmt: skip
+            require(self.wave_speed >= 0, "wave_speed", self.wave_speed, ">= 0 m/s")
+            require(self.wave_every_s > self.wave_length_s > 0, "wave_every_s", self.wave_every_s,
+                    "> wave_length_s > 0")  # fmt: skip
         if self.merge_m + self.accel_lane_m > self.window_m:
             raise ValueError("the acceleration lane must end inside the recorded window")
         steps = 0.1 / self.step_length
         if abs(steps - round(steps)) > 1e-9:
             raise ValueError("step_length must divide the 0.1 s frame period")
+
+        for name, low, high in self.vary:
+            require(low <= high, f"vary {name}", (low, high), "low <= high")
+            owner, _, attr = name.rpartition(".")
+            target = getattr(self, owner) if owner in ("car", "truck") else self
+            require(
+                not owner or owner in ("car", "truck"), "vary", name, "a field, car.* or truck.*"
+            )
+            require(hasattr(target, attr), "vary", name, "a setting of the scenario")
+
+    def for_seed(self, seed: int) -> Scenario:
+        """The settings of the recording of ``seed``: each ``vary`` range drawn, ``vary`` empty."""
+        rng = np.random.default_rng([seed, 52])
+        top: dict[str, object] = {"vary": ()}
+        types: dict[str, dict[str, float]] = {"car": {}, "truck": {}}
+        for name, low, high in self.vary:
+            owner, _, attr = name.rpartition(".")
+            (types[owner] if owner else top)[attr] = float(rng.uniform(low, high))
+        for owner, values in types.items():
+            if values:
+                top[owner] = replace(getattr(self, owner), **values)
+        return replace(self, **top)
 
     @property
     def steps_per_frame(self) -> int:
