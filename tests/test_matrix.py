@@ -15,7 +15,8 @@ import pytest
 
 from safecast.cli import main
 from safecast.reporting.docs_tables import engine as published
-from safecast.reporting.matrix_tables import seed_markdown, summarise_seeds
+from safecast.reporting.frame import cells_frame, spread
+from safecast.reporting.matrix_tables import paired, seed_markdown
 from safecast.reporting.records import Cell
 from tests.tiny_config import REPO, write_tiny_config
 
@@ -146,30 +147,30 @@ def test_compare_table(tmp_path: Path, cache: Path) -> None:
     assert text.startswith(docs[: docs.index("\nRecords: `compare`, 4 of 4 cells finished")])
 
 
-def _fake(values: dict[str, list[float]]) -> dict:
+def _fake(values: dict[str, list[float]]) -> list[tuple[Cell, dict]]:
     metrics = {f"rmse_{h}s": float(h) for h in range(1, 6)}
-    done = {}
-    for method, seeds in values.items():
-        done[method] = {
-            seed: {
-                "model": {**metrics, "rmse_avg": v},
-                "constant_velocity": {**metrics, "rmse_avg": 9.0},
-            }
-            for seed, v in enumerate(seeds)
-        }
-    return done
+    return [
+        (Cell(method, seed), {
+            "model": {**metrics, "rmse_avg": v},
+            "constant_velocity": {**metrics, "rmse_avg": 9.0},
+        })
+        for method, seeds in values.items()
+        for seed, v in enumerate(seeds)
+    ]  # fmt: skip
 
 
 def test_seed_statistics_and_the_paired_verdict() -> None:
-    done = _fake({"G": [1.0, 1.1, 1.2], "C": [1.5, 1.62, 1.69], "D": [0.9, 1.2, 1.25]})
-    names, table, cv = summarise_seeds(done, "G")
-    assert table["G"]["rmse_avg"].mean == pytest.approx(1.1)
-    assert table["G"]["rmse_avg"].std == pytest.approx(0.1)
-    steady, noisy = table["C"]["rmse_avg"], table["D"]["rmse_avg"]
+    values = {"G": [1.0, 1.1, 1.2], "C": [1.5, 1.62, 1.69], "D": [0.9, 1.2, 1.25]}
+    done = _fake(values)
+    spreads = spread(cells_frame(done), "rmse_avg", by="seed")
+    assert spreads["mean"]["G"] == pytest.approx(1.1)
+    assert spreads["std"]["G"] == pytest.approx(0.1)
+    g, c, d = ({0: dict(enumerate(seeds))} for seeds in values.values())
+    steady, noisy = paired(c, g), paired(d, g)
     assert steady.delta_pct == pytest.approx(100 * (1.6033333 / 1.1 - 1), rel=1e-4)
-    assert steady.worse_seeds == 3 and steady.holds
-    assert noisy.worse_seeds == 2 and not noisy.holds
-    text = seed_markdown(names, table, cv, "G")
+    assert steady.worse == 3 and steady.holds
+    assert noisy.worse == 2 and not noisy.holds
+    text = seed_markdown(done, "G")
     assert (
         "1.100 ± 0.100" in text and "worse in 3/3 seeds, p < 0.001" in text and ": worse |" in text
     )

@@ -68,16 +68,19 @@ def test_the_network_and_the_metrics_read_the_runs_rss_limits(
 
 def test_the_safety_table_says_whose_limits_score_each_row() -> None:
     from safecast.reporting.matrix_tables import seed_safety_markdown
+    from safecast.reporting.records import Cell
 
     scores = {"rss_violation": 0.1, "collision": 0.0}
     estimated, configured = {"a_max": 1.5}, RSSParams.highway().to_dict()
 
-    def cell(limits: dict, fold: int | None = None) -> dict:
-        return {"model": scores, "constant_velocity": scores, "scoring_rss": limits, "fold": fold}
+    def cell(method: str, limits: dict, fold: int | None = None) -> tuple[Cell, dict]:
+        record = {"model": scores, "constant_velocity": scores, "scoring_rss": limits}
+        return Cell(method, 0, fold, None if fold is None else 2), {**record, "fold": fold}
 
-    alike = seed_safety_markdown({"G": {0: cell(estimated)}, "D": {0: cell(estimated)}})
+    alike = seed_safety_markdown([cell("G", estimated), cell("D", estimated)])
     assert "Every row is scored with the same RSS limits, the data's: a_max 1.5." in alike
-    folds = {"G": {0: cell(estimated, 0)}, "D": {0: cell(configured, 1)}}
+    folds = [cell("G", estimated, 0), cell("D", configured, 1)]
     assert "that fold's RSS limits" in seed_safety_markdown(folds)
-    fixed = seed_safety_markdown({"G": {0: cell(estimated)}, "fixed_rss": {0: cell(configured)}})
+    fixed = seed_safety_markdown([cell("G", estimated), cell("fixed_rss", configured)])
     assert "scored with their runs' RSS limits, which differ" in fixed
+    assert "| Method G | 10.000 |" in fixed

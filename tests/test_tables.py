@@ -15,7 +15,7 @@ from safecast.core.errors import ConfigError
 from safecast.models.safecast import SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting.docs_tables import claims
 from safecast.reporting.docs_tables import engine as published
-from safecast.reporting.matrix_tables import Summary, averaged, compare, paired, paired_interval
+from safecast.reporting.matrix_tables import Paired, averaged, paired
 from safecast.reporting.records import METHODS, finished_cells, matrix_cells, pooled_cells
 from safecast.reporting.tables import BLOCK_LABELS
 
@@ -482,11 +482,10 @@ def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> N
         n = int(rng.integers(2, 8))
         theirs = dict(enumerate(rng.uniform(1.0, 2.0, n)))
         ours = {k: v + rng.normal(0.05, 0.1) for k, v in theirs.items()}
-        summary = Summary(ours)
-        compare(summary, Summary(theirs))
-        low, high = paired_interval(ours, theirs)
-        assert low < summary.delta_pct < high
-        assert (low > 0 or high < 0) == (summary.p_value < 0.05)
+        compared = Paired(ours, theirs)
+        low, high = compared.interval()
+        assert low < compared.delta_pct < high
+        assert (low > 0 or high < 0) == (compared.p_value < 0.05)
 
 
 @pytest.mark.parametrize(
@@ -504,9 +503,8 @@ def test_the_interval_excludes_no_change_exactly_when_the_test_rejects_it() -> N
 def test_claim_verdicts(diffs: tuple[float, ...], paper: float | None, expected: str) -> None:
     theirs = {k: 1.0 + 0.01 * k for k in range(len(diffs))}
     ours = {k: theirs[k] + d for k, d in enumerate(diffs)}
-    summary = Summary(ours)
-    compare(summary, Summary(theirs))
-    assert claims.verdict(summary, paired_interval(ours, theirs), paper) == expected
+    compared = Paired(ours, theirs)
+    assert claims.verdict(compared, compared.interval(), paper) == expected
 
 
 def _guf(sigma_vx: float, mu: float) -> dict:
@@ -864,14 +862,14 @@ def test_pairs_on_the_seeds_both_ran_unless_one_is_an_ensemble() -> None:
     mean; folds with no common seed: each side's mean."""
     g = {0: {0: 1.0, 1: 1.4}, 1: {0: 2.0, 1: 2.4}}
     d = {0: {0: 1.1}, 1: {0: 2.2}}
-    mine, theirs, by = paired(d, g)
-    assert by == "fold × common seed" and mine == {0: 1.1, 1000: 2.2}
-    assert theirs == {0: 1.0, 1000: 2.0}
-    assert paired(g, g)[2] == "fold × seed"
-    mine, theirs, by = paired(d, g, average=averaged("G_ensemble2", "G"))
-    assert by == "fold (seeds averaged)" and theirs == {0: 1.2, 1: 2.2}
+    compared = paired(d, g)
+    assert compared.by == "fold × common seed" and compared.ours == {0: 1.1, 1000: 2.2}
+    assert compared.theirs == {0: 1.0, 1000: 2.0}
+    assert paired(g, g).by == "fold × seed"
+    compared = paired(d, g, average=averaged("G_ensemble2", "G"))
+    assert compared.by == "fold (seeds averaged)" and compared.theirs == {0: 1.2, 1: 2.2}
     assert not averaged("D", "G")
-    assert paired({0: {1: 1.1}}, {0: {0: 1.0}})[2] == "fold (seeds averaged)"
+    assert paired({0: {1: 1.1}}, {0: {0: 1.0}}).by == "fold (seeds averaged)"
 
 
 def test_paper_vs_here_reads_the_records_and_names_what_is_not_run() -> None:

@@ -13,13 +13,16 @@ import pandas as pd
 
 from safecast.core.errors import ConfigError
 from safecast.reporting import render
-from safecast.reporting.matrix_tables import (
-    cells_by_method,
-    metric_label,
-    seed_safety_markdown,
-    summarise_seeds,
+from safecast.reporting.frame import cells_frame, spread
+from safecast.reporting.matrix_tables import metric_label, metric_names, seed_safety_markdown
+from safecast.reporting.records import (
+    METHODS,
+    Cell,
+    commit_label,
+    finished_cells,
+    read_record,
+    record_field,
 )
-from safecast.reporting.records import METHODS, Cell, commit_label, read_record, record_field
 
 RERUN = " (rerun `safecast compare` on this root)"
 """What a broken timing record's error suggests."""
@@ -37,28 +40,32 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
     def field(*keys: str, kind: type = float) -> Any:
         return record_field(timing, path, *keys, kind=kind, hint=RERUN)
 
-    done = cells_by_method(root, cells)
-    names, table, cv = summarise_seeds(done, "")
+    done = finished_cells(root, cells)
+    if not done:
+        raise ValueError("no finished cell to summarise")
+    frame, cv = cells_frame(done), done[0][1]["constant_velocity"]
+    names = metric_names(done[0][1]["model"])
+    spreads = {n: spread(frame, n, by="seed") for n in names}
     rows = []
-    for method, metrics in table.items():
+    for method, first in frame.groupby("method", sort=False).seed.min().items():
         seed = field("models", method, "seed", kind=int)
-        if seed != min(done[method]):
+        if seed != first:
             raise ConfigError(
                 f"{path}: field 'models.{method}.seed' is {seed}; the first finished seed of "
-                f"{method} is {min(done[method])}" + RERUN
+                f"{method} is {first}" + RERUN
             )
         params = field("models", method, "parameters", kind=int)
         ms = field("models", method, "ms_per_batch")
-        values = [metrics[n].formatted() for n in names]
+        values = [spreads[n].text[method] for n in names]
         rows.append((METHODS[method].label, *values, f"{params:,}", f"{ms:.1f}"))
     cv_params = field("constant_velocity", "parameters", kind=int)
     cv_ms = field("constant_velocity", "ms_per_batch")
     rows.append(("Constant velocity", *(f"{cv[n]:.3f}" for n in names), f"{cv_params:,}",
                  f"{cv_ms:.2f}"))  # fmt: skip
     columns = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
-    frame = pd.DataFrame(rows, columns=columns).set_index("Model")
-    lines = [render.markdown(frame, str, right=columns[1:]).rstrip("\n")]
-    seeds = sorted({s for by_seed in done.values() for s in by_seed})
+    table = pd.DataFrame(rows, columns=columns).set_index("Model")
+    lines = [render.markdown(table, str, right=columns[1:]).rstrip("\n")]
+    seeds = sorted(set(frame.seed))
     machine = field("machine", kind=dict)
     code = field("code", kind=dict)
     lines += [

@@ -2,8 +2,8 @@
 pandas DataFrame (a row per cell, result row and metric), and the aggregations every table
 shares — the mean of the seeds inside each fold, then the mean ± std over folds.
 
-A matrix without folds counts as one fold (0), so "over folds" is then over nothing but the
-seeds' mean. The standard deviation is the sample one (ddof 1), undefined (NaN) for one fold.
+A matrix without folds counts as one fold (0); its tables spread over the seeds instead
+(``by="seed"``). The standard deviation is the sample one (ddof 1), undefined (NaN) for one.
 """
 
 from __future__ import annotations
@@ -39,20 +39,24 @@ def _picked(frame: pd.DataFrame, metric: str, row: str) -> pd.DataFrame:
     return picked.assign(fold=picked.fold.fillna(0).astype(int))
 
 
-def fold_values(frame: pd.DataFrame, metric: str, row: str = "model") -> pd.DataFrame:
-    """``metric`` of ``row`` per method (rows, in first-seen order) and fold (columns): the mean
-    over the seeds of that fold; NaN where a method has not finished a fold."""
+def values_by(
+    frame: pd.DataFrame, metric: str, row: str = "model", by: str = "fold"
+) -> pd.DataFrame:
+    """``metric`` of ``row`` per method (rows, in first-seen order) and fold (columns), the mean
+    over the seeds of that fold; ``by="seed"``: per seed, the mean over its folds. NaN where a
+    method has not finished one."""
     picked = _picked(frame, metric, row)
-    table = picked.groupby(["method", "fold"], sort=False).value.mean().unstack("fold")
+    table = picked.groupby(["method", by], sort=False).value.mean().unstack(by)
     return table.reindex(columns=sorted(table.columns))
 
 
-def over_folds(frame: pd.DataFrame, metric: str, row: str = "model") -> pd.DataFrame:
-    """Per method (in first-seen order): ``mean`` and ``std`` over its finished folds of the
-    seeds' mean in each fold (:func:`fold_values`), and the number of ``folds``."""
-    values = fold_values(frame, metric, row)
-    spread = {"mean": values.mean(axis=1), "std": values.std(axis=1, ddof=1)}
-    return pd.DataFrame({**spread, "folds": values.notna().sum(axis=1)})
+def spread(frame: pd.DataFrame, metric: str, row: str = "model", by: str = "fold") -> pd.DataFrame:
+    """Per method (in first-seen order): ``mean`` and ``std`` over its finished folds (or seeds)
+    of :func:`values_by`, their number ``n`` and ``text``, the two as :func:`mean_std`."""
+    values = values_by(frame, metric, row, by)
+    mean, std = values.mean(axis=1), values.std(axis=1, ddof=1)
+    text = [mean_std(m, s) for m, s in zip(mean, std, strict=True)]
+    return pd.DataFrame({"mean": mean, "std": std, "n": values.notna().sum(axis=1), "text": text})
 
 
 def seed_values(frame: pd.DataFrame, metric: str, row: str = "model") -> dict[str, dict]:

@@ -24,14 +24,20 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from safecast.reporting.frame import cells_frame, seed_values
+from safecast.reporting.frame import (
+    cells_frame,
+    references_as_methods,
+    seed_values,
+    spread,
+    values_by,
+)
 from safecast.reporting.headline import ROW_NAMES
 from safecast.reporting.html import figure_html, links_html, write_page
 from safecast.reporting.matrix_tables import (
+    METHOD_LABELS,
     averaged,
     metric_label,
     paired,
-    paired_interval,
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell
@@ -55,15 +61,12 @@ def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:
     for method, folds in values.items():
         if method == reference or reference not in values:
             continue
-        ours, theirs, _ = paired(folds, values[reference], averaged(method, reference))
-        keys = sorted(set(ours) & set(theirs))
-        diff = np.array([ours[k] - theirs[k] for k in keys])
-        scale = 100 / np.mean([theirs[k] for k in keys])
-        low, high = paired_interval(ours, theirs, CONFIDENCE) or (math.nan, math.nan)
+        compared = paired(folds, values[reference], averaged(method, reference))
+        low, high = compared.interval(CONFIDENCE) or (math.nan, math.nan)
         paper = PAPER_ABLATION_RMSE.get(method), PAPER_ABLATION_RMSE.get(reference)
         rows.append({
-            "method": METHODS[method].label, "change": diff.mean() * scale,
-            "low": low, "high": high, "pairs": len(keys),
+            "method": METHODS[method].label, "change": compared.delta_pct,
+            "low": low, "high": high, "pairs": compared.pairs,
             "paper": 100 * (sum(paper[0]) / sum(paper[1]) - 1) if all(paper) else math.nan,
         })  # fmt: skip
     return pd.DataFrame(rows)
@@ -93,26 +96,23 @@ def change_figure(changes: pd.DataFrame, key: str, reference: str, path: Path) -
     return path
 
 
-def spread_figure(frame: pd.DataFrame, path: Path) -> Path | None:
-    """The primary metric per model: each fold's (or seed's) value and their mean ± std, the
-    constant-velocity reference (last two points) on the same windows beside."""
+def spread_figure(frame: pd.DataFrame, path: Path) -> Path:
+    """The primary metric per model: each fold's value (without folds, each seed's) and their
+    mean ± std, the constant-velocity reference (last two points) on the same windows beside."""
     key = primary_metric(set(frame.metric))
-    values = seed_values(frame, key)
-    if not values:
-        return None
-    cv = next(iter(seed_values(frame, key, "constant_velocity").values()), {})
-    rows = [(METHODS[m].label, folds) for m, folds in values.items()]
-    rows.append((ROW_NAMES["constant_velocity"], cv))
-    fig = Figure(figsize=(7, 0.45 * len(rows) + 1.6), dpi=110)
+    by = "fold" if frame.fold.notna().any() else "seed"
+    both = references_as_methods(frame, ["constant_velocity"])
+    values, spreads = values_by(both, key, by=by), spread(both, key, by=by)
+    fig = Figure(figsize=(7, 0.45 * len(values) + 1.6), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    for y, (_, folds) in enumerate(reversed(rows)):
-        per_fold = [float(np.mean(list(seeds.values()))) for seeds in folds.values()]
-        if per_fold:
-            ax.plot(per_fold, [y] * len(per_fold), "o", color="0.6", ms=4)
-            spread = float(np.std(per_fold, ddof=1)) if len(per_fold) > 1 else 0.0
-            ax.errorbar([np.mean(per_fold)], [y], xerr=[spread], fmt="D", color="C0", capsize=4)
-    ax.set_yticks(range(len(rows)), [label for label, _ in reversed(rows)])
+    for y, method in enumerate(reversed(values.index)):
+        dots = values.loc[method].dropna()
+        ax.plot(dots, [y] * len(dots), "o", color="0.6", ms=4)
+        xerr = [np.nan_to_num(spreads["std"][method])]
+        ax.errorbar([spreads["mean"][method]], [y], xerr=xerr, fmt="D", color="C0", capsize=4)
+    labels = {**METHOD_LABELS, **ROW_NAMES}
+    ax.set_yticks(range(len(values)), [labels[m] for m in reversed(values.index)])
     ax.set_xlabel(f"{metric_label(key)} (m): folds or seeds (grey), mean ± std (blue)")
     ax.grid(axis="x", color="0.9")
     fig.tight_layout()

@@ -21,45 +21,66 @@ import pandas as pd
 from scipy import stats
 
 from safecast.reporting import render
-from safecast.reporting.frame import (
-    cells_frame,
-    mean_std,
-    over_folds,
-    references_as_methods,
-    seed_values,
-)
-from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON
+from safecast.reporting.frame import cells_frame, references_as_methods, seed_values, spread
+from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON, SAFETY, rmse_columns
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
 ALPHA = 0.05
 
 
-@dataclass
-class Summary:
-    """One method's values of one metric over seeds, and its paired comparison."""
+@dataclass(frozen=True)
+class Paired:
+    """A method's values of one metric and the reference's, keyed alike (:func:`paired`): the
+    change of the means, how many pairs are worse, the paired t-test's p and the verdict."""
 
-    values: dict[int, float]
-    delta_pct: float | None = None
-    worse_seeds: int = 0
-    paired_seeds: int = 0
-    p_value: float | None = None
+    ours: dict[int, float]
+    theirs: dict[int, float]
+    by: str = "—"
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        keys = sorted(self.ours)
+        return np.array([self.ours[k] for k in keys]), np.array([self.theirs[k] for k in keys])
+
+    @property
+    def pairs(self) -> int:
+        return len(self.ours)
 
     @property
     def mean(self) -> float:
-        return float(np.mean(list(self.values.values())))
+        return float(np.mean(list(self.ours.values())))
 
     @property
-    def std(self) -> float:
-        values = list(self.values.values())
-        return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    def delta_pct(self) -> float | None:
+        """The change of our mean against theirs, in per cent (None unless theirs is > 0)."""
+        base = float(np.mean(list(self.theirs.values()))) if self.theirs else 0.0
+        return 100.0 * (self.mean / base - 1.0) if base > 0 else None
 
-    def formatted(self) -> str:
-        """``mean ± std`` (the mean alone for a single seed)."""
-        return f"{self.mean:.3f} ± {self.std:.3f}" if len(self.values) > 1 else f"{self.mean:.3f}"
+    @property
+    def worse(self) -> int:
+        ours, theirs = self._arrays()
+        return int((ours > theirs).sum())
+
+    @property
+    def p_value(self) -> float | None:
+        ours, theirs = self._arrays()
+        if len(ours) < 2 or not np.any(ours != theirs):
+            return None
+        p = float(stats.ttest_rel(ours, theirs).pvalue)
+        return p if math.isfinite(p) else None
+
+    def interval(self, confidence: float = 0.95) -> tuple[float, float] | None:
+        """The ``confidence`` interval of the paired change (ours − theirs: the paired t-test's,
+        ``scipy.stats.ttest_rel``), in per cent of theirs' mean; None under two pairs."""
+        ours, theirs = self._arrays()
+        if len(ours) < 2:
+            return None
+        low, high = stats.ttest_rel(ours, theirs).confidence_interval(confidence_level=confidence)
+        scale = 100 / theirs.mean()
+        return float(low) * scale, float(high) * scale
 
     @property
     def holds(self) -> bool:
-        steady = self.worse_seeds in (0, self.paired_seeds) and self.paired_seeds > 1
+        steady = self.worse in (0, self.pairs) and self.pairs > 1
         return steady and self.p_value is not None and self.p_value < ALPHA
 
     def verdict(self, noise: str = "within noise") -> str:
@@ -68,58 +89,15 @@ class Summary:
             return noise
         return "better" if self.delta_pct is not None and self.delta_pct < 0 else "worse"
 
+    def columns(self) -> list[str]:
+        """Δ, worse pairs, p and the verdict, as the verdict tables print them."""
+        delta = "" if self.delta_pct is None else f"{self.delta_pct:+.1f} %"
+        return [delta, f"{self.worse}/{self.pairs}", p_text(self.p_value), self.verdict()]
+
 
 def metric_names(results: dict[str, float]) -> list[str]:
     """RMSE per horizon (in order), ``rmse_avg``, then WSADE/WSFDE when present."""
-    horizons = sorted((float(m.group(1)), k) for k in results if (m := RMSE_HORIZON.match(k)))
-    names = [k for _, k in horizons] + ["rmse_avg"]
-    return names + [k for k in ("wsade", "wsfde") if k in results]
-
-
-def cells_by_method(root: Path, cells: Sequence[Cell]) -> dict[str, dict[int, dict[str, Any]]]:
-    """``{method: {seed: results.json}}`` of the finished cells."""
-    done: dict[str, dict[int, dict[str, Any]]] = {}
-    for cell, results in finished_cells(root, cells):
-        done.setdefault(cell.method, {})[cell.seed] = results
-    return done
-
-
-def summarise_seeds(
-    done: dict[str, dict[int, dict[str, Any]]], reference: str
-) -> tuple[list[str], dict[str, dict[str, Summary]], dict[str, float]]:
-    """Metric names, ``{method: {metric: Summary}}`` and the constant-velocity values."""
-    if not done:
-        raise ValueError("no finished cell to summarise")
-    first = next(iter(next(iter(done.values())).values()))
-    names = metric_names(first["model"])
-    table: dict[str, dict[str, Summary]] = {}
-    for method, by_seed in done.items():
-        table[method] = {
-            name: Summary({seed: float(r["model"][name]) for seed, r in by_seed.items()})
-            for name in names
-        }
-    if reference in table:
-        for method, rows in table.items():
-            if method != reference:
-                for name, summary in rows.items():
-                    compare(summary, table[reference][name])
-    cv = {name: float(first["constant_velocity"][name]) for name in names}
-    return names, table, cv
-
-
-def compare(summary: Summary, reference: Summary) -> None:
-    """Fill ``summary``'s change against ``reference``: Δ of the means, how many of the shared
-    keys (seeds, or folds) are worse, and the paired t-test's p."""
-    seeds = sorted(set(summary.values) & set(reference.values))
-    ours = np.array([summary.values[s] for s in seeds])
-    theirs = np.array([reference.values[s] for s in seeds])
-    if reference.mean > 0:
-        summary.delta_pct = 100.0 * (summary.mean / reference.mean - 1.0)
-    summary.paired_seeds = len(seeds)
-    summary.worse_seeds = int((ours > theirs).sum())
-    if len(seeds) > 1 and np.any(ours != theirs):
-        p = float(stats.ttest_rel(ours, theirs).pvalue)
-        summary.p_value = p if math.isfinite(p) else None
+    return [*rmse_columns(results), *(k for k in ("wsade", "wsfde") if k in results)]
 
 
 def p_text(value: float | None, missing: str = "n/a") -> str:
@@ -143,80 +121,73 @@ def metric_label(name: str) -> str:
     return {"rmse_avg": "AVG", "wsade": "WSADE", "wsfde": "WSFDE"}[name]
 
 
-def seed_markdown(
-    names: list[str], table: dict[str, dict[str, Summary]], cv: dict[str, float], reference: str
-) -> str:
-    """Paper layout: one row per horizon (and AVG, WSADE/WSFDE), one column per method with
-    ``mean ± std (Δ% vs reference)``, constant velocity last; then the paired verdict on AVG."""
-    methods = list(table)
+def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -> str:
+    """Paper layout of the finished cells ``done`` of a matrix over seeds: one row per horizon
+    (and AVG, WSADE/WSFDE), one column per method with ``mean ± std (Δ% vs reference)``,
+    constant velocity last; then the paired verdict on the primary metric."""
+    if not done:
+        raise ValueError("no finished cell to summarise")
+    frame, first = cells_frame(done), done[0][1]
+    names, cv = metric_names(first["model"]), first["constant_velocity"]
+    methods = list(dict.fromkeys(frame.method))
     ref_label = METHODS[reference].label
     rows = []
     for name in names:
-        cells = []
-        for method in methods:
-            s = table[method][name]
-            delta = "" if s.delta_pct is None else f" ({s.delta_pct:+.1f} %)"
-            cells.append(f"{s.formatted()}{delta}")
-        ref_mean = table[reference][name].mean if reference in table else None
-        cv_delta = "" if not ref_mean else f" ({100 * (cv[name] / ref_mean - 1):+.1f} %)"
+        spreads = spread(frame, name, by="seed").reindex(methods)
+        base = spreads["mean"].get(reference, 0.0)
+        cells = [
+            text + (f" ({100 * (mean / base - 1):+.1f} %)" if base > 0 and m != reference else "")
+            for m, mean, text in zip(methods, spreads["mean"], spreads.text, strict=True)
+        ]
+        cv_delta = f" ({100 * (cv[name] / base - 1):+.1f} %)" if base > 0 else ""
         rows.append((metric_label(name), *cells, f"{cv[name]:.3f}{cv_delta}"))
     key = primary_metric(names)
+    values = seed_values(frame, key)
     verdict = []
     for method in methods:
-        s = table[method][key]
-        if s.p_value is None and s.delta_pct is None:
+        if method == reference or reference not in values:
             verdict.append("reference")
-        else:
-            p = p_text(s.p_value)
-            relation = p if p.startswith("<") else f"= {p}"
-            word = s.verdict("within seed noise")
-            verdict.append(f"worse in {s.worse_seeds}/{s.paired_seeds} seeds, p {relation}: {word}")
+            continue
+        compared = paired(values[method], values[reference])
+        p = p_text(compared.p_value)
+        relation = p if p.startswith("<") else f"= {p}"
+        word = compared.verdict("within seed noise")
+        verdict.append(f"worse in {compared.worse}/{compared.pairs} seeds, p {relation}: {word}")
     rows.append((f"vs {ref_label} (AVG, paired)", *verdict, ""))
     columns = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
     lines = [render.markdown(pd.DataFrame(rows, columns=columns).set_index(columns[0]), str,
                              right=columns[1:])]  # fmt: skip
-    seeds = sorted({seed for rows in table.values() for seed in rows[key].values})
     lines.append(
-        f"Test metrics in metres, mean ± std over seeds {seeds}; in brackets the change of the "
-        f"mean against {ref_label} (positive = worse). A difference holds when every seed moves "
-        f"the same way and a paired t-test over seeds gives p < {ALPHA}; otherwise it is within "
-        "seed noise."
+        f"Test metrics in metres, mean ± std over seeds {sorted(set(frame.seed))}; in brackets "
+        f"the change of the mean against {ref_label} (positive = worse). A difference holds when "
+        f"every seed moves the same way and a paired t-test over seeds gives p < {ALPHA}; "
+        "otherwise it is within seed noise."
     )
     return "\n".join(lines) + "\n"
 
 
-SAFETY = (
-    ("rss_violation", "RSS violations, forecast (%)"),
-    ("collision", "collisions, forecast (%)"),
-)
+SAFETY_COLUMNS = ("rss_violation", "collision")
 """The safety columns of a matrix table (fractions of future steps, shown in %)."""
 
 
-def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
+def seed_safety_markdown(done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
     """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
     limits every row was scored with (each cell's ``scoring_rss``: its run's, estimated from
     the training split unless the method keeps its own, e.g. ``fixed_rss``)."""
-    rows = [
-        (METHODS[method].label, *(
-            Summary({s: 100 * float(r["model"].get(key, math.nan)) for s, r in by_seed.items()})
-            .formatted() for key, _ in SAFETY))
-        for method, by_seed in done.items()
-    ]  # fmt: skip
-    first = next(iter(next(iter(done.values())).values()))
-    cv = first["constant_velocity"]
-    rows.append(
-        ("Constant velocity", *(f"{100 * float(cv.get(k, math.nan)):.3f}" for k, _ in SAFETY))
-    )
-    columns = ["Model", *(label for _, label in SAFETY)]
-    table = render.markdown(
-        pd.DataFrame(rows, columns=columns).set_index("Model"), str, right=columns[1:]
-    )
+    frame = cells_frame(done)
+    frame = frame.assign(value=100 * frame.value)
+    labels = {m: METHODS[m].label for m in dict.fromkeys(frame.method)}
+    cv = done[0][1]["constant_velocity"]
+    table = pd.DataFrame(
+        {f"{SAFETY[k]} (%)": [*spread(frame, k, by="seed").text.reindex(list(labels)),
+                             f"{100 * float(cv.get(k, math.nan)):.3f}"] for k in SAFETY_COLUMNS},
+        index=pd.Index([*labels.values(), "Constant velocity"], name="Model"),
+    )  # fmt: skip
     per_fold: dict[Any, set[str]] = {}
-    for by_seed in done.values():
-        for r in by_seed.values():
-            per_fold.setdefault(r.get("fold"), set()).add(
-                json.dumps(r.get("scoring_rss"), sort_keys=True)
-            )
+    for _, r in done:
+        per_fold.setdefault(r.get("fold"), set()).add(
+            json.dumps(r.get("scoring_rss"), sort_keys=True)
+        )
     limits = set().union(*per_fold.values())
     if limits == {"null"}:
         note = "RSS limits: not recorded by these cells (written before the limits were)."
@@ -235,7 +206,7 @@ def seed_safety_markdown(done: dict[str, dict[int, dict[str, Any]]]) -> str:
             "its own, e.g. the configured ones of `fixed_rss`, is scored by them): each cell's "
             "`scoring_rss` in its results.json."
         )
-    return table + "\n" + note + "\n"
+    return render.markdown(table, str, right=table.columns) + "\n" + note + "\n"
 
 
 def code_note(records: Sequence[dict[str, Any]]) -> str:
@@ -253,22 +224,25 @@ def code_note(records: Sequence[dict[str, Any]]) -> str:
     return f"These cells come from more than one code version, or an uncommitted one: {listed}.\n"
 
 
-def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv: dict[str, float]):
+def plot(path: Path, done: Sequence[tuple[Cell, dict[str, Any]]]) -> None:
     """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    horizons = [n for n in names if RMSE_HORIZON.match(n)]
+    frame, first = cells_frame(done), done[0][1]
+    horizons = [n for n in metric_names(first["model"]) if RMSE_HORIZON.match(n)]
     x = [float(metric_label(n)) for n in horizons]
+    spreads = [spread(frame, n, by="seed") for n in horizons]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
-    for method, rows in table.items():
+    for method in spreads[0].index:
         ax.errorbar(
-            x, [rows[n].mean for n in horizons], yerr=[rows[n].std for n in horizons],
+            x, [s.loc[method, "mean"] for s in spreads],
+            yerr=[np.nan_to_num(s.loc[method, "std"]) for s in spreads],
             label=METHODS[method].label, capsize=3, marker="o", markersize=3,
         )  # fmt: skip
-    ax.plot(x, [cv[n] for n in horizons], "k--", label="Constant velocity")
+    ax.plot(x, [first["constant_velocity"][n] for n in horizons], "k--", label="Constant velocity")
     ax.set_xlabel("horizon (s)")
     ax.set_ylabel("RMSE (m)")
     ax.grid(alpha=0.3)
@@ -280,10 +254,9 @@ def plot(path: Path, names: list[str], table: dict[str, dict[str, Summary]], cv:
 
 def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:
     """``<root>/<stem>.md`` and ``.png`` from the finished cells; returns the .md."""
-    names, table, cv = summarise_seeds(cells_by_method(root, cells), reference)
-    done = cells_by_method(root, cells)
-    text = seed_markdown(names, table, cv, reference) + "\n" + seed_safety_markdown(done)
-    text += code_note([r for by_seed in done.values() for r in by_seed.values()])
+    done = finished_cells(root, cells)
+    text = seed_markdown(done, reference) + "\n" + seed_safety_markdown(done)
+    text += code_note([r for _, r in done])
     failed = [
         f"- {c.name}: {r.get('error')}"
         for c in cells
@@ -292,7 +265,7 @@ def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) 
     if failed:
         text += "\nFailed cells (rerun the command to retry them):\n" + "\n".join(failed) + "\n"
     (root / f"{stem}.md").write_text(text)
-    plot(root / f"{stem}.png", names, table, cv)
+    plot(root / f"{stem}.png", done)
     return root / f"{stem}.md"
 
 
@@ -319,12 +292,12 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     order = [m for m in methods if m not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
     planned = {c.method: len({d.fold for d in cells if d.method == c.method}) for c in cells}
     planned.update(dict.fromkeys(KFOLD_REFERENCES, max(planned.values())))
-    spread = {name: over_folds(frame, name).reindex(order) for name in names}
+    spreads = {name: spread(frame, name).reindex(order) for name in names}
     table = pd.DataFrame(
-        {_kfold_label(n): [mean_std(r.mean, r.std) for r in spread[n].itertuples()] for n in names},
+        {_kfold_label(n): spreads[n].text.to_numpy() for n in names},
         index=pd.Index([{**METHOD_LABELS, **KFOLD_REFERENCES}[k] for k in order], name="Model"),
     )
-    shown = spread[names[0]].folds.astype(int)
+    shown = spreads[names[0]].n.astype(int)
     table["folds"] = [
         str(n) if n == planned[k] else f"{n} of {planned[k]}" for k, n in shown.items()
     ]
@@ -360,89 +333,56 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     RMSE AVG): Δ of the mean, how many pairs are worse, the paired t-test's p. Pairs are (fold,
     seed) over the seeds both ran, else folds (each side's mean over its seeds: e.g. an
     ensemble's one cell against its members' seeds; :func:`paired`); a difference holds as in
-    :class:`Summary` (every pair the same way, p < 0.05)."""
-    key, values = fold_seed_values(root, cells)
+    :class:`Paired` (every pair the same way, p < 0.05)."""
+    key, values = cell_values(finished_cells(root, cells))
     if reference not in values:
         return ""
     rows = []
     for method, folds in values.items():
-        summary, _, by = paired_summary(folds, values[reference], averaged(method, reference))
+        compared = paired(folds, values[reference], averaged(method, reference))
         if method == reference:
-            rows.append((METHODS[method].label, f"{summary.mean:.3f}", "", "", "", "", "reference"))
+            rows.append(
+                (METHODS[method].label, f"{compared.mean:.3f}", "", "", "", "", "reference")
+            )
             continue
-        delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
-        pairs = f"{summary.worse_seeds}/{summary.paired_seeds}"
-        rows.append((METHODS[method].label, f"{summary.mean:.3f}", delta, pairs,
-                     p_text(summary.p_value), by, summary.verdict()))  # fmt: skip
+        delta, pairs, p, word = compared.columns()
+        rows.append((METHODS[method].label, f"{compared.mean:.3f}", delta, pairs, p, compared.by,
+                     word))  # fmt: skip
     columns = ["Method", "mean", "Δ", "worse pairs", "p", "pairs", "verdict"]
     table = pd.DataFrame(rows, columns=columns).set_index("Method")
     heading = f"\nPaired against {METHODS[reference].label} ({metric_label(key)}):\n\n"
     return heading + render.markdown(table, str, right=columns[1:5])
 
 
-def fold_seed_values(
-    root: Path, cells: Sequence[Cell]
-) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
-    """The primary metric (:func:`primary_metric`) and its value in every finished cell of a
-    k-fold matrix, ``{method: {fold: {seed: value}}}`` (empty when none finished)."""
-    return cell_values(finished_cells(root, cells))
-
-
 def cell_values(
     done: Sequence[tuple[Cell, dict[str, Any]]], key: str | None = None
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
-    """:func:`fold_seed_values` of finished cells ``done``, each with its record; ``key`` names
-    another metric than the primary one."""
+    """The primary metric (:func:`primary_metric`; ``key`` names another) and its value in
+    every finished cell of ``done`` (each with its record), ``{method: {fold: {seed: value}}}``
+    (empty when none finished)."""
     if key is None:
         key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
     return key, seed_values(cells_frame(done), key)
 
 
-def paired_summary(
-    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], average: bool = False
-) -> tuple[Summary, Summary, str]:
-    """``ours`` compared with ``theirs`` (``{fold: {seed: value}}`` each) over their pairs
-    (:func:`paired`): our :class:`Summary` with its change filled in, theirs, and how they
-    pair."""
-    mine, reference, by = paired(ours, theirs, average)
-    summary, against = Summary(mine), Summary(reference)
-    compare(summary, against)
-    return summary, against, by
-
-
 def paired(
     ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], average: bool = False
-) -> tuple[dict[int, float], dict[int, float], str]:
-    """Paired values keyed alike: by (fold, seed) over the seeds both sides ran in each common
-    fold, when they share one in every such fold; else, or with ``average`` (one side an
-    ensemble of the other's seeds, :func:`averaged`), by fold with each side's mean over its
-    seeds."""
+) -> Paired:
+    """``ours`` against ``theirs`` (``{fold: {seed: value}}`` each), paired by (fold, seed) over
+    the seeds both sides ran in each common fold, when they share one in every such fold; else,
+    or with ``average`` (one side an ensemble of the other's seeds, :func:`averaged`), by fold
+    with each side's mean over its seeds."""
     folds = sorted(set(ours) & set(theirs))
     common = {f: sorted(set(ours[f]) & set(theirs[f])) for f in folds}
     if not average and all(common.values()):
         keys = [(f, s) for f in folds for s in common[f]]
         same = all(set(ours[f]) == set(theirs[f]) for f in folds)
-        return ({f * 1000 + s: ours[f][s] for f, s in keys},
-                {f * 1000 + s: theirs[f][s] for f, s in keys},
-                "fold × seed" if same else "fold × common seed")  # fmt: skip
-    return ({f: float(np.mean(list(ours[f].values()))) for f in folds},
-            {f: float(np.mean(list(theirs[f].values()))) for f in folds},
-            "fold (seeds averaged)")  # fmt: skip
-
-
-def paired_interval(
-    ours: dict[int, float], theirs: dict[int, float], confidence: float = 0.95
-) -> tuple[float, float] | None:
-    """The ``confidence`` interval of the paired change (ours − theirs, paired by key: the
-    paired t-test's, ``scipy.stats.ttest_rel``), in per cent of ``theirs``' mean; None under
-    two pairs."""
-    keys = sorted(set(ours) & set(theirs))
-    if len(keys) < 2:
-        return None
-    a, b = np.array([ours[k] for k in keys]), np.array([theirs[k] for k in keys])
-    low, high = stats.ttest_rel(a, b).confidence_interval(confidence_level=confidence)
-    scale = 100 / b.mean()
-    return float(low) * scale, float(high) * scale
+        return Paired({f * 1000 + s: ours[f][s] for f, s in keys},
+                      {f * 1000 + s: theirs[f][s] for f, s in keys},
+                      "fold × seed" if same else "fold × common seed")  # fmt: skip
+    return Paired({f: float(np.mean(list(ours[f].values()))) for f in folds},
+                  {f: float(np.mean(list(theirs[f].values()))) for f in folds},
+                  "fold (seeds averaged)")  # fmt: skip
 
 
 def averaged(*methods: str) -> bool:

@@ -60,21 +60,24 @@ def ms_per_batch(net: torch.nn.Module, batches: list[dict]) -> float:
 
 
 def timings(
-    argv: Sequence[str], root: Path, done: dict[str, dict[int, dict[str, Any]]]
+    argv: Sequence[str], root: Path, done: Sequence[tuple[Cell, dict[str, Any]]]
 ) -> dict[str, Any]:
     """The record ``compare.json``: parameters and ms per 128-batch of each finished method's
-    (``done``: ``{method: {seed: results}}``) first seed's selected checkpoint (an ensemble's:
-    all its members' networks, one pass each) and of constant velocity, all timed now on the
-    same test batches, with the machine and code they were timed on."""
+    (``done``: the finished cells with their records) first seed's selected checkpoint (an
+    ensemble's: all its members' networks, one pass each) and of constant velocity, all timed
+    now on the same test batches, with the machine and code they were timed on."""
     batches = test_batches(argv)
+    first: dict[str, tuple[int, dict[str, Any]]] = {}
+    for cell, record in done:
+        if cell.method not in first or cell.seed < first[cell.method][0]:
+            first[cell.method] = (cell.seed, record)
     models = {}
-    for method in done:
-        seed = min(done[method])
+    for method, (seed, record) in first.items():
         path = selected_checkpoint(root, Cell(method, seed))
         stored = read_checkpoint(path, "compare")["hyper_parameters"].get("evaluation")
         single = replace(
             Evaluation.of(stored), test_time_mirror=False,
-            ensemble_members=tuple(done[method][seed].get("ensemble_members", [])[1:]),
+            ensemble_members=tuple(record.get("ensemble_members", [])[1:]),
         )  # fmt: skip
         module = load_module(path, evaluation=single.to_dict())
         nets = [module.net, *module.members]

@@ -61,16 +61,15 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         from safecast.reporting.compare_table import TIMINGS, compare_markdown
         from safecast.runs.compare import timings
 
-        done = matrix_report.cells_by_method(root, cells)
+        done = records.finished_cells(root, cells)
         atomic_write_text(root / TIMINGS, json.dumps(timings(rest, root, done), indent=2))
         path = root / "compare.md"
-        records = [r for by_seed in done.values() for r in by_seed.values()]
-        path.write_text(compare_markdown(root, cells) + "\n" + matrix_report.code_note(records))
+        notes = matrix_report.code_note([r for _, r in done])
+        path.write_text(compare_markdown(root, cells) + "\n" + notes)
     from safecast.reporting.matrix_page import write_outputs
-    from safecast.reporting.records import finished_cells
 
     written = write_outputs(
-        root, kind, path.read_text(), finished_cells(root, cells), cells, reference, drawn
+        root, kind, path.read_text(), records.finished_cells(root, cells), cells, reference, drawn
     )
     console.print(path.read_text())
     console.print(f"written: {', '.join(map(str, [path, *written]))} (and the cells under {root})")

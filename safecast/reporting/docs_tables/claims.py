@@ -17,7 +17,6 @@ paired differences, the interval of the same test as the verdicts' p), and words
 
 from __future__ import annotations
 
-import statistics
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,19 +24,17 @@ from typing import Any
 import pandas as pd
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, fold_values, references_as_methods
+from safecast.reporting.frame import cells_frame, references_as_methods, values_by
 from safecast.reporting.matrix_tables import (
     KFOLD_REFERENCES,
     METHOD_LABELS,
     RMSE_HORIZON,
-    Summary,
+    Paired,
     averaged,
     cell_values,
     metric_label,
     p_text,
     paired,
-    paired_interval,
-    paired_summary,
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
@@ -63,7 +60,7 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
         raise ValueError("no finished fold to lay out")
     key = primary_metric(done[0][1]["model"])
     frame = references_as_methods(cells_frame(done), list(KFOLD_REFERENCES))
-    values = fold_values(frame, key)
+    values = values_by(frame, key)
     folds = list(range(max((c.folds or 1) for c in cells)))
     values = values.reindex(columns=folds)
     base = values.loc[reference] if reference in values.index else None
@@ -107,17 +104,17 @@ def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) 
     return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
 
 
-def verdict(summary: Summary, bounds: tuple[float, float] | None, paper: float | None) -> str:
-    """The words of the module docstring for one claim (``summary`` compared already)."""
-    if summary.paired_seeds == 0:
+def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float | None) -> str:
+    """The words of the module docstring for one claim."""
+    if compared.pairs == 0:
         return "not run yet"
     if bounds is None:
         return "cannot be told (one pair)"
     low, high = bounds
-    worse = summary.delta_pct is not None and summary.delta_pct > 0
-    if summary.holds and not worse:
+    worse = compared.delta_pct is not None and compared.delta_pct > 0
+    if compared.holds and not worse:
         return "does not hold: better"
-    if summary.holds:
+    if compared.holds:
         if paper is None or low <= paper <= high:
             return "holds" + ("" if paper is None else ", at the paper's size")
         return "holds, " + (
@@ -142,13 +139,9 @@ def horizon_changes(
     for step in steps:
         _, values = cell_values(pair, f"rmse_{step}s")
         if method in values and reference in values:
-            mine, against, _ = paired(
-                values[method], values[reference], averaged(method, reference)
-            )
-            if mine:
-                changes[step] = 100 * (
-                    statistics.mean(mine.values()) / statistics.mean(against.values()) - 1
-                )
+            compared = paired(values[method], values[reference], averaged(method, reference))
+            if compared.pairs and compared.delta_pct is not None:
+                changes[step] = compared.delta_pct
     return changes
 
 
@@ -187,24 +180,22 @@ def claims_markdown(
             )
         else:
             paper, steps = None, "—"
-        summary, bounds, by, common = Summary({}), None, "—", 0
+        compared, bounds, common = Paired({}, {}), None, 0
         if method in values and reference in values:
-            summary, against, by = paired_summary(
-                values[method], values[reference], averaged(method, reference)
-            )
-            bounds = paired_interval(summary.values, against.values)
+            compared = paired(values[method], values[reference], averaged(method, reference))
+            bounds = compared.interval(CONFIDENCE)
             common = len(set(values[method]) & set(values[reference]))
-        words = verdict(summary, bounds, paper)
+        words = verdict(compared, bounds, paper)
         if 0 < common < folds:
             words += f" ({common} of {folds} folds)"
         rows.append({
             "method": METHODS[method].label, "claim": claim["claim"], "paper_steps": steps,
             "paper_mean": "—" if paper is None else _pct(paper),
             "steps": ", ".join(_pct(v) for v in changes[method].values()) or "—",
-            "mean": "—" if summary.delta_pct is None else _pct(summary.delta_pct),
+            "mean": "—" if compared.delta_pct is None else _pct(compared.delta_pct),
             "interval": "—" if bounds is None else f"{bounds[0]:+.1f} … {bounds[1]:+.1f} %",
-            "worse": f"{summary.worse_seeds}/{summary.paired_seeds}",
-            "p": p_text(summary.p_value, "—"), "pairs": by, "verdict": words,
+            "worse": f"{compared.worse}/{compared.pairs}",
+            "p": p_text(compared.p_value, "—"), "pairs": compared.by, "verdict": words,
         })  # fmt: skip
     keep = BRIEF if brief else tuple(titles)
     table = pd.DataFrame(rows, columns=list(keep)).set_index(keep[0])

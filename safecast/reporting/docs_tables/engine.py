@@ -52,7 +52,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from safecast.core.errors import ConfigError
@@ -65,14 +64,12 @@ from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdow
 from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
 from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.docs_tables.variants import variant_markdown
-from safecast.reporting.frame import cells_frame, fold_values, mean_std, over_folds
+from safecast.reporting.frame import cells_frame, spread, values_by
 from safecast.reporting.matrix_tables import (
-    cells_by_method,
     kfold_markdown,
     kfold_verdicts,
     primary_metric,
     seed_markdown,
-    summarise_seeds,
 )
 from safecast.reporting.records import (
     Cell,
@@ -176,9 +173,7 @@ def _kfold(folder: Path, cells: list[Cell], options: Options) -> str:
 
 
 def _ablation(folder: Path, cells: list[Cell], options: Options) -> str:
-    reference = options.get("reference", "G")
-    names, table, cv = summarise_seeds(cells_by_method(folder, cells), reference)
-    return seed_markdown(names, table, cv, reference)
+    return seed_markdown(finished_cells(folder, cells), options.get("reference", "G"))
 
 
 TABLES: dict[str, Table] = {
@@ -310,7 +305,8 @@ def headline_table(repo: Path, source: str) -> str:
         if (folder / "matrix.json").is_file():
             cells = [c for c in matrix_cells(folder) if c.method == row["method"]]
             done = finished_cells(folder, cells)
-            ours, cv = (_over_folds(done, key, metric) for key in ("model", "constant_velocity"))
+            cell_frame = cells_frame(done)
+            ours, cv = (_over_folds(cell_frame, k, metric) for k in ("model", "constant_velocity"))
             commits = {r["code"]["commit"] for _, r in done if r.get("code")}
         else:
             record = read_record(folder / "results.json")
@@ -334,13 +330,9 @@ def budget(repo: Path, source: str) -> str:
     commits of their common cells (and by their folders when the commits are the same too); a
     change is "none: every test metric identical" where the cells' records agree to the bit."""
     folders = source.split(",")
-    frames, labels, notes, commits = [], [], [], []
-    for name in folders:
-        folder = repo / name
-        if not folder.is_dir():
-            raise ConfigError(f"table budget {source}: no record folder {folder}")
-        cells = matrix_cells(folder)
-        done = finished_cells(folder, cells)
+    matrices, note = _matrices(repo, f"table budget {source}", source)
+    frames, labels, commits = [], [], []
+    for name, (_, _, done) in zip(folders, matrices, strict=True):
         frame = cells_frame(done)
         frames.append(frame[frame.row == "model"])
         codes: dict[tuple[str, int], set[str]] = {}
@@ -350,12 +342,11 @@ def budget(repo: Path, source: str) -> str:
         commits.append(codes)
         epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
         labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
-        notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
     keys = {primary_metric(set(f.metric)) if not f.empty else "rmse_avg" for f in frames}
     if len(keys) > 1:
         raise ConfigError(f"table budget {source}: the record folders score different metrics")
     key = keys.pop()
-    values = [fold_values(f, key).stack() for f in frames]
+    values = [values_by(f, key).stack() for f in frames]
     order = list(dict.fromkeys(m for f in frames[:1] for m in f.method))
     common = sorted(
         set.intersection(*(set(v.index) for v in values)),
@@ -387,20 +378,15 @@ def budget(repo: Path, source: str) -> str:
     folds = sorted(every or {f for _, f in common})
     ranks = []
     for label, v in zip(labels, values, strict=True):
-        means = {
-            m: float(np.mean([v[m, f] for f in folds]))
-            for m in methods
-            if all((m, f) in v.index for f in folds)
-        }
-        ranked = sorted(means, key=means.get)
-        ranks.append(f"{label}: " + " < ".join(f"{m} {means[m]:.3f}" for m in ranked))
+        means = v.unstack().reindex(index=methods, columns=folds).dropna().mean(axis=1)
+        ranked = means.sort_values(kind="stable").items()
+        ranks.append(f"{label}: " + " < ".join(f"{m} {mean:.3f}" for m, mean in ranked))
     return (
         render_table.markdown(table, str, right=columns[1:])
         + f"\nRanked by the mean over fold(s) {', '.join(map(str, folds))}: "
         + "; ".join(ranks)
-        + ".\n\nRecords: "
-        + "; ".join(n.removeprefix("Records: ") for n in notes)
         + ".\n"
+        + note
     )
 
 
@@ -448,15 +434,11 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[Matrix], str]:
     return matrices, "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
 
 
-def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], row: str, metric: str) -> str:
-    """Mean ± std over folds of ``metric`` of the records' ``row`` (seeds averaged in a fold),
+def _over_folds(frame: pd.DataFrame, row: str, metric: str) -> str:
+    """Mean ± std over folds of ``metric`` of one method's ``row`` (seeds averaged in a fold),
     and the number of folds."""
-    frame = cells_frame(done)
-    frame = frame[frame.row == row].assign(method=row)
-    if frame.empty:
-        return "—"
-    spread = over_folds(frame, metric, row).iloc[0]
-    return f"{mean_std(spread['mean'], spread['std'])} ({int(spread['folds'])} folds)"
+    picked = spread(frame, metric, row)
+    return "—" if picked.empty else f"{picked.text.iloc[0]} ({picked.n.iloc[0]} folds)"
 
 
 def _run_note(source: str, facts: dict[str, Any]) -> str:

@@ -25,7 +25,7 @@ import pandas as pd
 
 from safecast.core.errors import ConfigError
 from safecast.reporting.compare_table import TIMINGS
-from safecast.reporting.frame import cells_frame
+from safecast.reporting.frame import cells_frame, spread
 from safecast.reporting.matrix_page import paired_changes
 from safecast.reporting.records import (
     METHODS,
@@ -43,18 +43,6 @@ COLUMNS = (
     "here",
     "here: protocol, or what it needs",
 )
-
-
-def _spread(values: pd.Series) -> str:
-    """``mean ± std`` of per-fold values (the value alone for a single run)."""
-    if len(values) == 1:
-        return f"{values.iloc[0]:.3f}"
-    return f"{values.mean():.3f} ± {values.std(ddof=1):.3f}"
-
-
-def _per_fold(frame: pd.DataFrame, method: str, metric: str, row: str) -> pd.Series:
-    picked = frame[(frame.method == method) & (frame.metric == metric) & (frame.row == row)]
-    return picked.groupby(picked.fold.fillna(-1)).value.mean()
 
 
 def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
@@ -91,13 +79,14 @@ def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
         ours = record_field(record, folder / "results.json", "model", here["metric"])
         cv = record_field(record, folder / "results.json", "constant_velocity", here["metric"])
         return f"{ours:.3f} (CV {cv:.3f})", commit_label(facts.get("code") or {})
-    ours = _per_fold(frame, here["method"], here["metric"], "model")
-    cv = _per_fold(frame, here["method"], here["metric"], "constant_velocity")
-    if ours.empty:
+    picked = frame[frame.method == here["method"]]
+    if picked.empty:
         raise ConfigError(f"table paper-vs-here {source}: {folder} has no finished "
                           f"{here['method']} cell")  # fmt: skip
-    folds = f"; {len(ours)} folds" if len(ours) > 1 else ""
-    return f"{_spread(ours)} (CV {_spread(cv)}{folds})", commits
+    rows = ("model", "constant_velocity")
+    ours, cv = (spread(picked, here["metric"], row).iloc[0] for row in rows)
+    folds = f"; {ours.n} folds" if ours.n > 1 else ""
+    return f"{ours.text} (CV {cv.text}{folds})", commits
 
 
 def paper_vs_here(repo: Path, source: str) -> pd.DataFrame:

@@ -7,7 +7,7 @@ between the two matrices' reference cells), or in its methods, named with a suff
 Each method is judged against the reference inside its own matrix, on the folds where all four
 cells (the method and the reference, in both matrices) finished, as :func:`matrix.kfold_verdicts`
 judges them: Δ of the means, worse pairs, the paired t-test's p, and "worse", "better" or
-"within noise" (:meth:`matrix.Summary.verdict`). The verdict changes when those words differ.
+"within noise" (:meth:`matrix_tables.Paired.verdict`). The verdict changes when those words differ.
 """
 
 from __future__ import annotations
@@ -16,24 +16,14 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-from safecast.reporting.matrix_tables import (
-    Summary,
-    averaged,
-    cell_values,
-    metric_label,
-    p_text,
-    paired_summary,
-)
+import pandas as pd
+
+from safecast.reporting import render
+from safecast.reporting.matrix_tables import Paired, averaged, cell_values, metric_label, paired
 from safecast.reporting.records import METHODS, Cell
 
 Finished = tuple[Cell, dict[str, Any]]
 """A finished cell and its record (:func:`records.finished_cells`)."""
-
-
-def _columns(summary: Summary) -> list[str]:
-    delta = "" if summary.delta_pct is None else f"{summary.delta_pct:+.1f} %"
-    pairs = f"{summary.worse_seeds}/{summary.paired_seeds}"
-    return [delta, pairs, p_text(summary.p_value), summary.verdict()]
 
 
 def _value(value: object) -> str:
@@ -69,12 +59,13 @@ def option_difference(base: Sequence[Finished], variant: Sequence[Finished], ref
 
 
 def _judged(
-    ours: dict[int, dict[int, float]], theirs: dict[int, dict[int, float]], folds: Sequence[int],
-    average: bool = False,
-) -> Summary:  # fmt: skip
-    """``ours`` against ``theirs`` (``{fold: {seed: value}}``) on ``folds`` only, seeds averaged
-    with ``average`` (``matrix.paired``)."""
-    return paired_summary({f: ours[f] for f in folds}, {f: theirs[f] for f in folds}, average)[0]
+    ours: dict[str, dict], theirs: dict[str, dict], method: str, reference: str,
+    folds: Sequence[int],
+) -> Paired:  # fmt: skip
+    """``method`` against ``reference`` (each ``{fold: {seed: value}}``, of ``ours`` and of
+    ``theirs``) on ``folds`` only, seeds averaged where one is an ensemble (``matrix.paired``)."""
+    mine, against = ({f: values[f] for f in folds} for values in (ours[method], theirs[reference]))
+    return paired(mine, against, averaged(method, reference))
 
 
 def variant_markdown(
@@ -94,47 +85,38 @@ def variant_markdown(
     if difference:
         twin_label += f" with `{difference}`"
     metric = metric_label(key)
-    lines = [
-        f"| Method | folds | Δ vs {label} | worse | p | verdict "
-        f"| Δ vs {twin_label} | worse | p | verdict | verdict changes |",
-        "|---|---|---:|---:|---:|---|---:|---:|---:|---|---|",
-    ]
+    rows = []
     methods = [m for m in ours if m != reference and m + suffix in theirs]
     for method in methods:
         folds = sorted(
             set(ours[method]) & set(ours[reference])
             & set(theirs[method + suffix]) & set(theirs[twin])
         )  # fmt: skip
-        if not folds:
-            continue
-        with_option = _judged(ours[method], ours[reference], folds, averaged(method, reference))
-        without = _judged(
-            theirs[method + suffix], theirs[twin], folds, averaged(method + suffix, twin)
-        )
-        changes = "yes" if with_option.verdict() != without.verdict() else "no"
-        lines.append(
-            f"| {METHODS[method].label} | {', '.join(map(str, folds))} | "
-            + " | ".join([*_columns(with_option), *_columns(without), changes])
-            + " |"
-        )
+        if folds:
+            with_option = _judged(ours, ours, method, reference, folds).columns()
+            without = _judged(theirs, theirs, method + suffix, twin, folds).columns()
+            changes = "yes" if with_option[-1] != without[-1] else "no"
+            rows.append([METHODS[method].label, ", ".join(map(str, folds)), *with_option,
+                         *without, changes])  # fmt: skip
+    heads = [f"Δ vs {label}", "worse", "p", "verdict", f"Δ vs {twin_label}", "worse", "p"]
+    columns = ["Method", "folds", *heads, "verdict", "verdict changes"]
+    table = pd.DataFrame(rows, columns=columns).set_index("Method")
+    text = render.markdown(table, str, right=[c for c in heads if c != "verdict"]).rstrip("\n")
     note = f"\n\nPaired {metric} changes; each verdict inside its own matrix, on the folds listed."
     if not methods:  # the variant ran the reference alone
-        lines, note = [], f"Paired {metric} change."
-    elif len(lines) == 2:
-        lines = [f"No method has its four cells finished on one fold yet (with {reference})."]
+        text, note = "", f"Paired {metric} change."
+    elif not rows:
+        text = f"No method has its four cells finished on one fold yet (with {reference})."
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     if not folds:
-        return "\n".join(lines) + note + "\n"
-    own, against, _ = paired_summary(
-        {f: theirs[twin][f] for f in folds}, {f: ours[reference][f] for f in folds},
-        averaged(twin, reference),
-    )  # fmt: skip
+        return text + note + "\n"
+    own = _judged(theirs, ours, twin, reference, folds)
     per_fold = ", ".join(
-        f"{100 * (mine / against.values[k] - 1):+.1f} %" for k, mine in own.values.items()
+        f"{100 * (mine / own.theirs[k] - 1):+.1f} %" for k, mine in own.ours.items()
     )
-    delta, pairs, p, word = _columns(own)
+    delta, pairs, p, word = own.columns()
     return (
-        "\n".join(lines)
+        text
         + note
         + f" {twin_label} against {label} on fold(s) {', '.join(map(str, folds))}: {delta}"
         + f" (per fold {per_fold}), worse on {pairs}, p {p}: {word}.\n"
