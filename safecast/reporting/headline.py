@@ -53,7 +53,7 @@ def per_type(values: Mapping[str, float]) -> bool:
     return "wsade" in values
 
 
-def frame(results: Results, columns: Mapping[str, str], scale: float = 1.0) -> pd.DataFrame:
+def metric_table(results: Results, columns: Mapping[str, str], scale: float = 1.0) -> pd.DataFrame:
     """One row per entry of ``results`` (named by :data:`ROW_NAMES`), the ``columns`` (metric →
     heading) times ``scale``; a metric a row lacks is NaN."""
     rows = {
@@ -72,7 +72,7 @@ def _model(results: Results) -> Mapping[str, float]:
 def headline(results: Results) -> pd.DataFrame:
     """The dataset's own table: the challenge's columns, or RMSE per horizon and AVG."""
     values = _model(results)
-    return frame(results, PER_TYPE if per_type(values) else rmse_columns(values))
+    return metric_table(results, PER_TYPE if per_type(values) else rmse_columns(values))
 
 
 def other_errors(results: Results) -> pd.DataFrame:
@@ -80,12 +80,17 @@ def other_errors(results: Results) -> pd.DataFrame:
     FDE over every agent, and the mixture's negative log-likelihood."""
     values = _model(results)
     rmse = {k: f"RMSE {v}" for k, v in rmse_columns(values).items()} if per_type(values) else {}
-    return frame(results, rmse | {"ade": "ADE", "fde": "FDE", "nll": "NLL"})
+    return metric_table(results, rmse | {"ade": "ADE", "fde": "FDE", "nll": "NLL"})
 
 
 def safety(results: Results) -> pd.DataFrame:
-    """Safety and calibration in % (:data:`SAFETY`)."""
-    return frame(results, SAFETY, scale=100.0)
+    """Safety and calibration in % (:data:`SAFETY`): the fraction of future steps that violate an
+    RSS safe distance to another agent's true future position and at which the target's box
+    overlaps another agent's box there (forecast and true future each), and the fraction of true
+    points inside the most probable mode's 1σ/2σ ellipses and inside the mixture's
+    highest-density regions of the same masses (— where a row has no such value, e.g. the
+    deterministic references)."""
+    return metric_table(results, SAFETY, scale=100.0)
 
 
 def headline_title(results: Results) -> str:

@@ -24,9 +24,9 @@ from matplotlib.figure import Figure
 from safecast.reporting import render
 from safecast.reporting.headline import (
     Results,
-    frame,
     headline,
     headline_title,
+    metric_table,
     other_errors,
     safety,
 )
@@ -103,7 +103,7 @@ def _fact(value: Any) -> str:
 def raw_table(results: Results) -> str:
     """Every metric key of every row (the contents of ``results.json``)."""
     keys = sorted({k for values in results.values() for k in values})
-    return render.html_table(frame(results, {k: k for k in keys}), fixed(3))
+    return render.html_table(metric_table(results, {k: k for k in keys}), fixed(3))
 
 
 def write_report_page(

@@ -319,13 +319,10 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
 
 
 def _kfold_label(name: str) -> str:
-    if name in ("ade", "fde"):
-        return name.upper()
-    if name.startswith(("ade_", "fde_")):
-        return f"{name[:3].upper()} {name[4:]}"
+    """A k-fold table's heading of a metric: the challenge's (:data:`PER_TYPE`), or RMSE's."""
     if RMSE_HORIZON.match(name):
         return f"RMSE {metric_label(name)} s"
-    return metric_label(name)
+    return {**PER_TYPE, "ade": "ADE", "fde": "FDE"}.get(name) or metric_label(name)
 
 
 def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:

@@ -1,5 +1,5 @@
-"""Results tables in the paper's layout (RMSE in metres at 1–5 s and their average), and the
-learned GUF noise of finished runs."""
+"""A run's ``results.md``, the parameters per block of SafeCast, and the learned GUF noise of
+finished runs and what moves it."""
 
 from __future__ import annotations
 
@@ -13,32 +13,8 @@ import pandas as pd
 
 from safecast.models.safecast import GUF_FEATURES, SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import render
-from safecast.reporting.headline import (
-    Results,
-    frame,
-    headline,
-    headline_title,
-    other_errors,
-    safety,
-)
+from safecast.reporting.headline import Results, headline, headline_title, other_errors, safety
 from safecast.reporting.render import fixed
-
-
-def rmse_markdown(results: Results, horizons_s: Sequence[float]) -> str:
-    """The RMSE per horizon of ``horizons_s`` and AVG, one row per entry of ``results``."""
-    columns = {f"rmse_{h:g}s": f"{h:g} s" for h in horizons_s} | {"rmse_avg": "AVG"}
-    return render.markdown(frame(results, columns), fixed(2))
-
-
-def safety_markdown(results: Results) -> str:
-    """Safety and calibration per row, in %: the fraction of future steps that violate an RSS
-    safe distance to another agent's true future position and at which the target's box overlaps
-    another agent's box there (forecast and true future each), and the
-    fraction of true points inside the most probable mode's 1σ/2σ ellipses and inside the
-    mixture's highest-density regions of the same masses (— where a row has no such value, e.g.
-    the deterministic references)."""
-    return render.markdown(safety(results), fixed(1))
-
 
 POINT_FORECASTS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
 """How ``results.md`` names ``model.evaluation.point_forecast``."""

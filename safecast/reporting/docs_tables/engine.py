@@ -65,6 +65,7 @@ from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
 from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.docs_tables.variants import variant_markdown
 from safecast.reporting.frame import cells_frame, spread, values_by
+from safecast.reporting.headline import metric_table, rmse_columns, safety
 from safecast.reporting.matrix_tables import (
     kfold_markdown,
     kfold_verdicts,
@@ -80,13 +81,8 @@ from safecast.reporting.records import (
     read_record,
     record_field,
 )
-from safecast.reporting.tables import (
-    gradient_markdown,
-    guf_markdown,
-    parameters_markdown,
-    rmse_markdown,
-    safety_markdown,
-)
+from safecast.reporting.render import fixed
+from safecast.reporting.tables import gradient_markdown, guf_markdown, parameters_markdown
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z-]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
@@ -144,12 +140,10 @@ def _run_table(repo: Path, source: str, options: Options) -> str:
     rows = ("model", "constant_velocity", "mean_velocity")
     results = {k: stored[k] for k in (*rows, *sorted(set(stored) - set(rows))) if k in stored}
     facts = read_record(folder / "run.json")
-    horizons = sorted(
-        float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
-    )
+    rmse = metric_table(results, rmse_columns(results["model"]))
     return (
-        rmse_markdown(results, horizons) + "\nSafety and calibration (%):\n\n"
-        + safety_markdown(results) + "\n" + _run_note(source, facts)
+        render_table.markdown(rmse, fixed(2)) + "\nSafety and calibration (%):\n\n"
+        + render_table.markdown(safety(results), fixed(1)) + "\n" + _run_note(source, facts)
     )  # fmt: skip
 
 
@@ -157,10 +151,8 @@ def _matrix_table(kind: str, summary: Callable[[Path, list[Cell], Options], str]
     """A table of one matrix's records: ``summary`` of its cells, then the line naming them."""
 
     def table(repo: Path, source: str, options: Options) -> str:
-        folder = _folder(repo, kind, source)
-        cells = matrix_cells(folder)
-        text = summary(folder, cells, options)
-        return text + "\n" + _records_note(source, _finished(folder, cells), len(cells))
+        [(folder, cells, _)], note = _matrices(repo, f"table {kind} {source}", source)
+        return summary(folder, cells, options) + note
 
     return table
 
@@ -541,7 +533,3 @@ def copy_records(source: Path, target: Path) -> list[Path]:
             (target / name).parent.mkdir(parents=True, exist_ok=True)
             written.append(Path(shutil.copy2(source / name, target / name)))
     return written
-
-
-def _finished(folder: Path, cells: Sequence[Cell]) -> list[dict[str, Any]]:
-    return [r for _, r in finished_cells(folder, cells)]
