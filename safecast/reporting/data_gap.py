@@ -95,11 +95,7 @@ def gap_figure(
 ) -> Path:  # fmt: skip
     """One panel per feature, both sides' histograms (density, log scale, each side's values
     beyond both sides' 0.5–99.5 percentiles left out) and the two distances in its title."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(19, 7.5), dpi=100)
-    FigureCanvasAgg(fig)
+    fig = render.figure(19, 7.5)
     axes = fig.subplots(2, (len(FEATURES) + 1) // 2).ravel()
     for ax, feature in zip(axes, FEATURES, strict=False):
         a, b = (side[feature.name] for side in values)
@@ -122,9 +118,7 @@ def gap_figure(
         ax.set_visible(False)
     axes[0].set_ylabel("density (log)")
     axes[len(axes) // 2].set_ylabel("density (log)")
-    fig.tight_layout()
-    fig.savefig(path, format="png")
-    return path
+    return render.save_figure(fig, path)
 
 
 def records_note(source: str, facts: dict[str, Any]) -> str:

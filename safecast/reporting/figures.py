@@ -29,30 +29,17 @@ from pathlib import Path
 import numpy as np
 import torch
 from matplotlib import colormaps
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from safecast.core.contract import LatManeuver, collate
 from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
 from safecast.models.safecast import guf_blocks
+from safecast.reporting.render import figure, save_figure
 from safecast.training.module import TestPass
 
 PICKS = ("index", "error", "lane_change")
 POINT_LABELS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
-
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=100)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", bbox_inches="tight")
-    return path
 
 
 def point_kind(module: torch.nn.Module) -> PointForecast:
@@ -189,7 +176,7 @@ def multimodal_figure(
     lo, hi = points.min(0) - 4.0, points.max(0) + 4.0
     xs, ys = np.linspace(lo[0], hi[0], 160), np.linspace(lo[1], hi[1], 240)
     density = _mixture_density(out, row, xs, ys)
-    fig = _figure(5, 8)
+    fig = figure(5, 8)
     ax = fig.add_subplot()
     ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
               cmap="magma", aspect="auto")  # fmt: skip
@@ -204,7 +191,7 @@ def multimodal_figure(
     ax.set_xlabel("lateral x (m)")
     ax.set_ylabel("longitudinal y (m)")
     ax.legend(loc="lower right", fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def guf_figure(net: torch.nn.Module, path: Path) -> Path:
@@ -212,7 +199,7 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
     blocks = guf_blocks(net)
     if not blocks:
         raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
-    fig = _figure(11, 3.6 * len(blocks))
+    fig = figure(11, 3.6 * len(blocks))
     for k, (name, guf, features) in enumerate(blocks):
         mu, sigma = float(guf.mu.detach()), guf.sigma.detach().numpy()
         dist = fig.add_subplot(len(blocks), 2, 2 * k + 1)
@@ -228,8 +215,7 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
         bars.set_xticks(range(len(sigma)), features, rotation=45, fontsize=7)
         bars.set_ylabel("σ_i")
         bars.set_title(f"{name}: learned σ per input feature", fontsize=9)
-    fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def run_csv_logs(run: Path) -> list[Path]:
@@ -264,7 +250,7 @@ def guf_history_figure(logs: Sequence[Path], path: Path) -> Path | None:
     history = guf_history(logs)
     if not history:
         return None
-    fig = _figure(6 * len(history), 4.2)
+    fig = figure(6 * len(history), 4.2)
     for k, (block, series) in enumerate(sorted(history.items())):
         ax = fig.add_subplot(1, len(history), k + 1)
         ax.set_prop_cycle(color=[colormaps["tab20"](i) for i in range(20)])
@@ -281,8 +267,7 @@ def guf_history_figure(logs: Sequence[Path], path: Path) -> Path | None:
         ax.set_ylabel("σ_i (normalised feature)")
         ax.grid(True, color="0.9")
         ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def comparison_figure(
@@ -293,7 +278,7 @@ def comparison_figure(
     "visualization"): one column per model, its point forecast (``kinds``, the most probable
     mode by default) and the most probable mode's 1σ band."""
     kinds = kinds or ["mode"] * len(outs)
-    fig = _figure(3.2 * len(outs), 5.5 * len(rows))
+    fig = figure(3.2 * len(outs), 5.5 * len(rows))
     for r, row in enumerate(rows):
         for c, (out, label, kind) in enumerate(zip(outs, labels, kinds, strict=True)):
             ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
@@ -311,8 +296,7 @@ def comparison_figure(
             ax.tick_params(labelsize=6)
             if r == 0 and c == 0:
                 ax.legend(fontsize=6, loc="lower right")
-    fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def horizon_table(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
@@ -328,7 +312,7 @@ def horizon_table(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> P
 def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
     """RMSE vs horizon, model and constant velocity."""
     t = dt * np.arange(1, model.size + 1)
-    fig = _figure(6, 4)
+    fig = figure(6, 4)
     ax = fig.add_subplot()
     ax.plot(t, model, "o-", ms=3, label="model")
     ax.plot(t, cv, "s--", ms=3, label="constant velocity")
@@ -336,4 +320,4 @@ def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> 
     ax.set_ylabel("RMSE (m)")
     ax.grid(True, color="0.9")
     ax.legend()
-    return _save(fig, path)
+    return save_figure(fig, path)

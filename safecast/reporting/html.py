@@ -18,9 +18,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-
 from safecast.reporting import render
 from safecast.reporting.headline import (
     Results,
@@ -75,8 +72,7 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
     panels = [panel for panel in panels if panel[2]]
     if not panels:
         return None
-    fig = Figure(figsize=(4 * len(panels), 3.5), dpi=100)
-    FigureCanvasAgg(fig)
+    fig = render.figure(4 * len(panels), 3.5)
     for k, (title, axis, drawn) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
         for key, points in drawn.items():

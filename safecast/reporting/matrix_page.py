@@ -21,8 +21,6 @@ from typing import Any
 import markdown as markdown_html
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from safecast.reporting.frame import (
     cells_frame,
@@ -41,6 +39,7 @@ from safecast.reporting.matrix_tables import (
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell
+from safecast.reporting.render import figure, save_figure
 
 PAPER_ABLATION_RMSE = {
     "A": (0.42, 1.56, 3.22), "B": (0.42, 1.49, 3.02), "C": (0.45, 1.49, 2.96),
@@ -76,8 +75,7 @@ def change_figure(changes: pd.DataFrame, key: str, reference: str, path: Path) -
     """Each method's paired change with its interval (ours) and the paper's change."""
     if changes.empty:
         return None
-    fig = Figure(figsize=(7, 0.5 * len(changes) + 1.6), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = figure(7, 0.5 * len(changes) + 1.6, dpi=110)
     ax = fig.add_subplot()
     y = np.arange(len(changes))[::-1]
     error = np.vstack([changes.change - changes.low, changes.high - changes.change])
@@ -91,9 +89,7 @@ def change_figure(changes: pd.DataFrame, key: str, reference: str, path: Path) -
     ax.set_xlabel(f"change of {metric_label(key)} against {METHODS[reference].label} (%)")
     ax.grid(axis="x", color="0.9")
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
+    return save_figure(fig, path)
 
 
 def spread_figure(frame: pd.DataFrame, path: Path) -> Path:
@@ -103,8 +99,7 @@ def spread_figure(frame: pd.DataFrame, path: Path) -> Path:
     by = "fold" if frame.fold.notna().any() else "seed"
     both = references_as_methods(frame, ["constant_velocity"])
     values, spreads = values_by(both, key, by=by), spread(both, key, by=by)
-    fig = Figure(figsize=(7, 0.45 * len(values) + 1.6), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = figure(7, 0.45 * len(values) + 1.6, dpi=110)
     ax = fig.add_subplot()
     for y, method in enumerate(reversed(values.index)):
         dots = values.loc[method].dropna()
@@ -115,9 +110,7 @@ def spread_figure(frame: pd.DataFrame, path: Path) -> Path:
     ax.set_yticks(range(len(values)), [labels[m] for m in reversed(values.index)])
     ax.set_xlabel(f"{metric_label(key)} (m): folds or seeds (grey), mean ± std (blue)")
     ax.grid(axis="x", color="0.9")
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
+    return save_figure(fig, path)
 
 
 def write_outputs(

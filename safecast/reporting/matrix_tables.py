@@ -224,18 +224,14 @@ def code_note(records: Sequence[dict[str, Any]]) -> str:
     return f"These cells come from more than one code version, or an uncommitted one: {listed}.\n"
 
 
-def plot(path: Path, done: Sequence[tuple[Cell, dict[str, Any]]]) -> None:
+def plot(path: Path, done: Sequence[tuple[Cell, dict[str, Any]]]) -> Path:
     """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     frame, first = cells_frame(done), done[0][1]
     horizons = [n for n in metric_names(first["model"]) if RMSE_HORIZON.match(n)]
     x = [float(metric_label(n)) for n in horizons]
     spreads = [spread(frame, n, by="seed") for n in horizons]
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    fig = render.figure(6.4, 4.2, dpi=120)
+    ax = fig.add_subplot()
     for method in spreads[0].index:
         ax.errorbar(
             x, [s.loc[method, "mean"] for s in spreads],
@@ -247,9 +243,7 @@ def plot(path: Path, done: Sequence[tuple[Cell, dict[str, Any]]]) -> None:
     ax.set_ylabel("RMSE (m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return render.save_figure(fig, path)
 
 
 def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:

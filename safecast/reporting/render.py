@@ -1,5 +1,6 @@
 """Every table as a pandas DataFrame, rendered in one place per format: markdown (``results.md``,
-the docs), HTML (``report.html``, the matrix pages) and the console (rich).
+the docs), HTML (``report.html``, the matrix pages) and the console (rich); and the Agg canvas
+every figure is drawn on and saved from.
 
 A frame's index labels its rows (its name heads the first column); numbers are formatted by
 one function of the cell (:func:`significant` by default), text is shown as it is, and a
@@ -12,10 +13,14 @@ import html
 import math
 from collections.abc import Callable, Collection
 from numbers import Integral, Real
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 from rich.table import Table
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 Format = Callable[[Any], str]
 
@@ -88,3 +93,21 @@ def console(frame: pd.DataFrame, title: str = "", fmt: Format = significant) -> 
     for row in rows:
         table.add_row(*row)
     return table
+
+
+def figure(width: float, height: float, dpi: int = 100) -> Figure:
+    """A matplotlib figure of ``width`` × ``height`` inches on the Agg canvas (no pyplot)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, path: Path) -> Path:
+    """``fig`` laid out tightly and written to ``path`` as PNG (its folder made); ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, format="png", bbox_inches="tight")
+    return path

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import statistics
 from collections.abc import Mapping, Sequence
+from functools import reduce
+from operator import getitem
 from pathlib import Path
 from typing import Any
 
@@ -62,25 +64,31 @@ def parameters_markdown(paper_k: Mapping[str, float]) -> str:
     return render.markdown(table, str, right=columns[1:])
 
 
-def guf_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
+def guf_markdown(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
     """The learned GUF σ per module and input feature (paper Eq. GUF): ``runs`` maps a column
-    label (a fold, a run) to a record's ``guf`` entry (``runs.guf.guf_record``); the columns are
-    the initial σ, each run's σ at its tested weights, their mean and its change from the
-    start, and the μ of each module in a row of its own. Features in the GAT's input order
-    (records store them sorted by name)."""
-    first = next(iter(runs.values()))
+    label (a fold, a run) to records' ``guf`` entries (``runs.guf.guf_record``; a fold's seeds,
+    averaged); the columns are the initial σ, each run's σ at its tested weights, their mean and
+    its change from the start, and the μ of each module in a row of its own. Features in the
+    GAT's input order (records store them sorted by name)."""
+
+    def per_run(*keys: str) -> list[float]:
+        """Each run's mean over its records of the ``guf`` entry at ``keys``."""
+        return [statistics.mean(float(reduce(getitem, keys, g)) for g in gufs)
+                for gufs in runs.values()]  # fmt: skip
+
+    first = next(iter(runs.values()))[0]
     labels = list(runs)
     rows = []
     for block, entry in first.items():
         start = entry.get("sigma_init")
         known = GUF_FEATURES.get(block, ())
         for feature in sorted(entry["sigma"], key=lambda f: known.index(f) if f in known else 99):
-            values = [float(run[block]["sigma"][feature]) for run in runs.values()]
+            values = per_run(block, "sigma", feature)
             mean = statistics.mean(values)
             change = f"{100 * (mean / start - 1):+.0f} %" if start else "—"
             rows.append((block, feature, "—" if start is None else str(start),
                          *(f"{v:.3f}" for v in values), f"{mean:.3f}", change))  # fmt: skip
-        mus = [float(run[block]["mu"]) for run in runs.values()]
+        mus = per_run(block, "mu")
         rows.append((block, "μ", "0", *(f"{v:+.3f}" for v in mus),
                      f"{statistics.mean(mus):+.3f}", ""))  # fmt: skip
     columns = ["module", "feature", "σ at the start", *labels, "mean", "change"]

@@ -44,10 +44,8 @@ and their distances) from its ``data_gap.csv`` and ``data_gap.json`` (``reportin
 
 from __future__ import annotations
 
-import json
 import re
 import shutil
-import statistics
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -215,7 +213,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
         facts = read_record(folder / "run.json")
         if not facts.get("guf"):
             raise ConfigError(f"table guf {source}: the run recorded no GUF noise")
-        return guf_markdown({"tested": facts["guf"]}) + "\n" + _run_note(source, facts)
+        return guf_markdown({"tested": [facts["guf"]]}) + "\n" + _run_note(source, facts)
     cells = [c for c in matrix_cells(folder) if c.method == method]
     noisy = [(c, r) for c, r in finished_cells(folder, cells) if r.get("guf")]
     if not noisy:
@@ -226,8 +224,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
     for cell, record in noisy:
         label = f"fold {cell.fold}" if cell.fold is not None else f"seed {cell.seed}"
         columns.setdefault(label, []).append(record["guf"])
-    runs = {label: _mean_guf(gufs) for label, gufs in columns.items()}
-    return guf_markdown(runs) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
+    return guf_markdown(columns) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
 
 
 GRADIENT_FIELDS = {"objective": str, "batches": int, "checkpoint": str, "command": str}
@@ -270,18 +267,6 @@ def gradient_table(folder: Path, source: str) -> str:
     return table + (
         f"\nRecords: `{source}` ({commands}; code {', '.join(commits)} on {', '.join(machines)}).\n"
     )
-
-
-def _mean_guf(gufs: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """One ``guf`` record whose μ and σ are the means of ``gufs``' (a fold's seeds)."""
-    mean = json.loads(json.dumps(gufs[0]))
-    for block, entry in mean.items():
-        entry["mu"] = statistics.mean(float(g[block]["mu"]) for g in gufs)
-        for feature in entry["sigma"]:
-            entry["sigma"][feature] = statistics.mean(
-                float(g[block]["sigma"][feature]) for g in gufs
-            )
-    return mean
 
 
 def headline_table(repo: Path, source: str) -> str:
