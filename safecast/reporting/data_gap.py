@@ -22,7 +22,7 @@ from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text
 from safecast.data.distribution_gap import FEATURES, PERCENTILES
 from safecast.reporting import render
-from safecast.reporting.records import commit_label, read_record
+from safecast.reporting.records import read_record, run_note
 
 RECORD = "data_gap.csv"
 """The per-feature numbers."""
@@ -121,14 +121,6 @@ def gap_figure(
     return render.save_figure(fig, path)
 
 
-def records_note(source: str, facts: dict[str, Any]) -> str:
-    """The line under the table: the records, the command, the code and the wall time."""
-    return (
-        f"Records: `{source}` (`{facts.get('command', '?')}`, code "
-        f"{commit_label(facts.get('code') or {})}, {facts.get('wall_s', float('nan')):.0f} s).\n"
-    )
-
-
 def write_gap_record(
     out: Path, frame: pd.DataFrame, facts: dict[str, Any], labels: Sequence[str]
 ) -> list[Path]:
@@ -136,7 +128,7 @@ def write_gap_record(
     csv = out / RECORD
     frame.to_csv(csv)
     written = [csv, atomic_write_text(out / FACTS, json.dumps(facts, indent=2, default=str))]
-    text = gap_markdown(frame, labels) + "\n" + records_note(str(out), facts)
+    text = gap_markdown(frame, labels) + "\n" + run_note(str(out), facts)
     return [*written, atomic_write_text(out / "data_gap.md", text)]
 
 
@@ -156,4 +148,4 @@ def gap_table(folder: Path, source: str) -> str:
     missing = {"unit", "wasserstein", "ks", *(f"{k} mean" for k in labels)} - set(frame.columns)
     if missing:
         raise ConfigError(f"record {folder / RECORD}: no column {', '.join(sorted(missing))}")
-    return gap_markdown(frame, labels) + "\n" + records_note(source, facts)
+    return gap_markdown(frame, labels) + "\n" + run_note(source, facts)

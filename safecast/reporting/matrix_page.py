@@ -32,6 +32,7 @@ from safecast.reporting.frame import (
 from safecast.reporting.headline import ROW_NAMES
 from safecast.reporting.html import figure_html, links_html, write_page
 from safecast.reporting.matrix_tables import (
+    CONFIDENCE,
     METHOD_LABELS,
     averaged,
     metric_label,
@@ -47,7 +48,6 @@ PAPER_ABLATION_RMSE = {
     "G": (0.40, 1.42, 2.89),
 }  # fmt: skip
 """The paper's ablation (its Table "ablation_comparison": NGSIM, RMSE in m at 1, 3 and 5 s)."""
-CONFIDENCE = 0.95
 
 
 def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:

@@ -26,6 +26,8 @@ from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON, SAFETY, rmse_col
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
 ALPHA = 0.05
+CONFIDENCE = 0.95
+"""The confidence of the paired change's interval (:meth:`Paired.interval`)."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,7 @@ class Paired:
         p = float(stats.ttest_rel(ours, theirs).pvalue)
         return p if math.isfinite(p) else None
 
-    def interval(self, confidence: float = 0.95) -> tuple[float, float] | None:
+    def interval(self, confidence: float = CONFIDENCE) -> tuple[float, float] | None:
         """The ``confidence`` interval of the paired change (ours − theirs: the paired t-test's,
         ``scipy.stats.ttest_rel``), in per cent of theirs' mean; None under two pairs."""
         ours, theirs = self._arrays()

@@ -176,6 +176,15 @@ def commit_label(code: dict[str, Any]) -> str:
     return (code.get("commit") or "?") + (" (uncommitted changes)" if code.get("dirty") else "")
 
 
+def run_note(source: str, facts: dict[str, Any]) -> str:
+    """The line under a table of one command's record ``facts`` (``run.json``, ``data_gap.json``):
+    the record folder ``source``, the command, the code and the wall time (``wall time`` as
+    written, or ``wall_s`` in seconds)."""
+    commit = commit_label(facts.get("code") or {})
+    wall = facts.get("wall time") or f"{facts.get('wall_s', float('nan')):.0f} s"
+    return f"Records: `{source}` (`{facts.get('command', '?')}`, code {commit}, {wall}).\n"
+
+
 def cell_results(root: Path, cell: Cell) -> dict[str, Any] | None:
     """The cell's ``results.json`` (None if it never finished writing one)."""
     path = cell.folder(root) / "results.json"

@@ -54,11 +54,12 @@ def _cells(frame: pd.DataFrame, fmt: Format) -> tuple[list[str], list[list[str]]
 def markdown(
     frame: pd.DataFrame, fmt: Format = significant, right: Collection[str] | None = None
 ) -> str:
-    """A GitHub markdown table, ending in a newline; right-aligned: the ``right`` columns (by
-    default the numeric ones: a column of numbers formatted as text names itself here)."""
+    """A GitHub markdown table, ending in a newline; right-aligned: the ``right`` columns (the
+    index's name too; by default the numeric ones: a column of numbers formatted as text names
+    itself here)."""
     head, rows, numeric = _cells(frame, fmt)
     if right is not None:
-        numeric = [False, *(column in right for column in frame.columns)]
+        numeric = [column in right for column in (frame.index.name, *frame.columns)]
     rule = "|" + "".join("---:|" if right else "---|" for right in numeric)
     lines = [_row(head), rule, *map(_row, rows)]
     return "\n".join(lines) + "\n"

@@ -26,6 +26,7 @@ import pandas as pd
 from safecast.reporting import render
 from safecast.reporting.frame import cells_frame, references_as_methods, values_by
 from safecast.reporting.matrix_tables import (
+    CONFIDENCE,
     KFOLD_REFERENCES,
     METHOD_LABELS,
     RMSE_HORIZON,
@@ -39,7 +40,6 @@ from safecast.reporting.matrix_tables import (
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
 
-CONFIDENCE = 0.95
 BRIEF = ("method", "claim", "paper_mean", "mean", "worse", "pairs", "verdict")
 """The columns of the brief claims table: the method, the claim, the paper's change of the mean,
 the change here, the worse pairs, how they paired and the verdict."""

@@ -53,14 +53,12 @@ from typing import Any
 import pandas as pd
 
 from safecast.core.errors import ConfigError
+from safecast.reporting import data_gap
 from safecast.reporting import render as render_table
 from safecast.reporting.compare_table import TIMINGS, compare_markdown
-from safecast.reporting.data_gap import FACTS as GAP_FACTS
-from safecast.reporting.data_gap import RECORD as GAP_RECORD
-from safecast.reporting.data_gap import gap_table
+from safecast.reporting.docs_tables import suite_runs
 from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
-from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.docs_tables.variants import variant_markdown
 from safecast.reporting.frame import cells_frame, spread, values_by
 from safecast.reporting.headline import metric_table, rmse_columns, safety
@@ -78,6 +76,7 @@ from safecast.reporting.records import (
     pooled_cells,
     read_record,
     record_field,
+    run_note,
 )
 from safecast.reporting.render import fixed
 from safecast.reporting.tables import gradient_markdown, guf_markdown, parameters_markdown
@@ -118,7 +117,7 @@ def _pytest_table(repo: Path, source: str, options: Options) -> str:
     slowest = options.get("slowest", "0")
     if not slowest.isdigit():
         raise ConfigError(f"table pytest {source}: slowest={slowest} is not a count of tests")
-    return pytest_markdown(repo, source, int(slowest))
+    return suite_runs.pytest_markdown(repo, source, int(slowest))
 
 
 def _claims_table(repo: Path, source: str, options: Options) -> str:
@@ -141,7 +140,7 @@ def _run_table(repo: Path, source: str, options: Options) -> str:
     rmse = metric_table(results, rmse_columns(results["model"]))
     return (
         render_table.markdown(rmse, fixed(2)) + "\nSafety and calibration (%):\n\n"
-        + render_table.markdown(safety(results), fixed(1)) + "\n" + _run_note(source, facts)
+        + render_table.markdown(safety(results), fixed(1)) + "\n" + run_note(source, facts)
     )  # fmt: skip
 
 
@@ -194,7 +193,9 @@ TABLES: dict[str, Table] = {
     "paper-vs-here": lambda repo, source, o: render_table.markdown(
         paper_vs_here(repo, source), str
     ),
-    "data-gap": lambda repo, source, o: gap_table(_folder(repo, "data-gap", source), source),
+    "data-gap": lambda repo, source, o: data_gap.gap_table(
+        _folder(repo, "data-gap", source), source
+    ),
 }
 """Every table kind by name (the module docstring says what each is)."""
 
@@ -213,7 +214,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
         facts = read_record(folder / "run.json")
         if not facts.get("guf"):
             raise ConfigError(f"table guf {source}: the run recorded no GUF noise")
-        return guf_markdown({"tested": [facts["guf"]]}) + "\n" + _run_note(source, facts)
+        return guf_markdown({"tested": [facts["guf"]]}) + "\n" + run_note(source, facts)
     cells = [c for c in matrix_cells(folder) if c.method == method]
     noisy = [(c, r) for c, r in finished_cells(folder, cells) if r.get("guf")]
     if not noisy:
@@ -418,14 +419,6 @@ def _over_folds(frame: pd.DataFrame, row: str, metric: str) -> str:
     return "—" if picked.empty else f"{picked.text.iloc[0]} ({picked.n.iloc[0]} folds)"
 
 
-def _run_note(source: str, facts: dict[str, Any]) -> str:
-    commit = commit_label(facts.get("code") or {})
-    return (
-        f"Records: `{source}` (`{facts.get('command', '?')}`, code {commit}, "
-        f"{facts.get('wall time', '?')}).\n"
-    )
-
-
 def _records_note(source: str, records: Sequence[dict[str, Any]], cells: int) -> str:
     commits = sorted({commit_label(c) for r in records if (c := r.get("code"))})
     machines = sorted(
@@ -497,18 +490,18 @@ def copy_records(source: Path, target: Path) -> list[Path]:
         )]  # fmt: skip
     elif (source / "results.json").is_file() and (source / "run.json").is_file():
         names = ["results.json", "run.json"]
-    elif (source / REPORT).is_file() and (source / FACTS).is_file():
-        names = [REPORT, FACTS]
+    elif (source / suite_runs.REPORT).is_file() and (source / suite_runs.FACTS).is_file():
+        names = [suite_runs.REPORT, suite_runs.FACTS]
     elif gradients := sorted(source.glob(GRADIENTS)):
         names = [p.name for p in gradients]
-    elif (source / GAP_RECORD).is_file() and (source / GAP_FACTS).is_file():
-        names = [GAP_RECORD, GAP_FACTS]
+    elif (source / data_gap.RECORD).is_file() and (source / data_gap.FACTS).is_file():
+        names = [data_gap.RECORD, data_gap.FACTS]
     else:
         raise ConfigError(
             f"--collect {source}: expected a matrix folder (matrix.json), a run folder "
-            f"(results.json and run.json), a test-run folder ({REPORT} and {FACTS}), a "
-            f"guf-gradient folder ({GRADIENTS}) or a data-gap folder ({GAP_RECORD} and "
-            f"{GAP_FACTS})"
+            f"(results.json and run.json), a test-run folder ({suite_runs.REPORT} and "
+            f"{suite_runs.FACTS}), a guf-gradient folder ({GRADIENTS}) or a data-gap folder "
+            f"({data_gap.RECORD} and {data_gap.FACTS})"
         )
     if target.exists():
         shutil.rmtree(target)

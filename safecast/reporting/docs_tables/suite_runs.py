@@ -99,7 +99,7 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
     if slowest:
         timed = [(_number(c, "time", path, float), _test_id(c)) for c in suite.iter("testcase")]
         timed.sort(key=lambda item: item[0], reverse=True)
-        lines = ["| s | test |", "|---:|---|"]  # seconds first: no label column to lead
-        lines += [f"| {seconds:.1f} | {_cell(test)} |" for seconds, test in timed[:slowest]]
-        text += "\n" + "\n".join(lines) + "\n"
+        index = pd.Index([f"{seconds:.1f}" for seconds, _ in timed[:slowest]], name="s")
+        tests = pd.DataFrame({"test": [test for _, test in timed[:slowest]]}, index=index)
+        text += "\n" + render.markdown(tests, _cell, right=["s"])
     return text
