@@ -63,7 +63,7 @@ def _judged(
     folds: Sequence[int],
 ) -> Paired:  # fmt: skip
     """``method`` against ``reference`` (each ``{fold: {seed: value}}``, of ``ours`` and of
-    ``theirs``) on ``folds`` only, seeds averaged where one is an ensemble (``matrix.paired``)."""
+    ``theirs``) on ``folds`` only, seeds averaged where one is an ensemble (:func:`paired`)."""
     mine, against = ({f: values[f] for f in folds} for values in (ours[method], theirs[reference]))
     return paired(mine, against, averaged(method, reference))
 
