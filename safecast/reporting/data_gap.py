@@ -22,7 +22,7 @@ from safecast.core.errors import ConfigError
 from safecast.core.io import atomic_write_text
 from safecast.data.distribution_gap import FEATURES, PERCENTILES
 from safecast.reporting import render
-from safecast.reporting.records import commit_label, read_record
+from safecast.reporting.records import read_record, run_note
 
 RECORD = "data_gap.csv"
 """The per-feature numbers."""
@@ -95,11 +95,7 @@ def gap_figure(
 ) -> Path:  # fmt: skip
     """One panel per feature, both sides' histograms (density, log scale, each side's values
     beyond both sides' 0.5–99.5 percentiles left out) and the two distances in its title."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(19, 7.5), dpi=100)
-    FigureCanvasAgg(fig)
+    fig = render.figure(19, 7.5)
     axes = fig.subplots(2, (len(FEATURES) + 1) // 2).ravel()
     for ax, feature in zip(axes, FEATURES, strict=False):
         a, b = (side[feature.name] for side in values)
@@ -122,17 +118,7 @@ def gap_figure(
         ax.set_visible(False)
     axes[0].set_ylabel("density (log)")
     axes[len(axes) // 2].set_ylabel("density (log)")
-    fig.tight_layout()
-    fig.savefig(path, format="png")
-    return path
-
-
-def records_note(source: str, facts: dict[str, Any]) -> str:
-    """The line under the table: the records, the command, the code and the wall time."""
-    return (
-        f"Records: `{source}` (`{facts.get('command', '?')}`, code "
-        f"{commit_label(facts.get('code') or {})}, {facts.get('wall_s', float('nan')):.0f} s).\n"
-    )
+    return render.save_figure(fig, path)
 
 
 def write_gap_record(
@@ -142,7 +128,7 @@ def write_gap_record(
     csv = out / RECORD
     frame.to_csv(csv)
     written = [csv, atomic_write_text(out / FACTS, json.dumps(facts, indent=2, default=str))]
-    text = gap_markdown(frame, labels) + "\n" + records_note(str(out), facts)
+    text = gap_markdown(frame, labels) + "\n" + run_note(str(out), facts)
     return [*written, atomic_write_text(out / "data_gap.md", text)]
 
 
@@ -162,4 +148,4 @@ def gap_table(folder: Path, source: str) -> str:
     missing = {"unit", "wasserstein", "ks", *(f"{k} mean" for k in labels)} - set(frame.columns)
     if missing:
         raise ConfigError(f"record {folder / RECORD}: no column {', '.join(sorted(missing))}")
-    return gap_markdown(frame, labels) + "\n" + records_note(source, facts)
+    return gap_markdown(frame, labels) + "\n" + run_note(source, facts)

@@ -18,15 +18,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-
 from safecast.reporting import render
 from safecast.reporting.headline import (
     Results,
-    frame,
     headline,
     headline_title,
+    metric_table,
     other_errors,
     safety,
 )
@@ -75,8 +72,7 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
     panels = [panel for panel in panels if panel[2]]
     if not panels:
         return None
-    fig = Figure(figsize=(4 * len(panels), 3.5), dpi=100)
-    FigureCanvasAgg(fig)
+    fig = render.figure(4 * len(panels), 3.5)
     for k, (title, axis, drawn) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
         for key, points in drawn.items():
@@ -103,7 +99,7 @@ def _fact(value: Any) -> str:
 def raw_table(results: Results) -> str:
     """Every metric key of every row (the contents of ``results.json``)."""
     keys = sorted({k for values in results.values() for k in values})
-    return render.html_table(frame(results, {k: k for k in keys}), fixed(3))
+    return render.html_table(metric_table(results, {k: k for k in keys}), fixed(3))
 
 
 def write_report_page(

@@ -44,35 +44,29 @@ and their distances) from its ``data_gap.csv`` and ``data_gap.json`` (``reportin
 
 from __future__ import annotations
 
-import json
 import re
 import shutil
-import statistics
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from safecast.core.errors import ConfigError
+from safecast.reporting import data_gap
 from safecast.reporting import render as render_table
 from safecast.reporting.compare_table import TIMINGS, compare_markdown
-from safecast.reporting.data_gap import FACTS as GAP_FACTS
-from safecast.reporting.data_gap import RECORD as GAP_RECORD
-from safecast.reporting.data_gap import gap_table
+from safecast.reporting.docs_tables import suite_runs
 from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
 from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
-from safecast.reporting.docs_tables.suite_runs import FACTS, REPORT, pytest_markdown
 from safecast.reporting.docs_tables.variants import variant_markdown
-from safecast.reporting.frame import cells_frame, fold_values, mean_std, over_folds
+from safecast.reporting.frame import cells_frame, spread, values_by
+from safecast.reporting.headline import metric_table, rmse_columns, safety
 from safecast.reporting.matrix_tables import (
-    cells_by_method,
     kfold_markdown,
     kfold_verdicts,
     primary_metric,
     seed_markdown,
-    summarise_seeds,
 )
 from safecast.reporting.records import (
     Cell,
@@ -82,14 +76,10 @@ from safecast.reporting.records import (
     pooled_cells,
     read_record,
     record_field,
+    run_note,
 )
-from safecast.reporting.tables import (
-    gradient_markdown,
-    guf_markdown,
-    parameters_markdown,
-    rmse_markdown,
-    safety_markdown,
-)
+from safecast.reporting.render import fixed
+from safecast.reporting.tables import gradient_markdown, guf_markdown, parameters_markdown
 
 MARKER = re.compile(
     r"<!-- table (?P<kind>[a-z-]+) (?P<source>\S+)(?P<options>(?: [a-z_]+=\S+)*) -->\n"
@@ -127,7 +117,7 @@ def _pytest_table(repo: Path, source: str, options: Options) -> str:
     slowest = options.get("slowest", "0")
     if not slowest.isdigit():
         raise ConfigError(f"table pytest {source}: slowest={slowest} is not a count of tests")
-    return pytest_markdown(repo, source, int(slowest))
+    return suite_runs.pytest_markdown(repo, source, int(slowest))
 
 
 def _claims_table(repo: Path, source: str, options: Options) -> str:
@@ -147,12 +137,10 @@ def _run_table(repo: Path, source: str, options: Options) -> str:
     rows = ("model", "constant_velocity", "mean_velocity")
     results = {k: stored[k] for k in (*rows, *sorted(set(stored) - set(rows))) if k in stored}
     facts = read_record(folder / "run.json")
-    horizons = sorted(
-        float(k[5:-1]) for k in results["model"] if k.startswith("rmse_") and k.endswith("s")
-    )
+    rmse = metric_table(results, rmse_columns(results["model"]))
     return (
-        rmse_markdown(results, horizons) + "\nSafety and calibration (%):\n\n"
-        + safety_markdown(results) + "\n" + _run_note(source, facts)
+        render_table.markdown(rmse, fixed(2)) + "\nSafety and calibration (%):\n\n"
+        + render_table.markdown(safety(results), fixed(1)) + "\n" + run_note(source, facts)
     )  # fmt: skip
 
 
@@ -160,10 +148,8 @@ def _matrix_table(kind: str, summary: Callable[[Path, list[Cell], Options], str]
     """A table of one matrix's records: ``summary`` of its cells, then the line naming them."""
 
     def table(repo: Path, source: str, options: Options) -> str:
-        folder = _folder(repo, kind, source)
-        cells = matrix_cells(folder)
-        text = summary(folder, cells, options)
-        return text + "\n" + _records_note(source, _finished(folder, cells), len(cells))
+        [(folder, cells, _)], note = _matrices(repo, f"table {kind} {source}", source)
+        return summary(folder, cells, options) + note
 
     return table
 
@@ -176,9 +162,7 @@ def _kfold(folder: Path, cells: list[Cell], options: Options) -> str:
 
 
 def _ablation(folder: Path, cells: list[Cell], options: Options) -> str:
-    reference = options.get("reference", "G")
-    names, table, cv = summarise_seeds(cells_by_method(folder, cells), reference)
-    return seed_markdown(names, table, cv, reference)
+    return seed_markdown(finished_cells(folder, cells), options.get("reference", "G"))
 
 
 TABLES: dict[str, Table] = {
@@ -209,7 +193,9 @@ TABLES: dict[str, Table] = {
     "paper-vs-here": lambda repo, source, o: render_table.markdown(
         paper_vs_here(repo, source), str
     ),
-    "data-gap": lambda repo, source, o: gap_table(_folder(repo, "data-gap", source), source),
+    "data-gap": lambda repo, source, o: data_gap.gap_table(
+        _folder(repo, "data-gap", source), source
+    ),
 }
 """Every table kind by name (the module docstring says what each is)."""
 
@@ -228,7 +214,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
         facts = read_record(folder / "run.json")
         if not facts.get("guf"):
             raise ConfigError(f"table guf {source}: the run recorded no GUF noise")
-        return guf_markdown({"tested": facts["guf"]}) + "\n" + _run_note(source, facts)
+        return guf_markdown({"tested": [facts["guf"]]}) + "\n" + run_note(source, facts)
     cells = [c for c in matrix_cells(folder) if c.method == method]
     noisy = [(c, r) for c, r in finished_cells(folder, cells) if r.get("guf")]
     if not noisy:
@@ -239,8 +225,7 @@ def guf_table(folder: Path, source: str, method: str) -> str:
     for cell, record in noisy:
         label = f"fold {cell.fold}" if cell.fold is not None else f"seed {cell.seed}"
         columns.setdefault(label, []).append(record["guf"])
-    runs = {label: _mean_guf(gufs) for label, gufs in columns.items()}
-    return guf_markdown(runs) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
+    return guf_markdown(columns) + "\n" + _records_note(source, [r for _, r in noisy], len(cells))
 
 
 GRADIENT_FIELDS = {"objective": str, "batches": int, "checkpoint": str, "command": str}
@@ -285,18 +270,6 @@ def gradient_table(folder: Path, source: str) -> str:
     )
 
 
-def _mean_guf(gufs: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """One ``guf`` record whose μ and σ are the means of ``gufs``' (a fold's seeds)."""
-    mean = json.loads(json.dumps(gufs[0]))
-    for block, entry in mean.items():
-        entry["mu"] = statistics.mean(float(g[block]["mu"]) for g in gufs)
-        for feature in entry["sigma"]:
-            entry["sigma"][feature] = statistics.mean(
-                float(g[block]["sigma"][feature]) for g in gufs
-            )
-    return mean
-
-
 def headline_table(repo: Path, source: str) -> str:
     """One line per result: ``source`` is a JSON list of rows ``{"what", "records", "metric",
     "method" (k-fold records only), "details"}``; a run's value is its test metric, a k-fold's the
@@ -310,7 +283,8 @@ def headline_table(repo: Path, source: str) -> str:
         if (folder / "matrix.json").is_file():
             cells = [c for c in matrix_cells(folder) if c.method == row["method"]]
             done = finished_cells(folder, cells)
-            ours, cv = (_over_folds(done, key, metric) for key in ("model", "constant_velocity"))
+            cell_frame = cells_frame(done)
+            ours, cv = (_over_folds(cell_frame, k, metric) for k in ("model", "constant_velocity"))
             commits = {r["code"]["commit"] for _, r in done if r.get("code")}
         else:
             record = read_record(folder / "results.json")
@@ -334,13 +308,9 @@ def budget(repo: Path, source: str) -> str:
     commits of their common cells (and by their folders when the commits are the same too); a
     change is "none: every test metric identical" where the cells' records agree to the bit."""
     folders = source.split(",")
-    frames, labels, notes, commits = [], [], [], []
-    for name in folders:
-        folder = repo / name
-        if not folder.is_dir():
-            raise ConfigError(f"table budget {source}: no record folder {folder}")
-        cells = matrix_cells(folder)
-        done = finished_cells(folder, cells)
+    matrices, note = _matrices(repo, f"table budget {source}", source)
+    frames, labels, commits = [], [], []
+    for name, (_, _, done) in zip(folders, matrices, strict=True):
         frame = cells_frame(done)
         frames.append(frame[frame.row == "model"])
         codes: dict[tuple[str, int], set[str]] = {}
@@ -350,12 +320,11 @@ def budget(repo: Path, source: str) -> str:
         commits.append(codes)
         epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
         labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
-        notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
     keys = {primary_metric(set(f.metric)) if not f.empty else "rmse_avg" for f in frames}
     if len(keys) > 1:
         raise ConfigError(f"table budget {source}: the record folders score different metrics")
     key = keys.pop()
-    values = [fold_values(f, key).stack() for f in frames]
+    values = [values_by(f, key).stack() for f in frames]
     order = list(dict.fromkeys(m for f in frames[:1] for m in f.method))
     common = sorted(
         set.intersection(*(set(v.index) for v in values)),
@@ -387,20 +356,15 @@ def budget(repo: Path, source: str) -> str:
     folds = sorted(every or {f for _, f in common})
     ranks = []
     for label, v in zip(labels, values, strict=True):
-        means = {
-            m: float(np.mean([v[m, f] for f in folds]))
-            for m in methods
-            if all((m, f) in v.index for f in folds)
-        }
-        ranked = sorted(means, key=means.get)
-        ranks.append(f"{label}: " + " < ".join(f"{m} {means[m]:.3f}" for m in ranked))
+        means = v.unstack().reindex(index=methods, columns=folds).dropna().mean(axis=1)
+        ranked = means.sort_values(kind="stable").items()
+        ranks.append(f"{label}: " + " < ".join(f"{m} {mean:.3f}" for m, mean in ranked))
     return (
         render_table.markdown(table, str, right=columns[1:])
         + f"\nRanked by the mean over fold(s) {', '.join(map(str, folds))}: "
         + "; ".join(ranks)
-        + ".\n\nRecords: "
-        + "; ".join(n.removeprefix("Records: ") for n in notes)
         + ".\n"
+        + note
     )
 
 
@@ -448,23 +412,11 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[Matrix], str]:
     return matrices, "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
 
 
-def _over_folds(done: Sequence[tuple[Cell, dict[str, Any]]], row: str, metric: str) -> str:
-    """Mean ± std over folds of ``metric`` of the records' ``row`` (seeds averaged in a fold),
+def _over_folds(frame: pd.DataFrame, row: str, metric: str) -> str:
+    """Mean ± std over folds of ``metric`` of one method's ``row`` (seeds averaged in a fold),
     and the number of folds."""
-    frame = cells_frame(done)
-    frame = frame[frame.row == row].assign(method=row)
-    if frame.empty:
-        return "—"
-    spread = over_folds(frame, metric, row).iloc[0]
-    return f"{mean_std(spread['mean'], spread['std'])} ({int(spread['folds'])} folds)"
-
-
-def _run_note(source: str, facts: dict[str, Any]) -> str:
-    commit = commit_label(facts.get("code") or {})
-    return (
-        f"Records: `{source}` (`{facts.get('command', '?')}`, code {commit}, "
-        f"{facts.get('wall time', '?')}).\n"
-    )
+    picked = spread(frame, metric, row)
+    return "—" if picked.empty else f"{picked.text.iloc[0]} ({picked.n.iloc[0]} folds)"
 
 
 def _records_note(source: str, records: Sequence[dict[str, Any]], cells: int) -> str:
@@ -538,18 +490,18 @@ def copy_records(source: Path, target: Path) -> list[Path]:
         )]  # fmt: skip
     elif (source / "results.json").is_file() and (source / "run.json").is_file():
         names = ["results.json", "run.json"]
-    elif (source / REPORT).is_file() and (source / FACTS).is_file():
-        names = [REPORT, FACTS]
+    elif (source / suite_runs.REPORT).is_file() and (source / suite_runs.FACTS).is_file():
+        names = [suite_runs.REPORT, suite_runs.FACTS]
     elif gradients := sorted(source.glob(GRADIENTS)):
         names = [p.name for p in gradients]
-    elif (source / GAP_RECORD).is_file() and (source / GAP_FACTS).is_file():
-        names = [GAP_RECORD, GAP_FACTS]
+    elif (source / data_gap.RECORD).is_file() and (source / data_gap.FACTS).is_file():
+        names = [data_gap.RECORD, data_gap.FACTS]
     else:
         raise ConfigError(
             f"--collect {source}: expected a matrix folder (matrix.json), a run folder "
-            f"(results.json and run.json), a test-run folder ({REPORT} and {FACTS}), a "
-            f"guf-gradient folder ({GRADIENTS}) or a data-gap folder ({GAP_RECORD} and "
-            f"{GAP_FACTS})"
+            f"(results.json and run.json), a test-run folder ({suite_runs.REPORT} and "
+            f"{suite_runs.FACTS}), a guf-gradient folder ({GRADIENTS}) or a data-gap folder "
+            f"({data_gap.RECORD} and {data_gap.FACTS})"
         )
     if target.exists():
         shutil.rmtree(target)
@@ -559,7 +511,3 @@ def copy_records(source: Path, target: Path) -> list[Path]:
             (target / name).parent.mkdir(parents=True, exist_ok=True)
             written.append(Path(shutil.copy2(source / name, target / name)))
     return written
-
-
-def _finished(folder: Path, cells: Sequence[Cell]) -> list[dict[str, Any]]:
-    return [r for _, r in finished_cells(folder, cells)]
