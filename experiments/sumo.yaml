@@ -1,4 +1,5 @@
-# The built-in default: SUMO "congested" (US-101-like) recordings in NGSIM raw format, read by
+# The built-in default: SUMO "us101" recordings (calibrated to real US-101 tracks; "congested"
+# is the default until 0.5, `--data.init_args.scenario congested`) in NGSIM raw format, read by
 # the NGSIM reader. Full-length training profile; `experiments/quick.yaml` shortens it.
 config: base.yaml
 trainer.default_root_dir: outputs/sumo
@@ -6,9 +7,9 @@ model.pretrain_epochs: 2
 data:
   class_path: safecast.data.SUMODataModule
   init_args:
-    scenario: congested
-    seeds: [1, 2, 3]
-    duration_s: 900.0
+    scenario: us101
+    seeds: [1, 2, 3, 4, 5, 6]
+    duration_s: 450.0
     batch_size: 128
     seed: 42
     window:

@@ -127,3 +127,17 @@ def test_recording_parses_back_through_the_ngsim_reader(files: dict[str, Path]) 
     sset = build_samples(t, WindowConfig(hist_len=6, fut_len=5, lat_window=20))
     assert len(sset) > 100
     assert (np.diff(sset.nbr_ptr) > 0).mean() > 0.5
+
+
+def test_the_calibrated_default_varies_per_recording_and_wanders(tmp_path: Path) -> None:
+    from safecast.sim import US101
+
+    short = dataclasses.replace(US101, warmup_s=60.0, duration_s=60.0, seeds=(1, 2))
+    one, two = (np.loadtxt(p) for p in simulate(short, out_dir=tmp_path, progress=False))
+    assert len(one) > 1000 and len(two) > 1000
+    routes = [(tmp_path / next(tmp_path.iterdir()).name / "sumo" / f"seed{k}" / "freeway.rou.xml")
+              for k in (1, 2)]  # fmt: skip
+    assert routes[0].read_text() != routes[1].read_text(), "both recordings drew one demand"
+    keep_lane = (one[1:, 0] == one[:-1, 0]) & (one[1:, 13] == one[:-1, 13])
+    sideways = np.abs(np.diff(one[:, 4]))[keep_lane] * 0.3048 * 10
+    assert np.median(sideways) > 0.05, "no lateral wander inside a lane"

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from safecast.data import TrajectoryDataModule
     from safecast.training.module import SafeCastModule
 
-SCENARIOS = ("congested", "free_flow")
+SCENARIOS = ("us101", "congested", "free_flow")
 """The SUMO presets (``safecast.sim.PRESETS``), named here so that ``--help`` needs no SUMO."""
 PICKS = ("index", "error", "lane_change")
 """How ``figures`` chooses its test scenes (``safecast.reporting.figures.PICKS``)."""
@@ -45,15 +45,19 @@ def parser(prog: str, description: str | None) -> ArgumentParser:
 def simulate_cmd(argv: list[str]) -> None:
     """Run SUMO and write the default recordings (cached by their settings)."""
     options = parser("simulate", simulate_cmd.__doc__)
-    options.add_argument("--scenario", type=Literal[SCENARIOS], default="congested")
-    options.add_argument("--seeds", type=list[int], default=[1, 2, 3])
-    options.add_argument("--duration_s", type=float, default=900.0)
+    options.add_argument("--scenario", type=Literal[SCENARIOS], default="us101")
+    options.add_argument("--seeds", type=list[int] | None, default=None, help="the preset's")
+    options.add_argument("--duration_s", type=float | None, default=None, help="the preset's")
     options.add_argument("--demand_main", type=float | None, default=None, help="veh/h")
     options.add_argument("--out_dir", type=str | None, default=None)
     args = options.parse_args(argv)
     from safecast.sim import PRESETS, simulate
 
-    changes = {"seeds": tuple(args.seeds), "duration_s": args.duration_s}
+    changes: dict[str, object] = {}
+    if args.seeds is not None:
+        changes["seeds"] = tuple(args.seeds)
+    if args.duration_s is not None:
+        changes["duration_s"] = args.duration_s
     if args.demand_main is not None:
         changes["demand_main"] = args.demand_main
     scenario = replace(PRESETS[args.scenario], **changes)

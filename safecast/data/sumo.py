@@ -17,15 +17,16 @@ class SUMODataModule(NGSIMDataModule):
 
     ``prepare_data`` runs the simulation once (cached by its settings) and then preprocesses;
     the simulator is imported only then.
-    ``scenario`` is a preset of :mod:`safecast.sim` ("congested", US-101-like, or "free_flow");
-    ``seeds`` one recording each, ``duration_s`` simulated seconds recorded per seed.
+    ``scenario`` is a preset of :mod:`safecast.sim` ("us101", calibrated to real US-101 tracks;
+    "congested", the default until 0.5; or "free_flow", highD-like); ``seeds`` one recording
+    each, ``duration_s`` simulated seconds recorded per seed (None: the preset's).
     """
 
     def __init__(
         self,
-        scenario: str = "congested",
-        seeds: Sequence[int] = (1, 2, 3),
-        duration_s: float = 900.0,
+        scenario: str = "us101",
+        seeds: Sequence[int] | None = None,
+        duration_s: float | None = None,
         warmup_s: float | None = None,
         progress: bool = True,
         window: WindowConfig | None = None,
@@ -33,7 +34,7 @@ class SUMODataModule(NGSIMDataModule):
     ) -> None:
         super().__init__(paths=(), window=window, **kwargs)
         self.scenario = scenario
-        self.seeds = tuple(seeds)
+        self.seeds = None if seeds is None else tuple(seeds)
         self.duration_s = duration_s
         self.warmup_s = warmup_s
         self.progress = progress
@@ -46,10 +47,9 @@ class SUMODataModule(NGSIMDataModule):
         if not self.paths:
             from safecast.sim import PRESETS, simulate
 
-            scenario = replace(
-                PRESETS[self.scenario], seeds=self.seeds, duration_s=self.duration_s,
-                **({} if self.warmup_s is None else {"warmup_s": self.warmup_s}),
-            )  # fmt: skip
+            chosen = {"seeds": self.seeds, "duration_s": self.duration_s, "warmup_s": self.warmup_s}
+            changes = {k: v for k, v in chosen.items() if v is not None}
+            scenario = replace(PRESETS[self.scenario], **changes)
             out_dir = self.cache_dir / "sumo" if self.cache_dir else None
             self.paths = [str(p) for p in simulate(scenario, out_dir, progress=self.progress)]
         return super().source_files()

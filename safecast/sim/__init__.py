@@ -1,12 +1,13 @@
 """The SUMO-simulated default dataset, written as NGSIM raw trajectory files."""
 
 from safecast.sim.run import default_cache_dir, scenario_dir, simulate
-from safecast.sim.scenario import CONGESTED, FREE_FLOW, PRESETS, Scenario, VehicleType
+from safecast.sim.scenario import CONGESTED, FREE_FLOW, PRESETS, US101, Scenario, VehicleType
 
 __all__ = [
     "CONGESTED",
     "FREE_FLOW",
     "PRESETS",
+    "US101",
     "Scenario",
     "VehicleType",
     "default_cache_dir",

@@ -109,7 +109,7 @@ def _nodes_xml(s: Scenario, lay: Layout) -> str:
 def _edges_xml(s: Scenario, lay: Layout) -> str:
     n, v = s.lanes, s.speed_limit
     edges = [
-        ("up", "A", "B", n, v if s.upstream_speed is None else s.upstream_speed),
+        ("up", "A", "B", n, v),
         ("win1", "B", "M", n, v),
         ("acc", "M", "N", n + 1, v),
         ("win2", "N", "E", n, v),

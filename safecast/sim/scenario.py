@@ -1,9 +1,17 @@
-"""Every setting of a simulated recording, and the two presets (docs/design.md, "The SUMO default").
+"""Every setting of a simulated recording, and the three presets (docs/design.md, "The SUMO
+default").
 
-``CONGESTED`` (the default) is US-101-like: a 3-lane freeway with an on-ramp and a 150 m
-acceleration lane inside a 600 m recorded window and a downstream speed-limit bottleneck whose
-stop-and-go waves travel back through the window. ``FREE_FLOW`` is highD-like: no bottleneck,
-lighter demand, 20 % trucks, calmer drivers and no overtaking on the right.
+``US101`` (the default) is ``CONGESTED`` calibrated to real US-101 tracks: six 7.5-minute
+recordings, each with its own demand, bottleneck speed limit, stop-and-go
+spells at the bottleneck and car-following parameters drawn from ``vary`` (domain
+randomisation: one shared file cannot pin them down), and positions carrying a lateral wander
+and a longitudinal jitter fitted to the real file's lateral speeds and second differences
+(docs/experiments/sim2real.md, 2026-12-25, gives each step's effect).
+
+``CONGESTED`` (the default until 0.5) is US-101-like: a 3-lane freeway with an on-ramp and a
+150 m acceleration lane inside a 600 m recorded window and a downstream speed-limit bottleneck
+whose stop-and-go waves travel back through the window. ``FREE_FLOW`` is highD-like: no
+bottleneck, lighter demand, 20 % trucks, calmer drivers and no overtaking on the right.
 
 ``CONGESTED`` uses the documented settings with one change: cars' ``lcSpeedGainRight`` is 1.0
 (SUMO's default 0.1 left about 0.35 lane changes per vehicle-km). Measured on seeds 1-3, 15 min each
@@ -85,9 +93,7 @@ class Scenario:
     (the ramp merges ``merge_m`` into it and its acceleration lane runs ``accel_lane_m``),
     then ``downstream_m`` of road and, unless ``bottleneck_speed`` is None, ``bottleneck_m``
     of the same lanes limited to ``bottleneck_speed``. ``noise_std_m`` adds Gaussian
-    measurement noise to the written positions (0 = exact SUMO positions). ``upstream_speed``
-    (None = ``speed_limit``) limits the road before the window, so traffic leaving that
-    slower section accelerates inside it. Unless
+    measurement noise to the written positions (0 = exact SUMO positions). Unless
     ``wave_speed`` is None, the bottleneck drops to ``wave_speed`` for spells of about
     ``wave_length_s`` starting about every ``wave_every_s`` (both uniform within ±50 %, drawn
     from the recording's seed): the stop-and-go waves they start travel back into the window.
@@ -123,7 +129,6 @@ class Scenario:
     duration_s: float = 900.0
     seeds: tuple[int, ...] = field(default=(1, 2, 3))
     noise_std_m: float = 0.0
-    upstream_speed: float | None = None
     wave_speed: float | None = None
     wave_every_s: float = 60.0
     wave_length_s: float = 15.0
@@ -181,6 +186,26 @@ class Scenario:
 
 
 CONGESTED = Scenario(name="congested")
+US101 = replace(
+    CONGESTED,
+    name="us101",
+    seeds=(1, 2, 3, 4, 5, 6),
+    duration_s=450.0,
+    wave_speed=2.0,
+    lateral_jitter=Jitter(std=0.4, correlation=0.55, decay_s=2.0),
+    longitudinal_jitter=Jitter(std=3.0, correlation=0.7, decay_s=0.3, order=2),
+    vary=(
+        ("demand_main", 3500.0, 6500.0),
+        ("bottleneck_speed", 10.0, 18.0),
+        ("wave_speed", 1.0, 8.0),
+        ("wave_every_s", 90.0, 200.0),
+        ("wave_length_s", 8.0, 20.0),
+        ("car.accel", 1.0, 2.0),
+        ("car.decel", 2.5, 4.5),
+        ("car.sigma", 0.3, 0.8),
+        ("car.tau", 1.0, 1.6),
+    ),
+)
 FREE_FLOW = Scenario(
     name="free_flow",
     speed_limit=33.33,
@@ -193,4 +218,4 @@ FREE_FLOW = Scenario(
     truck=replace(TRUCK, sigma=0.3),
     overtake_right=False,
 )
-PRESETS = {s.name: s for s in (CONGESTED, FREE_FLOW)}
+PRESETS = {s.name: s for s in (US101, CONGESTED, FREE_FLOW)}
