@@ -162,7 +162,7 @@ def test_unknown_scenario_names_the_choices(capsys) -> None:
     from safecast.sim import PRESETS
 
     text = _fails(["simulate", "--scenario", "rush_hour"], capsys)
-    assert "Expected a typing.Literal['congested', 'free_flow']. Got value: rush_hour" in text
+    assert "Expected a typing.Literal['us101', 'congested', 'free_flow']. Got value: rush_hour" in text
     assert set(SCENARIOS) == set(PRESETS)  # the parser's names, which need no SUMO
 
 
