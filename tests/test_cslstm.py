@@ -20,7 +20,7 @@ from safecast.training.losses import (
     forecast_loss,
     maneuver_ce,
 )
-from tests.batch_factory import random_batch
+from tests.batch_factory import make_batch
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -96,7 +96,7 @@ def test_parameter_count_from_layer_sizes() -> None:
 )
 def test_output_shapes_and_constraints(b: int, n: int, t_h: int, t_f: int) -> None:
     model = net(t_f=t_f)
-    batch = random_batch(b, t_h, n, t_f)
+    batch = make_batch(b, t_h, n, t_f)
     for train in (True, False):
         model.train(train)
         out = model(batch)
@@ -138,7 +138,7 @@ def test_social_grid_cells() -> None:
 
 def test_padded_and_masked_agents_change_nothing() -> None:
     model = net()
-    batch = random_batch(3, 16, 5, 25)
+    batch = make_batch(3, 16, 5, 25)
     ref = model(batch)
     b, t = batch["hist_mask"].shape[:2]
     padded = append_agents(
@@ -203,7 +203,7 @@ def test_neighbour_permutation_changes_nothing() -> None:
 def test_batched_equals_one_by_one() -> None:
     """Each sample's grid is its own: batching (and padding ``N``) changes no sample."""
     model = net()
-    batch = random_batch(3, 12, 6, 25, seed=2)
+    batch = make_batch(3, 12, 6, 25, seed=2)
     out = model(batch)
     assert (social_grid_cells(batch["hist"], batch["hist_mask"], batch["lane"]) >= 0).sum() > 3
     for i in range(3):
@@ -213,7 +213,7 @@ def test_batched_equals_one_by_one() -> None:
 
 
 def test_ground_truth_never_read_and_cv_anchor() -> None:
-    batch = random_batch()
+    batch = make_batch()
     plain = net()(batch)
     stripped = {k: batch[k] for k in ("hist", "hist_mask", "lane")}
     assert_same(net()(stripped), plain)
@@ -240,7 +240,7 @@ def test_lon_labels_for() -> None:
 
 
 def test_loss_helpers_on_cslstm_output() -> None:
-    batch = random_batch(6, 16, 5, 25, seed=4)
+    batch = make_batch(6, 16, 5, 25, seed=4)
     batch["lon_maneuver"] = torch.tensor([0, 1, 2, 2, 0, 1])
     out = net()(batch)
     lat, lon = batch["lat_maneuver"], batch["lon_maneuver"]
@@ -294,7 +294,7 @@ def test_generalised_helpers_unchanged_for_nine_modes() -> None:
 def test_few_steps_reduce_the_loss() -> None:
     torch.manual_seed(0)
     model = CSLSTM(CSLSTMConfig(t_f=10))
-    batch = random_batch(b=8, t_h=8, n=5, t_f=10, seed=3)
+    batch = make_batch(b=8, t_h=8, n=5, t_f=10, seed=3)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     for nll in (False, True):
         losses = []

@@ -96,14 +96,14 @@ def test_export_refuses_evaluation_options_it_cannot_hold(tmp_path: Path, capsys
 
 @pytest.mark.slow
 def test_cslstm_exports_and_equals_pytorch(tmp_path: Path) -> None:
-    from tests.batch_factory import random_batch
+    from tests.batch_factory import make_batch
 
     torch.manual_seed(0)
     module = cslstm_module().eval()
     ckpt = _checkpoint(tmp_path / "cslstm.ckpt", module)
     main(["export", "--ckpt_path", str(ckpt)])
     session = ort.InferenceSession(str(tmp_path / "cslstm.onnx"))
-    batch = random_batch()
+    batch = make_batch()
     feed = {k: batch[k].numpy() for k in ("hist", "hist_mask", "lane", "agent_type")}
     feed["hist"] = feed["hist"].astype(np.float32)
     with torch.no_grad():
