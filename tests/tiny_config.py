@@ -54,6 +54,17 @@ def write_tiny_config(root: Path, cache_dir: Path, **trainer: Any) -> Path:
     return _write(cfg, root / "tiny.yaml")
 
 
+def tiny_cache(config: Path) -> Path:
+    """The cache folder of a tiny config (shared, so nothing is simulated twice)."""
+    return Path(yaml.safe_load(config.read_text())["data"]["init_args"]["cache_dir"])
+
+
+def fresh_tiny_config(config: Path, root: Path) -> Path:
+    """The tiny SUMO config with its outputs in the empty folder ``root``, the cache of
+    ``config`` shared."""
+    return write_tiny_config(root, tiny_cache(config))
+
+
 def write_tiny_apollo_config(root: Path, cache_dir: Path, **trainer: Any) -> Path:
     """The ApolloScape config on the shared files, CSV logger only; returns its path."""
     cfg = _shrunk("apolloscape", root, trainer)
