@@ -291,6 +291,7 @@ def test_generalised_helpers_unchanged_for_nine_modes() -> None:
         ManeuverAccuracy()(out.lat_logits, lat, torch.zeros(b, 4), lon)
 
 
+@pytest.mark.slow  # it trains: 2 x 30 optimizer steps
 def test_few_steps_reduce_the_loss() -> None:
     torch.manual_seed(0)
     model = CSLSTM(CSLSTMConfig(t_f=10))

@@ -247,6 +247,7 @@ def test_mixture_nll_and_ground_truth_mode() -> None:
     )
 
 
+@pytest.mark.slow  # it trains: 100 optimizer steps
 def test_overfit_tiny_batch() -> None:
     torch.manual_seed(0)
     net = SafeCast(SafeCastConfig(t_f=10, dropout=0.0))
