@@ -280,13 +280,14 @@ def test_records_are_read_from_another_working_directory(
 ) -> None:
     config = write_tiny_config(tmp_path, cache)
     source = tmp_path / "source"
+    quiet = ["--trainer.logger", "false"]  # wandb's service, started elsewhere, keeps its cwd
     main(["ablation", "--config", str(config), "--methods", "G", "--seeds", "0",
-          "--root", str(source)])  # fmt: skip
+          "--root", str(source), *quiet])  # fmt: skip
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     main(["ablation", "--config", str(config), "--methods", "G", "--seeds", "0",
-          "--root", "again", "--rescore_from", str(source)])  # fmt: skip
+          "--root", "again", "--rescore_from", str(source), *quiet])  # fmt: skip
     assert _results(elsewhere / "again", "G", 0)["model"] == _results(source, "G", 0)["model"]
 
 
