@@ -98,3 +98,22 @@ def test_waves_need_a_bottleneck_and_a_spell_shorter_than_its_period() -> None:
         dataclasses.replace(CONGESTED, bottleneck_speed=None, wave_speed=1.0)
     with pytest.raises(ConfigError, match="wave_every_s"):
         dataclasses.replace(CONGESTED, wave_speed=1.0, wave_every_s=10.0, wave_length_s=20.0)
+
+
+def test_a_config_replaces_a_presets_settings_or_names_the_bad_one() -> None:
+    from safecast.data.sumo import SUMODataModule
+
+    data = SUMODataModule(
+        scenario="congested",
+        settings={"lateral_jitter": {"std": 0.4, "correlation": 0.5, "decay_s": 2.0},
+                  "car": {"accel": 1.5}, "vary": [["demand_main", 4000, 5000]]},
+    )  # fmt: skip
+    assert data.preset.lateral_jitter == Jitter(std=0.4, correlation=0.5, decay_s=2.0)
+    assert data.preset.car.accel == 1.5 and data.preset.car.tau == CONGESTED.car.tau
+    assert data.preset.vary == (("demand_main", 4000, 5000),)
+    with pytest.raises(ConfigError, match=r"data\.settings: scenario setting 'rush'"):
+        SUMODataModule(settings={"rush": 1})
+    with pytest.raises(ConfigError, match=r"'car'.*'nope'"):
+        SUMODataModule(settings={"car": {"nope": 1.0}})
+    with pytest.raises(ConfigError, match="decay_s"):
+        SUMODataModule(settings={"lateral_jitter": {"std": 1, "correlation": 0.5, "decay_s": 0}})

@@ -19,7 +19,9 @@ class SUMODataModule(NGSIMDataModule):
     the simulator is imported only then.
     ``scenario`` is a preset of :mod:`safecast.sim` ("us101", calibrated to real US-101 tracks;
     "congested", the default until 0.5; or "free_flow", highD-like); ``seeds`` one recording
-    each, ``duration_s`` simulated seconds recorded per seed (None: the preset's).
+    each, ``duration_s`` simulated seconds recorded per seed (None: the preset's); ``settings``
+    replaces further settings of the preset (:meth:`safecast.sim.Scenario.with_settings`, e.g.
+    ``{lateral_jitter: null}``).
     """
 
     def __init__(
@@ -28,6 +30,7 @@ class SUMODataModule(NGSIMDataModule):
         seeds: Sequence[int] | None = None,
         duration_s: float | None = None,
         warmup_s: float | None = None,
+        settings: dict[str, Any] | None = None,
         progress: bool = True,
         window: WindowConfig | None = None,
         **kwargs: Any,
@@ -42,14 +45,18 @@ class SUMODataModule(NGSIMDataModule):
 
         if scenario not in PRESETS:
             raise ConfigError(f"data.scenario {scenario!r}: choose one of {sorted(PRESETS)}")
+        try:
+            self.preset = PRESETS[scenario].with_settings(settings or {})
+        except ConfigError as error:
+            raise ConfigError(f"data.settings: {error}") from None
 
     def source_files(self) -> list[Path]:
         if not self.paths:
-            from safecast.sim import PRESETS, simulate
+            from safecast.sim import simulate
 
             chosen = {"seeds": self.seeds, "duration_s": self.duration_s, "warmup_s": self.warmup_s}
             changes = {k: v for k, v in chosen.items() if v is not None}
-            scenario = replace(PRESETS[self.scenario], **changes)
+            scenario = replace(self.preset, **changes)
             out_dir = self.cache_dir / "sumo" if self.cache_dir else None
             self.paths = [str(p) for p in simulate(scenario, out_dir, progress=self.progress)]
         return super().source_files()

@@ -25,11 +25,13 @@ here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
-from safecast.core.errors import require
+from safecast.core.errors import ConfigError, require
 from safecast.sim.jitter import Jitter
 
 
@@ -178,6 +180,27 @@ class Scenario:
             if values:
                 top[owner] = replace(getattr(self, owner), **values)
         return replace(self, **top)
+
+    def with_settings(self, settings: Mapping[str, Any]) -> Scenario:
+        """This scenario with ``settings`` replacing fields: ``car``/``truck`` a mapping of
+        :class:`VehicleType` fields, a jitter a mapping of :class:`Jitter` fields (or None),
+        ``vary`` a list of ``[name, low, high]``, ``seeds`` a list; anything else as is."""
+        changes: dict[str, Any] = {}
+        for name, value in settings.items():
+            if name not in {f.name for f in fields(self)}:
+                raise ConfigError(f"scenario setting {name!r}: not a field of the scenario "
+                                  f"({', '.join(f.name for f in fields(self))})")  # fmt: skip
+            try:
+                if name in ("car", "truck"):
+                    value = replace(getattr(self, name), **value)
+                elif name.endswith("_jitter") and value is not None:
+                    value = Jitter(**value)
+                elif name in ("vary", "seeds"):
+                    value = tuple(tuple(v) if name == "vary" else v for v in value)
+            except TypeError as error:
+                raise ConfigError(f"scenario setting {name!r}: {error}") from None
+            changes[name] = value
+        return replace(self, **changes)
 
     @property
     def steps_per_frame(self) -> int:
