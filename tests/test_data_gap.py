@@ -165,3 +165,27 @@ def test_the_shared_us101_file_against_itself(tmp_path: Path, capsys) -> None:
     assert 5.0 < row["speed"] < 20.0 and 1.0 < row["time headway"] < 4.0
     assert 5.0 < row["gap to the leader"] < 40.0
     assert 1.0 < row["lane-change duration"] < 8.0 and frame.loc["lane-change duration", "us101 n"]
+
+
+def _record(folder: Path, labels: list[str], ks: float) -> None:
+    folder.mkdir(parents=True)
+    rows = {"feature": ["speed", "jerk"], "unit": ["m/s", "m/s³"], "wasserstein": [2.0, 5.0],
+            "ks": [ks, 0.5], **{f"{k} mean": [1.0, 0.0] for k in labels}}  # fmt: skip
+    pd.DataFrame(rows).to_csv(folder / "data_gap.csv", index=False)
+    facts = {"labels": labels, "command": "safecast data-stats", "wall_s": 3}
+    (folder / "data_gap.json").write_text(json.dumps(facts))
+
+
+def test_the_steps_table_sets_each_records_distances_side_by_side(tmp_path: Path) -> None:
+    _record(tmp_path / "a", ["before", "real"], 0.25)
+    _record(tmp_path / "b", ["after", "real"], 0.125)
+    table = engine.render(tmp_path, "data-gap-steps", "a,b", {})
+    head, rule, speed, jerk, _, *notes = table.splitlines()
+    assert head == "| feature: KS (Wasserstein) against real | before | after |"
+    assert rule == "|---|---:|---:|"
+    assert speed == "| speed | 0.250 (2.00 m/s) | 0.125 (2.00 m/s) |"
+    assert jerk == "| jerk | 0.500 (5.00 m/s³) | 0.500 (5.00 m/s³) |"
+    assert notes[0].startswith("Records: `a`") and notes[1].startswith("Records: `b`")
+    _record(tmp_path / "c", ["other", "simulated"], 0.5)
+    with pytest.raises(ConfigError, match="not one dataset"):
+        engine.render(tmp_path, "data-gap-steps", "a,c", {})

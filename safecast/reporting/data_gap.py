@@ -132,8 +132,8 @@ def write_gap_record(
     return [*written, atomic_write_text(out / "data_gap.md", text)]
 
 
-def gap_table(folder: Path, source: str) -> str:
-    """The ``data-gap`` table kind: the table of the record in ``folder`` and its note."""
+def read_gap_record(folder: Path) -> tuple[pd.DataFrame, dict[str, Any], list[str]]:
+    """The per-feature frame, the facts and the two labels of the record in ``folder``."""
     facts = read_record(folder / FACTS)
     labels = facts.get("labels")
     if not (isinstance(labels, list) and len(labels) == 2):
@@ -148,4 +148,31 @@ def gap_table(folder: Path, source: str) -> str:
     missing = {"unit", "wasserstein", "ks", *(f"{k} mean" for k in labels)} - set(frame.columns)
     if missing:
         raise ConfigError(f"record {folder / RECORD}: no column {', '.join(sorted(missing))}")
+    return frame, facts, labels
+
+
+def gap_table(folder: Path, source: str) -> str:
+    """The ``data-gap`` table kind: the table of the record in ``folder`` and its note."""
+    frame, facts, labels = read_gap_record(folder)
     return gap_markdown(frame, labels) + "\n" + run_note(source, facts)
+
+
+def steps_table(folders: dict[str, Path]) -> str:
+    """The ``data-gap-steps`` table kind: per feature, each record's KS statistic (its
+    Wasserstein distance in brackets), one column per record (its first label), all against the
+    same second side; then one note line per record (``folders`` maps each source to its
+    folder)."""
+    columns, notes, against = {}, [], set()
+    for source, folder in folders.items():
+        frame, facts, labels = read_gap_record(folder)
+        against.add(labels[1])
+        columns[labels[0]] = [
+            f"{_number(r.ks)} ({_number(r.wasserstein)} {r.unit})" for r in frame.itertuples()
+        ]
+        notes.append(run_note(source, facts))
+    if len(against) != 1:
+        raise ConfigError(f"table data-gap-steps: the records compare against {sorted(against)}, "
+                          "not one dataset")  # fmt: skip
+    table = pd.DataFrame(columns, index=frame.index)
+    table.index.name = f"feature: KS (Wasserstein) against {against.pop()}"
+    return render.markdown(table, str, right=list(columns)) + "\n" + "".join(notes)

@@ -40,7 +40,8 @@ on any). A table of numbers outside the markers (an older log whose run kept no 
 say so on the line above it with a ``<!-- hand-copied: why -->`` comment; ``safecast tables``
 counts them, and an undeclared one fails ``--check`` (:func:`undeclared_tables`). Kind
 ``data-gap``: ``safecast data-stats --compare_config``'s table (two datasets' driving features
-and their distances) from its ``data_gap.csv`` and ``data_gap.json`` (``reporting.data_gap``)."""
+and their distances) from its ``data_gap.csv`` and ``data_gap.json`` (``reporting.data_gap``);
+``data-gap-steps``: several such records (comma-separated), one column of distances each."""
 
 from __future__ import annotations
 
@@ -195,6 +196,9 @@ TABLES: dict[str, Table] = {
     ),
     "data-gap": lambda repo, source, o: data_gap.gap_table(
         _folder(repo, "data-gap", source), source
+    ),
+    "data-gap-steps": lambda repo, source, o: data_gap.steps_table(
+        {s: _folder(repo, "data-gap-steps", s) for s in source.split(",")}
     ),
 }
 """Every table kind by name (the module docstring says what each is)."""
