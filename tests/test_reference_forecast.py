@@ -25,26 +25,24 @@ CASES = {
 }
 
 
-def forecasts() -> dict[str, dict[str, torch.Tensor]]:
-    """Every case's forecast (``traj`` and the maneuver logits) in eval mode."""
-    out = {}
-    for name, (variant, batch_args) in CASES.items():
-        torch.manual_seed(0)
-        model = SafeCast(SafeCastConfig(variant=variant)).eval()
-        with torch.no_grad():
-            f = model(make_batch(**batch_args))
-        out[name] = {"traj": f.traj, "lat": f.lat_logits, "lon": f.lon_logits}
-    return out
+def forecast(case: str) -> dict[str, torch.Tensor]:
+    """One case's forecast (``traj`` and the maneuver logits) in eval mode."""
+    variant, batch_args = CASES[case]
+    torch.manual_seed(0)
+    model = SafeCast(SafeCastConfig(variant=variant)).eval()
+    with torch.no_grad():
+        f = model(make_batch(**batch_args))
+    return {"traj": f.traj, "lat": f.lat_logits, "lon": f.lon_logits}
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_forecasts_equal_the_reference(case: str) -> None:
     reference = torch.load(REFERENCE)[case]
-    got = forecasts()[case]
+    got = forecast(case)
     for key, want in reference.items():
         torch.testing.assert_close(got[key], want, rtol=1e-4, atol=1e-4, msg=f"{case}: {key}")
 
 
 if __name__ == "__main__":
-    torch.save(forecasts(), REFERENCE)
+    torch.save({case: forecast(case) for case in CASES}, REFERENCE)
     print(f"wrote {REFERENCE}")
