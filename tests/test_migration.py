@@ -1,7 +1,9 @@
-"""Checkpoints of safecast 0.3/0.4 (``safecast.training.migration``): the shipped ones, written
-by 0.4, load in today's layout and forecast as the network their weights make; an 0.4 CS-LSTM
-checkpoint keeps its time base; resuming an 0.4 fit is refused in one line naming what moved.
-(``tests/test_shipped_checkpoints.py`` scores the shipped ones to their cards.)"""
+"""Checkpoints of safecast 0.3/0.4 (``safecast.training.migration``): 0.4's SUMO checkpoint (kept
+as ``tests/data/safecast-sumo-0.4.ckpt`` when 0.6 shipped a new one) and the shipped ApolloScape
+ensemble, written by 0.4, load in today's layout and forecast as the network their weights
+make; an 0.4 CS-LSTM checkpoint keeps its time base; resuming an 0.4 fit is refused in one line
+naming what moved. (``tests/test_shipped_checkpoints.py`` scores the shipped ones to their
+cards.)"""
 
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ from safecast.training.migration import MOVED, legacy_options, migrate, moved_to
 from tests.batch_factory import make_batch
 from tests.tiny_config import REPO
 
-SUMO = REPO / "checkpoints" / "sumo" / "safecast-sumo.ckpt"
+SUMO = REPO / "tests" / "data" / "safecast-sumo-0.4.ckpt"
+SHIPPED_SUMO = REPO / "checkpoints" / "sumo" / "safecast-sumo.ckpt"
 APOLLO = REPO / "checkpoints" / "apolloscape" / "safecast-apolloscape.ckpt"
 
 
@@ -28,11 +31,13 @@ def _raw(path: Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=False)
 
 
-def test_the_shipped_checkpoints_are_of_the_04_layout() -> None:
+def test_the_04_checkpoints_are_of_the_04_layout_and_the_new_sumo_one_is_not() -> None:
     for path in (SUMO, APOLLO):
         hparams = _raw(path)["hyper_parameters"]
         assert legacy_options(hparams) == [f"model.{k}" for k in MOVED if k in hparams]
         assert "model.network" in legacy_options(hparams) and "net" not in hparams
+    hparams = _raw(SHIPPED_SUMO)["hyper_parameters"]
+    assert legacy_options(hparams) == [] and "net" in hparams
 
 
 def test_an_04_checkpoint_loads_as_the_network_its_weights_make() -> None:
