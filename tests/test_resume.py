@@ -23,10 +23,17 @@ EPOCHS = 3
 BATCHES_PER_EPOCH = 4  # 128 training samples, batch 32
 
 
+def _terminal_sigint() -> None:
+    """In the child, SIGINT as a terminal's shell leaves it (a pytest worker may ignore it, and
+    an ignored SIGINT is inherited: Python then never raises KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _fit(config: Path, *extra: str) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(REPO), "WANDB_MODE": "offline"}
     command = [sys.executable, "-m", "safecast.cli", "fit", "--config", str(config), *extra]
-    return subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=600, preexec_fn=_terminal_sigint)  # fmt: skip
 
 
 def _last(config: Path) -> dict:

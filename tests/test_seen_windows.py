@@ -21,6 +21,7 @@ from safecast.data.apolloscape import ApolloScapeDataModule
 from safecast.data.datamodule import TrajectoryDataModule
 from safecast.training.fingerprint import joined
 from safecast.training.seen_data import check_scored
+from tests.cli_errors import error_text
 from tests.tiny_config import APOLLO, US101, write_tiny_apollo_config
 
 TABLE = US101 / "meta" / "scenario_groups.csv"
@@ -123,14 +124,6 @@ def test_a_group_table_edited_in_place_is_refused(tmp_path: Path) -> None:
         check_scored(by_group(), "test", [("--ckpt_path", ckpt)], {})
 
 
-def _fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    with pytest.raises(SystemExit) as stop:
-        main(argv)
-    assert stop.value.code == 2
-    captured = capsys.readouterr()
-    return " ".join((captured.out + captured.err).split())
-
-
 @pytest.mark.slow
 @needs_apollo
 def test_safecast_test_refuses_a_renamed_fitted_file_with_the_same_options(
@@ -145,7 +138,7 @@ def test_safecast_test_refuses_a_renamed_fitted_file_with_the_same_options(
     main(argv)  # its own test split
     renamed = sorted(ten_recordings.glob("*.txt"))[9]  # a training file; the split moves
     renamed.rename(renamed.with_name("result_0000_0_frame.txt"))
-    text = _fails(argv, capsys)
+    text = error_text(argv, capsys)
     assert "last.ckpt trained on" in text and "--allow_training_data true" in text
     main([*argv, "--allow_training_data", "true"])
 
