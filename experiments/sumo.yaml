@@ -7,9 +7,7 @@ model.pretrain_epochs: 2
 data:
   class_path: safecast.data.SUMODataModule
   init_args:
-    scenario: us101
-    seeds: [1, 2, 3, 4, 5, 6]
-    duration_s: 450.0
+    scenario: us101   # its own seeds and duration (6 x 7.5 min; congested: 3 x 15 min)
     batch_size: 128
     seed: 42
     window:
