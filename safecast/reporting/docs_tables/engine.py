@@ -59,9 +59,9 @@ from safecast.reporting import render as render_table
 from safecast.reporting.compare_table import TIMINGS, compare_markdown
 from safecast.reporting.docs_tables import suite_runs
 from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
-from safecast.reporting.docs_tables.paper_vs_here import paper_vs_here
+from safecast.reporting.docs_tables.paper_vs_here import model_beside_cv, paper_vs_here
 from safecast.reporting.docs_tables.variants import variant_markdown
-from safecast.reporting.frame import cells_frame, spread, values_by
+from safecast.reporting.frame import cells_frame, values_by
 from safecast.reporting.headline import metric_table, rmse_columns, safety
 from safecast.reporting.matrix_tables import (
     kfold_markdown,
@@ -282,20 +282,12 @@ def headline_table(repo: Path, source: str) -> str:
     rows = read_record(repo / source)
     table = []
     for row in rows:
-        folder = repo / row["records"]
-        metric = row["metric"]
-        if (folder / "matrix.json").is_file():
-            cells = [c for c in matrix_cells(folder) if c.method == row["method"]]
-            done = finished_cells(folder, cells)
-            cell_frame = cells_frame(done)
-            ours, cv = (_over_folds(cell_frame, k, metric) for k in ("model", "constant_velocity"))
-            commits = {r["code"]["commit"] for _, r in done if r.get("code")}
-        else:
-            record = read_record(folder / "results.json")
-            ours = f"{record['model'][metric]:.3f}"
-            cv = f"{record['constant_velocity'][metric]:.3f}"
-            commits = {(read_record(folder / "run.json").get("code") or {}).get("commit")}
+        method = row.get("method")
+        ours, cv, folds, codes = model_beside_cv(repo / row["records"], method, row["metric"])
+        commits = {code.get("commit") for m, code in codes if m in (None, method)}
         commit = ", ".join(sorted(c for c in commits if c)) or "?"
+        if folds is not None:  # a matrix: the number of folds, or a dash for none
+            ours, cv = (f"{t} ({folds} folds)" if folds else "—" for t in (ours, cv))
         table.append((row["what"], ours, cv, f"`{row['records']}` ({commit})", row["details"]))
     columns = ["what", "SafeCast", "constant velocity", "records (commit)", "details"]
     frame = pd.DataFrame(table, columns=columns).set_index("what")
@@ -414,13 +406,6 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[Matrix], str]:
         matrices.append((folder, cells, done))
         notes.append(_records_note(name, [r for _, r in done], len(cells)).rstrip(".\n"))
     return matrices, "\nRecords: " + "; ".join(n.removeprefix("Records: ") for n in notes) + ".\n"
-
-
-def _over_folds(frame: pd.DataFrame, row: str, metric: str) -> str:
-    """Mean ± std over folds of ``metric`` of one method's ``row`` (seeds averaged in a fold),
-    and the number of folds."""
-    picked = spread(frame, metric, row)
-    return "—" if picked.empty else f"{picked.text.iloc[0]} ({picked.n.iloc[0]} folds)"
 
 
 def _records_note(source: str, records: Sequence[dict[str, Any]], cells: int) -> str:

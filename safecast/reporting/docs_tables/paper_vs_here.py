@@ -19,7 +19,7 @@ records each time the table is made:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import pandas as pd
 
@@ -36,6 +36,8 @@ from safecast.reporting.records import (
     record_field,
 )
 
+ROWS = ("model", "constant_velocity")
+"""The rows of a record that :func:`model_beside_cv` reads: the model, and constant velocity."""
 COLUMNS = (
     "result",
     "the paper",
@@ -62,31 +64,50 @@ def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
         other = record_field(timing, path, "models", here["against"], "ms_per_batch")
         label = METHODS[here["against"]].label
         return f"{ms / 1000:.3f} s ({label} {other / 1000:.3f} s)", commit
-    if (folder / "matrix.json").is_file():
-        done = finished_cells(folder, matrix_cells(folder))
-    else:
-        done = []
+    if "against" not in here:
+        ours, cv, folds, codes = model_beside_cv(folder, here["method"], here["metric"])
+        commits = ", ".join(sorted({commit_label(code) for _, code in codes})) or "?"
+        if ours is None:
+            raise ConfigError(f"table paper-vs-here {source}: {folder} has no finished "
+                              f"{here['method']} cell")  # fmt: skip
+        return f"{ours} (CV {cv}{f'; {folds} folds' if (folds or 0) > 1 else ''})", commits
+    done = finished_cells(folder, matrix_cells(folder))
     commits = ", ".join(sorted({commit_label(r.get("code") or {}) for _, r in done})) or "?"
-    frame = cells_frame(done) if done else None
-    if "against" in here:
-        changes = paired_changes(frame, here["against"]).set_index("method")
-        change = changes.loc[METHODS[here["method"]].label]
-        return (f"{change.change:+.1f} % (95 % interval {change.low:+.1f} … {change.high:+.1f}, "
-                f"{int(change.pairs)} pairs)", commits)  # fmt: skip
-    if frame is None:
+    changes = paired_changes(cells_frame(done), here["against"]).set_index("method")
+    change = changes.loc[METHODS[here["method"]].label]
+    return (f"{change.change:+.1f} % (95 % interval {change.low:+.1f} … {change.high:+.1f}, "
+            f"{int(change.pairs)} pairs)", commits)  # fmt: skip
+
+
+class Beside(NamedTuple):
+    """A result beside constant velocity on the same windows (:func:`model_beside_cv`)."""
+
+    ours: str | None
+    """The model's value, or mean ± std over folds (None where no fold is finished)."""
+    cv: str | None
+    """Constant velocity's, the same way."""
+    folds: int | None
+    """The number of folds of ``ours`` (None for a run)."""
+    codes: list[tuple[str | None, dict[str, Any]]]
+    """The ``code`` of every record read, with its cell's method (None for a run's)."""
+
+
+def model_beside_cv(folder: Path, method: str | None, metric: str) -> Beside:
+    """``metric`` of the records at ``folder`` beside constant velocity's: a run's test metric
+    (``results.json``), or ``method``'s mean ± std over the folds its cells of a matrix finished
+    (a fold's value: the mean over its seeds), with the code of every finished cell."""
+    if not (folder / "matrix.json").is_file():
         record = read_record(folder / "results.json")
-        facts = read_record(folder / "run.json")
-        ours = record_field(record, folder / "results.json", "model", here["metric"])
-        cv = record_field(record, folder / "results.json", "constant_velocity", here["metric"])
-        return f"{ours:.3f} (CV {cv:.3f})", commit_label(facts.get("code") or {})
-    picked = frame[frame.method == here["method"]]
-    if picked.empty:
-        raise ConfigError(f"table paper-vs-here {source}: {folder} has no finished "
-                          f"{here['method']} cell")  # fmt: skip
-    rows = ("model", "constant_velocity")
-    ours, cv = (spread(picked, here["metric"], row).iloc[0] for row in rows)
-    folds = f"; {ours.n} folds" if ours.n > 1 else ""
-    return f"{ours.text} (CV {cv.text}{folds})", commits
+        ours, cv = (record_field(record, folder / "results.json", row, metric) for row in ROWS)
+        code = read_record(folder / "run.json").get("code") or {}
+        return Beside(f"{ours:.3f}", f"{cv:.3f}", None, [(None, code)])
+    done = finished_cells(folder, matrix_cells(folder))
+    codes = [(cell.method, record.get("code") or {}) for cell, record in done]
+    frame = cells_frame([(cell, record) for cell, record in done if cell.method == method])
+    ours, cv = (spread(frame, metric, row) for row in ROWS)
+    if ours.empty:
+        return Beside(None, None, 0, codes)
+    return Beside(ours.text.iloc[0], cv.text.iloc[0], int(ours.n.iloc[0]), codes)
 
 
 def paper_vs_here(repo: Path, source: str) -> pd.DataFrame:
