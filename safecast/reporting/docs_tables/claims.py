@@ -60,25 +60,14 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
         raise ValueError("no finished fold to lay out")
     key = primary_metric(done[0][1]["model"])
     frame = references_as_methods(cells_frame(done), list(KFOLD_REFERENCES))
-    values = values_by(frame, key)
-    folds = list(range(max((c.folds or 1) for c in cells)))
-    values = values.reindex(columns=folds)
-    base = values.loc[reference] if reference in values.index else None
-    table = pd.DataFrame(index=pd.Index(
-        [{**METHOD_LABELS, **KFOLD_REFERENCES}[m] for m in values.index], name=metric_label(key)
-    ))  # fmt: skip
-    for fold in folds:
-        column = []
-        for method, value in values[fold].items():
-            if pd.isna(value):
-                column.append("—")
-                continue
-            compared = method != reference and method not in KFOLD_REFERENCES
-            if compared and base is not None and not pd.isna(base[fold]):
-                column.append(f"{value:.3f} ({_pct(100 * (value / base[fold] - 1))})")
-            else:
-                column.append(f"{value:.3f}")
-        table[f"fold {fold}"] = column
+    values = values_by(frame, key).reindex(columns=range(max((c.folds or 1) for c in cells)))
+    text = values.map(lambda v: "—" if pd.isna(v) else f"{v:.3f}")
+    if reference in values.index:  # the change beside every other method's value
+        change = 100 * (values / values.loc[reference] - 1)
+        compared = change.notna() & ~values.index.isin([reference, *KFOLD_REFERENCES])[:, None]
+        text = text.mask(compared, text + change.map(lambda c: f" ({_pct(c)})"))
+    names = [{**METHOD_LABELS, **KFOLD_REFERENCES}[m] for m in values.index]
+    table = text.set_axis(pd.Index(names, name=metric_label(key))).rename(columns="fold {}".format)
     table["mean"] = [f"{v:.3f}" for v in values.mean(axis=1)]
     return render.markdown(table, str, right=table.columns) + (
         f"\nIn brackets: the change against {METHODS[reference].label} in the same fold "
