@@ -13,7 +13,7 @@ import pandas as pd
 
 from safecast.core.errors import ConfigError
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, spread
+from safecast.reporting.frame import cells_frame, spread_table
 from safecast.reporting.matrix_tables import metric_label, metric_names, seed_safety_markdown
 from safecast.reporting.records import (
     METHODS,
@@ -45,7 +45,7 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
         raise ValueError("no finished cell to summarise")
     frame, cv = cells_frame(done), done[0][1]["constant_velocity"]
     names = metric_names(done[0][1]["model"])
-    spreads = {n: spread(frame, n, by="seed") for n in names}
+    spreads = spread_table(frame, names, by="seed")
     rows = []
     for method, first in frame.groupby("method", sort=False).seed.min().items():
         seed = field("models", method, "seed", kind=int)
@@ -56,8 +56,7 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
             )
         params = field("models", method, "parameters", kind=int)
         ms = field("models", method, "ms_per_batch")
-        values = [spreads[n].text[method] for n in names]
-        rows.append((METHODS[method].label, *values, f"{params:,}", f"{ms:.1f}"))
+        rows.append((METHODS[method].label, *spreads.loc[method], f"{params:,}", f"{ms:.1f}"))
     cv_params = field("constant_velocity", "parameters", kind=int)
     cv_ms = field("constant_velocity", "ms_per_batch")
     rows.append(("Constant velocity", *(f"{cv[n]:.3f}" for n in names), f"{cv_params:,}",

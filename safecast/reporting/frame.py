@@ -59,6 +59,15 @@ def spread(frame: pd.DataFrame, metric: str, row: str = "model", by: str = "fold
     return pd.DataFrame({"mean": mean, "std": std, "n": values.notna().sum(axis=1), "text": text})
 
 
+def spread_table(
+    frame: pd.DataFrame, metrics: Sequence[str], by: str = "fold", methods: Sequence[str] = ()
+) -> pd.DataFrame:
+    """The :func:`spread` text (``mean ± std``) of each of ``metrics`` (columns, by key) of the
+    ``model`` row per method (rows: ``methods``, or every method in first-seen order)."""
+    index = list(methods) or list(dict.fromkeys(frame.method))
+    return pd.DataFrame({m: spread(frame, m, by=by).text.reindex(index) for m in metrics}, index)
+
+
 def seed_values(frame: pd.DataFrame, metric: str, row: str = "model") -> dict[str, dict]:
     """``{method: {fold: {seed: value}}}`` of ``metric`` in ``row`` (fold 0 without folds):
     what the paired comparisons pair."""

@@ -21,7 +21,13 @@ import pandas as pd
 from scipy import stats
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, references_as_methods, seed_values, spread
+from safecast.reporting.frame import (
+    cells_frame,
+    references_as_methods,
+    seed_values,
+    spread,
+    spread_table,
+)
 from safecast.reporting.headline import PER_TYPE, RMSE_HORIZON, SAFETY, rmse_columns
 from safecast.reporting.records import METHODS, Cell, cell_results, finished_cells
 
@@ -178,13 +184,13 @@ def seed_safety_markdown(done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
     the training split unless the method keeps its own, e.g. ``fixed_rss``)."""
     frame = cells_frame(done)
     frame = frame.assign(value=100 * frame.value)
-    labels = {m: METHODS[m].label for m in dict.fromkeys(frame.method)}
+    table = spread_table(frame, SAFETY_COLUMNS, by="seed")
     cv = done[0][1]["constant_velocity"]
-    table = pd.DataFrame(
-        {f"{SAFETY[k]} (%)": [*spread(frame, k, by="seed").text.reindex(list(labels)),
-                             f"{100 * float(cv.get(k, math.nan)):.3f}"] for k in SAFETY_COLUMNS},
-        index=pd.Index([*labels.values(), "Constant velocity"], name="Model"),
-    )  # fmt: skip
+    table.loc["constant_velocity"] = [
+        f"{100 * float(cv.get(k, math.nan)):.3f}" for k in SAFETY_COLUMNS
+    ]
+    labels = {**METHOD_LABELS, "constant_velocity": "Constant velocity"}
+    table = table.rename(index=labels, columns=lambda k: f"{SAFETY[k]} (%)").rename_axis("Model")
     per_fold: dict[Any, set[str]] = {}
     for _, r in done:
         per_fold.setdefault(r.get("fold"), set()).add(
@@ -288,12 +294,9 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     order = [m for m in methods if m not in KFOLD_REFERENCES] + list(KFOLD_REFERENCES)
     planned = {c.method: len({d.fold for d in cells if d.method == c.method}) for c in cells}
     planned.update(dict.fromkeys(KFOLD_REFERENCES, max(planned.values())))
-    spreads = {name: spread(frame, name).reindex(order) for name in names}
-    table = pd.DataFrame(
-        {_kfold_label(n): spreads[n].text.to_numpy() for n in names},
-        index=pd.Index([{**METHOD_LABELS, **KFOLD_REFERENCES}[k] for k in order], name="Model"),
-    )
-    shown = spreads[names[0]].n.astype(int)
+    table = spread_table(frame, names, methods=order).rename(columns=_kfold_label)
+    table.index = pd.Index([{**METHOD_LABELS, **KFOLD_REFERENCES}[k] for k in order], name="Model")
+    shown = spread(frame, names[0]).n.reindex(order).astype(int)
     table["folds"] = [
         str(n) if n == planned[k] else f"{n} of {planned[k]}" for k, n in shown.items()
     ]
