@@ -22,11 +22,11 @@ changes.
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import torch
 from matplotlib import colormaps
 
@@ -229,17 +229,14 @@ def guf_history(logs: Sequence[Path]) -> dict[str, dict[str, dict[int, float]]]:
     """``module -> series -> {epoch: value}`` of the ``guf/<module>/<series>`` columns that
     ``GUFNoiseLog`` writes, read from ``logs`` in order: a later log's value for an epoch replaces
     an earlier's (a resumed run logs again the epoch it was stopped in)."""
+    read = pd.concat([pd.read_csv(log) for log in logs]) if logs else pd.DataFrame()
+    if "epoch" not in read:
+        return {}
+    guf = read.filter(regex="^guf/").set_index(read.epoch).melt(ignore_index=False).dropna()
     history: dict[str, dict[str, dict[int, float]]] = {}
-    for log in logs:
-        with log.open(newline="") as handle:
-            for row in csv.DictReader(handle):
-                if not row.get("epoch"):
-                    continue
-                epoch = int(float(row["epoch"]))
-                for key, value in row.items():
-                    if key.startswith("guf/") and value:
-                        _, block, series = key.split("/", 2)
-                        history.setdefault(block, {}).setdefault(series, {})[epoch] = float(value)
+    for (key, epoch), value in guf.groupby(["variable", "epoch"]).value.last().items():
+        _, block, series = key.split("/", 2)
+        history.setdefault(block, {}).setdefault(series, {})[int(epoch)] = value
     return history
 
 

@@ -11,12 +11,13 @@ configuration come last, folded.
 from __future__ import annotations
 
 import base64
-import csv
 import html
 import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import pandas as pd
 
 from safecast.reporting import render
 from safecast.reporting.headline import (
@@ -57,27 +58,21 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
     run logs no training step); None if it holds neither."""
     if not metrics_csv.is_file():
         return None
-    series: dict[str, list[tuple[float, float]]] = {}
-    with metrics_csv.open() as handle:
-        for row in csv.DictReader(handle):
-            for key, value in row.items():
-                stage, _, name = key.partition("/")
-                if value and stage in ("train", "val") and name in CURVES:
-                    x = row.get("step") if stage == "train" else row.get("epoch")
-                    series.setdefault(key, []).append((float(x or 0), float(value)))
-    panels = [
-        (title, axis, {k: v for k, v in sorted(series.items()) if k.startswith(f"{stage}/")})
-        for stage, title, axis in (("train", "training", "step"), ("val", "validation", "epoch"))
-    ]
-    panels = [panel for panel in panels if panel[2]]
+    log = pd.read_csv(metrics_csv)
+    panels = []
+    for stage, title, axis in (("train", "training", "step"), ("val", "validation", "epoch")):
+        x = log[axis].fillna(0) if axis in log else pd.Series(0.0, log.index)
+        keys = sorted(f"{stage}/{name}" for name in CURVES if f"{stage}/{name}" in log)
+        drawn = {key: log[key].set_axis(x).dropna() for key in keys}
+        if drawn := {key: points for key, points in drawn.items() if not points.empty}:
+            panels.append((title, axis, drawn))
     if not panels:
         return None
     fig = render.figure(4 * len(panels), 3.5)
     for k, (title, axis, drawn) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
         for key, points in drawn.items():
-            xs, ys = zip(*points, strict=True)
-            ax.plot(xs, ys, "-" if axis == "step" else "o-", ms=3, label=key)
+            ax.plot(points.index, points, "-" if axis == "step" else "o-", ms=3, label=key)
         ax.set_title(title)
         ax.set_xlabel(axis)
         ax.grid(True, color="0.9")
