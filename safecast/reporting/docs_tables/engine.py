@@ -305,58 +305,46 @@ def budget(repo: Path, source: str) -> str:
     change is "none: every test metric identical" where the cells' records agree to the bit."""
     folders = source.split(",")
     matrices, note = _matrices(repo, f"table budget {source}", source)
-    frames, labels, commits = [], [], []
-    for name, (_, _, done) in zip(folders, matrices, strict=True):
-        frame = cells_frame(done)
-        frames.append(frame[frame.row == "model"])
-        codes: dict[tuple[str, int], set[str]] = {}
-        for cell, record in done:
-            code = (record.get("code") or {}).get("commit") or "?"
-            codes.setdefault((cell.method, cell.fold or 0), set()).add(code)
-        commits.append(codes)
-        epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
-        labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
+    frames = [cells_frame(done).query("row == 'model'") for _, _, done in matrices]
     keys = {primary_metric(set(f.metric)) if not f.empty else "rmse_avg" for f in frames}
     if len(keys) > 1:
         raise ConfigError(f"table budget {source}: the record folders score different metrics")
     key = keys.pop()
-    values = [values_by(f, key).stack() for f in frames]
-    order = list(dict.fromkeys(m for f in frames[:1] for m in f.method))
-    common = sorted(
-        set.intersection(*(set(v.index) for v in values)),
-        key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[1]),
-    )
-    if not common:
+    # (method, fold) rows in the first folder's order, one column per folder: the common cells
+    values = pd.concat([values_by(f, key).stack() for f in frames], axis=1, join="inner")
+    values = values.dropna()
+    if values.empty:
         return f"No method and fold is finished at every budget yet ({source}).\n"
+    labels = []
+    for name, (_, _, done) in zip(folders, matrices, strict=True):
+        epochs = sorted({int(r["epochs"]) for _, r in done if "epochs" in r})
+        labels.append("/".join(map(str, epochs)) + " epochs" if epochs else name)
     if len(set(labels)) < len(labels):  # the same budget: tell the folders by their code
-        labels = [
-            f"{label}, code " + ", ".join(sorted(set().union(*(c[k] for k in common))))
-            for label, c in zip(labels, commits, strict=True)
-        ]
+        for k, (_, _, done) in enumerate(matrices):
+            common = [r for c, r in done if (c.method, c.fold or 0) in values.index]
+            codes = {(r.get("code") or {}).get("commit") or "?" for r in common}
+            labels[k] += ", code " + ", ".join(sorted(codes))
     if len(set(labels)) < len(labels):  # the same code too: tell them by their folder
         labels = [f"{label} ({name})" for label, name in zip(labels, folders, strict=True)]
     metric = "WSADE" if key == "wsade" else "AVG"
-    rows = []
-    for method, fold in common:
-        row = [v[method, fold] for v in values]
-        change = f"{row[-1] / row[0] - 1:+.1%}".replace("%", " %")
-        if all(_same_tests(f, frames[0], method, fold) for f in frames[1:]):
-            change = "none: every test metric identical"
-        rows.append((f"Method {method}", str(fold), *(f"{x:.3f}" for x in row), change))
-    columns = ["Method", "fold", *(f"{metric}, {label}" for label in labels), "change"]
-    table = pd.DataFrame(rows, columns=columns).set_index("Method")
-    methods = list(dict.fromkeys(m for m, _ in common))
-    every = [
-        f for f in dict.fromkeys(f for _, f in common) if all((m, f) in common for m in methods)
+    table = values.map("{:.3f}".format).set_axis([f"{metric}, {x}" for x in labels], axis=1)
+    table["change"] = [
+        f"{c:+.1%}".replace("%", " %") for c in values.iloc[:, -1] / values.iloc[:, 0] - 1
     ]
-    folds = sorted(every or {f for _, f in common})
+    same = [all(_same_tests(f, frames[0], *cell) for f in frames[1:]) for cell in values.index]
+    table.loc[same, "change"] = "none: every test metric identical"
+    table = table.reset_index("fold")
+    table.index = pd.Index([f"Method {m}" for m in table.index], name="Method")
+    grid = values.iloc[:, 0].unstack()  # methods × folds, NaN where a cell is not common
+    folds = sorted(grid.columns[grid.notna().all()]) or sorted(grid.columns)
+    methods = list(dict.fromkeys(values.index.get_level_values("method")))
     ranks = []
-    for label, v in zip(labels, values, strict=True):
-        means = v.unstack().reindex(index=methods, columns=folds).dropna().mean(axis=1)
+    for label, (_, column) in zip(labels, values.items(), strict=True):
+        means = column.unstack().reindex(index=methods, columns=folds).dropna().mean(axis=1)
         ranked = means.sort_values(kind="stable").items()
         ranks.append(f"{label}: " + " < ".join(f"{m} {mean:.3f}" for m, mean in ranked))
     return (
-        render_table.markdown(table, str, right=columns[1:])
+        render_table.markdown(table, str, right=table.columns)
         + f"\nRanked by the mean over fold(s) {', '.join(map(str, folds))}: "
         + "; ".join(ranks)
         + ".\n"
