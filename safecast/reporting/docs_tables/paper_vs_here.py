@@ -19,7 +19,7 @@ records each time the table is made:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import pandas as pd
 
@@ -79,35 +79,26 @@ def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
             f"{int(change.pairs)} pairs)", commits)  # fmt: skip
 
 
-class Beside(NamedTuple):
-    """A result beside constant velocity on the same windows (:func:`model_beside_cv`)."""
-
-    ours: str | None
-    """The model's value, or mean ± std over folds (None where no fold is finished)."""
-    cv: str | None
-    """Constant velocity's, the same way."""
-    folds: int | None
-    """The number of folds of ``ours`` (None for a run)."""
-    codes: list[tuple[str | None, dict[str, Any]]]
-    """The ``code`` of every record read, with its cell's method (None for a run's)."""
-
-
-def model_beside_cv(folder: Path, method: str | None, metric: str) -> Beside:
-    """``metric`` of the records at ``folder`` beside constant velocity's: a run's test metric
-    (``results.json``), or ``method``'s mean ± std over the folds its cells of a matrix finished
-    (a fold's value: the mean over its seeds), with the code of every finished cell."""
+def model_beside_cv(
+    folder: Path, method: str | None, metric: str
+) -> tuple[str | None, str | None, int | None, list[tuple[str | None, dict[str, Any]]]]:
+    """``metric`` of the records at ``folder`` beside constant velocity's on the same windows,
+    the number of folds and the ``code`` of every record read with its cell's method: a run's
+    test metric (``results.json``; folds and method None), or ``method``'s mean ± std over the
+    folds its cells of a matrix finished (a fold's value: the mean over its seeds; both None
+    and 0 folds where none did), with every finished cell's code."""
     if not (folder / "matrix.json").is_file():
         record = read_record(folder / "results.json")
         ours, cv = (record_field(record, folder / "results.json", row, metric) for row in ROWS)
         code = read_record(folder / "run.json").get("code") or {}
-        return Beside(f"{ours:.3f}", f"{cv:.3f}", None, [(None, code)])
+        return f"{ours:.3f}", f"{cv:.3f}", None, [(None, code)]
     done = finished_cells(folder, matrix_cells(folder))
     codes = [(cell.method, record.get("code") or {}) for cell, record in done]
     frame = cells_frame([(cell, record) for cell, record in done if cell.method == method])
     ours, cv = (spread(frame, metric, row) for row in ROWS)
     if ours.empty:
-        return Beside(None, None, 0, codes)
-    return Beside(ours.text.iloc[0], cv.text.iloc[0], int(ours.n.iloc[0]), codes)
+        return None, None, 0, codes
+    return ours.text.iloc[0], cv.text.iloc[0], int(ours.n.iloc[0]), codes
 
 
 def paper_vs_here(repo: Path, source: str) -> pd.DataFrame:
