@@ -108,9 +108,9 @@ def test_a_config_replaces_a_presets_settings_or_names_the_bad_one() -> None:
         settings={"lateral_jitter": {"std": 0.4, "correlation": 0.5, "decay_s": 2.0},
                   "car": {"accel": 1.5}, "vary": [["demand_main", 4000, 5000]]},
     )  # fmt: skip
-    assert data.preset.lateral_jitter == Jitter(std=0.4, correlation=0.5, decay_s=2.0)
-    assert data.preset.car.accel == 1.5 and data.preset.car.tau == CONGESTED.car.tau
-    assert data.preset.vary == (("demand_main", 4000, 5000),)
+    assert data.simulation.lateral_jitter == Jitter(std=0.4, correlation=0.5, decay_s=2.0)
+    assert data.simulation.car.accel == 1.5 and data.simulation.car.tau == CONGESTED.car.tau
+    assert data.simulation.vary == (("demand_main", 4000, 5000),)
     with pytest.raises(ConfigError, match=r"data\.settings: scenario setting 'rush'"):
         SUMODataModule(settings={"rush": 1})
     with pytest.raises(ConfigError, match=r"'car'.*'nope'"):

@@ -53,14 +53,10 @@ def simulate_cmd(argv: list[str]) -> None:
     args = options.parse_args(argv)
     from safecast.sim import PRESETS, simulate
 
-    changes: dict[str, object] = {}
-    if args.seeds is not None:
-        changes["seeds"] = tuple(args.seeds)
-    if args.duration_s is not None:
-        changes["duration_s"] = args.duration_s
-    if args.demand_main is not None:
-        changes["demand_main"] = args.demand_main
-    scenario = replace(PRESETS[args.scenario], **changes)
+    chosen = {"seeds": args.seeds, "duration_s": args.duration_s, "demand_main": args.demand_main}
+    scenario = PRESETS[args.scenario].with_settings(
+        {k: v for k, v in chosen.items() if v is not None}
+    )
     for path in simulate(scenario, Path(args.out_dir) if args.out_dir else None):
         console.print(f"[green]recording[/green] {path}")
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +20,7 @@ class SUMODataModule(NGSIMDataModule):
     "congested", the default until 0.5; or "free_flow", highD-like); ``seeds`` one recording
     each, ``duration_s`` simulated seconds recorded per seed (None: the preset's); ``settings``
     replaces further settings of the preset (:meth:`safecast.sim.Scenario.with_settings`, e.g.
-    ``{lateral_jitter: null}``).
+    ``{lateral_jitter: null}``). ``self.simulation`` is the scenario it simulates.
     """
 
     def __init__(
@@ -36,17 +35,16 @@ class SUMODataModule(NGSIMDataModule):
         **kwargs: Any,
     ) -> None:
         super().__init__(paths=(), window=window, **kwargs)
-        self.scenario = scenario
-        self.seeds = None if seeds is None else tuple(seeds)
-        self.duration_s = duration_s
-        self.warmup_s = warmup_s
         self.progress = progress
         from safecast.sim import PRESETS
 
         if scenario not in PRESETS:
             raise ConfigError(f"data.scenario {scenario!r}: choose one of {sorted(PRESETS)}")
+        chosen = {"seeds": seeds, "duration_s": duration_s, "warmup_s": warmup_s}
         try:
-            self.preset = PRESETS[scenario].with_settings(settings or {})
+            self.simulation = PRESETS[scenario].with_settings(
+                {**(settings or {}), **{k: v for k, v in chosen.items() if v is not None}}
+            )
         except ConfigError as error:
             raise ConfigError(f"data.settings: {error}") from None
 
@@ -54,9 +52,6 @@ class SUMODataModule(NGSIMDataModule):
         if not self.paths:
             from safecast.sim import simulate
 
-            chosen = {"seeds": self.seeds, "duration_s": self.duration_s, "warmup_s": self.warmup_s}
-            changes = {k: v for k, v in chosen.items() if v is not None}
-            scenario = replace(self.preset, **changes)
             out_dir = self.cache_dir / "sumo" if self.cache_dir else None
-            self.paths = [str(p) for p in simulate(scenario, out_dir, progress=self.progress)]
+            self.paths = [str(p) for p in simulate(self.simulation, out_dir, self.progress)]
         return super().source_files()

@@ -144,7 +144,6 @@ def _vtype(vid: str, vclass: str, t: VehicleType, probability: float) -> dict[st
     return {
         "id": vid,
         "vClass": vclass,
-        "carFollowModel": t.car_follow_model,
         "length": t.length,
         "width": t.width,
         "minGap": t.min_gap,

@@ -82,10 +82,13 @@ def wave_schedule(s: Scenario, seed: int) -> list[tuple[float, float]]:
         spells.append((t, t + s.wave_length_s * rng.uniform(0.5, 1.5)))
 
 
-def _set_bottleneck(s: Scenario, time_s: float, spells: list[tuple[float, float]]) -> None:
-    """The bottleneck's speed limit at ``time_s``: ``wave_speed`` inside a spell."""
-    slow = any(a <= time_s < b for a, b in spells)
-    libsumo.edge.setMaxSpeed("neck", s.wave_speed if slow else s.bottleneck_speed)
+def slow_steps(s: Scenario, seed: int, steps: int) -> np.ndarray:
+    """Per simulation step ``0..steps``, whether the bottleneck is in a slow spell."""
+    time_s = np.arange(steps + 1) * s.step_length
+    slow = np.zeros(steps + 1, dtype=bool)
+    for a, b in wave_schedule(s, seed):
+        slow |= (a <= time_s) & (time_s < b)
+    return slow
 
 
 def _record(s: Scenario, net: Path, routes: Path, seed: int, bar: Progress) -> Recording:
@@ -99,13 +102,15 @@ def _record(s: Scenario, net: Path, routes: Path, seed: int, bar: Progress) -> R
     index: dict[str, int] = {}
     types: list[int] = []
     rows: list[tuple[int, int, float, float, float, float]] = []
-    spells = wave_schedule(s, seed)
+    slow = slow_steps(s, seed, last)
     libsumo.start(_sumo_args(s, net, routes, seed))
     try:
         libsumo.simulation.subscribe([libsumo.VAR_DEPARTED_VEHICLES_IDS])
+        if slow.any():  # the spells switch between exact limits (the network file has 2 decimals)
+            libsumo.edge.setMaxSpeed("neck", s.bottleneck_speed)
         for step in range(1, last + 1):
-            if spells:
-                _set_bottleneck(s, step * s.step_length, spells)
+            if slow[step] != slow[step - 1]:  # a spell starts or ends: the limit changes
+                libsumo.edge.setMaxSpeed("neck", s.wave_speed if slow[step] else s.bottleneck_speed)
             libsumo.simulationStep()
             for vid in libsumo.simulation.getSubscriptionResults()[
                 libsumo.VAR_DEPARTED_VEHICLES_IDS
@@ -165,6 +170,8 @@ def _jittered(
     s: Scenario, vehicle: np.ndarray, frame: np.ndarray, x: np.ndarray, y: np.ndarray, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions plus each track's lateral and longitudinal jitter (unchanged without any)."""
+    if s.lateral_jitter is None and s.longitudinal_jitter is None:
+        return x, y
     rng = np.random.default_rng([seed, 51])
     order = np.lexsort((frame, vehicle))
     out = []

@@ -53,7 +53,6 @@ class VehicleType:
     lc_impatience: float
     lc_speed_gain_right: float = 0.1
     min_gap: float = 2.5
-    car_follow_model: str = "Krauss"
 
 
 CAR = VehicleType(
@@ -185,18 +184,21 @@ class Scenario:
         """This scenario with ``settings`` replacing fields: ``car``/``truck`` a mapping of
         :class:`VehicleType` fields, a jitter a mapping of :class:`Jitter` fields (or None),
         ``vary`` a list of ``[name, low, high]``, ``seeds`` a list; anything else as is."""
+        names = [f.name for f in fields(self)]
         changes: dict[str, Any] = {}
         for name, value in settings.items():
-            if name not in {f.name for f in fields(self)}:
+            if name not in names:
                 raise ConfigError(f"scenario setting {name!r}: not a field of the scenario "
-                                  f"({', '.join(f.name for f in fields(self))})")  # fmt: skip
+                                  f"({', '.join(names)})")  # fmt: skip
             try:
                 if name in ("car", "truck"):
                     value = replace(getattr(self, name), **value)
                 elif name.endswith("_jitter") and value is not None:
                     value = Jitter(**value)
-                elif name in ("vary", "seeds"):
-                    value = tuple(tuple(v) if name == "vary" else v for v in value)
+                elif name == "vary":
+                    value = tuple(map(tuple, value))
+                elif name == "seeds":
+                    value = tuple(value)
             except TypeError as error:
                 raise ConfigError(f"scenario setting {name!r}: {error}") from None
             changes[name] = value
