@@ -166,13 +166,12 @@ def steps_table(folders: dict[str, Path]) -> str:
     for source, folder in folders.items():
         frame, facts, labels = read_gap_record(folder)
         against.add(labels[1])
-        columns[labels[0]] = [
-            f"{_number(r.ks)} ({_number(r.wasserstein)} {r.unit})" for r in frame.itertuples()
-        ]
+        cells = [f"{_number(r.ks)} ({_number(r.wasserstein)} {r.unit})" for r in frame.itertuples()]
+        columns[labels[0]] = pd.Series(cells, index=frame.index)
         notes.append(run_note(source, facts))
     if len(against) != 1:
         raise ConfigError(f"table data-gap-steps: the records compare against {sorted(against)}, "
                           "not one dataset")  # fmt: skip
-    table = pd.DataFrame(columns, index=frame.index)
+    table = pd.DataFrame(columns)  # aligned by feature, whatever each record's row order
     table.index.name = f"feature: KS (Wasserstein) against {against.pop()}"
     return render.markdown(table, str, right=list(columns)) + "\n" + "".join(notes)
