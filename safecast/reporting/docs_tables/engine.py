@@ -7,41 +7,15 @@ record folder (relative to the repository root)::
     ... generated ...
     <!-- /table -->
 
-Kinds: ``kfold`` (a k-fold matrix: mean ± std over folds, and with ``reference=`` the paired
-verdict of every method against it), ``folds`` (a k-fold matrix fold by fold, each method's
-change against ``reference=`` in every fold), ``claims`` (the paper's claims judged from a
-k-fold matrix; its source is a JSON file naming the records and the paper's table, see
-``docs_tables.claims``; ``records=`` judges another matrix, or several
-comma-separated ones that hold other seeds of the same cells, pooled by
-``records.pooled_cells``; ``brief=true`` keeps the changes of the mean and the verdicts),
-``paper`` (the paper's own table from the same JSON file), ``guf`` (the learned GUF σ of a run,
-or of ``method=``'s cells of a matrix fold by fold), ``ablation`` (a matrix over seeds, the
-paper's layout), ``run`` (one ``safecast run``: the model beside constant velocity),
-``headline`` (one line per result, each from another record folder; its source is a JSON list
-of rows, see :func:`headline_table`) and ``budget`` (the same matrix at several training
-budgets; its
-source is a comma-separated list of record folders, see :func:`budget`), ``params`` (parameters
-per block counted from the code, the totals beside the paper's; its source is a JSON file of
-the paper's counts) and ``variant`` (two matrices that differ by one option, each method's
-verdict against ``reference=`` in both; the second differs by options on its command, or its
-methods are named with ``suffix=``, see ``docs_tables.variants``), ``pytest`` (the
-test suite's runs, one row per folder, ``slowest=N`` adds the last one's slowest tests; see
-``docs_tables.suite_runs``), ``guf-gradient`` (what moves the GUF σ: ``safecast
-guf-gradient --record``'s records of one checkpoint, one column per objective) and ``compare``
-(``safecast compare``'s table: metrics from the cells, parameters and inference time from the
-matrix's ``compare.json``). A record folder holds what a matrix or run wrote, without
-checkpoints: ``matrix.json``, every cell's ``<method>/seed<k>[/fold<f>]/results.json`` and a
-compare matrix's ``compare.json``, a run's ``results.json`` and ``run.json``, or a test run's
-``junit.xml`` and ``tests.json``, or ``safecast guf-gradient``'s
-``guf_gradient_<objective>.json`` (:func:`copy_records` copies them). Each table ends with a line
-naming its records and the code commits they come from. ``safecast tables`` rewrites every
-table; ``--check`` only lists the tables that differ from their records (the test suite fails
-on any). A table of numbers outside the markers (an older log whose run kept no records) must
-say so on the line above it with a ``<!-- hand-copied: why -->`` comment; ``safecast tables``
-counts them, and an undeclared one fails ``--check`` (:func:`undeclared_tables`). Kind
-``data-gap``: ``safecast data-stats --compare_config``'s table (two datasets' driving features
-and their distances) from its ``data_gap.csv`` and ``data_gap.json`` (``reporting.data_gap``);
-``data-gap-steps``: several such records (comma-separated), one column of distances each."""
+Each kind is a function of :data:`TABLES` from the repository root, the marker's source and its
+options to the table's Markdown, which ends with a line naming its records and the code commits
+they come from; docs/design.md ("Results records") says what each kind shows. A record folder
+holds what a matrix, run, test run or tool wrote, without checkpoints (:func:`copy_records`).
+``safecast tables`` rewrites every table; ``--check`` only lists the tables that differ from
+their records (the test suite fails on any). A table of numbers outside the markers (an older
+log whose run kept no records) must say so on the line above it with a ``<!-- hand-copied: why
+-->`` comment; ``safecast tables`` counts them, and an undeclared one fails ``--check``
+(:func:`undeclared_tables`)."""
 
 from __future__ import annotations
 
@@ -59,7 +33,7 @@ from safecast.reporting import render as render_table
 from safecast.reporting.compare_table import TIMINGS, compare_markdown
 from safecast.reporting.docs_tables import suite_runs
 from safecast.reporting.docs_tables.claims import claims_markdown, folds_markdown, paper_markdown
-from safecast.reporting.docs_tables.paper_vs_here import model_beside_cv, paper_vs_here
+from safecast.reporting.docs_tables.paper_vs_here import headline_table, paper_vs_here
 from safecast.reporting.docs_tables.variants import variant_markdown
 from safecast.reporting.frame import cells_frame, values_by
 from safecast.reporting.headline import metric_table, rmse_columns, safety
@@ -67,7 +41,6 @@ from safecast.reporting.matrix_tables import (
     kfold_markdown,
     kfold_verdicts,
     primary_metric,
-    seed_markdown,
 )
 from safecast.reporting.records import (
     Cell,
@@ -162,10 +135,6 @@ def _kfold(folder: Path, cells: list[Cell], options: Options) -> str:
     return text
 
 
-def _ablation(folder: Path, cells: list[Cell], options: Options) -> str:
-    return seed_markdown(finished_cells(folder, cells), options.get("reference", "G"))
-
-
 TABLES: dict[str, Table] = {
     "kfold": _matrix_table("kfold", _kfold),
     "folds": _matrix_table(
@@ -176,9 +145,10 @@ TABLES: dict[str, Table] = {
     "guf": lambda repo, source, o: guf_table(
         _folder(repo, "guf", source), source, o.get("method", "G")
     ),
-    "ablation": _matrix_table("ablation", _ablation),
     "run": _run_table,
-    "headline": lambda repo, source, o: headline_table(repo, source),
+    "headline": lambda repo, source, o: render_table.markdown(
+        headline_table(repo, source), str, right=["SafeCast", "constant velocity"]
+    ),
     "budget": lambda repo, source, o: budget(repo, source),
     "params": lambda repo, source, o: parameters_markdown(
         read_record(repo / source)["parameters_k"]
@@ -272,26 +242,6 @@ def gradient_table(folder: Path, source: str) -> str:
     return table + (
         f"\nRecords: `{source}` ({commands}; code {', '.join(commits)} on {', '.join(machines)}).\n"
     )
-
-
-def headline_table(repo: Path, source: str) -> str:
-    """One line per result: ``source`` is a JSON list of rows ``{"what", "records", "metric",
-    "method" (k-fold records only), "details"}``; a run's value is its test metric, a k-fold's the
-    method's mean ± std over the folds it finished (a fold's value: the mean over its seeds),
-    constant velocity beside it, and the records' commits."""
-    rows = read_record(repo / source)
-    table = []
-    for row in rows:
-        method = row.get("method")
-        ours, cv, folds, codes = model_beside_cv(repo / row["records"], method, row["metric"])
-        commits = {code.get("commit") for m, code in codes if m in (None, method)}
-        commit = ", ".join(sorted(c for c in commits if c)) or "?"
-        if folds is not None:  # a matrix: the number of folds, or a dash for none
-            ours, cv = (f"{t} ({folds} folds)" if folds else "—" for t in (ours, cv))
-        table.append((row["what"], ours, cv, f"`{row['records']}` ({commit})", row["details"]))
-    columns = ["what", "SafeCast", "constant velocity", "records (commit)", "details"]
-    frame = pd.DataFrame(table, columns=columns).set_index("what")
-    return render_table.markdown(frame, str, right=columns[1:3])
 
 
 def budget(repo: Path, source: str) -> str:

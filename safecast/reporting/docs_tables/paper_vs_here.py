@@ -1,11 +1,12 @@
-"""The paper's headline results beside what this project measured (the README's "paper vs here"
-table, ``safecast tables`` kind ``paper-vs-here``).
+"""The README's two results tables: the headline (kind ``headline``: one line per result, the
+model beside constant velocity) and the paper's headline results beside what this project
+measured (kind ``paper-vs-here``).
 
-The spec (a JSON list under ``docs/results/``) holds, per row, the result, the paper's number and
-its protocol as the paper states them, and either what measures it here (``here``: a record
-folder and what to read from it) with this project's protocol, or what running it here needs
-(``needs``: data or a device this machine lacks). What is measured is read from the committed
-records each time the table is made:
+The paper-vs-here spec (a JSON list under ``docs/results/``) holds, per row, the result, the
+paper's number and its protocol as the paper states them, and either what measures it here
+(``here``: a record folder and what to read from it) with this project's protocol, or what
+running it here needs (``needs``: data or a device this machine lacks).
+What is measured is read from the committed records each time the table is made:
 
 - ``{"records", "method", "metric"}``: the metric of a run (``results.json``) or of a matrix
   method's cells, mean ± std over the folds (a fold's value: the mean over its seeds), constant
@@ -18,6 +19,7 @@ records each time the table is made:
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -65,40 +67,62 @@ def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
         label = METHODS[here["against"]].label
         return f"{ms / 1000:.3f} s ({label} {other / 1000:.3f} s)", commit
     if "against" not in here:
-        ours, cv, folds, codes = model_beside_cv(folder, here["method"], here["metric"])
-        commits = ", ".join(sorted({commit_label(code) for _, code in codes})) or "?"
+        ours, cv, folds, commits = model_beside_cv(folder, here["method"], here["metric"])
         if ours is None:
             raise ConfigError(f"table paper-vs-here {source}: {folder} has no finished "
                               f"{here['method']} cell")  # fmt: skip
         return f"{ours} (CV {cv}{f'; {folds} folds' if (folds or 0) > 1 else ''})", commits
     done = finished_cells(folder, matrix_cells(folder))
-    commits = ", ".join(sorted({commit_label(r.get("code") or {}) for _, r in done})) or "?"
+    commits = _commits(record for _, record in done)
     changes = paired_changes(cells_frame(done), here["against"]).set_index("method")
     change = changes.loc[METHODS[here["method"]].label]
     return (f"{change.change:+.1f} % (95 % interval {change.low:+.1f} … {change.high:+.1f}, "
             f"{int(change.pairs)} pairs)", commits)  # fmt: skip
 
 
+def _commits(records: Iterable[dict[str, Any]]) -> str:
+    """The commits of ``records`` as the tables name them (``records.commit_label``), or "?"."""
+    return ", ".join(sorted({commit_label(r.get("code") or {}) for r in records})) or "?"
+
+
 def model_beside_cv(
     folder: Path, method: str | None, metric: str
-) -> tuple[str | None, str | None, int | None, list[tuple[str | None, dict[str, Any]]]]:
+) -> tuple[str | None, str | None, int | None, str]:
     """``metric`` of the records at ``folder`` beside constant velocity's on the same windows,
-    the number of folds and the ``code`` of every record read with its cell's method: a run's
-    test metric (``results.json``; folds and method None), or ``method``'s mean ± std over the
-    folds its cells of a matrix finished (a fold's value: the mean over its seeds; both None
-    and 0 folds where none did), with every finished cell's code."""
+    the number of folds and the commits of the records read: a run's test metric
+    (``results.json``; folds and method None, the commit of its ``run.json``), or ``method``'s
+    mean ± std over the folds its cells of a matrix finished (a fold's value: the mean over its
+    seeds; both None and 0 folds where none did), with the commits of those cells and, for an
+    ensemble, of the cells it averages."""
     if not (folder / "matrix.json").is_file():
         record = read_record(folder / "results.json")
         ours, cv = (record_field(record, folder / "results.json", row, metric) for row in ROWS)
-        code = read_record(folder / "run.json").get("code") or {}
-        return f"{ours:.3f}", f"{cv:.3f}", None, [(None, code)]
+        return f"{ours:.3f}", f"{cv:.3f}", None, _commits([read_record(folder / "run.json")])
     done = finished_cells(folder, matrix_cells(folder))
-    codes = [(cell.method, record.get("code") or {}) for cell, record in done]
-    frame = cells_frame([(cell, record) for cell, record in done if cell.method == method])
-    ours, cv = (spread(frame, metric, row) for row in ROWS)
+    own = [(c, r) for c, r in done if c.method == method]
+    ours, cv = (spread(cells_frame(own), metric, row) for row in ROWS)
+    members = {m for c, _ in own for m in c.members()}
+    commits = _commits(r for c, r in done if c.method == method or c in members)
     if ours.empty:
-        return None, None, 0, codes
-    return ours.text.iloc[0], cv.text.iloc[0], int(ours.n.iloc[0]), codes
+        return None, None, 0, commits
+    return ours.text.iloc[0], cv.text.iloc[0], int(ours.n.iloc[0]), commits
+
+
+def headline_table(repo: Path, source: str) -> pd.DataFrame:
+    """One line per result: ``source`` is a JSON list of rows ``{"what", "records", "metric",
+    "method" (k-fold records only), "details"}``; the value of :func:`model_beside_cv` (with the
+    folds a matrix's finished, or a dash for none), constant velocity beside it, and the records'
+    commits."""
+    table = []
+    for row in read_record(repo / source):
+        ours, cv, folds, commits = model_beside_cv(
+            repo / row["records"], row.get("method"), row["metric"]
+        )
+        if folds is not None:
+            ours, cv = (f"{t} ({folds} folds)" if folds else "—" for t in (ours, cv))
+        table.append((row["what"], ours, cv, f"`{row['records']}` ({commits})", row["details"]))
+    columns = ["what", "SafeCast", "constant velocity", "records (commit)", "details"]
+    return pd.DataFrame(table, columns=columns).set_index("what")
 
 
 def paper_vs_here(repo: Path, source: str) -> pd.DataFrame:
