@@ -36,10 +36,10 @@ from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
 from safecast.models.safecast import guf_blocks
 from safecast.reporting.render import figure, save_figure
+from safecast.reporting.tables import POINT_FORECASTS
 from safecast.training.module import TestPass
 
 PICKS = ("index", "error", "lane_change")
-POINT_LABELS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
 
 
 def point_kind(module: torch.nn.Module) -> PointForecast:
@@ -109,11 +109,11 @@ def write_figures(
     if scores is None:
         raise ValueError("write_figures needs a test pass of the module (trainer.test)")
     rows = pick_scenes(data, count, how, scores.sample_ade)
-    batch, result = forecast(module, [data[i] for i in rows])
+    samples, scenes = [data[i] for i in rows], range(len(rows))
+    batch, result = forecast(module, samples)
     kind = point_kind(module)
     written = [
-        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png", kind)
-        for k in range(len(rows))
+        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png", kind) for k in scenes
     ]
     net = getattr(module, "net", module)
     if guf_blocks(net):
@@ -122,13 +122,9 @@ def write_figures(
     written += [history] if history is not None else []
     if compare is not None:
         other, labels = compare
-        _, other_result = forecast(other, [data[i] for i in rows])
-        scenes = list(range(len(rows)))
+        outs, kinds = [result, forecast(other, samples)[1]], [kind, point_kind(other)]
         path = out / "comparison.png"
-        kinds = [kind, point_kind(other)]
-        written.append(
-            comparison_figure(batch, [result, other_result], labels[:2], scenes, path, kinds)
-        )
+        written.append(comparison_figure(batch, outs, labels[:2], scenes, path, kinds))
     curves = scores.rmse_per_step, scores.cv_rmse_per_step
     written.append(horizon_figure(*curves, dt, out / "rmse_horizon.png"))
     written.append(horizon_table(*curves, dt, out / "rmse_horizon.csv"))
@@ -148,7 +144,9 @@ def _mixture_density(out: Forecast, row: int, xs: np.ndarray, ys: np.ndarray) ->
     return (weights[:, None, None, None] * pdf).sum((0, 1)).numpy()
 
 
-def _scene(ax, batch: dict, row: int) -> None:
+def _scene(ax, batch: dict, row: int, out: Forecast, kind: PointForecast) -> np.ndarray:
+    """Scene ``row`` on ``ax``: every agent's history, the target's true future and its ``kind``
+    point forecast in ``out``, which it returns (``[T_f, 2]``)."""
     hist, mask = batch["hist"][row].numpy(), batch["hist_mask"][row].numpy().astype(bool)
     fut = batch["fut"][row].numpy()[batch["fut_mask"][row].numpy().astype(bool)]
     labelled = set()
@@ -163,6 +161,9 @@ def _scene(ax, batch: dict, row: int) -> None:
     if fut.size:
         ax.plot(np.r_[0.0, fut[:, 0]], np.r_[0.0, fut[:, 1]], "--", color="white", lw=1.5,
                 label="ground truth")  # fmt: skip
+    point = out.rows(slice(row, row + 1)).point(kind)[0].numpy()
+    ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_FORECASTS[kind])
+    return point
 
 
 def multimodal_figure(
@@ -180,9 +181,7 @@ def multimodal_figure(
     ax = fig.add_subplot()
     ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
               cmap="magma", aspect="auto")  # fmt: skip
-    _scene(ax, batch, row)
-    point = out.rows(slice(row, row + 1)).point(kind)[0].numpy()
-    ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_LABELS[kind])
+    _scene(ax, batch, row, out, kind)
     ax.set_xlim(xs[0], xs[-1])
     ax.set_ylim(ys[0], ys[-1])
     ax.set_title(
@@ -280,10 +279,8 @@ def comparison_figure(
         for c, (out, label, kind) in enumerate(zip(outs, labels, kinds, strict=True)):
             ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
             ax.set_facecolor("0.15")
-            _scene(ax, batch, row)
-            one = out.rows(slice(row, row + 1))
-            best, point = one.most_probable()[0].numpy(), one.point(kind)[0].numpy()
-            ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_LABELS[kind])
+            point = _scene(ax, batch, row, out, kind)
+            best = out.rows(slice(row, row + 1)).most_probable()[0].numpy()
             ax.fill_betweenx(best[:, 1], best[:, 0] - best[:, 2], best[:, 0] + best[:, 2],
                              color="lime", alpha=0.25, lw=0)  # fmt: skip
             fut = batch["fut"][row].numpy()
@@ -298,11 +295,10 @@ def comparison_figure(
 
 def horizon_table(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
     """The RMSE-vs-horizon curve as CSV: ``step, horizon_s, model_rmse, cv_rmse``."""
-    lines = ["step,horizon_s,model_rmse,cv_rmse"]
-    for k, (m, c) in enumerate(zip(model, cv, strict=True)):
-        lines.append(f"{k + 1},{dt * (k + 1):.6g},{m:.9g},{c:.9g}")
+    step = pd.Index(np.arange(1, model.size + 1), name="step")
+    curve = pd.DataFrame({"horizon_s": dt * step, "model_rmse": model, "cv_rmse": cv}, step)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
+    curve.to_csv(path, float_format="%.9g")
     return path
 
 
