@@ -4,10 +4,7 @@ finished runs and what moves it."""
 from __future__ import annotations
 
 import json
-import statistics
 from collections.abc import Mapping, Sequence
-from functools import reduce
-from operator import getitem
 from pathlib import Path
 from typing import Any
 
@@ -38,30 +35,20 @@ def parameters_markdown(paper_k: Mapping[str, float]) -> str:
     """Trainable parameters per block of SafeCast and SafeCast-small at the default
     configuration, counted from the code, the totals beside the paper's (``paper_k``: thousands
     per variant)."""
-    counts = {
-        variant: dict(parameter_table(SafeCast(SafeCastConfig(variant=variant))))
-        for variant in ("full", "small")
-    }
-    order = list(BLOCK_LABELS)
-    blocks = sorted(
-        {b for c in counts.values() for b in c if b != "total"},
-        key=lambda b: (order.index(b) if b in order else len(order), b),
-    )
-    rows = [
-        (BLOCK_LABELS.get(block, block), *(f"{c[block]:,}" if block in c else "—"
-                                           for c in counts.values()))
-        for block in blocks
-    ]  # fmt: skip
-    changes = {v: f"{c['total'] / (1000 * paper_k[v]) - 1:+.1%}" for v, c in counts.items()}
-    totals = [
-        f"**{c['total']:,}** (paper {paper_k[v]:g} K, "
-        + changes[v].replace("%", " %").replace("-", "−")
+    variants = {"full": "SafeCast", "small": "SafeCast (small)"}
+    models = {label: SafeCast(SafeCastConfig(variant=v)) for v, label in variants.items()}
+    counts = pd.DataFrame({label: dict(parameter_table(m)) for label, m in models.items()})
+    blocks = [block for block in BLOCK_LABELS if block in counts.index]
+    blocks += sorted(set(counts.index) - {*blocks, "total"})
+    table = counts.loc[blocks].rename(BLOCK_LABELS).rename_axis("block")
+    table = table.map(lambda count: "—" if pd.isna(count) else f"{int(count):,}")
+    table.loc["**total**"] = [
+        f"**{int(total):,}** (paper {paper_k[variant]:g} K, "
+        + f"{total / (1000 * paper_k[variant]) - 1:+.1%}".replace("%", " %").replace("-", "−")
         + ")"
-        for v, c in counts.items()
+        for variant, total in zip(variants, counts.loc["total"], strict=True)
     ]
-    columns = ["block", "SafeCast", "SafeCast (small)"]
-    table = pd.DataFrame([*rows, ("**total**", *totals)], columns=columns).set_index("block")
-    return render.markdown(table, str, right=columns[1:])
+    return render.markdown(table, str, right=list(variants.values()))
 
 
 def guf_markdown(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
@@ -70,28 +57,22 @@ def guf_markdown(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
     averaged); the columns are the initial σ, each run's σ at its tested weights, their mean and
     its change from the start, and the μ of each module in a row of its own. Features in the
     GAT's input order (records store them sorted by name)."""
-
-    def per_run(*keys: str) -> list[float]:
-        """Each run's mean over its records of the ``guf`` entry at ``keys``."""
-        return [statistics.mean(float(reduce(getitem, keys, g)) for g in gufs)
-                for gufs in runs.values()]  # fmt: skip
-
+    flat = {label: pd.json_normalize(list(gufs)) for label, gufs in runs.items()}
+    means = pd.DataFrame({label: frame.mean(numeric_only=True) for label, frame in flat.items()})
     first = next(iter(runs.values()))[0]
-    labels = list(runs)
     rows = []
     for block, entry in first.items():
         start = entry.get("sigma_init")
         known = GUF_FEATURES.get(block, ())
         for feature in sorted(entry["sigma"], key=lambda f: known.index(f) if f in known else 99):
-            values = per_run(block, "sigma", feature)
-            mean = statistics.mean(values)
+            values = means.loc[f"{block}.sigma.{feature}"]
+            mean = values.mean()
             change = f"{100 * (mean / start - 1):+.0f} %" if start else "—"
             rows.append((block, feature, "—" if start is None else str(start),
                          *(f"{v:.3f}" for v in values), f"{mean:.3f}", change))  # fmt: skip
-        mus = per_run(block, "mu")
-        rows.append((block, "μ", "0", *(f"{v:+.3f}" for v in mus),
-                     f"{statistics.mean(mus):+.3f}", ""))  # fmt: skip
-    columns = ["module", "feature", "σ at the start", *labels, "mean", "change"]
+        mus = means.loc[f"{block}.mu"]
+        rows.append((block, "μ", "0", *(f"{v:+.3f}" for v in mus), f"{mus.mean():+.3f}", ""))
+    columns = ["module", "feature", "σ at the start", *runs, "mean", "change"]
     table = pd.DataFrame(rows, columns=columns).set_index("module")
     return render.markdown(table, str, right=columns[2:])
 
