@@ -39,30 +39,20 @@ def _number(value: Any) -> str:
     return render.significant(0.0 if abs(value) < ZERO else value, 3)
 
 
-def _side(row: pd.Series, label: str) -> tuple[str, str]:
-    """``mean ± std`` and ``p5 / p50 / p95`` of one side of a feature's row."""
-    spread = f"{_number(row[f'{label} mean'])} ± {_number(row[f'{label} std'])}"
-    return spread, " / ".join(_number(row[f"{label} p{p}"]) for p in PERCENTILES)
-
-
 def gap_rows(frame: pd.DataFrame, labels: Sequence[str]) -> pd.DataFrame:
     """The table as text: per feature its unit, both counts, each side's mean ± std and
     percentiles, the Wasserstein distance and the KS statistic."""
-    rows = {}
-    for name, row in frame.iterrows():
-        sizes = [row[f"{label} n"] for label in labels]
-        counts = " / ".join("—" if pd.isna(n) else f"{int(n):,}" for n in sizes)
-        sides = [cell for label in labels for cell in _side(row, label)]
-        rows[name] = [row["unit"], counts, *sides, _number(row["wasserstein"]), _number(row["ks"])]
+    sizes = frame[[f"{label} n" for label in labels]]
+    counts = sizes.map(lambda n: "—" if pd.isna(n) else f"{int(n):,}").agg(" / ".join, axis=1)
+    table = pd.DataFrame({"unit": frame.unit, f"n ({' / '.join(labels)})": counts})
+    numbers = frame.select_dtypes("number").map(_number)
     percentiles = " / ".join(f"p{p}" for p in PERCENTILES)
-    columns = [
-        "unit", f"n ({' / '.join(labels)})",
-        *(f"{label} {what}" for label in labels for what in ("mean ± std", percentiles)),
-        "Wasserstein", "KS",
-    ]  # fmt: skip
-    table = pd.DataFrame.from_dict(rows, orient="index", columns=columns)
-    table.index.name = "feature"
-    return table
+    for label in labels:
+        table[f"{label} mean ± std"] = numbers[f"{label} mean"] + " ± " + numbers[f"{label} std"]
+        columns = [f"{label} p{p}" for p in PERCENTILES]
+        table[f"{label} {percentiles}"] = numbers[columns].agg(" / ".join, axis=1)
+    table["Wasserstein"], table["KS"] = numbers.wasserstein, numbers.ks
+    return table.rename_axis("feature")
 
 
 def gap_markdown(frame: pd.DataFrame, labels: Sequence[str]) -> str:
