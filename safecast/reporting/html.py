@@ -48,15 +48,17 @@ dl.run dt { font-weight: 600; } dl.run dd { margin: 0; overflow-wrap: anywhere; 
 """
 
 
-def _png_uri(data: bytes) -> str:
-    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+def _image(name: str, png: bytes) -> str:
+    """The PNG bytes ``png`` inline (a ``data:`` URI), ``name`` its alternative text."""
+    uri = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(name)}" src="{uri}">'
 
 
-def learning_curves(metrics_csv: Path) -> bytes | None:
+def learning_curves(metrics_csv: Path | None) -> bytes | None:
     """PNG of the train/val series of a Lightning CSV log: training against the step, validation
     (one point per epoch) against the epoch; a panel only for the stage the log holds (a short
-    run logs no training step); None if it holds neither."""
-    if not metrics_csv.is_file():
+    run logs no training step); None if it holds neither or there is no log."""
+    if metrics_csv is None or not metrics_csv.is_file():
         return None
     log = pd.read_csv(metrics_csv)
     panels = []
@@ -73,8 +75,7 @@ def learning_curves(metrics_csv: Path) -> bytes | None:
         ax = fig.add_subplot(1, len(panels), k + 1)
         for key, points in drawn.items():
             ax.plot(points.index, points, "-" if axis == "step" else "o-", ms=3, label=key)
-        ax.set_title(title)
-        ax.set_xlabel(axis)
+        ax.set(title=title, xlabel=axis)
         ax.grid(True, color="0.9")
         ax.legend(fontsize=7)
     buffer = io.BytesIO()
@@ -116,17 +117,11 @@ def write_report_page(
               render.html_table(headline(results))]  # fmt: skip
     parts += ["<h2>Other errors (m; NLL in nats)</h2>", render.html_table(other_errors(results))]
     parts += ["<h2>Safety and calibration (%)</h2>", render.html_table(safety(results), fixed(1))]
-    curves = learning_curves(metrics_csv) if metrics_csv else None
-    if curves:
-        parts += [
-            "<h2>Learning curves</h2>",
-            f'<img alt="learning curves" src="{_png_uri(curves)}">',
-        ]
+    if curves := learning_curves(metrics_csv):
+        parts += ["<h2>Learning curves</h2>", _image("learning curves", curves)]
     images = [Path(f) for f in figures if Path(f).suffix == ".png"]
-    if images:
-        parts.append("<h2>Figures</h2>")
-        for figure in images:
-            parts.append(f"<h3>{html.escape(figure.stem)}</h3>{figure_html(figure)}")
+    parts += ["<h2>Figures</h2>"] if images else []
+    parts += [f"<h3>{html.escape(image.stem)}</h3>{figure_html(image)}" for image in images]
     parts += [
         "<details><summary>Every metric (results.json)</summary>", raw_table(results),
         "</details>",
@@ -138,8 +133,7 @@ def write_report_page(
 
 def figure_html(figure: Path) -> str:
     """The PNG ``figure`` inline, with its name as the alternative text."""
-    name = html.escape(figure.stem)
-    return f'<img alt="{name}" src="{_png_uri(figure.read_bytes())}">'
+    return _image(figure.stem, figure.read_bytes())
 
 
 def links_html(paths: Sequence[str]) -> str:
@@ -150,6 +144,7 @@ def links_html(paths: Sequence[str]) -> str:
 
 
 def write_page(path: Path, title: str, parts: Sequence[str]) -> Path:
+    """Write the page ``title`` of the HTML ``parts`` (the report's style inline) to ``path``."""
     page = (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{STYLE}</style></head>"
