@@ -182,13 +182,11 @@ def multimodal_figure(
     ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
               cmap="magma", aspect="auto")  # fmt: skip
     _scene(ax, batch, row, out, kind)
-    ax.set_xlim(xs[0], xs[-1])
-    ax.set_ylim(ys[0], ys[-1])
+    ax.set(xlim=(xs[0], xs[-1]), ylim=(ys[0], ys[-1]))
     ax.set_title(
         f"predicted mixture ({means.shape[0]} modes), brighter = more probable", fontsize=9
     )
-    ax.set_xlabel("lateral x (m)")
-    ax.set_ylabel("longitudinal y (m)")
+    ax.set(xlabel="lateral x (m)", ylabel="longitudinal y (m)")
     ax.legend(loc="lower right", fontsize=7)
     return save_figure(fig, path)
 
@@ -259,8 +257,7 @@ def guf_history_figure(logs: Sequence[Path], path: Path) -> Path | None:
         if mu:
             title += f" (μ {mu[min(mu)]:+.3f} → {mu[max(mu)]:+.3f})"
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("epoch")
-        ax.set_ylabel("σ_i (normalised feature)")
+        ax.set(xlabel="epoch", ylabel="σ_i (normalised feature)")
         ax.grid(True, color="0.9")
         ax.legend(fontsize=6, ncol=2)
     return save_figure(fig, path)
@@ -309,8 +306,7 @@ def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> 
     ax = fig.add_subplot()
     ax.plot(t, model, "o-", ms=3, label="model")
     ax.plot(t, cv, "s--", ms=3, label="constant velocity")
-    ax.set_xlabel("horizon (s)")
-    ax.set_ylabel("RMSE (m)")
+    ax.set(xlabel="horizon (s)", ylabel="RMSE (m)")
     ax.grid(True, color="0.9")
     ax.legend()
     return save_figure(fig, path)
