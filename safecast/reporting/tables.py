@@ -88,16 +88,13 @@ def gradient_markdown(records: Sequence[Mapping[str, Any]]) -> str:
             "the records hold other features or σ, so not one checkpoint's: "
             + ", ".join(str(r["checkpoint"]) for r in records)
         )
-    rows = [
-        (block, feature, f"{sigma:.4f}",
-         *(f"{r['rows'][k]['mean']:+.1e} ({r['rows'][k]['sem']:.1e})" for r in records))
-        for k, (block, feature, sigma) in enumerate(weights[0])
-    ]  # fmt: skip
-    columns = ["module", "feature", "σ",
-               *(f"∂L/∂log σ, {r['objective']} (± s.e.)" for r in records)]  # fmt: skip
-    table = pd.DataFrame(rows, columns=columns).set_index("module")
+    table = pd.DataFrame(weights[0], columns=["module", "feature", "σ"]).set_index("module")
+    table["σ"] = table["σ"].map("{:.4f}".format)
+    for record in records:
+        cells = [f"{g['mean']:+.1e} ({g['sem']:.1e})" for g in record["rows"]]
+        table[f"∂L/∂log σ, {record['objective']} (± s.e.)"] = cells
     batches = ", ".join(f"{r['batches']} ({r['objective']})" for r in records)
-    return render.markdown(table, str, right=columns[2:]) + (
+    return render.markdown(table, str, right=table.columns[1:]) + (
         f"\nTraining batches: {batches}, noise and dropout on. Positive = gradient descent "
         "shrinks that σ.\n"
     )
