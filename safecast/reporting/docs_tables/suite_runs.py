@@ -99,7 +99,6 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
     if slowest:
         timed = [(_number(c, "time", path, float), _test_id(c)) for c in suite.iter("testcase")]
         timed.sort(key=lambda item: item[0], reverse=True)
-        index = pd.Index([f"{seconds:.1f}" for seconds, _ in timed[:slowest]], name="s")
-        tests = pd.DataFrame({"test": [test for _, test in timed[:slowest]]}, index=index)
-        text += "\n" + render.markdown(tests, _cell, right=["s"])
+        tests = pd.DataFrame(timed[:slowest], columns=["s", "test"]).set_index("s")
+        text += "\n" + render.markdown(tests.rename(index="{:.1f}".format), _cell, right=["s"])
     return text
