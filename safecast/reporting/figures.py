@@ -197,9 +197,9 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
     if not blocks:
         raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
     fig = figure(11, 3.6 * len(blocks))
-    for k, (name, guf, features) in enumerate(blocks):
+    axes = fig.subplots(len(blocks), 2, squeeze=False)
+    for (dist, bars), (name, guf, features) in zip(axes, blocks, strict=True):
         mu, sigma = float(guf.mu.detach()), guf.sigma.detach().numpy()
-        dist = fig.add_subplot(len(blocks), 2, 2 * k + 1)
         grid = np.linspace(mu - 4 * sigma.max(), mu + 4 * sigma.max(), 400)
         for label, s in zip(features, sigma, strict=True):
             dist.plot(grid, np.exp(-0.5 * ((grid - mu) / s) ** 2) / (s * np.sqrt(2 * np.pi)),
@@ -207,7 +207,6 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
         dist.set_title(f"{name}: p_i ~ N(μ = {mu:.3f}, σ_i²)", fontsize=9)
         dist.set_xlabel("noise on the normalised feature")
         dist.legend(fontsize=6, ncol=2)
-        bars = fig.add_subplot(len(blocks), 2, 2 * k + 2)
         bars.bar(range(len(sigma)), sigma, color="tab:purple")
         bars.set_xticks(range(len(sigma)), features, rotation=45, fontsize=7)
         bars.set_ylabel("σ_i")
