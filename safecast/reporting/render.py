@@ -45,8 +45,7 @@ def fixed(digits: int) -> Format:
 def _cells(frame: pd.DataFrame, fmt: Format) -> tuple[list[str], list[list[str]], list[bool]]:
     """The heading, the rows as text and which columns are numeric (right-aligned)."""
     head = [str(frame.index.name or ""), *map(str, frame.columns)]
-    rows = [[str(label), *(fmt(v) for v in values)] for label, values in zip(
-        frame.index, frame.itertuples(index=False), strict=True)]  # fmt: skip
+    rows = [[str(label), *map(fmt, values)] for label, *values in frame.itertuples(name=None)]
     numeric = [False, *(pd.api.types.is_numeric_dtype(t) for t in frame.dtypes)]
     return head, rows, numeric
 
