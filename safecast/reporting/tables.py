@@ -13,7 +13,6 @@ import pandas as pd
 from safecast.models.safecast import GUF_FEATURES, SafeCast, SafeCastConfig, parameter_table
 from safecast.reporting import render
 from safecast.reporting.headline import Results, headline, headline_title, other_errors, safety
-from safecast.reporting.render import fixed
 
 POINT_FORECASTS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
 """How ``results.md`` names ``model.evaluation.point_forecast``."""
@@ -115,6 +114,6 @@ def write_results(
         f"{POINT_FORECASTS[point_forecast]}.\n\n" + render.markdown(headline(results))
         + "\nOther errors (m; NLL in nats).\n\n" + render.markdown(other_errors(results))
         + "\nSafety and calibration on the test split (%).\n\n"
-        + render.markdown(safety(results), fixed(1))
+        + render.markdown(safety(results), render.fixed(1))
     )  # fmt: skip
     return as_json, as_md
