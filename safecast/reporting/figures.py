@@ -144,11 +144,12 @@ def _mixture_density(out: Forecast, row: int, xs: np.ndarray, ys: np.ndarray) ->
     return (weights[:, None, None, None] * pdf).sum((0, 1)).numpy()
 
 
-def _scene(ax, batch: dict, row: int, out: Forecast, kind: PointForecast) -> np.ndarray:
+def _scene(ax, batch: dict, row: int, out: Forecast, kind: PointForecast) -> float:
     """Scene ``row`` on ``ax``: every agent's history, the target's true future and its ``kind``
-    point forecast in ``out``, which it returns (``[T_f, 2]``)."""
+    point forecast in ``out``; returns that forecast's ADE over the observed future steps."""
     hist, mask = batch["hist"][row].numpy(), batch["hist_mask"][row].numpy().astype(bool)
-    fut = batch["fut"][row].numpy()[batch["fut_mask"][row].numpy().astype(bool)]
+    observed = batch["fut_mask"][row].numpy().astype(bool)
+    fut = batch["fut"][row].numpy()[observed]
     labelled = set()
     for n in range(hist.shape[1] - 1, -1, -1):
         seen = mask[:, n]
@@ -163,7 +164,7 @@ def _scene(ax, batch: dict, row: int, out: Forecast, kind: PointForecast) -> np.
                 label="ground truth")  # fmt: skip
     point = out.rows(slice(row, row + 1)).point(kind)[0].numpy()
     ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_FORECASTS[kind])
-    return point
+    return float(np.linalg.norm(point[observed] - fut, axis=1).mean())
 
 
 def multimodal_figure(
@@ -275,13 +276,11 @@ def comparison_figure(
         for c, (out, label, kind) in enumerate(zip(outs, labels, kinds, strict=True)):
             ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
             ax.set_facecolor("0.15")
-            point = _scene(ax, batch, row, out, kind)
+            ade = _scene(ax, batch, row, out, kind)
             best = out.rows(slice(row, row + 1)).most_probable()[0].numpy()
             ax.fill_betweenx(best[:, 1], best[:, 0] - best[:, 2], best[:, 0] + best[:, 2],
                              color="lime", alpha=0.25, lw=0)  # fmt: skip
-            fut = batch["fut"][row].numpy()
-            err = np.linalg.norm(point - fut, axis=1)[batch["fut_mask"][row].numpy().astype(bool)]
-            ax.set_title(f"{label}\nADE {err.mean():.2f} m", fontsize=8)
+            ax.set_title(f"{label}\nADE {ade:.2f} m", fontsize=8)
             ax.set_aspect("equal", adjustable="datalim")
             ax.tick_params(labelsize=6)
             if r == 0 and c == 0:
