@@ -65,8 +65,7 @@ def learning_curves(metrics_csv: Path | None) -> bytes | None:
     for stage, title, axis in (("train", "training", "step"), ("val", "validation", "epoch")):
         x = log[axis].fillna(0) if axis in log else pd.Series(0.0, log.index)
         keys = sorted(f"{stage}/{name}" for name in CURVES if f"{stage}/{name}" in log)
-        drawn = {key: log[key].set_axis(x).dropna() for key in keys}
-        if drawn := {key: points for key, points in drawn.items() if not points.empty}:
+        if drawn := {key: log[key].set_axis(x).dropna() for key in keys if log[key].notna().any()}:
             panels.append((title, axis, drawn))
     if not panels:
         return None
