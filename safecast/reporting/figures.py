@@ -36,10 +36,10 @@ from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
 from safecast.models.safecast import guf_blocks
 from safecast.reporting.render import figure, save_figure
+from safecast.reporting.tables import POINT_FORECASTS
 from safecast.training.module import TestPass
 
 PICKS = ("index", "error", "lane_change")
-POINT_LABELS = {"mode": "most probable mode", "mixture_mean": "mixture mean"}
 
 
 def point_kind(module: torch.nn.Module) -> PointForecast:
@@ -109,11 +109,11 @@ def write_figures(
     if scores is None:
         raise ValueError("write_figures needs a test pass of the module (trainer.test)")
     rows = pick_scenes(data, count, how, scores.sample_ade)
-    batch, result = forecast(module, [data[i] for i in rows])
+    samples, scenes = [data[i] for i in rows], range(len(rows))
+    batch, result = forecast(module, samples)
     kind = point_kind(module)
     written = [
-        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png", kind)
-        for k in range(len(rows))
+        multimodal_figure(batch, result, k, out / f"multimodal_{k}.png", kind) for k in scenes
     ]
     net = getattr(module, "net", module)
     if guf_blocks(net):
@@ -122,13 +122,9 @@ def write_figures(
     written += [history] if history is not None else []
     if compare is not None:
         other, labels = compare
-        _, other_result = forecast(other, [data[i] for i in rows])
-        scenes = list(range(len(rows)))
+        outs, kinds = [result, forecast(other, samples)[1]], [kind, point_kind(other)]
         path = out / "comparison.png"
-        kinds = [kind, point_kind(other)]
-        written.append(
-            comparison_figure(batch, [result, other_result], labels[:2], scenes, path, kinds)
-        )
+        written.append(comparison_figure(batch, outs, labels[:2], scenes, path, kinds))
     curves = scores.rmse_per_step, scores.cv_rmse_per_step
     written.append(horizon_figure(*curves, dt, out / "rmse_horizon.png"))
     written.append(horizon_table(*curves, dt, out / "rmse_horizon.csv"))
@@ -148,9 +144,12 @@ def _mixture_density(out: Forecast, row: int, xs: np.ndarray, ys: np.ndarray) ->
     return (weights[:, None, None, None] * pdf).sum((0, 1)).numpy()
 
 
-def _scene(ax, batch: dict, row: int) -> None:
+def _scene(ax, batch: dict, row: int, out: Forecast, kind: PointForecast) -> float:
+    """Scene ``row`` on ``ax``: every agent's history, the target's true future and its ``kind``
+    point forecast in ``out``; returns that forecast's ADE over the observed future steps."""
     hist, mask = batch["hist"][row].numpy(), batch["hist_mask"][row].numpy().astype(bool)
-    fut = batch["fut"][row].numpy()[batch["fut_mask"][row].numpy().astype(bool)]
+    observed = batch["fut_mask"][row].numpy().astype(bool)
+    fut = batch["fut"][row].numpy()[observed]
     labelled = set()
     for n in range(hist.shape[1] - 1, -1, -1):
         seen = mask[:, n]
@@ -163,6 +162,9 @@ def _scene(ax, batch: dict, row: int) -> None:
     if fut.size:
         ax.plot(np.r_[0.0, fut[:, 0]], np.r_[0.0, fut[:, 1]], "--", color="white", lw=1.5,
                 label="ground truth")  # fmt: skip
+    point = out.rows(slice(row, row + 1)).point(kind)[0].numpy()
+    ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_FORECASTS[kind])
+    return float(np.linalg.norm(point[observed] - fut, axis=1).mean())
 
 
 def multimodal_figure(
@@ -180,16 +182,12 @@ def multimodal_figure(
     ax = fig.add_subplot()
     ax.imshow(np.sqrt(density), origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
               cmap="magma", aspect="auto")  # fmt: skip
-    _scene(ax, batch, row)
-    point = out.rows(slice(row, row + 1)).point(kind)[0].numpy()
-    ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_LABELS[kind])
-    ax.set_xlim(xs[0], xs[-1])
-    ax.set_ylim(ys[0], ys[-1])
+    _scene(ax, batch, row, out, kind)
+    ax.set(xlim=(xs[0], xs[-1]), ylim=(ys[0], ys[-1]))
     ax.set_title(
         f"predicted mixture ({means.shape[0]} modes), brighter = more probable", fontsize=9
     )
-    ax.set_xlabel("lateral x (m)")
-    ax.set_ylabel("longitudinal y (m)")
+    ax.set(xlabel="lateral x (m)", ylabel="longitudinal y (m)")
     ax.legend(loc="lower right", fontsize=7)
     return save_figure(fig, path)
 
@@ -200,9 +198,9 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
     if not blocks:
         raise ValueError("this network has no GUF noise (ablation F or CS-LSTM)")
     fig = figure(11, 3.6 * len(blocks))
-    for k, (name, guf, features) in enumerate(blocks):
+    axes = fig.subplots(len(blocks), 2, squeeze=False)
+    for (dist, bars), (name, guf, features) in zip(axes, blocks, strict=True):
         mu, sigma = float(guf.mu.detach()), guf.sigma.detach().numpy()
-        dist = fig.add_subplot(len(blocks), 2, 2 * k + 1)
         grid = np.linspace(mu - 4 * sigma.max(), mu + 4 * sigma.max(), 400)
         for label, s in zip(features, sigma, strict=True):
             dist.plot(grid, np.exp(-0.5 * ((grid - mu) / s) ** 2) / (s * np.sqrt(2 * np.pi)),
@@ -210,7 +208,6 @@ def guf_figure(net: torch.nn.Module, path: Path) -> Path:
         dist.set_title(f"{name}: p_i ~ N(μ = {mu:.3f}, σ_i²)", fontsize=9)
         dist.set_xlabel("noise on the normalised feature")
         dist.legend(fontsize=6, ncol=2)
-        bars = fig.add_subplot(len(blocks), 2, 2 * k + 2)
         bars.bar(range(len(sigma)), sigma, color="tab:purple")
         bars.set_xticks(range(len(sigma)), features, rotation=45, fontsize=7)
         bars.set_ylabel("σ_i")
@@ -260,8 +257,7 @@ def guf_history_figure(logs: Sequence[Path], path: Path) -> Path | None:
         if mu:
             title += f" (μ {mu[min(mu)]:+.3f} → {mu[max(mu)]:+.3f})"
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("epoch")
-        ax.set_ylabel("σ_i (normalised feature)")
+        ax.set(xlabel="epoch", ylabel="σ_i (normalised feature)")
         ax.grid(True, color="0.9")
         ax.legend(fontsize=6, ncol=2)
     return save_figure(fig, path)
@@ -280,15 +276,11 @@ def comparison_figure(
         for c, (out, label, kind) in enumerate(zip(outs, labels, kinds, strict=True)):
             ax = fig.add_subplot(len(rows), len(outs), r * len(outs) + c + 1)
             ax.set_facecolor("0.15")
-            _scene(ax, batch, row)
-            one = out.rows(slice(row, row + 1))
-            best, point = one.most_probable()[0].numpy(), one.point(kind)[0].numpy()
-            ax.plot(point[:, 0], point[:, 1], "-", color="lime", lw=1.5, label=POINT_LABELS[kind])
+            ade = _scene(ax, batch, row, out, kind)
+            best = out.rows(slice(row, row + 1)).most_probable()[0].numpy()
             ax.fill_betweenx(best[:, 1], best[:, 0] - best[:, 2], best[:, 0] + best[:, 2],
                              color="lime", alpha=0.25, lw=0)  # fmt: skip
-            fut = batch["fut"][row].numpy()
-            err = np.linalg.norm(point - fut, axis=1)[batch["fut_mask"][row].numpy().astype(bool)]
-            ax.set_title(f"{label}\nADE {err.mean():.2f} m", fontsize=8)
+            ax.set_title(f"{label}\nADE {ade:.2f} m", fontsize=8)
             ax.set_aspect("equal", adjustable="datalim")
             ax.tick_params(labelsize=6)
             if r == 0 and c == 0:
@@ -298,11 +290,10 @@ def comparison_figure(
 
 def horizon_table(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
     """The RMSE-vs-horizon curve as CSV: ``step, horizon_s, model_rmse, cv_rmse``."""
-    lines = ["step,horizon_s,model_rmse,cv_rmse"]
-    for k, (m, c) in enumerate(zip(model, cv, strict=True)):
-        lines.append(f"{k + 1},{dt * (k + 1):.6g},{m:.9g},{c:.9g}")
+    step = pd.Index(np.arange(1, model.size + 1), name="step")
+    curve = pd.DataFrame({"horizon_s": dt * step, "model_rmse": model, "cv_rmse": cv}, step)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
+    curve.to_csv(path, float_format="%.9g")
     return path
 
 
@@ -313,8 +304,7 @@ def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> 
     ax = fig.add_subplot()
     ax.plot(t, model, "o-", ms=3, label="model")
     ax.plot(t, cv, "s--", ms=3, label="constant velocity")
-    ax.set_xlabel("horizon (s)")
-    ax.set_ylabel("RMSE (m)")
+    ax.set(xlabel="horizon (s)", ylabel="RMSE (m)")
     ax.grid(True, color="0.9")
     ax.legend()
     return save_figure(fig, path)
