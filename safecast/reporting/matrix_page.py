@@ -34,9 +34,9 @@ from safecast.reporting.html import figure_html, links_html, write_page
 from safecast.reporting.matrix_tables import (
     CONFIDENCE,
     METHOD_LABELS,
-    averaged,
+    against,
     metric_label,
-    paired,
+    paper_change,
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell
@@ -54,19 +54,17 @@ def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:
     """Per method, the paired change (%) of the primary metric against ``reference``: the mean
     change, its :data:`CONFIDENCE` t interval (pairs as the tables pair them:
     ``matrix.paired``), the pairs, and the paper's change where it tables the method."""
-    key = primary_metric(set(frame.metric))
-    values = seed_values(frame, key)
+    values = seed_values(frame, primary_metric(set(frame.metric)))
     rows = []
-    for method, folds in values.items():
-        if method == reference or reference not in values:
+    for method, compared in against(values, reference).items():
+        if method == reference:
             continue
-        compared = paired(folds, values[reference], averaged(method, reference))
         low, high = compared.interval(CONFIDENCE) or (math.nan, math.nan)
-        paper = PAPER_ABLATION_RMSE.get(method), PAPER_ABLATION_RMSE.get(reference)
+        tabled = {method, reference} <= PAPER_ABLATION_RMSE.keys()
         rows.append({
             "method": METHODS[method].label, "change": compared.delta_pct,
             "low": low, "high": high, "pairs": compared.pairs,
-            "paper": 100 * (sum(paper[0]) / sum(paper[1]) - 1) if all(paper) else math.nan,
+            "paper": paper_change(PAPER_ABLATION_RMSE, method, reference) if tabled else math.nan,
         })  # fmt: skip
     return pd.DataFrame(rows)
 

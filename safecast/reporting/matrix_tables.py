@@ -115,6 +115,12 @@ def p_text(value: float | None, missing: str = "n/a") -> str:
     return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
+def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
+    """The paper's change of ``method`` against ``reference`` in per cent, on the mean of its
+    tabled RMSEs over the horizons."""
+    return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
+
+
 def primary_metric(metrics: Collection[str]) -> str:
     """The metric a matrix is judged by: WSADE where it was scored (ApolloScape), else RMSE
     AVG."""
@@ -191,19 +197,15 @@ def seed_safety_markdown(done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
     ]
     labels = {**METHOD_LABELS, "constant_velocity": "Constant velocity"}
     table = table.rename(index=labels, columns=lambda k: f"{SAFETY[k]} (%)").rename_axis("Model")
-    per_fold: dict[Any, set[str]] = {}
-    for _, r in done:
-        per_fold.setdefault(r.get("fold"), set()).add(
-            json.dumps(r.get("scoring_rss"), sort_keys=True)
-        )
-    limits = set().union(*per_fold.values())
+    scored = {(r.get("fold"), json.dumps(r.get("scoring_rss"), sort_keys=True)) for _, r in done}
+    limits = {limit for _, limit in scored}
     if limits == {"null"}:
         note = "RSS limits: not recorded by these cells (written before the limits were)."
     elif len(limits) == 1:
         values = json.loads(limits.pop())
         listed = ", ".join(f"{k} {v:g}" for k, v in values.items())
         note = f"Every row is scored with the same RSS limits, the data's: {listed}."
-    elif all(len(fold) == 1 for fold in per_fold.values()):
+    elif len(scored) == len({fold for fold, _ in scored}):  # one set of limits in each fold
         note = (
             "Every row of a fold is scored with that fold's RSS limits, estimated from its "
             "training split (the same for every method)."
@@ -331,21 +333,16 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     ensemble's one cell against its members' seeds; :func:`paired`); a difference holds as in
     :class:`Paired` (every pair the same way, p < 0.05)."""
     key, values = cell_values(finished_cells(root, cells))
-    if reference not in values:
+    judged = against(values, reference)
+    if not judged:
         return ""
-    rows = []
-    for method, folds in values.items():
-        compared = paired(folds, values[reference], averaged(method, reference))
-        if method == reference:
-            rows.append(
-                (METHODS[method].label, f"{compared.mean:.3f}", "", "", "", "", "reference")
-            )
-            continue
-        delta, pairs, p, word = compared.columns()
-        rows.append((METHODS[method].label, f"{compared.mean:.3f}", delta, pairs, p, compared.by,
-                     word))  # fmt: skip
     columns = ["Method", "mean", "Δ", "worse pairs", "p", "pairs", "verdict"]
+    rows = [
+        (METHODS[m].label, f"{c.mean:.3f}", *c.columns()[:3], c.by, c.verdict())
+        for m, c in judged.items()
+    ]
     table = pd.DataFrame(rows, columns=columns).set_index("Method")
+    table.loc[METHODS[reference].label, columns[2:]] = ["", "", "", "", "reference"]
     heading = f"\nPaired against {METHODS[reference].label} ({metric_label(key)}):\n\n"
     return heading + render.markdown(table, str, right=columns[1:5])
 
@@ -385,3 +382,12 @@ def averaged(*methods: str) -> bool:
     """Whether a pairing of ``methods`` averages seeds (:func:`paired`): one is an ensemble,
     whose one cell per fold averages the other's seeds."""
     return any(METHODS[m].ensemble for m in methods)
+
+
+def against(values: dict[str, dict[int, dict[int, float]]], reference: str) -> dict[str, Paired]:
+    """Every method of ``values`` (``{method: {fold: {seed: value}}}``, :func:`cell_values`), the
+    reference's own too, paired against ``reference`` (:func:`paired`, seeds averaged where one
+    is an ensemble: :func:`averaged`); empty when the reference has no value."""
+    if reference not in values:
+        return {}
+    return {m: paired(v, values[reference], averaged(m, reference)) for m, v in values.items()}

@@ -24,18 +24,18 @@ from typing import Any
 import pandas as pd
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, references_as_methods, values_by
+from safecast.reporting.frame import cells_frame, references_as_methods, seed_values, values_by
 from safecast.reporting.matrix_tables import (
     CONFIDENCE,
     KFOLD_REFERENCES,
     METHOD_LABELS,
     RMSE_HORIZON,
     Paired,
-    averaged,
+    against,
     cell_values,
     metric_label,
     p_text,
-    paired,
+    paper_change,
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
@@ -87,12 +87,6 @@ def paper_markdown(spec: dict[str, Any]) -> str:
     return render.markdown(table, str, right=methods) + f"\nThe paper's table: {paper['table']}.\n"
 
 
-def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
-    """The paper's change of ``method`` against ``reference`` in per cent, on the mean of its
-    tabled RMSEs over the horizons."""
-    return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
-
-
 def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float | None) -> str:
     """The words of the module docstring for one claim."""
     if compared.pairs == 0:
@@ -124,14 +118,9 @@ def horizon_changes(
     pair = [(c, r) for c, r in done if c.method in (method, reference)]
     names = set.intersection(*(set(r["model"]) for _, r in pair)) if pair else set()
     steps = sorted((m.group(1) for n in names if (m := RMSE_HORIZON.match(n))), key=float)
-    changes = {}
-    for step in steps:
-        _, values = cell_values(pair, f"rmse_{step}s")
-        if method in values and reference in values:
-            compared = paired(values[method], values[reference], averaged(method, reference))
-            if compared.pairs and compared.delta_pct is not None:
-                changes[step] = compared.delta_pct
-    return changes
+    frame = cells_frame(pair)
+    judged = {s: against(seed_values(frame, f"rmse_{s}s"), reference).get(method) for s in steps}
+    return {s: c.delta_pct for s, c in judged.items() if c is not None and c.delta_pct is not None}
 
 
 def claims_markdown(
@@ -148,6 +137,7 @@ def claims_markdown(
     rmse = spec["paper"]["rmse"]
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
     key, values = cell_values(done)
+    judged = against(values, reference)
     folds = max((c.folds or 1 for c, _ in done), default=1)
     changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
@@ -169,11 +159,9 @@ def claims_markdown(
             )
         else:
             paper, steps = None, "—"
-        compared, bounds, common = Paired({}, {}), None, 0
-        if method in values and reference in values:
-            compared = paired(values[method], values[reference], averaged(method, reference))
-            bounds = compared.interval(CONFIDENCE)
-            common = len(set(values[method]) & set(values[reference]))
+        compared = judged.get(method, Paired({}, {}))
+        bounds = compared.interval(CONFIDENCE)
+        common = len(set(values.get(method, ())) & set(values.get(reference, ())))
         words = verdict(compared, bounds, paper)
         if 0 < common < folds:
             words += f" ({common} of {folds} folds)"

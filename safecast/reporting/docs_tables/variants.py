@@ -37,35 +37,27 @@ def option_difference(base: Sequence[Finished], variant: Sequence[Finished], ref
     records) on the first fold both finished (the first seed both ran there, else each side's
     first seed), as typed (``--model.net.config.cv_anchor false``); empty when none differs or none
     is recorded."""
-
-    def recorded(done: Sequence[Finished], method: str) -> dict[int | None, dict]:
-        by_fold: dict[int | None, dict[int, dict]] = {}
-        for cell, record in done:
-            if cell.method == method:
-                by_fold.setdefault(cell.fold, {})[cell.seed] = record
-        return by_fold
-
-    ours, theirs = recorded(base, reference), recorded(variant, twin)
-    folds = sorted(set(ours) & set(theirs), key=lambda f: f or 0)
+    ours = {(c.fold, c.seed): r for c, r in base if c.method == reference}
+    theirs = {(c.fold, c.seed): r for c, r in variant if c.method == twin}
+    folds = {f for f, _ in ours} & {f for f, _ in theirs}
     if not folds:
         return ""
-    mine_seeds, their_seeds = ours[folds[0]], theirs[folds[0]]
-    shared = set(mine_seeds) & set(their_seeds)
-    first = mine_seeds[min(shared or mine_seeds)]
-    second = their_seeds[min(shared or their_seeds)]
-    mine = (first.get("fingerprint") or {}).get("options", {})
-    other = (second.get("fingerprint") or {}).get("options", {})
+    fold = min(folds, key=lambda f: f or 0)
+    my_seeds, their_seeds = ({s for f, s in side if f == fold} for side in (ours, theirs))
+    shared = my_seeds & their_seeds
+    mine, other = (
+        (side[fold, min(shared or seeds)].get("fingerprint") or {}).get("options", {})
+        for side, seeds in ((ours, my_seeds), (theirs, their_seeds))
+    )
     return " ".join(f"--{k} {_value(v)}" for k, v in other.items() if k not in mine or mine[k] != v)
 
 
 def _judged(
-    ours: dict[str, dict], theirs: dict[str, dict], method: str, reference: str,
-    folds: Sequence[int],
-) -> Paired:  # fmt: skip
-    """``method`` against ``reference`` (each ``{fold: {seed: value}}``, of ``ours`` and of
-    ``theirs``) on ``folds`` only, seeds averaged where one is an ensemble (:func:`paired`)."""
-    mine, against = ({f: values[f] for f in folds} for values in (ours[method], theirs[reference]))
-    return paired(mine, against, averaged(method, reference))
+    folds: Sequence[int], ours: dict[int, dict], theirs: dict[int, dict], *methods: str
+) -> Paired:
+    """``ours`` against ``theirs`` (each ``{fold: {seed: value}}``) on ``folds`` only, seeds
+    averaged where one of ``methods`` (ours', theirs') is an ensemble (:func:`paired`)."""
+    return paired({f: ours[f] for f in folds}, theirs, averaged(*methods))
 
 
 def variant_markdown(
@@ -88,13 +80,11 @@ def variant_markdown(
     rows = []
     methods = [m for m in ours if m != reference and m + suffix in theirs]
     for method in methods:
-        folds = sorted(
-            set(ours[method]) & set(ours[reference])
-            & set(theirs[method + suffix]) & set(theirs[twin])
-        )  # fmt: skip
+        sides = (ours[method], ours[reference], theirs[method + suffix], theirs[twin])
+        folds = sorted(set.intersection(*map(set, sides)))
         if folds:
-            with_option = _judged(ours, ours, method, reference, folds).columns()
-            without = _judged(theirs, theirs, method + suffix, twin, folds).columns()
+            with_option = _judged(folds, *sides[:2], method, reference).columns()
+            without = _judged(folds, *sides[2:], method + suffix, twin).columns()
             changes = "yes" if with_option[-1] != without[-1] else "no"
             rows.append([METHODS[method].label, ", ".join(map(str, folds)), *with_option,
                          *without, changes])  # fmt: skip
@@ -110,7 +100,7 @@ def variant_markdown(
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     if not folds:
         return text + note + "\n"
-    own = _judged(theirs, ours, twin, reference, folds)
+    own = _judged(folds, theirs[twin], ours[reference], twin, reference)
     per_fold = ", ".join(
         f"{100 * (mine / own.theirs[k] - 1):+.1f} %" for k, mine in own.ours.items()
     )
