@@ -63,20 +63,11 @@ def compare_markdown(root: Path, cells: Sequence[Cell]) -> str:
                  f"{cv_ms:.2f}"))  # fmt: skip
     columns = ["Model", *(metric_label(n) for n in names), "parameters", "ms / 128-batch"]
     table = pd.DataFrame(rows, columns=columns).set_index("Model")
-    lines = [render.markdown(table, str, right=columns[1:]).rstrip("\n")]
-    seeds = sorted(set(frame.seed))
-    machine = field("machine", kind=dict)
-    code = field("code", kind=dict)
-    lines += [
-        "",
-        f"Test metrics in metres, mean ± std over seeds {seeds}; time: mean of "
-        f"{field('batches', kind=int)} test batches of "
-        f"{field('batch_size', kind=int)} after "
-        f"{field('warmup_calls', kind=int)} warm-up calls of each method's first "
-        "seed's selected checkpoint, eval mode, measured when the matrix last ran: code "
-        f"{commit_label(code)}, {machine.get('cpu', '?')} with "
-        f"{field('threads', kind=int)} torch thread(s).",
-        "",
-        seed_safety_markdown(done),
-    ]
-    return "\n".join(lines)
+    return render.markdown(table, str, right=columns[1:]) + (
+        f"\nTest metrics in metres, mean ± std over seeds {sorted(set(frame.seed))}; time: mean of "
+        f"{field('batches', kind=int)} test batches of {field('batch_size', kind=int)} after "
+        f"{field('warmup_calls', kind=int)} warm-up calls of each method's first seed's selected "
+        "checkpoint, eval mode, measured when the matrix last ran: code "
+        f"{commit_label(field('code', kind=dict))}, {field('machine', kind=dict).get('cpu', '?')} "
+        f"with {field('threads', kind=int)} torch thread(s).\n\n{seed_safety_markdown(done)}"
+    )

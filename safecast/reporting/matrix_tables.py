@@ -155,8 +155,7 @@ def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -
         ]
         cv_delta = f" ({100 * (cv[name] / base - 1):+.1f} %)" if base > 0 else ""
         rows.append((metric_label(name), *cells, f"{cv[name]:.3f}{cv_delta}"))
-    key = primary_metric(names)
-    values = seed_values(frame, key)
+    values = seed_values(frame, primary_metric(names))
     verdict = []
     for method in methods:
         if method == reference or reference not in values:
@@ -169,15 +168,13 @@ def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -
         verdict.append(f"worse in {compared.worse}/{compared.pairs} seeds, p {relation}: {word}")
     rows.append((f"vs {ref_label} (AVG, paired)", *verdict, ""))
     columns = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
-    lines = [render.markdown(pd.DataFrame(rows, columns=columns).set_index(columns[0]), str,
-                             right=columns[1:])]  # fmt: skip
-    lines.append(
-        f"Test metrics in metres, mean ± std over seeds {sorted(set(frame.seed))}; in brackets "
+    table = pd.DataFrame(rows, columns=columns).set_index(columns[0])
+    return render.markdown(table, str, right=columns[1:]) + (
+        f"\nTest metrics in metres, mean ± std over seeds {sorted(set(frame.seed))}; in brackets "
         f"the change of the mean against {ref_label} (positive = worse). A difference holds when "
         f"every seed moves the same way and a paired t-test over seeds gives p < {ALPHA}; "
-        "otherwise it is within seed noise."
+        "otherwise it is within seed noise.\n"
     )
-    return "\n".join(lines) + "\n"
 
 
 SAFETY_COLUMNS = ("rss_violation", "collision")
@@ -348,13 +345,12 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
 
 
 def cell_values(
-    done: Sequence[tuple[Cell, dict[str, Any]]], key: str | None = None
+    done: Sequence[tuple[Cell, dict[str, Any]]],
 ) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
-    """The primary metric (:func:`primary_metric`; ``key`` names another) and its value in
-    every finished cell of ``done`` (each with its record), ``{method: {fold: {seed: value}}}``
-    (empty when none finished)."""
-    if key is None:
-        key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
+    """The primary metric (:func:`primary_metric`) and its value in every finished cell of
+    ``done`` (each with its record), ``{method: {fold: {seed: value}}}`` (empty when none
+    finished)."""
+    key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
     return key, seed_values(cells_frame(done), key)
 
 

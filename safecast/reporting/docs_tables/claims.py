@@ -135,6 +135,8 @@ def claims_markdown(
     the columns of :data:`BRIEF`."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
+    tabled = pd.DataFrame(rmse)  # the paper's RMSE: a row per horizon, a column per method
+    paper_steps = 100 * (tabled.div(tabled[reference], axis=0) - 1)
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
     key, values = cell_values(done)
     judged = against(values, reference)
@@ -151,14 +153,7 @@ def claims_markdown(
     rows = []
     for claim in spec["claims"]:
         method = claim["method"]
-        if method in rmse:
-            paper: float | None = paper_change(rmse, method, reference)
-            steps = ", ".join(
-                _pct(100 * (ours / theirs - 1))
-                for ours, theirs in zip(rmse[method], rmse[reference], strict=True)
-            )
-        else:
-            paper, steps = None, "—"
+        paper = paper_change(rmse, method, reference) if method in rmse else None
         compared = judged.get(method, Paired({}, {}))
         bounds = compared.interval(CONFIDENCE)
         common = len(set(values.get(method, ())) & set(values.get(reference, ())))
@@ -166,7 +161,8 @@ def claims_markdown(
         if 0 < common < folds:
             words += f" ({common} of {folds} folds)"
         rows.append({
-            "method": METHODS[method].label, "claim": claim["claim"], "paper_steps": steps,
+            "method": METHODS[method].label, "claim": claim["claim"],
+            "paper_steps": ", ".join(map(_pct, paper_steps.get(method, []))) or "—",
             "paper_mean": "—" if paper is None else _pct(paper),
             "steps": ", ".join(_pct(v) for v in changes[method].values()) or "—",
             "mean": "—" if compared.delta_pct is None else _pct(compared.delta_pct),

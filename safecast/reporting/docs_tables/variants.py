@@ -106,8 +106,6 @@ def variant_markdown(
     )
     delta, pairs, p, word = own.columns()
     return (
-        text
-        + note
-        + f" {twin_label} against {label} on fold(s) {', '.join(map(str, folds))}: {delta}"
-        + f" (per fold {per_fold}), worse on {pairs}, p {p}: {word}.\n"
+        f"{text}{note} {twin_label} against {label} on fold(s) {', '.join(map(str, folds))}: "
+        f"{delta} (per fold {per_fold}), worse on {pairs}, p {p}: {word}.\n"
     )
