@@ -186,12 +186,9 @@ def seed_safety_markdown(done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
     limits every row was scored with (each cell's ``scoring_rss``: its run's, estimated from
     the training split unless the method keeps its own, e.g. ``fixed_rss``)."""
     frame = cells_frame(done)
-    frame = frame.assign(value=100 * frame.value)
-    table = spread_table(frame, SAFETY_COLUMNS, by="seed")
+    table = spread_table(frame.assign(value=100 * frame.value), SAFETY_COLUMNS, by="seed")
     cv = done[0][1]["constant_velocity"]
-    table.loc["constant_velocity"] = [
-        f"{100 * float(cv.get(k, math.nan)):.3f}" for k in SAFETY_COLUMNS
-    ]
+    table.loc["constant_velocity"] = [f"{100 * cv.get(k, math.nan):.3f}" for k in SAFETY_COLUMNS]
     labels = {**METHOD_LABELS, "constant_velocity": "Constant velocity"}
     table = table.rename(index=labels, columns=lambda k: f"{SAFETY[k]} (%)").rename_axis("Model")
     scored = {(r.get("fold"), json.dumps(r.get("scoring_rss"), sort_keys=True)) for _, r in done}
@@ -303,8 +300,7 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     lines = [
         render.markdown(table, str, right=table.columns),
         "Mean ± std over folds (k-fold by recording, by vehicle with data.fold_by vehicle, or "
-        f"by scenario group with data.fold_by group; "
-        f"seeds {seeds} averaged inside each fold); "
+        f"by scenario group with data.fold_by group; seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
     if any(shown[k] < planned[k] for k in order):
@@ -380,10 +376,14 @@ def averaged(*methods: str) -> bool:
     return any(METHODS[m].ensemble for m in methods)
 
 
-def against(values: dict[str, dict[int, dict[int, float]]], reference: str) -> dict[str, Paired]:
+def against(
+    values: dict[str, dict], reference: str, folds: Collection[int] | None = None
+) -> dict[str, Paired]:
     """Every method of ``values`` (``{method: {fold: {seed: value}}}``, :func:`cell_values`), the
     reference's own too, paired against ``reference`` (:func:`paired`, seeds averaged where one
-    is an ensemble: :func:`averaged`); empty when the reference has no value."""
+    is an ensemble: :func:`averaged`), on ``folds`` only where given; empty when the reference
+    has no value."""
     if reference not in values:
         return {}
-    return {m: paired(v, values[reference], averaged(m, reference)) for m, v in values.items()}
+    theirs = values[reference] if folds is None else {f: values[reference][f] for f in folds}
+    return {m: paired(v, theirs, averaged(m, reference)) for m, v in values.items()}

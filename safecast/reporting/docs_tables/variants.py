@@ -19,7 +19,7 @@ from typing import Any
 import pandas as pd
 
 from safecast.reporting import render
-from safecast.reporting.matrix_tables import Paired, averaged, cell_values, metric_label, paired
+from safecast.reporting.matrix_tables import against, averaged, cell_values, metric_label, paired
 from safecast.reporting.records import METHODS, Cell
 
 Finished = tuple[Cell, dict[str, Any]]
@@ -52,14 +52,6 @@ def option_difference(base: Sequence[Finished], variant: Sequence[Finished], ref
     return " ".join(f"--{k} {_value(v)}" for k, v in other.items() if k not in mine or mine[k] != v)
 
 
-def _judged(
-    folds: Sequence[int], ours: dict[int, dict], theirs: dict[int, dict], *methods: str
-) -> Paired:
-    """``ours`` against ``theirs`` (each ``{fold: {seed: value}}``) on ``folds`` only, seeds
-    averaged where one of ``methods`` (ours', theirs') is an ensemble (:func:`paired`)."""
-    return paired({f: ours[f] for f in folds}, theirs, averaged(*methods))
-
-
 def variant_markdown(
     base: Sequence[Finished], variant: Sequence[Finished], reference: str, suffix: str = ""
 ) -> str:
@@ -83,8 +75,8 @@ def variant_markdown(
         sides = (ours[method], ours[reference], theirs[method + suffix], theirs[twin])
         folds = sorted(set.intersection(*map(set, sides)))
         if folds:
-            with_option = _judged(folds, *sides[:2], method, reference).columns()
-            without = _judged(folds, *sides[2:], method + suffix, twin).columns()
+            with_option = against(ours, reference, folds)[method].columns()
+            without = against(theirs, twin, folds)[method + suffix].columns()
             changes = "yes" if with_option[-1] != without[-1] else "no"
             rows.append([METHODS[method].label, ", ".join(map(str, folds)), *with_option,
                          *without, changes])  # fmt: skip
@@ -100,7 +92,7 @@ def variant_markdown(
     folds = sorted(set(ours[reference]) & set(theirs[twin]))
     if not folds:
         return text + note + "\n"
-    own = _judged(folds, theirs[twin], ours[reference], twin, reference)
+    own = paired(theirs[twin], ours[reference], averaged(twin, reference))
     per_fold = ", ".join(
         f"{100 * (mine / own.theirs[k] - 1):+.1f} %" for k, mine in own.ours.items()
     )
