@@ -16,12 +16,14 @@ import pandas as pd
 from safecast.reporting.headline import ROW_NAMES
 from safecast.reporting.records import METHODS, Cell
 
+Finished = tuple[Cell, dict[str, Any]]
+"""A finished cell and its record (:func:`records.finished_cells`)."""
 COLUMNS = ("method", "label", "seed", "fold", "row", "metric", "value")
 """The frame's columns: the cell's method key and label, seed, fold (NA without folds), the
 result row (``model`` or a kinematic reference), the metric and its value."""
 
 
-def cells_frame(done: Sequence[tuple[Cell, dict[str, Any]]]) -> pd.DataFrame:
+def cells_frame(done: Sequence[Finished]) -> pd.DataFrame:
     """The finished cells' metrics (``records.finished_cells``), tidy: one row per cell, result
     row (``model`` or a reference) and metric, in the cells' order."""
     rows = [
@@ -52,10 +54,11 @@ def values_by(
 
 def spread(frame: pd.DataFrame, metric: str, row: str = "model", by: str = "fold") -> pd.DataFrame:
     """Per method (in first-seen order): ``mean`` and ``std`` over its finished folds (or seeds)
-    of :func:`values_by`, their number ``n`` and ``text``, the two as :func:`mean_std`."""
+    of :func:`values_by`, their number ``n`` and ``text``, the two as the tables print them
+    (``mean ± std``, three decimals; the mean alone where the std is undefined)."""
     values = values_by(frame, metric, row, by)
     mean, std = values.mean(axis=1), values.std(axis=1, ddof=1)
-    text = [mean_std(m, s) for m, s in zip(mean, std, strict=True)]
+    text = mean.map("{:.3f}".format) + std.map(" ± {:.3f}".format).where(std.notna(), "")
     return pd.DataFrame({"mean": mean, "std": std, "n": values.notna().sum(axis=1), "text": text})
 
 
@@ -75,11 +78,6 @@ def seed_values(frame: pd.DataFrame, metric: str, row: str = "model") -> dict[st
     for item in _picked(frame, metric, row).itertuples(index=False):
         found.setdefault(item.method, {}).setdefault(item.fold, {})[int(item.seed)] = item.value
     return found
-
-
-def mean_std(mean: float, std: float, digits: int = 3) -> str:
-    """``mean ± std`` as the tables print it; the mean alone where the std is undefined."""
-    return f"{mean:.{digits}f}" if pd.isna(std) else f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
 def references_as_methods(frame: pd.DataFrame, references: Sequence[str]) -> pd.DataFrame:

@@ -16,13 +16,13 @@ import html
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import markdown as markdown_html
 import numpy as np
 import pandas as pd
 
 from safecast.reporting.frame import (
+    Finished,
     cells_frame,
     references_as_methods,
     seed_values,
@@ -112,7 +112,7 @@ def spread_figure(frame: pd.DataFrame, path: Path) -> Path:
 
 
 def write_outputs(
-    root: Path, kind: str, summary: str, done: Sequence[tuple[Cell, dict[str, Any]]],
+    root: Path, kind: str, summary: str, done: Sequence[Finished],
     cells: Sequence[Cell], reference: str, drawn: Path | None = None,
 ) -> list[Path]:  # fmt: skip
     """The matrix's files beside its summary: ``<kind>.csv`` (``frame.cells_frame``),

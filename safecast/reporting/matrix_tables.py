@@ -22,6 +22,7 @@ from scipy import stats
 
 from safecast.reporting import render
 from safecast.reporting.frame import (
+    Finished,
     cells_frame,
     references_as_methods,
     seed_values,
@@ -129,13 +130,12 @@ def primary_metric(metrics: Collection[str]) -> str:
 
 def metric_label(name: str) -> str:
     """Table heading of a metric: the horizon in seconds, AVG, WSADE or WSFDE."""
-    match = RMSE_HORIZON.match(name)
-    if match:
+    if match := RMSE_HORIZON.match(name):
         return f"{float(match.group(1)):g}"
     return {"rmse_avg": "AVG", "wsade": "WSADE", "wsfde": "WSFDE"}[name]
 
 
-def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -> str:
+def seed_markdown(done: Sequence[Finished], reference: str) -> str:
     """Paper layout of the finished cells ``done`` of a matrix over seeds: one row per horizon
     (and AVG, WSADE/WSFDE), one column per method with ``mean ± std (Δ% vs reference)``,
     constant velocity last; then the paired verdict on the primary metric."""
@@ -181,7 +181,7 @@ SAFETY_COLUMNS = ("rss_violation", "collision")
 """The safety columns of a matrix table (fractions of future steps, shown in %)."""
 
 
-def seed_safety_markdown(done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
+def seed_safety_markdown(done: Sequence[Finished]) -> str:
     """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
     limits every row was scored with (each cell's ``scoring_rss``: its run's, estimated from
     the training split unless the method keeps its own, e.g. ``fixed_rss``)."""
@@ -228,7 +228,7 @@ def code_note(records: Sequence[dict[str, Any]]) -> str:
     return f"These cells come from more than one code version, or an uncommitted one: {listed}.\n"
 
 
-def plot(path: Path, done: Sequence[tuple[Cell, dict[str, Any]]]) -> Path:
+def plot(path: Path, done: Sequence[Finished]) -> Path:
     """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
     frame, first = cells_frame(done), done[0][1]
     horizons = [n for n in metric_names(first["model"]) if RMSE_HORIZON.match(n)]
@@ -340,9 +340,7 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     return heading + render.markdown(table, str, right=columns[1:5])
 
 
-def cell_values(
-    done: Sequence[tuple[Cell, dict[str, Any]]],
-) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
+def cell_values(done: Sequence[Finished]) -> tuple[str, dict[str, dict]]:
     """The primary metric (:func:`primary_metric`) and its value in every finished cell of
     ``done`` (each with its record), ``{method: {fold: {seed: value}}}`` (empty when none
     finished)."""

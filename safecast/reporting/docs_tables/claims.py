@@ -24,7 +24,13 @@ from typing import Any
 import pandas as pd
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, references_as_methods, seed_values, values_by
+from safecast.reporting.frame import (
+    Finished,
+    cells_frame,
+    references_as_methods,
+    seed_values,
+    values_by,
+)
 from safecast.reporting.matrix_tables import (
     CONFIDENCE,
     KFOLD_REFERENCES,
@@ -108,9 +114,7 @@ def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float |
     return "cannot be told"
 
 
-def horizon_changes(
-    done: Sequence[tuple[Cell, dict[str, Any]]], method: str, reference: str
-) -> dict[str, float]:
+def horizon_changes(done: Sequence[Finished], method: str, reference: str) -> dict[str, float]:
     """The change in per cent of ``method``'s RMSE at each recorded horizon against
     ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done`` (each with
     its record): the ratio of their means over the pairs both finished, paired as the primary
@@ -123,9 +127,7 @@ def horizon_changes(
     return {s: c.delta_pct for s, c in judged.items() if c is not None and c.delta_pct is not None}
 
 
-def claims_markdown(
-    spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, Any]]], brief: bool = False
-) -> str:
+def claims_markdown(spec: dict[str, Any], done: Sequence[Finished], brief: bool = False) -> str:
     """The claims table of ``spec`` judged from the finished cells ``done`` (each with its
     record; one matrix's, or several pooled by ``records.pooled_cells``): ``reference`` (the
     full model's method key), ``paper`` (``{"horizons_s": [...], "rmse": {method: [RMSE per

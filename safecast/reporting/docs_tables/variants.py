@@ -14,16 +14,13 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from typing import Any
 
 import pandas as pd
 
 from safecast.reporting import render
+from safecast.reporting.frame import Finished
 from safecast.reporting.matrix_tables import against, averaged, cell_values, metric_label, paired
-from safecast.reporting.records import METHODS, Cell
-
-Finished = tuple[Cell, dict[str, Any]]
-"""A finished cell and its record (:func:`records.finished_cells`)."""
+from safecast.reporting.records import METHODS
 
 
 def _value(value: object) -> str:
@@ -64,10 +61,9 @@ def variant_markdown(
     twin = reference + suffix
     if reference not in ours or twin not in theirs:
         return f"No fold has both {reference} and {twin} finished yet.\n"
-    label, twin_label = METHODS[reference].label, METHODS[twin].label
     difference = option_difference(base, variant, reference, twin)
-    if difference:
-        twin_label += f" with `{difference}`"
+    label = METHODS[reference].label
+    twin_label = METHODS[twin].label + (f" with `{difference}`" if difference else "")
     metric = metric_label(key)
     rows = []
     methods = [m for m in ours if m != reference and m + suffix in theirs]
