@@ -53,7 +53,7 @@ PAPER_ABLATION_RMSE = {
 def paired_changes(frame: pd.DataFrame, reference: str) -> pd.DataFrame:
     """Per method, the paired change (%) of the primary metric against ``reference``: the mean
     change, its :data:`CONFIDENCE` t interval (pairs as the tables pair them:
-    ``matrix.paired``), the pairs, and the paper's change where it tables the method."""
+    ``matrix_tables.against``), the pairs, and the paper's change where it tables the method."""
     values = seed_values(frame, primary_metric(set(frame.metric)))
     rows = []
     for method, compared in against(values, reference).items():

@@ -89,8 +89,8 @@ class Paired:
 
     @property
     def holds(self) -> bool:
-        steady = self.worse in (0, self.pairs) and self.pairs > 1
-        return steady and self.p_value is not None and self.p_value < ALPHA
+        """Every pair moves the same way and p < :data:`ALPHA` (so there are two pairs or more)."""
+        return self.worse in (0, self.pairs) and self.p_value is not None and self.p_value < ALPHA
 
     def verdict(self, noise: str = "within noise") -> str:
         """ "better" or "worse" where the change :attr:`holds`, else ``noise``."""
@@ -196,8 +196,7 @@ def seed_safety_markdown(done: Sequence[Finished]) -> str:
     if limits == {"null"}:
         note = "RSS limits: not recorded by these cells (written before the limits were)."
     elif len(limits) == 1:
-        values = json.loads(limits.pop())
-        listed = ", ".join(f"{k} {v:g}" for k, v in values.items())
+        listed = ", ".join(f"{k} {v:g}" for k, v in json.loads(limits.pop()).items())
         note = f"Every row is scored with the same RSS limits, the data's: {listed}."
     elif len(scored) == len({fold for fold, _ in scored}):  # one set of limits in each fold
         note = (

@@ -106,9 +106,7 @@ def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float |
     if compared.holds:
         if paper is None or low <= paper <= high:
             return "holds" + ("" if paper is None else ", at the paper's size")
-        return "holds, " + (
-            "smaller than the paper's" if high < paper else "larger than the paper's"
-        )
+        return f"holds, {'smaller' if high < paper else 'larger'} than the paper's"
     if paper is not None and high < paper:
         return "not at the paper's size"
     return "cannot be told"
@@ -118,7 +116,7 @@ def horizon_changes(done: Sequence[Finished], method: str, reference: str) -> di
     """The change in per cent of ``method``'s RMSE at each recorded horizon against
     ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done`` (each with
     its record): the ratio of their means over the pairs both finished, paired as the primary
-    metric is (``matrix.paired``)."""
+    metric is (``matrix_tables.against``)."""
     pair = [(c, r) for c, r in done if c.method in (method, reference)]
     names = set.intersection(*(set(r["model"]) for _, r in pair)) if pair else set()
     steps = sorted((m.group(1) for n in names if (m := RMSE_HORIZON.match(n))), key=float)
@@ -133,8 +131,8 @@ def claims_markdown(spec: dict[str, Any], done: Sequence[Finished], brief: bool 
     full model's method key), ``paper`` (``{"horizons_s": [...], "rmse": {method: [RMSE per
     horizon]}}``, the paper's table) and ``claims`` (``[{"method", "claim"}]``, a method the
     paper's table lacks has no number). Pairs are (fold, seed) over the seeds a method and the
-    reference both ran, else folds (``matrix.paired``); the table says which. ``brief`` keeps
-    the columns of :data:`BRIEF`."""
+    reference both ran, else folds (``matrix_tables.against``); the table says which.
+    ``brief`` keeps the columns of :data:`BRIEF`."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
     tabled = pd.DataFrame(rmse)  # the paper's RMSE: a row per horizon, a column per method
@@ -172,10 +170,9 @@ def claims_markdown(spec: dict[str, Any], done: Sequence[Finished], brief: bool 
             "worse": f"{compared.worse}/{compared.pairs}",
             "p": p_text(compared.p_value, "—"), "pairs": compared.by, "verdict": words,
         })  # fmt: skip
-    keep = BRIEF if brief else tuple(titles)
-    table = pd.DataFrame(rows, columns=list(keep)).set_index(keep[0])
+    keep = list(BRIEF if brief else titles)
+    table = pd.DataFrame(rows, columns=keep).rename(columns=titles).set_index(titles[keep[0]])
     right = [titles[c] for c in keep[1:] if c not in TEXT_COLUMNS]
-    table = table.rename(columns=titles).rename_axis(titles[keep[0]])
     measured = (
         "the paired change of the means over the pairs both finished"
         if brief

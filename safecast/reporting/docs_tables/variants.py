@@ -5,9 +5,10 @@ between the two matrices' reference cells), or in its methods, named with a suff
 ``G`` beside ``D_no_anchor`` and ``G_no_anchor``).
 
 Each method is judged against the reference inside its own matrix, on the folds where all four
-cells (the method and the reference, in both matrices) finished, as :func:`matrix.kfold_verdicts`
-judges them: Δ of the means, worse pairs, the paired t-test's p, and "worse", "better" or
-"within noise" (:meth:`matrix_tables.Paired.verdict`). The verdict changes when those words differ.
+cells (the method and the reference, in both matrices) finished, as
+:func:`matrix_tables.kfold_verdicts` judges them: Δ of the means, worse pairs, the paired t-test's
+p, and "worse", "better" or "within noise" (:meth:`matrix_tables.Paired.verdict`). The verdict
+changes when those words differ.
 """
 
 from __future__ import annotations
