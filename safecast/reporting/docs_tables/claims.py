@@ -67,7 +67,7 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     key = primary_metric(done[0][1]["model"])
     frame = references_as_methods(cells_frame(done), list(KFOLD_REFERENCES))
     values = values_by(frame, key).reindex(columns=range(max((c.folds or 1) for c in cells)))
-    text = values.map(lambda v: "—" if pd.isna(v) else f"{v:.3f}")
+    text = values.map(render.fixed(3))  # "—": not run yet
     if reference in values.index:  # the change beside every other method's value
         change = 100 * (values / values.loc[reference] - 1)
         compared = change.notna() & ~values.index.isin([reference, *KFOLD_REFERENCES])[:, None]
@@ -85,12 +85,9 @@ def paper_markdown(spec: dict[str, Any]) -> str:
     """The paper's table of ``spec`` (``paper``: its caption, horizons and RMSE per method) as
     it prints it: one row per horizon, one column per method."""
     paper = spec["paper"]
-    methods = list(paper["rmse"])
-    table = pd.DataFrame(
-        {m: [f"{v:.2f}" for v in paper["rmse"][m]] for m in methods},
-        index=pd.Index([f"{h:g}" for h in paper["horizons_s"]], name="Horizon (s)"),
-    )
-    return render.markdown(table, str, right=methods) + f"\nThe paper's table: {paper['table']}.\n"
+    horizons = pd.Index([f"{h:g}" for h in paper["horizons_s"]], name="Horizon (s)")
+    table = pd.DataFrame(paper["rmse"], index=horizons)
+    return render.markdown(table, render.fixed(2)) + f"\nThe paper's table: {paper['table']}.\n"
 
 
 def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float | None) -> str:
