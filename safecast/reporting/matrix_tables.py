@@ -149,10 +149,8 @@ def seed_markdown(done: Sequence[Finished], reference: str) -> str:
     for name in names:
         spreads = spread(frame, name, by="seed").reindex(methods)
         base = spreads["mean"].get(reference, 0.0)
-        cells = [
-            text + (f" ({100 * (mean / base - 1):+.1f} %)" if base > 0 and m != reference else "")
-            for m, mean, text in zip(methods, spreads["mean"], spreads.text, strict=True)
-        ]
+        change = (100 * (spreads["mean"] / base - 1)).map(" ({:+.1f} %)".format)
+        cells = spreads.text + change.where((spreads.index != reference) & (base > 0), "")
         cv_delta = f" ({100 * (cv[name] / base - 1):+.1f} %)" if base > 0 else ""
         rows.append((metric_label(name), *cells, f"{cv[name]:.3f}{cv_delta}"))
     values = seed_values(frame, primary_metric(names))
