@@ -122,7 +122,7 @@ def write_outputs(
     frame = cells_frame(done)
     frame.to_csv(root / f"{kind}.csv", index=False)
     written = [root / f"{kind}.csv"]
-    figures = [drawn] if drawn is not None else []
+    figures = [drawn]
     if not frame.empty and kind == "ablation":
         key = primary_metric(set(frame.metric))
         png = root / ("ablation_change.png" if drawn is not None else "ablation.png")
