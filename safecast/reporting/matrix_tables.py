@@ -22,6 +22,7 @@ from scipy import stats
 
 from safecast.reporting import render
 from safecast.reporting.frame import (
+    Finished,
     cells_frame,
     references_as_methods,
     seed_values,
@@ -88,8 +89,8 @@ class Paired:
 
     @property
     def holds(self) -> bool:
-        steady = self.worse in (0, self.pairs) and self.pairs > 1
-        return steady and self.p_value is not None and self.p_value < ALPHA
+        """Every pair moves the same way and p < :data:`ALPHA` (so there are two pairs or more)."""
+        return self.worse in (0, self.pairs) and self.p_value is not None and self.p_value < ALPHA
 
     def verdict(self, noise: str = "within noise") -> str:
         """ "better" or "worse" where the change :attr:`holds`, else ``noise``."""
@@ -115,6 +116,12 @@ def p_text(value: float | None, missing: str = "n/a") -> str:
     return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
+def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
+    """The paper's change of ``method`` against ``reference`` in per cent, on the mean of its
+    tabled RMSEs over the horizons."""
+    return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
+
+
 def primary_metric(metrics: Collection[str]) -> str:
     """The metric a matrix is judged by: WSADE where it was scored (ApolloScape), else RMSE
     AVG."""
@@ -123,13 +130,12 @@ def primary_metric(metrics: Collection[str]) -> str:
 
 def metric_label(name: str) -> str:
     """Table heading of a metric: the horizon in seconds, AVG, WSADE or WSFDE."""
-    match = RMSE_HORIZON.match(name)
-    if match:
+    if match := RMSE_HORIZON.match(name):
         return f"{float(match.group(1)):g}"
     return {"rmse_avg": "AVG", "wsade": "WSADE", "wsfde": "WSFDE"}[name]
 
 
-def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -> str:
+def seed_markdown(done: Sequence[Finished], reference: str) -> str:
     """Paper layout of the finished cells ``done`` of a matrix over seeds: one row per horizon
     (and AVG, WSADE/WSFDE), one column per method with ``mean ± std (Δ% vs reference)``,
     constant velocity last; then the paired verdict on the primary metric."""
@@ -143,14 +149,11 @@ def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -
     for name in names:
         spreads = spread(frame, name, by="seed").reindex(methods)
         base = spreads["mean"].get(reference, 0.0)
-        cells = [
-            text + (f" ({100 * (mean / base - 1):+.1f} %)" if base > 0 and m != reference else "")
-            for m, mean, text in zip(methods, spreads["mean"], spreads.text, strict=True)
-        ]
+        change = (100 * (spreads["mean"] / base - 1)).map(" ({:+.1f} %)".format)
+        cells = spreads.text + change.where((spreads.index != reference) & (base > 0), "")
         cv_delta = f" ({100 * (cv[name] / base - 1):+.1f} %)" if base > 0 else ""
         rows.append((metric_label(name), *cells, f"{cv[name]:.3f}{cv_delta}"))
-    key = primary_metric(names)
-    values = seed_values(frame, key)
+    values = seed_values(frame, primary_metric(names))
     verdict = []
     for method in methods:
         if method == reference or reference not in values:
@@ -163,47 +166,37 @@ def seed_markdown(done: Sequence[tuple[Cell, dict[str, Any]]], reference: str) -
         verdict.append(f"worse in {compared.worse}/{compared.pairs} seeds, p {relation}: {word}")
     rows.append((f"vs {ref_label} (AVG, paired)", *verdict, ""))
     columns = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
-    lines = [render.markdown(pd.DataFrame(rows, columns=columns).set_index(columns[0]), str,
-                             right=columns[1:])]  # fmt: skip
-    lines.append(
-        f"Test metrics in metres, mean ± std over seeds {sorted(set(frame.seed))}; in brackets "
+    table = pd.DataFrame(rows, columns=columns).set_index(columns[0])
+    return render.markdown(table, str, right=columns[1:]) + (
+        f"\nTest metrics in metres, mean ± std over seeds {sorted(set(frame.seed))}; in brackets "
         f"the change of the mean against {ref_label} (positive = worse). A difference holds when "
         f"every seed moves the same way and a paired t-test over seeds gives p < {ALPHA}; "
-        "otherwise it is within seed noise."
+        "otherwise it is within seed noise.\n"
     )
-    return "\n".join(lines) + "\n"
 
 
 SAFETY_COLUMNS = ("rss_violation", "collision")
 """The safety columns of a matrix table (fractions of future steps, shown in %)."""
 
 
-def seed_safety_markdown(done: Sequence[tuple[Cell, dict[str, Any]]]) -> str:
+def seed_safety_markdown(done: Sequence[Finished]) -> str:
     """Safety per method (mean ± std over seeds, %) with constant velocity last, and the RSS
     limits every row was scored with (each cell's ``scoring_rss``: its run's, estimated from
     the training split unless the method keeps its own, e.g. ``fixed_rss``)."""
     frame = cells_frame(done)
-    frame = frame.assign(value=100 * frame.value)
-    table = spread_table(frame, SAFETY_COLUMNS, by="seed")
+    table = spread_table(frame.assign(value=100 * frame.value), SAFETY_COLUMNS, by="seed")
     cv = done[0][1]["constant_velocity"]
-    table.loc["constant_velocity"] = [
-        f"{100 * float(cv.get(k, math.nan)):.3f}" for k in SAFETY_COLUMNS
-    ]
+    table.loc["constant_velocity"] = [f"{100 * cv.get(k, math.nan):.3f}" for k in SAFETY_COLUMNS]
     labels = {**METHOD_LABELS, "constant_velocity": "Constant velocity"}
     table = table.rename(index=labels, columns=lambda k: f"{SAFETY[k]} (%)").rename_axis("Model")
-    per_fold: dict[Any, set[str]] = {}
-    for _, r in done:
-        per_fold.setdefault(r.get("fold"), set()).add(
-            json.dumps(r.get("scoring_rss"), sort_keys=True)
-        )
-    limits = set().union(*per_fold.values())
+    scored = {(r.get("fold"), json.dumps(r.get("scoring_rss"), sort_keys=True)) for _, r in done}
+    limits = {limit for _, limit in scored}
     if limits == {"null"}:
         note = "RSS limits: not recorded by these cells (written before the limits were)."
     elif len(limits) == 1:
-        values = json.loads(limits.pop())
-        listed = ", ".join(f"{k} {v:g}" for k, v in values.items())
+        listed = ", ".join(f"{k} {v:g}" for k, v in json.loads(limits.pop()).items())
         note = f"Every row is scored with the same RSS limits, the data's: {listed}."
-    elif all(len(fold) == 1 for fold in per_fold.values()):
+    elif len(scored) == len({fold for fold, _ in scored}):  # one set of limits in each fold
         note = (
             "Every row of a fold is scored with that fold's RSS limits, estimated from its "
             "training split (the same for every method)."
@@ -232,7 +225,7 @@ def code_note(records: Sequence[dict[str, Any]]) -> str:
     return f"These cells come from more than one code version, or an uncommitted one: {listed}.\n"
 
 
-def plot(path: Path, done: Sequence[tuple[Cell, dict[str, Any]]]) -> Path:
+def plot(path: Path, done: Sequence[Finished]) -> Path:
     """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
     frame, first = cells_frame(done), done[0][1]
     horizons = [n for n in metric_names(first["model"]) if RMSE_HORIZON.match(n)]
@@ -304,8 +297,7 @@ def kfold_markdown(root: Path, cells: Sequence[Cell]) -> str:
     lines = [
         render.markdown(table, str, right=table.columns),
         "Mean ± std over folds (k-fold by recording, by vehicle with data.fold_by vehicle, or "
-        f"by scenario group with data.fold_by group; "
-        f"seeds {seeds} averaged inside each fold); "
+        f"by scenario group with data.fold_by group; seeds {seeds} averaged inside each fold); "
         "errors in metres, lower is better. The references are scored on the same test windows.",
     ]
     if any(shown[k] < planned[k] for k in order):
@@ -331,33 +323,25 @@ def kfold_verdicts(root: Path, cells: Sequence[Cell], reference: str) -> str:
     ensemble's one cell against its members' seeds; :func:`paired`); a difference holds as in
     :class:`Paired` (every pair the same way, p < 0.05)."""
     key, values = cell_values(finished_cells(root, cells))
-    if reference not in values:
+    judged = against(values, reference)
+    if not judged:
         return ""
-    rows = []
-    for method, folds in values.items():
-        compared = paired(folds, values[reference], averaged(method, reference))
-        if method == reference:
-            rows.append(
-                (METHODS[method].label, f"{compared.mean:.3f}", "", "", "", "", "reference")
-            )
-            continue
-        delta, pairs, p, word = compared.columns()
-        rows.append((METHODS[method].label, f"{compared.mean:.3f}", delta, pairs, p, compared.by,
-                     word))  # fmt: skip
     columns = ["Method", "mean", "Δ", "worse pairs", "p", "pairs", "verdict"]
+    rows = [
+        (METHODS[m].label, f"{c.mean:.3f}", *c.columns()[:3], c.by, c.verdict())
+        for m, c in judged.items()
+    ]
     table = pd.DataFrame(rows, columns=columns).set_index("Method")
+    table.loc[METHODS[reference].label, columns[2:]] = ["", "", "", "", "reference"]
     heading = f"\nPaired against {METHODS[reference].label} ({metric_label(key)}):\n\n"
     return heading + render.markdown(table, str, right=columns[1:5])
 
 
-def cell_values(
-    done: Sequence[tuple[Cell, dict[str, Any]]], key: str | None = None
-) -> tuple[str, dict[str, dict[int, dict[int, float]]]]:
-    """The primary metric (:func:`primary_metric`; ``key`` names another) and its value in
-    every finished cell of ``done`` (each with its record), ``{method: {fold: {seed: value}}}``
-    (empty when none finished)."""
-    if key is None:
-        key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
+def cell_values(done: Sequence[Finished]) -> tuple[str, dict[str, dict]]:
+    """The primary metric (:func:`primary_metric`) and its value in every finished cell of
+    ``done`` (each with its record), ``{method: {fold: {seed: value}}}`` (empty when none
+    finished)."""
+    key = primary_metric(done[0][1]["model"]) if done else "rmse_avg"
     return key, seed_values(cells_frame(done), key)
 
 
@@ -385,3 +369,16 @@ def averaged(*methods: str) -> bool:
     """Whether a pairing of ``methods`` averages seeds (:func:`paired`): one is an ensemble,
     whose one cell per fold averages the other's seeds."""
     return any(METHODS[m].ensemble for m in methods)
+
+
+def against(
+    values: dict[str, dict], reference: str, folds: Collection[int] | None = None
+) -> dict[str, Paired]:
+    """Every method of ``values`` (``{method: {fold: {seed: value}}}``, :func:`cell_values`), the
+    reference's own too, paired against ``reference`` (:func:`paired`, seeds averaged where one
+    is an ensemble: :func:`averaged`), on ``folds`` only where given; empty when the reference
+    has no value."""
+    if reference not in values:
+        return {}
+    theirs = values[reference] if folds is None else {f: values[reference][f] for f in folds}
+    return {m: paired(v, theirs, averaged(m, reference)) for m, v in values.items()}

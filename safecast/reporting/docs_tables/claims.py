@@ -24,18 +24,24 @@ from typing import Any
 import pandas as pd
 
 from safecast.reporting import render
-from safecast.reporting.frame import cells_frame, references_as_methods, values_by
+from safecast.reporting.frame import (
+    Finished,
+    cells_frame,
+    references_as_methods,
+    seed_values,
+    values_by,
+)
 from safecast.reporting.matrix_tables import (
     CONFIDENCE,
     KFOLD_REFERENCES,
     METHOD_LABELS,
     RMSE_HORIZON,
     Paired,
-    averaged,
+    against,
     cell_values,
     metric_label,
     p_text,
-    paired,
+    paper_change,
     primary_metric,
 )
 from safecast.reporting.records import METHODS, Cell, finished_cells
@@ -61,7 +67,7 @@ def folds_markdown(root: Path, cells: Sequence[Cell], reference: str) -> str:
     key = primary_metric(done[0][1]["model"])
     frame = references_as_methods(cells_frame(done), list(KFOLD_REFERENCES))
     values = values_by(frame, key).reindex(columns=range(max((c.folds or 1) for c in cells)))
-    text = values.map(lambda v: "—" if pd.isna(v) else f"{v:.3f}")
+    text = values.map(render.fixed(3))  # "—": not run yet
     if reference in values.index:  # the change beside every other method's value
         change = 100 * (values / values.loc[reference] - 1)
         compared = change.notna() & ~values.index.isin([reference, *KFOLD_REFERENCES])[:, None]
@@ -79,18 +85,9 @@ def paper_markdown(spec: dict[str, Any]) -> str:
     """The paper's table of ``spec`` (``paper``: its caption, horizons and RMSE per method) as
     it prints it: one row per horizon, one column per method."""
     paper = spec["paper"]
-    methods = list(paper["rmse"])
-    table = pd.DataFrame(
-        {m: [f"{v:.2f}" for v in paper["rmse"][m]] for m in methods},
-        index=pd.Index([f"{h:g}" for h in paper["horizons_s"]], name="Horizon (s)"),
-    )
-    return render.markdown(table, str, right=methods) + f"\nThe paper's table: {paper['table']}.\n"
-
-
-def paper_change(rmse: dict[str, Sequence[float]], method: str, reference: str) -> float:
-    """The paper's change of ``method`` against ``reference`` in per cent, on the mean of its
-    tabled RMSEs over the horizons."""
-    return 100 * (sum(rmse[method]) / sum(rmse[reference]) - 1)
+    horizons = pd.Index([f"{h:g}" for h in paper["horizons_s"]], name="Horizon (s)")
+    table = pd.DataFrame(paper["rmse"], index=horizons)
+    return render.markdown(table, render.fixed(2)) + f"\nThe paper's table: {paper['table']}.\n"
 
 
 def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float | None) -> str:
@@ -106,48 +103,40 @@ def verdict(compared: Paired, bounds: tuple[float, float] | None, paper: float |
     if compared.holds:
         if paper is None or low <= paper <= high:
             return "holds" + ("" if paper is None else ", at the paper's size")
-        return "holds, " + (
-            "smaller than the paper's" if high < paper else "larger than the paper's"
-        )
+        return f"holds, {'smaller' if high < paper else 'larger'} than the paper's"
     if paper is not None and high < paper:
         return "not at the paper's size"
     return "cannot be told"
 
 
-def horizon_changes(
-    done: Sequence[tuple[Cell, dict[str, Any]]], method: str, reference: str
-) -> dict[str, float]:
+def horizon_changes(done: Sequence[Finished], method: str, reference: str) -> dict[str, float]:
     """The change in per cent of ``method``'s RMSE at each recorded horizon against
     ``reference``'s (``{"1": …, "2": …}`` in seconds) in the finished cells ``done`` (each with
     its record): the ratio of their means over the pairs both finished, paired as the primary
-    metric is (``matrix.paired``)."""
+    metric is (``matrix_tables.against``)."""
     pair = [(c, r) for c, r in done if c.method in (method, reference)]
     names = set.intersection(*(set(r["model"]) for _, r in pair)) if pair else set()
     steps = sorted((m.group(1) for n in names if (m := RMSE_HORIZON.match(n))), key=float)
-    changes = {}
-    for step in steps:
-        _, values = cell_values(pair, f"rmse_{step}s")
-        if method in values and reference in values:
-            compared = paired(values[method], values[reference], averaged(method, reference))
-            if compared.pairs and compared.delta_pct is not None:
-                changes[step] = compared.delta_pct
-    return changes
+    frame = cells_frame(pair)
+    judged = {s: against(seed_values(frame, f"rmse_{s}s"), reference).get(method) for s in steps}
+    return {s: c.delta_pct for s, c in judged.items() if c is not None and c.delta_pct is not None}
 
 
-def claims_markdown(
-    spec: dict[str, Any], done: Sequence[tuple[Cell, dict[str, Any]]], brief: bool = False
-) -> str:
+def claims_markdown(spec: dict[str, Any], done: Sequence[Finished], brief: bool = False) -> str:
     """The claims table of ``spec`` judged from the finished cells ``done`` (each with its
     record; one matrix's, or several pooled by ``records.pooled_cells``): ``reference`` (the
     full model's method key), ``paper`` (``{"horizons_s": [...], "rmse": {method: [RMSE per
     horizon]}}``, the paper's table) and ``claims`` (``[{"method", "claim"}]``, a method the
     paper's table lacks has no number). Pairs are (fold, seed) over the seeds a method and the
-    reference both ran, else folds (``matrix.paired``); the table says which. ``brief`` keeps
-    the columns of :data:`BRIEF`."""
+    reference both ran, else folds (``matrix_tables.against``); the table says which.
+    ``brief`` keeps the columns of :data:`BRIEF`."""
     reference = spec["reference"]
     rmse = spec["paper"]["rmse"]
+    tabled = pd.DataFrame(rmse)  # the paper's RMSE: a row per horizon, a column per method
+    paper_steps = 100 * (tabled.div(tabled[reference], axis=0) - 1)
     horizons = " / ".join(f"{h:g}" for h in spec["paper"]["horizons_s"])
     key, values = cell_values(done)
+    judged = against(values, reference)
     folds = max((c.folds or 1 for c, _ in done), default=1)
     changes = {c["method"]: horizon_changes(done, c["method"], reference) for c in spec["claims"]}
     ours_at = " / ".join(next((list(c) for c in changes.values() if c), []))
@@ -161,24 +150,16 @@ def claims_markdown(
     rows = []
     for claim in spec["claims"]:
         method = claim["method"]
-        if method in rmse:
-            paper: float | None = paper_change(rmse, method, reference)
-            steps = ", ".join(
-                _pct(100 * (ours / theirs - 1))
-                for ours, theirs in zip(rmse[method], rmse[reference], strict=True)
-            )
-        else:
-            paper, steps = None, "—"
-        compared, bounds, common = Paired({}, {}), None, 0
-        if method in values and reference in values:
-            compared = paired(values[method], values[reference], averaged(method, reference))
-            bounds = compared.interval(CONFIDENCE)
-            common = len(set(values[method]) & set(values[reference]))
+        paper = paper_change(rmse, method, reference) if method in rmse else None
+        compared = judged.get(method, Paired({}, {}))
+        bounds = compared.interval(CONFIDENCE)
+        common = len(set(values.get(method, ())) & set(values.get(reference, ())))
         words = verdict(compared, bounds, paper)
         if 0 < common < folds:
             words += f" ({common} of {folds} folds)"
         rows.append({
-            "method": METHODS[method].label, "claim": claim["claim"], "paper_steps": steps,
+            "method": METHODS[method].label, "claim": claim["claim"],
+            "paper_steps": ", ".join(map(_pct, paper_steps.get(method, []))) or "—",
             "paper_mean": "—" if paper is None else _pct(paper),
             "steps": ", ".join(_pct(v) for v in changes[method].values()) or "—",
             "mean": "—" if compared.delta_pct is None else _pct(compared.delta_pct),
@@ -186,10 +167,9 @@ def claims_markdown(
             "worse": f"{compared.worse}/{compared.pairs}",
             "p": p_text(compared.p_value, "—"), "pairs": compared.by, "verdict": words,
         })  # fmt: skip
-    keep = BRIEF if brief else tuple(titles)
-    table = pd.DataFrame(rows, columns=list(keep)).set_index(keep[0])
+    keep = list(BRIEF if brief else titles)
+    table = pd.DataFrame(rows, columns=keep).rename(columns=titles).set_index(titles[keep[0]])
     right = [titles[c] for c in keep[1:] if c not in TEXT_COLUMNS]
-    table = table.rename(columns=titles).rename_axis(titles[keep[0]])
     measured = (
         "the paired change of the means over the pairs both finished"
         if brief
