@@ -178,6 +178,15 @@ def test_seed_statistics_and_the_paired_verdict() -> None:
     assert Cell("G", 2).name == "G-seed2"
 
 
+def test_the_seed_table_pairs_an_ensemble_by_its_mean_not_seed_by_seed() -> None:
+    """An ensemble's cell averages several of its base's seeds: the ensemble's mean is paired
+    with the base's (one pair, so no verdict), never seed by seed with the base's seeds of the
+    same numbers (here seeds 0 and 1 of ``ensemble2`` average the base's seeds 0–3)."""
+    values = {"safecast": [1.0, 1.1, 1.2, 1.3], "ensemble2": [0.9, 1.0]}
+    text = seed_markdown(_fake(values), "safecast")
+    assert "worse in 0/1 seeds, p = n/a: within seed noise" in text
+
+
 def test_rescore_tests_the_source_cells_checkpoints_without_training(
     tmp_path: Path, cache: Path
 ) -> None:

@@ -153,17 +153,11 @@ def seed_markdown(done: Sequence[Finished], reference: str) -> str:
         cells = spreads.text + change.where((spreads.index != reference) & (base > 0), "")
         cv_delta = f" ({100 * (cv[name] / base - 1):+.1f} %)" if base > 0 else ""
         rows.append((metric_label(name), *cells, f"{cv[name]:.3f}{cv_delta}"))
-    values = seed_values(frame, primary_metric(names))
-    verdict = []
-    for method in methods:
-        if method == reference or reference not in values:
-            verdict.append("reference")
-            continue
-        compared = paired(values[method], values[reference])
-        p = p_text(compared.p_value)
-        relation = p if p.startswith("<") else f"= {p}"
-        word = compared.verdict("within seed noise")
-        verdict.append(f"worse in {compared.worse}/{compared.pairs} seeds, p {relation}: {word}")
+    compared = against(seed_values(frame, primary_metric(names)), reference)
+    verdict = [
+        _seed_verdict(compared[m]) if m in compared and m != reference else "reference"
+        for m in methods
+    ]
     rows.append((f"vs {ref_label} (AVG, paired)", *verdict, ""))
     columns = ["Horizon (s)", *(METHODS[m].label for m in methods), "Constant velocity"]
     table = pd.DataFrame(rows, columns=columns).set_index(columns[0])
@@ -173,6 +167,14 @@ def seed_markdown(done: Sequence[Finished], reference: str) -> str:
         f"every seed moves the same way and a paired t-test over seeds gives p < {ALPHA}; "
         "otherwise it is within seed noise.\n"
     )
+
+
+def _seed_verdict(compared: Paired) -> str:
+    """A method's paired verdict against the reference in the seed table."""
+    p = p_text(compared.p_value)
+    relation = p if p.startswith("<") else f"= {p}"
+    word = compared.verdict("within seed noise")
+    return f"worse in {compared.worse}/{compared.pairs} seeds, p {relation}: {word}"
 
 
 SAFETY_COLUMNS = ("rss_violation", "collision")
