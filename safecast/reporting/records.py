@@ -5,8 +5,8 @@ read by the reports."""
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,71 +16,59 @@ from safecast.models.ablations import ABLATIONS
 
 @dataclass(frozen=True)
 class Method:
-    """One row of a matrix: its label in tables and the config options that make it, or, for
-    an ensemble, the base method and the number of its seeds averaged."""
+    """One row of a matrix: its label in tables and the config options that make it (option →
+    value, as typed), or, for an ensemble, the base method and the number of its seeds
+    averaged."""
 
     label: str
-    options: tuple[tuple[str, str], ...] = ()
+    options: Mapping[str, str] = field(default_factory=dict)
     ensemble: tuple[str, int] | None = None
 
 
 CONFIG = "model.net.init_args.config."
 """Where a network's settings are (``model.net``'s ``config``)."""
-CSLSTM = (("model.net.init_args.config", "null"), ("model.net", "safecast.models.cslstm.CSLSTM"))
+CSLSTM = {"model.net.init_args.config": "null", "model.net": "safecast.models.cslstm.CSLSTM"}
 """The CS-LSTM baseline as ``model.net``, the shared configs' SafeCast settings dropped first
 (both networks take a ``config``, which a change of class alone would keep)."""
 METHODS: dict[str, Method] = {
-    **{
-        letter: Method(f"Method {letter}", ((f"{CONFIG}ablation", letter),)) for letter in ABLATIONS
-    },
+    **{letter: Method(f"Method {letter}", {f"{CONFIG}ablation": letter}) for letter in ABLATIONS},
     **{
         f"{letter}_no_anchor": Method(
             f"Method {letter}, no CV anchor",
-            (
-                (f"{CONFIG}ablation", letter),
-                (f"{CONFIG}cv_anchor", "false"),
-            ),
+            {f"{CONFIG}ablation": letter, f"{CONFIG}cv_anchor": "false"},
         )
         for letter in ABLATIONS
     },
-    "noRSS": Method("SafeCast (−RSS)", ((f"{CONFIG}use_rss", "false"),)),
-    "guf_wide": Method(
-        "SafeCast (GUF σ from 0.3, not 0.1)",
-        ((f"{CONFIG}guf_sigma_init", "0.3"),),
-    ),
+    "noRSS": Method("SafeCast (−RSS)", {f"{CONFIG}use_rss": "false"}),
+    "guf_wide": Method("SafeCast (GUF σ from 0.3, not 0.1)", {f"{CONFIG}guf_sigma_init": "0.3"}),
     "fixed_rss": Method(
-        "SafeCast (config's RSS accelerations, not estimated)", (("model.estimate_rss", "false"),)
+        "SafeCast (config's RSS accelerations, not estimated)", {"model.estimate_rss": "false"}
     ),
     "safecast": Method("SafeCast"),
-    "small": Method("SafeCast (small)", ((f"{CONFIG}variant", "small"),)),
-    "mean_anchor": Method(
-        "SafeCast (mean-velocity anchor)", ((f"{CONFIG}anchor_velocity", "mean"),)
-    ),
+    "small": Method("SafeCast (small)", {f"{CONFIG}variant": "small"}),
+    "mean_anchor": Method("SafeCast (mean-velocity anchor)", {f"{CONFIG}anchor_velocity": "mean"}),
     "type_anchor": Method(
-        "SafeCast (mean-velocity anchor for pedestrians)",
-        ((f"{CONFIG}anchor_velocity", "per_type"),),
+        "SafeCast (mean-velocity anchor for pedestrians)", {f"{CONFIG}anchor_velocity": "per_type"}
     ),
     "partial_targets": Method(
-        "SafeCast (+ partial-window training targets)",
-        (("data.init_args.train_targets", "partial"),),
+        "SafeCast (+ partial-window training targets)", {"data.init_args.train_targets": "partial"}
     ),
     "full_targets": Method(
-        "SafeCast (full-window training targets only)",
-        (("data.init_args.train_targets", "full"),),
+        "SafeCast (full-window training targets only)", {"data.init_args.train_targets": "full"}
     ),
     "ensemble2": Method("SafeCast (ensemble of 2 seeds)", ensemble=("safecast", 2)),
     "ensemble3": Method("SafeCast (ensemble of 3 seeds)", ensemble=("safecast", 3)),
     "G_ensemble2": Method("Method G (ensemble of 2 seeds)", ensemble=("G", 2)),
     "zero_shot": Method(
-        "SafeCast, init_checkpoint as is (no training)", (("trainer.max_epochs", "0"),)
+        "SafeCast, init_checkpoint as is (no training)", {"trainer.max_epochs": "0"}
     ),
     "cslstm": Method("CS-LSTM", CSLSTM),
-    "cslstm_cv": Method("CS-LSTM (CV anchor)", (*CSLSTM, (f"{CONFIG}cv_anchor", "true"))),
+    "cslstm_cv": Method("CS-LSTM (CV anchor)", {**CSLSTM, f"{CONFIG}cv_anchor": "true"}),
 }
 """Every method a matrix can run, by key (the ablation letters come from
-``models.ablations.ABLATIONS``;
-``<letter>_no_anchor`` is the same method decoding displacements from the last position instead
-of from the constant-velocity forecast, to measure how much the anchor shrinks each ablation)."""
+``models.ablations.ABLATIONS``; ``<letter>_no_anchor`` is the same method decoding displacements
+from the last position instead of from the constant-velocity forecast, to measure how much the
+anchor shrinks each ablation)."""
 
 
 @dataclass(frozen=True)
@@ -114,7 +102,7 @@ class Cell:
         its base method's)."""
         method = METHODS[self.method]
         made_by = METHODS[method.ensemble[0]] if method.ensemble else method
-        options = [f"--{key}={value}" for key, value in made_by.options]
+        options = [f"--{key}={value}" for key, value in made_by.options.items()]
         options.append(f"--seed_everything={self.seed}")
         if self.fold is not None:
             options += [
@@ -240,7 +228,7 @@ def pooled_cells(
             made = {
                 name
                 for m in (cell.method, base.method)
-                for key, _ in METHODS[m].options
+                for key in METHODS[m].options
                 for name in recorded_names(key)
             }
             differ = differences(options, base_options, ignore=(*CELL_OPTIONS, *made))
