@@ -881,3 +881,14 @@ def test_paper_vs_here_reads_the_records_and_names_what_is_not_run() -> None:
     apollo = table.loc["ApolloScape, WSADE (m)"]
     assert apollo["the paper"] == "1.1253" and apollo["here"].startswith("0.965 ± 0.238 (CV 1.362")
     assert table.loc["Parameters, SafeCast", "here"].startswith("233.31 K")
+
+
+def test_a_pipe_in_any_markdown_cell_is_escaped() -> None:
+    """A ``|`` in a cell (or a heading) would split the row: ``render.markdown`` escapes it."""
+    import pandas as pd
+
+    from safecast.reporting.render import markdown
+
+    frame = pd.DataFrame({"a|b": ["x | y"]}, index=pd.Index(["`p | q`"], name="what"))
+    head, _, row = markdown(frame, str).splitlines()
+    assert head == "| what | a\\|b |" and row == "| `p \\| q` | x \\| y |"

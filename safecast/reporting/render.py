@@ -65,8 +65,10 @@ def markdown(
 
 
 def _row(cells: list[str]) -> str:
-    """One markdown table row (an empty cell as one space)."""
-    return "|" + "|".join(f" {cell} " if cell else " " for cell in cells) + "|"
+    """One markdown table row (an empty cell as one space), its cells' pipes escaped (GitHub's
+    tables split on them, inside code spans too)."""
+    escaped = [cell.replace("|", "\\|") for cell in cells]
+    return "|" + "|".join(f" {cell} " if cell else " " for cell in escaped) + "|"
 
 
 def html_table(frame: pd.DataFrame, fmt: Format = significant, caption: str = "") -> str:

@@ -65,12 +65,6 @@ def _test_id(case: ElementTree.Element) -> str:
     return "::".join([*parts[start:], case.get("name", "?")])
 
 
-def _cell(text: str) -> str:
-    """``text`` as one Markdown table cell: its pipes escaped (GitHub's tables split on them,
-    code spans too)."""
-    return text.replace("|", "\\|")
-
-
 def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
     """The rows of the test runs in ``source`` (comma-separated folders under ``repo``), their
     records note, and the last run's ``slowest`` slowest tests."""
@@ -82,7 +76,7 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
             _number(suite, key, path) for key in ("tests", "failures", "errors", "skipped")
         )
         rows.append((
-            Path(name).name, f"`{_cell(str(facts.get('command', '?')))}`", tests,
+            Path(name).name, f"`{facts.get('command', '?')}`", tests,
             tests - failed - errors - skipped, failed, errors, skipped,
             facts.get("exit_status", "?"), f"{_number(suite, 'time', path, float):.1f} s",
         ))  # fmt: skip
@@ -100,5 +94,5 @@ def pytest_markdown(repo: Path, source: str, slowest: int = 0) -> str:
         timed = [(_number(c, "time", path, float), _test_id(c)) for c in suite.iter("testcase")]
         timed.sort(key=lambda item: item[0], reverse=True)
         tests = pd.DataFrame(timed[:slowest], columns=["s", "test"]).set_index("s")
-        text += "\n" + render.markdown(tests.rename(index="{:.1f}".format), _cell, right=["s"])
+        text += "\n" + render.markdown(tests.rename(index="{:.1f}".format), str, right=["s"])
     return text
