@@ -35,7 +35,7 @@ from safecast.core.errors import ConfigError
 from safecast.core.forecast import Forecast, PointForecast
 from safecast.data.dataset import TrajectoryDataset
 from safecast.models.safecast import guf_blocks
-from safecast.reporting.render import figure, save_figure
+from safecast.reporting.render import figure, horizon_figure, save_figure
 from safecast.reporting.tables import POINT_FORECASTS
 from safecast.training.module import TestPass
 
@@ -125,9 +125,10 @@ def write_figures(
         outs, kinds = [result, forecast(other, samples)[1]], [kind, point_kind(other)]
         path = out / "comparison.png"
         written.append(comparison_figure(batch, outs, labels[:2], scenes, path, kinds))
-    curves = scores.rmse_per_step, scores.cv_rmse_per_step
-    written.append(horizon_figure(*curves, dt, out / "rmse_horizon.png"))
-    written.append(horizon_table(*curves, dt, out / "rmse_horizon.csv"))
+    model, cv = scores.rmse_per_step, scores.cv_rmse_per_step
+    steps = dt * np.arange(1, model.size + 1)
+    written.append(horizon_figure(steps, {"model": (model, None)}, cv, out / "rmse_horizon.png"))
+    written.append(horizon_table(model, cv, dt, out / "rmse_horizon.csv"))
     return rows, written
 
 
@@ -295,16 +296,3 @@ def horizon_table(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> P
     path.parent.mkdir(parents=True, exist_ok=True)
     curve.to_csv(path, float_format="%.9g")
     return path
-
-
-def horizon_figure(model: np.ndarray, cv: np.ndarray, dt: float, path: Path) -> Path:
-    """RMSE vs horizon, model and constant velocity."""
-    t = dt * np.arange(1, model.size + 1)
-    fig = figure(6, 4)
-    ax = fig.add_subplot()
-    ax.plot(t, model, "o-", ms=3, label="model")
-    ax.plot(t, cv, "s--", ms=3, label="constant velocity")
-    ax.set(xlabel="horizon (s)", ylabel="RMSE (m)")
-    ax.grid(True, color="0.9")
-    ax.legend()
-    return save_figure(fig, path)

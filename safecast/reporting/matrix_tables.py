@@ -229,24 +229,14 @@ def code_note(records: Sequence[dict[str, Any]]) -> str:
 
 def plot(path: Path, done: Sequence[Finished]) -> Path:
     """RMSE vs horizon per method with ±1 std error bars over seeds, CV dashed."""
-    frame, first = cells_frame(done), done[0][1]
-    horizons = [n for n in metric_names(first["model"]) if RMSE_HORIZON.match(n)]
+    frame, cv = cells_frame(done), done[0][1]["constant_velocity"]
+    horizons = [n for n in metric_names(done[0][1]["model"]) if RMSE_HORIZON.match(n)]
+    spreads = pd.concat({n: spread(frame, n, by="seed") for n in horizons}, axis=1).swaplevel(
+        axis=1
+    )
+    curves = {METHODS[m].label: (row["mean"], row["std"]) for m, row in spreads.iterrows()}
     x = [float(metric_label(n)) for n in horizons]
-    spreads = [spread(frame, n, by="seed") for n in horizons]
-    fig = render.figure(6.4, 4.2, dpi=120)
-    ax = fig.add_subplot()
-    for method in spreads[0].index:
-        ax.errorbar(
-            x, [s.loc[method, "mean"] for s in spreads],
-            yerr=[np.nan_to_num(s.loc[method, "std"]) for s in spreads],
-            label=METHODS[method].label, capsize=3, marker="o", markersize=3,
-        )  # fmt: skip
-    ax.plot(x, [first["constant_velocity"][n] for n in horizons], "k--", label="Constant velocity")
-    ax.set_xlabel("horizon (s)")
-    ax.set_ylabel("RMSE (m)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return render.save_figure(fig, path)
+    return render.horizon_figure(x, curves, [cv[n] for n in horizons], path)
 
 
 def write_summary(root: Path, cells: Sequence[Cell], reference: str, stem: str) -> Path:

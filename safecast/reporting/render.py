@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Mapping, Sequence
 from numbers import Integral, Real
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import pandas as pd
 from rich.table import Table
 
@@ -113,3 +114,23 @@ def save_figure(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, format="png", bbox_inches="tight")
     return path
+
+
+def horizon_figure(
+    horizons: Sequence[float],
+    curves: Mapping[str, tuple[Sequence[float], Sequence[float] | None]],
+    cv: Sequence[float],
+    path: Path,
+) -> Path:
+    """RMSE against the horizon (s): each curve of ``curves`` (label → its means and, where
+    given, their std as error bars) and constant velocity's, dashed."""
+    fig = figure(6.4, 4.2, dpi=120)
+    ax = fig.add_subplot()
+    for label, (mean, std) in curves.items():
+        error = None if std is None else np.nan_to_num(np.asarray(std, dtype=float))
+        ax.errorbar(horizons, mean, yerr=error, label=label, capsize=3, marker="o", markersize=3)
+    ax.plot(horizons, cv, "k--", label="Constant velocity")
+    ax.set(xlabel="horizon (s)", ylabel="RMSE (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
