@@ -5,7 +5,7 @@ read by the reports."""
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -162,6 +162,12 @@ def record_field(
 def commit_label(code: dict[str, Any]) -> str:
     """A record's ``code`` as a table names it: the commit, and whether the tree was dirty."""
     return (code.get("commit") or "?") + (" (uncommitted changes)" if code.get("dirty") else "")
+
+
+def commits_of(records: Iterable[dict[str, Any]], missing: str = "?") -> str:
+    """The commits of ``records`` (:func:`commit_label` of each one's ``code``), sorted and
+    comma-separated; ``missing`` when there are none."""
+    return ", ".join(sorted({commit_label(r.get("code") or {}) for r in records})) or missing
 
 
 def run_note(source: str, facts: dict[str, Any]) -> str:

@@ -44,7 +44,7 @@ from safecast.reporting.matrix_tables import (
 )
 from safecast.reporting.records import (
     Cell,
-    commit_label,
+    commits_of,
     finished_cells,
     matrix_cells,
     pooled_cells,
@@ -236,11 +236,10 @@ def gradient_table(folder: Path, source: str) -> str:
         table = gradient_markdown(records)
     except ValueError as error:
         raise ConfigError(f"table guf-gradient {source}: {error}") from None
-    commits = sorted({commit_label(r.get("code") or {}) for r in records})
-    machines = sorted({str((r.get("machine") or {}).get("cpu")) for r in records})
+    machines = ", ".join(sorted({str((r.get("machine") or {}).get("cpu")) for r in records}))
     commands = "; ".join(f"`{r['command']}`" for r in records)
-    return table + (
-        f"\nRecords: `{source}` ({commands}; code {', '.join(commits)} on {', '.join(machines)}).\n"
+    return (
+        table + f"\nRecords: `{source}` ({commands}; code {commits_of(records)} on {machines}).\n"
     )
 
 
@@ -347,15 +346,15 @@ def _matrices(repo: Path, table: str, names: str) -> tuple[list[Matrix], str]:
 
 
 def _records_note(source: str, records: Sequence[dict[str, Any]], cells: int) -> str:
-    commits = sorted({commit_label(c) for r in records if (c := r.get("code"))})
     machines = sorted(
         {f"{m.get('cpu')} ({m.get('torch_threads')} threads, torch {m.get('torch')})"
          for r in records if (m := r.get("machine"))}
     )  # fmt: skip
     wall = sum(float(r.get("wall_s", 0.0)) for r in records)
+    code = commits_of([r for r in records if r.get("code")], "unrecorded")
     return (
-        f"Records: `{source}`, {len(records)} of {cells} cells finished, code "
-        f"{', '.join(commits) or 'unrecorded'}, {wall / 60:.0f} min of cell wall time"
+        f"Records: `{source}`, {len(records)} of {cells} cells finished, code {code}, "
+        f"{wall / 60:.0f} min of cell wall time"
         + (f" on {'; '.join(machines)}" if machines else "")
         + ".\n"
     )

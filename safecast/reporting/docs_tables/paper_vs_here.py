@@ -19,7 +19,6 @@ What is measured is read from the committed records each time the table is made:
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +31,7 @@ from safecast.reporting.matrix_page import paired_changes
 from safecast.reporting.records import (
     METHODS,
     commit_label,
+    commits_of,
     finished_cells,
     matrix_cells,
     read_record,
@@ -73,16 +73,11 @@ def measured(repo: Path, here: dict[str, Any], source: str) -> tuple[str, str]:
                               f"{here['method']} cell")  # fmt: skip
         return f"{ours} (CV {cv}{f'; {folds} folds' if (folds or 0) > 1 else ''})", commits
     done = finished_cells(folder, matrix_cells(folder))
-    commits = _commits(record for _, record in done)
+    commits = commits_of(record for _, record in done)
     changes = paired_changes(cells_frame(done), here["against"]).set_index("method")
     change = changes.loc[METHODS[here["method"]].label]
     return (f"{change.change:+.1f} % (95 % interval {change.low:+.1f} … {change.high:+.1f}, "
             f"{int(change.pairs)} pairs)", commits)  # fmt: skip
-
-
-def _commits(records: Iterable[dict[str, Any]]) -> str:
-    """The commits of ``records`` as the tables name them (``records.commit_label``), or "?"."""
-    return ", ".join(sorted({commit_label(r.get("code") or {}) for r in records})) or "?"
 
 
 def model_beside_cv(
@@ -97,12 +92,12 @@ def model_beside_cv(
     if not (folder / "matrix.json").is_file():
         record = read_record(folder / "results.json")
         ours, cv = (record_field(record, folder / "results.json", row, metric) for row in ROWS)
-        return f"{ours:.3f}", f"{cv:.3f}", None, _commits([read_record(folder / "run.json")])
+        return f"{ours:.3f}", f"{cv:.3f}", None, commits_of([read_record(folder / "run.json")])
     done = finished_cells(folder, matrix_cells(folder))
     own = [(c, r) for c, r in done if c.method == method]
     ours, cv = (spread(cells_frame(own), metric, row) for row in ROWS)
     members = {m for c, _ in own for m in c.members()}
-    commits = _commits(r for c, r in done if c.method == method or c in members)
+    commits = commits_of(r for c, r in done if c.method == method or c in members)
     if ours.empty:
         return None, None, 0, commits
     return ours.text.iloc[0], cv.text.iloc[0], int(ours.n.iloc[0]), commits
