@@ -51,11 +51,10 @@ def simulate_cmd(argv: list[str]) -> None:
     options.add_argument("--demand_main", type=float | None, default=None, help="veh/h")
     options.add_argument("--out_dir", type=str | None, default=None)
     args = options.parse_args(argv)
-    from safecast.sim import PRESETS, simulate
+    from safecast.sim import preset, simulate
 
-    chosen = {"seeds": args.seeds, "duration_s": args.duration_s, "demand_main": args.demand_main}
-    scenario = PRESETS[args.scenario].with_settings(
-        {k: v for k, v in chosen.items() if v is not None}
+    scenario = preset(
+        args.scenario, seeds=args.seeds, duration_s=args.duration_s, demand_main=args.demand_main
     )
     for path in simulate(scenario, Path(args.out_dir) if args.out_dir else None):
         console.print(f"[green]recording[/green] {path}")

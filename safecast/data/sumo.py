@@ -36,14 +36,13 @@ class SUMODataModule(NGSIMDataModule):
     ) -> None:
         super().__init__(paths=(), window=window, **kwargs)
         self.progress = progress
-        from safecast.sim import PRESETS
+        from safecast.sim import PRESETS, preset
 
         if scenario not in PRESETS:
             raise ConfigError(f"data.scenario {scenario!r}: choose one of {sorted(PRESETS)}")
-        chosen = {"seeds": seeds, "duration_s": duration_s, "warmup_s": warmup_s}
         try:
-            self.simulation = PRESETS[scenario].with_settings(
-                {**(settings or {}), **{k: v for k, v in chosen.items() if v is not None}}
+            self.simulation = preset(
+                scenario, settings, seeds=seeds, duration_s=duration_s, warmup_s=warmup_s
             )
         except ConfigError as error:
             raise ConfigError(f"data.settings: {error}") from None

@@ -244,3 +244,12 @@ FREE_FLOW = Scenario(
     overtake_right=False,
 )
 PRESETS = {s.name: s for s in (US101, CONGESTED, FREE_FLOW)}
+
+
+def preset(name: str, settings: Mapping[str, Any] | None = None, **chosen: Any) -> Scenario:
+    """The preset ``name`` with ``settings`` replacing its fields (:meth:`Scenario.with_settings`),
+    then each of ``chosen`` that is not None (an option left unset keeps the preset's)."""
+    if name not in PRESETS:
+        raise ConfigError(f"scenario {name!r}: choose one of {sorted(PRESETS)}")
+    given = {k: v for k, v in chosen.items() if v is not None}
+    return PRESETS[name].with_settings({**(settings or {}), **given})
