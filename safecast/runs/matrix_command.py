@@ -49,6 +49,7 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
             console.print(line, highlight=False, soft_wrap=True)
         raise ConfigError(f"every cell of {root} failed (each cell's error.txt has the trace)")
     reference = defaults.reference
+    done = records.finished_cells(root, cells)
     drawn = None
     if kind == "ablation" and folds is None:
         path = matrix_report.write_summary(root, cells, reference, "ablation")
@@ -61,17 +62,15 @@ def run_matrix_command(argv: list[str], kind: str) -> None:
         from safecast.reporting.compare_table import TIMINGS, compare_markdown
         from safecast.runs.compare import timings
 
-        done = records.finished_cells(root, cells)
         atomic_write_text(root / TIMINGS, json.dumps(timings(rest, root, done), indent=2))
         path = root / "compare.md"
         notes = matrix_report.code_note([r for _, r in done])
         path.write_text(compare_markdown(root, cells) + "\n" + notes)
     from safecast.reporting.matrix_page import write_outputs
 
-    written = write_outputs(
-        root, kind, path.read_text(), records.finished_cells(root, cells), cells, reference, drawn
-    )
-    console.print(path.read_text())
+    summary = path.read_text()
+    written = write_outputs(root, kind, summary, done, cells, reference, drawn)
+    console.print(summary)
     console.print(f"written: {', '.join(map(str, [path, *written]))} (and the cells under {root})")
     if failed:
         for line in failed:
