@@ -34,6 +34,15 @@ def trained(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
     return config
 
 
+@pytest.fixture
+def refitted(trained: Path, tmp_path: Path) -> Path:
+    """A fresh copy of the tiny config in ``tmp_path``, fitted once (one epoch) into its own
+    folder: the run a test then continues, resumes or writes over."""
+    config = fresh_tiny_config(trained, tmp_path)
+    main(["fit", "--config", str(config)])
+    return config
+
+
 def test_fit_writes_run_json(trained: Path) -> None:
     record = json.loads((trained.parent / "out" / "run.json").read_text())
     assert record["command"].startswith("safecast fit --config")
@@ -165,10 +174,9 @@ def test_test_time_mirror_may_differ_from_the_checkpoint(trained: Path) -> None:
 
 @pytest.mark.slow
 def test_a_second_run_into_a_folder_stops_or_overwrites(
-    trained: Path, tmp_path: Path, capsys
+    refitted: Path, tmp_path: Path, capsys
 ) -> None:
-    config = fresh_tiny_config(trained, tmp_path)
-    main(["fit", "--config", str(config)])
+    config = refitted
     text = error_text(["fit", "--config", str(config), "--model.net.config.ablation", "D"], capsys)
     assert "already holds another run's checkpoints" in text
     assert "--ckpt_path last" in text and "--overwrite true" in text
@@ -202,10 +210,9 @@ def test_a_second_run_into_a_folder_stops_or_overwrites(
 
 @pytest.mark.slow
 def test_resuming_another_runs_checkpoint_into_a_used_folder_is_refused(
-    trained: Path, tmp_path: Path, capsys
+    trained: Path, refitted: Path, tmp_path: Path, capsys
 ) -> None:
-    config = fresh_tiny_config(trained, tmp_path)
-    main(["fit", "--config", str(config)])
+    config = refitted
     third = tmp_path / "out" / "checkpoints" / "last.ckpt"
     before = third.read_bytes()
     other = str(trained.parent / "out" / "checkpoints" / "last.ckpt")
@@ -217,9 +224,8 @@ def test_resuming_another_runs_checkpoint_into_a_used_folder_is_refused(
 
 
 @pytest.mark.slow
-def test_resuming_needs_the_runs_own_options(trained: Path, tmp_path: Path, capsys) -> None:
-    config = fresh_tiny_config(trained, tmp_path)
-    main(["fit", "--config", str(config)])
+def test_resuming_needs_the_runs_own_options(refitted: Path, tmp_path: Path, capsys) -> None:
+    config = refitted
     argv = ["fit", "--config", str(config), "--ckpt_path", "last"]
     edited = yaml.safe_load(config.read_text())
     edited["model"]["optimizer"]["init_args"]["lr"] = 0.05  # the config's, not typed beside it
@@ -234,9 +240,8 @@ def test_resuming_needs_the_runs_own_options(trained: Path, tmp_path: Path, caps
 
 
 @pytest.mark.slow
-def test_run_resumes_an_interrupted_main_job(trained: Path, tmp_path: Path, capsys) -> None:
-    config = fresh_tiny_config(trained, tmp_path)
-    main(["fit", "--config", str(config)])  # the job's fit, stopped after its first epoch
+def test_run_resumes_an_interrupted_main_job(refitted: Path, tmp_path: Path, capsys) -> None:
+    config = refitted  # the job's fit, stopped after its first epoch
     main(["run", "--config", str(config), "--trainer.max_epochs", "2", "--ckpt_path", "last"])
     last = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["epoch"] == 1
